@@ -1,0 +1,126 @@
+"""The contract between the recording layer and the storage layer (a leaf module).
+
+``dq_wrappers`` may import this module and nothing else of ``dq_datasets``: it defines the
+episode record the recorder produces, the sink protocol storage backends implement, and the
+typed errors every reader and writer raises.
+
+Conventions (robomimic's, see ``../shared/FORMATS.md``): for an episode of ``T`` steps,
+``obs[k][t]`` is the observation the agent saw before choosing ``actions[t]``; ``next_obs[k][t]``
+is the observation after executing it; ``states[t]`` is the flattened MuJoCo state
+``[time, qpos, qvel]`` at ``obs[t]``; ``rewards[t]`` and ``dones[t]`` belong to the transition
+``t -> t+1``.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Any, Protocol, runtime_checkable
+
+import numpy as np
+
+__all__ = [
+    "EpisodeRecord",
+    "EpisodeSink",
+    "DatasetError",
+    "MalformedDatasetError",
+    "InvalidEpisodeError",
+    "DatasetLockedError",
+    "MissingFieldError",
+]
+
+
+class DatasetError(Exception):
+    """Base class of every error the dataset layer raises."""
+
+
+class MalformedDatasetError(DatasetError):
+    """A file does not follow the layout it claims; the message names file, demo and field."""
+
+    def __init__(
+        self,
+        path: str,
+        message: str,
+        demo: str | None = None,
+        field: str | None = None,
+        problems: list[str] | None = None,
+    ):
+        self.path, self.demo, self.field, self.message = str(path), demo, field, message
+        # Every problem found, when a whole-file check (``validate()``) raises them at once.
+        self.problems = list(problems) if problems is not None else [message]
+        where = self.path
+        if demo is not None:
+            where += f", demo {demo!r}"
+        if field is not None:
+            where += f", field {field!r}"
+        super().__init__(f"{where}: {message}")
+
+
+class InvalidEpisodeError(DatasetError, ValueError):
+    """An episode handed to a writer is inconsistent (lengths, NaN, dtype); nothing was written.
+
+    ``problems`` lists every problem found, so the caller can fix them all at once.
+    """
+
+    def __init__(self, problems: list[str], episode: str | None = None):
+        self.problems, self.episode = list(problems), episode
+        head = f"episode {episode!r}" if episode else "episode"
+        super().__init__(f"{head} rejected, nothing written: " + "; ".join(problems))
+
+
+class DatasetLockedError(DatasetError):
+    """The file is open for writing by another process."""
+
+
+class MissingFieldError(DatasetError, LookupError):
+    """A well-formed file lacks an optional part an operation needs (e.g. ``states``, ``next_obs``).
+
+    Unlike :class:`MalformedDatasetError` the file is valid; the message names file, demo and field.
+    """
+
+    def __init__(self, path: str, demo: str, field: str, message: str = "not in this file"):
+        self.path, self.demo, self.field = str(path), demo, field
+        super().__init__(f"{self.path}, demo {demo!r}, field {field!r}: {message}")
+
+
+@dataclass
+class EpisodeRecord:
+    """One finished episode, as the recorder hands it to a sink.
+
+    Arrays are per step (leading dimension ``T``). Optional parts are ``None`` when the source
+    does not have them (e.g. no ``executed_actions`` without a noise wrapper).
+    """
+
+    obs: dict[str, np.ndarray]
+    actions: np.ndarray
+    rewards: np.ndarray
+    dones: np.ndarray
+    next_obs: dict[str, np.ndarray] | None = None
+    states: np.ndarray | None = None
+    executed_actions: np.ndarray | None = None
+    successes: np.ndarray | None = None
+    task_stages: np.ndarray | None = None
+    model_file: str | None = None
+    seed: int | None = None
+    # Caller-given and recorder-given per-episode metadata (operator, tier, policy id, sigma,
+    # wrapper spec, ...): JSON-serialisable values, stored as demo attributes.
+    metadata: dict[str, Any] = field(default_factory=dict)
+
+    @property
+    def num_samples(self) -> int:
+        return int(np.asarray(self.actions).shape[0])
+
+    @property
+    def success(self) -> bool:
+        """Episode success: any step reported success (robomimic keeps demos that reached it)."""
+        if self.successes is None or len(self.successes) == 0:
+            return bool(self.metadata.get("success", False))
+        return bool(np.any(self.successes))
+
+
+@runtime_checkable
+class EpisodeSink(Protocol):
+    """Where finished episodes go. ``add_episode`` returns the stored name (e.g. ``demo_3``)."""
+
+    def add_episode(self, episode: EpisodeRecord) -> str: ...
+
+    def close(self) -> None: ...

@@ -1,0 +1,41 @@
+"""DQ environment suite: Gymnasium environments over robosuite's robomimic tasks.
+
+Importing this package registers the environments; it does not import robosuite (the entry
+points are strings, robosuite loads on ``gym.make``)::
+
+    import gymnasium as gym
+    import dq_envs  # or: gym.register_envs(dq_envs)
+
+    env = gym.make("DQ/Square-v0")                         # PH horizon, 400 steps
+    env = gym.make("DQ/Square-v0", max_episode_steps=500)  # MH-style collection horizon
+
+Registered ids: ``DQ/Square-v0`` (robosuite ``NutAssemblySquare``), ``DQ/Lift-v0`` (``Lift``),
+``DQ/Can-v0`` (``PickPlaceCan``). All share :class:`dq_envs.robosuite_env.RobosuiteEnv`.
+"""
+
+from __future__ import annotations
+
+import gymnasium as gym
+
+from dq_envs.config import TASKS
+
+__all__ = ["TASKS", "ENV_IDS"]
+
+ENV_IDS: tuple[str, ...] = tuple(f"DQ/{name}-v0" for name in TASKS)
+
+
+def _register() -> None:
+    for name, task in TASKS.items():
+        env_id = f"DQ/{name}-v0"
+        if env_id in gym.registry:
+            continue
+        gym.register(
+            id=env_id,
+            entry_point="dq_envs.robosuite_env:RobosuiteEnv",
+            kwargs={"task": name},
+            max_episode_steps=task.default_horizon,
+            disable_env_checker=False,
+        )
+
+
+_register()

@@ -1,0 +1,52 @@
+"""Per-task configuration of the suite (frozen dataclasses, no robosuite import)."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+__all__ = ["TaskConfig", "TASKS", "DEFAULT_OBS_KEYS", "POLICY_OBS_KEYS", "OPTIONAL_OBS_KEYS"]
+
+# The low-dim keys robomimic datasets store for these tasks (../shared/FORMATS.md), in that order.
+# ``object`` is robosuite's ``object-state`` (Square: nut-to-eef pos 3, quat 4, nut pos 3, quat 4).
+DEFAULT_OBS_KEYS: tuple[str, ...] = (
+    "robot0_eef_pos",
+    "robot0_eef_quat",
+    "robot0_eef_quat_site",
+    "robot0_gripper_qpos",
+    "robot0_gripper_qvel",
+    "robot0_joint_pos",
+    "robot0_joint_pos_cos",
+    "robot0_joint_pos_sin",
+    "robot0_joint_vel",
+    "object",
+)
+# The four keys robomimic's low-dim policies use.
+POLICY_OBS_KEYS: tuple[str, ...] = ("robot0_eef_pos", "robot0_eef_quat", "robot0_gripper_qpos", "object")
+# Available on request, not stored by default.
+OPTIONAL_OBS_KEYS: tuple[str, ...] = ("robot0_joint_acc",)
+
+
+@dataclass(frozen=True)
+class TaskConfig:
+    """What differs between the suite's tasks.
+
+    Attributes:
+        name: the suite name (``DQ/<name>-v0``).
+        robosuite_env: the robosuite environment class name.
+        default_horizon: ``max_episode_steps`` registered by default (robomimic's PH rollout horizon).
+        robot: robosuite robot name.
+        control_freq: Hz; the dataset fps.
+    """
+
+    name: str
+    robosuite_env: str
+    default_horizon: int = 400
+    robot: str = "Panda"
+    control_freq: int = 20
+
+
+TASKS: dict[str, TaskConfig] = {
+    "Square": TaskConfig(name="Square", robosuite_env="NutAssemblySquare"),
+    "Lift": TaskConfig(name="Lift", robosuite_env="Lift"),
+    "Can": TaskConfig(name="Can", robosuite_env="PickPlaceCan"),
+}

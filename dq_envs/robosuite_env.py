@@ -1,0 +1,255 @@
+"""The suite's Gymnasium environment over a robosuite manipulation task.
+
+One class serves every task of the suite (:data:`dq_envs.config.TASKS`); ``gym.make`` picks the
+task through the registered ``task`` kwarg. robosuite is imported here, at construction time,
+never by ``import dq_envs``.
+
+Guarantees (tested in ``tests/dq_envs``):
+
+* observations are a pure function of the simulator state: after every ``step``/``reset`` the
+  env runs ``sim.forward()`` and refreshes robosuite's observables twice (the nut-to-eef terms of
+  ``object`` read the end-effector pose from robosuite's observation cache, so one refresh still
+  mixes in the previous pose; see ``../shared/DESIGN.md``). Hence ``reset_to(get_state())``
+  reproduces the observation exactly, as robomimic's ``dataset_states_to_obs`` assumes;
+* ``reset(seed=s)`` gives the same nut placement and, for the same actions, the same trajectory,
+  in any process: the placement generator (robosuite's ``env.rng``) is reseeded in place from the
+  Gymnasium generator on every reset;
+* the executed dynamics are robosuite's own: the same actions on a raw robosuite env built from
+  :meth:`RobosuiteEnv.env_metadata` give the same states.
+"""
+
+from __future__ import annotations
+
+import copy
+from typing import Any, Sequence
+
+import gymnasium as gym
+import numpy as np
+from gymnasium import spaces
+
+from dq_envs.config import DEFAULT_OBS_KEYS, OPTIONAL_OBS_KEYS, TASKS, TaskConfig
+from dq_envs.stages import task_stage
+
+__all__ = ["RobosuiteEnv", "robosuite_kwargs"]
+
+# Observation bounds are not known a priori (poses, velocities); robomimic leaves them open too.
+_UNBOUNDED = np.inf
+
+
+def robosuite_kwargs(task: TaskConfig) -> dict[str, Any]:
+    """The ``robosuite.make`` keyword arguments of a task, as robomimic stores them in ``env_kwargs``.
+
+    The controller is robosuite 1.5's ``BASIC`` composite with the arm on ``OSC_POSE`` (delta input,
+    base frame, kp 150) - the configuration robomimic's refactored ``OSC_POSE`` config resolves to.
+    """
+    from robosuite.controllers import load_composite_controller_config
+
+    controller = load_composite_controller_config(controller="BASIC", robot=task.robot)
+    # The BASIC config lists parts a single-arm Panda lacks (left, torso, head, base, legs);
+    # robosuite drops them with a warning each. Keep only the arm, as robosuite ends up using.
+    controller["body_parts"] = {"right": controller["body_parts"]["right"]}
+    return {
+        "env_name": task.robosuite_env,
+        "robots": [task.robot],
+        "controller_configs": controller,
+        "control_freq": task.control_freq,
+        "has_renderer": False,
+        "has_offscreen_renderer": False,
+        "ignore_done": True,
+        "use_object_obs": True,
+        "use_camera_obs": False,
+        "camera_names": ["agentview"],
+        "camera_heights": 84,
+        "camera_widths": 84,
+        "camera_depths": False,
+        "reward_shaping": False,
+        "lite_physics": True,
+        # Resetting without reloading the model: 3-5 ms instead of 0.25 s, same placements.
+        "hard_reset": False,
+    }
+
+
+class RobosuiteEnv(gym.Env[dict[str, np.ndarray], np.ndarray]):
+    """A robosuite task as a Gymnasium env with robomimic's observation keys.
+
+    Args:
+        task: a key of :data:`dq_envs.config.TASKS` (``"Square"``, ``"Lift"``, ``"Can"``).
+        obs_keys: the observation keys of the ``Dict`` space, in order. Default: the low-dim keys
+            robomimic datasets store (:data:`dq_envs.config.DEFAULT_OBS_KEYS`); narrow it, e.g. to
+            :data:`dq_envs.config.POLICY_OBS_KEYS`. ``object`` is robosuite's ``object-state``.
+        terminate_on_success: end the episode (``terminated=True``) on success. Default False, as
+            robomimic collects with ``ignore_done``; the horizon comes from Gymnasium's
+            ``TimeLimit`` (``max_episode_steps``, 400 registered, 500 for MH-style collection).
+        render_mode: only ``None`` (no rendering) is supported.
+
+    ``info`` on reset and on every step holds ``is_success`` (robosuite ``_check_success``),
+    ``task_stage`` (the 0-4 rubric of :mod:`dq_envs.stages`) and ``state`` (the flattened MuJoCo
+    state ``[time, qpos, qvel]``). Reset info also holds ``placement_seed``.
+
+    Example:
+        >>> import gymnasium as gym, dq_envs
+        >>> env = gym.make("DQ/Lift-v0", obs_keys=["robot0_eef_pos", "object"])
+        >>> obs, info = env.reset(seed=0)
+        >>> sorted(obs), info["task_stage"]
+        (['object', 'robot0_eef_pos'], 0)
+        >>> env.close()
+    """
+
+    metadata = {"render_modes": [], "render_fps": 20}
+
+    def __init__(
+        self,
+        task: str = "Square",
+        obs_keys: Sequence[str] | None = None,
+        terminate_on_success: bool = False,
+        render_mode: str | None = None,
+    ) -> None:
+        if task not in TASKS:
+            raise ValueError(f"unknown task {task!r}; choose one of {sorted(TASKS)}")
+        if render_mode is not None:
+            raise ValueError(f"render_mode {render_mode!r} is not supported; use None (no rendering)")
+        self.task: TaskConfig = TASKS[task]
+        keys = tuple(DEFAULT_OBS_KEYS if obs_keys is None else obs_keys)
+        known = set(DEFAULT_OBS_KEYS) | set(OPTIONAL_OBS_KEYS)
+        unknown = [k for k in keys if k not in known]
+        if unknown or not keys or len(set(keys)) != len(keys):
+            raise ValueError(
+                f"obs_keys {list(keys)!r} invalid (unknown: {unknown}, or empty/duplicated); "
+                f"allowed: {sorted(known)}"
+            )
+        self.obs_keys: tuple[str, ...] = keys
+        self.terminate_on_success = bool(terminate_on_success)
+        self.render_mode = render_mode
+
+        import robosuite  # deferred: `import dq_envs` must not import robosuite
+
+        self._robosuite_version: str = robosuite.__version__
+        self._kwargs = robosuite_kwargs(self.task)
+        self.robosuite_env = robosuite.make(**copy.deepcopy(self._kwargs))
+        self.robosuite_env.reset()
+
+        first = self._observe()
+        self.observation_space = spaces.Dict(
+            {
+                k: spaces.Box(-_UNBOUNDED, _UNBOUNDED, shape=first[k].shape, dtype=np.float64)
+                for k in self.obs_keys
+            }
+        )
+        low, high = self.robosuite_env.action_spec
+        self.action_space = spaces.Box(-1.0, 1.0, shape=low.shape, dtype=np.float32)
+        self._placement_seed: int | None = None
+
+    # ------------------------------------------------------------------ properties
+    @property
+    def sim(self) -> Any:
+        """robosuite's ``MjSim`` (``.model``, ``.data``)."""
+        return self.robosuite_env.sim
+
+    # ------------------------------------------------------------------ Gymnasium API
+    def reset(
+        self, *, seed: int | None = None, options: dict[str, Any] | None = None
+    ) -> tuple[dict[str, np.ndarray], dict[str, Any]]:
+        super().reset(seed=seed)
+        # Placement draws from robosuite's env.rng; reseed it in place from our generator so the
+        # layout is a pure function of the reset seed (and of the reset count after it).
+        self._placement_seed = int(self.np_random.integers(0, 2**63 - 1))
+        rs = self.robosuite_env
+        rs.rng.bit_generator.state = np.random.default_rng(self._placement_seed).bit_generator.state
+        rs.reset()
+        info = self._info()
+        info["placement_seed"] = self._placement_seed
+        return self._observe(), info
+
+    def step(
+        self, action: np.ndarray
+    ) -> tuple[dict[str, np.ndarray], float, bool, bool, dict[str, Any]]:
+        action = np.asarray(action, dtype=np.float64)
+        if action.shape != self.action_space.shape:
+            raise ValueError(f"action shape {action.shape} != {self.action_space.shape}")
+        if not np.all(np.isfinite(action)):
+            raise ValueError(f"action has NaN/Inf: {action}")
+        _, reward, _, _ = self.robosuite_env.step(np.clip(action, -1.0, 1.0))
+        obs = self._observe()
+        info = self._info()
+        terminated = self.terminate_on_success and info["is_success"]
+        return obs, float(reward), bool(terminated), False, info
+
+    def close(self) -> None:
+        if getattr(self, "robosuite_env", None) is not None:
+            self.robosuite_env.close()
+        super().close()
+
+    # ------------------------------------------------------------------ state access
+    def get_state(self) -> np.ndarray:
+        """The flattened MuJoCo state ``[time, qpos, qvel]`` (robomimic's ``states[t]``)."""
+        return np.array(self.sim.get_state().flatten(), dtype=np.float64)
+
+    def get_model_xml(self) -> str:
+        """The MJCF XML of the current model (robomimic's ``@model_file``)."""
+        return self.sim.model.get_xml()
+
+    def reset_to(
+        self, state: np.ndarray, model_xml: str | None = None
+    ) -> tuple[dict[str, np.ndarray], dict[str, Any]]:
+        """Set the simulator to a flattened state (after loading ``model_xml`` when given).
+
+        Returns ``(obs, info)`` like :meth:`reset`; ``obs`` equals the observation recorded at
+        that state (bit-equal without ``model_xml``; a model recompiled from its XML text differs
+        in the last printed digits, about 1e-7 in poses). The Gymnasium ``TimeLimit`` counter is not
+        touched: call :meth:`reset` first when starting a new episode through ``gym.make``'s
+        wrappers.
+
+        The state is treated as the start of an episode, as robosuite's own reset leaves the
+        controller: the OSC nullspace target (``initial_joint``) becomes the state's arm joint
+        positions and the gripper's command integrator restarts at zero. Neither is part of the
+        MuJoCo state, so replaying stored actions from ``states[0]`` then follows the recorded
+        trajectory to simulator tolerance (about 1e-5 over a few hundred steps).
+        """
+        state = np.asarray(state, dtype=np.float64)
+        rs = self.robosuite_env
+        if model_xml is not None:
+            rs.reset_from_xml_string(model_xml)
+        expected = self.sim.get_state().flatten().shape
+        if state.shape != expected:
+            raise ValueError(f"state shape {state.shape} != {expected} for task {self.task.name}")
+        self.sim.set_state_from_flattened(state)
+        self.sim.forward()
+        for robot in rs.robots:
+            arm_qpos = self.sim.data.qpos[robot._ref_joint_pos_indexes]
+            robot.composite_controller.part_controllers["right"].update_initial_joints(arm_qpos)
+            for gripper in robot.gripper.values():
+                gripper.current_action = np.zeros(gripper.dof)
+        return self._observe(), self._info()
+
+    def env_metadata(self) -> dict[str, Any]:
+        """robomimic ``env_args``: ``env_name``, ``env_version``, ``type`` (1: robosuite), ``env_kwargs``.
+
+        ``robosuite.make(**env_metadata()["env_kwargs"])`` rebuilds the same env.
+        """
+        return {
+            "env_name": self.task.robosuite_env,
+            "env_version": self._robosuite_version,
+            "type": 1,
+            "env_kwargs": copy.deepcopy(self._kwargs),
+        }
+
+    # ------------------------------------------------------------------ internals
+    def _observe(self) -> dict[str, np.ndarray]:
+        rs = self.robosuite_env
+        self.sim.forward()
+        # Twice: see the module docstring (object-state reads a cached eef pose).
+        rs._update_observables(force=True)
+        rs._update_observables(force=True)
+        raw = rs._get_observations()
+        return {
+            k: np.array(raw["object-state" if k == "object" else k], dtype=np.float64)
+            for k in self.obs_keys
+        }
+
+    def _info(self) -> dict[str, Any]:
+        rs = self.robosuite_env
+        return {
+            "is_success": bool(rs._check_success()),
+            "task_stage": int(task_stage(rs)),
+            "state": self.get_state(),
+        }
