@@ -1,0 +1,18 @@
+"""robomimic HDF5 storage: :class:`RobomimicWriter` (an ``EpisodeSink``), :class:`RobomimicReader`
+and ``mask/`` filter keys. Layout and dtypes: ``shared/FORMATS.md``; DQ's additions (completion
+marker, metadata encoding): :mod:`dq_datasets.hdf5.layout`.
+"""
+
+from dq_datasets.hdf5.masks import add_mask, filter_keys, read_mask, write_mask
+from dq_datasets.hdf5.reader import RobomimicReader
+from dq_datasets.hdf5.writer import RobomimicWriter, prepare_episode
+
+__all__ = [
+    "RobomimicReader",
+    "RobomimicWriter",
+    "prepare_episode",
+    "add_mask",
+    "filter_keys",
+    "read_mask",
+    "write_mask",
+]

@@ -1,0 +1,192 @@
+"""Shared pieces of the robomimic HDF5 layout: names, demo ordering, attribute codec, opening.
+
+Layout facts are those of ``shared/FORMATS.md``. This module adds what DQ needs on top:
+
+* ``/data@dq_format`` (int64) marks a file this package has written to. In such a file every
+  finished demo carries ``@dq_complete = True``, written as the demo's *last* attribute; a demo
+  group without it is the remains of an interrupted write (see :mod:`.writer`).
+* Per-episode metadata is stored as demo attributes (see :func:`encode_metadata`).
+"""
+
+from __future__ import annotations
+
+import json
+import re
+from collections.abc import Iterable, Mapping
+from pathlib import Path
+from typing import Any
+
+import h5py
+import numpy as np
+
+from dq_datasets.schema import DatasetLockedError, MalformedDatasetError
+
+__all__ = [
+    "DQ_FORMAT",
+    "DQ_FORMAT_ATTR",
+    "COMPLETE_ATTR",
+    "JSON_ATTRS_ATTR",
+    "RESERVED_ATTRS",
+    "STEP_FIELDS",
+    "demo_index",
+    "sort_demos",
+    "encode_metadata",
+    "decode_attrs",
+    "open_h5",
+    "open_group",
+    "is_finite",
+]
+
+DQ_FORMAT = 1
+DQ_FORMAT_ATTR = "dq_format"
+COMPLETE_ATTR = "dq_complete"
+JSON_ATTRS_ATTR = "dq_json_attrs"
+# Demo attributes with a fixed meaning; never part of ``metadata``.
+RESERVED_ATTRS = frozenset({"num_samples", "model_file", "seed", COMPLETE_ATTR, JSON_ATTRS_ATTR})
+# Per-step datasets of a demo group besides obs/ and next_obs/ (all share the leading length).
+STEP_FIELDS = ("actions", "states", "rewards", "dones", "executed_actions", "successes", "task_stages")
+
+_DEMO_RE = re.compile(r"^demo_(\d+)$")
+
+
+def demo_index(name: str) -> int | None:
+    """The integer of ``demo_<int>``, or ``None`` when ``name`` is not a demo name."""
+    m = _DEMO_RE.match(name)
+    return int(m.group(1)) if m else None
+
+
+def sort_demos(names: Iterable[str]) -> list[str]:
+    """Demo names in robomimic's order, ``int(name[5:])`` (``demo_2`` before ``demo_10``).
+
+    >>> sort_demos(["demo_10", "demo_2", "demo_1"])
+    ['demo_1', 'demo_2', 'demo_10']
+    """
+    return sorted(names, key=lambda n: int(n[5:]))
+
+
+def _scalar(value: Any) -> Any:
+    """Numpy scalars as Python scalars; anything else unchanged."""
+    return value.item() if isinstance(value, np.generic) else value
+
+
+def encode_metadata(metadata: Mapping[str, Any]) -> tuple[dict[str, Any], list[str], list[str]]:
+    """Encode per-episode metadata as HDF5 attribute values.
+
+    Encoding (decoded back by :func:`decode_attrs`):
+
+    * ``bool`` -> HDF5 bool (numpy ``bool_``), ``int`` fitting int64 -> int64, ``float`` -> float64,
+      ``str`` -> variable-length UTF-8 string. Numpy scalars count as their Python type.
+    * every other JSON value (``None``, lists, dicts, huge ints) -> ``json.dumps`` string, and the
+      attribute's name is listed in the demo's ``@dq_json_attrs`` (a JSON list) so the reader
+      knows to ``json.loads`` it. robosuite's ``ep_meta`` dict thus lands as a JSON string, as
+      robosuite writes it.
+
+    Returns ``(attrs, json_names, problems)``; keys that are reserved, not strings, or values that
+    are not JSON-serialisable are reported in ``problems`` and left out.
+
+    >>> attrs, js, probs = encode_metadata({"tier": "better", "sigma": 0.1, "ops": [1, 2]})
+    >>> attrs["ops"], js, probs
+    ('[1, 2]', ['ops'], [])
+    """
+    attrs: dict[str, Any] = {}
+    json_names: list[str] = []
+    problems: list[str] = []
+    for key, raw in metadata.items():
+        if not isinstance(key, str) or not key or key in (".", ".."):
+            problems.append(f"metadata key {key!r} must be a non-empty string")
+            continue
+        if key in RESERVED_ATTRS or key.startswith("dq_"):
+            problems.append(f"metadata key {key!r} is reserved (reserved: {sorted(RESERVED_ATTRS)}, 'dq_*')")
+            continue
+        value = _scalar(raw)
+        if isinstance(value, bool):
+            attrs[key] = np.bool_(value)
+        elif isinstance(value, int) and -(2**63) <= value < 2**63:
+            attrs[key] = np.int64(value)
+        elif isinstance(value, float):
+            attrs[key] = np.float64(value)
+        elif isinstance(value, str):
+            attrs[key] = value
+        else:
+            try:
+                attrs[key] = json.dumps(value)
+            except (TypeError, ValueError) as exc:
+                problems.append(f"metadata[{key!r}] is not JSON-serialisable ({exc}); use plain JSON values (lists, not arrays)")
+                continue
+            json_names.append(key)
+    return attrs, json_names, problems
+
+
+def _decode_value(value: Any) -> Any:
+    if isinstance(value, bytes):
+        return value.decode("utf-8", errors="replace")
+    if isinstance(value, np.ndarray):
+        return [_decode_value(v) for v in value.tolist()] if value.dtype.kind in "SO" else value.tolist()
+    return _scalar(value)
+
+
+def decode_attrs(attrs: h5py.AttributeManager, path: str, demo: str) -> dict[str, Any]:
+    """Per-episode metadata of a demo group: every attribute except the reserved ones.
+
+    Attributes named in ``@dq_json_attrs`` are JSON-decoded; the rest become Python scalars
+    (strings stay strings, e.g. robosuite's ``ep_meta``). Raises :class:`MalformedDatasetError`
+    on a JSON attribute that does not parse.
+    """
+    json_names: set[str] = set()
+    if JSON_ATTRS_ATTR in attrs:
+        try:
+            json_names = set(json.loads(_decode_value(attrs[JSON_ATTRS_ATTR])))
+        except (TypeError, ValueError) as exc:
+            raise MalformedDatasetError(path, f"bad JSON list ({exc})", demo, "@" + JSON_ATTRS_ATTR) from exc
+    out: dict[str, Any] = {}
+    for key in attrs.keys():
+        if key in RESERVED_ATTRS:
+            continue
+        value = _decode_value(attrs[key])
+        if key in json_names:
+            try:
+                value = json.loads(value)
+            except (TypeError, ValueError) as exc:
+                raise MalformedDatasetError(path, f"metadata is not valid JSON ({exc})", demo, "@" + key) from exc
+        out[key] = value
+    return out
+
+
+def open_group(parent: h5py.Group, name: str) -> h5py.Group | None:
+    """``parent[name]`` if it is a group that opens; ``None`` for a dataset or a dangling entry.
+
+    A link left by a write that was killed mid-flush can point at an object that is not on disk;
+    HDF5 then fails to open it ("addr overflow").
+    """
+    try:
+        obj = parent.get(name)
+    except (KeyError, OSError, RuntimeError, ValueError):
+        return None
+    return obj if isinstance(obj, h5py.Group) else None
+
+
+def is_finite(arr: np.ndarray) -> bool:
+    """True unless a float/complex array holds NaN or Inf."""
+    return arr.dtype.kind not in "fc" or bool(np.isfinite(arr).all())
+
+
+def open_h5(path: str | Path, mode: str) -> h5py.File:
+    """Open ``path`` with h5py, turning HDF5's errors into the dataset layer's typed errors.
+
+    A lock held by another process -> :class:`DatasetLockedError`; a file that is not HDF5 or is
+    truncated -> :class:`MalformedDatasetError`; a missing file stays ``FileNotFoundError`` and an
+    existing one under mode ``"x"`` stays ``FileExistsError``.
+    """
+    try:
+        return h5py.File(path, mode)
+    except (FileNotFoundError, FileExistsError):
+        raise
+    except OSError as exc:
+        msg = str(exc)
+        if isinstance(exc, BlockingIOError) or "unable to lock file" in msg.lower():
+            raise DatasetLockedError(
+                f"{path}: the file is open for writing by another process (HDF5 lock: {msg}); "
+                "close the other writer or wait for it to finish"
+            ) from exc
+        raise MalformedDatasetError(str(path), f"not a readable HDF5 file (truncated or corrupt?): {msg}") from exc
+

@@ -1,0 +1,385 @@
+"""Read robomimic HDF5 files lazily (``RobomimicReader``); the file is opened read-only.
+
+Accepts files from :class:`~dq_datasets.hdf5.writer.RobomimicWriter`, from robomimic's tools
+(``demo_0..``, ``obs``/``next_obs``/``states``, ``mask/``) and from robosuite's collection
+script (``demo_1..``, no ``next_obs``, often no ``obs``/``rewards``/``dones``, no masks, and
+``/data@env``/``@env_info``/``@date``... instead of ``@env_args``: :attr:`env_args` is then
+``None`` and :attr:`data_attrs` holds what there is).
+
+Opening checks only the structure of ``/data`` (a group whose entries are all ``demo_<int>``
+groups), so a 300-demo file opens fast. A demo is checked (``actions`` present, every per-step
+array as long as ``actions``, ``@num_samples`` agreeing) the first time it is used; a problem
+raises :class:`MalformedDatasetError` naming file, demo and field. :meth:`validate` checks
+everything, values included, and reports every problem at once.
+
+In a file written by DQ (``/data@dq_format``), demo groups without ``@dq_complete`` are the
+remains of an interrupted write: :meth:`demos` leaves them out, :meth:`incomplete_demos` lists
+them, and ``RobomimicWriter(path, None, mode="a")`` deletes them.
+"""
+
+from __future__ import annotations
+
+import json
+from collections.abc import Iterable, Iterator
+from pathlib import Path
+from typing import Any
+
+import h5py
+import numpy as np
+
+from dq_datasets.hdf5 import masks as _masks
+from dq_datasets.hdf5.layout import (
+    COMPLETE_ATTR,
+    DQ_FORMAT_ATTR,
+    STEP_FIELDS,
+    decode_attrs,
+    demo_index,
+    is_finite,
+    open_group,
+    open_h5,
+    sort_demos,
+)
+from dq_datasets.schema import EpisodeRecord, MalformedDatasetError, MissingFieldError
+
+__all__ = ["RobomimicReader"]
+
+_Problem = tuple[str | None, str | None, str]  # (demo, field, message)
+
+
+def _text(value: Any) -> str:
+    return value.decode("utf-8") if isinstance(value, bytes) else str(value)
+
+
+class RobomimicReader:
+    """Read-only, lazy access to a robomimic HDF5 file. Use as a context manager or ``close()``.
+
+    Raises ``FileNotFoundError`` for a missing file, :class:`DatasetLockedError` while another
+    process holds the file open for writing, and :class:`MalformedDatasetError` for a file that
+    is not HDF5 (or truncated), has no ``/data`` group or has non-demo entries under ``/data``
+    (robomimic would fail parsing ``int(name[5:])``).
+    """
+
+    def __init__(self, path: str | Path) -> None:
+        self.path = Path(path)
+        if not self.path.exists():
+            raise FileNotFoundError(f"{self.path}: no such dataset file")
+        self._file: h5py.File | None = open_h5(self.path, "r")
+        self._checked: dict[str, int] = {}
+        self._env_args: dict[str, Any] | None = None
+        self._env_args_read = False
+        self._unreadable: set[str] = set()
+        try:
+            self._demos, self._incomplete = self._scan()
+        except BaseException:
+            self.close()
+            raise
+
+    def _scan(self) -> tuple[list[str], list[str]]:
+        data = self._f.get("data")
+        if not isinstance(data, h5py.Group):
+            raise MalformedDatasetError(str(self.path), "no /data group (not a robomimic dataset)", field="data")
+        names = list(data.keys())
+        bad = [n for n in names if demo_index(n) is None]
+        if bad:
+            raise MalformedDatasetError(
+                str(self.path), f"entries under /data must be named demo_<int>, found {bad[:10]}", field=f"data/{bad[0]}"
+            )
+        tracked = DQ_FORMAT_ATTR in data.attrs
+        incomplete = []
+        for n in names:
+            grp = open_group(data, n)
+            if grp is None and not tracked:
+                raise MalformedDatasetError(str(self.path), "a demo must be a group (this one is not, or is unreadable)", demo=n)
+            if tracked and (grp is None or COMPLETE_ATTR not in grp.attrs):
+                incomplete.append(n)
+                if grp is None:
+                    self._unreadable.add(n)
+        return sort_demos(n for n in names if n not in incomplete), sort_demos(incomplete)
+
+    # -- file level ---------------------------------------------------------------------------
+
+    @property
+    def _f(self) -> h5py.File:
+        if self._file is None:
+            raise ValueError(f"{self.path}: reader is closed")
+        return self._file
+
+    def _malformed(self, message: str, demo: str | None = None, field: str | None = None) -> MalformedDatasetError:
+        return MalformedDatasetError(str(self.path), message, demo, field)
+
+    @property
+    def env_args(self) -> dict[str, Any] | None:
+        """``/data@env_args`` parsed, or ``None`` when absent (robosuite collection files)."""
+        if not self._env_args_read:
+            raw = self._f["data"].attrs.get("env_args")
+            if raw is not None:
+                try:
+                    parsed = json.loads(_text(raw))
+                except ValueError as exc:
+                    raise self._malformed(f"not valid JSON ({exc})", field="@env_args") from exc
+                if not isinstance(parsed, dict):
+                    raise self._malformed(f"must be a JSON object, got {type(parsed).__name__}", field="@env_args")
+                self._env_args = parsed
+            self._env_args_read = True
+        return self._env_args
+
+    @property
+    def data_attrs(self) -> dict[str, Any]:
+        """Every ``/data`` attribute as Python values (strings undecoded)."""
+        return decode_attrs(self._f["data"].attrs, str(self.path), "data")
+
+    @property
+    def total(self) -> int | None:
+        """``/data@total`` as stored, or ``None`` when absent."""
+        raw = self._f["data"].attrs.get("total")
+        return None if raw is None else int(raw)
+
+    def demos(self) -> list[str]:
+        """Finished demo names in robomimic's order (``int(name[5:])``)."""
+        return list(self._demos)
+
+    def incomplete_demos(self) -> list[str]:
+        """Half-written demo groups of an interrupted DQ write (empty for other files)."""
+        return list(self._incomplete)
+
+    def __len__(self) -> int:
+        return len(self._demos)
+
+    def __iter__(self) -> Iterator[str]:
+        return iter(self.demos())
+
+    def __contains__(self, demo: object) -> bool:
+        return demo in self._demos
+
+    def filter_keys(self) -> list[str]:
+        """Names of the ``mask/`` filter keys (sorted)."""
+        return _masks.filter_keys(self._f)
+
+    def mask(self, name: str) -> list[str]:
+        """Demo names of filter key ``name``; ``KeyError`` if unknown, malformed if it names a missing demo."""
+        names = _masks.read_mask(self._f, name, check=True)
+        missing = [n for n in names if n not in self._demos]
+        if missing:
+            raise self._malformed(f"filter key names demos that are not finished demos: {missing[:10]}", field=f"mask/{name}")
+        return names
+
+    # -- per demo -----------------------------------------------------------------------------
+
+    def _group(self, demo: str) -> h5py.Group:
+        if demo not in self._demos:
+            raise KeyError(f"{self.path}: no demo {demo!r} ({len(self._demos)} demos, e.g. {self._demos[:3]})")
+        return self._f["data"][demo]
+
+    def _demo_problems(self, demo: str) -> tuple[int | None, list[_Problem]]:
+        grp = self._f["data"][demo]
+        acts = grp.get("actions")
+        if not isinstance(acts, h5py.Dataset):
+            return None, [(demo, "actions", "missing (every robomimic demo needs actions)")]
+        if acts.ndim != 2:
+            return None, [(demo, "actions", f"shape {acts.shape}, expected 2-D (T, A)")]
+        n = int(acts.shape[0])
+        problems: list[_Problem] = []
+        fields: list[tuple[str, Any]] = [(f, grp.get(f)) for f in STEP_FIELDS[1:] if f in grp]
+        for sub in ("obs", "next_obs"):
+            if sub in grp:
+                g = grp[sub]
+                if not isinstance(g, h5py.Group):
+                    problems.append((demo, sub, "must be a group of per-key datasets"))
+                    continue
+                fields += [(f"{sub}/{k}", g[k]) for k in g.keys()]
+        for name, ds in fields:
+            if not isinstance(ds, h5py.Dataset) or ds.ndim < 1:
+                problems.append((demo, name, "must be a per-step dataset (T, ...)"))
+            elif ds.shape[0] != n:
+                problems.append((demo, name, f"length {ds.shape[0]} != {n} (length of actions)"))
+        if "num_samples" in grp.attrs and int(grp.attrs["num_samples"]) != n:
+            problems.append((demo, "@num_samples", f"{int(grp.attrs['num_samples'])} != {n} (length of actions)"))
+        return n, problems
+
+    def _checked_group(self, demo: str) -> tuple[h5py.Group, int]:
+        grp = self._group(demo)
+        if demo not in self._checked:
+            n, problems = self._demo_problems(demo)
+            if problems:
+                _, field, _ = problems[0]
+                raise self._malformed("; ".join(f"{f}: {m}" for _, f, m in problems), demo, field)
+            self._checked[demo] = int(n or 0)  # no problems: n is the length of actions
+        return grp, self._checked[demo]
+
+    def num_samples(self, demo: str) -> int:
+        """Steps in ``demo`` (the length of ``actions``, checked against ``@num_samples``)."""
+        return self._checked_group(demo)[1]
+
+    def model_file(self, demo: str) -> str | None:
+        """``@model_file`` (MJCF XML) of ``demo``, or ``None`` when absent."""
+        raw = self._group(demo).attrs.get("model_file")
+        return None if raw is None else _text(raw)
+
+    def seed(self, demo: str) -> int | None:
+        """``@seed`` of ``demo``, or ``None``."""
+        raw = self._group(demo).attrs.get("seed")
+        return None if raw is None else int(raw)
+
+    def metadata(self, demo: str) -> dict[str, Any]:
+        """Per-episode metadata: demo attributes except ``num_samples``/``model_file``/``seed``/``dq_*``.
+
+        JSON-encoded values (listed in ``@dq_json_attrs``) are decoded; see
+        :func:`~dq_datasets.hdf5.layout.encode_metadata`.
+        """
+        return decode_attrs(self._group(demo).attrs, str(self.path), demo)
+
+    def fields(self, demo: str) -> list[str]:
+        """Dataset paths inside ``demo`` (``actions``, ``obs/<key>``, ...), sorted."""
+        out: list[str] = []
+        self._group(demo).visititems(lambda name, obj: out.append(name) if isinstance(obj, h5py.Dataset) else None)
+        return sorted(out)
+
+    def obs_keys(self, demo: str, group: str = "obs") -> list[str]:
+        """Keys under ``obs`` (or ``next_obs``) of ``demo``; empty when the group is absent."""
+        g = self._group(demo).get(group)
+        return sorted(g.keys()) if isinstance(g, h5py.Group) else []
+
+    def has(self, demo: str, field: str) -> bool:
+        """Whether ``demo`` has dataset ``field`` (e.g. ``"states"``, ``"next_obs/object"``)."""
+        return isinstance(self._group(demo).get(field), h5py.Dataset)
+
+    def dataset(self, demo: str, field: str) -> h5py.Dataset:
+        """The h5py dataset ``field`` of ``demo`` (nothing read yet; slice it to read a window)."""
+        grp, _ = self._checked_group(demo)
+        ds = grp.get(field)
+        if not isinstance(ds, h5py.Dataset):
+            raise MissingFieldError(str(self.path), demo, field, f"not in this demo; it has {self.fields(demo)}")
+        return ds
+
+    def array(self, demo: str, field: str) -> np.ndarray:
+        """Read dataset ``field`` of ``demo`` now, e.g. ``array("demo_0", "obs/robot0_eef_pos")``."""
+        ds = self.dataset(demo, field)
+        try:
+            return ds[()]
+        except OSError as exc:
+            raise self._malformed(f"unreadable ({exc})", demo, field) from exc
+
+    def _optional(self, demo: str, field: str) -> np.ndarray | None:
+        return self.array(demo, field) if self.has(demo, field) else None
+
+    def _obs(self, demo: str, group: str, keys: Iterable[str] | None) -> dict[str, np.ndarray]:
+        names = self.obs_keys(demo, group) if keys is None else list(keys)
+        return {k: self.array(demo, f"{group}/{k}") for k in names}
+
+    def episode(self, demo: str, keys: Iterable[str] | None = None) -> EpisodeRecord:
+        """Read ``demo`` fully into an :class:`EpisodeRecord` (``keys``: the obs keys to load).
+
+        ``next_obs``/``states``/extras are ``None`` when absent; ``obs`` is ``{}`` without an
+        ``obs`` group. Missing ``rewards``/``dones`` (raw robosuite files) or a requested obs key
+        raise :class:`MissingFieldError`; use :meth:`array` to read single fields.
+        """
+        self._checked_group(demo)
+        keys = None if keys is None else list(keys)
+        has_next = bool(self.obs_keys(demo, "next_obs"))
+        return EpisodeRecord(
+            obs=self._obs(demo, "obs", keys),
+            actions=self.array(demo, "actions"),
+            rewards=self.array(demo, "rewards"),
+            dones=self.array(demo, "dones"),
+            next_obs=self._obs(demo, "next_obs", keys) if has_next else None,
+            states=self._optional(demo, "states"),
+            executed_actions=self._optional(demo, "executed_actions"),
+            successes=self._optional(demo, "successes"),
+            task_stages=self._optional(demo, "task_stages"),
+            model_file=self.model_file(demo),
+            seed=self.seed(demo),
+            metadata=self.metadata(demo),
+        )
+
+    def episodes(self, demos: Iterable[str] | None = None, keys: Iterable[str] | None = None) -> Iterator[EpisodeRecord]:
+        """Yield :meth:`episode` for each demo (all by default), one at a time."""
+        keys = None if keys is None else list(keys)
+        for demo in self.demos() if demos is None else demos:
+            yield self.episode(demo, keys)
+
+    # -- whole-file check ---------------------------------------------------------------------
+
+    def _value_problems(self, demo: str) -> list[_Problem]:
+        grp = self._f["data"][demo]
+        out: list[_Problem] = []
+        targets = ["actions", "states"] + [f"obs/{k}" for k in self.obs_keys(demo)]
+        targets += [f"next_obs/{k}" for k in self.obs_keys(demo, "next_obs")]
+        for name in targets:
+            ds = grp.get(name)
+            if not isinstance(ds, h5py.Dataset):
+                continue
+            try:
+                if not is_finite(ds[()]):
+                    out.append((demo, name, "contains NaN or Inf"))
+            except OSError as exc:
+                out.append((demo, name, f"unreadable ({exc})"))
+        return out
+
+    def validate(self, *, strict: bool = True, check_values: bool = True) -> list[str]:
+        """Check the whole file and return every problem as a message naming file, demo, field.
+
+        Checks ``@env_args``, each demo's structure (and, with ``check_values``, NaN/Inf in
+        ``actions``/``states``/``obs``/``next_obs``), ``@total``, incomplete demos and every filter
+        key. With ``strict`` (default) a non-empty result raises :class:`MalformedDatasetError`
+        whose ``problems`` holds them all.
+        """
+        found: list[_Problem] = []
+        try:
+            self.env_args
+        except MalformedDatasetError as exc:
+            found.append((None, exc.field, exc.message))
+        total = 0
+        for demo in self._demos:
+            n, problems = self._demo_problems(demo)
+            found += problems
+            total += n or 0
+            if check_values and n is not None:
+                found += self._value_problems(demo)
+        for demo in self._incomplete:
+            if demo in self._unreadable:
+                why = "unreadable entry left by a writer killed mid-flush (HDF5 cannot unlink it); readers skip it"
+            else:
+                why = "half-written by an interrupted write; reopen with RobomimicWriter(mode='a') to repair"
+            found.append((demo, "@" + COMPLETE_ATTR, why))
+        if self.total is not None and self.total != total:
+            found.append((None, "@total", f"{self.total} != {total} (sum of demo lengths)"))
+        for key in self.filter_keys():
+            try:
+                self.mask(key)
+            except MalformedDatasetError as exc:
+                found.append((None, exc.field, exc.message))
+        messages = [str(MalformedDatasetError(str(self.path), m, d, f)) for d, f, m in found]
+        if strict and messages:
+            demo, field, _ = found[0]
+            raise MalformedDatasetError(
+                str(self.path), f"{len(messages)} problem(s): " + " | ".join(messages), demo, field, problems=messages
+            )
+        return messages
+
+    # -- lifecycle ----------------------------------------------------------------------------
+
+    @property
+    def closed(self) -> bool:
+        return self._file is None
+
+    def close(self) -> None:
+        """Close the file; safe to call more than once."""
+        f, self._file = self._file, None
+        if f is not None and f.id.valid:
+            f.close()
+
+    def __enter__(self) -> RobomimicReader:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
+
+    def __del__(self) -> None:
+        try:
+            self.close()
+        except Exception:
+            pass
+
+    def __repr__(self) -> str:
+        state = "closed" if self._file is None else f"{len(self._demos)} demos"
+        return f"RobomimicReader({str(self.path)!r}, {state})"
