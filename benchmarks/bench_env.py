@@ -1,4 +1,5 @@
-"""Steps/s of ``gym.make("DQ/Square-v0")`` vs a raw robosuite env with the same configuration.
+"""Steps/s of ``gym.make("DQ/Square-v0")`` vs a raw robosuite env with the same configuration,
+and of the full recording stack (``RecordEpisodes(ActionNoise(env))`` writing robomimic HDF5).
 
 Same actions, same process, after warm-up (numba compiles on first use), batches interleaved so
 machine noise hits both alike. Prints the absolute figures, the ratio, and the machine.
@@ -11,6 +12,8 @@ from __future__ import annotations
 import argparse
 import os
 import sys
+import tempfile
+from pathlib import Path
 
 import numpy as np
 
@@ -28,8 +31,14 @@ def main() -> None:
     import robosuite
 
     import dq_envs  # noqa: F401
+    from dq_datasets.hdf5 import RobomimicWriter
+    from dq_wrappers import ActionNoise, RecordEpisodes
 
     dq = gym.make("DQ/Square-v0", max_episode_steps=args.steps)
+    tmp = tempfile.TemporaryDirectory()
+    rec = RecordEpisodes(ActionNoise(gym.make("DQ/Square-v0", max_episode_steps=args.steps), sigma=0.05))
+    writer = RobomimicWriter(Path(tmp.name) / "bench.hdf5", rec.env_args)
+    rec.sink = writer
     raw = robosuite.make(**dq.unwrapped.env_metadata()["env_kwargs"])
     actions = np.random.default_rng(0).uniform(-1, 1, (args.steps, 7))
 
@@ -45,13 +54,24 @@ def main() -> None:
             raw.step(a)
         return len(actions)
 
-    interleaved({"raw": run_raw, "dq": run_dq}, rounds=1)  # warm-up
-    rates = interleaved({"raw robosuite": run_raw, "DQ/Square-v0": run_dq}, rounds=args.rounds)
+    def run_rec() -> int:
+        rec.reset(seed=0)
+        for a in actions:
+            rec.step(a)  # truncation at the horizon hands the episode to the HDF5 writer
+        return len(actions)
+
+    runs = {"raw robosuite": run_raw, "DQ/Square-v0": run_dq, "DQ+noise+record->HDF5": run_rec}
+    interleaved(runs, rounds=1)  # warm-up
+    rates = interleaved(runs, rounds=args.rounds)
+    writer.close()
     print(f"machine: {machine()}")
+    print(f"{args.rounds} interleaved rounds of {args.steps} steps each")
     for name, rate in rates.items():
-        print(f"{name:>16}: {rate:8.1f} steps/s")
-    ratio = rates["DQ/Square-v0"] / rates["raw robosuite"]
-    print(f"ratio DQ/raw: {ratio:.3f} (target >= 0.95)")
+        print(f"{name:>22}: {rate:8.1f} steps/s")
+    base = rates["raw robosuite"]
+    print(f"ratio DQ/raw: {rates['DQ/Square-v0'] / base:.3f} (target >= 0.95)")
+    print(f"ratio DQ+noise+record->HDF5/raw: {rates['DQ+noise+record->HDF5'] / base:.3f} (target >= 0.95)")
+    tmp.cleanup()
 
 
 if __name__ == "__main__":

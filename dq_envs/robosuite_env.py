@@ -81,6 +81,9 @@ class RobosuiteEnv(gym.Env[dict[str, np.ndarray], np.ndarray]):
             robomimic collects with ``ignore_done``; the horizon comes from Gymnasium's
             ``TimeLimit`` (``max_episode_steps``, 400 registered, 500 for MH-style collection).
         render_mode: only ``None`` (no rendering) is supported.
+        env_kwargs: ``robosuite.make`` kwargs to use instead of the task's defaults, e.g. the
+            ``env_kwargs`` of a dataset's ``env_args`` (see :meth:`from_env_args`). Rendering and
+            camera observations are switched off whatever they say.
 
     ``info`` on reset and on every step holds ``is_success`` (robosuite ``_check_success``),
     ``task_stage`` (the 0-4 rubric of :mod:`dq_envs.stages`) and ``state`` (the flattened MuJoCo
@@ -103,6 +106,7 @@ class RobosuiteEnv(gym.Env[dict[str, np.ndarray], np.ndarray]):
         obs_keys: Sequence[str] | None = None,
         terminate_on_success: bool = False,
         render_mode: str | None = None,
+        env_kwargs: dict[str, Any] | None = None,
     ) -> None:
         if task not in TASKS:
             raise ValueError(f"unknown task {task!r}; choose one of {sorted(TASKS)}")
@@ -124,7 +128,13 @@ class RobosuiteEnv(gym.Env[dict[str, np.ndarray], np.ndarray]):
         import robosuite  # deferred: `import dq_envs` must not import robosuite
 
         self._robosuite_version: str = robosuite.__version__
-        self._kwargs = robosuite_kwargs(self.task)
+        self._kwargs = robosuite_kwargs(self.task) if env_kwargs is None else dict(copy.deepcopy(env_kwargs))
+        if self._kwargs.get("env_name") != self.task.robosuite_env:
+            raise ValueError(
+                f"env_kwargs env_name {self._kwargs.get('env_name')!r} is not task {task!r} "
+                f"({self.task.robosuite_env})"
+            )
+        self._kwargs.update(has_renderer=False, has_offscreen_renderer=False, use_camera_obs=False)
         self.robosuite_env = robosuite.make(**copy.deepcopy(self._kwargs))
         self.robosuite_env.reset()
 
@@ -138,6 +148,17 @@ class RobosuiteEnv(gym.Env[dict[str, np.ndarray], np.ndarray]):
         low, high = self.robosuite_env.action_spec
         self.action_space = spaces.Box(-1.0, 1.0, shape=low.shape, dtype=np.float32)
         self._placement_seed: int | None = None
+
+    @classmethod
+    def from_env_args(cls, env_args: dict[str, Any], **kwargs: Any) -> "RobosuiteEnv":
+        """Rebuild the env a dataset was recorded in from its robomimic ``env_args``."""
+        name = env_args.get("env_name")
+        tasks = [t.name for t in TASKS.values() if t.robosuite_env == name]
+        if not tasks:
+            raise ValueError(f"env_args env_name {name!r} is not a task of this suite ({sorted(TASKS)})")
+        env_kwargs = dict(env_args.get("env_kwargs") or {})
+        env_kwargs.setdefault("env_name", name)
+        return cls(task=tasks[0], env_kwargs=env_kwargs, **kwargs)
 
     # ------------------------------------------------------------------ properties
     @property
