@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import typer
 
-from dq_cli import demo
+from dq_cli import collect, demo
 
 app = typer.Typer(
     add_completion=False,
@@ -19,6 +19,7 @@ def _root() -> None:
 
 
 app.command("demo")(demo.demo)
+app.command("collect")(collect.collect)
 
 
 if __name__ == "__main__":
