@@ -24,7 +24,7 @@ MASK_GROUP = "mask"
 def filter_keys(f: h5py.File) -> list[str]:
     """Names under ``/mask`` (sorted); empty when the file has no filter keys."""
     grp = f.get(MASK_GROUP)
-    return sorted(grp.keys()) if isinstance(grp, h5py.Group) else []
+    return sorted(k for k in grp.keys() if not k.startswith(".")) if isinstance(grp, h5py.Group) else []
 
 
 def read_mask(f: h5py.File, name: str, *, check: bool = True) -> list[str]:
@@ -84,11 +84,18 @@ def write_mask(f: h5py.File, name: str, demo_names: Iterable[str], *, overwrite:
             parts.append(f"listed more than once: {dupes[:10]}")
         raise ValueError(f"{f.filename}: filter key {name!r} rejected, " + "; ".join(parts))
     grp = f.require_group(MASK_GROUP)
+    if name in grp and not overwrite:
+        raise FileExistsError(f"{f.filename}: filter key {name!r} exists; pass overwrite=True to replace it")
+    # Write under a temporary name and flush first, then swap it in: an interruption leaves the
+    # old key (or none) and a stray ".tmp" key, never a half-written filter key under `name`.
+    tmp = f".{name}.tmp"
+    if tmp in grp:
+        del grp[tmp]
+    grp.create_dataset(tmp, data=np.array(names, dtype="S") if names else np.zeros((0,), dtype="S1"))
+    f.flush()
     if name in grp:
-        if not overwrite:
-            raise FileExistsError(f"{f.filename}: filter key {name!r} exists; pass overwrite=True to replace it")
         del grp[name]
-    grp.create_dataset(name, data=np.array(names, dtype="S") if names else np.zeros((0,), dtype="S1"))
+    grp.move(tmp, name)
     f.flush()
 
 

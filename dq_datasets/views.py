@@ -1,0 +1,308 @@
+"""Dataset views: an immutable selection of episodes over one or more robomimic HDF5 files.
+
+A view is the sources plus an index (Minari's ``filter_episodes`` habit): every operation
+returns a new view and never reads, copies or modifies episode data. Writing a view out is an
+explicit step (:meth:`DatasetView.to_mask`, :meth:`DatasetView.to_hdf5`, :meth:`DatasetView.torch_dataset`).
+
+The per-episode table (length, operator, tier, success, source, and the quality metrics of
+:mod:`dq_datasets.metrics`) is computed lazily, once per source file version, and cached.
+
+Example:
+    >>> from dq_datasets import open_dataset                       # doctest: +SKIP
+    >>> mh = open_dataset("datasets/square_mh.hdf5")                # doctest: +SKIP
+    >>> short = mh.bottom("length", 100)                            # doctest: +SKIP
+    >>> short.to_mask("shortest_100")  # robomimic: train.hdf5_filter_key = "shortest_100"  # doctest: +SKIP
+"""
+
+from __future__ import annotations
+
+import os
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any, Callable, Iterable, Iterator, Sequence
+
+import numpy as np
+import pandas as pd
+
+from dq_datasets.hdf5 import RobomimicReader
+from dq_datasets.schema import EpisodeRecord
+
+__all__ = ["DatasetView", "EpisodeRef", "open_dataset"]
+
+# Columns of the metadata part of the table (cheap: attributes only, no arrays read).
+BASE_COLUMNS = ("source", "demo", "length", "operator", "tier", "success")
+
+
+@dataclass(frozen=True, order=True)
+class EpisodeRef:
+    """One episode of a view: the index of its source file in ``view.sources`` and its demo name."""
+
+    source: int
+    demo: str
+
+
+# ---------------------------------------------------------------------------- per-source cache
+_CACHE: dict[tuple[str, int, int], dict[str, pd.DataFrame]] = {}
+
+
+def _file_key(path: Path) -> tuple[str, int, int]:
+    st = os.stat(path)
+    return (str(path), st.st_mtime_ns, st.st_size)
+
+
+def _source_cache(path: Path) -> dict[str, pd.DataFrame]:
+    key = _file_key(path)
+    if key not in _CACHE:
+        for old in [k for k in _CACHE if k[0] == key[0]]:
+            del _CACHE[old]  # the file changed: forget its old tables
+        _CACHE[key] = {}
+    return _CACHE[key]
+
+
+def _base_table(path: Path) -> pd.DataFrame:
+    cache = _source_cache(path)
+    if "base" not in cache:
+        rows = []
+        with RobomimicReader(path) as r:
+            for demo in r.demos():
+                m = r.metadata(demo)
+                rows.append({
+                    "demo": demo,
+                    "length": r.num_samples(demo),
+                    "operator": m.get("operator"),
+                    "tier": m.get("tier"),
+                    "success": m.get("success"),
+                    **{k: v for k, v in m.items() if k not in ("operator", "tier", "success", "env_spec")},
+                })
+        cache["base"] = pd.DataFrame(rows).set_index("demo", drop=False) if rows else pd.DataFrame(
+            columns=["demo", "length", "operator", "tier", "success"]).set_index("demo", drop=False)
+    return cache["base"]
+
+
+def _metrics_table(path: Path, control_freq: int) -> pd.DataFrame:
+    cache = _source_cache(path)
+    key = f"metrics@{control_freq}"
+    if key not in cache:
+        from dq_datasets.metrics.table import metrics_table  # heavy: only when asked for
+
+        with RobomimicReader(path) as r:
+            cache[key] = metrics_table(((d, r.episode(d)) for d in r.demos()), control_freq=control_freq)
+    return cache[key]
+
+
+# ---------------------------------------------------------------------------- the view
+class DatasetView:
+    """An immutable selection of episodes over ``sources`` (see the module docstring)."""
+
+    def __init__(self, sources: Sequence[str | Path], refs: Iterable[EpisodeRef]) -> None:
+        self._sources = tuple(Path(s).resolve() for s in sources)
+        self._refs = tuple(refs)
+        bad = [r for r in self._refs if not 0 <= r.source < len(self._sources)]
+        if bad:
+            raise ValueError(f"episode refs point at no source: {bad[:5]}")
+
+    # ------------------------------------------------------------------ basics
+    @property
+    def sources(self) -> tuple[Path, ...]:
+        return self._sources
+
+    @property
+    def refs(self) -> tuple[EpisodeRef, ...]:
+        return self._refs
+
+    def __len__(self) -> int:
+        return len(self._refs)
+
+    def __iter__(self) -> Iterator[EpisodeRef]:
+        return iter(self._refs)
+
+    def __repr__(self) -> str:
+        names = ", ".join(p.name for p in self._sources)
+        return f"DatasetView({len(self)} episodes over {names})"
+
+    @property
+    def names(self) -> list[str]:
+        """Demo names; ``<i>:<demo>`` when the view spans several sources."""
+        if len(self._sources) == 1:
+            return [r.demo for r in self._refs]
+        return [f"{r.source}:{r.demo}" for r in self._refs]
+
+    def _new(self, refs: Iterable[EpisodeRef]) -> DatasetView:
+        return DatasetView(self._sources, refs)
+
+    def env_args(self) -> dict[str, Any] | None:
+        with RobomimicReader(self._sources[0]) as r:
+            return r.env_args
+
+    # ------------------------------------------------------------------ the table
+    def table(self, metrics: bool = False, control_freq: int = 20) -> pd.DataFrame:
+        """One row per episode, in view order: metadata columns, plus metrics when asked for."""
+        parts = []
+        for i, path in enumerate(self._sources):
+            demos = [r.demo for r in self._refs if r.source == i]
+            if not demos:
+                continue
+            t = _base_table(path).loc[demos].copy()
+            if metrics:
+                m = _metrics_table(path, control_freq).loc[demos]
+                t = t.join(m[[c for c in m.columns if c not in t.columns]])
+            t.insert(0, "source", str(path))
+            t["_ref"] = [EpisodeRef(i, d) for d in demos]
+            parts.append(t)
+        if not parts:
+            return pd.DataFrame(columns=list(BASE_COLUMNS))
+        out = pd.concat(parts)
+        order = {r: k for k, r in enumerate(self._refs)}
+        out = out.iloc[np.argsort([order[r] for r in out["_ref"]], kind="stable")]
+        out.index = pd.Index(self.names, name="episode")
+        return out.drop(columns="_ref")
+
+    def arrow(self, metrics: bool = False):
+        """The table as a ``pyarrow.Table``."""
+        import pyarrow as pa
+
+        return pa.Table.from_pandas(self.table(metrics=metrics), preserve_index=True)
+
+    def _column(self, column: str) -> np.ndarray:
+        t = self.table(metrics=column not in _base_columns(self))
+        if column not in t.columns:
+            raise KeyError(f"no column {column!r}; columns: {sorted(t.columns)}")
+        return pd.to_numeric(t[column], errors="coerce").to_numpy(dtype=float)
+
+    # ------------------------------------------------------------------ selections
+    def where(self, predicate: Callable[[pd.DataFrame], Any], metrics: bool = False) -> DatasetView:
+        """Episodes whose row satisfies ``predicate(table) -> bool array`` (vectorised)."""
+        keep = np.asarray(predicate(self.table(metrics=metrics)), dtype=bool)
+        if keep.shape != (len(self),):
+            raise ValueError(f"predicate must return {len(self)} booleans, got shape {keep.shape}")
+        return self._new(r for r, k in zip(self._refs, keep) if k)
+
+    def top(self, metric: str, n: int) -> DatasetView:
+        """The ``n`` episodes with the largest ``metric`` (NaN never selected; ties: view order)."""
+        return self._rank(metric, n, descending=True)
+
+    def bottom(self, metric: str, n: int) -> DatasetView:
+        """The ``n`` episodes with the smallest ``metric``."""
+        return self._rank(metric, n, descending=False)
+
+    def _rank(self, metric: str, n: int, descending: bool) -> DatasetView:
+        _check_n(n)
+        values = self._column(metric)
+        ok = np.flatnonzero(~np.isnan(values))
+        key = -values[ok] if descending else values[ok]
+        chosen = ok[np.argsort(key, kind="stable")[:n]]
+        return self._new(self._refs[i] for i in chosen)
+
+    def sample(self, n: int, seed: int) -> DatasetView:
+        """``n`` episodes drawn without replacement (seeded); kept in view order."""
+        _check_n(n)
+        if n > len(self):
+            raise ValueError(f"cannot sample {n} of {len(self)} episodes")
+        idx = np.sort(np.random.default_rng(seed).choice(len(self), size=n, replace=False))
+        return self._new(self._refs[i] for i in idx)
+
+    def take(self, names: Iterable[str]) -> DatasetView:
+        """Episodes by name (as in :attr:`names`), in the given order."""
+        lookup = dict(zip(self.names, self._refs))
+        names = list(names)
+        missing = [n for n in names if n not in lookup]
+        if missing:
+            raise KeyError(f"not in this view: {missing[:10]}")
+        return self._new(lookup[n] for n in names)
+
+    def split(self, fractions: Sequence[float], seed: int) -> tuple[DatasetView, ...]:
+        """Disjoint seeded parts with the given fractions (summing to 1); the last takes the rest."""
+        fr = np.asarray(fractions, dtype=float)
+        if fr.ndim != 1 or len(fr) < 2 or np.any(fr < 0) or not np.isclose(fr.sum(), 1.0):
+            raise ValueError(f"fractions must be >= 0 and sum to 1, got {list(fractions)}")
+        perm = np.random.default_rng(seed).permutation(len(self))
+        cuts = np.round(np.cumsum(fr)[:-1] * len(self)).astype(int)
+        return tuple(self._new(self._refs[i] for i in np.sort(part)) for part in np.split(perm, cuts))
+
+    def union(self, other: DatasetView) -> DatasetView:
+        """Episodes of both views (this view's first), over the union of their sources."""
+        sources = list(self._sources)
+        remap = {}
+        for i, p in enumerate(other.sources):
+            if p not in sources:
+                sources.append(p)
+            remap[i] = sources.index(p)
+        seen = set(self._refs)
+        extra = [EpisodeRef(remap[r.source], r.demo) for r in other.refs]
+        return DatasetView(sources, list(self._refs) + [r for r in extra if r not in seen])
+
+    def mask(self, name: str) -> DatasetView:
+        """Episodes of this view in robomimic filter key ``name`` (of any source that has it)."""
+        members: set[EpisodeRef] = set()
+        found = False
+        for i, path in enumerate(self._sources):
+            with RobomimicReader(path) as r:
+                if name in r.filter_keys():
+                    found = True
+                    members.update(EpisodeRef(i, d) for d in r.mask(name))
+        if not found:
+            raise KeyError(f"no filter key {name!r} in {[str(p) for p in self._sources]}")
+        return self._new(r for r in self._refs if r in members)
+
+    # ------------------------------------------------------------------ reading episodes
+    def episodes(self, keys: Sequence[str] | None = None) -> Iterator[tuple[str, EpisodeRecord]]:
+        """``(name, EpisodeRecord)`` for each episode, in view order (reads arrays)."""
+        readers: dict[int, RobomimicReader] = {}
+        try:
+            for name, ref in zip(self.names, self._refs):
+                if ref.source not in readers:
+                    readers[ref.source] = RobomimicReader(self._sources[ref.source])
+                yield name, readers[ref.source].episode(ref.demo, keys=keys)
+        finally:
+            for r in readers.values():
+                r.close()
+
+    # ------------------------------------------------------------------ materialising
+    def to_mask(self, name: str, *, overwrite: bool = False) -> None:
+        """Write this selection as robomimic filter key ``name`` into its (single) source file."""
+        from dq_datasets.materialize import write_filter_key
+
+        write_filter_key(self, name, overwrite=overwrite)
+
+    def to_hdf5(self, path: str | Path, *, overwrite: bool = False) -> Path:
+        """A new robomimic file with the selected episodes (renumbered), masks remapped."""
+        from dq_datasets.materialize import write_hdf5
+
+        return write_hdf5(self, Path(path), overwrite=overwrite)
+
+    def torch_dataset(self, obs_keys: Sequence[str], seq_length: int = 1, frame_stack: int = 1, **kwargs: Any):
+        """A ``torch.utils.data.Dataset`` with robomimic ``SequenceDataset`` semantics."""
+        from dq_datasets.torch_adapter import SequenceDataset
+
+        return SequenceDataset(self, obs_keys, seq_length=seq_length, frame_stack=frame_stack, **kwargs)
+
+    def iter_batches(self, obs_keys: Sequence[str], batch_size: int, **kwargs: Any):
+        """Numpy batches of robomimic-style windows, for trainers without torch."""
+        from dq_datasets.sequences import iter_batches
+
+        return iter_batches(self, obs_keys, batch_size, **kwargs)
+
+
+def _base_columns(view: DatasetView) -> set[str]:
+    cols = set(BASE_COLUMNS)
+    for p in view.sources:
+        cols.update(_base_table(p).columns)
+    return cols
+
+
+def _check_n(n: int) -> None:
+    if int(n) != n or n < 0:
+        raise ValueError(f"n must be a non-negative integer, got {n!r}")
+
+
+def open_dataset(*paths: str | Path) -> DatasetView:
+    """A view over every demo of one or more robomimic HDF5 files (robomimic's numeric order)."""
+    if not paths:
+        raise ValueError("open_dataset needs at least one path")
+    refs = []
+    for i, p in enumerate(paths):
+        if not Path(p).is_file():
+            raise FileNotFoundError(f"{p}: no such file")
+        with RobomimicReader(p) as r:
+            refs.extend(EpisodeRef(i, d) for d in r.demos())
+    return DatasetView(paths, refs)
