@@ -138,3 +138,21 @@ def test_torch_dataset_with_workers(mh):
     allpos = torch.cat([b["obs"]["robot0_eef_pos"][:, 0] for b in DataLoader(ds, batch_size=64)])
     assert torch.allclose(allpos.mean(0), torch.zeros(3), atol=0.05)  # normalised over the view
     assert np.all(stats["robot0_eef_pos"]["std"] > 1e-3)
+
+
+def test_samplers(mh, tmp_path):
+    from dq_datasets import samplers
+
+    v = open_dataset(mh)
+    kc = samplers.k_center(v, 3, seed=0)
+    assert len(kc) == 3 and kc.names == samplers.k_center(v, 3, seed=0).names
+    # farthest point: the second pick maximises distance to the first
+    x = samplers.episode_descriptors(v)
+    first, second = (v.names.index(n) for n in kc.names[:2])
+    assert second == int(np.argmax(np.linalg.norm(x - x[first], axis=1)))
+    ob = samplers.operator_balanced(v, 3, seed=1)
+    assert sorted(ob.table()["tier"]) == ["better", "okay", "worse"]
+    st = samplers.stratified_start(v, 4, seed=0)
+    assert len(st) == 4 and len(set(st.names)) == 4
+    with pytest.raises(ValueError):
+        samplers.k_center(v, 7)
