@@ -1,0 +1,99 @@
+"""Demonstration-quality metrics from the seeds (``shared/seeds/``), one module per family:
+
+* :mod:`.smoothness` - trajectory length, action smoothness eq. 4-8 (seed 001, App. B);
+* :mod:`.kinematics` - RMS jerk, speed CV, joint-speed fraction, duration (seed 000);
+* :mod:`.success` - binary success and the 0-4 rubric (seed 000);
+* :mod:`.coverage` - state coverage eq. 2-3 (seed 001, sec. 3.4), convex-hull and start-position
+  coverage, trajectory-length distribution (seed 000);
+* :mod:`.diversity` - action entropy, DTW with operator summaries, grasp-pose spread (seed 000);
+* :mod:`.consistency` - inter-operator agreement, gold-standard similarity (seed 000);
+* :mod:`.table` - :func:`episode_metrics` and :func:`metrics_table` (one row per episode);
+* :mod:`.dataset` - :func:`dataset_metrics` (all dataset-level metrics but DTW, one pass).
+
+Metric functions take arrays and raise :class:`MetricInputError` on unusable input; the table
+and dataset layers turn that into NaN (or a skipped episode) with the reason.
+"""
+
+from dq_datasets.metrics._checks import MetricInputError
+from dq_datasets.metrics.consistency import gold_standard_similarity, inter_operator_agreement, success_rates
+from dq_datasets.metrics.coverage import (
+    SQUARE_NUT_X_RANGE,
+    SQUARE_NUT_Y_RANGE,
+    SQUARE_WORKSPACE,
+    coverage_states,
+    hull_coverage,
+    length_distribution,
+    plot_start_heatmap,
+    start_position_coverage,
+    state_coverage,
+)
+from dq_datasets.metrics.dataset import DatasetMetrics, dataset_metrics
+from dq_datasets.metrics.diversity import (
+    action_entropy,
+    dtw_distance_matrix,
+    episode_dtw_matrix,
+    grasp_orientation,
+    grasp_pose_spread,
+    grasp_step,
+    operator_dtw_summary,
+)
+from dq_datasets.metrics.kinematics import (
+    PANDA_JOINT_VEL_LIMITS,
+    duration,
+    max_joint_speed_fraction,
+    rms_jerk,
+    speed_cv,
+)
+from dq_datasets.metrics.smoothness import (
+    action_smoothness,
+    gripper_transitions,
+    orientation_smoothness,
+    position_smoothness,
+    ranked_combination,
+    trajectory_length,
+)
+from dq_datasets.metrics.success import episode_success, rubric_score
+from dq_datasets.metrics.table import COLUMNS, episode_metrics, metrics_table, quality_flags, split_reasons
+
+__all__ = [
+    "MetricInputError",
+    "COLUMNS",
+    "episode_metrics",
+    "metrics_table",
+    "quality_flags",
+    "split_reasons",
+    "dataset_metrics",
+    "DatasetMetrics",
+    "trajectory_length",
+    "action_smoothness",
+    "position_smoothness",
+    "orientation_smoothness",
+    "gripper_transitions",
+    "ranked_combination",
+    "rms_jerk",
+    "speed_cv",
+    "max_joint_speed_fraction",
+    "duration",
+    "PANDA_JOINT_VEL_LIMITS",
+    "episode_success",
+    "rubric_score",
+    "coverage_states",
+    "state_coverage",
+    "hull_coverage",
+    "start_position_coverage",
+    "plot_start_heatmap",
+    "length_distribution",
+    "SQUARE_WORKSPACE",
+    "SQUARE_NUT_X_RANGE",
+    "SQUARE_NUT_Y_RANGE",
+    "action_entropy",
+    "dtw_distance_matrix",
+    "episode_dtw_matrix",
+    "operator_dtw_summary",
+    "grasp_step",
+    "grasp_orientation",
+    "grasp_pose_spread",
+    "success_rates",
+    "inter_operator_agreement",
+    "gold_standard_similarity",
+]

@@ -1,0 +1,313 @@
+"""State-space and workspace coverage of a dataset.
+
+* Average pairwise state distance and state variance (seed 001, section 3.4, eq. 2-3).
+* End-effector convex-hull volume vs the task workspace, object start-position coverage and
+  the trajectory-length distribution (seed 000, "Workspace Coverage").
+
+These are dataset-level: they take arrays pooled over the episodes (see :func:`coverage_states`).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+from scipy import stats
+from scipy.optimize import linprog
+from scipy.spatial import ConvexHull, HalfspaceIntersection, QhullError
+from scipy.spatial.distance import pdist
+
+from dq_datasets.metrics._checks import MetricInputError, obs_array
+from dq_datasets.schema import EpisodeRecord
+
+__all__ = [
+    "coverage_states",
+    "state_coverage",
+    "StateCoverage",
+    "SQUARE_WORKSPACE",
+    "SQUARE_NUT_X_RANGE",
+    "SQUARE_NUT_Y_RANGE",
+    "nut_start_xy",
+    "hull_coverage",
+    "HullCoverage",
+    "start_position_coverage",
+    "StartCoverage",
+    "plot_start_heatmap",
+    "length_distribution",
+    "LengthDistribution",
+    "HULL_COVERAGE_TARGET",
+    "LENGTH_CV_TARGET",
+    "BIMODALITY_THRESHOLD",
+]
+
+# The Square task workspace as an axis-aligned box in the world frame, metres, rows x, y, z:
+# [low, high]. It bounds where the grip site must go to solve the task (robosuite 1.5.2
+# NutAssemblySquare, see shared/DESIGN.md "Square task facts"): the start pose
+# (-0.09, -0.01, 1.02); the nut placement range x [-0.115, -0.11], y [0.11, 0.225] widened by
+# the grasp radius along the handle (0.0615, any yaw) plus 3 cm approach margin; the square
+# peg at (0.23, 0.10) widened the same way; z from the table top (0.82) to above the carry
+# height (about 1.0, the nut clears the peg top at 0.95) plus margin.
+SQUARE_WORKSPACE = np.array([[-0.21, 0.32], [-0.05, 0.32], [0.82, 1.10]])
+# Square nut placement range (robosuite's UniformRandomSampler for the square nut, DESIGN.md).
+SQUARE_NUT_X_RANGE = (-0.115, -0.11)
+SQUARE_NUT_Y_RANGE = (0.11, 0.225)
+
+HULL_COVERAGE_TARGET = 0.6  # >60 % for tasks with high initial-condition variance (seed 000)
+LENGTH_CV_TARGET = 0.4  # trajectory-length CV below this (seed 000)
+BIMODALITY_THRESHOLD = 5.0 / 9.0  # Sarle's bimodality coefficient of a uniform distribution
+
+
+# -- seed 001, section 3.4: eq. 2-3 -------------------------------------------------------------
+
+
+def coverage_states(ep: EpisodeRecord) -> np.ndarray:
+    """Per-step state vectors of seed 001 section 3.4: end-effector position + object state.
+
+    ``[obs["robot0_eef_pos"] (3), obs["object"] (14)]`` -> ``(T, 17)``, not normalised.
+    """
+    eef = obs_array(ep.obs, "robot0_eef_pos", width=3)
+    obj = obs_array(ep.obs, "object", width=14)
+    if eef.shape[0] != obj.shape[0]:
+        raise MetricInputError(f"obs: robot0_eef_pos has {eef.shape[0]} steps, object {obj.shape[0]}")
+    return np.hstack([eef[:, :3], obj[:, :14]])
+
+
+@dataclass(frozen=True)
+class StateCoverage:
+    """Eq. 2 and eq. 3 averaged over ``n_trials`` samples of ``n_samples`` states (std across trials)."""
+
+    pairwise_distance: float
+    pairwise_distance_std: float
+    variance: float
+    variance_std: float
+    n_samples: int
+    n_trials: int
+    n_states: int
+
+
+def state_coverage(states: np.ndarray, n_samples: int = 1000, n_trials: int = 5, seed: int = 0) -> StateCoverage:
+    """Average pairwise state distance (eq. 2) and state variance (eq. 3), seed 001 section 3.4.
+
+    Each trial draws ``n_samples`` states uniformly without replacement from the pooled
+    ``(N, D)`` states (all of them when ``N < n_samples``) and computes
+
+    * ``D_pair = 1/(|S|(|S|-1)) * sum_{i != j} ||s_i - s_j||_2`` (the mean of ``pdist``: each
+      unordered pair appears twice in the sum), and
+    * ``Var(S) = 1/|S| * sum_s ||s - mu_S||_2^2``;
+
+    the results are averaged over the trials. Dimensions are not normalised (as in the seed).
+
+    >>> c = state_coverage(np.array([[0.0, 0.0], [3.0, 4.0]]))
+    >>> c.pairwise_distance, c.variance, c.n_samples
+    (5.0, 6.25, 2)
+    """
+    s = np.asarray(states, dtype=np.float64)
+    if s.ndim != 2 or s.shape[0] < 2:
+        raise MetricInputError(f"states: need at least 2 states of shape (N, D), got {s.shape}")
+    if not np.isfinite(s).all():
+        raise MetricInputError("states: NaN/Inf present; drop the bad episodes first")
+    if n_samples < 2 or n_trials < 1:
+        raise ValueError(f"need n_samples >= 2 and n_trials >= 1, got {n_samples}, {n_trials}")
+    n = min(int(n_samples), s.shape[0])
+    rng = np.random.default_rng(seed)
+    dists, variances = [], []
+    for _ in range(int(n_trials)):
+        sample = s[rng.choice(s.shape[0], size=n, replace=False)] if n < s.shape[0] else s
+        dists.append(pdist(sample).mean())
+        variances.append(np.mean(np.sum((sample - sample.mean(axis=0)) ** 2, axis=1)))
+    return StateCoverage(
+        float(np.mean(dists)), float(np.std(dists)), float(np.mean(variances)), float(np.std(variances)),
+        n, int(n_trials), int(s.shape[0]),
+    )
+
+
+# -- seed 000, "Workspace Coverage" -------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class HullCoverage:
+    """Convex-hull volume of the end-effector positions and its share of the workspace box."""
+
+    hull_volume: float  # m^3, whole hull
+    inside_volume: float  # m^3, hull intersected with the workspace box
+    workspace_volume: float  # m^3
+    coverage: float  # inside_volume / workspace_volume, 0..1
+
+
+def _box_halfspaces(box: np.ndarray) -> np.ndarray:
+    d = box.shape[0]
+    eye = np.eye(d)
+    # rows [A | b] with A x + b <= 0: -x + lo <= 0 and x - hi <= 0
+    return np.vstack([np.hstack([-eye, box[:, :1]]), np.hstack([eye, -box[:, 1:]])])
+
+
+def _intersection_volume(hull: ConvexHull, box: np.ndarray) -> float:
+    hs = np.vstack([hull.equations, _box_halfspaces(box)])
+    a, b = hs[:, :-1], hs[:, -1]
+    # Chebyshev centre of the intersection (the interior point HalfspaceIntersection needs):
+    # maximise r s.t. a x + r ||a_i|| <= -b (the recipe of scipy's HalfspaceIntersection docs).
+    norm = np.linalg.norm(a, axis=1, keepdims=True)
+    c = np.zeros(a.shape[1] + 1)
+    c[-1] = -1.0
+    res = linprog(c, A_ub=np.hstack([a, norm]), b_ub=-b, bounds=[(None, None)] * a.shape[1] + [(0, None)])
+    if not res.success or res.x[-1] <= 1e-12:
+        return 0.0  # empty or flat intersection
+    try:
+        return float(ConvexHull(HalfspaceIntersection(hs, res.x[:-1]).intersections).volume)
+    except QhullError:
+        return 0.0
+
+
+def hull_coverage(points: np.ndarray, workspace: np.ndarray = SQUARE_WORKSPACE) -> HullCoverage:
+    """3-D convex hull of all end-effector positions vs the task workspace (seed 000).
+
+    ``coverage = vol(hull ∩ box) / vol(box)``; intersecting first keeps motion outside the box
+    from counting. Target above :data:`HULL_COVERAGE_TARGET` (60 %) for tasks with high
+    initial-condition variance. Flat or collinear point sets have zero volume.
+
+    >>> box = np.array([[0.0, 1.0], [0.0, 1.0], [0.0, 1.0]])
+    >>> pts = np.array([[x, y, z] for x in (0, 0.5) for y in (0, 1) for z in (0, 1)], float)
+    >>> round(hull_coverage(pts, box).coverage, 9)
+    0.5
+    """
+    box = np.asarray(workspace, dtype=np.float64)
+    if box.shape != (3, 2) or not np.all(box[:, 1] > box[:, 0]):
+        raise ValueError(f"workspace must be [[xlo, xhi], [ylo, yhi], [zlo, zhi]] with lo < hi, got {box.tolist()}")
+    p = np.asarray(points, dtype=np.float64)
+    if p.ndim != 2 or p.shape[1] != 3:
+        raise MetricInputError(f"end-effector positions: expected shape (N, 3), got {p.shape}")
+    p = p[np.isfinite(p).all(axis=1)]
+    box_vol = float(np.prod(box[:, 1] - box[:, 0]))
+    if p.shape[0] < 4 or np.linalg.matrix_rank(p - p.mean(axis=0), tol=1e-9) < 3:
+        return HullCoverage(0.0, 0.0, box_vol, 0.0)
+    try:
+        hull = ConvexHull(p)
+    except QhullError:
+        return HullCoverage(0.0, 0.0, box_vol, 0.0)
+    inside = _intersection_volume(hull, box)
+    return HullCoverage(float(hull.volume), inside, box_vol, inside / box_vol)
+
+
+def nut_start_xy(obj: np.ndarray, pos_index: int = 7) -> tuple[float, float]:
+    """The Square nut's start position ``(x, y)``: ``obs["object"][0, 7:9]`` (placement, m).
+
+    The nut drops from z 0.89 to the table in the first steps; its xy at step 0 is the sampled
+    placement. ``pos_index`` 7 is robosuite 1.5's ``object`` layout; files from robosuite <= 1.4
+    (robomimic's downloads) put ``SquareNut_pos`` first: use ``pos_index=0`` for those.
+    """
+    o = np.asarray(obj, dtype=np.float64)
+    if o.ndim != 2 or o.shape[0] == 0 or o.shape[1] < 14:
+        raise MetricInputError(f"obs['object']: expected shape (T>0, 14), got {o.shape}")
+    xy = o[0, pos_index : pos_index + 2]
+    if not np.isfinite(xy).all():
+        raise MetricInputError("obs['object']: NaN/Inf in the nut position at step 0")
+    return float(xy[0]), float(xy[1])
+
+
+@dataclass(frozen=True)
+class StartCoverage:
+    """2-D grid of object start positions over the placement range and how uniform it is."""
+
+    counts: np.ndarray  # (nx, ny) episodes per cell; counts[i, j] is x bin i, y bin j
+    x_edges: np.ndarray
+    y_edges: np.ndarray
+    occupied: float  # share of cells with at least one start
+    uniformity: float  # normalised entropy of the cell counts (Pielou's evenness), 1 = uniform
+    chi2_pvalue: float  # chi-square goodness of fit of the counts to uniform
+    ks_pvalue_x: float  # bin-free Kolmogorov-Smirnov test vs uniform on the x range
+    ks_pvalue_y: float
+    n_inside: int
+    n_outside: int  # starts outside the range (not in the grid)
+
+
+def start_position_coverage(
+    xy: np.ndarray,
+    x_range: tuple[float, float] = SQUARE_NUT_X_RANGE,
+    y_range: tuple[float, float] = SQUARE_NUT_Y_RANGE,
+    bins: tuple[int, int] = (5, 10),
+    tol: float = 1e-3,
+) -> StartCoverage:
+    """Coverage heatmap of object start positions and a uniformity score (seed 000).
+
+    ``xy`` is ``(N, 2)`` start positions; starts within ``tol`` (m) outside the range are
+    clipped to its edge (the nut can shift slightly while it settles), farther ones are
+    counted in ``n_outside`` and left out. ``uniformity = H(p) / log(K)`` over the ``K`` cells.
+
+    >>> g = np.stack(np.meshgrid(np.linspace(-0.1145, -0.1105, 5), np.linspace(0.1158, 0.2193, 10)), -1)
+    >>> c = start_position_coverage(g.reshape(-1, 2))
+    >>> c.occupied, round(c.uniformity, 9), int(c.counts.sum())
+    (1.0, 1.0, 50)
+    """
+    p = np.asarray(xy, dtype=np.float64).reshape(-1, 2)
+    p = p[np.isfinite(p).all(axis=1)]
+    (x0, x1), (y0, y1) = x_range, y_range
+    near = (p[:, 0] >= x0 - tol) & (p[:, 0] <= x1 + tol) & (p[:, 1] >= y0 - tol) & (p[:, 1] <= y1 + tol)
+    inside = np.column_stack([np.clip(p[near, 0], x0, x1), np.clip(p[near, 1], y0, y1)])
+    counts, xe, ye = np.histogram2d(inside[:, 0], inside[:, 1], bins=bins, range=[[x0, x1], [y0, y1]])
+    k, n = counts.size, int(inside.shape[0])
+    if n == 0:
+        nan = float("nan")
+        return StartCoverage(counts, xe, ye, 0.0, nan, nan, nan, nan, 0, int(p.shape[0]))
+    flat = counts.ravel()
+    uniformity = float(stats.entropy(flat) / np.log(k)) if k > 1 else 1.0
+    chi2 = float(stats.chisquare(flat).pvalue) if k > 1 else 1.0
+    ksx = float(stats.kstest(inside[:, 0], "uniform", args=(x0, x1 - x0)).pvalue)
+    ksy = float(stats.kstest(inside[:, 1], "uniform", args=(y0, y1 - y0)).pvalue)
+    return StartCoverage(counts, xe, ye, float(np.mean(flat > 0)), uniformity, chi2, ksx, ksy, n, int(p.shape[0]) - n)
+
+
+def plot_start_heatmap(cov: StartCoverage, ax: Any = None) -> Any:
+    """Draw the start-position grid as a heatmap (empty cells stand out); returns the axes."""
+    import matplotlib.pyplot as plt
+
+    if ax is None:
+        _, ax = plt.subplots(figsize=(4, 6))
+    m = ax.pcolormesh(cov.x_edges, cov.y_edges, cov.counts.T, cmap="viridis", vmin=0)
+    ax.figure.colorbar(m, ax=ax, label="episodes")
+    ax.set(xlabel="object start x (m)", ylabel="object start y (m)",
+           title=f"start coverage: {cov.occupied:.0%} cells, uniformity {cov.uniformity:.2f}")
+    return ax
+
+
+@dataclass(frozen=True)
+class LengthDistribution:
+    """Trajectory-length distribution summary (seed 000, "Trajectory length distribution")."""
+
+    n: int
+    mean: float
+    std: float
+    cv: float  # std / mean; target < LENGTH_CV_TARGET (0.4)
+    skewness: float
+    excess_kurtosis: float
+    bimodality_coefficient: float  # Sarle's; > 5/9 suggests two modes
+    cv_ok: bool
+    bimodal: bool
+
+
+def length_distribution(lengths: np.ndarray) -> LengthDistribution:
+    """CV and Sarle's bimodality coefficient of the per-episode lengths (in steps).
+
+    ``BC = (g^2 + 1) / (k + 3 (n-1)^2 / ((n-2)(n-3)))`` with ``g`` the sample skewness and
+    ``k`` the sample excess kurtosis, both bias-corrected (``scipy.stats.skew/kurtosis`` with
+    ``bias=False``); needs ``n >= 4``. ``BC > 5/9`` (a uniform's value) flags bimodality. CV
+    uses the population std. Constant lengths have CV 0 and no BC (NaN, not bimodal).
+
+    >>> d = length_distribution(np.r_[np.full(50, 150), np.full(50, 400)])
+    >>> round(d.bimodality_coefficient, 3), d.bimodal, round(d.cv, 3)
+    (0.951, True, 0.455)
+    """
+    x = np.asarray(lengths, dtype=np.float64).ravel()
+    x = x[np.isfinite(x)]
+    n = int(x.size)
+    if n < 4:
+        raise MetricInputError(f"lengths: need at least 4 episodes for the bimodality test, got {n}")
+    mean, std = float(x.mean()), float(x.std())
+    cv = std / mean if mean > 0 else float("nan")
+    if std == 0:
+        return LengthDistribution(n, mean, 0.0, cv, 0.0, float("nan"), float("nan"), bool(cv < LENGTH_CV_TARGET), False)
+    # scipy has no bimodality coefficient: Sarle's formula, built on scipy's skew and kurtosis
+    g = float(stats.skew(x, bias=False))
+    k = float(stats.kurtosis(x, fisher=True, bias=False))
+    bc = (g**2 + 1.0) / (k + 3.0 * (n - 1) ** 2 / ((n - 2) * (n - 3)))
+    return LengthDistribution(n, mean, std, cv, g, k, bc, bool(cv < LENGTH_CV_TARGET), bool(bc > BIMODALITY_THRESHOLD))

@@ -1,0 +1,112 @@
+"""Dataset-level metrics in one pass over the episodes (DTW aside: see
+:func:`~dq_datasets.metrics.diversity.episode_dtw_matrix`, it is the expensive one).
+
+Episodes a metric cannot use are left out of that metric, with the reason in ``skipped``.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Any, Callable, Iterable
+
+import numpy as np
+
+from dq_datasets.metrics._checks import MetricInputError, finite_array, obs_array
+from dq_datasets.metrics.coverage import (
+    SQUARE_WORKSPACE,
+    HullCoverage,
+    LengthDistribution,
+    StartCoverage,
+    StateCoverage,
+    coverage_states,
+    hull_coverage,
+    length_distribution,
+    nut_start_xy,
+    start_position_coverage,
+    state_coverage,
+)
+from dq_datasets.metrics.diversity import ActionEntropy, GraspSpread, action_entropy, grasp_orientation, grasp_pose_spread
+from dq_datasets.schema import EpisodeRecord
+
+__all__ = ["DatasetMetrics", "dataset_metrics"]
+
+
+@dataclass
+class DatasetMetrics:
+    """Each field is ``None`` when no episode could give it (the reason is in ``errors``)."""
+
+    n_episodes: int
+    state_coverage: StateCoverage | None  # seed 001 eq. 2-3
+    hull: HullCoverage | None  # seed 000 end-effector convex hull
+    starts: StartCoverage | None  # seed 000 object start-position coverage
+    lengths: LengthDistribution | None  # seed 000 trajectory-length distribution
+    action_entropy: ActionEntropy | None  # seed 000 action entropy
+    grasp_spread: GraspSpread | None  # seed 000 grasp-pose diversity
+    skipped: dict[str, dict[str, str]] = field(default_factory=dict)  # metric -> {demo: reason}
+    errors: dict[str, str] = field(default_factory=dict)  # metric -> why it is None
+
+
+def _attempt(errors: dict[str, str], name: str, fn: Callable[..., Any], *args: Any) -> Any:
+    try:
+        return fn(*args)
+    except MetricInputError as exc:
+        errors[name] = str(exc)
+        return None
+
+
+def dataset_metrics(
+    episodes: Iterable[tuple[str, EpisodeRecord]],
+    *,
+    n_samples: int = 1000,
+    n_trials: int = 5,
+    seed: int = 0,
+    workspace: np.ndarray = SQUARE_WORKSPACE,
+    start_bins: tuple[int, int] = (5, 10),
+    entropy_bins: int = 5,
+) -> DatasetMetrics:
+    """All dataset-level metrics except DTW, reading each episode once.
+
+    States for eq. 2-3 are pooled over every step of every usable episode, then sampled
+    (``n_samples`` per trial, ``n_trials`` trials, ``seed``) as in seed 001 section 3.4.
+    """
+    parts: dict[str, list] = {k: [] for k in ("states", "eef", "starts", "lengths", "actions", "grasps")}
+    skipped: dict[str, dict[str, str]] = {k: {} for k in parts}
+    getters = {
+        "states": coverage_states,
+        "eef": lambda ep: obs_array(ep.obs, "robot0_eef_pos", width=3, cols=slice(0, 3)),
+        "starts": lambda ep: nut_start_xy(obs_array(ep.obs, "object", width=14)),
+        "lengths": lambda ep: finite_array(ep.actions, "actions", width=7).shape[0],
+        "actions": lambda ep: finite_array(ep.actions, "actions", width=7),
+        "grasps": lambda ep: grasp_orientation(ep)[1],
+    }
+    n = 0
+    for name, ep in episodes:
+        n += 1
+        for key, get in getters.items():
+            try:
+                parts[key].append(get(ep))
+            except MetricInputError as exc:
+                skipped[key][str(name)] = str(exc)
+    errors: dict[str, str] = {}
+
+    def stacked(key: str) -> np.ndarray | None:
+        if not parts[key]:
+            errors[key] = "no usable episode"
+            return None
+        return np.concatenate(parts[key]) if key in ("states", "eef", "actions") else np.asarray(parts[key])
+
+    def run(key: str, name: str, fn: Callable[..., Any], *args: Any) -> Any:
+        data = stacked(key)
+        return None if data is None else _attempt(errors, name, fn, data, *args)
+
+    return DatasetMetrics(
+        n_episodes=n,
+        state_coverage=run("states", "state_coverage", state_coverage, n_samples, n_trials, seed),
+        hull=run("eef", "hull", hull_coverage, workspace),
+        starts=run("starts", "starts", lambda xy: start_position_coverage(xy, bins=start_bins)),
+        lengths=run("lengths", "lengths", length_distribution),
+        action_entropy=run("actions", "action_entropy", action_entropy, entropy_bins),
+        grasp_spread=run("grasps", "grasp_spread", grasp_pose_spread),
+        skipped={k: v for k, v in skipped.items() if v},
+        errors=errors,
+    )

@@ -1,0 +1,273 @@
+"""Action diversity (seed 000, "Action Diversity"): action entropy, DTW between trajectories with
+within- vs between-operator summaries, and grasp-pose diversity on SO(3).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Iterable, Sequence
+
+import numpy as np
+import pandas as pd
+from dtaidistance import dtw_ndim
+from scipy import stats
+from scipy.spatial.transform import Rotation
+
+from dq_datasets.metrics._checks import MetricInputError, finite_array, obs_array
+from dq_datasets.schema import EpisodeRecord
+
+__all__ = [
+    "action_entropy",
+    "ActionEntropy",
+    "dtw_distance_matrix",
+    "episode_dtw_matrix",
+    "operator_dtw_summary",
+    "OperatorDTW",
+    "grasp_step",
+    "grasp_orientation",
+    "grasp_pose_spread",
+    "GraspSpread",
+    "GRASP_EMPTY_GAP",
+]
+
+GRASP_EMPTY_GAP = 0.008  # m: finger gap below which a closed gripper holds nothing (DESIGN.md)
+_STALL = 2e-4  # m per step: the fingers "stop closing" when the gap shrinks less than this
+
+
+# -- action entropy -----------------------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class ActionEntropy:
+    """Entropy (bits) of the discretised action marginal."""
+
+    bits: float  # joint entropy over the grid cells
+    max_bits: float  # log2(number of cells): the entropy of a uniform marginal
+    normalised: float  # bits / max_bits
+    per_dim_bits: tuple[float, ...]  # marginal entropy of each action dimension alone
+    n: int
+
+
+def action_entropy(actions: np.ndarray, bins: int = 5, low: float = -1.0, high: float = 1.0) -> ActionEntropy:
+    """Entropy of the discretised action marginal (seed 000, "Action entropy").
+
+    ``actions`` is ``(N, 7)``, typically every step of a dataset stacked. Dimensions 0-5 are
+    cut into ``bins`` equal cells over ``[low, high]`` (values outside are clipped into the edge
+    cells); the gripper (dim 6) into its two states by sign. The entropy is that of the
+    empirical distribution over the joint cells, in bits; low values mean the demos repeat
+    nearly the same actions.
+
+    >>> a = np.zeros((4, 7)); a[:, 0] = [-0.9, -0.9, 0.9, 0.9]  # two cells, equally often
+    >>> action_entropy(a).bits
+    1.0
+    """
+    if bins < 1:
+        raise ValueError(f"bins must be >= 1, got {bins}")
+    a = finite_array(actions, "actions", width=7)
+    cont = np.clip(((a[:, :6] - low) / (high - low) * bins).astype(np.int64), 0, bins - 1)
+    cells = np.column_stack([cont, (a[:, 6] > 0).astype(np.int64)])
+    dims = (bins,) * 6 + (2,)
+    flat = np.ravel_multi_index(cells.T, dims)
+    _, counts = np.unique(flat, return_counts=True)
+    per_dim = tuple(
+        float(stats.entropy(np.bincount(cells[:, d], minlength=dims[d]), base=2)) for d in range(7)
+    )
+    bits = float(stats.entropy(counts, base=2))
+    max_bits = float(np.log2(np.prod(dims, dtype=np.float64)))
+    return ActionEntropy(bits, max_bits, bits / max_bits, per_dim, int(a.shape[0]))
+
+
+# -- DTW ------------------------------------------------------------------------------------------
+
+
+def dtw_distance_matrix(
+    series: Sequence[np.ndarray], *, window: int | None = None, parallel: bool = True, use_c: bool = True
+) -> np.ndarray:
+    """Symmetric ``(n, n)`` DTW distance matrix between multi-dimensional trajectories.
+
+    dtaidistance's ``dtw_ndim.distance_matrix_fast`` (C, OpenMP threads when ``parallel``):
+    the distance is ``sqrt`` of the summed squared Euclidean distances along the optimal warping
+    path. ``window`` is an optional Sakoe-Chiba band (steps); ``use_c=False`` is dtaidistance's
+    pure-Python implementation (slow, a baseline). The diagonal is 0.
+
+    >>> s = [np.zeros((3, 2)), np.ones((4, 2))]
+    >>> dtw_distance_matrix(s).round(6).tolist()  # 4 matched pairs, each at squared distance 2
+    [[0.0, 2.828427], [2.828427, 0.0]]
+    """
+    arrs = [np.ascontiguousarray(s, dtype=np.float64) for s in series]
+    if any(a.ndim != 2 for a in arrs) or len({a.shape[1] for a in arrs}) > 1:
+        raise ValueError(f"series must be (T_i, D) arrays with one D, got shapes {[a.shape for a in arrs]}")
+    n = len(arrs)
+    if n < 2:
+        return np.zeros((n, n))
+    if use_c:
+        d = dtw_ndim.distance_matrix_fast(arrs, window=window, parallel=parallel)
+    else:
+        d = dtw_ndim.distance_matrix(arrs, window=window, use_c=False)
+    return np.asarray(d, dtype=np.float64)
+
+
+def episode_dtw_matrix(
+    episodes: Iterable[tuple[str, EpisodeRecord]], key: str = "robot0_joint_pos", **kwargs: object
+) -> tuple[pd.DataFrame, dict[str, str]]:
+    """DTW matrix over ``obs[key]`` (default joint positions, seed 000 "Gold standard similarity").
+
+    Returns a DataFrame indexed and labelled by demo name and ``{demo: reason}`` for the
+    episodes that could not be used (missing key, empty, NaN/Inf): their rows and columns are
+    NaN, everything else is computed. ``kwargs`` go to :func:`dtw_distance_matrix`.
+    """
+    names, series, reasons = [], [], {}
+    for name, ep in episodes:
+        names.append(name)
+        try:
+            series.append(obs_array(ep.obs, key, width=1))
+        except MetricInputError as exc:
+            series.append(None)
+            reasons[name] = str(exc)
+    ok = [i for i, s in enumerate(series) if s is not None]
+    out = np.full((len(names), len(names)), np.nan)
+    if ok:
+        out[np.ix_(ok, ok)] = dtw_distance_matrix([series[i] for i in ok], **kwargs)  # type: ignore[arg-type]
+    return pd.DataFrame(out, index=names, columns=names), reasons
+
+
+@dataclass(frozen=True)
+class OperatorDTW:
+    """Mean DTW distance between trajectories of the same operator and of different operators."""
+
+    within_mean: float
+    between_mean: float
+    between_over_within: float
+    per_operator: pd.DataFrame  # index operator; columns within, between, n
+
+
+def operator_dtw_summary(distances: np.ndarray | pd.DataFrame, operators: Sequence[str]) -> OperatorDTW:
+    """Within- vs between-operator summaries of a DTW matrix (seed 000, "Per-operator diversity").
+
+    Within: mean over pairs ``i != j`` of the same operator; between: over pairs of different
+    operators. NaN entries (unusable episodes) are ignored. Low between-operator distance means
+    the operators all use one strategy.
+
+    >>> d = np.array([[0, 1, 4, 4], [1, 0, 4, 4], [4, 4, 0, 2], [4, 4, 2, 0]], float)
+    >>> s = operator_dtw_summary(d, ["a", "a", "b", "b"])
+    >>> s.within_mean, s.between_mean, s.per_operator.loc["b", "within"]
+    (1.5, 4.0, 2.0)
+    """
+    d = np.asarray(distances, dtype=np.float64)
+    ops = np.asarray([str(o) for o in operators])
+    if d.ndim != 2 or d.shape[0] != d.shape[1] or d.shape[0] != ops.size:
+        raise ValueError(f"distances must be (n, n) with n = len(operators) = {ops.size}, got {d.shape}")
+    # pair masks by hand: no library summarises a distance matrix by group
+    same = ops[:, None] == ops[None, :]
+    off = ~np.eye(ops.size, dtype=bool)
+
+    def mean(mask: np.ndarray) -> float:
+        v = d[mask]
+        v = v[np.isfinite(v)]
+        return float(v.mean()) if v.size else float("nan")
+
+    rows = {}
+    for op in dict.fromkeys(ops.tolist()):
+        mine = ops == op
+        rows[op] = {
+            "within": mean(same & off & mine[:, None]),
+            "between": mean(~same & mine[:, None]),
+            "n": int(mine.sum()),
+        }
+    within, between = mean(same & off), mean(~same)
+    ratio = between / within if within > 0 else float("nan")
+    return OperatorDTW(within, between, ratio, pd.DataFrame.from_dict(rows, orient="index"))
+
+
+# -- grasp pose -----------------------------------------------------------------------------------
+
+
+def grasp_step(
+    actions: np.ndarray, gripper_qpos: np.ndarray, task_stages: np.ndarray | None = None
+) -> int:
+    """The step of grasp contact: the gripper has closed on the object (seed 000, "Grasp pose diversity").
+
+    A contact is the first step after a close command starts (``action[6]`` switches to ``> 0``)
+    at which the finger gap has stopped shrinking (the next step shrinks it by less than
+    0.2 mm) while still wider
+    than :data:`GRASP_EMPTY_GAP` (fingers closed on nothing are narrower), the command staying
+    closed. With ``task_stages``, the grasp is the last contact at or before the first step of
+    stage >= 2 (the grasp that lifted the object; earlier contacts were failed tries), or that
+    stage-2 step itself when no contact precedes it; without, the first contact.
+
+    >>> a = np.zeros((8, 7)); a[:, 6] = [-1, -1, 1, 1, 1, 1, 1, 1]
+    >>> q = np.array([0.04, 0.04, 0.04, 0.03, 0.02, 0.015, 0.015, 0.015])
+    >>> grasp_step(a, np.column_stack([q, -q]))
+    5
+    """
+    g = finite_array(actions, "actions[:, 6]", width=7, cols=6) > 0
+    q = finite_array(gripper_qpos, "obs['robot0_gripper_qpos']", width=2, cols=slice(0, 2))
+    if q.shape[0] != g.shape[0]:
+        raise MetricInputError(f"obs['robot0_gripper_qpos']: {q.shape[0]} steps, actions {g.shape[0]}")
+    gap = np.abs(q[:, 0]) + np.abs(q[:, 1])
+    # A hand-written scan: no library detects gripper contact; the runs are short and few.
+    contacts = []
+    onsets = np.flatnonzero(g & ~np.r_[False, g[:-1]])
+    for c in onsets:
+        for s in range(c + 1, g.size):
+            if not g[s - 1]:  # obs[s] follows action[s - 1]: the command opened again
+                break
+            if gap[s - 1] - gap[s] < _STALL:  # stopped closing: the gap settled at step s - 1
+                if gap[s] > GRASP_EMPTY_GAP:
+                    contacts.append(s - 1)
+                break
+    if task_stages is not None:
+        st = finite_array(task_stages, "task_stages")
+        lifted = np.flatnonzero(st >= 2)
+        if lifted.size:
+            before = [s for s in contacts if s <= lifted[0]]
+            return int(before[-1]) if before else int(lifted[0])
+    if not contacts:
+        raise MetricInputError("no grasp: the gripper never closed on an object")
+    return int(contacts[0])
+
+
+def grasp_orientation(ep: EpisodeRecord) -> tuple[int, np.ndarray]:
+    """``(step, quat_xyzw)``: the end-effector orientation ``obs["robot0_eef_quat"]`` at :func:`grasp_step`.
+
+    ``robot0_eef_quat`` is the hand body, a fixed rotation from the grip site; geodesic spreads
+    are invariant to that constant offset, so it does not matter which one is used.
+    """
+    step = grasp_step(ep.actions, (ep.obs or {}).get("robot0_gripper_qpos"), ep.task_stages)
+    quat = obs_array(ep.obs, "robot0_eef_quat", width=4, cols=slice(0, 4))
+    if step >= quat.shape[0]:
+        raise MetricInputError(f"obs['robot0_eef_quat']: {quat.shape[0]} steps, grasp at {step}")
+    if not np.linalg.norm(quat[step]) > 0:
+        raise MetricInputError(f"obs['robot0_eef_quat']: zero quaternion at step {step}")
+    return step, quat[step]
+
+
+@dataclass(frozen=True)
+class GraspSpread:
+    """Spread of grasp orientations on SO(3) around their chordal L2 mean (radians)."""
+
+    mean_geodesic: float
+    median_geodesic: float
+    max_geodesic: float
+    mean_quat_xyzw: np.ndarray
+    n: int
+
+
+def grasp_pose_spread(quats_xyzw: np.ndarray) -> GraspSpread:
+    """Grasp-pose diversity (seed 000): geodesic distances to the chordal L2 mean rotation.
+
+    ``scipy.spatial.transform.Rotation.mean`` gives the chordal L2 mean ``M``; each grasp's
+    distance is the angle of ``M^{-1} R_i``. A single canonical grasp has spread 0.
+
+    >>> q = Rotation.from_euler("z", [[-0.2], [0.0], [0.2]]).as_quat()
+    >>> round(grasp_pose_spread(q).mean_geodesic, 9)  # (0.2 + 0 + 0.2) / 3
+    0.133333333
+    """
+    q = np.asarray(quats_xyzw, dtype=np.float64).reshape(-1, 4)
+    q = q[np.isfinite(q).all(axis=1) & (np.linalg.norm(q, axis=1) > 0)]
+    if q.shape[0] == 0:
+        raise MetricInputError("grasp orientations: none usable")
+    r = Rotation.from_quat(q)  # scipy's default order is scalar-last (xyzw), as robosuite's obs
+    m = r.mean()
+    d = (m.inv() * r).magnitude()
+    return GraspSpread(float(d.mean()), float(np.median(d)), float(d.max()), m.as_quat(), int(q.shape[0]))

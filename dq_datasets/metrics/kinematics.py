@@ -1,0 +1,112 @@
+"""Kinematic quality metrics (seed 000, "Trajectory Smoothness" and "Gate 2 - Kinematic filters").
+
+Derivatives are finite differences at the control rate (20 Hz for the robomimic tasks, so
+``dt = 0.05 s``): one observation per control step.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from scipy.stats import variation
+
+from dq_datasets.metrics._checks import MetricInputError, finite_array
+
+__all__ = [
+    "rms_jerk",
+    "speed_cv",
+    "max_joint_speed_fraction",
+    "duration",
+    "PANDA_JOINT_VEL_LIMITS",
+    "JERK_GOOD",
+    "JERK_REVIEW",
+    "SPEED_CV_TARGET",
+    "JOINT_SPEED_REJECT",
+]
+
+# Franka Emika Panda rated joint velocity limits, rad/s, joints 1-7 (Franka Emika, "Panda
+# datasheet" / FCI "Robot and interface specifications": qdot_max = 2.1750 for joints 1-4 and
+# 2.6100 for joints 5-7).
+PANDA_JOINT_VEL_LIMITS = np.array([2.175, 2.175, 2.175, 2.175, 2.61, 2.61, 2.61])
+
+JERK_GOOD = 2.0  # m/s^3: good operator demos are below this (seed 000, "Jerk metric")
+JERK_REVIEW = 5.0  # m/s^3: flag for human review above this (seed 000, "Jerk metric")
+SPEED_CV_TARGET = 0.6  # production-quality demos are below this (seed 000, "Velocity variance")
+JOINT_SPEED_REJECT = 0.8  # reject above this fraction of the rated limit (seed 000, "Joint velocity limits")
+
+
+def _dt(control_freq: float) -> float:
+    if not np.isfinite(control_freq) or control_freq <= 0:
+        raise ValueError(f"control_freq must be a positive number of Hz, got {control_freq!r}")
+    return 1.0 / float(control_freq)
+
+
+def rms_jerk(eef_pos: np.ndarray, control_freq: float = 20.0) -> float:
+    """RMS jerk of the end-effector position in m/s^3 (seed 000, "Jerk metric").
+
+    Jerk is the third derivative of position, here the third finite difference divided by
+    ``dt**3`` (exact for cubic motion); the RMS is ``sqrt(mean_t ||j_t||^2)`` over the
+    ``T - 3`` jerk samples, so it needs ``T >= 4``. Marks: below :data:`JERK_GOOD` (2) is
+    good, above :data:`JERK_REVIEW` (5) goes to human review.
+
+    >>> t = np.arange(10) / 20.0
+    >>> round(rms_jerk(np.column_stack([0.1 * t, 0 * t, 0 * t])), 9)  # constant velocity
+    0.0
+    >>> round(rms_jerk(np.column_stack([t**3, 0 * t, 0 * t])), 9)  # x = t^3 -> jerk 6
+    6.0
+    """
+    dt = _dt(control_freq)
+    p = finite_array(eef_pos, "obs['robot0_eef_pos']", width=3, cols=slice(0, 3), min_len=4)
+    jerk = np.diff(p, n=3, axis=0) / dt**3
+    return float(np.sqrt(np.mean(np.einsum("ij,ij->i", jerk, jerk))))
+
+
+def speed_cv(eef_pos: np.ndarray, control_freq: float = 20.0) -> float:
+    """Coefficient of variation of the end-effector speed ``|p'|`` (seed 000, "Velocity variance").
+
+    ``|p'_t| = ||p_{t+1} - p_t|| / dt``; CV = population std / mean over the ``T - 1`` speeds
+    (needs ``T >= 3``; the rate cancels out). Target below :data:`SPEED_CV_TARGET` (0.6).
+    An end effector that never moves has no defined CV (``MetricInputError``).
+
+    >>> round(speed_cv(np.column_stack([np.arange(5) * 0.01, np.zeros(5), np.zeros(5)])), 12)
+    0.0
+    >>> round(speed_cv(np.array([[0, 0, 0], [1, 0, 0], [1, 0, 0]], float)), 12)  # speeds 20, 0
+    1.0
+    """
+    dt = _dt(control_freq)
+    p = finite_array(eef_pos, "obs['robot0_eef_pos']", width=3, cols=slice(0, 3), min_len=3)
+    speed = np.linalg.norm(np.diff(p, axis=0), axis=1) / dt
+    if not speed.mean() > 0:
+        raise MetricInputError("obs['robot0_eef_pos']: the end effector never moves (mean speed 0)")
+    return float(variation(speed))  # scipy: std (ddof=0) / mean
+
+
+def max_joint_speed_fraction(
+    joint_vel: np.ndarray, limits: np.ndarray = PANDA_JOINT_VEL_LIMITS
+) -> float:
+    """Largest ``|qdot_j(t)| / qdot_max_j`` over the episode (seed 000, "Joint velocity limits").
+
+    ``limits`` defaults to :data:`PANDA_JOINT_VEL_LIMITS`. Reject an episode above
+    :data:`JOINT_SPEED_REJECT` (0.8).
+
+    >>> max_joint_speed_fraction(np.array([[0.0, 0, 0, 0, 0, 0, 1.305], [1.0875, 0, 0, 0, 0, 0, 0]]))
+    0.5
+    """
+    lim = np.asarray(limits, dtype=np.float64).ravel()
+    if lim.size == 0 or not np.all(lim > 0):
+        raise ValueError(f"limits must be positive, got {lim.tolist()}")
+    q = finite_array(joint_vel, "obs['robot0_joint_vel']", width=lim.size, cols=slice(0, lim.size))
+    return float((np.abs(q) / lim).max())
+
+
+def duration(num_steps: int, control_freq: float = 20.0) -> float:
+    """Episode duration in seconds: ``T / control_freq`` (each action is held for ``dt``).
+
+    Seed 000, "Gate 2" ("duration bounds"). A zero-length episode has no duration.
+
+    >>> duration(250)
+    12.5
+    """
+    dt = _dt(control_freq)
+    if num_steps <= 0:
+        raise MetricInputError("actions: empty (zero-length episode)")
+    return float(num_steps * dt)

@@ -1,0 +1,196 @@
+"""Per-episode metrics of one episode (:func:`episode_metrics`) and of a dataset as a table
+(:func:`metrics_table`), with the seed reference of every column in :data:`COLUMNS`.
+
+A metric that cannot be computed for an episode (missing key, zero length, NaN/Inf in the
+arrays it needs) is ``NaN`` for that episode, with the reason in the ``reasons`` column; every
+other metric and episode is computed as usual.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Any, Callable, Iterable, Sequence
+
+import numpy as np
+import pandas as pd
+
+from dq_datasets.metrics import kinematics as kin
+from dq_datasets.metrics import smoothness as sm
+from dq_datasets.metrics._checks import MetricInputError
+from dq_datasets.metrics.coverage import nut_start_xy
+from dq_datasets.metrics.diversity import grasp_orientation
+from dq_datasets.metrics.success import RUBRIC_KEEP, episode_success, rubric_score
+from dq_datasets.schema import EpisodeRecord
+
+__all__ = ["COLUMNS", "Column", "episode_metrics", "metrics_table", "split_reasons", "quality_flags"]
+
+
+@dataclass(frozen=True)
+class Column:
+    unit: str
+    meaning: str
+    source: str
+
+
+COLUMNS: dict[str, Column] = {
+    "length": Column("steps", "trajectory length T", "seed 001 sec. 3.1"),
+    "duration_s": Column("s", "T / control_freq", "seed 000 Gate 2"),
+    "success": Column("0/1", "any step succeeded", "seed 000 Task Success Rate"),
+    "rubric": Column("0-4", "max of per-step task_stages", "seed 000 partial-credit rubric"),
+    "smooth_action": Column("action units", "mean ||a_{t+1} - a_t|| over 7 dims", "seed 001 eq. 4"),
+    "smooth_pos": Column("action units", "eq. 4 on a[:, 0:3]", "seed 001 eq. 5"),
+    "smooth_ori_rad": Column("rad", "mean geodesic distance of consecutive a[:, 3:6] rotations", "seed 001 eq. 6"),
+    "gripper_transitions": Column("count", "sign changes of a[:, 6]", "seed 001 eq. 7"),
+    "smooth_ranked": Column("rank sum", "r_pos + r_ori + r_grip across the table", "seed 001 eq. 8"),
+    "rms_jerk": Column("m/s^3", "RMS third derivative of robot0_eef_pos", "seed 000 Jerk metric"),
+    "eef_speed_cv": Column("-", "std / mean of end-effector speed", "seed 000 Velocity variance"),
+    "joint_speed_frac_max": Column("-", "max |qdot| / Panda rated limit", "seed 000 Joint velocity limits"),
+    "nut_x0": Column("m", "object start x, obs['object'][0, 7]", "seed 000 Object position coverage"),
+    "nut_y0": Column("m", "object start y, obs['object'][0, 8]", "seed 000 Object position coverage"),
+    "grasp_step": Column("step", "first grasp contact", "seed 000 Grasp pose diversity"),
+    "grasp_qx": Column("-", "robot0_eef_quat at grasp (xyzw)", "seed 000 Grasp pose diversity"),
+    "grasp_qy": Column("-", "", "seed 000 Grasp pose diversity"),
+    "grasp_qz": Column("-", "", "seed 000 Grasp pose diversity"),
+    "grasp_qw": Column("-", "", "seed 000 Grasp pose diversity"),
+}
+_GRASP = ("grasp_step", "grasp_qx", "grasp_qy", "grasp_qz", "grasp_qw")
+_PER_EPISODE = [c for c in COLUMNS if c != "smooth_ranked"]
+
+
+def _grasp(ep: EpisodeRecord) -> tuple[float, ...]:
+    step, q = grasp_orientation(ep)
+    return (float(step), *map(float, q))
+
+
+def _nut(ep: EpisodeRecord) -> tuple[float, ...]:
+    if ep.obs is None or "object" not in ep.obs:
+        raise MetricInputError("obs['object']: missing")
+    return nut_start_xy(ep.obs["object"])
+
+
+def episode_metrics(
+    ep: EpisodeRecord, control_freq: float = 20.0, rot_scale: float = 1.0
+) -> tuple[dict[str, float], dict[str, str]]:
+    """Every per-episode metric of :data:`COLUMNS` except ``smooth_ranked`` (a cross-episode rank).
+
+    Returns ``(values, reasons)``: ``values[name]`` is a float (NaN where it could not be
+    computed) and ``reasons[name]`` says why, only for the NaN ones. ``control_freq`` (Hz) sets
+    ``dt`` for duration, jerk and speed; ``rot_scale`` goes to
+    :func:`~dq_datasets.metrics.smoothness.orientation_smoothness`.
+
+    >>> T = 30; t = np.arange(T) / 20.0
+    >>> ep = EpisodeRecord(obs={"robot0_eef_pos": np.column_stack([0.1 * t, 0 * t, 0 * t])},
+    ...                    actions=np.zeros((T, 7)), rewards=np.zeros(T), dones=np.zeros(T))
+    >>> values, reasons = episode_metrics(ep)
+    >>> values["length"], round(values["rms_jerk"], 9), values["smooth_action"]
+    (30.0, 0.0, 0.0)
+    >>> reasons["joint_speed_frac_max"]
+    "obs['robot0_joint_vel']: missing"
+    """
+    obs = ep.obs if ep.obs is not None else {}
+    act = ep.actions
+    single: dict[str, Callable[[], float]] = {
+        "length": lambda: sm.trajectory_length(act),
+        "duration_s": lambda: kin.duration(sm.trajectory_length(act), control_freq),
+        "success": lambda: episode_success(ep.successes, ep.metadata),
+        "rubric": lambda: rubric_score(ep.task_stages),
+        "smooth_action": lambda: sm.action_smoothness(act),
+        "smooth_pos": lambda: sm.position_smoothness(act),
+        "smooth_ori_rad": lambda: sm.orientation_smoothness(act, rot_scale),
+        "gripper_transitions": lambda: sm.gripper_transitions(act),
+        "rms_jerk": lambda: kin.rms_jerk(obs.get("robot0_eef_pos"), control_freq),
+        "eef_speed_cv": lambda: kin.speed_cv(obs.get("robot0_eef_pos"), control_freq),
+        "joint_speed_frac_max": lambda: kin.max_joint_speed_fraction(obs.get("robot0_joint_vel")),
+    }
+    values: dict[str, float] = {}
+    reasons: dict[str, str] = {}
+    for name, fn in single.items():
+        try:
+            values[name] = float(fn())
+        except MetricInputError as exc:
+            values[name], reasons[name] = float("nan"), str(exc)
+    for names, fn in ((("nut_x0", "nut_y0"), _nut), (_GRASP, _grasp)):
+        try:
+            values.update(zip(names, fn(ep)))
+        except MetricInputError as exc:
+            for n in names:
+                values[n], reasons[n] = float("nan"), str(exc)
+    return {k: values[k] for k in _PER_EPISODE}, reasons
+
+
+def metrics_table(
+    episodes: Iterable[tuple[str, EpisodeRecord]],
+    control_freq: float = 20.0,
+    rot_scale: float = 1.0,
+    metadata_keys: Sequence[str] = (),
+) -> pd.DataFrame:
+    """One row per episode (index ``demo``), one column per :data:`COLUMNS` entry, plus
+    ``metadata_keys`` copied from each episode's metadata (e.g. ``("operator", "tier")``) and a
+    ``reasons`` column (``"metric: reason; ..."``, empty when all were computed).
+
+    ``smooth_ranked`` (seed 001 eq. 8) ranks the episodes of this table against each other.
+
+    >>> T = 10; eps = []
+    >>> for i, g in enumerate(([-1] * T, [-1, 1] * 5, [1] * T)):
+    ...     a = np.zeros((T, 7)); a[:, 6] = g; a[:, 0] = np.linspace(0, 0.1 * i, T)
+    ...     eps.append((f"demo_{i}", EpisodeRecord(obs={}, actions=a, rewards=np.zeros(T), dones=np.zeros(T))))
+    >>> tab = metrics_table(eps)
+    >>> tab["gripper_transitions"].tolist(), tab["smooth_ranked"].tolist()
+    ([0.0, 9.0, 0.0], [4.5, 7.0, 6.5])
+    """
+    rows, index, reason_col = [], [], []
+    for name, ep in episodes:
+        values, reasons = episode_metrics(ep, control_freq, rot_scale)
+        meta = ep.metadata or {}
+        for key in metadata_keys:
+            values[key] = meta.get(key)  # type: ignore[assignment]
+        rows.append(values)
+        index.append(str(name))
+        reason_col.append(reasons)
+    cols = _PER_EPISODE + list(metadata_keys)
+    table = pd.DataFrame(rows, index=pd.Index(index, name="demo"), columns=cols)
+    if table.empty:
+        table = table.astype({c: np.float64 for c in _PER_EPISODE})
+    ranked = sm.ranked_combination(
+        table["smooth_pos"].to_numpy(), table["smooth_ori_rad"].to_numpy(), table["gripper_transitions"].to_numpy()
+    )
+    table.insert(list(table.columns).index("gripper_transitions") + 1, "smooth_ranked", ranked)
+    for reasons, r in zip(reason_col, ranked):
+        if not np.isfinite(r):
+            reasons["smooth_ranked"] = "a component (smooth_pos, smooth_ori_rad, gripper_transitions) is NaN"
+    table["reasons"] = ["; ".join(f"{k}: {v}" for k, v in r.items()) for r in reason_col]
+    return table
+
+
+def split_reasons(text: str) -> dict[str, str]:
+    """The ``reasons`` cell of :func:`metrics_table` back as ``{metric: reason}``.
+
+    >>> split_reasons("rubric: task_stages: missing; success: successes: missing")
+    {'rubric': 'task_stages: missing', 'success': 'successes: missing'}
+    """
+    out = {}
+    for part in filter(None, (p.strip() for p in str(text).split("; "))):
+        k, _, v = part.partition(": ")
+        out[k] = v
+    return out
+
+
+def quality_flags(table: pd.DataFrame) -> pd.DataFrame:
+    """The seed-000 marks on a :func:`metrics_table` as nullable booleans (``<NA>`` where the
+    metric is NaN): ``jerk_good`` (< 2 m/s^3), ``jerk_review`` (> 5 m/s^3), ``speed_cv_ok``
+    (< 0.6), ``joint_speed_reject`` (> 80 % of the rated limit), ``rubric_keep`` (>= 3).
+    """
+    def flag(col: str, test: Callable[[pd.Series], Any]) -> pd.Series:
+        v = table[col]
+        return test(v).astype("boolean").mask(v.isna())
+
+    return pd.DataFrame(
+        {
+            "jerk_good": flag("rms_jerk", lambda v: v < kin.JERK_GOOD),
+            "jerk_review": flag("rms_jerk", lambda v: v > kin.JERK_REVIEW),
+            "speed_cv_ok": flag("eef_speed_cv", lambda v: v < kin.SPEED_CV_TARGET),
+            "joint_speed_reject": flag("joint_speed_frac_max", lambda v: v > kin.JOINT_SPEED_REJECT),
+            "rubric_keep": flag("rubric", lambda v: v >= RUBRIC_KEEP),
+        },
+        index=table.index,
+    )

@@ -1,0 +1,136 @@
+"""episode_metrics / metrics_table / dataset_metrics: bad episodes give NaN + reason for the
+metrics that need the bad part, and only for them."""
+
+from __future__ import annotations
+
+import numpy as np
+import pandas as pd
+import pytest
+
+from dq_datasets.metrics import (
+    COLUMNS,
+    dataset_metrics,
+    episode_metrics,
+    metrics_table,
+    quality_flags,
+    rms_jerk,
+    split_reasons,
+)
+from dq_datasets.metrics.synthetic import synthetic_dataset, synthetic_episode
+from dq_datasets.schema import EpisodeRecord
+
+
+@pytest.fixture(scope="module")
+def eps() -> list[tuple[str, EpisodeRecord]]:
+    return synthetic_dataset(3, seed=0, mean_length=120)
+
+
+def test_good_episode_has_every_metric(eps):
+    values, reasons = episode_metrics(eps[0][1])
+    assert reasons == {}
+    assert set(values) == set(COLUMNS) - {"smooth_ranked"}
+    assert all(np.isfinite(v) for v in values.values())
+    ep = eps[0][1]
+    assert values["length"] == ep.num_samples and values["duration_s"] == ep.num_samples / 20
+    assert values["rms_jerk"] == rms_jerk(ep.obs["robot0_eef_pos"])
+    assert values["success"] == 1.0 and values["rubric"] == 4.0
+    assert values["nut_x0"] == ep.obs["object"][0, 7]
+    assert -0.115 <= values["nut_x0"] <= -0.11 and 0.11 <= values["nut_y0"] <= 0.225
+
+
+def test_control_freq_changes_time_based_metrics_only(eps):
+    v20, _ = episode_metrics(eps[0][1], control_freq=20)
+    v10, _ = episode_metrics(eps[0][1], control_freq=10)
+    assert v10["duration_s"] == 2 * v20["duration_s"]
+    assert v10["rms_jerk"] == pytest.approx(v20["rms_jerk"] / 8)
+    assert v10["smooth_action"] == v20["smooth_action"] and v10["eef_speed_cv"] == pytest.approx(v20["eef_speed_cv"])
+
+
+def _bad_set(eps):
+    rng = np.random.default_rng(5)
+    nan_eef = synthetic_episode(rng, 80)
+    nan_eef.obs["robot0_eef_pos"][7, 0] = np.nan
+    no_vel = synthetic_episode(rng, 80)
+    del no_vel.obs["robot0_joint_vel"]
+    no_stages = synthetic_episode(rng, 80)
+    no_stages.task_stages, no_stages.successes = None, None
+    inf_rot = synthetic_episode(rng, 80)
+    inf_rot.actions[3, 4] = np.inf
+    empty = EpisodeRecord(obs={k: v[:0] for k, v in synthetic_episode(rng, 50).obs.items()},
+                          actions=np.zeros((0, 7)), rewards=np.zeros(0), dones=np.zeros(0))
+    bad = [("nan_eef", nan_eef), ("no_vel", no_vel), ("no_stages", no_stages), ("inf_rot", inf_rot), ("empty", empty)]
+    return list(eps) + bad
+
+
+def test_table_bad_episodes_report_nan_with_reason_for_that_metric_only(eps):
+    tab = metrics_table(_bad_set(eps), metadata_keys=("operator", "tier"))
+    metric_cols = list(COLUMNS)
+    assert list(tab.columns) == metric_cols + ["operator", "tier", "reasons"]
+    assert tab.index.name == "demo" and len(tab) == len(eps) + 5
+    good = tab.iloc[: len(eps)]
+    assert good[metric_cols].notna().all().all() and (good["reasons"] == "").all()
+    assert set(good["operator"]) == {f"{t}_operator_{k}" for t in ("worse", "okay", "better") for k in (1, 2)}
+
+    def nan_cols(name: str) -> set[str]:
+        return set(tab.columns[tab.loc[name, metric_cols].isna().to_numpy().nonzero()[0]])
+
+    assert nan_cols("nan_eef") == {"rms_jerk", "eef_speed_cv"}
+    r = split_reasons(tab.loc["nan_eef", "reasons"])
+    assert set(r) == {"rms_jerk", "eef_speed_cv"} and "NaN/Inf" in r["rms_jerk"] and "step 7" in r["rms_jerk"]
+    assert nan_cols("no_vel") == {"joint_speed_frac_max"}
+    assert "missing" in split_reasons(tab.loc["no_vel", "reasons"])["joint_speed_frac_max"]
+    # without task_stages the grasp falls back to the gripper-only detector
+    assert nan_cols("no_stages") == {"success", "rubric"}
+    assert nan_cols("inf_rot") == {"smooth_action", "smooth_ori_rad", "smooth_ranked"}
+    assert "component" in split_reasons(tab.loc["inf_rot", "reasons"])["smooth_ranked"]
+    assert np.isfinite(tab.loc["inf_rot", "smooth_pos"]) and np.isfinite(tab.loc["inf_rot", "gripper_transitions"])
+    assert tab.loc["empty", metric_cols].isna().all()
+    assert "zero-length" in split_reasons(tab.loc["empty", "reasons"])["length"]
+    # eq. 8 ranks over the episodes whose three components are finite, the others do not count
+    ok = tab[["smooth_pos", "smooth_ori_rad", "gripper_transitions"]].notna().all(axis=1)
+    assert ok.sum() == len(eps) + 3 and tab.loc[ok, "smooth_ranked"].notna().all()
+    sub = tab[ok]
+    want = sub["smooth_pos"].rank() + sub["smooth_ori_rad"].rank() + sub["gripper_transitions"].rank()
+    np.testing.assert_allclose(sub["smooth_ranked"], want)
+
+
+def test_ranked_combination_is_the_rank_sum_of_the_components(eps):
+    tab = metrics_table(eps)
+    want = tab["smooth_pos"].rank() + tab["smooth_ori_rad"].rank() + tab["gripper_transitions"].rank()
+    np.testing.assert_allclose(tab["smooth_ranked"], want)
+    # worse synthetic operators toggle the gripper and are noisier: they rank least smooth
+    tiers = [ep.metadata["tier"] for _, ep in eps]
+    by_tier = tab["smooth_ranked"].groupby(tiers).mean()
+    assert by_tier["worse"] > by_tier["okay"] > by_tier["better"]
+
+
+def test_empty_table():
+    tab = metrics_table([])
+    assert len(tab) == 0 and "smooth_ranked" in tab.columns and "reasons" in tab.columns
+
+
+def test_quality_flags():
+    tab = pd.DataFrame(
+        {"rms_jerk": [1.0, 3.0, 6.0, np.nan], "eef_speed_cv": [0.5, 0.7, np.nan, 0.1],
+         "joint_speed_frac_max": [0.2, 0.81, 0.8, np.nan], "rubric": [4.0, 2.0, 3.0, np.nan]},
+        index=list("abcd"),
+    )
+    f = quality_flags(tab)
+    assert f.loc["a"].tolist() == [True, False, True, False, True]
+    assert f.loc["b"].tolist() == [False, False, False, True, False]
+    assert f.loc["c", "jerk_review"] and not f.loc["c", "joint_speed_reject"] and f.loc["c", "rubric_keep"]
+    assert f.loc["d"].isna().sum() == 4 and f.loc["c", "speed_cv_ok"] is pd.NA
+
+
+def test_dataset_metrics_pool_usable_episodes(eps):
+    dm = dataset_metrics(_bad_set(eps), n_samples=200, n_trials=2)
+    assert dm.n_episodes == len(eps) + 5
+    assert dm.state_coverage.n_samples == 200 and dm.state_coverage.pairwise_distance > 0
+    assert 0 < dm.hull.coverage < 1
+    assert dm.starts.n_inside == len(eps) + 4  # all but the empty one
+    assert dm.lengths.n == len(eps) + 3  # inf_rot and empty left out
+    assert dm.action_entropy.bits > 0 and dm.grasp_spread.n == len(eps) + 4
+    assert set(dm.skipped["states"]) == {"nan_eef", "empty"}
+    assert dm.errors == {}
+    none = dataset_metrics([])
+    assert none.state_coverage is None and "states" in none.errors
