@@ -4,7 +4,9 @@ from __future__ import annotations
 
 import typer
 
-from dq_cli import collect, demo
+from dq_cli import collect, demo, inspect_
+from dq_cli.export import export_app
+from dq_cli.import_ import import_app
 
 app = typer.Typer(
     add_completion=False,
@@ -20,6 +22,11 @@ def _root() -> None:
 
 app.command("demo")(demo.demo)
 app.command("collect")(collect.collect)
+app.command("info")(inspect_.info)
+app.command("metrics")(inspect_.metrics)
+app.command("filter")(inspect_.filter_)
+app.add_typer(export_app, name="export")
+app.add_typer(import_app, name="import")
 
 
 if __name__ == "__main__":

@@ -1,0 +1,135 @@
+"""``dq info``, ``dq metrics`` and ``dq filter``: look at a robomimic HDF5 file, write filter keys."""
+
+from __future__ import annotations
+
+import json
+import math
+from pathlib import Path
+
+import numpy as np
+import typer
+from rich.console import Console
+from rich.table import Table
+
+SUMMARY_METRICS = ("length", "smooth_action", "smooth_pos", "smooth_ori_rad", "gripper_transitions",
+                   "rms_jerk", "eef_speed_cv", "joint_speed_frac_max", "rubric", "success")
+
+
+def _view(file: Path, mask: str | None):
+    from dq_datasets import open_dataset
+
+    view = open_dataset(file)
+    return view.mask(mask) if mask else view
+
+
+def info(file: Path = typer.Argument(..., exists=True, dir_okay=False, help="robomimic HDF5 file"),
+         metrics: bool = typer.Option(True, help="also summarise per-episode quality metrics by tier")) -> None:
+    """Dataset summary like robomimic's get_dataset_info, plus quality metrics per tier."""
+    from dq_datasets.hdf5 import RobomimicReader
+
+    console = Console()
+    with RobomimicReader(file) as r:
+        demos = r.demos()
+        lengths = np.array([r.num_samples(d) for d in demos])
+        console.print(f"[bold]{file}[/]: {len(demos)} demos, {int(lengths.sum())} samples")
+        if len(demos):
+            console.print(f"trajectory length: mean {lengths.mean():.1f}, std {lengths.std():.1f}, "
+                          f"min {lengths.min()}, max {lengths.max()}")
+            d0 = demos[0]
+            obs = ", ".join(f"{k}{tuple(r.dataset(d0, 'obs/' + k).shape[1:])}" for k in r.obs_keys(d0))
+            console.print(f"obs keys: {obs}")
+            acts = r.array(d0, "actions")
+            other = [f for f in r.fields(d0) if not f.startswith(("obs/", "next_obs/"))]
+            console.print(f"action dim {acts.shape[1]}; other fields: {', '.join(other)}")
+        env = r.env_args
+        console.print(f"env: {env['env_name']} (robosuite {env.get('env_version')}, type {env.get('type')})"
+                      if env else "env: no @env_args")
+        keys = Table("filter key", "demos")
+        for k in r.filter_keys():
+            keys.add_row(k, str(len(r.mask(k))))
+        console.print(keys)
+    if metrics and len(demos):
+        _tier_summary(console, _view(file, None).table(metrics=True))
+
+
+def _tier_summary(console: Console, t) -> None:
+    table = Table("metric", *[str(g) for g in _groups(t)], title="mean per tier")
+    for m in SUMMARY_METRICS:
+        if m in t.columns:
+            row = [f"{np.nanmean(t[m][t['_group'] == g].astype(float)):.3g}" for g in _groups(t)]
+            table.add_row(m, *row)
+    console.print(table)
+
+
+def _groups(t) -> list[str]:
+    t["_group"] = t["tier"].fillna("all").astype(str) if "tier" in t.columns else "all"
+    return sorted(t["_group"].unique())
+
+
+def metrics(file: Path = typer.Argument(..., exists=True, dir_okay=False),
+            mask: str = typer.Option(None, help="only the demos of this filter key"),
+            as_json: bool = typer.Option(False, "--json", help="machine-readable output"),
+            dtw: bool = typer.Option(False, help="also the DTW matrix summaries (slower)")) -> None:
+    """Per-episode metrics and dataset-wide metrics (coverage, diversity, consistency)."""
+    from dq_datasets.metrics import dataset_metrics, episode_dtw_matrix, operator_dtw_summary
+
+    view = _view(file, mask)
+    t = view.table(metrics=True)
+    ds = dataset_metrics(view.episodes())
+    out = {"file": str(file), "mask": mask, "episodes": len(view), "dataset": _plain(ds)}
+    if dtw:
+        mat, _ = episode_dtw_matrix(view.episodes(keys=["robot0_joint_pos"]))
+        ops = t["operator"].fillna("unknown").tolist()
+        out["dtw"] = _plain(operator_dtw_summary(mat.to_numpy(), ops))
+    if as_json:
+        out["per_episode"] = json.loads(t.drop(columns=["source"]).to_json(orient="index"))
+        typer.echo(json.dumps(out, indent=2, default=str))
+        return
+    console = Console()
+    console.print(f"[bold]{file}[/] {('mask ' + mask) if mask else ''}: {len(view)} episodes")
+    _tier_summary(console, t)
+    console.print_json(json.dumps(out["dataset"], default=str))
+    if dtw:
+        console.print_json(json.dumps(out["dtw"], default=str))
+
+
+def _plain(x):
+    """Dataclasses / numpy values -> JSON-able (NaN -> None)."""
+    import dataclasses
+
+    import pandas as pd
+
+    if isinstance(x, pd.DataFrame):
+        return _plain(x.to_dict(orient="index"))
+    if dataclasses.is_dataclass(x):
+        return {f.name: _plain(getattr(x, f.name)) for f in dataclasses.fields(x)}
+    if isinstance(x, dict):
+        return {str(k): _plain(v) for k, v in x.items()}
+    if isinstance(x, (list, tuple)):
+        return [_plain(v) for v in x]
+    if isinstance(x, np.ndarray):
+        return _plain(x.tolist())
+    if isinstance(x, (np.floating, float)):
+        return None if math.isnan(float(x)) else float(x)
+    if isinstance(x, np.integer):
+        return int(x)
+    return x
+
+
+def filter_(file: Path = typer.Argument(..., exists=True, dir_okay=False),
+            by: str = typer.Option(..., help="shortest, longest, smoothest, most_gripper_changes, random, ..."),
+            n: int = typer.Option(100, min=0, help="episodes to select"),
+            name: str = typer.Option(None, help="filter key to write [default: <by>_<n>]"),
+            mask: str = typer.Option(None, help="select within this filter key only"),
+            seed: int = typer.Option(0, help="seed for random"),
+            overwrite: bool = typer.Option(False, help="replace an existing filter key")) -> None:
+    """Select episodes with one of the study's filters and write them as a robomimic filter key."""
+    from dq_datasets.filters import apply_filter
+
+    chosen = apply_filter(_view(file, mask), by, n, seed=seed)
+    key = name or f"{by}_{n}"
+    chosen.to_mask(key, overwrite=overwrite)
+    t = chosen.table()
+    tiers = t["tier"].value_counts().to_dict() if "tier" in t.columns else {}
+    typer.echo(f"wrote filter key {key!r} ({len(chosen)} demos) to {file}; tiers: {tiers}")
+    typer.echo(f"robomimic: config.train.hdf5_filter_key = {key!r}")
