@@ -1,6 +1,13 @@
-"""``dq demo``: the main job on the embedded default - make the env, roll out, report."""
+"""``dq demo``: the main job on the embedded default data, and ``dq rollout``: a quick env check.
+
+``dq demo`` collects a small MH-like Square set from the scripted operators (a few demos per
+operator), reports its quality metrics per tier, writes a study filter as a robomimic filter key,
+and exports the set to LeRobot v3.0 when the exporter is available.
+"""
 
 from __future__ import annotations
+
+from pathlib import Path
 
 import numpy as np
 import typer
@@ -9,12 +16,48 @@ from rich.table import Table
 
 
 def demo(
+    out: Path = typer.Option(Path("datasets/demo_square_mh.hdf5"), help="where the demo set goes"),
+    episodes_per_operator: int = typer.Option(2, min=1, help="successful demos per operator"),
+    workers: int = typer.Option(2, min=1, help="collection worker processes"),
+    seed: int = typer.Option(0, help="dataset seed"),
+) -> None:
+    """Collect a small MH-like set -> report quality per tier -> filter key -> LeRobot export."""
+    from dq_cli.collect import collect
+    from dq_cli.inspect_ import _tier_summary
+    from dq_datasets import open_dataset
+    from dq_datasets.filters import apply_filter
+
+    console = Console()
+    console.rule("1. collect (scripted operators of graded skill)")
+    collect(preset="square-mh", out=out, workers=workers, seed=seed, episodes_per_operator=episodes_per_operator)
+    console.rule("2. report (seed 000 / 001 metrics, mean per tier)")
+    view = open_dataset(out)
+    _tier_summary(console, view.table(metrics=True))
+    console.rule("3. curate (study filter -> robomimic filter key)")
+    n = max(1, len(view) // 3)
+    chosen = apply_filter(view, "shortest", n)
+    chosen.to_mask(f"shortest_{n}", overwrite=True)
+    tiers = chosen.table()["tier"].value_counts().to_dict()
+    console.print(f"filter key 'shortest_{n}' written to {out}: tiers {tiers} "
+                  f"(robomimic: config.train.hdf5_filter_key = 'shortest_{n}')")
+    console.rule("4. export")
+    try:
+        from dq_datasets.lerobot import export_lerobot
+    except ImportError:
+        console.print("LeRobot exporter not available in this version")
+        return
+    target = out.with_name(out.stem + "_lerobot")
+    export_lerobot(out, target, overwrite=True)
+    console.print(f"LeRobot v3.0 dataset: {target}")
+
+
+def rollout(
     env_id: str = typer.Option("DQ/Square-v0", help="environment id"),
     episodes: int = typer.Option(2, min=1, help="episodes to roll out"),
     steps: int = typer.Option(60, min=1, help="steps per episode"),
     seed: int = typer.Option(0, help="reset seed of the first episode"),
 ) -> None:
-    """Make the environment, run a random-action rollout and print what happened."""
+    """Make an environment, run a random-action rollout and print what happened."""
     import gymnasium as gym
 
     import dq_envs  # noqa: F401
@@ -22,14 +65,11 @@ def demo(
     console = Console()
     env = gym.make(env_id, max_episode_steps=steps)
     console.print(f"[bold]{env_id}[/]: {env.unwrapped.task.robosuite_env}, action {env.action_space}")
-    console.print("observation keys: " + ", ".join(f"{k}{v.shape}" for k, v in env.observation_space.items()))
-    table = Table("episode", "seed", "steps", "return", "max stage", "success", "nut/object moved (m)")
+    table = Table("episode", "seed", "steps", "return", "max stage", "success")
     rng = np.random.default_rng(seed)
     for ep in range(episodes):
         obs, info = env.reset(seed=seed + ep)
-        start = obs["object"].copy()
-        total, max_stage, success, n = 0.0, info["task_stage"], False, 0
-        done = False
+        total, max_stage, success, n, done = 0.0, info["task_stage"], False, 0, False
         while not done:
             obs, reward, terminated, truncated, info = env.step(rng.uniform(-1, 1, 7))
             total += reward
@@ -37,7 +77,6 @@ def demo(
             max_stage = max(max_stage, info["task_stage"])
             success |= info["is_success"]
             done = terminated or truncated
-        moved = float(np.linalg.norm(obs["object"][-7:-4] - start[-7:-4]))
-        table.add_row(str(ep), str(seed + ep), str(n), f"{total:.1f}", str(max_stage), str(success), f"{moved:.3f}")
+        table.add_row(str(ep), str(seed + ep), str(n), f"{total:.1f}", str(max_stage), str(success))
     env.close()
     console.print(table)

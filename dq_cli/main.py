@@ -21,6 +21,7 @@ def _root() -> None:
 
 
 app.command("demo")(demo.demo)
+app.command("rollout")(demo.rollout)
 app.command("collect")(collect.collect)
 app.command("info")(inspect_.info)
 app.command("metrics")(inspect_.metrics)
