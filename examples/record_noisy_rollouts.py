@@ -21,14 +21,24 @@ from dq_datasets.hdf5 import RobomimicWriter
 from dq_wrappers import ActionNoise, RecordEpisodes, SuccessOnly
 
 
+class RandomPolicy:
+    def __init__(self, seed: int) -> None:
+        self.rng, self.done = np.random.default_rng(seed), False
+
+    def reset(self) -> None:
+        pass
+
+    def act(self) -> np.ndarray:
+        return self.rng.uniform(-1.0, 1.0, 7)
+
+
 def make_policy(env: gym.Env, kind: str, seed: int):
-    rng = np.random.default_rng(seed)
+    """Anything with ``reset()``, ``act()`` and ``done`` works here (a trained policy, too)."""
     if kind == "random":
-        return (lambda obs: rng.uniform(-1.0, 1.0, 7)), (lambda: None)
+        return RandomPolicy(seed)
     from dq_envs.operators import SquareExpert, sample_operator
 
-    expert = SquareExpert(env.unwrapped.robosuite_env, sample_operator("proficient", seed), rng)
-    return (lambda obs: expert.act()), expert.reset
+    return SquareExpert(env.unwrapped.robosuite_env, sample_operator("proficient", seed), np.random.default_rng(seed))
 
 
 def main() -> None:
@@ -44,19 +54,19 @@ def main() -> None:
 
     base = gym.make("DQ/Square-v0", max_episode_steps=args.steps)
     env = RecordEpisodes(ActionNoise(base, sigma=args.sigma), metadata={"policy_id": args.policy, "sigma": args.sigma})
-    policy, policy_reset = make_policy(base, args.policy, args.seed)
+    policy = make_policy(base, args.policy, args.seed)
     args.out.parent.mkdir(parents=True, exist_ok=True)
     with RobomimicWriter(args.out, env.env_args, mode="a" if args.out.exists() else "x") as writer:
         sink = writer if args.keep_all else SuccessOnly(writer)
         env.sink = sink
         for ep in range(args.episodes):
-            obs, _ = env.reset(seed=args.seed + ep)
-            policy_reset()
+            env.reset(seed=args.seed + ep)
+            policy.reset()
             done = False
-            while not done:
-                obs, _, terminated, truncated, _ = env.step(policy(obs))
-                done = terminated or truncated
-    env.close()
+            while not done:  # the expert is done a few steps after releasing the nut
+                _, _, terminated, truncated, _ = env.step(policy.act())
+                done = terminated or truncated or policy.done
+        env.close()  # hands the last episode to the sink: before the writer closes
     if isinstance(sink, SuccessOnly):
         print(f"kept {sink.kept}, dropped {sink.dropped}, rollout success rate {sink.success_rate:.2f}")
     print(f"wrote {args.out}")

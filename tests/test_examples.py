@@ -11,3 +11,20 @@ def test_rollout_example(python_exe, project_root, subprocess_env):
         capture_output=True, text=True, env=subprocess_env, check=True, timeout=300,
     )
     assert "50 steps" in out.stdout
+
+
+def test_record_noisy_rollouts_example(python_exe, project_root, subprocess_env, tmp_path):
+    out_file = tmp_path / "noisy.hdf5"
+    out = subprocess.run(
+        [python_exe, str(project_root / "examples" / "record_noisy_rollouts.py"),
+         "--out", str(out_file), "--episodes", "2", "--sigma", "0.05"],
+        capture_output=True, text=True, env=subprocess_env, check=True, timeout=600,
+    )
+    assert "kept 2, dropped 0" in out.stdout, out.stdout + out.stderr
+    from dq_datasets.hdf5 import RobomimicReader
+
+    with RobomimicReader(out_file) as r:
+        assert len(r.demos()) == 2
+        ep = r.episode("demo_0")
+        assert ep.successes[-1] and r.metadata("demo_0")["sigma"] == 0.05
+        assert abs(ep.executed_actions - ep.actions)[:, :6].max() > 0
