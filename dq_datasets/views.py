@@ -68,7 +68,7 @@ def _base_table(path: Path) -> pd.DataFrame:
                 m = r.metadata(demo)
                 rows.append({
                     "demo": demo,
-                    "length": r.num_samples(demo),
+                    "length": r.num_samples(demo, check=False),  # attributes only: fast
                     "operator": m.get("operator"),
                     "tier": m.get("tier"),
                     "success": m.get("success"),

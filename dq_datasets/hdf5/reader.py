@@ -206,9 +206,21 @@ class RobomimicReader:
             self._checked[demo] = int(n or 0)  # no problems: n is the length of actions
         return grp, self._checked[demo]
 
-    def num_samples(self, demo: str) -> int:
-        """Steps in ``demo`` (the length of ``actions``, checked against ``@num_samples``)."""
-        return self._checked_group(demo)[1]
+    def num_samples(self, demo: str, *, check: bool = True) -> int:
+        """Steps in ``demo`` (the length of ``actions``, checked against ``@num_samples``).
+
+        ``check=False`` skips the structure check of the demo (about 3 ms: every array is
+        visited) and returns ``@num_samples``, or the length of ``actions`` without it; reading
+        the demo's arrays later still checks it.
+        """
+        if check or demo in self._checked:
+            return self._checked_group(demo)[1]
+        grp = self._group(demo)
+        if "num_samples" in grp.attrs:
+            return int(grp.attrs["num_samples"])
+        if "actions" not in grp:
+            raise self._malformed("no 'actions' dataset", demo, "actions")
+        return int(grp["actions"].shape[0])
 
     def model_file(self, demo: str) -> str | None:
         """``@model_file`` (MJCF XML) of ``demo``, or ``None`` when absent."""
