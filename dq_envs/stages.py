@@ -51,7 +51,13 @@ def _grip_site(env: Any) -> np.ndarray:
     return env.sim.data.site_xpos[robot.eef_site_id["right"]]
 
 
-def _grasped(env: Any, geoms: Any) -> bool:
+GRASP_REACH = 0.08  # m: beyond this the fingers cannot touch the object; skip the contact scan
+
+
+def _grasped(env: Any, geoms: Any, distance: float) -> bool:
+    # robosuite's contact scan is a Python loop over all contacts: only run it when it can be true
+    if distance > GRASP_REACH:
+        return False
     return bool(env._check_grasp(gripper=env.robots[0].gripper, object_geoms=geoms))
 
 
@@ -63,11 +69,12 @@ def square_stage(env: Any) -> int:
     peg_pos = env.sim.data.body_xpos[env.peg1_body_id]
     if np.all(np.abs(nut_pos[:2] - peg_pos[:2]) < SQUARE_OVER_PEG_XY) and nut_pos[2] < SQUARE_OVER_PEG_Z:
         return 3
-    grasped = _grasped(env, nut.contact_geoms)
+    handle = env.sim.data.site_xpos[env.sim.model.site_name2id(nut.important_sites["handle"])]
+    to_handle = float(np.linalg.norm(_grip_site(env) - handle))
+    grasped = _grasped(env, nut.contact_geoms, to_handle)
     if grasped and nut_pos[2] > SQUARE_LIFTED_Z:
         return 2
-    handle = env.sim.data.site_xpos[env.sim.model.site_name2id(nut.important_sites["handle"])]
-    if grasped or np.linalg.norm(_grip_site(env) - handle) < NEAR:
+    if grasped or to_handle < NEAR:
         return 1
     return 0
 
@@ -76,12 +83,13 @@ def lift_stage(env: Any) -> int:
     if env._check_success():
         return 4
     cube_pos = env.sim.data.body_xpos[env.cube_body_id]
-    grasped = _grasped(env, env.cube)
+    to_cube = float(np.linalg.norm(_grip_site(env) - cube_pos))
+    grasped = _grasped(env, env.cube, to_cube)
     if grasped and cube_pos[2] > LIFT_LIFTED_Z:
         return 3
     if grasped:
         return 2
-    if np.linalg.norm(_grip_site(env) - cube_pos) < NEAR:
+    if to_cube < NEAR:
         return 1
     return 0
 
@@ -94,10 +102,11 @@ def can_stage(env: Any) -> int:
     lo, hi = _bin_quarter(env, env.object_id)
     if np.all(can_pos[:2] > lo) and np.all(can_pos[:2] < hi):
         return 3
-    grasped = _grasped(env, obj)
+    to_can = float(np.linalg.norm(_grip_site(env) - can_pos))
+    grasped = _grasped(env, obj, to_can)
     if grasped and can_pos[2] > CAN_LIFTED_Z:
         return 2
-    if grasped or np.linalg.norm(_grip_site(env) - can_pos) < NEAR:
+    if grasped or to_can < NEAR:
         return 1
     return 0
 
