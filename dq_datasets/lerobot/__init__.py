@@ -1,0 +1,23 @@
+"""LeRobot v3.0 datasets: :func:`export_lerobot` (robomimic HDF5 -> LeRobot folder) and
+:func:`import_lerobot` (back), written and read with pyarrow (LeRobot itself is not needed).
+
+Format facts: ``shared/FORMATS.md``. What LeRobot has no field for travels in a sidecar under
+``meta/dq/`` (:mod:`.sidecar`), so HDF5 -> LeRobot -> HDF5 is exact for files DQ writes.
+``tools/lerobot_check.sh`` checks exports with LeRobot 0.4.4's own reader.
+"""
+
+from dq_datasets.lerobot.export import DEFAULT_STATE_KEYS, ExportResult, export_lerobot
+from dq_datasets.lerobot.import_ import ImportReport, import_lerobot
+from dq_datasets.lerobot.layout import UnsafePathError, UnsupportedVersionError
+from dq_datasets.lerobot.read import LeRobotSource
+
+__all__ = [
+    "export_lerobot",
+    "ExportResult",
+    "DEFAULT_STATE_KEYS",
+    "import_lerobot",
+    "ImportReport",
+    "LeRobotSource",
+    "UnsupportedVersionError",
+    "UnsafePathError",
+]

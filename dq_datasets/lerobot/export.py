@@ -1,0 +1,445 @@
+"""Export a robomimic HDF5 file (or a selection of its demos) as a LeRobot v3.0 dataset.
+
+Written directly with pyarrow (no LeRobot needed, no per-frame loop): each demo is read once
+(low-level h5py, contiguous datasets by file offset), turned into whole-episode columns, and
+buffered into row groups of the current ``data/chunk-XXX/file-YYY.parquet``; a new file starts
+when the next episode would pass ``data_files_size_in_mb`` (uncompressed Arrow size, so files
+on disk stay below it), a new chunk folder after ``chunks_size`` files. Per-episode stats come
+from one padded sort over all episodes. Float features are float64 by default (exact; LeRobot's
+reader returns float32 tensors either way).
+
+What LeRobot has no field for goes to the sidecar (:mod:`.sidecar`), so
+:func:`~dq_datasets.lerobot.import_.import_lerobot` rebuilds the file exactly. The output
+appears at ``out_dir`` only when complete (:func:`.atomic.atomic_path`).
+
+Example (a real file round trip lives in the tests):
+
+>>> import tempfile, os, numpy as np
+>>> from dq_datasets.hdf5 import RobomimicWriter
+>>> from dq_datasets.schema import EpisodeRecord
+>>> ep = EpisodeRecord(obs={"robot0_eef_pos": np.zeros((4, 3))}, actions=np.zeros((4, 7)),
+...                    rewards=np.zeros(4), dones=np.array([0, 0, 0, 1]))
+>>> with tempfile.TemporaryDirectory() as d:
+...     with RobomimicWriter(os.path.join(d, "a.hdf5"), {"env_name": "Lift", "env_kwargs": {"control_freq": 20}}) as w:
+...         _ = w.add_episode(ep)
+...     r = export_lerobot(os.path.join(d, "a.hdf5"), os.path.join(d, "out"), state_keys=["robot0_eef_pos"])
+...     r.episodes, r.frames, sorted(os.listdir(os.path.join(d, "out", "meta")))
+(1, 4, ['dq', 'episodes', 'info.json', 'stats.json', 'tasks.parquet'])
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import time
+from collections.abc import Sequence
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any, Literal
+
+import h5py
+import numpy as np
+import pyarrow as pa
+import pyarrow.parquet as pq
+
+from dq_datasets.hdf5 import RobomimicReader
+from dq_datasets.hdf5.layout import decode_attrs, open_h5
+from dq_datasets.lerobot import sidecar as sc
+from dq_datasets.lerobot.atomic import atomic_path
+from dq_datasets.lerobot.layout import CODEBASE_VERSION, DATA_PATH, DEFAULT_CHUNKS_SIZE, DEFAULT_DATA_FILE_MB, DEFAULT_VIDEO_FILE_MB, INFO_PATH, STATS_PATH, column
+from dq_datasets.lerobot.plan import DEFAULT_STATE_KEYS, ENV_STATE_KEY, Plan, make_plan
+from dq_datasets.lerobot.stats import (
+    aggregate_stats, episodes_stats_matrix, image_stats, merged_stats_matrix, split_stats, stack_columns, stats_to_json,
+)
+from dq_datasets.lerobot.write import DataFiles, list_column, png_column, write_episodes, write_tasks
+from dq_datasets.schema import MalformedDatasetError
+
+__all__ = ["export_lerobot", "ExportResult", "DEFAULT_STATE_KEYS"]
+
+_EPISODE_SCHEMA = pa.schema([
+    ("episode_index", pa.int64()), ("tasks", pa.list_(pa.string())), ("length", pa.int64()), ("data/chunk_index", pa.int64()),
+    ("data/file_index", pa.int64()), ("dataset_from_index", pa.int64()), ("dataset_to_index", pa.int64()),
+])
+
+
+# Demo attributes the export does not carry (the importer's writer recreates them).
+_UNUSED_ATTRS = frozenset({"num_samples", "dq_complete"})
+
+
+@dataclass(frozen=True)
+class ExportResult:
+    """What :func:`export_lerobot` wrote."""
+
+    path: Path
+    episodes: int
+    frames: int
+    data_files: int
+    features: list[str]
+    sidecar_columns: list[str]
+    notes: list[str]
+    seconds: float
+
+    @property
+    def frames_per_s(self) -> float:
+        return self.frames / self.seconds if self.seconds > 0 else float("inf")
+
+
+class _H5Reads:
+    """Read whole datasets with h5py's low-level API: about 3x less overhead per dataset than ``ds[()]``.
+
+    The dtype of each (group, name) is looked up once; later reads compare the HDF5 type (cheap)
+    and fall back to a full lookup when it differs. Contiguous datasets (DQ's, robomimic's) are
+    read with ``os.preadv`` at their file offset (no HDF5 read call, GIL released); chunked or
+    compressed ones, or files with a user block, through HDF5.
+    """
+
+    def __init__(self, h5: h5py.File) -> None:
+        self._types: dict[str, tuple[h5py.h5t.TypeID, np.dtype, bytes]] = {}
+        self._attr_types: dict[str, tuple[Any, ...]] = {}
+        self._fd = os.open(h5.filename, os.O_RDONLY) if h5.driver == "sec2" and h5.userblock_size == 0 else None
+
+    def close(self) -> None:
+        fd, self._fd = self._fd, None
+        if fd is not None:
+            os.close(fd)
+
+    def __call__(self, gid: h5py.h5g.GroupID, name: str, where: str = "") -> np.ndarray:
+        key = where + name
+        known = self._types.get(key)
+        try:
+            ds = h5py.h5d.open(gid, known[2] if known is not None else name.encode())
+        except KeyError as exc:
+            raise KeyError(key) from exc
+        if known is not None and ds.get_type() == known[0]:
+            dtype = known[1]
+        else:
+            dtype = ds.dtype
+            if known is None:
+                self._types[key] = (ds.get_type(), dtype, name.encode())
+        out = np.empty(ds.get_space().shape, dtype=dtype)
+        fd = self._fd
+        if fd is not None and out.size and dtype.kind in "biuf":
+            offset = ds.get_offset()
+            if offset is not None and os.preadv(fd, [out.data], offset) == out.nbytes:
+                return out  # contiguous: the raw bytes at that offset
+        if out.size:
+            ds.read(h5py.h5s.ALL, h5py.h5s.ALL, out)
+        return out
+
+    def attrs(self, gid: h5py.h5g.GroupID, skip: frozenset[str]) -> dict[str, Any]:
+        """Every attribute of a group but ``skip``, as h5py's ``attrs[name]`` returns it.
+
+        Types are cached by name like datasets (h5py converts each attribute's type anew, about
+        a third of the cost); anything unusual (empty, array-typed) goes through h5py.
+        """
+        out: dict[str, Any] = {}
+        for i in range(h5py.h5a.get_num_attrs(gid)):
+            aid = h5py.h5a.open(gid, index=i)
+            name = aid.name.decode("utf-8", "surrogateescape")
+            if name in skip:
+                continue
+            tid, known = aid.get_type(), self._attr_types.get(name)
+            if known is None or not tid == known[0]:
+                dtype = aid.dtype
+                if aid.shape is None or dtype.subdtype is not None:
+                    out[name] = h5py.AttributeManager(h5py.Group(gid))[name]
+                    continue
+                known = (tid, dtype, h5py.h5t.py_create(dtype), h5py.h5t.check_string_dtype(dtype))
+                self._attr_types[name] = known
+            _, dtype, htype, string = known
+            arr = np.empty(aid.shape, dtype=dtype)
+            aid.read(arr, mtype=htype)
+            if string is not None and string.length is None:  # variable-length: bytes -> str, as h5py does
+                arr = np.array([b.decode("utf-8", "surrogateescape") for b in arr.flat], dtype=dtype).reshape(arr.shape)
+            out[name] = arr[()] if arr.ndim == 0 else arr
+        return out
+
+
+_STATS_BATCH = 64  # episodes per stats batch (bounds the stacked copy; stats come out the same)
+
+
+def _batch_stats(batch: list[list[np.ndarray]]) -> tuple[np.ndarray, np.ndarray]:
+    """Per-episode stats of a batch of episodes: ``(E, 9, D)`` and the stacked ``(D, n)`` rows (segments sorted)."""
+    lengths = np.array([cols[0].shape[0] for cols in batch])
+    x = stack_columns([np.concatenate(parts) for parts in zip(*batch)])
+    return episodes_stats_matrix(x, lengths), x
+
+
+def _same_bytes(a: np.ndarray, b: np.ndarray) -> bool:
+    """Bit-equal (``-0.0 != 0.0``, NaN payloads count), without copying contiguous arrays."""
+    if a.dtype != b.dtype or a.shape != b.shape:
+        return False
+    if a.flags.c_contiguous and b.flags.c_contiguous and a.size:
+        return bool(np.array_equal(a.reshape(-1).view(np.uint8), b.reshape(-1).view(np.uint8)))
+    return a.tobytes() == b.tobytes()
+
+
+class _Exporter:
+    """One export run: reads each demo once (h5py), buffers its columns, collects stats and sidecar entries."""
+
+    def __init__(self, reader: RobomimicReader, h5: h5py.File, plan: Plan, root: Path, limit_mb: float, chunks_size: int):
+        self.r, self.data, self.p, self.root = reader, h5["data"], plan, root
+        self.fdt = np.dtype(plan.float_dtype)
+        self._h5 = _H5Reads(h5)
+        self.files = DataFiles(root, plan.features, plan.steps, limit_mb, chunks_size)
+        self.image_of = {f: k for k, f in plan.image_keys.items()}
+        self.frames = 0
+        self.rows: list[dict[str, Any]] = []
+        self.ep_images: list[dict[str, dict[str, np.ndarray]]] = []
+        self.spec: dict[str, tuple[int, np.dtype]] = {}
+        self.numeric = [n for n in plan.features if n not in self.image_of]
+        self._batch: list[list[np.ndarray]] = []  # numeric columns of episodes not yet in a stats batch
+        self._stats: list[tuple[np.ndarray, np.ndarray]] = []
+        self.model_files: dict[str, int] = {}
+        self.episodes: list[dict[str, Any]] = []
+        self.last_next: dict[str, list[np.ndarray]] = {}
+
+    def _read(self, demo: str) -> tuple[int, dict[str, np.ndarray], dict[str, np.ndarray], dict[str, np.ndarray]]:
+        """``(n, obs, next_obs, fields)`` of ``demo``, checked against the plan (lengths, dtypes, shapes)."""
+        p, path = self.p, str(self.r.path)
+        rd = self._h5
+        gid = h5py.h5g.open(self.data.id, demo.encode())
+        try:
+            fields = {f: rd(gid, f) for f in ("actions", "rewards", "dones")}
+            fields.update({f: rd(gid, f) for f in p.steps if not f.startswith("obs/") and f not in fields and gid.__contains__(f.encode())})
+            obs_id = h5py.h5g.open(gid, b"obs")
+            obs = {k: rd(obs_id, k, "obs/") for k in p.obs_dtypes}
+            nxt = {}
+            if gid.__contains__(b"next_obs"):
+                nxt_id = h5py.h5g.open(gid, b"next_obs")
+                if nxt_id.get_num_objs():
+                    nxt = {k: rd(nxt_id, k, "next_obs/") for k in p.obs_dtypes}
+        except KeyError as exc:
+            raise MalformedDatasetError(path, f"has no {exc.args[0]}: its obs keys differ from the first demo's {sorted(p.obs_dtypes)}",
+                                        demo, str(exc.args[0])) from None
+        n = int(fields["actions"].shape[0])
+        problems = [f"{name}: {a.shape[0]} steps, actions has {n}" for name, a in [*fields.items(), *obs.items(), *nxt.items()] if a.shape[0] != n]
+        problems += [f"obs/{k}: {v.dtype}{list(v.shape[1:])} differs from the first demo's {p.obs_dtypes[k]}{p.obs_shapes[k]}"
+                     for k, v in obs.items() if v.dtype.str != p.obs_dtypes[k] or list(v.shape[1:]) != p.obs_shapes[k]]
+        problems += [f"{f}: dtype {fields[f].dtype} differs from the first demo's {d}" for f, d in p.field_dtypes.items() if fields[f].dtype.str != d]
+        if fields["actions"].ndim != 2 or fields["actions"].shape[1] != p.features["action"]["shape"][0]:
+            problems.append(f"actions: shape {fields['actions'].shape}, the first demo's are (T, {p.features['action']['shape'][0]})")
+        problems += [f"{f}: shape {fields[f].shape}, expected ({n},)" for f in ("rewards", "dones") if fields[f].ndim != 1]
+        if not ((fields["dones"] == 0) | (fields["dones"] == 1)).all():
+            problems.append("dones: values must be 0/1 to become LeRobot's next.done")
+        if n == 0:
+            problems.append("empty demo (0 steps)")
+        if problems:
+            raise MalformedDatasetError(path, "; ".join(problems), demo)
+        return n, obs, nxt, fields
+
+    def read(self, ep: int, demo: str) -> tuple[Any, ...]:
+        """Everything of ``demo`` from the HDF5 file."""
+        n, obs, nxt, fields = self._read(demo)
+        attrs = self._h5.attrs(h5py.h5g.open(self.data.id, demo.encode()), _UNUSED_ATTRS)
+        seed, mf = attrs.get("seed"), attrs.get("model_file")
+        entry: dict[str, Any] = {"demo": demo, "length": n, "seed": None if seed is None else int(seed),
+                                 "metadata": decode_attrs(attrs, str(self.r.path), demo)}  # type: ignore[arg-type]
+        if isinstance(mf, bytes):
+            mf = mf.decode("utf-8")
+        entry["model_file"] = None if mf is None else self.model_files.setdefault(str(mf), len(self.model_files))
+        start = self.frames
+        self.frames += n
+        return ep, start, n, obs, nxt, fields, entry
+
+    def process(self, ep: int, start: int, n: int, obs: dict[str, np.ndarray], nxt: dict[str, np.ndarray],
+                fields: dict[str, np.ndarray], entry: dict[str, Any]) -> None:
+        """Columns, stats and sidecar rows of one episode read by :meth:`read` (episodes in order)."""
+        p = self.p
+        cols: dict[str, Any] = {}
+        if p.state_keys:
+            cols["observation.state"] = np.concatenate([obs[k].reshape(n, -1) for k in p.state_keys], axis=1).astype(self.fdt)
+        if p.env_state_key is not None:
+            cols["observation.environment_state"] = obs[p.env_state_key].astype(self.fdt)
+        cols["action"] = fields["actions"].astype(self.fdt)
+        cols["next.reward"] = fields["rewards"].astype(self.fdt)
+        cols["next.done"] = fields["dones"].astype(bool)
+        cols["timestamp"] = (np.arange(n) / p.fps).astype(np.float32)
+        cols["frame_index"] = np.arange(n, dtype=np.int64)
+        cols["episode_index"] = np.full(n, ep, dtype=np.int64)
+        cols["index"] = np.arange(start, start + n, dtype=np.int64)
+        cols["task_index"] = np.zeros(n, dtype=np.int64)
+        if not self.spec:
+            self.spec = {name: (int(np.prod(cols[name].shape[1:], dtype=int)), cols[name].dtype) for name in self.numeric}
+        nbytes = sum(v.nbytes for v in cols.values())
+        images = {}
+        for name, key in self.image_of.items():
+            cols[name] = png_column(obs[key])
+            images[name] = image_stats(obs[key])
+            nbytes += cols[name].nbytes
+        self.ep_images.append(images)
+        self._batch.append([cols[name] for name in self.numeric])
+        if len(self._batch) >= _STATS_BATCH:
+            self._submit_stats()
+        steps = self._steps(ep, n, obs, nxt, fields, entry)
+        chunk, file = self.files.add(cols, steps, nbytes + (sum(getattr(v, "nbytes", 8) for v in steps.values()) if steps else 0))
+        self.episodes.append(entry)
+        self.rows.append({"episode_index": ep, "tasks": [p.task], "length": n, "data/chunk_index": chunk, "data/file_index": file,
+                          "dataset_from_index": start, "dataset_to_index": start + n})
+
+    def _submit_stats(self) -> None:
+        if self._batch:
+            batch, self._batch = self._batch, []
+            self._stats.append(_batch_stats(batch))
+
+    def run(self, demos: Sequence[str]) -> None:
+        """Export ``demos`` in order. (Threads measured slower: the reads hold the GIL in short h5py calls.)"""
+        for ep, demo in enumerate(demos):
+            self.process(*self.read(ep, demo))
+
+    def _steps(self, ep: int, n: int, obs: dict[str, np.ndarray], nxt: dict[str, np.ndarray], fields: dict[str, np.ndarray],
+               entry: dict[str, Any]) -> dict[str, Any] | None:
+        p = self.p
+        entry["next_obs"] = None
+        if nxt:
+            shifted = all(_same_bytes(nxt[k][:-1], obs[k][1:]) for k in nxt)
+            entry["next_obs"] = "shift" if shifted else "full"
+            for k, v in nxt.items():
+                self.last_next.setdefault(k, []).append(v[-1])
+            if not shifted:  # rare: next_obs is not obs shifted by one; keep it whole
+                path = self.root / sc.SIDECAR_DIR / "next_obs" / f"episode-{ep:06d}.parquet"
+                path.parent.mkdir(parents=True, exist_ok=True)
+                pq.write_table(pa.table({k: column(v, list(v.shape[1:]) or [1]) for k, v in nxt.items()}), path)
+        if not p.steps:
+            return None
+        out: dict[str, Any] = {"episode_index": ep}
+        absent = []
+        for name, spec in p.steps.items():
+            values = obs[name[4:]] if name.startswith("obs/") else fields.get(name)
+            if values is None:
+                values = np.zeros((n, *spec["shape"]), dtype=spec["dtype"])
+                absent.append(name)
+            elif values.dtype.str != spec["dtype"] or list(values.shape[1:]) != spec["shape"]:
+                raise MalformedDatasetError(str(self.r.path), f"{values.dtype}{list(values.shape[1:])} differs from the first demo's "
+                                            f"{spec['dtype']}{spec['shape']}", entry["demo"], name)
+            out[name] = values
+        entry["absent"] = absent
+        return out
+
+    def finish(self, masks: dict[str, list[int]], env_args: str | None, data_attrs: dict[str, Any]) -> None:
+        self._submit_stats()
+        self.files.close()
+        p, root = self.p, self.root
+        table = pa.Table.from_pylist(self.rows, schema=_EPISODE_SCHEMA)
+        lengths = np.array([row["length"] for row in self.rows])
+        results = self._stats
+        x = np.concatenate([xb for _, xb in results], axis=1)  # (D, frames), each episode's segment sorted
+        ep_matrix = np.concatenate([m for m, _ in results])
+        per_episode = split_stats(ep_matrix, lengths, self.spec)
+        for name in self.image_of:
+            per_episode[name] = {k: np.stack([e[name][k] for e in self.ep_images]) for k in self.ep_images[0][name]}
+        for name in p.features:
+            for key, values in per_episode[name].items():
+                table = table.append_column(f"stats/{name}/{key}", list_column(values))
+        write_episodes(root, table, self.files.limit / 1024 / 1024, self.files.chunks_size)
+        write_tasks(root, [p.task])
+        total = merged_stats_matrix(x, ep_matrix, lengths)
+        dataset_stats = split_stats(total, np.array([self.frames]), self.spec)
+        dataset_stats.update({name: aggregate_stats([e[name] for e in self.ep_images]) for name in self.image_of})
+        (root / STATS_PATH).write_text(json.dumps(stats_to_json({name: dataset_stats[name] for name in p.features}), indent=4))
+        size_mb = self.files.limit / 1024 / 1024
+        info = {
+            "codebase_version": CODEBASE_VERSION, "robot_type": p.robot_type, "total_episodes": len(self.rows),
+            "total_frames": self.frames, "total_tasks": 1, "chunks_size": self.files.chunks_size,
+            "data_files_size_in_mb": int(size_mb) if float(size_mb).is_integer() else size_mb,
+            "video_files_size_in_mb": DEFAULT_VIDEO_FILE_MB, "fps": p.fps, "splits": {"train": f"0:{len(self.rows)}"},
+            "data_path": DATA_PATH, "video_path": None, "features": p.features,
+        }
+        (root / INFO_PATH).write_text(json.dumps(info, indent=4))
+        self._write_sidecar(masks, env_args, data_attrs)
+
+    def _write_sidecar(self, masks: dict[str, list[int]], env_args: str | None, data_attrs: dict[str, Any]) -> None:
+        p, root = self.p, self.root
+        if self.model_files:
+            sc.write_strings(root / sc.MODEL_FILES_PATH, "model_file", list(self.model_files))
+        last: dict[str, dict[str, Any]] = {}
+        if self.last_next:
+            cols = {"episode_index": pa.array([i for i, e in enumerate(self.episodes) if e["next_obs"]], pa.int64())}
+            for k, rows in self.last_next.items():
+                arr = np.stack(rows)
+                cols[k] = column(arr, list(arr.shape[1:]) or [1])
+                last[k] = {"shape": list(arr.shape[1:]), "dtype": arr.dtype.str}
+            pq.write_table(pa.table(cols), root / sc.LAST_NEXT_OBS_PATH, compression="zstd")
+        layout = {
+            "state": {k: list(v) for k, v in p.state_slices.items()}, "environment_state": p.env_state_key,
+            "images": p.image_keys, "obs_dtypes": p.obs_dtypes, "obs_shapes": p.obs_shapes, "fields": p.field_dtypes,
+        }
+        sc.write_sidecar(root, sc.Sidecar(env_args=env_args, data_attrs=data_attrs, masks=masks, episodes=self.episodes,
+                                          layout=layout, steps=p.steps, last_next_obs=last, source=str(self.r.path)))
+
+
+def _select(reader: RobomimicReader, demos: Sequence[str] | None, mask: str | None) -> list[str]:
+    if demos is None:
+        selected = reader.demos()
+    else:
+        selected = [str(d) for d in demos]
+        missing = [d for d in selected if d not in reader]
+        if missing:
+            raise KeyError(f"{reader.path}: demos not in the file: {missing[:10]}")
+        if len(set(selected)) != len(selected):
+            raise ValueError(f"demos listed more than once: {sorted({d for d in selected if selected.count(d) > 1})[:10]}")
+    if mask is not None:
+        keep = set(reader.mask(mask))
+        selected = [d for d in selected if d in keep]
+    return selected
+
+
+def _raw_data_attrs(h5: h5py.File) -> tuple[str | None, dict[str, Any]]:
+    attrs = h5["data"].attrs
+    env = attrs.get("env_args")
+    env_raw = env.decode("utf-8") if isinstance(env, bytes) else (None if env is None else str(env))
+    return env_raw, {k: sc.encode_attr(attrs[k]) for k in attrs.keys() if k not in ("total", "env_args")}
+
+
+def export_lerobot(
+    source_path: str | Path,
+    out_dir: str | Path,
+    demos: Sequence[str] | None = None,
+    *,
+    mask: str | None = None,
+    state_keys: Sequence[str] = DEFAULT_STATE_KEYS,
+    env_state_key: str | None = ENV_STATE_KEY,
+    task: str | None = None,
+    fps: int | None = None,
+    precision: Literal["float64", "float32"] = "float64",
+    images: bool = True,
+    robot_type: str | None = None,
+    overwrite: bool = False,
+    data_files_size_in_mb: float = DEFAULT_DATA_FILE_MB,
+    chunks_size: int = DEFAULT_CHUNKS_SIZE,
+) -> ExportResult:
+    """Write demos of ``source_path`` as a LeRobot v3.0 dataset at ``out_dir``; return what was written.
+
+    ``demos`` (a view's selection, in its order) defaults to every demo; ``mask`` keeps only the
+    demos of that filter key. ``observation.state`` concatenates ``state_keys`` (per-element
+    ``names``); ``observation.environment_state`` is ``env_state_key`` when the file has it;
+    uint8 ``(H, W, 3)`` observations become PNG image features unless ``images=False`` (video is
+    not implemented). ``fps`` defaults to ``env_kwargs.control_freq``; ``task`` to a sentence for
+    the env. Every other field travels in the sidecar. Raises ``FileExistsError`` if ``out_dir``
+    exists (unless ``overwrite``) and the dataset layer's typed errors for bad input; nothing is
+    left at ``out_dir`` on failure.
+    """
+    t0 = time.perf_counter()
+    if chunks_size < 1 or data_files_size_in_mb <= 0:
+        raise ValueError(f"chunks_size ({chunks_size}) and data_files_size_in_mb ({data_files_size_in_mb}) must be positive")
+    out = Path(out_dir)
+    with RobomimicReader(source_path) as reader, open_h5(reader.path, "r") as h5:
+        selected = _select(reader, demos, mask)
+        plan = make_plan(reader, h5, selected, state_keys=state_keys, env_state_key=env_state_key, task=task, fps=fps,
+                         precision=precision, images=images, robot_type=robot_type)
+        position = {d: i for i, d in enumerate(selected)}
+        masks = {k: [position[d] for d in reader.mask(k) if d in position] for k in reader.filter_keys()}
+        env_raw, data_attrs = _raw_data_attrs(h5)
+        with atomic_path(out, is_dir=True, overwrite=overwrite) as tmp:
+            (tmp / "meta").mkdir()
+            job = _Exporter(reader, h5, plan, tmp, data_files_size_in_mb, chunks_size)
+            try:
+                job.run(selected)
+                job.finish(masks, env_raw, data_attrs)
+            except BaseException:
+                job.files.abort()
+                raise
+            finally:
+                job._h5.close()
+    return ExportResult(out, len(selected), job.frames, job.files.count, list(plan.features), list(plan.steps),
+                        plan.notes, time.perf_counter() - t0)

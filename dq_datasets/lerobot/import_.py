@@ -1,0 +1,264 @@
+"""Convert a LeRobot v3.0 dataset folder back to a robomimic HDF5 file.
+
+With DQ's sidecar (datasets :func:`~dq_datasets.lerobot.export.export_lerobot` wrote) the
+result is the source file again: same demo names, arrays bit-equal, same filter keys,
+``env_args`` and ``/data`` attributes. Without one (a dataset LeRobot wrote) it keeps what
+LeRobot has and :attr:`ImportReport.lacks` says what robomimic would want and LeRobot never
+stored: ``observation.*`` features become ``obs/<name>`` (``observation.state`` ->
+``obs/state``, ``observation.images.top`` -> ``obs/top_image``), ``action`` -> ``actions``,
+``next.reward``/``next.done`` -> ``rewards``/``dones``, ``next.success`` -> ``successes``,
+``splits`` -> filter keys, tasks -> each demo's ``task`` metadata.
+
+The folder is checked first (:class:`~dq_datasets.lerobot.read.LeRobotSource`); the HDF5 file
+appears at ``out_path`` only when complete.
+"""
+
+from __future__ import annotations
+
+import io
+import json
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import h5py
+import numpy as np
+import pyarrow as pa
+
+from dq_datasets.hdf5 import RobomimicWriter
+from dq_datasets.hdf5.masks import write_mask
+from dq_datasets.lerobot import sidecar as sc
+from dq_datasets.lerobot.atomic import atomic_path
+from dq_datasets.lerobot.layout import DEFAULT_FEATURES, column_to_numpy, format_path
+from dq_datasets.lerobot.read import EpisodeSpan, LeRobotSource, read_parquet
+from dq_datasets.schema import EpisodeRecord, MalformedDatasetError
+
+__all__ = ["import_lerobot", "ImportReport"]
+
+
+@dataclass
+class ImportReport:
+    """What :func:`import_lerobot` wrote, and what the LeRobot dataset could not provide."""
+
+    path: Path
+    episodes: int
+    frames: int
+    exact: bool  # rebuilt from DQ's sidecar
+    lacks: list[str] = field(default_factory=list)
+    notes: list[str] = field(default_factory=list)
+    seconds: float = 0.0
+
+
+def _images(col: pa.Array) -> np.ndarray:
+    from PIL import Image
+
+    frames = []
+    for blob in col.field("bytes").to_pylist():
+        img = Image.open(io.BytesIO(blob))
+        frames.append(np.asarray(img if img.mode == "RGB" else img.convert("RGB")))
+    return np.stack(frames)
+
+
+def _feature(table: pa.Table, name: str, ft: dict[str, Any]) -> np.ndarray:
+    if ft["dtype"] == "image":
+        col = table.column(name)
+        return _images(col.combine_chunks() if col.num_chunks != 1 else col.chunk(0))
+    return column_to_numpy(table.column(name), ft["shape"])
+
+
+def _obs_name(feature: str) -> str:
+    """``observation.images.top`` -> ``top_image``; ``observation.state`` -> ``state``.
+
+    >>> _obs_name("observation.images.top"), _obs_name("observation.environment_state")
+    ('top_image', 'environment_state')
+    """
+    rest = feature[len("observation."):]
+    if rest.startswith("images."):
+        return rest[len("images."):].replace(".", "_") + "_image"
+    return rest.replace(".", "_")
+
+
+class _Native:
+    """Episodes of a dataset LeRobot wrote (no sidecar)."""
+
+    def __init__(self, src: LeRobotSource, report: ImportReport) -> None:
+        self.src, self.report = src, report
+        feats = src.features
+        if "action" not in feats:
+            raise MalformedDatasetError(str(src.root), "no 'action' feature; robomimic demos need actions", field="meta/info.json:features")
+        self.obs = {n: _obs_name(n) for n, f in feats.items() if n.startswith("observation.") and f["dtype"] not in ("video", "string")}
+        lacks = ["states (MuJoCo states)", "model_file (MJCF XML)", "env_args (robomimic cannot rebuild the env: env_name/type unknown)",
+                 "next_obs (the observation after each episode's last step is not stored)", "demo names (named demo_<episode_index>)",
+                 "filter keys other than LeRobot's splits", "executed (noisy) actions"]
+        for n, f in feats.items():
+            if f["dtype"] == "video":
+                lacks.append(f"{n}: video feature not imported (decoding video is not implemented)")
+        for name in ("next.reward", "next.done"):
+            if name not in feats:
+                lacks.append(f"{name} (written as {'zeros' if name == 'next.reward' else 'done on the last step'})")
+        known = set(self.obs) | set(DEFAULT_FEATURES) | {"action", "next.reward", "next.done", "next.success"}
+        self.skipped = [n for n, f in feats.items() if n not in known and f["dtype"] != "video"]
+        lacks += [f"{n}: no robomimic field, not imported" for n in self.skipped]
+        report.lacks += lacks
+
+    def env_args(self) -> dict[str, Any]:
+        info = self.src.info
+        return {"env_name": None, "env_version": None, "type": None, "env_kwargs": {"control_freq": self.src.fps},
+                "lerobot": {"robot_type": info.get("robot_type"), "codebase_version": info["codebase_version"], "source": str(self.src.root)}}
+
+    def record(self, ep: EpisodeSpan, table: pa.Table, steps: pa.Table | None) -> EpisodeRecord:
+        feats, n = self.src.features, ep.length
+        obs = {key: _feature(table, name, feats[name]) for name, key in self.obs.items()}
+        actions = _feature(table, "action", feats["action"]).reshape(n, -1)
+        rewards = _feature(table, "next.reward", feats["next.reward"]).reshape(n) if "next.reward" in feats else np.zeros(n)
+        dones = (_feature(table, "next.done", feats["next.done"]).reshape(n) if "next.done" in feats
+                 else np.arange(n) == n - 1).astype(np.int64)
+        succ = _feature(table, "next.success", feats["next.success"]).reshape(n) if "next.success" in feats else None
+        task_idx = sorted(set(table.column("task_index").to_numpy().tolist()))
+        tasks = [self.src.tasks.get(i, str(i)) for i in task_idx]
+        meta: dict[str, Any] = {"lerobot_episode_index": ep.index}
+        meta.update({"task": tasks[0]} if len(tasks) == 1 else {"tasks": tasks})
+        return EpisodeRecord(obs=obs, actions=actions, rewards=rewards, dones=dones, successes=succ, metadata=meta)
+
+    def masks(self, names: list[str]) -> dict[str, list[str]]:
+        out = {}
+        for split, spec in (self.src.info.get("splits") or {}).items():
+            try:
+                lo, hi = (int(x) for x in str(spec).split(":"))
+            except ValueError:
+                self.report.notes.append(f"split {split!r}: {spec!r} is not 'a:b', not kept")
+                continue
+            out[str(split).replace("/", "_")] = names[lo:hi]
+        return out
+
+
+class _Exact:
+    """Episodes of a DQ export, rebuilt from the LeRobot features plus the sidecar."""
+
+    def __init__(self, src: LeRobotSource, car: sc.Sidecar) -> None:
+        self.src, self.car, root = src, car, src.root
+        if len(car.episodes) != len(src.episodes) or any(e["length"] != s.length for e, s in zip(car.episodes, src.episodes)):
+            raise MalformedDatasetError(str(root), "the sidecar does not match the episodes (dataset edited after export?); "
+                                        "import without it (use_sidecar=False / --no-sidecar) to keep what LeRobot has", field=sc.SIDECAR_JSON)
+        self.models = sc.read_strings(root / sc.MODEL_FILES_PATH, "model_file", root) if (root / sc.MODEL_FILES_PATH).exists() else []
+        self.last: dict[int, dict[str, np.ndarray]] = {}
+        if car.last_next_obs:
+            table = read_parquet(root / sc.LAST_NEXT_OBS_PATH, root)
+            arrays = {k: column_to_numpy(table.column(k), spec["shape"] or [1]).reshape(-1, *spec["shape"])
+                      for k, spec in car.last_next_obs.items()}
+            for row, ep in enumerate(table.column("episode_index").to_pylist()):
+                self.last[int(ep)] = {k: v[row].astype(car.last_next_obs[k]["dtype"]) for k, v in arrays.items()}
+
+    def env_args(self) -> dict[str, Any] | None:
+        return None if self.car.env_args is None else json.loads(self.car.env_args)
+
+    def steps_table(self, chunk: int, file: int) -> pa.Table | None:
+        if not self.car.steps:
+            return None
+        path = format_path(self.src.root, sc.STEPS_PATH, "sidecar steps", chunk_index=chunk, file_index=file)
+        return read_parquet(path, self.src.root)
+
+    def record(self, ep: EpisodeSpan, table: pa.Table, steps: pa.Table | None) -> EpisodeRecord:
+        car, lay, feats, n = self.car, self.car.layout, self.src.features, ep.length
+        entry = car.episodes[ep.index]
+        dt, shapes = lay["obs_dtypes"], lay["obs_shapes"]
+        obs: dict[str, np.ndarray] = {}
+        if lay["state"]:
+            state = _feature(table, "observation.state", feats["observation.state"])
+            for k, (a, b) in lay["state"].items():
+                obs[k] = state[:, a:b].reshape(n, *shapes[k]).astype(dt[k])
+        env = lay.get("environment_state")
+        if env is not None and env not in obs:
+            obs[env] = _feature(table, "observation.environment_state", feats["observation.environment_state"]).astype(dt[env])
+        for k, name in lay["images"].items():
+            obs[k] = _feature(table, name, feats[name])
+        fields = lay["fields"]
+        rec: dict[str, Any] = {
+            "actions": _feature(table, "action", feats["action"]).astype(fields["actions"]),
+            "rewards": _feature(table, "next.reward", feats["next.reward"]).reshape(n).astype(fields["rewards"]),
+            "dones": _feature(table, "next.done", feats["next.done"]).reshape(n).astype(fields["dones"]),
+        }
+        if steps is not None:
+            row = steps.slice(0, 1).to_pylist()[0] if steps.num_rows == 1 else None
+            if row is None or row["episode_index"] != ep.index:
+                raise MalformedDatasetError(str(self.src.root), f"episode {ep.index}: no row in the sidecar's per-step file", field="meta/dq/steps")
+            for name, spec in car.steps.items():
+                if name in entry.get("absent", []):
+                    continue
+                dtype, shape = np.dtype(spec["dtype"]), (n, *spec["shape"])
+                blob = row[name]
+                if blob is None or len(blob) != dtype.itemsize * int(np.prod(shape)):
+                    raise MalformedDatasetError(str(self.src.root), f"episode {ep.index}: sidecar array has the wrong size", field=f"meta/dq/steps:{name}")
+                values = np.frombuffer(blob, dtype=dtype).reshape(shape).copy()
+                if name.startswith("obs/"):
+                    obs[name[4:]] = values
+                else:
+                    rec[name] = values
+        obs = {k: obs[k] for k in sorted(obs)}
+        next_obs = None
+        if entry.get("next_obs") == "shift":
+            last = self.last[ep.index]
+            next_obs = {k: np.concatenate([v[1:], last[k][None].astype(v.dtype)]) for k, v in obs.items()}
+        elif entry.get("next_obs") == "full":
+            path = self.src.root / sc.SIDECAR_DIR / "next_obs" / f"episode-{ep.index:06d}.parquet"
+            t = read_parquet(path, self.src.root)
+            next_obs = {k: column_to_numpy(t.column(k), list(v.shape[1:]) or [1]).reshape(v.shape).astype(v.dtype) for k, v in obs.items()}
+        mf = entry.get("model_file")
+        return EpisodeRecord(obs=obs, next_obs=next_obs, model_file=None if mf is None else self.models[mf], seed=entry.get("seed"),
+                             metadata=entry.get("metadata") or {}, **rec)
+
+    def masks(self, names: list[str]) -> dict[str, list[str]]:
+        return {k: [names[i] for i in idx] for k, idx in self.car.masks.items()}
+
+
+def _finish(path: Path, written: list[str], names: list[str], masks: dict[str, list[str]], car: sc.Sidecar | None) -> None:
+    """Give demos their names, write filter keys and (from the sidecar) the exact ``/data`` attributes."""
+    with h5py.File(path, "r+") as f:
+        data = f["data"]
+        if written != names:
+            for i, w in enumerate(written):
+                data.move(w, f"dq_tmp_{i}")
+            for i, name in enumerate(names):
+                data.move(f"dq_tmp_{i}", name)
+        for key, demos in masks.items():
+            write_mask(f, key, demos, overwrite=True)
+        if car is not None:
+            for key, enc in car.data_attrs.items():
+                data.attrs[key] = sc.decode_attr(enc)
+            if car.env_args is not None:
+                data.attrs["env_args"] = car.env_args
+            elif "env_args" in data.attrs:  # the source had none; the writer needed a placeholder
+                del data.attrs["env_args"]
+
+
+def import_lerobot(src_dir: str | Path, out_path: str | Path, *, use_sidecar: bool = True, overwrite: bool = False) -> ImportReport:
+    """Convert the LeRobot v3.0 dataset at ``src_dir`` into the robomimic HDF5 file ``out_path``.
+
+    Exact when the folder carries DQ's sidecar (and ``use_sidecar``); otherwise see the module
+    docstring and the returned report's ``lacks``. Bad input raises
+    :class:`~dq_datasets.schema.MalformedDatasetError` (or its subclasses
+    :class:`~dq_datasets.lerobot.layout.UnsupportedVersionError`,
+    :class:`~dq_datasets.lerobot.layout.UnsafePathError`); nothing is left at ``out_path``.
+    """
+    t0 = time.perf_counter()
+    src = LeRobotSource(src_dir)
+    car = sc.read_sidecar(src.root) if use_sidecar else None
+    report = ImportReport(Path(out_path), len(src.episodes), sum(e.length for e in src.episodes), exact=car is not None)
+    conv: _Exact | _Native = _Exact(src, car) if car is not None else _Native(src, report)
+    if car is None and use_sidecar:
+        report.notes.append("no DQ sidecar (meta/dq/sidecar.json): a dataset LeRobot wrote; see lacks")
+    names = [e["demo"] for e in car.episodes] if car is not None else [f"demo_{e.index}" for e in src.episodes]
+    with atomic_path(out_path, is_dir=False, overwrite=overwrite) as tmp:
+        written: list[str] = []
+        with RobomimicWriter(tmp, conv.env_args() or {}, mode="x") as writer:
+            for (chunk, file), path, eps in src.data_files():
+                parts = src.episode_frames(read_parquet(path, src.root), path, eps)
+                steps = conv.steps_table(chunk, file) if isinstance(conv, _Exact) else None
+                rows = {} if steps is None else {int(e): i for i, e in enumerate(steps.column("episode_index").to_pylist())}
+                for ep in eps:
+                    part = None if steps is None else steps.slice(rows.get(ep.index, steps.num_rows), 1)
+                    written.append(writer.add_episode(conv.record(ep, parts[ep.index], part)))
+        _finish(tmp, written, names, conv.masks(names), car)
+    report.seconds = time.perf_counter() - t0
+    return report

@@ -1,0 +1,180 @@
+"""LeRobot v3.0 layout: paths, default features, typed errors and Arrow column helpers.
+
+Facts from ``shared/FORMATS.md`` (checked against LeRobot 0.4.4): a dataset folder holds
+``meta/info.json``, ``meta/stats.json``, ``meta/tasks.parquet``,
+``meta/episodes/chunk-XXX/file-YYY.parquet`` and ``data/chunk-XXX/file-YYY.parquet``; a
+shape-``[1]`` feature is a plain scalar column, a 1-D one a ``fixed_size_list``; image
+features are ``struct<bytes: binary, path: string>`` holding PNG bytes.
+
+DQ's sidecar (what LeRobot has no field for) lives under ``meta/dq/``: see :mod:`.sidecar`.
+"""
+
+from __future__ import annotations
+
+import re
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pyarrow as pa
+
+from dq_datasets.schema import MalformedDatasetError
+
+__all__ = [
+    "CODEBASE_VERSION",
+    "DEFAULT_FEATURES",
+    "STAT_KEYS",
+    "QUANTILES",
+    "INFO_PATH",
+    "STATS_PATH",
+    "TASKS_PATH",
+    "DATA_PATH",
+    "EPISODES_PATH",
+    "VIDEO_PATH",
+    "UnsupportedVersionError",
+    "UnsafePathError",
+    "format_path",
+    "feature_arrow_type",
+    "column",
+    "column_to_numpy",
+    "element_names",
+    "IMAGE_TYPE",
+]
+
+CODEBASE_VERSION = "v3.0"
+INFO_PATH = "meta/info.json"
+STATS_PATH = "meta/stats.json"
+TASKS_PATH = "meta/tasks.parquet"
+CHUNK_FILE = "chunk-{chunk_index:03d}/file-{file_index:03d}"
+DATA_PATH = "data/" + CHUNK_FILE + ".parquet"
+EPISODES_PATH = "meta/episodes/" + CHUNK_FILE + ".parquet"
+VIDEO_PATH = "videos/{video_key}/" + CHUNK_FILE + ".mp4"
+DEFAULT_CHUNKS_SIZE = 1000
+DEFAULT_DATA_FILE_MB = 100
+DEFAULT_VIDEO_FILE_MB = 200
+
+# LeRobot appends these to every dataset's features, in this order.
+DEFAULT_FEATURES: dict[str, dict[str, Any]] = {
+    "timestamp": {"dtype": "float32", "shape": [1], "names": None},
+    "frame_index": {"dtype": "int64", "shape": [1], "names": None},
+    "episode_index": {"dtype": "int64", "shape": [1], "names": None},
+    "index": {"dtype": "int64", "shape": [1], "names": None},
+    "task_index": {"dtype": "int64", "shape": [1], "names": None},
+}
+QUANTILES = (0.01, 0.10, 0.50, 0.90, 0.99)
+STAT_KEYS = ("min", "max", "mean", "std", "count", "q01", "q10", "q50", "q90", "q99")
+IMAGE_TYPE = pa.struct([("bytes", pa.binary()), ("path", pa.string())])
+
+# Per-element names of the robomimic keys this project knows (others get "<key>_<i>").
+_KNOWN_NAMES: dict[str, list[str]] = {
+    "robot0_eef_pos": ["x", "y", "z"],
+    "robot0_eef_quat": ["qx", "qy", "qz", "qw"],
+    "robot0_eef_quat_site": ["qx", "qy", "qz", "qw"],
+    "robot0_gripper_qpos": ["left", "right"],
+    "robot0_gripper_qvel": ["left", "right"],
+    "object": [
+        "nut_to_eef_x", "nut_to_eef_y", "nut_to_eef_z",
+        "nut_to_eef_qx", "nut_to_eef_qy", "nut_to_eef_qz", "nut_to_eef_qw",
+        "nut_x", "nut_y", "nut_z", "nut_qx", "nut_qy", "nut_qz", "nut_qw",
+    ],
+}
+ACTION_NAMES_7 = ["dx", "dy", "dz", "dax", "day", "daz", "gripper"]
+
+
+class UnsupportedVersionError(MalformedDatasetError):
+    """``meta/info.json`` names a codebase version other than v3.0 (the message says how to convert)."""
+
+
+class UnsafePathError(MalformedDatasetError):
+    """A path template in ``meta/info.json`` resolves outside the dataset folder."""
+
+
+def element_names(key: str, width: int) -> list[str]:
+    """Per-element names of observation ``key`` with ``width`` elements, prefixed by the key.
+
+    >>> element_names("robot0_eef_pos", 3)
+    ['robot0_eef_pos.x', 'robot0_eef_pos.y', 'robot0_eef_pos.z']
+    >>> element_names("foo", 2)
+    ['foo.0', 'foo.1']
+    """
+    known = _KNOWN_NAMES.get(key)
+    parts = known if known is not None and len(known) == width else [str(i) for i in range(width)]
+    return [f"{key}.{p}" for p in parts]
+
+
+_TEMPLATE_FIELD = re.compile(r"{([a-z_]+)(:[^}]*)?}")
+
+
+def format_path(root: Path, template: Any, field: str, **values: Any) -> Path:
+    """``root / template.format(**values)``, refusing templates that leave ``root``.
+
+    Raises :class:`UnsafePathError` for an absolute template, ``..`` parts, unknown fields, or a
+    result outside ``root`` (after resolving symlinks).
+
+    >>> format_path(Path("/d"), "data/chunk-{chunk_index:03d}/file-{file_index:03d}.parquet",
+    ...             "data_path", chunk_index=0, file_index=2).as_posix()
+    '/d/data/chunk-000/file-002.parquet'
+    """
+    if not isinstance(template, str) or not template:
+        raise MalformedDatasetError(str(root), f"must be a path template string, got {template!r}", field=field)
+    unknown = [m.group(1) for m in _TEMPLATE_FIELD.finditer(template) if m.group(1) not in values]
+    if unknown:
+        raise MalformedDatasetError(str(root), f"template {template!r} uses unknown fields {unknown}", field=field)
+    try:
+        rel = template.format(**values)
+    except (KeyError, ValueError, IndexError) as exc:
+        raise MalformedDatasetError(str(root), f"bad path template {template!r} ({exc})", field=field) from exc
+    parts = Path(rel).parts
+    if Path(rel).is_absolute() or ".." in parts or "\\" in rel:
+        raise UnsafePathError(str(root), f"path template {template!r} escapes the dataset folder", field=field)
+    path = root / rel
+    base = root.resolve()
+    if not path.resolve().is_relative_to(base):
+        raise UnsafePathError(str(root), f"{rel!r} resolves outside the dataset folder (symlink?)", field=field)
+    return path
+
+
+def feature_arrow_type(feature: dict[str, Any]) -> pa.DataType:
+    """The Arrow type LeRobot stores a feature as (scalar, fixed-size list, nested lists, image)."""
+    dtype, shape = feature["dtype"], list(feature["shape"])
+    if dtype in ("image", "video"):
+        return IMAGE_TYPE
+    if dtype == "string":
+        return pa.string()
+    t = pa.from_numpy_dtype(np.dtype(dtype))
+    if shape == [1]:
+        return t
+    for n in reversed(shape):
+        t = pa.list_(t, int(n))
+    return t
+
+
+def column(values: np.ndarray, shape: list[int]) -> pa.Array:
+    """An Arrow column for per-frame ``values`` of ``shape`` (``[1]`` -> scalar column).
+
+    >>> column(np.arange(6.0).reshape(3, 2), [2]).type
+    FixedSizeListType(fixed_size_list<item: double>[2])
+    """
+    arr = np.ascontiguousarray(values)
+    n = arr.shape[0]
+    if list(shape) == [1]:
+        return pa.array(arr.reshape(n))
+    out: pa.Array = pa.array(arr.reshape(-1))
+    for size in reversed(list(shape)):
+        out = pa.FixedSizeListArray.from_arrays(out, int(size))
+    return out
+
+
+def column_to_numpy(col: pa.ChunkedArray | pa.Array, shape: list[int]) -> np.ndarray:
+    """Inverse of :func:`column`: ``(n, *shape)`` numpy array (``(n,)`` for shape ``[1]``)."""
+    if isinstance(col, pa.ChunkedArray):
+        col = col.combine_chunks() if col.num_chunks != 1 else col.chunk(0)
+    n = len(col)
+    if list(shape) == [1]:
+        return col.to_numpy(zero_copy_only=False)
+    flat = col
+    for _ in shape:
+        if flat.null_count:
+            raise ValueError("null entries in a fixed-size list column")
+        flat = flat.flatten()
+    return flat.to_numpy(zero_copy_only=False).reshape(n, *shape)

@@ -1,0 +1,206 @@
+"""Open a LeRobot v3.0 dataset folder with pyarrow and check it before anything is converted.
+
+:class:`LeRobotSource` reads ``meta/info.json``, ``meta/tasks.parquet`` and the episode table,
+and checks, raising a typed error (:class:`~dq_datasets.schema.MalformedDatasetError` or a
+subclass) that names the folder and the file or field:
+
+* missing meta files; ``codebase_version`` other than v3.0 (:class:`UnsupportedVersionError`,
+  with the command that converts v2.1);
+* path templates that leave the dataset folder (:class:`UnsafePathError`);
+* parquet files LeRobot never finished (no footer: a writer without ``finalize()``);
+* episode index ranges that are not contiguous, do not match ``length`` or ``total_frames``,
+  and data rows that do not match their episode's range (:meth:`episode_frames`).
+"""
+
+from __future__ import annotations
+
+import json
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pyarrow as pa
+import pyarrow.parquet as pq
+
+from dq_datasets.lerobot.layout import (
+    CODEBASE_VERSION, DEFAULT_FEATURES, INFO_PATH, TASKS_PATH, UnsupportedVersionError, format_path,
+)
+from dq_datasets.schema import MalformedDatasetError
+
+__all__ = ["LeRobotSource", "read_parquet", "EpisodeSpan"]
+
+_EPISODE_COLUMNS = ("episode_index", "length", "data/chunk_index", "data/file_index", "dataset_from_index", "dataset_to_index")
+V21_HINT = (
+    "LeRobot 0.4 converts it: `python -m lerobot.datasets.v30.convert_dataset_v21_to_v30 "
+    "--repo-id=<id> --root={root} --push-to-hub=false` (in an environment with lerobot 0.4.x)"
+)
+
+
+def read_parquet(path: Path, root: Path, columns: list[str] | None = None) -> pa.Table:
+    """``pq.read_table`` with LeRobot-specific failures turned into :class:`MalformedDatasetError`."""
+    rel = str(path.relative_to(root)) if path.is_relative_to(root) else str(path)
+    if not path.is_file():
+        raise MalformedDatasetError(str(root), "missing file", field=rel)
+    try:
+        return pq.read_table(path, columns=columns)
+    except pa.ArrowInvalid as exc:
+        hint = ""
+        if "footer" in str(exc).lower() or "magic" in str(exc).lower():
+            hint = " (no parquet footer: the writer was not closed; LeRobot needs finalize() after recording)"
+        raise MalformedDatasetError(str(root), f"unreadable parquet: {exc}{hint}", field=rel) from exc
+    except (OSError, pa.ArrowException, KeyError) as exc:
+        raise MalformedDatasetError(str(root), f"unreadable parquet: {exc}", field=rel) from exc
+
+
+@dataclass(frozen=True)
+class EpisodeSpan:
+    """One row of the episode table: global frame range ``[start, stop)`` and its data file."""
+
+    index: int
+    length: int
+    start: int
+    stop: int
+    chunk: int
+    file: int
+    tasks: tuple[str, ...]
+
+
+class LeRobotSource:
+    """A checked, read-only view of a LeRobot v3.0 dataset folder (nothing is loaded eagerly but meta)."""
+
+    def __init__(self, root: str | Path) -> None:
+        self.root = Path(root)
+        if not self.root.is_dir():
+            raise FileNotFoundError(f"{self.root}: no such dataset folder")
+        self.info = self._info()
+        self.fps = self.info["fps"]
+        self.features: dict[str, dict[str, Any]] = self.info["features"]
+        self.tasks = self._tasks()
+        self.episodes = self._episodes()
+        self._files: dict[tuple[int, int], Path] = {}
+        for ep in self.episodes:
+            key = (ep.chunk, ep.file)
+            if key not in self._files:
+                path = format_path(self.root, self.info["data_path"], "data_path", chunk_index=ep.chunk, file_index=ep.file)
+                if not path.is_file():
+                    raise MalformedDatasetError(str(self.root), f"data file of episode {ep.index} is missing", field=str(path.relative_to(self.root)))
+                self._files[key] = path
+        if self.info.get("video_path") is not None:
+            format_path(self.root, self.info["video_path"], "video_path", video_key="k", chunk_index=0, file_index=0)
+
+    def _err(self, message: str, field: str | None = None) -> MalformedDatasetError:
+        return MalformedDatasetError(str(self.root), message, field=field)
+
+    def _info(self) -> dict[str, Any]:
+        path = self.root / INFO_PATH
+        if not path.is_file():
+            raise self._err("missing: not a LeRobot dataset folder (or an incomplete copy of one)", INFO_PATH)
+        try:
+            info = json.loads(path.read_text(encoding="utf-8"))
+        except (ValueError, UnicodeDecodeError) as exc:
+            raise self._err(f"not valid JSON ({exc})", INFO_PATH) from exc
+        if not isinstance(info, dict):
+            raise self._err("must be a JSON object", INFO_PATH)
+        version = info.get("codebase_version")
+        if version != CODEBASE_VERSION:
+            hint = V21_HINT.format(root=self.root) if isinstance(version, str) and version.startswith("v2") else "DQ reads LeRobot v3.0 only"
+            raise UnsupportedVersionError(str(self.root), f"codebase_version {version!r}, expected {CODEBASE_VERSION!r}; {hint}", field=f"{INFO_PATH}:codebase_version")
+        problems = []
+        fps = info.get("fps")
+        if isinstance(fps, bool) or not isinstance(fps, (int, float)) or fps <= 0:
+            problems.append(f"fps {fps!r} must be a positive number")
+        for key in ("total_episodes", "total_frames"):
+            if isinstance(info.get(key), bool) or not isinstance(info.get(key), int) or info[key] < 0:
+                problems.append(f"{key} {info.get(key)!r} must be a non-negative int")
+        feats = info.get("features")
+        if not isinstance(feats, dict):
+            problems.append("features must be an object")
+        else:
+            for name, ft in feats.items():
+                if not isinstance(ft, dict) or "dtype" not in ft or not isinstance(ft.get("shape"), list):
+                    problems.append(f"feature {name!r} needs dtype and a shape list")
+            missing = [k for k in DEFAULT_FEATURES if k not in feats]
+            if missing:
+                problems.append(f"features lack LeRobot's default {missing}")
+        if "data_path" not in info:
+            problems.append("data_path missing")
+        if problems:
+            raise MalformedDatasetError(str(self.root), "; ".join(problems), field=INFO_PATH, problems=problems)
+        return info
+
+    def _tasks(self) -> dict[int, str]:
+        table = read_parquet(self.root / TASKS_PATH, self.root)
+        names = [n for n in table.column_names if n != "task_index"]
+        if "task_index" not in table.column_names or not names:
+            raise self._err(f"needs a task_index column and the task text (columns: {table.column_names})", TASKS_PATH)
+        text = "task" if "task" in names else names[0]
+        return {int(i): str(t) for i, t in zip(table.column("task_index").to_pylist(), table.column(text).to_pylist())}
+
+    def _episodes(self) -> list[EpisodeSpan]:
+        files = sorted((self.root / "meta" / "episodes").glob("*/*.parquet"))
+        if not files:
+            raise self._err("no episode files (meta/episodes/chunk-*/file-*.parquet)", "meta/episodes")
+        rows: list[dict[str, Any]] = []
+        for f in files:
+            try:
+                schema_names = pq.read_schema(f).names
+            except (OSError, pa.ArrowException):
+                read_parquet(f, self.root)  # raises, with the footer hint
+                raise
+            missing = [c for c in _EPISODE_COLUMNS if c not in schema_names]
+            if missing:
+                raise self._err(f"episode table lacks columns {missing}", str(f.relative_to(self.root)))
+            cols = list(_EPISODE_COLUMNS) + (["tasks"] if "tasks" in schema_names else [])
+            rows += read_parquet(f, self.root, cols).to_pylist()
+        rows.sort(key=lambda r: r["episode_index"])
+        spans, problems, prev = [], [], 0
+        for i, r in enumerate(rows):
+            ep = EpisodeSpan(int(r["episode_index"]), int(r["length"]), int(r["dataset_from_index"]), int(r["dataset_to_index"]),
+                             int(r["data/chunk_index"]), int(r["data/file_index"]), tuple(r.get("tasks") or ()))
+            if ep.index != i:
+                problems.append(f"episode indices must be 0..{len(rows) - 1}, found {ep.index} at position {i}")
+            if ep.start != prev:
+                problems.append(f"episode {ep.index}: dataset_from_index {ep.start} != {prev} (end of the previous episode)")
+            if ep.stop - ep.start != ep.length or ep.length <= 0:
+                problems.append(f"episode {ep.index}: [{ep.start}, {ep.stop}) does not hold length {ep.length} frames")
+            prev = ep.stop
+            spans.append(ep)
+            if len(problems) >= 10:
+                break
+        if len(rows) != self.info["total_episodes"]:
+            problems.append(f"{len(rows)} episodes, info.json says total_episodes {self.info['total_episodes']}")
+        if prev != self.info["total_frames"] and not problems:
+            problems.append(f"episodes end at frame {prev}, info.json says total_frames {self.info['total_frames']}")
+        if problems:
+            raise MalformedDatasetError(str(self.root), "inconsistent index ranges: " + "; ".join(problems), field="meta/episodes", problems=problems)
+        return spans
+
+    def data_files(self) -> list[tuple[tuple[int, int], Path, list[EpisodeSpan]]]:
+        """``((chunk, file), path, episodes)`` per data file, in file order."""
+        out: dict[tuple[int, int], list[EpisodeSpan]] = {}
+        for ep in self.episodes:
+            out.setdefault((ep.chunk, ep.file), []).append(ep)
+        return [(k, self._files[k], eps) for k, eps in sorted(out.items())]
+
+    def episode_frames(self, table: pa.Table, path: Path, episodes: list[EpisodeSpan]) -> dict[int, pa.Table]:
+        """Split one data file's table into episodes, checking rows against the episode table."""
+        rel = str(path.relative_to(self.root))
+        for col in ("episode_index", "index", "frame_index"):
+            if col not in table.column_names:
+                raise self._err(f"data file lacks column {col!r}", rel)
+        ep_col = table.column("episode_index").to_numpy()
+        idx_col = table.column("index").to_numpy()
+        out = {}
+        for ep in episodes:
+            rows = np.flatnonzero(ep_col == ep.index)
+            if len(rows) != ep.length or (len(rows) and rows[-1] - rows[0] + 1 != len(rows)):
+                raise self._err(f"episode {ep.index}: {len(rows)} (contiguous: {len(rows) and rows[-1] - rows[0] + 1 == len(rows)}) rows, the episode table says {ep.length}", rel)
+            part = table.slice(int(rows[0]), ep.length)
+            if not np.array_equal(idx_col[rows], np.arange(ep.start, ep.stop)):
+                raise self._err(f"episode {ep.index}: index column is not {ep.start}..{ep.stop - 1}", rel)
+            if not np.array_equal(part.column("frame_index").to_numpy(), np.arange(ep.length)):
+                raise self._err(f"episode {ep.index}: frame_index is not 0..{ep.length - 1}", rel)
+            out[ep.index] = part
+        return out
+

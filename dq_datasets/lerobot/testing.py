@@ -1,0 +1,107 @@
+"""Helpers for tests and benchmarks: a Square-shaped synthetic robomimic file, and an exact HDF5 snapshot.
+
+>>> import tempfile, os
+>>> with tempfile.TemporaryDirectory() as d:
+...     frames = synth_square(os.path.join(d, "s.hdf5"), demos=3, steps=10)
+...     snap = h5_snapshot(os.path.join(d, "s.hdf5"))
+>>> frames, snap["data/demo_0/actions"][:2]
+(30, ('dataset', '<f8'))
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any
+
+import h5py
+import numpy as np
+
+from dq_datasets.hdf5 import RobomimicWriter
+from dq_datasets.schema import EpisodeRecord
+
+__all__ = ["SQUARE_OBS", "SQUARE_ENV_ARGS", "synth_square", "h5_snapshot", "snapshot_diff"]
+
+# Low-dim observation keys and widths of robosuite 1.5.2's Square (FORMATS.md).
+SQUARE_OBS = {
+    "robot0_eef_pos": 3, "robot0_eef_quat": 4, "robot0_eef_quat_site": 4, "robot0_gripper_qpos": 2,
+    "robot0_gripper_qvel": 2, "robot0_joint_pos": 7, "robot0_joint_pos_cos": 7, "robot0_joint_pos_sin": 7,
+    "robot0_joint_vel": 7, "object": 14,
+}
+SQUARE_ENV_ARGS = {"env_name": "NutAssemblySquare", "env_version": "1.5.2", "type": 1,
+                   "env_kwargs": {"env_name": "NutAssemblySquare", "robots": ["Panda"], "control_freq": 20}}
+
+
+def synth_square(
+    path: str | Path,
+    demos: int = 5,
+    steps: int = 20,
+    *,
+    seed: int = 0,
+    jitter: float = 0.0,
+    image: tuple[int, int] | None = None,
+    env_args: dict[str, Any] | None = None,
+) -> int:
+    """Write ``demos`` random Square-shaped demos (``steps`` each, +- ``jitter`` fraction); return total frames.
+
+    Every field DQ writes is there: obs/next_obs (``next_obs[t] == obs[t+1]``), states (45),
+    actions, executed_actions, rewards, dones, successes, task_stages, model_file, seed,
+    metadata, and masks ``train``/``valid``/``better``. ``image=(h, w)`` adds ``agentview_image``.
+    """
+    rng = np.random.default_rng(seed)
+    total = 0
+    with RobomimicWriter(path, env_args or SQUARE_ENV_ARGS) as w:
+        for i in range(demos):
+            span = int(steps * jitter)
+            t = steps + (int(rng.integers(-span, span + 1)) if span else 0)
+            obs: dict[str, np.ndarray] = {k: rng.normal(size=(t + 1, d)) for k, d in SQUARE_OBS.items()}
+            if image is not None:
+                obs["agentview_image"] = rng.integers(0, 256, (t + 1, *image, 3), dtype=np.uint8)
+            last = np.arange(t) == t - 1
+            w.add_episode(EpisodeRecord(
+                obs={k: v[:-1] for k, v in obs.items()}, next_obs={k: v[1:] for k, v in obs.items()},
+                actions=rng.uniform(-1, 1, (t, 7)), rewards=last.astype(float), dones=last.astype(int),
+                states=rng.normal(size=(t, 45)), executed_actions=rng.uniform(-1, 1, (t, 7)),
+                successes=np.arange(t) >= t - 2, task_stages=rng.integers(0, 5, t),
+                model_file=f"<mujoco model='square' variant='{i % 2}'/>", seed=1000 + i,
+                metadata={"operator": f"operator_{i % 6}", "tier": ("worse", "okay", "better")[i % 3], "sigma": 0.05 * i,
+                          "wrapper": {"noise": "gaussian", "sigma": [0.1, 0.2]}}))
+            total += t
+        names = w.demos()
+        cut = max(1, int(0.9 * demos)) if demos > 1 else 1
+        w.write_mask("train", names[:cut])
+        w.write_mask("valid", names[cut:])
+        w.write_mask("better", names[2::3])
+    return total
+
+
+def _value(v: Any) -> Any:
+    if isinstance(v, np.ndarray):
+        return ("array", v.dtype.str, v.shape, v.tobytes())
+    if isinstance(v, np.generic):
+        return ("scalar", v.dtype.str, v.tobytes())
+    return (type(v).__name__, v)
+
+
+def h5_snapshot(path: str | Path) -> dict[str, tuple[Any, ...]]:
+    """Every group and dataset of an HDF5 file: kind, dtype, shape, raw bytes and attributes (exact)."""
+    out: dict[str, tuple[Any, ...]] = {}
+    with h5py.File(path, "r") as f:
+        def visit(name: str, obj: Any) -> None:
+            attrs = tuple(sorted((k, _value(obj.attrs[k])) for k in obj.attrs))
+            if isinstance(obj, h5py.Dataset):
+                out[name] = ("dataset", obj.dtype.str, obj.shape, obj[()].tobytes(), attrs)
+            else:
+                out[name] = ("group", attrs)
+        visit("/", f)
+        f.visititems(visit)
+    return out
+
+
+def snapshot_diff(a: dict[str, tuple[Any, ...]], b: dict[str, tuple[Any, ...]]) -> list[str]:
+    """Names whose content differs between two :func:`h5_snapshot` results (empty: identical)."""
+    diffs = [f"only in first: {k}" for k in sorted(set(a) - set(b))] + [f"only in second: {k}" for k in sorted(set(b) - set(a))]
+    for k in sorted(set(a) & set(b)):
+        if a[k] != b[k]:
+            parts = [i for i, (x, y) in enumerate(zip(a[k], b[k])) if x != y]
+            diffs.append(f"{k}: differs in {['kind', 'dtype', 'shape', 'data', 'attrs'][parts[0]] if a[k][0] == 'dataset' else 'attrs'}")
+    return diffs
