@@ -37,8 +37,8 @@ def _check(view: DatasetView, n: int) -> None:
 def episode_descriptors(view: DatasetView, points: int = 16) -> np.ndarray:
     """``(len(view), points * d)``: each episode's eef-pos + object state resampled to ``points``."""
     rows = []
-    for _, ep in view.episodes(keys=["robot0_eef_pos", "object"]):
-        s = np.concatenate([ep.obs["robot0_eef_pos"], ep.obs["object"]], axis=1)
+    for _, a in view.arrays(["obs/robot0_eef_pos", "obs/object"]):
+        s = np.concatenate([a["obs/robot0_eef_pos"], a["obs/object"]], axis=1)
         idx = np.linspace(0, len(s) - 1, points)
         lo = np.floor(idx).astype(int)
         hi = np.minimum(lo + 1, len(s) - 1)
@@ -65,7 +65,7 @@ def k_center(view: DatasetView, n: int, seed: int = 0, points: int = 16) -> Data
 
 def start_positions(view: DatasetView) -> np.ndarray:
     """``(len(view), 2)`` object start xy (the nut position in the first observation)."""
-    return np.stack([ep.obs["object"][0, NUT_POS][:2] for _, ep in view.episodes(keys=["object"])])
+    return np.stack([a["obs/object"][0, NUT_POS][:2] for _, a in view.arrays(["obs/object"])])
 
 
 def stratified_start(

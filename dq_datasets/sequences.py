@@ -60,13 +60,10 @@ class WindowIndex:
         cols: dict[str, list[np.ndarray]] = {k: [] for k in keys}
         starts, first, last = [], [], []
         offset = 0
-        for _, ep in view.episodes(keys=list(obs_keys)):
-            n = ep.num_samples
-            cols["actions"].append(ep.actions)
-            cols["rewards"].append(ep.rewards)
-            cols["dones"].append(ep.dones)
-            for k in obs_keys:
-                cols[f"obs/{k}"].append(ep.obs[k])
+        for _, arrays in view.arrays(keys):
+            n = len(arrays["actions"])
+            for k in keys:
+                cols[k].append(arrays[k])
             lo = 0 if pad_frame_stack else frame_stack - 1
             hi = n if pad_seq_length else n - seq_length + 1
             t = np.arange(lo, max(lo, hi)) + offset

@@ -245,17 +245,26 @@ class DatasetView:
         return self._new(r for r in self._refs if r in members)
 
     # ------------------------------------------------------------------ reading episodes
-    def episodes(self, keys: Sequence[str] | None = None) -> Iterator[tuple[str, EpisodeRecord]]:
-        """``(name, EpisodeRecord)`` for each episode, in view order (reads arrays)."""
+    def _read(self, read: Callable[[RobomimicReader, str], Any]) -> Iterator[tuple[str, Any]]:
         readers: dict[int, RobomimicReader] = {}
         try:
             for name, ref in zip(self.names, self._refs):
                 if ref.source not in readers:
                     readers[ref.source] = RobomimicReader(self._sources[ref.source])
-                yield name, readers[ref.source].episode(ref.demo, keys=keys)
+                yield name, read(readers[ref.source], ref.demo)
         finally:
             for r in readers.values():
                 r.close()
+
+    def episodes(self, keys: Sequence[str] | None = None) -> Iterator[tuple[str, EpisodeRecord]]:
+        """``(name, EpisodeRecord)`` for each episode, in view order (reads every array)."""
+        return self._read(lambda r, demo: r.episode(demo, keys=keys))
+
+    def arrays(self, fields: Sequence[str]) -> Iterator[tuple[str, dict[str, np.ndarray]]]:
+        """``(name, {field: array})`` for each episode, reading only ``fields``
+        (e.g. ``["actions", "obs/object"]``): no states, ``next_obs`` or model XML."""
+        fields = list(fields)
+        return self._read(lambda r, demo: {f: r.array(demo, f) for f in fields})
 
     # ------------------------------------------------------------------ materialising
     def to_mask(self, name: str, *, overwrite: bool = False) -> None:
