@@ -35,9 +35,31 @@ __all__ = [
     "open_h5",
     "open_group",
     "is_finite",
+    "ClosingContext",
 ]
 
 DQ_FORMAT = 1
+
+
+class ClosingContext:
+    """``with``-statement and garbage-collection behaviour shared by the reader and the writer:
+    both call their own ``close()`` (safe to call twice) on exit and when collected."""
+
+    def close(self) -> None:  # pragma: no cover - overridden
+        raise NotImplementedError
+
+    def __enter__(self):  # noqa: ANN204 - returns the subclass instance
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
+
+    def __del__(self) -> None:
+        try:
+            self.close()
+        except Exception:
+            pass
+
 DQ_FORMAT_ATTR = "dq_format"
 COMPLETE_ATTR = "dq_complete"
 JSON_ATTRS_ATTR = "dq_json_attrs"

@@ -29,6 +29,7 @@ import numpy as np
 
 from dq_datasets.hdf5 import masks as _masks
 from dq_datasets.hdf5.layout import (
+    ClosingContext,
     COMPLETE_ATTR,
     DQ_FORMAT_ATTR,
     STEP_FIELDS,
@@ -50,7 +51,7 @@ def _text(value: Any) -> str:
     return value.decode("utf-8") if isinstance(value, bytes) else str(value)
 
 
-class RobomimicReader:
+class RobomimicReader(ClosingContext):
     """Read-only, lazy access to a robomimic HDF5 file. Use as a context manager or ``close()``.
 
     Raises ``FileNotFoundError`` for a missing file, :class:`DatasetLockedError` while another
@@ -379,18 +380,6 @@ class RobomimicReader:
         f, self._file = self._file, None
         if f is not None and f.id.valid:
             f.close()
-
-    def __enter__(self) -> RobomimicReader:
-        return self
-
-    def __exit__(self, *exc: object) -> None:
-        self.close()
-
-    def __del__(self) -> None:
-        try:
-            self.close()
-        except Exception:
-            pass
 
     def __repr__(self) -> str:
         state = "closed" if self._file is None else f"{len(self._demos)} demos"

@@ -57,6 +57,7 @@ import numpy as np
 
 from dq_datasets.hdf5 import masks as _masks
 from dq_datasets.hdf5.layout import (
+    ClosingContext,
     COMPLETE_ATTR,
     DQ_FORMAT,
     DQ_FORMAT_ATTR,
@@ -214,7 +215,7 @@ def prepare_episode(ep: EpisodeRecord) -> tuple[Prepared, list[str]]:
     return (data, attrs), problems
 
 
-class RobomimicWriter:
+class RobomimicWriter(ClosingContext):
     """Append episodes to a robomimic HDF5 file; implements :class:`~dq_datasets.schema.EpisodeSink`.
 
     ``mode="x"`` creates a new file (``FileExistsError`` if it exists) and requires ``env_args``;
@@ -393,18 +394,6 @@ class RobomimicWriter:
             _OPEN_FOR_WRITE.discard(self._key)
 
     finalize = close
-
-    def __enter__(self) -> RobomimicWriter:
-        return self
-
-    def __exit__(self, *exc: object) -> None:
-        self.close()
-
-    def __del__(self) -> None:
-        try:
-            self.close()
-        except Exception:
-            pass
 
     def __repr__(self) -> str:
         state = "closed" if self._file is None else f"next demo_{self._next}"
