@@ -7,6 +7,7 @@ import math
 from pathlib import Path
 
 import numpy as np
+import pandas as pd
 import typer
 from rich.console import Console
 from rich.table import Table
@@ -53,17 +54,13 @@ def info(file: Path = typer.Argument(..., exists=True, dir_okay=False, help="rob
 
 
 def _tier_summary(console: Console, t) -> None:
-    table = Table("metric", *[str(g) for g in _groups(t)], title="mean per tier")
-    for m in SUMMARY_METRICS:
-        if m in t.columns:
-            row = [f"{np.nanmean(t[m][t['_group'] == g].astype(float)):.3g}" for g in _groups(t)]
-            table.add_row(m, *row)
+    tiers = t["tier"].fillna("all").astype(str) if "tier" in t.columns else pd.Series("all", index=t.index)
+    metrics = [m for m in SUMMARY_METRICS if m in t.columns]
+    means = t[metrics].apply(pd.to_numeric, errors="coerce").groupby(tiers).mean()
+    table = Table("metric", *map(str, means.index), title="mean per tier")
+    for m in metrics:
+        table.add_row(m, *[f"{v:.3g}" for v in means[m]])
     console.print(table)
-
-
-def _groups(t) -> list[str]:
-    t["_group"] = t["tier"].fillna("all").astype(str) if "tier" in t.columns else "all"
-    return sorted(t["_group"].unique())
 
 
 def metrics(file: Path = typer.Argument(..., exists=True, dir_okay=False),

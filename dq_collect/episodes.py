@@ -15,7 +15,7 @@ import numpy as np
 
 from dq_datasets.schema import EpisodeRecord
 
-__all__ = ["AttemptJob", "AttemptResult", "run_attempts", "attempt_seed", "operator_seed"]
+__all__ = ["AttemptJob", "AttemptResult", "run_attempts", "attempt_seed", "operator_seed", "recorder"]
 
 _OPERATOR_STREAM = 1
 _ATTEMPT_STREAM = 2
@@ -56,7 +56,7 @@ class AttemptResult:
 _ENV_CACHE: dict[tuple[str, int], object] = {}
 
 
-def _recorder(env_id: str, horizon: int):
+def recorder(env_id: str, horizon: int):
     import gymnasium as gym
 
     import dq_envs  # noqa: F401
@@ -72,7 +72,7 @@ def run_attempts(job: AttemptJob) -> list[AttemptResult]:
     """Run ``job.n_attempts`` attempts; return records of the successful ones only."""
     from dq_envs.operators import SquareExpert, sample_operator
 
-    rec = _recorder(job.env_id, job.max_episode_steps)
+    rec = recorder(job.env_id, job.max_episode_steps)
     profile = sample_operator(job.tier, operator_seed(job.dataset_seed, job.position))
     results = []
     for attempt in range(job.first_attempt, job.first_attempt + job.n_attempts):

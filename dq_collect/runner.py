@@ -131,9 +131,9 @@ def collect(
     out.parent.mkdir(parents=True, exist_ok=True)
     env_args = None
     if not out.exists():
-        from dq_collect.episodes import _recorder
+        from dq_collect.episodes import recorder
 
-        env_args = _recorder(recipe.env_id, recipe.max_episode_steps).env_args
+        env_args = recorder(recipe.env_id, recipe.max_episode_steps).env_args
     with RobomimicWriter(out, env_args, mode="a" if out.exists() else "x") as writer:
         if todo:
             sched = _Scheduler(recipe, seed, meta, todo, stats)
@@ -198,7 +198,9 @@ class _Scheduler:
                 if r.success:
                     self.pending[name].append(r)
         if st.kept + len(self.pending[name]) >= need:
-            self.queue[name].clear()  # later blocks of this operator are discarded
+            for first in self.queue[name]:  # later blocks of this operator are discarded
+                self.results.pop((name, first), None)
+            self.queue[name].clear()
 
     def writable(self) -> list[tuple[OperatorStats, AttemptResult]]:
         """Kept attempts that may be written now: the first open operator's, then the next one's

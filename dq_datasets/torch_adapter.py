@@ -30,20 +30,11 @@ class SequenceDataset(Dataset):
     with ``L = frame_stack - 1 + seq_length``; float arrays as float32 tensors (robomimic casts
     the same way for training). ``obs_normalization_stats`` gives the mean/std used."""
 
-    def __init__(
-        self,
-        view: DatasetView,
-        obs_keys: Sequence[str],
-        seq_length: int = 1,
-        frame_stack: int = 1,
-        pad_seq_length: bool = True,
-        pad_frame_stack: bool = True,
-        normalize_obs: bool = False,
-    ) -> None:
-        self.index = WindowIndex.build(
-            view, obs_keys, seq_length, frame_stack, pad_seq_length=pad_seq_length,
-            pad_frame_stack=pad_frame_stack, normalize_obs=normalize_obs,
-        )
+    def __init__(self, view: DatasetView, obs_keys: Sequence[str], seq_length: int = 1,
+                 frame_stack: int = 1, **options: bool) -> None:
+        """``options``: ``pad_seq_length``, ``pad_frame_stack``, ``normalize_obs``
+        (see :meth:`dq_datasets.sequences.WindowIndex.build`)."""
+        self.index = WindowIndex.build(view, obs_keys, seq_length, frame_stack, **options)
 
     def __len__(self) -> int:
         return len(self.index)
