@@ -23,7 +23,7 @@ def demo(
 ) -> None:
     """Collect a small MH-like set -> report quality per tier -> filter key -> LeRobot export."""
     from dq_cli.collect import collect
-    from dq_cli.inspect_ import _tier_summary
+    from dq_cli.inspect_ import tier_summary
     from dq_datasets import open_dataset
     from dq_datasets.filters import apply_filter
 
@@ -32,7 +32,7 @@ def demo(
     collect(preset="square-mh", out=out, workers=workers, seed=seed, episodes_per_operator=episodes_per_operator)
     console.rule("2. report (seed 000 / 001 metrics, mean per tier)")
     view = open_dataset(out)
-    _tier_summary(console, view.table(metrics=True))
+    tier_summary(console, view.table(metrics=True))
     console.rule("3. curate (study filter -> robomimic filter key)")
     n = max(1, len(view) // 3)
     chosen = apply_filter(view, "shortest", n)

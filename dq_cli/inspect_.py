@@ -50,10 +50,10 @@ def info(file: Path = typer.Argument(..., exists=True, dir_okay=False, help="rob
             keys.add_row(k, str(len(r.mask(k))))
         console.print(keys)
     if metrics and len(demos):
-        _tier_summary(console, _view(file, None).table(metrics=True))
+        tier_summary(console, _view(file, None).table(metrics=True))
 
 
-def _tier_summary(console: Console, t) -> None:
+def tier_summary(console: Console, t) -> None:
     tiers = t["tier"].fillna("all").astype(str) if "tier" in t.columns else pd.Series("all", index=t.index)
     metrics = [m for m in SUMMARY_METRICS if m in t.columns]
     means = t[metrics].apply(pd.to_numeric, errors="coerce").groupby(tiers).mean()
@@ -84,7 +84,7 @@ def metrics(file: Path = typer.Argument(..., exists=True, dir_okay=False),
         return
     console = Console()
     console.print(f"[bold]{file}[/] {('mask ' + mask) if mask else ''}: {len(view)} episodes")
-    _tier_summary(console, t)
+    tier_summary(console, t)
     console.print_json(json.dumps(out["dataset"], default=str))
     if dtw:
         console.print_json(json.dumps(out["dtw"], default=str))
