@@ -26,11 +26,25 @@ def interleaved(runs: dict[str, Callable[[], int]], rounds: int) -> dict[str, fl
 
     Each callable does one batch of work and returns how many units (steps, frames) it did.
     """
-    totals = {name: [0, 0.0] for name in runs}
+    return {name: float(sum(n for n, _ in r) / sum(dt for _, dt in r))
+            for name, r in interleaved_rounds(runs, rounds).items()}
+
+
+def interleaved_rounds(runs: dict[str, Callable[[], int]], rounds: int) -> dict[str, list[tuple[int, float]]]:
+    """Like :func:`interleaved`, but every round's ``(units, seconds)`` per candidate, so a
+    benchmark can also report the median of per-round ratios (robust to bursts of noise from
+    other tenants, which hit one round rather than the whole run)."""
+    out: dict[str, list[tuple[int, float]]] = {name: [] for name in runs}
     for _ in range(rounds):
         for name, fn in runs.items():
             t0 = time.perf_counter()
+            c0 = time.process_time()
             n = fn()
-            totals[name][0] += n
-            totals[name][1] += time.perf_counter() - t0
-    return {name: n / dt for name, (n, dt) in totals.items()}
+            out[name].append((n, time.perf_counter() - t0))
+            CPU_SECONDS[name] = CPU_SECONDS.get(name, 0.0) + time.process_time() - c0
+    return out
+
+
+# Process CPU seconds per candidate, filled by interleaved_rounds: less sensitive than wall time
+# to CPU taken by other tenants of the host (steal), so benchmarks print both.
+CPU_SECONDS: dict[str, float] = {}

@@ -18,7 +18,7 @@ from pathlib import Path
 import numpy as np
 
 sys.path.insert(0, os.path.dirname(__file__))
-from _common import interleaved, machine  # noqa: E402
+from _common import CPU_SECONDS, interleaved, interleaved_rounds, machine  # noqa: E402
 
 
 def main() -> None:
@@ -62,15 +62,20 @@ def main() -> None:
 
     runs = {"raw robosuite": run_raw, "DQ/Square-v0": run_dq, "DQ+noise+record->HDF5": run_rec}
     interleaved(runs, rounds=1)  # warm-up
-    rates = interleaved(runs, rounds=args.rounds)
+    CPU_SECONDS.clear()
+    per_round = interleaved_rounds(runs, rounds=args.rounds)
     writer.close()
-    print(f"machine: {machine()}")
+    rates = {k: sum(n for n, _ in r) / sum(t for _, t in r) for k, r in per_round.items()}
+    raw_rounds = [n / t for n, t in per_round["raw robosuite"]]
+    print(f"machine: {machine()}; load average at start {os.getloadavg()[0]:.2f}")
     print(f"{args.rounds} interleaved rounds of {args.steps} steps each")
     for name, rate in rates.items():
         print(f"{name:>22}: {rate:8.1f} steps/s")
-    base = rates["raw robosuite"]
-    print(f"ratio DQ/raw: {rates['DQ/Square-v0'] / base:.3f} (target >= 0.95)")
-    print(f"ratio DQ+noise+record->HDF5/raw: {rates['DQ+noise+record->HDF5'] / base:.3f} (target >= 0.95)")
+    for name in ("DQ/Square-v0", "DQ+noise+record->HDF5"):
+        ratios = [n / t / raw for (n, t), raw in zip(per_round[name], raw_rounds)]
+        print(f"ratio {name}/raw: pooled {rates[name] / rates['raw robosuite']:.3f}, "
+              f"median of rounds {np.median(ratios):.3f} (range {min(ratios):.2f}-{max(ratios):.2f}) "
+              f"(target >= 0.95); by CPU time {CPU_SECONDS['raw robosuite'] / CPU_SECONDS[name]:.3f}")
     tmp.cleanup()
 
 
