@@ -18,6 +18,8 @@ from typing import Any, Protocol, runtime_checkable
 
 import numpy as np
 
+from dq_errors import DQError
+
 __all__ = [
     "EpisodeRecord",
     "EpisodeSink",
@@ -29,8 +31,8 @@ __all__ = [
 ]
 
 
-class DatasetError(Exception):
-    """Base class of every error the dataset layer raises."""
+class DatasetError(DQError):
+    """Base class of every error the dataset layer raises (under the project root ``DQError``)."""
 
 
 class MalformedDatasetError(DatasetError):
