@@ -16,6 +16,9 @@ def collect(
     workers: int = typer.Option(1, min=1, help="worker processes"),
     seed: int = typer.Option(0, help="dataset seed: the same seed gives the same file"),
     episodes_per_operator: int = typer.Option(None, min=1, help="successful demos per operator [default: the preset's]"),
+    keep_failures: bool = typer.Option(False, "--keep-failures",
+                                       help="also write failed attempts (success=False, filter key 'failed')"),
+    ray: str = typer.Option(None, "--ray", help="run attempts as Ray tasks: 'auto' or a cluster address"),
 ) -> None:
     """Collect a preset; rerunning the same command continues an interrupted file."""
     from dq_collect import collect as run_collect
@@ -26,7 +29,7 @@ def collect(
     console = Console()
     console.print(
         f"[bold]{recipe.name}[/]: {len(recipe.operators)} operators x {recipe.episodes_per_operator} "
-        f"demos -> {out} (seed {seed}, {workers} worker{'s' if workers > 1 else ''})"
+        f"demos -> {out} (seed {seed}, " + (f"Ray {ray}" if ray else f"{workers} worker{'s' if workers > 1 else ''}") + ")"
     )
     columns = (
         TextColumn("{task.description}"), BarColumn(), MofNCompleteColumn(),
@@ -38,7 +41,8 @@ def collect(
         def update(summary) -> None:
             bar.update(task, completed=summary.kept, rate=f"{summary.kept / max(summary.attempts, 1):.0%}")
 
-        summary = run_collect(recipe, out, seed=seed, workers=workers, progress=update)
+        summary = run_collect(recipe, out, seed=seed, workers=workers, progress=update,
+                              keep_failures=keep_failures, ray=ray)
         bar.update(task, completed=summary.kept)
     table = Table("tier", "kept", "attempts", "discarded", "success", "mean length")
     table.add_column("operator", no_wrap=True)
@@ -47,6 +51,7 @@ def collect(
                       f"{o.success_rate:.0%}", f"{o.mean_length:.0f}", o.operator)
     console.print(table)
     resumed = f", {summary.resumed_demos} were already there" if summary.resumed_demos else ""
-    console.print(f"{summary.kept} demos in {out}{resumed}; {summary.wall_s:.1f} s, "
+    failed = f", {summary.failed_written} failed attempts kept (filter key 'failed')" if summary.failed_written else ""
+    console.print(f"{summary.kept} demos in {out}{resumed}{failed}; {summary.wall_s:.1f} s, "
                   f"{summary.sim_steps} simulated steps")
 

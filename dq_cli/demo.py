@@ -29,7 +29,8 @@ def demo(
 
     console = Console()
     console.rule("1. collect (scripted operators of graded skill)")
-    collect(preset="square-mh", out=out, workers=workers, seed=seed, episodes_per_operator=episodes_per_operator)
+    collect(preset="square-mh", out=out, workers=workers, seed=seed, episodes_per_operator=episodes_per_operator,
+            keep_failures=False, ray=None)
     console.rule("2. report (seed 000 / 001 metrics, mean per tier)")
     view = open_dataset(out)
     tier_summary(console, view.table(metrics=True))

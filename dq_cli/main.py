@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import typer
 
-from dq_cli import collect, demo, inspect_
+from dq_cli import collect, demo, inspect_, rollouts
 from dq_cli.export import export_app
 from dq_cli.import_ import import_app
 
@@ -23,6 +23,8 @@ def _root() -> None:
 app.command("demo")(demo.demo)
 app.command("rollout")(demo.rollout)
 app.command("collect")(collect.collect)
+app.command("evaluate")(rollouts.evaluate)
+app.command("augment")(rollouts.augment)
 app.command("info")(inspect_.info)
 app.command("metrics")(inspect_.metrics)
 app.command("filter")(inspect_.filter_)

@@ -1,21 +1,24 @@
-"""One unit of collection work: run a block of attempts of one operator and record them.
+"""The attempts of a collection as rollout-engine jobs.
 
 Every attempt is a pure function of ``(dataset seed, operator position, attempt index)``: the
-operator's personality, the reset seed (nut placement) and the operator's per-episode randomness
-all derive from it through ``numpy.random.SeedSequence``. Which process runs an attempt, and what
-ran before it in that process, does not matter (the env reset is deterministic), so a collection
-is the same for any worker count.
+operator's personality (a ``scripted:<tier>-<operator seed>`` policy), the reset seed (nut
+placement) and the operator's per-episode randomness (the policy seed, the same number) all
+derive from it through ``numpy.random.SeedSequence``. Which process runs an attempt, and what ran
+before it in that process, does not matter (the env reset is deterministic), so a collection is
+the same for any worker count or backend.
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from collections.abc import Callable
+from typing import Any
 
 import numpy as np
 
-from dq_datasets.schema import EpisodeRecord
+from dq_collect.recipe import OperatorSlot, Recipe
+from dq_rollouts.jobs import EnvSpec, EpisodeJob, Record
 
-__all__ = ["AttemptJob", "AttemptResult", "run_attempts", "attempt_seed", "operator_seed", "recorder"]
+__all__ = ["attempt_seed", "operator_seed", "operator_policy", "attempt_jobs"]
 
 _OPERATOR_STREAM = 1
 _ATTEMPT_STREAM = 2
@@ -30,66 +33,21 @@ def attempt_seed(dataset_seed: int, position: int, attempt: int) -> int:
     return int(ss.generate_state(1)[0])
 
 
-@dataclass(frozen=True)
-class AttemptJob:
-    env_id: str
-    max_episode_steps: int
-    dataset_seed: int
-    position: int
-    tier: str
-    operator: str
-    first_attempt: int
-    n_attempts: int
-    metadata: tuple[tuple[str, object], ...] = ()
+def operator_policy(slot: OperatorSlot, dataset_seed: int) -> str:
+    """The policy spec of a recipe's operator (:func:`dq_policies.registry.scripted_spec`)."""
+    from dq_policies.registry import scripted_spec
+
+    return scripted_spec(slot.tier, operator_seed(dataset_seed, slot.position))
 
 
-@dataclass
-class AttemptResult:
-    attempt: int
-    seed: int
-    success: bool
-    steps: int
-    record: EpisodeRecord | None  # only for successful attempts
+def attempt_jobs(recipe: Recipe, slot: OperatorSlot, dataset_seed: int, meta: tuple[tuple[str, Any], ...],
+                 record: Record = "success") -> Callable[[int], EpisodeJob]:
+    """Attempt ``i`` of operator ``slot`` as an :class:`EpisodeJob` (the stream's job factory)."""
+    env = EnvSpec(recipe.env_id, recipe.max_episode_steps)
+    policy = operator_policy(slot, dataset_seed)
 
-
-# One env per process, reused across jobs (creating one costs about a second).
-_ENV_CACHE: dict[tuple[str, int], object] = {}
-
-
-def recorder(env_id: str, horizon: int):
-    import gymnasium as gym
-
-    import dq_envs  # noqa: F401
-    from dq_wrappers import RecordEpisodes
-
-    key = (env_id, horizon)
-    if key not in _ENV_CACHE:
-        _ENV_CACHE[key] = RecordEpisodes(gym.make(env_id, max_episode_steps=horizon))
-    return _ENV_CACHE[key]
-
-
-def run_attempts(job: AttemptJob) -> list[AttemptResult]:
-    """Run ``job.n_attempts`` attempts; return records of the successful ones only."""
-    from dq_envs.operators import SquareExpert, sample_operator
-
-    rec = recorder(job.env_id, job.max_episode_steps)
-    profile = sample_operator(job.tier, operator_seed(job.dataset_seed, job.position))
-    results = []
-    for attempt in range(job.first_attempt, job.first_attempt + job.n_attempts):
-        seed = attempt_seed(job.dataset_seed, job.position, attempt)
-        meta = {**dict(job.metadata), "operator": job.operator, "tier": job.tier, "attempt": attempt}
-        rec.reset(seed=seed, options={"episode_metadata": meta})
-        expert = SquareExpert(rec.unwrapped.robosuite_env, profile, np.random.default_rng([seed, 7]))
-        steps, info, done = 0, {}, False
-        while not done:
-            _, _, terminated, truncated, info = rec.step(expert.act())
-            steps += 1
-            done = terminated or truncated or expert.done
-        rec.end_episode()  # a no-op if the horizon already ended it
-        record = rec.episodes.pop()
-        rec.episodes.clear()
-        success = bool(info.get("is_success", False))  # success at the end, not a passing touch
-        if success:
-            record.metadata["grasp_attempts"] = int(expert.grasp_attempts)
-        results.append(AttemptResult(attempt, seed, success, steps, record if success else None))
-    return results
+    def make(attempt: int) -> EpisodeJob:
+        seed = attempt_seed(dataset_seed, slot.position, attempt)
+        episode_meta = meta + (("operator", slot.name), ("tier", slot.tier), ("attempt", attempt))
+        return EpisodeJob(env, policy, seed, seed, record=record, metadata=episode_meta)
+    return make

@@ -1,5 +1,10 @@
-"""Dataset recipes: TOML files in the repository's ``datasets/`` folder (``square-mh.toml``,
-``square-ph.toml``), or any path. Parsed with the standard library's ``tomllib``."""
+"""Dataset recipes: TOML presets packaged with DQ (``dq_collect/presets/``, read through
+``importlib.resources``, so a non-editable install has them; ``datasets/*.toml`` is the
+user-facing copy, kept identical by a test), or any recipe path. Parsed with ``tomllib``.
+
+A recipe's ``env_id`` must be a DQ env whose task has scripted operators
+(:data:`dq_policies.adapters.SCRIPTED_TASKS`); others are refused when the recipe loads.
+"""
 
 from __future__ import annotations
 
@@ -8,13 +13,23 @@ import hashlib
 import json
 import tomllib
 from dataclasses import dataclass
+from importlib import resources
 from pathlib import Path
 
 from dq_envs.operators import TIERS
+from dq_errors import InvalidArgument, NotFound
 
-__all__ = ["OperatorSlot", "Recipe", "load_recipe", "RECIPE_DIR", "preset_names"]
+__all__ = ["OperatorSlot", "Recipe", "load_recipe", "preset_names", "preset_text", "RecipeError", "RecipeNotFound"]
 
-RECIPE_DIR = Path(__file__).resolve().parents[1] / "datasets"
+_PRESETS = resources.files("dq_collect") / "presets"
+
+
+class RecipeError(InvalidArgument):
+    """A recipe file that cannot be used (the message names the file and every problem)."""
+
+
+class RecipeNotFound(NotFound, FileNotFoundError):
+    """No preset of that name and no recipe file at that path."""
 
 
 @dataclass(frozen=True)
@@ -44,7 +59,7 @@ class Recipe:
         if episodes_per_operator is None:
             return self
         if episodes_per_operator < 1:
-            raise ValueError(f"episodes_per_operator must be >= 1, got {episodes_per_operator}")
+            raise InvalidArgument(f"episodes_per_operator must be >= 1, got {episodes_per_operator}")
         return dataclasses.replace(self, episodes_per_operator=int(episodes_per_operator))
 
     @property
@@ -59,21 +74,51 @@ class Recipe:
 
 
 def preset_names() -> list[str]:
-    return sorted(p.stem for p in RECIPE_DIR.glob("*.toml"))
+    """Names of the packaged presets (``square-mh``, ``square-ph``)."""
+    return sorted(p.name[: -len(".toml")] for p in _PRESETS.iterdir() if p.name.endswith(".toml"))
+
+
+def preset_text(name: str) -> str:
+    """The TOML text of packaged preset ``name``."""
+    res = _PRESETS / f"{name}.toml"
+    if not res.is_file():
+        raise RecipeNotFound(f"recipe {name!r} not found (presets: {preset_names()})")
+    return res.read_text()
+
+
+def _env_problem(env_id: str) -> str | None:
+    """Why ``env_id`` cannot be collected from (not a DQ env, or a task without operators)."""
+    import gymnasium as gym
+
+    import dq_envs  # noqa: F401  (registers DQ/*)
+    from dq_policies.adapters import SCRIPTED_TASKS
+
+    try:
+        spec = gym.spec(env_id)
+    except gym.error.Error:
+        return f"env_id {env_id!r} is not a registered env (DQ envs: {list(dq_envs.ENV_IDS)})"
+    task = (spec.kwargs or {}).get("task")
+    if task not in SCRIPTED_TASKS:
+        return f"env_id {env_id!r}: task {task!r} has no scripted operator (tasks with operators: {list(SCRIPTED_TASKS)})"
+    return None
 
 
 def load_recipe(name_or_path: str | Path) -> Recipe:
     """Load a preset by name (``"square-mh"``) or a recipe file by path; validate it."""
     path = Path(name_or_path)
-    if not path.suffix:
-        path = RECIPE_DIR / f"{name_or_path}.toml"
-    if not path.is_file():
-        raise FileNotFoundError(f"recipe {name_or_path!r} not found (presets: {preset_names()})")
+    if not path.suffix and not path.is_file():
+        where, text = f"preset {name_or_path}", preset_text(str(name_or_path))
+    elif not path.is_file():
+        raise RecipeNotFound(f"recipe {name_or_path!r} not found (presets: {preset_names()})")
+    else:
+        where, text = str(path), path.read_text()
     try:
-        raw = tomllib.loads(path.read_text())
+        raw = tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:
-        raise ValueError(f"{path}: invalid TOML: {exc}") from exc
+        raise RecipeError(f"{where}: invalid TOML: {exc}") from exc
     problems = []
+    if "env_id" in raw and (why := _env_problem(str(raw["env_id"]))):
+        problems.append(why)
     for key in ("name", "env_id", "max_episode_steps", "episodes_per_operator", "operators"):
         if key not in raw:
             problems.append(f"missing {key!r}")
@@ -92,7 +137,7 @@ def load_recipe(name_or_path: str | Path) -> Recipe:
     if not (isinstance(vf, (int, float)) and 0 <= vf < 1):
         problems.append(f"valid_fraction must be in [0, 1), got {vf!r}")
     if problems:
-        raise ValueError(f"{path}: " + "; ".join(problems))
+        raise RecipeError(f"{where}: " + "; ".join(problems))
     return Recipe(
         name=str(raw["name"]),
         env_id=str(raw["env_id"]),

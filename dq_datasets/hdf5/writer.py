@@ -366,6 +366,22 @@ class RobomimicWriter(ClosingContext):
         """Write filter key ``/mask/<name>`` (see :func:`.masks.write_mask`)."""
         _masks.write_mask(self._require_open(), name, demo_names, overwrite=overwrite)
 
+    _RESERVED_DATA_ATTRS = frozenset({"total", "env_args"})
+
+    def set_data_attr(self, name: str, value: str | int | float) -> None:
+        """Set a ``/data`` attribute of the caller's (a run summary, say) and flush.
+
+        ``total``, ``env_args`` and ``dq_*`` belong to the writer and are refused; values are a
+        string, an int (stored int64) or a float (float64).
+        """
+        if not isinstance(name, str) or not name or "/" in name or name in self._RESERVED_DATA_ATTRS or name.startswith("dq_format"):
+            raise ValueError(f"/data attribute name {name!r} is reserved or invalid")
+        if isinstance(value, bool) or not isinstance(value, (str, int, float)):
+            raise TypeError(f"/data@{name}: value must be str, int or float, got {type(value).__name__}")
+        stored: Any = value if isinstance(value, str) else (np.int64(value) if isinstance(value, int) else np.float64(value))
+        self._require_open()["data"].attrs[name] = stored
+        self._flush()
+
     # -- state --------------------------------------------------------------------------------
 
     @property

@@ -1,0 +1,117 @@
+"""Where episode jobs run. A backend is a small adapter with four members:
+
+* ``capacity`` - how many jobs the engine keeps in flight;
+* ``submit(job)`` - start a job (returns at once);
+* ``wait()`` - block until at least one job has finished and return the finished results
+  (empty only when nothing is in flight);
+* ``close()`` - release workers.
+
+Every backend runs :func:`dq_rollouts.worker.run_episode`; ordering, keeping and writing are the
+engine's (:mod:`dq_rollouts.engine`), so results do not depend on the backend.
+:class:`InProcessBackend` runs jobs here (and can drive in-memory policy objects);
+:class:`ProcessBackend` runs them in ``workers`` spawned local processes;
+:class:`dq_rollouts.ray_backend.RayBackend` runs them as Ray tasks on a cluster.
+"""
+
+from __future__ import annotations
+
+from collections import deque
+from collections.abc import Mapping
+from concurrent.futures import FIRST_COMPLETED, Future, ProcessPoolExecutor, wait
+from multiprocessing import get_context
+from typing import Protocol, runtime_checkable
+
+from dq_errors import InvalidArgument
+from dq_policies.protocol import Policy
+from dq_rollouts.jobs import EpisodeJob, EpisodeResult
+from dq_rollouts.worker import run_episode
+
+__all__ = ["Backend", "InProcessBackend", "ProcessBackend", "make_backend"]
+
+
+@runtime_checkable
+class Backend(Protocol):
+    capacity: int
+
+    def submit(self, job: EpisodeJob) -> None: ...
+
+    def wait(self) -> list[EpisodeResult]: ...
+
+    def close(self) -> None: ...
+
+
+class InProcessBackend:
+    """Run jobs one at a time in this process. ``policies`` maps specs to in-memory policy
+    objects (a trainer's current model); other specs load with :func:`dq_policies.load_policy`."""
+
+    capacity = 1
+
+    def __init__(self, policies: Mapping[str, Policy] | None = None) -> None:
+        self.policies = dict(policies or {})
+        self._queue: deque[EpisodeJob] = deque()
+
+    def submit(self, job: EpisodeJob) -> None:
+        self._queue.append(job)
+
+    def wait(self) -> list[EpisodeResult]:
+        if not self._queue:
+            return []
+        job = self._queue.popleft()
+        return [run_episode(job, self.policies.get(job.policy))]
+
+    def close(self) -> None:
+        self._queue.clear()
+
+    def __enter__(self) -> "InProcessBackend":
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
+
+
+class ProcessBackend:
+    """Run jobs in ``workers`` local processes (spawned: no MuJoCo or HDF5 state crosses over)."""
+
+    def __init__(self, workers: int) -> None:
+        if int(workers) != workers or workers < 1:
+            raise InvalidArgument(f"workers must be a positive integer, got {workers!r}")
+        self.capacity = 2 * int(workers)
+        self._pool = ProcessPoolExecutor(max_workers=int(workers), mp_context=get_context("spawn"))
+        self._running: set[Future[EpisodeResult]] = set()
+
+    def submit(self, job: EpisodeJob) -> None:
+        self._running.add(self._pool.submit(run_episode, job))
+
+    def wait(self) -> list[EpisodeResult]:
+        if not self._running:
+            return []
+        done, _ = wait(self._running, return_when=FIRST_COMPLETED)
+        self._running -= done
+        return [f.result() for f in done]
+
+    def close(self) -> None:
+        for f in self._running:
+            f.cancel()
+        self._running.clear()
+        self._pool.shutdown(wait=True, cancel_futures=True)
+
+    def __enter__(self) -> "ProcessBackend":
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
+
+
+def make_backend(workers: int = 1, ray: str | None = None, *, policies: Mapping[str, Policy] | None = None,
+                 specs: list[str] | None = None) -> Backend:
+    """``ray`` (``"auto"`` or an address) -> a Ray backend; ``workers == 1`` -> in process;
+    else local processes. ``specs`` are checked on the Ray workers before any work."""
+    if ray is not None:
+        if policies:
+            raise InvalidArgument("in-memory policies run in process only; save a checkpoint for Ray")
+        from dq_rollouts.ray_backend import RayBackend
+
+        return RayBackend(ray, specs=specs or [])
+    if workers == 1 or policies:
+        return InProcessBackend(policies)
+    return ProcessBackend(workers)

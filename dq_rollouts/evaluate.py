@@ -1,0 +1,229 @@
+"""Policy evaluation by rollouts: success rate with a 95 % Wilson interval, mean highest rubric
+stage, episode lengths and per-episode results, on any backend.
+
+Episode ``i`` of an evaluation with seed ``s`` resets the env with ``derive_seed(s, 0xE7A1, i)``
+and the policy with ``derive_seed(s, 0xE7A2, i)``: the same episodes for any worker count or
+backend, and for every checkpoint of a training run (comparable). Episodes end at the first
+success (robomimic's rollouts) or at the horizon.
+
+The env is rebuilt from the policy's ``env_args`` when it carries them (DQ checkpoints), with
+the horizon the policy states (``rollout_horizon``; 400 for PH-style, 500 for MH-style training
+sets) or ``EvalOptions.horizon`` / 400.
+
+>>> from dq_rollouts.evaluate import wilson_interval
+>>> [round(x, 3) for x in wilson_interval(10, 10)]
+[0.722, 1.0]
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Callable
+
+import numpy as np
+
+from dq_errors import InvalidArgument
+from dq_policies.protocol import Policy
+from dq_rollouts.jobs import EnvSpec, EpisodeJob, EpisodeResult, check_sigma, derive_seed
+
+__all__ = ["EvalOptions", "EvalResult", "evaluate", "make_evaluator", "wilson_interval", "policy_env",
+           "DEFAULT_ENV_ID", "DEFAULT_HORIZON"]
+
+DEFAULT_ENV_ID = "DQ/Square-v0"
+DEFAULT_HORIZON = 400  # robomimic's PH rollout horizon
+_RESET_STREAM = 0xE7A1
+_POLICY_STREAM = 0xE7A2
+
+
+def wilson_interval(successes: int, n: int, confidence: float = 0.95) -> tuple[float, float]:
+    """Wilson score interval of a binomial proportion (scipy's ``binomtest(...).proportion_ci``)."""
+    if n == 0:
+        return (math.nan, math.nan)
+    from scipy.stats import binomtest
+
+    ci = binomtest(int(successes), int(n)).proportion_ci(confidence_level=confidence, method="wilson")
+    return float(ci.low), float(ci.high)
+
+
+@dataclass(frozen=True)
+class EvalOptions:
+    """How to evaluate. ``env_id``/``horizon`` ``None``: from the policy's metadata, else the
+    defaults; ``record``: write every rollout to this new HDF5 file (``RecordEpisodes``, with
+    ``ActionNoise`` when ``sigma > 0``); ``ray``: ``"auto"`` or a cluster address."""
+
+    episodes: int = 50
+    seed: int = 0
+    workers: int = 1
+    env_id: str | None = None
+    horizon: int | None = None
+    record: Path | None = None
+    sigma: float = 0.0
+    ray: str | None = None
+
+    def __post_init__(self) -> None:
+        if int(self.episodes) != self.episodes or self.episodes < 1:
+            raise InvalidArgument(f"episodes must be a positive integer, got {self.episodes!r}")
+        if int(self.workers) != self.workers or self.workers < 1:
+            raise InvalidArgument(f"workers must be a positive integer, got {self.workers!r}")
+        if self.horizon is not None and (int(self.horizon) != self.horizon or self.horizon < 1):
+            raise InvalidArgument(f"horizon must be a positive integer, got {self.horizon!r}")
+        check_sigma(self.sigma)
+
+
+@dataclass
+class EvalResult:
+    policy: str
+    env_id: str
+    horizon: int
+    seed: int
+    episodes: list[dict[str, Any]]
+    wall_s: float = 0.0
+    record: str | None = None
+    env_steps: int = 0
+    extra: dict[str, Any] = field(default_factory=dict)
+
+    @property
+    def n(self) -> int:
+        return len(self.episodes)
+
+    @property
+    def successes(self) -> int:
+        return sum(bool(e["success"]) for e in self.episodes)
+
+    @property
+    def success_rate(self) -> float:
+        return self.successes / self.n if self.n else math.nan
+
+    @property
+    def ci95(self) -> tuple[float, float]:
+        return wilson_interval(self.successes, self.n)
+
+    @property
+    def mean_stage(self) -> float:
+        return float(np.mean([e["max_stage"] for e in self.episodes])) if self.episodes else math.nan
+
+    @property
+    def lengths(self) -> list[int]:
+        return [int(e["steps"]) for e in self.episodes]
+
+    @property
+    def failures(self) -> dict[int, str]:
+        """Episodes whose policy failed (raised, NaN, wrong shape): index -> reason."""
+        return {int(e["index"]): e["error"] for e in self.episodes if e["error"]}
+
+    def to_dict(self) -> dict[str, Any]:
+        lo, hi = self.ci95
+        lengths = self.lengths
+        return {
+            "policy": self.policy, "env_id": self.env_id, "horizon": self.horizon, "seed": self.seed,
+            "n_episodes": self.n, "successes": self.successes, "success_rate": self.success_rate,
+            "success_ci95": [lo, hi], "mean_stage": self.mean_stage,
+            "mean_length": float(np.mean(lengths)) if lengths else math.nan,
+            "lengths": lengths, "policy_errors": len(self.failures), "wall_s": self.wall_s,
+            "env_steps": self.env_steps, "record": self.record, "episodes": self.episodes, **self.extra,
+        }
+
+    def to_json(self, **kwargs: Any) -> str:
+        return json.dumps(self.to_dict(), **kwargs)
+
+
+def policy_env(policy: Any) -> tuple[dict[str, Any] | None, int | None]:
+    """``(env_args, horizon)`` a policy carries: attributes ``env_args`` / ``rollout_horizon``
+    (or ``horizon``), or the same keys in a ``metadata`` dict; ``None`` where absent."""
+    meta = getattr(policy, "metadata", None)
+    meta = meta if isinstance(meta, dict) else {}
+    env_args = getattr(policy, "env_args", None) or meta.get("env_args")
+    if isinstance(env_args, str):
+        env_args = json.loads(env_args)
+    horizon = getattr(policy, "rollout_horizon", None) or getattr(policy, "horizon", None)
+    horizon = horizon or meta.get("rollout_horizon") or meta.get("horizon")
+    return (env_args if isinstance(env_args, dict) else None), (int(horizon) if horizon else None)
+
+
+def _env_spec(policy: Any, opts: EvalOptions) -> EnvSpec:
+    env_args, horizon = policy_env(policy)
+    horizon = horizon or opts.horizon or DEFAULT_HORIZON
+    if env_args is not None and opts.env_id is None:
+        return EnvSpec.from_env_args(env_args, horizon)
+    return EnvSpec(opts.env_id or DEFAULT_ENV_ID, int(horizon))
+
+
+def eval_jobs(spec: str, env: EnvSpec, opts: EvalOptions) -> Callable[[int], EpisodeJob]:
+    """Attempt ``i`` of an evaluation (the job factory of its one stream)."""
+    record = "all" if opts.record is not None else "none"
+    meta = (("policy_id", spec), ("sigma", float(opts.sigma)), ("eval_seed", int(opts.seed)))
+
+    def make(i: int) -> EpisodeJob:
+        return EpisodeJob(env, spec, derive_seed(opts.seed, _RESET_STREAM, i), derive_seed(opts.seed, _POLICY_STREAM, i),
+                          sigma=float(opts.sigma), record=record, end_on_success=True,
+                          metadata=meta + (("episode", i),))
+    return make
+
+
+def evaluate(policy: str | Policy, options: EvalOptions = EvalOptions(),
+             progress: Callable[[int, int], None] | None = None) -> EvalResult:
+    """Evaluate ``policy`` (a spec, or an in-memory :class:`Policy`: in-process backend only)."""
+    from dq_policies.registry import load_policy, check_spec
+    from dq_rollouts.backends import make_backend
+    from dq_rollouts.engine import Stream, run_streams
+
+    t0 = time.perf_counter()
+    if isinstance(policy, str):
+        check_spec(policy)
+        spec, obj, local = policy, load_policy(policy), None
+    else:
+        spec, obj = str(getattr(policy, "policy_id", "policy")), policy
+        local = {spec: policy}
+    env = _env_spec(obj, options)
+    stream = Stream("evaluate", eval_jobs(spec, env, options), options.episodes, "attempts")
+    results: list[EpisodeResult] = []
+    writer = None
+    if options.record is not None:
+        from dq_datasets.hdf5 import RobomimicWriter
+        from dq_rollouts.worker import make_env
+
+        out = Path(options.record)
+        out.parent.mkdir(parents=True, exist_ok=True)
+        writer = RobomimicWriter(out, make_env(env).unwrapped.env_metadata(), mode="x")
+
+    def on_result(_: Stream, res: EpisodeResult) -> None:
+        results.append(res)
+        if writer is not None and res.record is not None:
+            writer.add_episode(res.record)
+        if progress is not None:
+            progress(len(results), options.episodes)
+
+    backend = make_backend(options.workers, options.ray, policies=local, specs=[spec])
+    try:
+        run_streams([stream], backend, on_result)
+    finally:
+        backend.close()
+        if writer is not None:
+            writer.close()
+    episodes = [r.summary() for r in results]
+    for e in episodes:
+        e.pop("stream")
+    return EvalResult(spec, env.env_id, env.horizon, options.seed, episodes, time.perf_counter() - t0,
+                      None if options.record is None else str(options.record), sum(r.steps for r in results))
+
+
+def make_evaluator(episodes: int = 10, *, seed: int = 0, env_id: str | None = None, horizon: int | None = None,
+                   ) -> Callable[[Policy, int], dict[str, Any]]:
+    """An evaluation callback for a trainer: ``evaluator(policy, epoch) -> dict`` with at least
+    ``success_rate``, ``mean_stage``, ``episodes`` (and the rest of :meth:`EvalResult.to_dict`).
+
+    The in-memory policy runs in this process; the seeds are the same at every epoch (the
+    checkpoints of a run are compared on the same episodes). Use seeds other than the final
+    evaluation's: never tune on evaluation seeds.
+    """
+    opts = EvalOptions(episodes=episodes, seed=seed, env_id=env_id, horizon=horizon)
+
+    def evaluator(policy: Policy, epoch: int) -> dict[str, Any]:
+        out = evaluate(policy, opts).to_dict()
+        out["epoch"] = int(epoch)
+        return out
+    return evaluator
