@@ -63,31 +63,71 @@ def tier_summary(console: Console, t) -> None:
     console.print(table)
 
 
-def metrics(file: Path = typer.Argument(..., exists=True, dir_okay=False),
+def metrics(file: list[Path] = typer.Argument(..., exists=True, dir_okay=False,
+                                               help="one file, or several: their union, with D_pair / Var per part"),
             mask: str = typer.Option(None, help="only the demos of this filter key"),
             as_json: bool = typer.Option(False, "--json", help="machine-readable output"),
             dtw: bool = typer.Option(False, help="also the DTW matrix summaries (slower)")) -> None:
-    """Per-episode metrics and dataset-wide metrics (coverage, diversity, consistency)."""
+    """Per-episode metrics and dataset-wide metrics (coverage, diversity, consistency).
+
+    With several files the view is their union (no copy): the dataset metrics are of the whole,
+    and the state coverage of seed 001 eq. 2-3 (D_pair, Var) is reported per part and for the
+    whole, as the study's tables 5 and 7 do.
+    """
     from dq_datasets.metrics import dataset_metrics, episode_dtw_matrix, operator_dtw_summary
 
-    view = _view(file, mask)
+    files = list(file)
+    view = _union([_view(f, mask) for f in files])
     t = view.table(metrics=True)
     ds = dataset_metrics(view.episodes())
-    out = {"file": str(file), "mask": mask, "episodes": len(view), "dataset": _plain(ds)}
+    label = str(files[0]) if len(files) == 1 else " + ".join(map(str, files))
+    out = {"file": label, "mask": mask, "episodes": len(view), "dataset": _plain(ds)}
+    if len(files) > 1:
+        out["parts"] = [_coverage_row(str(f), _view(f, mask), dataset_metrics) for f in files]
+        out["parts"].append({"part": "union", "episodes": len(view), **_coverage(ds)})
     if dtw:
         mat, _ = episode_dtw_matrix(view.episodes(keys=["robot0_joint_pos"]))
-        ops = t["operator"].fillna("unknown").tolist()
+        ops = t["operator"].fillna("unknown").tolist() if "operator" in t.columns else ["unknown"] * len(t)
         out["dtw"] = _plain(operator_dtw_summary(mat.to_numpy(), ops))
     if as_json:
         out["per_episode"] = json.loads(t.drop(columns=["source"]).to_json(orient="index"))
         typer.echo(json.dumps(out, indent=2, default=str))
         return
     console = Console()
-    console.print(f"[bold]{file}[/] {('mask ' + mask) if mask else ''}: {len(view)} episodes")
+    console.print(f"[bold]{label}[/] {('mask ' + mask) if mask else ''}: {len(view)} episodes")
     tier_summary(console, t)
+    if "parts" in out:
+        table = Table("part", "episodes", "D_pair (eq. 2)", "Var (eq. 3)", title="state coverage per part")
+        for row in out["parts"]:
+            table.add_row(row["part"], str(row["episodes"]), _fmt(row["d_pair"], row["d_pair_std"]),
+                          _fmt(row["var"], row["var_std"]))
+        console.print(table)
     console.print_json(json.dumps(out["dataset"], default=str))
     if dtw:
         console.print_json(json.dumps(out["dtw"], default=str))
+
+
+def _union(views: list):
+    whole = views[0]
+    for v in views[1:]:
+        whole = whole.union(v)
+    return whole
+
+
+def _coverage(ds) -> dict:
+    c = ds.state_coverage
+    if c is None:
+        return {"d_pair": None, "d_pair_std": None, "var": None, "var_std": None}
+    return {"d_pair": c.pairwise_distance, "d_pair_std": c.pairwise_distance_std, "var": c.variance,
+            "var_std": c.variance_std}
+
+
+def _coverage_row(name: str, view, dataset_metrics) -> dict:
+    return {"part": name, "episodes": len(view), **_coverage(dataset_metrics(view.episodes()))}
+
+
+def _fmt(value, std) -> str:
+    return "-" if value is None else f"{value:.4f} +- {std:.4f}"
 
 
 def _plain(x):

@@ -120,3 +120,51 @@ def test_resume_after_interruption(sequential, tiny_recipe, tmp_path):
     assert all(np.array_equal(a.actions, b.actions) for a, b in zip(e1, e2))
     with pytest.raises(ValueError, match="another recipe or seed"):
         collect(tiny_recipe, out, seed=4, workers=1)
+
+
+def test_packaged_presets_are_the_user_facing_copies(project_root):
+    from dq_collect.recipe import preset_text
+
+    copies = sorted(p.stem for p in (project_root / "datasets").glob("*.toml"))
+    assert copies == preset_names()
+    for name in copies:
+        assert preset_text(name) == (project_root / "datasets" / f"{name}.toml").read_text()
+
+
+@pytest.mark.parametrize("env_id,why", [("DQ/Lift-v0", "no scripted operator"), ("Nope-v3", "not a registered env")])
+def test_recipe_for_a_task_without_operators_is_refused(tmp_path, env_id, why):
+    from dq_errors import InvalidArgument
+
+    path = tmp_path / "r.toml"
+    path.write_text(TINY.replace("DQ/Square-v0", env_id))
+    with pytest.raises(InvalidArgument, match=why):
+        load_recipe(path)
+
+
+WORSE_ONE = """
+name = "worse-one"
+env_id = "DQ/Square-v0"
+max_episode_steps = 300
+episodes_per_operator = 1
+valid_fraction = 0.0
+size_percents = []
+[[operators]]
+tier = "worse"
+count = 1
+"""
+
+
+def test_keep_failures_writes_failed_attempts_apart(tmp_path):
+    # At seed 0 this operator's attempt 0 fails within 300 steps and attempt 1 succeeds.
+    path = tmp_path / "worse.toml"
+    path.write_text(WORSE_ONE)
+    summary = collect(load_recipe(path), tmp_path / "w.hdf5", seed=0, keep_failures=True)
+    assert summary.kept == 1 and summary.failed_written == 1 and summary.operators[0].attempts == 2
+    with RobomimicReader(tmp_path / "w.hdf5") as r:
+        assert r.demos() == ["demo_0", "demo_1"]
+        assert r.metadata("demo_0")["success"] is False and r.metadata("demo_1")["success"] is True
+        assert r.metadata("demo_0")["attempt"] == 0 and not r.episode("demo_0").successes[-1]
+        assert r.mask("failed") == ["demo_0"]
+        assert r.mask("worse") == r.mask("worse_operator_1") == r.mask("train") == ["demo_1"]
+    again = collect(load_recipe(path), tmp_path / "w.hdf5", seed=0, keep_failures=True)  # resumes: nothing to do
+    assert again.resumed_demos == 1 and again.operators[0].attempts == 2
