@@ -11,4 +11,4 @@ This package sits above ``dq_envs``, ``dq_wrappers`` and ``dq_datasets`` and imp
 from dq_collect.recipe import OperatorSlot, Recipe, load_recipe
 from dq_collect.runner import CollectionSummary, collect
 
-__all__ = ["Recipe", "OperatorSlot", "load_recipe", "collect", "CollectionSummary"]
+__all__ = ["CollectionSummary", "OperatorSlot", "Recipe", "collect", "load_recipe"]

@@ -18,7 +18,7 @@ import numpy as np
 from dq_collect.recipe import OperatorSlot, Recipe
 from dq_rollouts.jobs import EnvSpec, EpisodeJob, Record
 
-__all__ = ["attempt_seed", "operator_seed", "operator_policy", "attempt_jobs"]
+__all__ = ["attempt_jobs", "attempt_seed", "operator_policy", "operator_seed"]
 
 _OPERATOR_STREAM = 1
 _ATTEMPT_STREAM = 2

@@ -19,7 +19,7 @@ from pathlib import Path
 from dq_envs.operators import TIERS
 from dq_errors import InvalidArgument, NotFound
 
-__all__ = ["OperatorSlot", "Recipe", "load_recipe", "preset_names", "preset_text", "RecipeError", "RecipeNotFound"]
+__all__ = ["OperatorSlot", "Recipe", "RecipeError", "RecipeNotFound", "load_recipe", "preset_names", "preset_text"]
 
 _PRESETS = resources.files("dq_collect") / "presets"
 
@@ -55,7 +55,7 @@ class Recipe:
     valid_fraction: float = 0.1
     size_percents: tuple[int, ...] = (20, 50)
 
-    def scaled(self, episodes_per_operator: int | None) -> "Recipe":
+    def scaled(self, episodes_per_operator: int | None) -> Recipe:
         if episodes_per_operator is None:
             return self
         if episodes_per_operator < 1:
@@ -90,7 +90,7 @@ def _env_problem(env_id: str) -> str | None:
     """Why ``env_id`` cannot be collected from (not a DQ env, or a task without operators)."""
     import gymnasium as gym
 
-    import dq_envs  # noqa: F401  (registers DQ/*)
+    import dq_envs
     from dq_policies.adapters import SCRIPTED_TASKS
 
     try:

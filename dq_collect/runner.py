@@ -22,9 +22,9 @@ from __future__ import annotations
 import json
 import time
 from collections import defaultdict
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Callable
 
 from dq_collect.episodes import attempt_jobs
 from dq_collect.masks import collection_masks
@@ -35,7 +35,7 @@ from dq_rollouts.backends import make_backend
 from dq_rollouts.engine import Stream, run_streams
 from dq_rollouts.jobs import EnvSpec, EpisodeResult
 
-__all__ = ["collect", "CollectionSummary", "OperatorStats", "FAILED_KEY"]
+__all__ = ["FAILED_KEY", "CollectionSummary", "OperatorStats", "collect"]
 
 FAILED_KEY = "failed"
 

@@ -4,14 +4,19 @@
 or a checkpoint path (see :mod:`dq_policies.registry`).
 """
 
-from dq_policies.adapters import CallablePolicy, RandomPolicy, SB3Policy, ScriptedOperatorPolicy
+from dq_policies.adapters import (
+    CallablePolicy,
+    RandomPolicy,
+    SB3Policy,
+    ScriptedOperatorPolicy,
+)
 from dq_policies.protocol import Policy, PolicyError
 from dq_policies.registry import load_policy, register_policy, registered_policies
 
 __all__ = [
+    "CallablePolicy",
     "Policy",
     "PolicyError",
-    "CallablePolicy",
     "RandomPolicy",
     "SB3Policy",
     "ScriptedOperatorPolicy",

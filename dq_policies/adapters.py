@@ -26,11 +26,11 @@ import numpy as np
 from dq_policies.protocol import Policy, PolicyError
 
 __all__ = [
+    "SCRIPTED_TASKS",
     "CallablePolicy",
     "RandomPolicy",
-    "ScriptedOperatorPolicy",
     "SB3Policy",
-    "SCRIPTED_TASKS",
+    "ScriptedOperatorPolicy",
     "batch_by_row",
 ]
 
@@ -171,7 +171,7 @@ class SB3Policy:
         self._env_space = obs_space
 
     @classmethod
-    def load(cls, path: str | Path, algo: str | None = None, device: str = "cpu") -> "SB3Policy":
+    def load(cls, path: str | Path, algo: str | None = None, device: str = "cpu") -> SB3Policy:
         """Load ``path`` (a ``.zip`` saved by ``model.save``) with ``algo`` or, unset, the first
         SB3 algorithm that loads it. SB3 zips hold cloudpickled objects: load only your own."""
         import stable_baselines3 as sb3
@@ -206,7 +206,7 @@ class SB3Policy:
                               "so the adapter can flatten the env's Dict observation")
         if batched:
             n = len(next(iter(obs.values())))
-            return np.stack([gym.spaces.flatten(self._env_space, {k: v[i] for k, v in obs.items()})
+            return np.stack([np.asarray(gym.spaces.flatten(self._env_space, {k: v[i] for k, v in obs.items()}))
                              for i in range(n)])
         return gym.spaces.flatten(self._env_space, dict(obs))
 

@@ -33,8 +33,15 @@ from typing import Any
 from dq_policies.adapters import RandomPolicy, SB3Policy, ScriptedOperatorPolicy
 from dq_policies.protocol import Policy, PolicyError
 
-__all__ = ["load_policy", "register_policy", "registered_policies", "scripted_spec", "policy_identity",
-           "is_path_spec", "check_spec"]
+__all__ = [
+    "check_spec",
+    "is_path_spec",
+    "load_policy",
+    "policy_identity",
+    "register_policy",
+    "registered_policies",
+    "scripted_spec",
+]
 
 _REGISTRY: dict[str, Callable[[], Policy]] = {"random": lambda: RandomPolicy()}
 
@@ -87,7 +94,7 @@ def _scripted(spec: str) -> ScriptedOperatorPolicy:
         preset = m["preset"] or ("square-ph" if m["tier"] == "proficient" else "square-mh")
         try:
             recipe = load_recipe(preset)
-        except Exception as exc:  # noqa: BLE001 - any recipe problem is an unknown policy here
+        except Exception as exc:
             raise PolicyError(f"{spec}: recipe {preset!r}: {exc}") from exc
         slots = {s.name: s for s in recipe.operators}
         if m["name"] not in slots:
@@ -165,7 +172,7 @@ def load_policy(spec: str, *, device: str = "cpu") -> Policy:
     if not Path(spec).is_file():
         raise _unknown(spec)
     try:
-        from dq_policies.checkpoint import load_checkpoint_policy
+        from dq_policies.checkpoint import load_checkpoint_policy  # pyright: ignore[reportMissingImports]
     except ImportError as exc:
         raise PolicyError(f"{spec}: DQ checkpoints need dq_policies.checkpoint, which is not available ({exc})") from exc
     return load_checkpoint_policy(spec, device=device)

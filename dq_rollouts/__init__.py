@@ -16,13 +16,32 @@ Sits above ``dq_envs``, ``dq_wrappers``, ``dq_datasets`` and ``dq_policies``.
 
 from dq_rollouts.backends import Backend, InProcessBackend, ProcessBackend, make_backend
 from dq_rollouts.engine import Stream, StreamState, run_streams
-from dq_rollouts.evaluate import EvalOptions, EvalResult, evaluate, make_evaluator, wilson_interval
+from dq_rollouts.evaluate import (
+    EvalOptions,
+    EvalResult,
+    evaluate,
+    make_evaluator,
+    wilson_interval,
+)
 from dq_rollouts.jobs import EnvSpec, EpisodeJob, EpisodeResult, derive_seed
 from dq_rollouts.worker import run_episode
 
 __all__ = [
-    "Backend", "InProcessBackend", "ProcessBackend", "make_backend",
-    "Stream", "StreamState", "run_streams",
-    "EvalOptions", "EvalResult", "evaluate", "make_evaluator", "wilson_interval",
-    "EnvSpec", "EpisodeJob", "EpisodeResult", "derive_seed", "run_episode",
+    "Backend",
+    "EnvSpec",
+    "EpisodeJob",
+    "EpisodeResult",
+    "EvalOptions",
+    "EvalResult",
+    "InProcessBackend",
+    "ProcessBackend",
+    "Stream",
+    "StreamState",
+    "derive_seed",
+    "evaluate",
+    "make_backend",
+    "make_evaluator",
+    "run_episode",
+    "run_streams",
+    "wilson_interval",
 ]

@@ -21,12 +21,19 @@ from __future__ import annotations
 import hashlib
 import json
 import time
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, Callable
+from typing import Any
 
 from dq_errors import InvalidArgument
-from dq_rollouts.jobs import EnvSpec, EpisodeJob, EpisodeResult, check_sigma, derive_seed
+from dq_rollouts.jobs import (
+    EnvSpec,
+    EpisodeJob,
+    EpisodeResult,
+    check_sigma,
+    derive_seed,
+)
 
 __all__ = ["AugmentOptions", "AugmentPart", "AugmentSummary", "augment", "parse_sigmas", "sigma_key"]
 
@@ -196,7 +203,7 @@ def augment(out: str | Path, options: AugmentOptions,
             ("policy_id", ident["spec"]), ("policy_index", p), ("sigma", sigma), ("augment_seed", options.seed),
             ("augment_fingerprint", fingerprint),
         ) + tuple((k, v) for k, v in (("policy_file", ident["file"]), ("policy_sha256", ident["sha256"])) if v)
-        salt = int(round(sigma * 1e6))
+        salt = round(sigma * 1e6)
 
         def make(i: int) -> EpisodeJob:
             return EpisodeJob(env, ident["spec"], derive_seed(options.seed, _RESET_STREAM, p, salt, i),

@@ -19,7 +19,7 @@ from collections import deque
 from collections.abc import Mapping
 from concurrent.futures import FIRST_COMPLETED, Future, ProcessPoolExecutor, wait
 from multiprocessing import get_context
-from typing import Protocol, runtime_checkable
+from typing import Protocol, Self, runtime_checkable
 
 from dq_errors import InvalidArgument
 from dq_policies.protocol import Policy
@@ -62,7 +62,7 @@ class InProcessBackend:
     def close(self) -> None:
         self._queue.clear()
 
-    def __enter__(self) -> "InProcessBackend":
+    def __enter__(self) -> Self:
         return self
 
     def __exit__(self, *exc: object) -> None:
@@ -95,7 +95,7 @@ class ProcessBackend:
         self._running.clear()
         self._pool.shutdown(wait=True, cancel_futures=True)
 
-    def __enter__(self) -> "ProcessBackend":
+    def __enter__(self) -> Self:
         return self
 
     def __exit__(self, *exc: object) -> None:

@@ -24,7 +24,7 @@ from dq_errors import InvalidArgument
 from dq_rollouts.backends import Backend
 from dq_rollouts.jobs import EpisodeJob, EpisodeResult
 
-__all__ = ["Stream", "StreamState", "run_streams", "OnResult"]
+__all__ = ["OnResult", "Stream", "StreamState", "run_streams"]
 
 
 @dataclass(frozen=True)

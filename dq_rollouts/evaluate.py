@@ -20,18 +20,33 @@ from __future__ import annotations
 import json
 import math
 import time
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, Callable
+from typing import Any
 
 import numpy as np
 
 from dq_errors import InvalidArgument
 from dq_policies.protocol import Policy
-from dq_rollouts.jobs import EnvSpec, EpisodeJob, EpisodeResult, check_sigma, derive_seed
+from dq_rollouts.jobs import (
+    EnvSpec,
+    EpisodeJob,
+    EpisodeResult,
+    check_sigma,
+    derive_seed,
+)
 
-__all__ = ["EvalOptions", "EvalResult", "evaluate", "make_evaluator", "wilson_interval", "policy_env",
-           "DEFAULT_ENV_ID", "DEFAULT_HORIZON"]
+__all__ = [
+    "DEFAULT_ENV_ID",
+    "DEFAULT_HORIZON",
+    "EvalOptions",
+    "EvalResult",
+    "evaluate",
+    "make_evaluator",
+    "policy_env",
+    "wilson_interval",
+]
 
 DEFAULT_ENV_ID = "DQ/Square-v0"
 DEFAULT_HORIZON = 400  # robomimic's PH rollout horizon
@@ -167,7 +182,7 @@ def eval_jobs(spec: str, env: EnvSpec, opts: EvalOptions) -> Callable[[int], Epi
 def evaluate(policy: str | Policy, options: EvalOptions = EvalOptions(),
              progress: Callable[[int, int], None] | None = None) -> EvalResult:
     """Evaluate ``policy`` (a spec, or an in-memory :class:`Policy`: in-process backend only)."""
-    from dq_policies.registry import load_policy, check_spec
+    from dq_policies.registry import check_spec, load_policy
     from dq_rollouts.backends import make_backend
     from dq_rollouts.engine import Stream, run_streams
 

@@ -20,7 +20,7 @@ import numpy as np
 from dq_datasets.schema import EpisodeRecord
 from dq_errors import InvalidArgument
 
-__all__ = ["EnvSpec", "EpisodeJob", "EpisodeResult", "Record", "derive_seed", "check_sigma"]
+__all__ = ["EnvSpec", "EpisodeJob", "EpisodeResult", "Record", "check_sigma", "derive_seed"]
 
 Record = Literal["none", "success", "all"]
 
@@ -58,7 +58,7 @@ class EnvSpec:
             raise InvalidArgument(f"horizon must be a positive integer, got {self.horizon!r}")
 
     @classmethod
-    def from_env_args(cls, env_args: dict[str, Any], horizon: int) -> "EnvSpec":
+    def from_env_args(cls, env_args: dict[str, Any], horizon: int) -> EnvSpec:
         """The env that robomimic ``env_args`` describe (a DQ task), with ``horizon`` steps."""
         from dq_envs.config import TASKS
 

@@ -22,7 +22,7 @@ from dq_errors import DQError
 from dq_rollouts.jobs import EpisodeJob, EpisodeResult
 from dq_rollouts.worker import check_policies, run_episode
 
-__all__ = ["RayBackend", "RayBackendError", "DEFAULT_RETRIES"]
+__all__ = ["DEFAULT_RETRIES", "RayBackend", "RayBackendError"]
 
 DEFAULT_RETRIES = 3
 
@@ -54,7 +54,7 @@ def connect(address: str) -> Any:
         _probe(address)
     try:
         ray.init(address=address, include_dashboard=False, log_to_driver=False, configure_logging=False)
-    except Exception as exc:  # noqa: BLE001 - Ray raises ConnectionError, RuntimeError, ValueError...
+    except Exception as exc:
         raise RayBackendError(f"cannot connect to the Ray cluster at {address!r}: {type(exc).__name__}: {exc}") from exc
     return ray
 

@@ -22,7 +22,7 @@ import numpy as np
 from dq_policies.protocol import Policy
 from dq_rollouts.jobs import EnvSpec, EpisodeJob, EpisodeResult
 
-__all__ = ["run_episode", "make_env", "cached_policy", "check_policies", "MAX_ENVS"]
+__all__ = ["MAX_ENVS", "cached_policy", "check_policies", "make_env", "run_episode"]
 
 MAX_ENVS = 2  # envs kept per process (each holds a MuJoCo model, tens of MB)
 _ENVS: OrderedDict[EnvSpec, Any] = OrderedDict()
@@ -119,7 +119,8 @@ def run_episode(job: EpisodeJob, policy: Policy | None = None) -> EpisodeResult:
     extra: dict[str, Any] = {}
     episode_info = getattr(policy, "episode_info", None)
     if callable(episode_info) and error is None:
-        extra = dict(episode_info())
+        info_out: Any = episode_info()
+        extra = dict(info_out)
         if record is not None and success:
             record.metadata.update(extra)
     return EpisodeResult(job, success and error is None, steps, max_stage, error, record,

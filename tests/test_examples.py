@@ -28,3 +28,19 @@ def test_record_noisy_rollouts_example(python_exe, project_root, subprocess_env,
         ep = r.episode("demo_0")
         assert ep.successes[-1] and r.metadata("demo_0")["sigma"] == 0.05
         assert abs(ep.executed_actions - ep.actions)[:, :6].max() > 0
+
+
+def test_augment_square_example(python_exe, project_root, subprocess_env, tmp_path):
+    out = subprocess.run(
+        [python_exe, str(project_root / "examples" / "augment_square.py"), "--out-dir", str(tmp_path),
+         "--per-operator", "1", "--episodes", "3", "--policy", "scripted:expert", "--policy", "scripted:better-2",
+         "--policy", "scripted:proficient-0"],
+        capture_output=True, text=True, env=subprocess_env, check=True, timeout=900,
+    )
+    assert "mh + aug    9 episodes: D_pair" in out.stdout, out.stdout + out.stderr
+    from dq_datasets import open_dataset
+
+    union = open_dataset(tmp_path / "mh_plus_aug.hdf5")
+    assert len(union) == 9 and (tmp_path / "mh_plus_aug_lerobot" / "meta" / "info.json").is_file()
+    ops = union.table()["policy_id"].dropna().tolist()
+    assert ops == ["scripted:expert", "scripted:better-2", "scripted:proficient-0"]

@@ -57,11 +57,11 @@ import numpy as np
 
 from dq_datasets.hdf5 import masks as _masks
 from dq_datasets.hdf5.layout import (
-    ClosingContext,
     COMPLETE_ATTR,
     DQ_FORMAT,
     DQ_FORMAT_ATTR,
     JSON_ATTRS_ATTR,
+    ClosingContext,
     demo_index,
     encode_metadata,
     is_finite,
@@ -368,7 +368,7 @@ class RobomimicWriter(ClosingContext):
 
     _RESERVED_DATA_ATTRS = frozenset({"total", "env_args"})
 
-    def set_data_attr(self, name: str, value: str | int | float) -> None:
+    def set_data_attr(self, name: str, value: str | float) -> None:
         """Set a ``/data`` attribute of the caller's (a run summary, say) and flush.
 
         ``total``, ``env_args`` and ``dq_*`` belong to the writer and are refused; values are a

@@ -163,7 +163,7 @@ def test_keep_failures_writes_failed_attempts_apart(tmp_path):
     with RobomimicReader(tmp_path / "w.hdf5") as r:
         assert r.demos() == ["demo_0", "demo_1"]
         assert r.metadata("demo_0")["success"] is False and r.metadata("demo_1")["success"] is True
-        assert r.metadata("demo_0")["attempt"] == 0 and not r.episode("demo_0").successes[-1]
+        assert r.metadata("demo_0")["attempt"] == 0 and not r.array("demo_0", "successes")[-1]
         assert r.mask("failed") == ["demo_0"]
         assert r.mask("worse") == r.mask("worse_operator_1") == r.mask("train") == ["demo_1"]
     again = collect(load_recipe(path), tmp_path / "w.hdf5", seed=0, keep_failures=True)  # resumes: nothing to do

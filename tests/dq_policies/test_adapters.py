@@ -2,13 +2,21 @@
 
 from __future__ import annotations
 
+from typing import Any
+
 import gymnasium as gym
 import numpy as np
 import pytest
 
 import dq_envs  # noqa: F401
 from dq_errors import DQError
-from dq_policies import CallablePolicy, PolicyError, RandomPolicy, load_policy, registered_policies
+from dq_policies import (
+    CallablePolicy,
+    PolicyError,
+    RandomPolicy,
+    load_policy,
+    registered_policies,
+)
 from dq_policies.protocol import Policy
 
 
@@ -33,7 +41,8 @@ def test_sb3_adapter_predicts_like_the_model(lift, tmp_path, flat):
     obs, _ = lift.reset(seed=1)
     policy.reset(seed=0, env=lift.unwrapped)
     for _ in range(5):
-        expected, _ = model.predict(gym.spaces.flatten(lift.observation_space, obs) if flat else obs, deterministic=True)
+        model_obs: Any = gym.spaces.flatten(lift.observation_space, obs) if flat else obs
+        expected, _ = model.predict(model_obs, deterministic=True)
         got = policy.act(obs)
         assert got.shape == (7,) and np.array_equal(got, np.asarray(expected, dtype=np.float64))
         obs, *_ = lift.step(got)

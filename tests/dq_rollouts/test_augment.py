@@ -52,8 +52,9 @@ def test_augmented_file(resumed):
         assert [m["sigma"] for m in metas] == [0.02, 0.02, 0.08, 0.08]
         for d, m in zip(demos, metas):
             ep = r.episode(d)
-            assert m["success"] and ep.successes[-1]
+            assert m["success"] and ep.successes is not None and ep.successes[-1]
             assert isinstance(m["reset_seed"], int) and isinstance(m["policy_seed"], int) and m["augment_seed"] == 5
+            assert ep.executed_actions is not None and ep.successes is not None
             noise = ep.executed_actions - ep.actions
             assert np.abs(noise[:, :6]).max() > 0 and np.all(noise[:, 6] == 0)  # clean labels, gripper untouched
         record = json.loads(r.data_attrs["dq_augmentation"])

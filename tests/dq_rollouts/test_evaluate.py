@@ -31,7 +31,7 @@ def test_scripted_expert_succeeds_on_10_of_10_seeds(tmp_path):
 
 
 def test_same_episodes_for_one_and_two_workers(tmp_path):
-    opts = dict(episodes=4, seed=7, horizon=40, sigma=0.1)
+    opts = {"episodes": 4, "seed": 7, "horizon": 40, "sigma": 0.1}
     one = evaluate("scripted:okay-3", EvalOptions(workers=1, record=tmp_path / "one.hdf5", **opts))
     two = evaluate("scripted:okay-3", EvalOptions(workers=2, record=tmp_path / "two.hdf5", **opts))
     assert one.episodes == two.episodes and one.n == 4

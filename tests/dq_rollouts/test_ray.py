@@ -67,7 +67,7 @@ def test_policy_missing_on_workers_is_refused(cluster, tmp_path):
 
 
 def test_same_results_as_local_and_a_killed_worker_is_retried(cluster, tmp_path):
-    opts = dict(episodes=4, seed=3, horizon=400, sigma=0.05)
+    opts = {"episodes": 4, "seed": 3, "horizon": 400, "sigma": 0.05}
     local = evaluate("scripted:expert", EvalOptions(workers=1, record=tmp_path / "local.hdf5", **opts))
     killed: list[int | None] = []
 
