@@ -74,11 +74,7 @@ def metrics(file: list[Path] = typer.Argument(..., exists=True, dir_okay=False,
     and the state coverage of seed 001 eq. 2-3 (D_pair, Var) is reported per part and for the
     whole, as the study's tables 5 and 7 do.
     """
-    from dq_datasets.metrics import (
-        dataset_metrics,
-        episode_dtw_matrix,
-        operator_dtw_summary,
-    )
+    from dq_datasets.metrics import dataset_metrics, episode_dtw_matrix, operator_dtw_summary
 
     files = list(file)
     view = _union([_view(f, mask) for f in files])

@@ -57,11 +57,11 @@ import numpy as np
 
 from dq_datasets.hdf5 import masks as _masks
 from dq_datasets.hdf5.layout import (
+    ClosingContext,
     COMPLETE_ATTR,
     DQ_FORMAT,
     DQ_FORMAT_ATTR,
     JSON_ATTRS_ATTR,
-    ClosingContext,
     demo_index,
     encode_metadata,
     is_finite,
