@@ -31,6 +31,7 @@ from dq_rollouts.jobs import (
     EnvSpec,
     EpisodeJob,
     EpisodeResult,
+    check_positive,
     check_sigma,
     derive_seed,
 )
@@ -81,10 +82,9 @@ class AugmentOptions:
         if int(self.episodes) != self.episodes or self.episodes < len(self.policies):
             raise InvalidArgument(f"episodes must be an integer >= the number of policies ({len(self.policies)}), "
                                   f"got {self.episodes!r}")
-        if int(self.workers) != self.workers or self.workers < 1:
-            raise InvalidArgument(f"workers must be a positive integer, got {self.workers!r}")
-        if self.max_attempts_factor < 1:
-            raise InvalidArgument(f"max_attempts_factor must be >= 1, got {self.max_attempts_factor!r}")
+        check_positive("workers", self.workers)
+        check_positive("horizon", self.horizon, optional=True)
+        check_positive("max_attempts_factor", self.max_attempts_factor)
 
     def shares(self) -> list[int]:
         n, k = int(self.episodes), len(self.policies)

@@ -23,7 +23,7 @@ from typing import Protocol, Self, runtime_checkable
 
 from dq_errors import InvalidArgument
 from dq_policies.protocol import Policy
-from dq_rollouts.jobs import EpisodeJob, EpisodeResult
+from dq_rollouts.jobs import EpisodeJob, EpisodeResult, check_positive
 from dq_rollouts.worker import run_episode
 
 __all__ = ["Backend", "InProcessBackend", "ProcessBackend", "make_backend"]
@@ -73,8 +73,7 @@ class ProcessBackend:
     """Run jobs in ``workers`` local processes (spawned: no MuJoCo or HDF5 state crosses over)."""
 
     def __init__(self, workers: int) -> None:
-        if int(workers) != workers or workers < 1:
-            raise InvalidArgument(f"workers must be a positive integer, got {workers!r}")
+        check_positive("workers", workers)
         self.capacity = 2 * int(workers)
         self._pool = ProcessPoolExecutor(max_workers=int(workers), mp_context=get_context("spawn"))
         self._running: set[Future[EpisodeResult]] = set()

@@ -27,12 +27,12 @@ from typing import Any
 
 import numpy as np
 
-from dq_errors import InvalidArgument
 from dq_policies.protocol import Policy
 from dq_rollouts.jobs import (
     EnvSpec,
     EpisodeJob,
     EpisodeResult,
+    check_positive,
     check_sigma,
     derive_seed,
 )
@@ -80,12 +80,9 @@ class EvalOptions:
     ray: str | None = None
 
     def __post_init__(self) -> None:
-        if int(self.episodes) != self.episodes or self.episodes < 1:
-            raise InvalidArgument(f"episodes must be a positive integer, got {self.episodes!r}")
-        if int(self.workers) != self.workers or self.workers < 1:
-            raise InvalidArgument(f"workers must be a positive integer, got {self.workers!r}")
-        if self.horizon is not None and (int(self.horizon) != self.horizon or self.horizon < 1):
-            raise InvalidArgument(f"horizon must be a positive integer, got {self.horizon!r}")
+        check_positive("episodes", self.episodes)
+        check_positive("workers", self.workers)
+        check_positive("horizon", self.horizon, optional=True)
         check_sigma(self.sigma)
 
 

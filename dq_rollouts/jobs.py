@@ -20,7 +20,7 @@ import numpy as np
 from dq_datasets.schema import EpisodeRecord
 from dq_errors import InvalidArgument
 
-__all__ = ["EnvSpec", "EpisodeJob", "EpisodeResult", "Record", "check_sigma", "derive_seed"]
+__all__ = ["EnvSpec", "EpisodeJob", "EpisodeResult", "Record", "check_positive", "check_sigma", "derive_seed"]
 
 Record = Literal["none", "success", "all"]
 
@@ -28,6 +28,14 @@ Record = Literal["none", "success", "all"]
 def derive_seed(*parts: int) -> int:
     """A 32-bit seed that is a pure function of ``parts`` (``numpy.random.SeedSequence``)."""
     return int(np.random.SeedSequence([int(p) for p in parts]).generate_state(1)[0])
+
+
+def check_positive(name: str, value: Any, *, optional: bool = False) -> None:
+    """:class:`InvalidArgument` unless ``value`` is a positive integer (or ``None`` if ``optional``)."""
+    if optional and value is None:
+        return
+    if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < 1:
+        raise InvalidArgument(f"{name} must be a positive integer, got {value!r}")
 
 
 def check_sigma(sigma: Any) -> float:
@@ -54,8 +62,7 @@ class EnvSpec:
     env_kwargs_json: str | None = None
 
     def __post_init__(self) -> None:
-        if not isinstance(self.horizon, int) or self.horizon < 1:
-            raise InvalidArgument(f"horizon must be a positive integer, got {self.horizon!r}")
+        check_positive("horizon", self.horizon)
 
     @classmethod
     def from_env_args(cls, env_args: dict[str, Any], horizon: int) -> EnvSpec:
