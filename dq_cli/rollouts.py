@@ -32,8 +32,8 @@ def evaluate(
     seed: int = typer.Option(0, help="evaluation seed: episode i's reset and policy seeds derive from it"),
     workers: int = typer.Option(1, min=1, help="local worker processes"),
     ray: str = typer.Option(None, "--ray", help="run episodes as Ray tasks: 'auto' or a cluster address"),
-    env: str = typer.Option(None, "--env", help="env id [default: from the checkpoint's env_args, else DQ/Square-v0]"),
-    horizon: int = typer.Option(None, min=1, help="steps per episode [default: the checkpoint's, else 400]"),
+    env: str = typer.Option(None, "--env", help="env id (default: from the checkpoint's env_args, else DQ/Square-v0)"),
+    horizon: int = typer.Option(None, min=1, help="steps per episode (default: the checkpoint's, else 400)"),
     sigma: float = typer.Option(0.0, help="action noise on dims 0-5 while evaluating (0: none)"),
     record: Path = typer.Option(None, "--record", help="also write every rollout to this new HDF5 file"),
     json_out: Path = typer.Option(None, "--json", help="write the results (per episode too) as JSON here"),
@@ -78,8 +78,8 @@ def augment(
     seed: int = typer.Option(0, help="augmentation seed"),
     workers: int = typer.Option(1, min=1, help="local worker processes"),
     ray: str = typer.Option(None, "--ray", help="run rollouts as Ray tasks: 'auto' or a cluster address"),
-    env: str = typer.Option(None, "--env", help="env id [default: the policy's env_args, else DQ/Square-v0]"),
-    horizon: int = typer.Option(None, min=1, help="steps per rollout [default: the policy's, else 400]"),
+    env: str = typer.Option(None, "--env", help="env id (default: the policy's env_args, else DQ/Square-v0)"),
+    horizon: int = typer.Option(None, min=1, help="steps per rollout (default: the policy's, else 400)"),
     max_attempts_factor: int = typer.Option(20, min=1, help="give up on a policy after this many attempts per wanted episode"),
 ) -> None:
     """Noisy-rollout augmentation (seed 001 sec. 3.3): noisy execution, clean labels, successes kept."""

@@ -95,3 +95,17 @@ def test_bad_input_refused_before_work(tmp_path):
         EvalOptions(sigma=-1)
     res = runner.invoke(app, ["evaluate", "no_such_policy", "--episodes", "1"])
     assert res.exit_code == 2 and "unknown policy" in res.output and "Traceback" not in res.output
+
+
+def test_env_and_horizon_come_from_the_policy_metadata():
+    from dq_policies import RandomPolicy
+    from dq_rollouts.evaluate import policy_env
+    from dq_rollouts.jobs import EnvSpec
+    from dq_rollouts.worker import make_env
+
+    policy = RandomPolicy(policy_id="ckpt-like")
+    policy.env_args = make_env(EnvSpec("DQ/Square-v0", 400)).unwrapped.env_metadata()  # type: ignore[attr-defined]
+    policy.rollout_horizon = 17  # type: ignore[attr-defined]
+    assert policy_env(policy) == (policy.env_args, 17)  # type: ignore[attr-defined]
+    res = evaluate(policy, EvalOptions(episodes=1, horizon=300))
+    assert res.env_id == "DQ/Square-v0" and res.horizon == 17 and res.episodes[0]["steps"] == 17
