@@ -227,3 +227,19 @@ def test_invalid_episode_collects_every_problem(tmp_path: Path) -> None:
         with pytest.raises(InvalidEpisodeError, match="JSON"):
             w.add_episode(make_episode(3, metadata={"arr": np.zeros(2)}))
         assert w.demos() == [] and w.total == 0
+
+
+def test_set_data_attr(tmp_path):
+    path = tmp_path / "a.hdf5"
+    with RobomimicWriter(path, ENV_ARGS) as w:
+        w.add_episode(make_episode())
+        w.set_data_attr("dq_collection", json.dumps({"kept": 1}))
+        w.set_data_attr("n_runs", 3)
+        for bad in ("total", "env_args", "dq_format", "a/b"):
+            with pytest.raises(ValueError):
+                w.set_data_attr(bad, "x")
+        with pytest.raises(TypeError):
+            w.set_data_attr("flag", True)
+    with RobomimicReader(path) as r:
+        assert json.loads(r.data_attrs["dq_collection"]) == {"kept": 1} and r.data_attrs["n_runs"] == 3
+        assert r.total == 12
