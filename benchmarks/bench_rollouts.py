@@ -34,18 +34,25 @@ def _plan(episodes: int, horizon: int, seed: int):
 
 
 def engine_rate(backend, episodes: int, horizon: int) -> tuple[float, float]:
-    """(steps/s, seconds) of a timed plan on ``backend``, after a warm-up plan."""
+    """(steps per wall second, steps per worker CPU second) of a timed plan on ``backend``,
+    after a warm-up plan."""
     from dq_rollouts import run_streams
 
     steps: list[int] = []
+    cpu: list[float] = []
+
+    def take(_, r) -> None:
+        steps.append(r.steps)
+        cpu.append(r.cpu_s)
+
     run_streams(_plan(max(2, backend.capacity), horizon, 1), backend, lambda s, r: None)  # warm-up
     t0 = time.perf_counter()
-    run_streams(_plan(episodes, horizon, 2), backend, lambda s, r: steps.append(r.steps))
+    run_streams(_plan(episodes, horizon, 2), backend, take)
     dt = time.perf_counter() - t0
-    return sum(steps) / dt, dt
+    return sum(steps) / dt, sum(steps) / sum(cpu)
 
 
-def raw_rate(episodes: int, horizon: int) -> float:
+def raw_rate(episodes: int, horizon: int) -> tuple[float, float]:
     import gymnasium as gym
     import robosuite
 
@@ -58,12 +65,13 @@ def raw_rate(episodes: int, horizon: int) -> float:
     raw.reset()
     for _ in range(20):  # warm-up
         raw.step(rng.uniform(-1, 1, 7))
-    t0 = time.perf_counter()
+    t0, c0 = time.perf_counter(), time.process_time()
     for _ in range(episodes):
         raw.reset()
         for _ in range(horizon):
             raw.step(rng.uniform(-1, 1, 7))
-    return episodes * horizon / (time.perf_counter() - t0)
+    n = episodes * horizon
+    return n / (time.perf_counter() - t0), n / (time.process_time() - c0)
 
 
 def main() -> None:
@@ -75,13 +83,13 @@ def main() -> None:
     from dq_rollouts import InProcessBackend, ProcessBackend
 
     load0 = os.getloadavg()[0]
-    rates: dict[str, float] = {}
+    rates: dict[str, tuple[float, float]] = {}  # (per wall second, per CPU second)
     rates["raw robosuite (1 process)"] = raw_rate(args.episodes, args.horizon)
     with InProcessBackend() as b:
-        rates["engine, in process"], _ = engine_rate(b, args.episodes, args.horizon)
+        rates["engine, in process"] = engine_rate(b, args.episodes, args.horizon)
     rates["raw robosuite again"] = raw_rate(args.episodes, args.horizon)
     with ProcessBackend(2) as b:
-        rates["engine, 2 local processes"], _ = engine_rate(b, args.episodes, args.horizon)
+        rates["engine, 2 local processes"] = engine_rate(b, args.episodes, args.horizon)
     if not args.no_ray:
         import ray
 
@@ -89,19 +97,22 @@ def main() -> None:
 
         ray.init(num_cpus=2, include_dashboard=False, log_to_driver=False, _node_ip_address="127.0.0.1")
         b = RayBackend("auto")
-        rates["engine, Ray (local 2-CPU cluster)"], _ = engine_rate(b, args.episodes, args.horizon)
+        rates["engine, Ray (local 2-CPU cluster)"] = engine_rate(b, args.episodes, args.horizon)
         b.close()
         ray.shutdown()
-    raw = (rates["raw robosuite (1 process)"] + rates["raw robosuite again"]) / 2
+    raw = [(a + b) / 2 for a, b in zip(rates["raw robosuite (1 process)"], rates["raw robosuite again"])]
     print(f"machine: {machine()}; load average {load0:.2f} at start, {os.getloadavg()[0]:.2f} at end")
     print(f"{args.episodes} episodes x {args.horizon} steps per timed plan (random policy, DQ/Square-v0)")
-    for name, rate in rates.items():
-        print(f"{name:>36}: {rate:8.1f} steps/s")
+    print(f"{'':>36}  {'steps/s':>8}  {'steps/CPU-s':>11} (CPU: per worker process, robust to other tenants)")
+    for name, (wall, cpu) in rates.items():
+        print(f"{name:>36}: {wall:8.1f}  {cpu:11.1f}")
     one, two = rates["engine, in process"], rates["engine, 2 local processes"]
-    print(f"engine in process / raw: {one / raw:.3f} (target >= 0.8)")
-    print(f"2 local processes / 1: {two / one:.3f} (target >= 1.7; needs 2 idle cores)")
+    print(f"engine in process / raw: wall {one[0] / raw[0]:.3f}, CPU {one[1] / raw[1]:.3f} (target >= 0.8)")
+    print(f"2 local processes / 1 (wall): {two[0] / one[0]:.3f} (target >= 1.7; needs 2 idle cores)")
+    print(f"per-worker CPU efficiency, 2 processes / 1: {two[1] / one[1]:.3f}")
     if "engine, Ray (local 2-CPU cluster)" in rates:
-        print(f"Ray / 2 local processes: {rates['engine, Ray (local 2-CPU cluster)'] / two:.3f} (target >= 0.85)")
+        ray_r = rates["engine, Ray (local 2-CPU cluster)"]
+        print(f"Ray / 2 local processes: wall {ray_r[0] / two[0]:.3f}, CPU {ray_r[1] / two[1]:.3f} (target >= 0.85)")
 
 
 if __name__ == "__main__":

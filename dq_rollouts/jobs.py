@@ -126,6 +126,7 @@ class EpisodeResult:
     record: EpisodeRecord | None = None
     wall_s: float = 0.0
     info: dict[str, Any] = field(default_factory=dict)
+    cpu_s: float = 0.0  # CPU seconds of the worker process for this episode (robust to other tenants)
 
     def summary(self) -> dict[str, Any]:
         """JSON-able per-episode result (no arrays)."""

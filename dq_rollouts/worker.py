@@ -85,7 +85,7 @@ def run_episode(job: EpisodeJob, policy: Policy | None = None) -> EpisodeResult:
     """Run ``job`` (with ``policy`` instead of loading ``job.policy`` when given)."""
     from dq_wrappers import ActionNoise, RecordEpisodes
 
-    t0 = time.perf_counter()
+    t0, c0 = time.perf_counter(), time.process_time()
     base = make_env(job.env)
     env = ActionNoise(base, sigma=job.sigma) if job.sigma > 0 else base
     rec = RecordEpisodes(env, metadata=dict(job.metadata)) if job.record != "none" else None
@@ -124,4 +124,4 @@ def run_episode(job: EpisodeJob, policy: Policy | None = None) -> EpisodeResult:
         if record is not None and success:
             record.metadata.update(extra)
     return EpisodeResult(job, success and error is None, steps, max_stage, error, record,
-                         time.perf_counter() - t0, extra)
+                         time.perf_counter() - t0, extra, time.process_time() - c0)
