@@ -78,6 +78,7 @@ class EvalOptions:
     record: Path | None = None
     sigma: float = 0.0
     ray: str | None = None
+    env_args: dict[str, Any] | None = None  # robomimic env_args, when the policy carries none
 
     def __post_init__(self) -> None:
         check_positive("episodes", self.episodes)
@@ -158,6 +159,7 @@ def policy_env(policy: Any) -> tuple[dict[str, Any] | None, int | None]:
 
 def _env_spec(policy: Any, opts: EvalOptions) -> EnvSpec:
     env_args, horizon = policy_env(policy)
+    env_args = env_args or opts.env_args
     horizon = horizon or opts.horizon or DEFAULT_HORIZON
     if env_args is not None and opts.env_id is None:
         return EnvSpec.from_env_args(env_args, horizon)
@@ -224,15 +226,16 @@ def evaluate(policy: str | Policy, options: EvalOptions = EvalOptions(),
 
 
 def make_evaluator(episodes: int = 10, *, seed: int = 0, env_id: str | None = None, horizon: int | None = None,
-                   ) -> Callable[[Policy, int], dict[str, Any]]:
+                   env_args: dict[str, Any] | None = None) -> Callable[[Policy, int], dict[str, Any]]:
     """An evaluation callback for a trainer: ``evaluator(policy, epoch) -> dict`` with at least
     ``success_rate``, ``mean_stage``, ``episodes`` (and the rest of :meth:`EvalResult.to_dict`).
 
     The in-memory policy runs in this process; the seeds are the same at every epoch (the
     checkpoints of a run are compared on the same episodes). Use seeds other than the final
-    evaluation's: never tune on evaluation seeds.
+    evaluation's: never tune on evaluation seeds. ``env_args`` (the training set's) and
+    ``horizon`` apply when the policy carries none (see :func:`policy_env`).
     """
-    opts = EvalOptions(episodes=episodes, seed=seed, env_id=env_id, horizon=horizon)
+    opts = EvalOptions(episodes=episodes, seed=seed, env_id=env_id, horizon=horizon, env_args=env_args)
 
     def evaluator(policy: Policy, epoch: int) -> dict[str, Any]:
         out = evaluate(policy, opts).to_dict()
