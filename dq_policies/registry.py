@@ -35,7 +35,6 @@ from dq_policies.protocol import Policy, PolicyError
 
 __all__ = [
     "check_spec",
-    "is_path_spec",
     "load_policy",
     "policy_identity",
     "register_policy",
@@ -104,11 +103,6 @@ def _scripted(spec: str) -> ScriptedOperatorPolicy:
         profile = sample_operator(slot.tier, operator_seed(seed, slot.position))  # type: ignore[arg-type]
         return ScriptedOperatorPolicy(profile, spec)
     raise _unknown(spec)
-
-
-def is_path_spec(spec: str) -> bool:
-    """Whether ``spec`` names a file (a checkpoint, or an SB3 zip after ``sb3:``)."""
-    return not spec.startswith("scripted:") and spec not in _REGISTRY
 
 
 def _sb3_parts(spec: str) -> tuple[str | None, str]:

@@ -153,13 +153,12 @@ def _fingerprint(ids: list[dict[str, Any]], env: EnvSpec, seed: int) -> str:
     return hashlib.sha256(body.encode()).hexdigest()[:16]
 
 
-def _resume(path: Path, fingerprint: str, parts: dict[tuple[int, float], AugmentPart]) -> dict[str, list[str]]:
+def _resume(path: Path, fingerprint: str, parts: dict[tuple[int, float], AugmentPart]) -> None:
     """Count kept demos and attempts per (policy, sigma) in an existing file; refuse other recipes."""
     from dq_datasets.hdf5 import RobomimicReader
 
-    names: dict[str, list[str]] = {}
     if not path.exists():
-        return names
+        return
     with RobomimicReader(path) as r:
         for demo in r.demos():
             m = r.metadata(demo)
@@ -171,14 +170,12 @@ def _resume(path: Path, fingerprint: str, parts: dict[tuple[int, float], Augment
                 continue  # a sigma of an earlier sweep: kept, counted in its keys
             parts[key].kept += 1
             parts[key].attempts = max(parts[key].attempts, int(m["attempt"]) + 1)
-            names.setdefault(str(key), []).append(demo)
-    return names
 
 
 def augment(out: str | Path, options: AugmentOptions,
             progress: Callable[[int, int], None] | None = None) -> AugmentSummary:
     """Write (or continue) the augmentation ``options`` describe into ``out``."""
-    from dq_datasets.hdf5 import RobomimicReader, RobomimicWriter
+    from dq_datasets.hdf5 import RobomimicWriter
     from dq_policies.registry import load_policy
     from dq_rollouts.backends import make_backend
     from dq_rollouts.engine import Stream, run_streams
@@ -211,9 +208,9 @@ def augment(out: str | Path, options: AugmentOptions,
                               end_on_success=True, metadata=meta + (("attempt", i),))
         return make
 
-    streams = [Stream(f"{spec}@{s:g}", jobs(p, s), part.target, "successes", start=part.attempts,
+    streams = [Stream(f"{options.policies[p]}@{s:g}", jobs(p, s), part.target, "successes", start=part.attempts,
                       already=part.kept, max_attempts=part.target * options.max_attempts_factor)
-               for (p, s), part in parts.items() for spec in [options.policies[p]]]
+               for (p, s), part in parts.items()]
     part_of = {st.name: part for st, part in zip(streams, parts.values())}
     out.parent.mkdir(parents=True, exist_ok=True)
     env_args = None if out.exists() else make_env(env).unwrapped.env_metadata()
@@ -238,19 +235,19 @@ def augment(out: str | Path, options: AugmentOptions,
         writer.set_data_attr("dq_augmentation", json.dumps({**summary.to_dict(), "fingerprint": fingerprint,
                                                             "policies": ids, "env_id": env.env_id,
                                                             "horizon": env.horizon, "seed": options.seed}))
-    _write_keys(out, options.policies, RobomimicReader)
+    _write_keys(out)
     summary.wall_s = time.perf_counter() - t0
     return summary
 
 
-def _write_keys(out: Path, policies: tuple[str, ...], reader_cls: Any) -> None:
+def _write_keys(out: Path) -> None:
     """Filter keys per policy and per sigma and, with several sigmas in the file, per both,
     from the demos' metadata (so keys of earlier runs into the same file stay complete)."""
-    from dq_datasets.hdf5 import add_mask
+    from dq_datasets.hdf5 import RobomimicReader, add_mask
 
     keys: dict[str, list[str]] = {}
     sigmas: set[float] = set()
-    with reader_cls(out) as r:
+    with RobomimicReader(out) as r:
         for demo in r.demos():
             m = r.metadata(demo)
             p, s = int(m["policy_index"]), float(m["sigma"])
