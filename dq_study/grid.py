@@ -1,0 +1,241 @@
+"""The experiment grid: cells planned from a config, keyed by content, run once, resumable.
+
+:func:`plan` expands a config into cells: every condition (at its own selection seed) x every
+architecture it runs on x every training seed, plus the variance study's cells (seed 001
+sec. 5.3: fixed selection with varied training seeds, fixed training seed with varied
+selections, identical repeats). Each cell's key (:func:`dq_study.identity.cell_key`) names its
+folder ``OUT/cells/<key>/``; ``cell.json`` there records the result. A cell with a ``done``
+record is never run again; a ``failed`` one records its reason, the grid goes on, and the next
+invocation tries it again (the runner resumes its training from its checkpoints).
+
+Backends: in-process (``workers=1``), ``workers`` local processes (spawned, so torch's threads
+are never forked), or Ray tasks on a cluster (``ray="auto" | "local" | ADDRESS``; one CPU per
+cell). Records are always written by the driver, atomically.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import socket
+import time
+from concurrent.futures import FIRST_COMPLETED, Future, ProcessPoolExecutor, wait
+from dataclasses import asdict, dataclass
+from multiprocessing import get_context
+from pathlib import Path
+from typing import TYPE_CHECKING, Any, Callable, Iterable
+
+from dq_errors import DQError
+from dq_study.cells import CellResult, CellRunner, CellSpec, CellTask, execute
+from dq_study.config import StudyConfig
+from dq_study.identity import cell_key, file_digest, selection_digest, view_digests
+
+if TYPE_CHECKING:
+    from dq_datasets.views import DatasetView
+
+__all__ = ["CellRecord", "Grid", "GridError", "plan", "selections"]
+
+RECORD = "cell.json"
+
+
+class GridError(DQError):
+    """The grid cannot run (a backend is missing or unreachable)."""
+
+
+def plan(config: StudyConfig) -> list[CellSpec]:
+    """Every cell of the study, main grid first, without duplicates."""
+    cells: list[CellSpec] = []
+    for cond in config.conditions.values():
+        for arch in config.architectures:
+            if cond.runs_on(arch):
+                cells.extend(CellSpec(cond.name, arch, s, cond.selection_seed) for s in config.seeds)
+    v = config.variance
+    if v is not None:
+        sel0, seed0 = v.selection_seeds[0], v.seeds[0]
+        cells.extend(CellSpec(v.condition, v.architecture, s, sel0) for s in v.seeds)
+        cells.extend(CellSpec(v.condition, v.architecture, seed0, sel) for sel in v.selection_seeds)
+        cells.extend(CellSpec(v.condition, v.architecture, seed0, sel0, r) for r in range(v.repeats))
+    return list(dict.fromkeys(cells))
+
+
+def selections(cells: Iterable[CellSpec]) -> list[tuple[str, int]]:
+    """The ``(condition, selection_seed)`` views the cells need."""
+    return list(dict.fromkeys((c.condition, c.selection_seed) for c in cells))
+
+
+@dataclass(frozen=True)
+class CellRecord:
+    """``cell.json``: the cell, its key, what it trained on, and its result."""
+
+    key: str
+    spec: CellSpec
+    result: CellResult
+    selection: str  # digest of the selected demos
+    n_demos: int
+    attempts: int
+    started: float
+    finished: float
+    host: str
+
+    def to_json(self) -> dict[str, Any]:
+        d = asdict(self)
+        d["result"] = self.result.to_json()
+        return d
+
+    @classmethod
+    def from_json(cls, d: dict[str, Any]) -> CellRecord:
+        return cls(**{**d, "spec": CellSpec(**d["spec"]), "result": CellResult.from_json(d["result"])})
+
+
+def _write_json(path: Path, data: Any) -> None:
+    tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
+    tmp.write_text(json.dumps(data, indent=1, default=str))
+    os.replace(tmp, path)
+
+
+def _check_reachable(address: str, timeout_s: float = 5.0) -> None:
+    """Fail fast on a ``host:port`` nobody listens on (``ray.init`` would retry for minutes)."""
+    if address in ("auto", "local"):
+        return
+    hostport = address.split("://", 1)[-1].rsplit("/", 1)[0]
+    host, _, port = hostport.rpartition(":")
+    if not host or not port.isdigit():
+        raise GridError(f"--ray {address!r}: expected auto, local, HOST:PORT or ray://HOST:PORT")
+    try:
+        socket.create_connection((host, int(port)), timeout=timeout_s).close()
+    except OSError as exc:
+        raise GridError(f"cannot connect to the Ray cluster at {address!r}: {exc}") from None
+
+
+class Grid:
+    """The cells of one study over resolved views, stored under ``out``."""
+
+    def __init__(self, config: StudyConfig, views: dict[tuple[str, int], DatasetView], out: Path,
+                 cells: list[CellSpec] | None = None) -> None:
+        self.config = config
+        self.out = Path(out)
+        self.cells = cells if cells is not None else plan(config)
+        cache = self.out / "cache" / "demo_digests"
+        self.selection: dict[tuple[str, int], str] = {}
+        for k, view in views.items():
+            self.selection[k] = selection_digest(view_digests(view, cache))
+        self.views = views
+        arch_ids = {
+            name: {"algorithm": a.algorithm, "config_sha256": file_digest(a.config_path), "overrides": a.overrides}
+            for name, a in config.architectures.items()
+        }
+        self.tasks: list[CellTask] = []
+        for spec in self.cells:
+            sel = (spec.condition, spec.selection_seed)
+            key = cell_key({
+                "data": self.selection[sel], "architecture": arch_ids[spec.architecture], "seed": spec.seed,
+                "repeat": spec.repeat, "evaluation": asdict(config.evaluation),
+            })
+            self.tasks.append(CellTask(spec, key, views[sel], config.architectures[spec.architecture],
+                                       config.evaluation, self.out / "cells" / key))
+
+    # ------------------------------------------------------------------ records
+    def record_path(self, task: CellTask) -> Path:
+        return task.workdir / RECORD
+
+    def record(self, task: CellTask) -> CellRecord | None:
+        p = self.record_path(task)
+        if not p.is_file():
+            return None
+        try:
+            return CellRecord.from_json(json.loads(p.read_text()))
+        except (ValueError, TypeError, KeyError):
+            return None  # unreadable record: the cell runs again
+
+    def records(self) -> list[CellRecord]:
+        """The stored record of every cell that has one, in plan order."""
+        return [r for r in (self.record(t) for t in self.tasks) if r is not None]
+
+    def pending(self) -> list[CellTask]:
+        return [t for t in self.tasks if (r := self.record(t)) is None or r.result.status != "done"]
+
+    def _save(self, task: CellTask, result: CellResult, started: float) -> CellRecord:
+        old = self.record(task)
+        rec = CellRecord(task.key, task.spec, result, self.selection[(task.spec.condition, task.spec.selection_seed)],
+                         len(task.view), (old.attempts if old else 0) + 1, started, time.time(), socket.gethostname())
+        task.workdir.mkdir(parents=True, exist_ok=True)
+        _write_json(self.record_path(task), rec.to_json())
+        return rec
+
+    # ------------------------------------------------------------------ running
+    def run(self, runner: CellRunner, *, workers: int = 1, ray: str | None = None,
+            progress: Callable[[CellRecord], None] | None = None) -> list[CellRecord]:
+        """Run every pending cell; returns the records written in this call."""
+        todo = self.pending()
+        if not todo:
+            return []
+        if ray is not None:
+            return self._run_ray(runner, todo, ray, workers, progress)
+        if workers <= 1:
+            out = []
+            for task in todo:
+                started = time.time()
+                out.append(self._done(task, execute(runner, task), started, progress))
+            return out
+        return self._run_processes(runner, todo, workers, progress)
+
+    def _done(self, task: CellTask, result: CellResult, started: float,
+              progress: Callable[[CellRecord], None] | None) -> CellRecord:
+        rec = self._save(task, result, started)
+        if progress:
+            progress(rec)
+        return rec
+
+    def _run_processes(self, runner: CellRunner, todo: list[CellTask], workers: int,
+                       progress: Callable[[CellRecord], None] | None) -> list[CellRecord]:
+        out: list[CellRecord] = []
+        with ProcessPoolExecutor(max_workers=workers, mp_context=get_context("spawn")) as pool:
+            futures: dict[Future, tuple[CellTask, float]] = {}
+            for task in todo:
+                futures[pool.submit(execute, runner, task)] = (task, time.time())
+            remaining = set(futures)
+            while remaining:
+                finished, remaining = wait(remaining, return_when=FIRST_COMPLETED)
+                for f in finished:
+                    task, started = futures[f]
+                    try:
+                        result = f.result()
+                    except Exception as exc:  # the worker process died (BrokenProcessPool) or could not unpickle
+                        result = CellResult.failed(f"worker process failed: {type(exc).__name__}: {exc}")
+                    out.append(self._done(task, result, started, progress))
+        return out
+
+    def _run_ray(self, runner: CellRunner, todo: list[CellTask], address: str, workers: int,
+                 progress: Callable[[CellRecord], None] | None) -> list[CellRecord]:
+        try:
+            import ray
+        except ImportError:
+            raise GridError("--ray needs the ray package (pip install 'ray[default]==2.61.0')") from None
+        started_here = not ray.is_initialized()
+        if started_here:
+            _check_reachable(address)
+            try:
+                if address == "local":
+                    ray.init(num_cpus=max(workers, 1), include_dashboard=False, log_to_driver=False)
+                else:
+                    ray.init(address=address, include_dashboard=False, log_to_driver=False)
+            except (ConnectionError, RuntimeError, ValueError) as exc:
+                raise GridError(f"cannot connect to the Ray cluster at {address!r}: {exc}") from None
+        try:
+            remote = ray.remote(num_cpus=1, max_retries=1)(execute)
+            refs = {remote.remote(runner, t): (t, time.time()) for t in todo}
+            out: list[CellRecord] = []
+            pending = list(refs)
+            while pending:
+                ready, pending = ray.wait(pending, num_returns=1)
+                for ref in ready:
+                    task, started = refs[ref]
+                    try:
+                        result = ray.get(ref)
+                    except Exception as exc:  # RayTaskError, WorkerCrashedError, ...
+                        result = CellResult.failed(f"ray task failed: {type(exc).__name__}: {exc}")
+                    out.append(self._done(task, result, started, progress))
+            return out
+        finally:
+            if started_here:
+                ray.shutdown()

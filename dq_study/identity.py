@@ -1,0 +1,86 @@
+"""Content identities: of demos, of a view's selection, and of a study cell.
+
+A cell's key is the sha256 of what determines its result: the content of every selected demo
+in view order, the training config (file text, overrides, algorithm), the training seed, the
+repeat index and the evaluation settings. Paths and modification times are not part of it, so
+a study moved to another machine (or a dataset copied elsewhere) keeps its cache, and adding a
+filter key to a dataset file (which rewrites bytes in the file but no demo) keeps it too.
+
+A demo's digest hashes every array of the demo group (name, dtype, shape, bytes), read through
+:class:`~dq_datasets.hdf5.RobomimicReader`. Digests of a file are computed once per file
+version (path, size, mtime) and kept in a small JSON cache.
+
+>>> cell_key({"seed": 0, "data": ["ab"]}) == cell_key({"data": ["ab"], "seed": 0})
+True
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import os
+from pathlib import Path
+from typing import TYPE_CHECKING, Any
+
+import numpy as np
+
+if TYPE_CHECKING:
+    from dq_datasets.views import DatasetView
+
+__all__ = ["demo_digests", "view_digests", "selection_digest", "file_digest", "cell_key"]
+
+KEY_VERSION = 1  # bump when what a cell's result depends on changes meaning
+
+
+def _sha(data: bytes) -> str:
+    return hashlib.sha256(data).hexdigest()
+
+
+def file_digest(path: Path) -> str:
+    """sha256 of a (small) file's bytes: training configs."""
+    with open(path, "rb") as f:
+        return hashlib.file_digest(f, "sha256").hexdigest()
+
+
+def demo_digests(path: Path, cache_dir: Path | None = None) -> dict[str, str]:
+    """``{demo: sha256}`` over every array of each demo of a robomimic file."""
+    from dq_datasets.hdf5 import RobomimicReader
+
+    path = Path(path).resolve()
+    st = path.stat()
+    stamp = _sha(f"{path}|{st.st_size}|{st.st_mtime_ns}".encode())[:32]
+    cached = cache_dir / f"{stamp}.json" if cache_dir else None
+    if cached and cached.is_file():
+        return json.loads(cached.read_text())
+    out: dict[str, str] = {}
+    with RobomimicReader(path) as r:
+        for demo in r.demos():
+            h = hashlib.sha256()
+            for field in r.fields(demo):
+                a = np.ascontiguousarray(r.array(demo, field))
+                h.update(f"{field}|{a.dtype.str}|{a.shape}|".encode())
+                h.update(a.tobytes())
+            out[demo] = h.hexdigest()
+    if cached:
+        cached.parent.mkdir(parents=True, exist_ok=True)
+        tmp = cached.with_name(f".{cached.name}.{os.getpid()}.tmp")
+        tmp.write_text(json.dumps(out))
+        os.replace(tmp, cached)
+    return out
+
+
+def view_digests(view: DatasetView, cache_dir: Path | None = None) -> list[str]:
+    """The content digest of each episode of ``view``, in view order (repeats included)."""
+    per_source = [demo_digests(p, cache_dir) for p in view.sources]
+    return [per_source[r.source][r.demo] for r in view.refs]
+
+
+def selection_digest(digests: list[str]) -> str:
+    """One digest for an ordered selection of demos."""
+    return _sha("\n".join(digests).encode())
+
+
+def cell_key(parts: dict[str, Any]) -> str:
+    """sha256 of the canonical JSON of ``parts`` (plus :data:`KEY_VERSION`)."""
+    blob = json.dumps({"key_version": KEY_VERSION, **parts}, sort_keys=True, separators=(",", ":"), default=str)
+    return _sha(blob.encode())

@@ -1,0 +1,185 @@
+"""The real cell runner: train with :mod:`dq_policies`, evaluate with :mod:`dq_rollouts`.
+
+Both packages are imported inside the functions that use them, so the study's config checks,
+grid and analysis work without them. Every name this module calls of them is in the block
+marked ``# --- dq_policies / dq_rollouts calls``, so reconciling with their APIs is one place:
+
+* ``dq_policies.load_config(path) -> config`` (a frozen dataclass; the loader is configurable:
+  ``PolicyRunner(config_loader="module:function")``);
+* ``dq_policies.train.train(view, config, *, seed, out_dir, device, evaluator, resume) -> TrainResult``
+  with ``TrainResult.best_eval`` (the evaluator's dict at the best checkpoint, or None),
+  ``.best_epoch``, ``.best_checkpoint`` (path) and ``.log_path`` (the JSON-lines log);
+* ``dq_policies.load_policy(path) -> Policy`` (only for ``evaluation.final_episodes > 0``);
+* ``dq_rollouts.make_evaluator(*, env_args, episodes, seed, horizon, workers) -> (policy, epoch) -> dict``
+  with at least ``success_rate``, ``mean_stage``, ``episodes`` (a count or the per-episode list).
+
+Reported success (seed 001 sec. 4.3): the best checkpoint's rollout success, the checkpoint
+chosen by rollout success during training. With ``final_episodes > 0`` the best checkpoint is
+also rolled out on fresh seeds (``seed + FINAL_SEED_OFFSET`` on) and that unbiased number is
+reported instead; the in-training best stays in ``details["best_during_training"]``.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import importlib
+import math
+import time
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any, Callable
+
+from dq_errors import InvalidArgument
+from dq_study.cells import CellResult, CellTask
+from dq_study.config import ArchitectureSpec, Problem, StudyConfig
+
+__all__ = ["PolicyRunner", "apply_overrides", "FINAL_SEED_OFFSET"]
+
+FINAL_SEED_OFFSET = 1_000_000  # final evaluation seeds never meet the in-training ones
+
+
+def apply_overrides(obj: Any, overrides: tuple[tuple[str, Any], ...] | dict[str, Any]) -> Any:
+    """``obj`` with dotted fields replaced, through nested frozen dataclasses and dicts.
+
+    A list replaces a tuple as a tuple; an int may replace a float. An unknown field, or a
+    value of another type, raises :class:`~dq_errors.InvalidArgument` naming the field.
+
+    >>> from dataclasses import dataclass
+    >>> @dataclass(frozen=True)
+    ... class Opt: lr: float = 1e-4; dims: tuple = (64, 128)
+    >>> @dataclass(frozen=True)
+    ... class Cfg: epochs: int = 10; optim: Opt = Opt()
+    >>> apply_overrides(Cfg(), {"epochs": 2, "optim.lr": 1, "optim.dims": [8, 16]})
+    Cfg(epochs=2, optim=Opt(lr=1, dims=(8, 16)))
+    """
+    items = overrides.items() if isinstance(overrides, dict) else overrides
+    for dotted, value in items:
+        obj = _replace(obj, dotted.split("."), value, dotted)
+    return obj
+
+
+def _replace(obj: Any, parts: list[str], value: Any, dotted: str) -> Any:
+    head, rest = parts[0], parts[1:]
+    if dataclasses.is_dataclass(obj) and not isinstance(obj, type):
+        names = [f.name for f in dataclasses.fields(obj)]
+        if head not in names:
+            raise InvalidArgument(f"override {dotted!r}: {type(obj).__name__} has no field {head!r}; fields: {', '.join(names)}")
+        current = getattr(obj, head)
+        new = _replace(current, rest, value, dotted) if rest else _coerce(current, value, dotted)
+        return dataclasses.replace(obj, **{head: new})
+    if isinstance(obj, dict):
+        if head not in obj:
+            raise InvalidArgument(f"override {dotted!r}: no key {head!r}; keys: {', '.join(map(str, obj))}")
+        return {**obj, head: _replace(obj[head], rest, value, dotted) if rest else _coerce(obj[head], value, dotted)}
+    raise InvalidArgument(f"override {dotted!r}: {head!r} is inside a {type(obj).__name__}, not a config table")
+
+
+def _coerce(current: Any, value: Any, dotted: str) -> Any:
+    if isinstance(current, tuple) and isinstance(value, list):
+        return tuple(value)
+    if current is None or isinstance(value, type(current)):
+        return value
+    if isinstance(current, float) and isinstance(value, int) and not isinstance(value, bool):
+        return value
+    raise InvalidArgument(f"override {dotted!r}: expected {type(current).__name__} like {current!r}, got {value!r}")
+
+
+def _import(ref: str) -> Callable[..., Any]:
+    module, _, name = ref.partition(":")
+    return getattr(importlib.import_module(module), name)
+
+
+@dataclass(frozen=True)
+class PolicyRunner:
+    """Trains and evaluates cells in the process it runs in (a grid worker or a Ray task)."""
+
+    device: str = "cpu"
+    threads: int | None = None  # torch threads per cell (None: torch's default)
+    config_loader: str = "dq_policies:load_config"  # "module:function", called with the config path
+
+    # --- dq_policies / dq_rollouts calls ---------------------------------------------------
+    def load(self, arch: ArchitectureSpec) -> Any:
+        return apply_overrides(_import(self.config_loader)(arch.config_path), arch.overrides)
+
+    def _train(self, task: CellTask, config: Any, evaluator: Callable[..., dict]) -> Any:
+        from dq_policies.train import train
+
+        return train(task.view, config, seed=task.spec.seed, out_dir=task.workdir / "train",
+                     device=self.device, evaluator=evaluator, resume=True)
+
+    def _evaluator(self, task: CellTask, episodes: int, seed: int) -> Callable[..., dict]:
+        import dq_rollouts
+
+        ev = task.evaluation
+        return dq_rollouts.make_evaluator(env_args=task.view.env_args(), episodes=episodes, seed=seed,
+                                          horizon=ev.horizon, workers=ev.workers)
+
+    def _load_policy(self, checkpoint: Path) -> Any:
+        from dq_policies import load_policy  # type: ignore[attr-defined]
+
+        return load_policy(checkpoint)
+    # -----------------------------------------------------------------------------------------
+
+    def check(self, config: StudyConfig) -> list[Problem]:
+        problems = []
+        for name, arch in config.architectures.items():
+            try:
+                self.load(arch)
+            except InvalidArgument as exc:
+                field = str(exc).split("'")[1] if str(exc).startswith("override '") else ""
+                path = ("architectures", name, "overrides", *field.split(".")) if field else ("architectures", name, "config")
+                problems.append(config.problem(path, str(exc)))
+            except Exception as exc:  # the loader's own errors (missing package, bad TOML)
+                problems.append(config.problem(("architectures", name, "config"), f"cannot load: {type(exc).__name__}: {exc}"))
+        return problems
+
+    def run(self, task: CellTask) -> CellResult:
+        if self.threads:
+            import torch
+
+            torch.set_num_threads(self.threads)
+        ev = task.evaluation
+        config = self.load(task.architecture)
+        t0 = time.perf_counter()
+        result = self._train(task, config, self._evaluator(task, ev.episodes, ev.seed))
+        train_s = time.perf_counter() - t0
+        best = result.best_eval
+        details: dict[str, Any] = {"best_checkpoint": str(result.best_checkpoint), "device": self.device}
+        log = Path(result.log_path)
+        log_rel = str(log.relative_to(task.workdir)) if log.is_relative_to(task.workdir) else str(log)
+        eval_s = 0.0
+        if ev.final_episodes > 0:
+            details["best_during_training"] = _plain(best)
+            t1 = time.perf_counter()
+            best = self._evaluator(task, ev.final_episodes, ev.seed + FINAL_SEED_OFFSET)(
+                self._load_policy(Path(result.best_checkpoint)), int(result.best_epoch or 0))
+            eval_s = time.perf_counter() - t1
+        if best is None:
+            return CellResult.failed("training made no rollout evaluation (set evaluation.final_episodes > 0, "
+                                     "or an evaluation interval in the training config)", **details)
+        sr = float(best["success_rate"])
+        if not math.isfinite(sr):
+            return CellResult.failed(f"evaluation returned success rate {sr}", **details)
+        return CellResult(
+            status="done", success_rate=sr, mean_stage=_float(best.get("mean_stage")),
+            episodes=_count(best.get("episodes"), ev.final_episodes or ev.episodes),
+            best_epoch=None if result.best_epoch is None else int(result.best_epoch),
+            train_s=train_s, eval_s=eval_s, log=log_rel, details=details,
+        )
+
+
+def _count(episodes: Any, default: int) -> int:
+    """The evaluator's ``episodes``: a count, or the per-episode results."""
+    if episodes is None:
+        return default
+    return int(episodes) if isinstance(episodes, (int, float)) else len(episodes)
+
+
+def _float(v: Any) -> float | None:
+    return None if v is None else float(v)
+
+
+def _plain(d: Any) -> Any:
+    if d is None:
+        return None
+    return {k: v for k, v in dict(d).items() if isinstance(v, (int, float, str, bool, type(None)))}

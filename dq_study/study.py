@@ -1,0 +1,157 @@
+"""A whole study: check the config and data, run the grid, write the results.
+
+>>> from dq_study.study import prepare, run_cells, write_results   # doctest: +SKIP
+>>> plan = prepare("examples/study_small.toml", "studies/small", PolicyRunner())  # doctest: +SKIP
+>>> run_cells(plan, PolicyRunner(), workers=2)                     # doctest: +SKIP
+>>> write_results(plan)                                            # doctest: +SKIP
+
+Outputs in ``OUT``: ``results.json`` (everything below, plus the config), ``cells.csv`` (one
+row per cell), ``success.csv`` (table 2 shape), ``conditions.csv`` (size, timesteps, tier
+composition, D_pair, Var), ``correlations.csv``, ``variance.csv``, ``curves.csv`` (loss per
+epoch per cell) and ``index.html`` (the tables and figures, self-contained).
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import time
+from dataclasses import asdict, dataclass
+from pathlib import Path
+from typing import TYPE_CHECKING, Any, Callable
+
+import pandas as pd
+
+from dq_study import analysis
+from dq_study.cells import CellRunner
+from dq_study.conditions import resolve
+from dq_study.config import StudyConfig, StudyConfigError, load_config
+from dq_study.grid import CellRecord, Grid, plan, selections
+from dq_study.html import Section, study_figures, write_page
+from dq_study.identity import cell_key
+
+if TYPE_CHECKING:
+    from dq_datasets.views import DatasetView
+
+__all__ = ["StudyPlan", "StudyResults", "prepare", "run_cells", "analyse", "write_results"]
+
+
+@dataclass(frozen=True)
+class StudyPlan:
+    config: StudyConfig
+    grid: Grid
+    out: Path
+
+
+@dataclass(frozen=True)
+class StudyResults:
+    cells: pd.DataFrame
+    success: pd.DataFrame
+    conditions: pd.DataFrame
+    correlations: pd.DataFrame
+    variance: pd.DataFrame
+    curves: pd.DataFrame
+
+
+def prepare(config_path: str | Path, out: str | Path, runner: CellRunner) -> StudyPlan:
+    """Load and check everything (config, runner's view of it, datasets, sizes); no training."""
+    config = load_config(config_path)
+    problems = list(runner.check(config))
+    cells = plan(config)
+    views: dict[tuple[str, int], DatasetView] = {}
+    try:
+        views = resolve(config, selections(cells))
+    except StudyConfigError as exc:
+        problems.extend(exc.problems)
+    if problems:
+        raise StudyConfigError(config.file, problems)
+    out = Path(out)
+    return StudyPlan(config, Grid(config, views, out, cells), out)
+
+
+def run_cells(plan_: StudyPlan, runner: CellRunner, *, workers: int = 1, ray: str | None = None,
+              progress: Callable[[CellRecord], None] | None = None) -> list[CellRecord]:
+    """Run the pending cells (see :meth:`dq_study.grid.Grid.run`)."""
+    return plan_.grid.run(runner, workers=workers, ray=ray, progress=progress)
+
+
+def _stats(plan_: StudyPlan) -> dict[str, analysis.ConditionStats]:
+    cfg, grid = plan_.config, plan_.grid
+    cache = plan_.out / "cache" / "conditions"
+    cache.mkdir(parents=True, exist_ok=True)
+    out = {}
+    for cond in cfg.conditions.values():
+        sel = (cond.name, cond.selection_seed)
+        f = cache / f"{cell_key({'selection': grid.selection[sel], 'coverage': asdict(cfg.coverage)})}.json"
+        if f.is_file():
+            out[cond.name] = analysis.ConditionStats(**json.loads(f.read_text()))
+            continue
+        s = analysis.condition_stats(grid.views[sel], cfg.coverage)
+        tmp = f.with_name(f".{f.name}.{os.getpid()}.tmp")
+        tmp.write_text(json.dumps(asdict(s)))
+        os.replace(tmp, f)
+        out[cond.name] = s
+    return out
+
+
+def analyse(plan_: StudyPlan) -> StudyResults:
+    """The study's tables from whatever cells have records (missing cells are simply absent)."""
+    records = plan_.grid.records()
+    cells = analysis.cells_frame(records)
+    success = analysis.success_table(cells, plan_.config)
+    conds = analysis.stats_frame(plan_.config, _stats(plan_))
+    return StudyResults(
+        cells=cells, success=success, conditions=conds, correlations=analysis.correlations(success, conds),
+        variance=analysis.variance_decomposition(cells, plan_.config),
+        curves=analysis.loss_curves(records, plan_.out / "cells"),
+    )
+
+
+def _records(df: pd.DataFrame) -> list[dict[str, Any]]:
+    return json.loads(df.to_json(orient="records"))
+
+
+def write_results(plan_: StudyPlan, results: StudyResults | None = None, wall_s: float | None = None) -> Path:
+    """Write results.json, the CSVs and index.html into the study's folder; returns index.html."""
+    res = results or analyse(plan_)
+    out = plan_.out
+    out.mkdir(parents=True, exist_ok=True)
+    tables = {"cells": res.cells, "success": res.success, "conditions": res.conditions,
+              "correlations": res.correlations, "variance": res.variance, "curves": res.curves}
+    for name, df in tables.items():
+        tmp = out / f".{name}.csv.tmp"
+        df.to_csv(tmp, index=False)
+        os.replace(tmp, out / f"{name}.csv")
+    cfg = plan_.config
+    doc = {"study": cfg.name, "config_file": str(cfg.file), "config_text": cfg.text, "generated": time.time(),
+           "wall_s": wall_s, "n_cells": len(plan_.grid.tasks),
+           **{name: _records(df) for name, df in tables.items()}}
+    tmp = out / ".results.json.tmp"
+    tmp.write_text(json.dumps(doc, indent=1))
+    os.replace(tmp, out / "results.json")
+    return write_page(out / "index.html", f"Study {cfg.name}", _sections(plan_, res),
+                      intro=f"{len(res.cells)} of {len(plan_.grid.tasks)} cells recorded; config {cfg.file}.")
+
+
+def _sections(plan_: StudyPlan, res: StudyResults) -> list[Section]:
+    figs = study_figures(res.success, res.conditions, res.correlations, res.curves, res.variance)
+    table2 = res.success.assign(
+        success=[f"{m:.3f} ± {s:.3f}" if pd.notna(m) else "-" for m, s in zip(res.success["success_mean"], res.success["success_std"])]
+    )[["label", "group", "architecture", "success", "n_seeds", "n_failed", "stage_mean"]] if len(res.success) else res.success
+    failed = res.cells[res.cells["status"] == "failed"][["condition", "architecture", "seed", "selection_seed", "repeat", "reason"]]
+    ev = plan_.config.evaluation
+    return [
+        Section("Success per condition and architecture (table 2)",
+                f"mean ± std (population) over training seeds {list(plan_.config.seeds)}; {ev.episodes} evaluation "
+                f"episodes{'' if not ev.final_episodes else f', best checkpoint re-evaluated on {ev.final_episodes}'}.",
+                table2, figs["success"]),
+        Section("Conditions: size, timesteps, tier composition, coverage (tables 5, 7, 9)",
+                f"D_pair and Var over {plan_.config.coverage.n_samples} sampled states, mean of "
+                f"{plan_.config.coverage.n_trials} trials (seed 001 eq. 2-3); tier entropy in bits.", res.conditions),
+        Section("Correlations of success with coverage, tier entropy, timesteps (figures 1, 2, 4)",
+                "Pearson r and p over conditions, per architecture: all conditions and within each group.",
+                res.correlations, figs["scatter"]),
+        Section("Loss curves (figure 3)", "", None, figs["curves"]),
+        Section("Variance decomposition (section 5.3, table 3)", "", res.variance, figs["variance"]),
+        Section("Failed cells", "rerunning the study retries them", failed),
+    ]

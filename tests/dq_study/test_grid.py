@@ -1,0 +1,157 @@
+"""The grid with a fake runner: planning, content keys, caching, resuming, failures, backends."""
+
+from __future__ import annotations
+
+import shutil
+
+import pytest
+
+from dq_study.grid import Grid, plan
+from dq_study.study import prepare
+from dq_study.testing import FakeRunner
+
+from .conftest import write_study
+
+SMALL = """
+[study]
+seeds = [0, 1]
+
+[datasets.mh]
+path = "mh.hdf5"
+
+[architectures.bc_rnn]
+config = "bc_rnn_tiny.toml"
+
+[architectures.diffusion]
+config = "diffusion_tiny.toml"
+
+[evaluation]
+episodes = 10
+
+[conditions.full]
+dataset = "mh"
+
+[conditions.random_10]
+dataset = "mh"
+filter = "random"
+n = 10
+
+[conditions.shortest_10]
+dataset = "mh"
+filter = "shortest"
+n = 10
+architectures = ["bc_rnn"]
+"""
+
+VARIANCE = """
+[variance]
+condition = "random_10"
+architecture = "bc_rnn"
+selection_seeds = [0, 1, 2]
+seeds = [0, 1, 2]
+repeats = 3
+"""
+
+
+def _calls(path) -> list[str]:
+    return path.read_text().splitlines() if path.exists() else []
+
+
+def test_plan_main_grid_and_variance_cells(data):
+    study = prepare(write_study(data["dir"], SMALL, VARIANCE), data["dir"] / "out", FakeRunner())
+    cells = plan(study.config)
+    main = [c for c in cells if c.repeat == 0 and c.seed in (0, 1) and c.selection_seed == 0]
+    assert len(main) == 2 * 2 + 2 * 2 + 1 * 2  # full, random_10 on both; shortest_10 on bc_rnn
+    names = {c.name for c in cells}
+    # variance: 3 training seeds at selection 0, 3 selections at seed 0, 3 repeats; shared cells once
+    assert {"random_10@sel0/bc_rnn/seed2", "random_10@sel2/bc_rnn/seed0", "random_10@sel0/bc_rnn/seed0/repeat2"} <= names
+    assert len(cells) == 10 + 1 + 2 + 2 and len(names) == len(cells)
+    keys = [t.key for t in study.grid.tasks]
+    assert len(set(keys)) == len(keys)  # repeats and selections are distinct cells
+
+
+def test_runs_once_then_cached(data):
+    calls = data["dir"] / "calls.txt"
+    runner = FakeRunner(calls=calls)
+    study = prepare(write_study(data["dir"], SMALL), data["dir"] / "out", runner)
+    seen = []
+    recs = study.grid.run(runner, progress=seen.append)
+    assert len(recs) == len(study.grid.tasks) == 10 and len(seen) == 10
+    assert all(r.result.status == "done" for r in recs) and len(_calls(calls)) == 10
+    again = prepare(write_study(data["dir"], SMALL), data["dir"] / "out", runner)
+    assert again.grid.pending() == [] and again.grid.run(runner) == []
+    assert len(_calls(calls)) == 10  # nothing rerun
+    assert {r.key: r.result for r in again.grid.records()} == {r.key: r.result for r in recs}
+
+
+def test_key_is_content_not_place(data, tmp_path):
+    study = prepare(write_study(data["dir"], SMALL), data["dir"] / "out", FakeRunner())
+    keys = {t.spec: t.key for t in study.grid.tasks}
+    # the same data elsewhere, with an extra filter key written into it: same keys
+    moved = tmp_path / "moved"
+    moved.mkdir()
+    for f in ("mh.hdf5", "bc_rnn_tiny.toml", "diffusion_tiny.toml"):
+        shutil.copy(data["dir"] / f, moved / f)
+    from dq_datasets import open_dataset
+
+    open_dataset(moved / "mh.hdf5").sample(5, seed=9).to_mask("extra")
+    there = prepare(write_study(moved, SMALL), moved / "out", FakeRunner())
+    assert {t.spec: t.key for t in there.grid.tasks} == keys
+    # another training config for one architecture: only its cells change
+    (moved / "diffusion_tiny.toml").write_text("[train]\nepochs = 3\n")
+    changed = prepare(write_study(moved, SMALL), moved / "out", FakeRunner())
+    diff = {s for s, k in ((t.spec, t.key) for t in changed.grid.tasks) if keys[s] != k}
+    assert diff and {s.architecture for s in diff} == {"diffusion"}
+    # more evaluation episodes: every cell changes
+    more = prepare(write_study(moved, SMALL.replace("episodes = 10", "episodes = 20")), moved / "out2", FakeRunner())
+    assert not set(t.key for t in more.grid.tasks) & set(keys.values())
+
+
+def test_failed_cells_recorded_and_grid_goes_on(data):
+    calls = data["dir"] / "calls.txt"
+    bad = FakeRunner(fail=("shortest_10",), nan=("random_10",), calls=calls)
+    study = prepare(write_study(data["dir"], SMALL), data["dir"] / "out", bad)
+    recs = {r.spec.name: r for r in study.grid.run(bad)}
+    assert len(recs) == 10
+    failed = {n: r.result.reason for n, r in recs.items() if r.result.status == "failed"}
+    assert set(failed) == {n for n in recs if n.startswith(("shortest_10", "random_10"))}
+    assert "simulated policy error" in failed["shortest_10@sel0/bc_rnn/seed0"]
+    assert "success rate nan" in failed["random_10@sel0/diffusion/seed1"]
+    assert all(r.result.status == "done" for n, r in recs.items() if n.startswith("full"))
+    # the next run retries only the failed cells
+    good = FakeRunner(calls=calls)
+    again = study.grid.run(good)
+    assert {r.spec.name for r in again} == set(failed)
+    assert all(r.result.status == "done" and r.attempts == 2 for r in again)
+    assert len(_calls(calls)) == 10 + len(failed)
+
+
+def test_two_worker_processes_match_in_process(data):
+    runner = FakeRunner()
+    one = prepare(write_study(data["dir"], SMALL), data["dir"] / "one", runner)
+    two = prepare(write_study(data["dir"], SMALL), data["dir"] / "two", runner)
+    a = {r.key: r.result.success_rate for r in one.grid.run(runner)}
+    b = {r.key: r.result.success_rate for r in two.grid.run(runner, workers=2)}
+    assert a == b and len(a) == 10
+
+
+@pytest.mark.timeout(180)
+def test_ray_local_cluster(data):
+    runner = FakeRunner(fail=("shortest_10",))
+    study = prepare(write_study(data["dir"], SMALL), data["dir"] / "out", runner)
+    recs = study.grid.run(runner, ray="local", workers=2)
+    assert len(recs) == 10
+    assert {r.result.status for r in recs if r.spec.condition == "shortest_10"} == {"failed"}
+    assert all(r.result.status == "done" for r in recs if r.spec.condition != "shortest_10")
+    local = Grid(study.config, study.grid.views, data["dir"] / "local", study.grid.cells)
+    ok = {r.key: r.result.success_rate for r in local.run(FakeRunner(fail=("shortest_10",)))}
+    assert {r.key: r.result.success_rate for r in recs} == ok
+
+
+def test_unreachable_ray_cluster_is_a_clear_error(data):
+    from dq_study.grid import GridError
+
+    runner = FakeRunner()
+    study = prepare(write_study(data["dir"], SMALL), data["dir"] / "out", runner)
+    with pytest.raises(GridError, match="cannot connect to the Ray cluster"):
+        study.grid.run(runner, ray="127.0.0.1:1")
