@@ -124,7 +124,7 @@ class EvaluationSpec:
     seed: int = 0  # first env seed of the evaluation episodes
     final_episodes: int = 0  # >0: re-evaluate the best checkpoint on fresh seeds and report that
     horizon: int | None = None  # None: the policies' default for the training set
-    workers: int = 1  # rollout workers inside one cell
+    workers: int = 1  # rollout workers of the final evaluation (in-training ones run in the cell's process)
 
 
 @dataclass(frozen=True)

@@ -93,6 +93,25 @@ def _write_json(path: Path, data: Any) -> None:
     os.replace(tmp, path)
 
 
+def _connect_ray(ray: Any, address: str, workers: int) -> None:
+    """``local``: start a cluster in this process with ``workers`` CPUs; otherwise connect to a
+    running one through the rollout engine's Ray backend (``dq_rollouts.ray_backend.connect``)."""
+    if address == "local":
+        ray.init(num_cpus=max(workers, 1), include_dashboard=False, log_to_driver=False)
+        return
+    _check_reachable(address)
+    try:
+        from dq_rollouts.ray_backend import connect
+    except ImportError:
+        raise GridError("--ray ADDRESS connects through the rollout engine's Ray backend "
+                        "(dq_rollouts.ray_backend.connect), which this installation does not have yet; "
+                        "use --ray local or --workers N") from None
+    try:
+        connect(address)
+    except DQError as exc:
+        raise GridError(f"cannot connect to the Ray cluster at {address!r}: {exc}") from None
+
+
 def _check_reachable(address: str, timeout_s: float = 5.0) -> None:
     """Fail fast on a ``host:port`` nobody listens on (``ray.init`` would retry for minutes)."""
     if address in ("auto", "local"):
@@ -213,14 +232,7 @@ class Grid:
             raise GridError("--ray needs the ray package (pip install 'ray[default]==2.61.0')") from None
         started_here = not ray.is_initialized()
         if started_here:
-            _check_reachable(address)
-            try:
-                if address == "local":
-                    ray.init(num_cpus=max(workers, 1), include_dashboard=False, log_to_driver=False)
-                else:
-                    ray.init(address=address, include_dashboard=False, log_to_driver=False)
-            except (ConnectionError, RuntimeError, ValueError) as exc:
-                raise GridError(f"cannot connect to the Ray cluster at {address!r}: {exc}") from None
+            _connect_ray(ray, address, workers)
         try:
             remote = ray.remote(num_cpus=1, max_retries=1)(execute)
             refs = {remote.remote(runner, t): (t, time.time()) for t in todo}

@@ -4,14 +4,15 @@ Both packages are imported inside the functions that use them, so the study's co
 grid and analysis work without them. Every name this module calls of them is in the block
 marked ``# --- dq_policies / dq_rollouts calls``, so reconciling with their APIs is one place:
 
-* ``dq_policies.load_config(path) -> config`` (a frozen dataclass; the loader is configurable:
-  ``PolicyRunner(config_loader="module:function")``);
-* ``dq_policies.train.train(view, config, *, seed, out_dir, device, evaluator, resume) -> TrainResult``
-  with ``TrainResult.best_eval`` (the evaluator's dict at the best checkpoint, or None),
-  ``.best_epoch``, ``.best_checkpoint`` (path) and ``.log_path`` (the JSON-lines log);
-* ``dq_policies.load_policy(path) -> Policy`` (only for ``evaluation.final_episodes > 0``);
-* ``dq_rollouts.make_evaluator(*, env_args, episodes, seed, horizon, workers) -> (policy, epoch) -> dict``
-  with at least ``success_rate``, ``mean_stage``, ``episodes`` (a count or the per-episode list).
+* ``dq_policies.config.load_config(path) -> PolicyConfig`` (nested frozen dataclasses; the
+  loader is configurable: ``PolicyRunner(config_loader="module:function")``);
+* ``dq_policies.train.train(view, config, *, seed, out_dir, device, evaluator, resume, progress)
+  -> TrainResult`` with ``TrainResult.best`` (the evaluator's dict at the best checkpoint plus
+  ``epoch``, or None), ``.best_checkpoint`` (path or None) and ``.log`` (the JSON-lines log);
+* ``dq_rollouts.make_evaluator(episodes, *, seed, horizon) -> (policy, epoch) -> dict`` with at
+  least ``success_rate``, ``mean_stage``, ``episodes`` (a count or the per-episode list);
+* ``dq_rollouts.evaluate(checkpoint_path, dq_rollouts.EvalOptions(episodes, seed, horizon,
+  workers)).to_dict()`` (only for ``evaluation.final_episodes > 0``).
 
 Reported success (seed 001 sec. 4.3): the best checkpoint's rollout success, the checkpoint
 chosen by rollout success during training. With ``final_episodes > 0`` the best checkpoint is
@@ -95,7 +96,7 @@ class PolicyRunner:
 
     device: str = "cpu"
     threads: int | None = None  # torch threads per cell (None: torch's default)
-    config_loader: str = "dq_policies:load_config"  # "module:function", called with the config path
+    config_loader: str = "dq_policies.config:load_config"  # "module:function", called with the config path
 
     # --- dq_policies / dq_rollouts calls ---------------------------------------------------
     def load(self, arch: ArchitectureSpec) -> Any:
@@ -105,19 +106,21 @@ class PolicyRunner:
         from dq_policies.train import train
 
         return train(task.view, config, seed=task.spec.seed, out_dir=task.workdir / "train",
-                     device=self.device, evaluator=evaluator, resume=True)
+                     device=self.device, evaluator=evaluator, resume=True, progress=False)
 
-    def _evaluator(self, task: CellTask, episodes: int, seed: int) -> Callable[..., dict]:
+    def _evaluator(self, task: CellTask) -> Callable[..., dict]:
         import dq_rollouts
 
         ev = task.evaluation
-        return dq_rollouts.make_evaluator(env_args=task.view.env_args(), episodes=episodes, seed=seed,
-                                          horizon=ev.horizon, workers=ev.workers)
+        return dq_rollouts.make_evaluator(ev.episodes, seed=ev.seed, horizon=ev.horizon)
 
-    def _load_policy(self, checkpoint: Path) -> Any:
-        from dq_policies import load_policy  # type: ignore[attr-defined]
+    def _final_evaluation(self, task: CellTask, checkpoint: Path) -> dict[str, Any]:
+        import dq_rollouts
 
-        return load_policy(checkpoint)
+        ev = task.evaluation
+        opts = dq_rollouts.EvalOptions(episodes=ev.final_episodes, seed=ev.seed + FINAL_SEED_OFFSET,
+                                       horizon=ev.horizon, workers=ev.workers)
+        return dq_rollouts.evaluate(str(checkpoint), opts).to_dict()
     # -----------------------------------------------------------------------------------------
 
     def check(self, config: StudyConfig) -> list[Problem]:
@@ -141,29 +144,30 @@ class PolicyRunner:
         ev = task.evaluation
         config = self.load(task.architecture)
         t0 = time.perf_counter()
-        result = self._train(task, config, self._evaluator(task, ev.episodes, ev.seed))
+        result = self._train(task, config, self._evaluator(task))
         train_s = time.perf_counter() - t0
-        best = result.best_eval
-        details: dict[str, Any] = {"best_checkpoint": str(result.best_checkpoint), "device": self.device}
-        log = Path(result.log_path)
+        best = result.best
+        checkpoint = result.best_checkpoint
+        best_epoch = None if best is None or best.get("epoch") is None else int(best["epoch"])
+        details: dict[str, Any] = {"best_checkpoint": None if checkpoint is None else str(checkpoint),
+                                   "device": self.device}
+        log = Path(result.log)
         log_rel = str(log.relative_to(task.workdir)) if log.is_relative_to(task.workdir) else str(log)
         eval_s = 0.0
-        if ev.final_episodes > 0:
+        if ev.final_episodes > 0 and checkpoint is not None:
             details["best_during_training"] = _plain(best)
             t1 = time.perf_counter()
-            best = self._evaluator(task, ev.final_episodes, ev.seed + FINAL_SEED_OFFSET)(
-                self._load_policy(Path(result.best_checkpoint)), int(result.best_epoch or 0))
+            best = self._final_evaluation(task, Path(checkpoint))
             eval_s = time.perf_counter() - t1
         if best is None:
-            return CellResult.failed("training made no rollout evaluation (set evaluation.final_episodes > 0, "
-                                     "or an evaluation interval in the training config)", **details)
+            return CellResult.failed("training made no rollout evaluation (set train.eval_every in the "
+                                     "training config so that it evaluates at least once)", **details)
         sr = float(best["success_rate"])
         if not math.isfinite(sr):
             return CellResult.failed(f"evaluation returned success rate {sr}", **details)
         return CellResult(
             status="done", success_rate=sr, mean_stage=_float(best.get("mean_stage")),
-            episodes=_count(best.get("episodes"), ev.final_episodes or ev.episodes),
-            best_epoch=None if result.best_epoch is None else int(result.best_epoch),
+            episodes=_count(best.get("episodes"), ev.final_episodes or ev.episodes), best_epoch=best_epoch,
             train_s=train_s, eval_s=eval_s, log=log_rel, details=details,
         )
 

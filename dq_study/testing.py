@@ -54,3 +54,10 @@ class FakeRunner:
             mean_stage=2.0 + success, episodes=episodes, best_epoch=self.epochs - 1, log=log.name,
             details={"fake": True},
         )
+
+
+def load_toml_dict(path: Path) -> dict:
+    """A stand-in training-config loader (``PolicyRunner(config_loader=...)``): the TOML as a dict."""
+    import tomllib
+
+    return tomllib.loads(Path(path).read_text())

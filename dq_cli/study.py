@@ -1,0 +1,106 @@
+"""``dq study CONFIG.toml``: run a curation study's grid (seed 001) and write its results."""
+
+from __future__ import annotations
+
+import os
+import time
+from pathlib import Path
+
+import typer
+from rich.console import Console
+from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn, TimeRemainingColumn
+from rich.table import Table
+
+
+def _runner(spec: str | None, device: str, threads: int | None):
+    if spec is None:
+        from dq_study.runner import PolicyRunner
+
+        return PolicyRunner(device=device, threads=threads)
+    import importlib
+
+    module, _, name = spec.partition(":")
+    try:
+        return getattr(importlib.import_module(module), name)()
+    except (ImportError, AttributeError, ValueError) as exc:
+        raise typer.BadParameter(f"--runner {spec!r}: {exc}") from None
+
+
+def study(
+    config: Path = typer.Argument(..., exists=True, dir_okay=False, help="study config (TOML)"),
+    out: Path = typer.Option(None, help="results folder [default: studies/<study name>]"),
+    workers: int = typer.Option(1, min=1, help="cells trained at once, each in its own process"),
+    ray: str = typer.Option(None, help="run cells as Ray tasks: auto, local, or HOST:PORT of a cluster"),
+    device: str = typer.Option("cpu", help="training device: cpu, cuda or auto"),
+    threads: int = typer.Option(None, min=1, help="torch threads per cell [default: cores / workers]"),
+    dry_run: bool = typer.Option(False, "--dry-run", help="check the config and data, list the cells, train nothing"),
+    report_only: bool = typer.Option(False, "--report-only", help="write the results of the cells done so far"),
+    runner: str = typer.Option(None, help="a CellRunner class as module:Class [default: dq_study.runner:PolicyRunner]"),
+) -> None:
+    """Train and evaluate every (condition, architecture, seed) cell once, then write results.json,
+    CSVs and index.html. Rerunning continues: finished cells are never rerun, failed ones are retried."""
+    from dq_errors import DQError
+    from dq_study.config import load_config
+    from dq_study.study import prepare, write_results
+
+    console = Console()
+    if ray is not None and workers > 1 and ray != "local":
+        raise typer.BadParameter("give --workers N or --ray ADDRESS, not both (--ray local uses --workers as its CPUs)")
+    threads = threads or (max(1, (os.cpu_count() or 1) // workers) if workers > 1 else None)
+    try:
+        cell_runner = _runner(runner, device, threads)
+        name = load_config(config).name
+        plan = prepare(config, out or Path("studies") / name, cell_runner)
+    except DQError as exc:
+        console.print(f"[red]{exc}[/]")
+        raise typer.Exit(2) from None
+    grid = plan.grid
+    pending = grid.pending()
+    console.print(f"[bold]study {plan.config.name}[/]: {len(grid.tasks)} cells, {len(grid.tasks) - len(pending)} "
+                  f"done, {len(pending)} to run -> {plan.out}")
+    if dry_run:
+        table = Table("cell", "demos", "key", "state")
+        for t in grid.tasks:
+            rec = grid.record(t)
+            table.add_row(t.spec.name, str(len(t.view)), t.key[:12], rec.result.status if rec else "pending")
+        console.print(table)
+        return
+    start = time.perf_counter()
+    failed = 0
+    if not report_only and pending:
+        columns = (TextColumn("{task.description}"), BarColumn(), MofNCompleteColumn(),
+                   TextColumn("failed {task.fields[failed]}"), TimeElapsedColumn(), TextColumn("ETA"), TimeRemainingColumn())
+        with Progress(*columns, console=console) as bar:
+            task = bar.add_task("cells", total=len(pending), failed=0)
+
+            def update(rec) -> None:
+                nonlocal failed
+                failed += rec.result.status == "failed"
+                bar.update(task, advance=1, failed=failed)
+                if rec.result.status == "failed":
+                    console.print(f"[yellow]failed[/] {rec.spec.name}: {rec.result.reason}")
+
+            try:
+                grid.run(cell_runner, workers=workers, ray=ray, progress=update)
+            except DQError as exc:
+                console.print(f"[red]{exc}[/]")
+                raise typer.Exit(2) from None
+    index = write_results(plan, wall_s=time.perf_counter() - start)
+    _print_summary(console, index.parent)
+    console.print(f"results: {index}")
+    if failed:
+        console.print(f"[yellow]{failed} cell(s) failed; rerun the same command to retry them[/]")
+        raise typer.Exit(1)
+
+
+def _print_summary(console: Console, out: Path) -> None:
+    import pandas as pd
+
+    s = pd.read_csv(out / "success.csv")
+    table = Table("condition", "architecture", "success (mean ± std)", "seeds", "failed", "stage", title="success")
+    for _, r in s.iterrows():
+        ok = pd.notna(r["success_mean"])
+        table.add_row(str(r["label"]), str(r["architecture"]),
+                      f"{r['success_mean']:.3f} ± {r['success_std']:.3f}" if ok else "-",
+                      str(r["n_seeds"]), str(r["n_failed"]), f"{r['stage_mean']:.2f}" if pd.notna(r["stage_mean"]) else "-")
+    console.print(table)
