@@ -5,10 +5,18 @@ from __future__ import annotations
 import os
 import time
 from pathlib import Path
+from typing import Annotated
 
 import typer
 from rich.console import Console
-from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn, TimeRemainingColumn
+from rich.progress import (
+    BarColumn,
+    MofNCompleteColumn,
+    Progress,
+    TextColumn,
+    TimeElapsedColumn,
+    TimeRemainingColumn,
+)
 from rich.table import Table
 
 
@@ -27,15 +35,15 @@ def _runner(spec: str | None, device: str, threads: int | None):
 
 
 def study(
-    config: Path = typer.Argument(..., exists=True, dir_okay=False, help="study config (TOML)"),
-    out: Path = typer.Option(None, help="results folder [default: studies/<study name>]"),
-    workers: int = typer.Option(1, min=1, help="cells trained at once, each in its own process"),
-    ray: str = typer.Option(None, help="run cells as Ray tasks: auto, local, or HOST:PORT of a cluster"),
-    device: str = typer.Option("cpu", help="training device: cpu, cuda or auto"),
-    threads: int = typer.Option(None, min=1, help="torch threads per cell [default: cores / workers]"),
-    dry_run: bool = typer.Option(False, "--dry-run", help="check the config and data, list the cells, train nothing"),
-    report_only: bool = typer.Option(False, "--report-only", help="write the results of the cells done so far"),
-    runner: str = typer.Option(None, help="a CellRunner class as module:Class [default: dq_study.runner:PolicyRunner]"),
+    config: Annotated[Path, typer.Argument(exists=True, dir_okay=False, help="study config (TOML)")],
+    out: Annotated[Path | None, typer.Option(help="results folder [default: studies/<study name>]")] = None,
+    workers: Annotated[int, typer.Option(min=1, help="cells trained at once, each in its own process")] = 1,
+    ray: Annotated[str | None, typer.Option(help="run cells as Ray tasks: auto, local, or HOST:PORT of a cluster")] = None,
+    device: Annotated[str, typer.Option(help="training device: cpu, cuda or auto")] = "cpu",
+    threads: Annotated[int | None, typer.Option(min=1, help="torch threads per cell [default: cores / workers]")] = None,
+    dry_run: Annotated[bool, typer.Option("--dry-run", help="check the config and data, list the cells, train nothing")] = False,
+    report_only: Annotated[bool, typer.Option("--report-only", help="write the results of the cells done so far")] = False,
+    runner: Annotated[str | None, typer.Option(help="a CellRunner class as module:Class [default: dq_study.runner:PolicyRunner]")] = None,
 ) -> None:
     """Train and evaluate every (condition, architecture, seed) cell once, then write results.json,
     CSVs and index.html. Rerunning continues: finished cells are never rerun, failed ones are retried."""

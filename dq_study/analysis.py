@@ -17,9 +17,10 @@ from __future__ import annotations
 
 import json
 import math
+from collections.abc import Iterable
 from dataclasses import asdict, dataclass
 from pathlib import Path
-from typing import TYPE_CHECKING, Any, Iterable
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 import pandas as pd
@@ -32,8 +33,16 @@ if TYPE_CHECKING:
     from dq_study.grid import CellRecord
 
 __all__ = [
-    "ConditionStats", "condition_stats", "cells_frame", "success_table", "correlations", "read_curve",
-    "loss_curves", "variance_decomposition", "CORRELATES", "MIN_POINTS",
+    "CORRELATES",
+    "MIN_POINTS",
+    "ConditionStats",
+    "cells_frame",
+    "condition_stats",
+    "correlations",
+    "loss_curves",
+    "read_curve",
+    "success_table",
+    "variance_decomposition",
 ]
 
 CORRELATES = ("d_pair", "tier_entropy", "total_timesteps")
@@ -195,7 +204,8 @@ def read_curve(path: Path) -> pd.DataFrame:
             v = _loss(d, split)
             if v is not None:
                 row[f"{split}_loss"] = v
-        ev = d.get("eval") if isinstance(d.get("eval"), dict) else d
+        nested = d.get("eval")
+        ev: dict[str, Any] = nested if isinstance(nested, dict) else d
         if isinstance(ev.get("success_rate"), (int, float)):
             row["success_rate"] = float(ev["success_rate"])
     out = pd.DataFrame([{"epoch": e, **v} for e, v in sorted(rows.items())])

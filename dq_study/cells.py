@@ -20,7 +20,7 @@ from dq_study.config import ArchitectureSpec, EvaluationSpec, Problem, StudyConf
 if TYPE_CHECKING:
     from dq_datasets.views import DatasetView
 
-__all__ = ["CellSpec", "CellTask", "CellResult", "CellRunner", "execute"]
+__all__ = ["CellResult", "CellRunner", "CellSpec", "CellTask", "execute"]
 
 
 @dataclass(frozen=True, order=True)
@@ -94,7 +94,7 @@ def execute(runner: CellRunner, task: CellTask) -> CellResult:
     task.workdir.mkdir(parents=True, exist_ok=True)
     try:
         result = runner.run(task)
-    except Exception as exc:  # a cell's failure is data: record it and let the grid go on
+    except Exception as exc:  # noqa: BLE001 - a cell's failure is data: record it, the grid goes on
         tail = traceback.format_exc().strip().splitlines()[-12:]
         return CellResult.failed(f"{type(exc).__name__}: {exc}", traceback=tail)
     if result.status == "done":

@@ -16,7 +16,8 @@ view.)
 
 from __future__ import annotations
 
-from typing import TYPE_CHECKING, Iterable
+from collections.abc import Iterable
+from typing import TYPE_CHECKING
 
 import numpy as np
 
@@ -26,7 +27,7 @@ from dq_study.config import ConditionSpec, Problem, StudyConfig, StudyConfigErro
 if TYPE_CHECKING:
     from dq_datasets.views import DatasetView
 
-__all__ = ["resolve", "resample"]
+__all__ = ["resample", "resolve"]
 
 _Key = tuple[str, int]  # (condition, selection seed)
 

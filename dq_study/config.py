@@ -13,7 +13,8 @@ optionally narrowed by a robomimic filter key (``mask``), then at most one selec
 ``filter`` (a :data:`dq_datasets.filters.FILTERS` name, ``random`` or ``threshold``),
 ``sampler`` (a :mod:`dq_datasets.samplers` function), ``tier`` or ``operator`` (cuts), or
 ``resample`` (the seed's proposed control: repeat existing demos up to ``n``). ``n`` is the
-number of demos asked for; a condition that ends up with fewer is refused.
+number of demos asked for; a condition that ends up with fewer is refused. ``run = false``
+makes a condition a building block of others (its statistics are reported, nothing trains on it).
 
 Example (see ``examples/study_small.toml`` for a whole one)::
 
@@ -36,9 +37,21 @@ from dq_errors import InvalidArgument
 from dq_study.tomlpos import find_line
 
 __all__ = [
-    "KNOWN_ALGORITHMS", "RESAMPLE_MODES", "SAMPLERS", "Problem", "StudyConfigError", "DatasetSpec",
-    "SelectSpec", "ConditionSpec", "ArchitectureSpec", "EvaluationSpec", "CoverageSpec",
-    "VarianceSpec", "StudyConfig", "load_config", "parse_config",
+    "KNOWN_ALGORITHMS",
+    "RESAMPLE_MODES",
+    "SAMPLERS",
+    "ArchitectureSpec",
+    "ConditionSpec",
+    "CoverageSpec",
+    "DatasetSpec",
+    "EvaluationSpec",
+    "Problem",
+    "SelectSpec",
+    "StudyConfig",
+    "StudyConfigError",
+    "VarianceSpec",
+    "load_config",
+    "parse_config",
 ]
 
 KNOWN_ALGORITHMS = ("bc_rnn", "diffusion", "bc_mlp")
@@ -103,9 +116,10 @@ class ConditionSpec:
     n: int | None = None
     selection_seed: int = 0
     architectures: tuple[str, ...] = ()  # empty: every architecture
+    run: bool = True  # False: a building block for other conditions (stats only, no cells)
 
     def runs_on(self, architecture: str) -> bool:
-        return not self.architectures or architecture in self.architectures
+        return self.run and (not self.architectures or architecture in self.architectures)
 
 
 @dataclass(frozen=True)
@@ -241,7 +255,7 @@ def policies_config_dir() -> Path | None:
     spec = importlib.util.find_spec("dq_policies")
     if spec is None or not spec.submodule_search_locations:
         return None
-    return Path(list(spec.submodule_search_locations)[0]) / "configs"
+    return Path(next(iter(spec.submodule_search_locations))) / "configs"
 
 
 def _config_path(value: str, base: Path) -> Path:
@@ -274,7 +288,7 @@ def _datasets(c: _Checker, raw: dict[str, Any], base: Path) -> dict[str, Dataset
 
 
 _CONDITION_KEYS = ("label", "group", "dataset", "from", "union", "mask", "n", "selection_seed",
-                   "architectures", "args") + SELECT_KEYS
+                   "architectures", "args", "run") + SELECT_KEYS
 
 
 def _select(c: _Checker, t: dict[str, Any], path: tuple[str, ...]) -> SelectSpec | None:
@@ -321,7 +335,8 @@ def _select(c: _Checker, t: dict[str, Any], path: tuple[str, ...]) -> SelectSpec
     for k in args_raw:
         if k not in allowed:
             c.add(path + ("args", k), f"unknown argument for {key} {name!r}; allowed: {', '.join(allowed) or 'none'}")
-    return SelectSpec(key, name, tuple(sorted(args_raw.items())))
+    family: Literal["filter", "sampler", "resample"] = key  # type: ignore[assignment]
+    return SelectSpec(family, name, tuple(sorted(args_raw.items())))
 
 
 def _conditions(c: _Checker, raw: dict[str, Any], datasets: dict[str, DatasetSpec]) -> dict[str, ConditionSpec]:
@@ -360,6 +375,7 @@ def _conditions(c: _Checker, raw: dict[str, Any], datasets: dict[str, DatasetSpe
             name=name, label=c.take(t, path, "label", str, name), group=c.take(t, path, "group", str, _group(select)),
             dataset=dataset, parent=parent, union=tuple(union or ()), mask=mask, select=select, n=n,
             selection_seed=c.take(t, path, "selection_seed", int, 0), architectures=tuple(archs or ()),
+            run=c.take(t, path, "run", bool, True),
         )
     _cycles(c, out)
     return out
@@ -383,7 +399,8 @@ def _cycles(c: _Checker, conditions: dict[str, ConditionSpec]) -> None:
         return ((cond.parent,) if cond.parent else ()) + cond.union
 
     for start in conditions:
-        stack, seen = [(start, (start,))], set()
+        stack: list[tuple[str, tuple[str, ...]]] = [(start, (start,))]
+        seen: set[str] = set()
         while stack:
             name, trail = stack.pop()
             for d in deps(conditions[name]) if name in conditions else ():

@@ -19,11 +19,12 @@ import json
 import os
 import socket
 import time
+from collections.abc import Callable, Iterable
 from concurrent.futures import FIRST_COMPLETED, Future, ProcessPoolExecutor, wait
 from dataclasses import asdict, dataclass
 from multiprocessing import get_context
 from pathlib import Path
-from typing import TYPE_CHECKING, Any, Callable, Iterable
+from typing import TYPE_CHECKING, Any
 
 from dq_errors import DQError
 from dq_study.cells import CellResult, CellRunner, CellSpec, CellTask, execute
@@ -219,7 +220,7 @@ class Grid:
                     task, started = futures[f]
                     try:
                         result = f.result()
-                    except Exception as exc:  # the worker process died (BrokenProcessPool) or could not unpickle
+                    except Exception as exc:  # noqa: BLE001 - the worker died (BrokenProcessPool) or cannot unpickle
                         result = CellResult.failed(f"worker process failed: {type(exc).__name__}: {exc}")
                     out.append(self._done(task, result, started, progress))
         return out
@@ -244,7 +245,7 @@ class Grid:
                     task, started = refs[ref]
                     try:
                         result = ray.get(ref)
-                    except Exception as exc:  # RayTaskError, WorkerCrashedError, ...
+                    except Exception as exc:  # noqa: BLE001 - RayTaskError, WorkerCrashedError, ...
                         result = CellResult.failed(f"ray task failed: {type(exc).__name__}: {exc}")
                     out.append(self._done(task, result, started, progress))
             return out

@@ -17,7 +17,7 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
-__all__ = ["Section", "page", "write_page", "figure_png", "study_figures"]
+__all__ = ["Section", "figure_png", "page", "study_figures", "write_page"]
 
 _STYLE = """body{font-family:system-ui,sans-serif;margin:2em;max-width:1200px}
 table{border-collapse:collapse;margin:.5em 0 1.5em}td,th{border:1px solid #ccc;padding:2px 6px;text-align:right}
@@ -43,8 +43,9 @@ def figure_png(fig: Any) -> str:
 
 
 def page(title: str, sections: list[Section], intro: str = "") -> str:
-    parts = [f"<!doctype html><html><head><meta charset='utf-8'><title>{html.escape(title)}</title>"
-             f"<style>{_STYLE}</style></head><body><h1>{html.escape(title)}</h1>"]
+    head = (f"<!doctype html><html><head><meta charset='utf-8'><title>{html.escape(title)}</title>"
+            f"<style>{_STYLE}</style></head><body><h1>{html.escape(title)}</h1>")
+    parts = [head]
     if intro:
         parts.append(f"<p class='note'>{html.escape(intro)}</p>")
     for s in sections:

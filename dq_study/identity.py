@@ -27,7 +27,7 @@ import numpy as np
 if TYPE_CHECKING:
     from dq_datasets.views import DatasetView
 
-__all__ = ["demo_digests", "view_digests", "selection_digest", "file_digest", "cell_key"]
+__all__ = ["cell_key", "demo_digests", "file_digest", "selection_digest", "view_digests"]
 
 KEY_VERSION = 1  # bump when what a cell's result depends on changes meaning
 

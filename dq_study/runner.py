@@ -26,15 +26,16 @@ import dataclasses
 import importlib
 import math
 import time
+from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any, Callable
+from typing import Any
 
 from dq_errors import InvalidArgument
 from dq_study.cells import CellResult, CellTask
 from dq_study.config import ArchitectureSpec, Problem, StudyConfig
 
-__all__ = ["PolicyRunner", "apply_overrides", "FINAL_SEED_OFFSET"]
+__all__ = ["FINAL_SEED_OFFSET", "PolicyRunner", "apply_overrides"]
 
 FINAL_SEED_OFFSET = 1_000_000  # final evaluation seeds never meet the in-training ones
 
@@ -132,7 +133,7 @@ class PolicyRunner:
                 field = str(exc).split("'")[1] if str(exc).startswith("override '") else ""
                 path = ("architectures", name, "overrides", *field.split(".")) if field else ("architectures", name, "config")
                 problems.append(config.problem(path, str(exc)))
-            except Exception as exc:  # the loader's own errors (missing package, bad TOML)
+            except Exception as exc:  # noqa: BLE001 - the loader's own errors (missing package, bad TOML)
                 problems.append(config.problem(("architectures", name, "config"), f"cannot load: {type(exc).__name__}: {exc}"))
         return problems
 

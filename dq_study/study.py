@@ -1,9 +1,12 @@
-"""A whole study: check the config and data, run the grid, write the results.
+"""A whole study: check the config and data, run the grid, write the results::
 
->>> from dq_study.study import prepare, run_cells, write_results   # doctest: +SKIP
->>> plan = prepare("examples/study_small.toml", "studies/small", PolicyRunner())  # doctest: +SKIP
->>> run_cells(plan, PolicyRunner(), workers=2)                     # doctest: +SKIP
->>> write_results(plan)                                            # doctest: +SKIP
+    from dq_study.runner import PolicyRunner
+    from dq_study.study import prepare, run_cells, write_results
+
+    runner = PolicyRunner()
+    plan = prepare("examples/study_small.toml", "studies/small", runner)  # refuses bad input here
+    run_cells(plan, runner, workers=2)
+    write_results(plan)
 
 Outputs in ``OUT``: ``results.json`` (everything below, plus the config), ``cells.csv`` (one
 row per cell), ``success.csv`` (table 2 shape), ``conditions.csv`` (size, timesteps, tier
@@ -16,9 +19,10 @@ from __future__ import annotations
 import json
 import os
 import time
+from collections.abc import Callable
 from dataclasses import asdict, dataclass
 from pathlib import Path
-from typing import TYPE_CHECKING, Any, Callable
+from typing import TYPE_CHECKING, Any
 
 import pandas as pd
 
@@ -33,7 +37,7 @@ from dq_study.identity import cell_key
 if TYPE_CHECKING:
     from dq_datasets.views import DatasetView
 
-__all__ = ["StudyPlan", "StudyResults", "prepare", "run_cells", "analyse", "write_results"]
+__all__ = ["StudyPlan", "StudyResults", "analyse", "prepare", "run_cells", "write_results"]
 
 
 @dataclass(frozen=True)
@@ -60,7 +64,8 @@ def prepare(config_path: str | Path, out: str | Path, runner: CellRunner) -> Stu
     cells = plan(config)
     views: dict[tuple[str, int], DatasetView] = {}
     try:
-        views = resolve(config, selections(cells))
+        own = [(c.name, c.selection_seed) for c in config.conditions.values()]  # stats of every condition
+        views = resolve(config, list(dict.fromkeys(selections(cells) + own)))
     except StudyConfigError as exc:
         problems.extend(exc.problems)
     if problems:
@@ -108,7 +113,7 @@ def analyse(plan_: StudyPlan) -> StudyResults:
 
 
 def _records(df: pd.DataFrame) -> list[dict[str, Any]]:
-    return json.loads(df.to_json(orient="records"))
+    return json.loads(df.to_json(orient="records") or "[]")
 
 
 def write_results(plan_: StudyPlan, results: StudyResults | None = None, wall_s: float | None = None) -> Path:

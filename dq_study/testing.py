@@ -47,8 +47,7 @@ class FakeRunner:
         success = round(p * episodes) / episodes
         log = task.workdir / "train.jsonl"
         with open(log, "w") as f:
-            for e in range(self.epochs):
-                f.write(json.dumps({"epoch": e, "train_loss": 2.0 / (e + 1), "valid_loss": 1.0 + 0.1 * (e - 2) ** 2}) + "\n")
+            f.writelines(json.dumps({"epoch": e, "train_loss": 2.0 / (e + 1), "valid_loss": 1.0 + 0.1 * (e - 2) ** 2}) + "\n" for e in range(self.epochs))
         return CellResult(
             status="done", success_rate=float("nan") if spec.condition in self.nan else success,
             mean_stage=2.0 + success, episodes=episodes, best_epoch=self.epochs - 1, log=log.name,

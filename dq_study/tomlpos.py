@@ -46,9 +46,9 @@ def find_line(text: str, path: tuple[str, ...]) -> int | None:
             full = table + split_dotted(key.group("key"))
         depth = _common(full, path)
         # a line counts only if it is inside the path (not a sibling that shares a prefix)
-        if depth == len(full) or depth == len(path):
-            if best is None or depth > best[0]:
-                best = (depth, lineno)
+        inside = depth in (len(full), len(path))
+        if inside and (best is None or depth > best[0]):
+            best = (depth, lineno)
     return best[1] if best and best[0] > 0 else None
 
 

@@ -14,7 +14,7 @@ from dq_study.config import load_config
 from dq_study.study import analyse, prepare, write_results
 from dq_study.testing import FakeRunner
 
-from .conftest import STUDY, write_study
+from .conftest import write_study
 
 VARIANCE = """
 [variance]
@@ -118,7 +118,9 @@ def test_read_curve_accepts_flat_and_nested_logs(tmp_path):
 
 def test_study_outputs(data):
     runner = FakeRunner(fail=("aug",))
-    study = prepare(write_study(data["dir"], extra=VARIANCE), data["dir"] / "out", runner)
+    block = '\n[conditions.aug_only_stats]\nfrom = "aug"\nrun = false\n'
+    study = prepare(write_study(data["dir"], extra=VARIANCE + block), data["dir"] / "out", runner)
+    assert "aug_only_stats" not in {t.spec.condition for t in study.grid.tasks}
     study.grid.run(runner)
     index = write_results(study, wall_s=1.5)
     out = data["dir"] / "out"
@@ -130,6 +132,7 @@ def test_study_outputs(data):
     assert len(success) == 7 * 2 + 1
     conds = pd.read_csv(out / "conditions.csv").set_index("condition")
     assert conds.loc["mh_plus_aug", "n_demos"] == 38 and conds.loc["mh_plus_aug", "tier_none"] == 8
+    assert conds.loc["aug_only_stats", "n_demos"] == 8  # a building block: statistics, no cells
     assert set(pd.read_csv(out / "variance.csv")["n"]) == {3}
     curves = pd.read_csv(out / "curves.csv")
     assert len(curves) == 6 * sum(1 for r in doc["cells"] if r["status"] == "done")

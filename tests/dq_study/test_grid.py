@@ -104,7 +104,7 @@ def test_key_is_content_not_place(data, tmp_path):
     assert diff and {s.architecture for s in diff} == {"diffusion"}
     # more evaluation episodes: every cell changes
     more = prepare(write_study(moved, SMALL.replace("episodes = 10", "episodes = 20")), moved / "out2", FakeRunner())
-    assert not set(t.key for t in more.grid.tasks) & set(keys.values())
+    assert not {t.key for t in more.grid.tasks} & set(keys.values())
 
 
 def test_failed_cells_recorded_and_grid_goes_on(data):

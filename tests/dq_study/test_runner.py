@@ -6,10 +6,9 @@ import pytest
 
 from dq_errors import InvalidArgument
 from dq_study.cells import CellRunner
-from dq_study.config import load_config
+from dq_study.config import StudyConfigError, load_config
 from dq_study.runner import PolicyRunner, apply_overrides
 from dq_study.study import prepare
-from dq_study.config import StudyConfigError
 
 from .conftest import write_study
 

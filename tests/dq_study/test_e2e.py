@@ -1,0 +1,101 @@
+"""End to end: `dq study` on real scripted Square demos, real training, real rollouts.
+
+Two conditions (the full set and a tier cut) x two architectures (BC-RNN, Diffusion Policy) at
+toy size, a few gradient steps, 2 evaluation episodes in the simulator. Needs dq_policies
+(trainers, configs) and dq_rollouts (evaluator): it runs once those branches are merged. The
+override names below are dq_policies' config fields (``[train]`` / ``[model]``).
+"""
+
+from __future__ import annotations
+
+import json
+import textwrap
+
+import pandas as pd
+import pytest
+from typer.testing import CliRunner
+
+from dq_cli.main import app
+
+TINY = {
+    "bc_rnn": {"train.epochs": 2, "train.steps_per_epoch": 3, "train.batch_size": 8, "train.eval_every": 2,
+               "train.checkpoint_every": 2, "train.valid_fraction": 0.25, "model.rnn_hidden": 16, "model.rnn_layers": 1},
+    "diffusion": {"train.epochs": 2, "train.steps_per_epoch": 3, "train.batch_size": 8, "train.eval_every": 2,
+                  "train.checkpoint_every": 2, "train.valid_fraction": 0.25, "train.warmup_steps": 1,
+                  "model.down_dims": [16, 32], "model.step_embed_dim": 16, "model.inference": "ddim",
+                  "model.inference_steps": 4},
+}
+
+
+@pytest.fixture(scope="module")
+def square_mh(tmp_path_factory):
+    """12 real scripted demos, 2 from each of the 6 MH operators (4 per tier)."""
+    from dq_collect import collect, load_recipe
+
+    out = tmp_path_factory.mktemp("e2e") / "square_mh.hdf5"
+    collect(load_recipe("square-mh").scaled(2), out, seed=0, workers=1)
+    return out
+
+
+def _toml(value) -> str:
+    return json.dumps(value)  # ints, floats, strings and lists of them are the same in TOML
+
+
+def test_study_end_to_end(square_mh, tmp_path):
+    overrides = "".join(
+        f"\n[architectures.{arch}.overrides]\n" + "".join(f"{k} = {_toml(v)}\n" for k, v in fields.items())
+        for arch, fields in TINY.items()
+    )
+    config = tmp_path / "e2e.toml"
+    config.write_text(textwrap.dedent(f"""
+        [study]
+        name = "e2e"
+        seeds = [0]
+
+        [datasets.mh]
+        path = "{square_mh}"
+
+        [architectures.bc_rnn]
+        config = "bc_rnn_cpu"
+
+        [architectures.diffusion]
+        config = "diffusion_cpu"
+
+        [evaluation]
+        episodes = 2
+        horizon = 40
+
+        [coverage]
+        n_samples = 300
+        n_trials = 2
+
+        [conditions.full]
+        dataset = "mh"
+
+        [conditions.better_only]
+        dataset = "mh"
+        tier = ["better"]
+        n = 4
+    """) + overrides)
+    out = tmp_path / "out"
+    cli = CliRunner()
+    run = cli.invoke(app, ["study", str(config), "--out", str(out)])
+    assert run.exit_code == 0, run.output
+    doc = json.loads((out / "results.json").read_text())
+    cells = doc["cells"]
+    assert len(cells) == 4 and {c["status"] for c in cells} == {"done"}, [c["reason"] for c in cells]
+    for c in cells:
+        assert 0.0 <= c["success_rate"] <= 1.0 and c["episodes"] == 2 and 0.0 <= c["mean_stage"] <= 4.0
+        assert c["best_epoch"] == 2
+    conds = pd.read_csv(out / "conditions.csv").set_index("condition")
+    assert conds.loc["full", "n_demos"] == 12 and conds.loc["better_only", "tier_better"] == 4
+    assert conds.loc["full", "d_pair"] > 0 and conds.loc["full", "var"] > 0
+    curves = pd.read_csv(out / "curves.csv")
+    assert set(curves["epoch"]) == {1, 2} and curves["train_loss"].notna().all()
+    assert curves.groupby(["condition", "architecture"]).ngroups == 4
+    assert (out / "index.html").read_text().count("data:image/png;base64,") >= 3
+    # rerun: every cell is cached, nothing trains again
+    mtimes = {p: p.stat().st_mtime_ns for p in (out / "cells").rglob("*.safetensors")}
+    again = cli.invoke(app, ["study", str(config), "--out", str(out)])
+    assert again.exit_code == 0 and "4 cells, 4 done, 0 to run" in again.output
+    assert mtimes and {p: p.stat().st_mtime_ns for p in mtimes} == mtimes
