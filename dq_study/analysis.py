@@ -199,15 +199,13 @@ def read_curve(path: Path) -> pd.DataFrame:
             continue
         if not isinstance(d, dict) or not isinstance(d.get("epoch"), int):
             continue
-        row = rows.setdefault(d["epoch"], {})
-        for split in ("train", "valid"):
-            v = _loss(d, split)
-            if v is not None:
-                row[f"{split}_loss"] = v
+        found = {f"{split}_loss": v for split in ("train", "valid") if (v := _loss(d, split)) is not None}
         nested = d.get("eval")
         ev: dict[str, Any] = nested if isinstance(nested, dict) else d
         if isinstance(ev.get("success_rate"), (int, float)):
-            row["success_rate"] = float(ev["success_rate"])
+            found["success_rate"] = float(ev["success_rate"])
+        if found:  # e.g. a run's "start" line carries an epoch but nothing to plot
+            rows.setdefault(d["epoch"], {}).update(found)
     out = pd.DataFrame([{"epoch": e, **v} for e, v in sorted(rows.items())])
     for col in ("epoch", "train_loss", "valid_loss"):
         if col not in out.columns:
@@ -225,10 +223,8 @@ def loss_curves(records: Iterable[CellRecord], cells_dir: Path) -> pd.DataFrame:
         log = log if log.is_absolute() else cells_dir / r.key / log
         if not log.is_file():
             continue
-        curve = read_curve(log)
-        for k, v in asdict(r.spec).items():
-            curve.insert(0, k, v)
-        parts.append(curve)
+        curve, spec = read_curve(log), asdict(r.spec)
+        parts.append(curve.assign(**spec)[[*spec, *curve.columns]])
     return pd.concat(parts, ignore_index=True) if parts else pd.DataFrame(
         columns=["condition", "architecture", "seed", "selection_seed", "repeat", "epoch", "train_loss", "valid_loss"])
 

@@ -106,7 +106,9 @@ def test_condition_stats_composition_and_coverage(data):
 def test_read_curve_accepts_flat_and_nested_logs(tmp_path):
     log = tmp_path / "log.jsonl"
     log.write_text("\n".join([
+        json.dumps({"event": "start", "epoch": 0, "seed": 0}),
         json.dumps({"epoch": 0, "train_loss": 2.0, "valid_loss": 3.0}),
+        json.dumps({"event": "start", "epoch": 2, "resumed": True}),
         json.dumps({"epoch": 1, "train": {"loss": 1.5}, "valid": {"loss": 2.5}}),
         json.dumps({"epoch": 1, "eval": {"success_rate": 0.4}}),
         "not json", json.dumps({"note": "no epoch"}),

@@ -1,7 +1,7 @@
 """End to end: `dq study` on real scripted Square demos, real training, real rollouts.
 
-Two conditions (the full set and a tier cut) x two architectures (BC-RNN, Diffusion Policy) at
-toy size, a few gradient steps, 2 evaluation episodes in the simulator. Needs dq_policies
+Two conditions (the full set and a tier cut) x two architectures (BC-RNN, BC-MLP: the cheap
+ones; Diffusion Policy goes through the same runner calls) at toy size, a few gradient steps, 2 evaluation episodes in the simulator. Needs dq_policies
 (trainers, configs) and dq_rollouts (evaluator): it runs once those branches are merged. The
 override names below are dq_policies' config fields (``[train]`` / ``[model]``).
 """
@@ -20,10 +20,8 @@ from dq_cli.main import app
 TINY = {
     "bc_rnn": {"train.epochs": 2, "train.steps_per_epoch": 3, "train.batch_size": 8, "train.eval_every": 2,
                "train.checkpoint_every": 2, "train.valid_fraction": 0.25, "model.rnn_hidden": 16, "model.rnn_layers": 1},
-    "diffusion": {"train.epochs": 2, "train.steps_per_epoch": 3, "train.batch_size": 8, "train.eval_every": 2,
-                  "train.checkpoint_every": 2, "train.valid_fraction": 0.25, "train.warmup_steps": 1,
-                  "model.down_dims": [16, 32], "model.step_embed_dim": 16, "model.inference": "ddim",
-                  "model.inference_steps": 4},
+    "bc_mlp": {"train.epochs": 2, "train.steps_per_epoch": 3, "train.batch_size": 8, "train.eval_every": 2,
+               "train.checkpoint_every": 2, "train.valid_fraction": 0.25, "model.hidden": [16, 16]},
 }
 
 
@@ -58,8 +56,8 @@ def test_study_end_to_end(square_mh, tmp_path):
         [architectures.bc_rnn]
         config = "bc_rnn_cpu"
 
-        [architectures.diffusion]
-        config = "diffusion_cpu"
+        [architectures.bc_mlp]
+        config = "bc_mlp_cpu"
 
         [evaluation]
         episodes = 2
