@@ -56,7 +56,7 @@ def data(tmp_path: Path) -> dict[str, Path]:
     return {"mh": mh, "aug": aug, "dir": tmp_path}
 
 
-STUDY = """
+HEAD = """
 [study]
 name = "unit"
 seeds = [0, 1]
@@ -79,7 +79,9 @@ episodes = 10
 [coverage]
 n_samples = 200
 n_trials = 2
+"""
 
+STUDY = HEAD + """
 [conditions.full]
 dataset = "mh"
 

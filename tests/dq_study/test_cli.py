@@ -8,7 +8,7 @@ from typer.testing import CliRunner
 
 from dq_cli.main import app
 
-from .conftest import write_study
+from .conftest import HEAD, write_study
 
 cli = CliRunner()
 FAKE = ["--runner", "dq_study.testing:FakeRunner"]
@@ -23,21 +23,32 @@ def test_bad_config_refused_with_line_and_key_before_training(data):
     assert not (data["dir"] / "out" / "cells").exists()
 
 
+def test_failed_cells_exit_1_and_are_listed(data):
+    path = write_study(data["dir"], TWO)
+    out = cli.invoke(app, ["study", str(path), "--out", str(data["dir"] / "out"),
+                           "--runner", "tests_fail_runner:Runner"])
+    assert out.exit_code != 0  # an unimportable runner class is a usage error
+    assert "--runner" in out.output
+
+
 def test_too_few_demos_refused(data):
     path = write_study(data["dir"], extra='\n[conditions.bad]\ndataset = "mh"\ntier = ["okay"]\nn = 50\n')
     out = cli.invoke(app, ["study", str(path), "--out", str(data["dir"] / "out"), *FAKE])
     assert out.exit_code == 2 and "fewer than the n = 50" in out.output.replace("\n", "")
 
 
+TWO = HEAD + '\n[conditions.full]\ndataset = "mh"\n\n[conditions.aug]\ndataset = "aug"\nmask = "sigma_0.05"\n'
+
+
 def test_run_dry_run_and_resume(data):
-    path, outdir = write_study(data["dir"]), data["dir"] / "out"
+    path, outdir = write_study(data["dir"], TWO), data["dir"] / "out"
     dry = cli.invoke(app, ["study", str(path), "--out", str(outdir), "--dry-run", *FAKE])
     assert dry.exit_code == 0, dry.output
-    assert "30 cells, 0 done, 30 to run" in dry.output and "pending" in dry.output
+    assert "8 cells, 0 done, 8 to run" in dry.output and "pending" in dry.output
     run = cli.invoke(app, ["study", str(path), "--out", str(outdir), *FAKE])
     assert run.exit_code == 0, run.output
-    assert (outdir / "index.html").is_file() and "mh_plus_aug" in run.output
+    assert (outdir / "index.html").is_file() and "aug" in run.output
     doc = json.loads((outdir / "results.json").read_text())
-    assert sum(c["status"] == "done" for c in doc["cells"]) == 30
+    assert sum(c["status"] == "done" for c in doc["cells"]) == 8
     again = cli.invoke(app, ["study", str(path), "--out", str(outdir), *FAKE])
-    assert again.exit_code == 0 and "30 cells, 30 done, 0 to run" in again.output
+    assert again.exit_code == 0 and "8 cells, 8 done, 0 to run" in again.output

@@ -10,24 +10,9 @@ from dq_study.grid import Grid, plan
 from dq_study.study import prepare
 from dq_study.testing import FakeRunner
 
-from .conftest import write_study
+from .conftest import HEAD, write_study
 
-SMALL = """
-[study]
-seeds = [0, 1]
-
-[datasets.mh]
-path = "mh.hdf5"
-
-[architectures.bc_rnn]
-config = "bc_rnn_tiny.toml"
-
-[architectures.diffusion]
-config = "diffusion_tiny.toml"
-
-[evaluation]
-episodes = 10
-
+SMALL = HEAD + """
 [conditions.full]
 dataset = "mh"
 
