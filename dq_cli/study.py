@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 import os
 import time
 from pathlib import Path
@@ -106,9 +107,12 @@ def _print_summary(console: Console, out: Path) -> None:
 
     s = pd.read_csv(out / "success.csv")
     table = Table("condition", "architecture", "success (mean ± std)", "seeds", "failed", "stage", title="success")
-    for _, r in s.iterrows():
-        ok = pd.notna(r["success_mean"])
+    def num(v: float, spec: str) -> str:
+        return "-" if math.isnan(v) else format(v, spec)  # NaN: no finished seed
+
+    for r in s.to_dict("records"):
+        mean, std, stage = float(r["success_mean"]), float(r["success_std"]), float(r["stage_mean"])
         table.add_row(str(r["label"]), str(r["architecture"]),
-                      f"{r['success_mean']:.3f} ± {r['success_std']:.3f}" if ok else "-",
-                      str(r["n_seeds"]), str(r["n_failed"]), f"{r['stage_mean']:.2f}" if pd.notna(r["stage_mean"]) else "-")
+                      "-" if math.isnan(mean) else f"{mean:.3f} ± {std:.3f}",
+                      str(r["n_seeds"]), str(r["n_failed"]), num(stage, ".2f"))
     console.print(table)

@@ -87,7 +87,7 @@ def condition_stats(view: DatasetView, coverage: CoverageSpec) -> ConditionStats
         err = str(exc)
     return ConditionStats(
         n_demos=len(view), n_unique=len(set(view.refs)),
-        total_timesteps=int(pd.to_numeric(table["length"]).sum()), tiers=counts, tier_entropy=entropy,
+        total_timesteps=int(np.nansum(np.asarray(pd.to_numeric(table["length"], errors="coerce"), dtype=float))), tiers=counts, tier_entropy=entropy,
         d_pair=cov.pairwise_distance if cov else None, d_pair_std=cov.pairwise_distance_std if cov else None,
         var=cov.variance if cov else None, var_std=cov.variance_std if cov else None, coverage_error=err,
     )
@@ -119,12 +119,12 @@ def cells_frame(records: Iterable[CellRecord]) -> pd.DataFrame:
                      "attempts": r.attempts, "key": r.key})
     cols = ["condition", "architecture", "seed", "selection_seed", "repeat", "status", "success_rate", "mean_stage",
             "episodes", "best_epoch", "train_s", "eval_s", "reason", "n_demos", "attempts", "key"]
-    return pd.DataFrame(rows, columns=cols)
+    return pd.DataFrame(rows, columns=pd.Index(cols))
 
 
 def _main_grid(cells: pd.DataFrame, config: StudyConfig) -> pd.DataFrame:
     own = cells["condition"].map(lambda c: config.conditions[c].selection_seed if c in config.conditions else -1)
-    return cells[(cells["repeat"] == 0) & (cells["selection_seed"] == own) & cells["seed"].isin(config.seeds)]
+    return cells.loc[(cells["repeat"] == 0) & (cells["selection_seed"] == own) & cells["seed"].isin(config.seeds)]
 
 
 def success_table(cells: pd.DataFrame, config: StudyConfig) -> pd.DataFrame:
@@ -135,17 +135,18 @@ def success_table(cells: pd.DataFrame, config: StudyConfig) -> pd.DataFrame:
         for arch in config.architectures:
             if not cond.runs_on(arch):
                 continue
-            part = main[(main["condition"] == cond.name) & (main["architecture"] == arch)]
-            done = part[part["status"] == "done"]
-            sr, st = done["success_rate"].astype(float), pd.to_numeric(done["mean_stage"], errors="coerce")
+            part = main.loc[(main["condition"] == cond.name) & (main["architecture"] == arch)]
+            done = part.loc[part["status"] == "done"]
+            sr = np.asarray(done["success_rate"], dtype=float)
+            st = np.asarray(pd.to_numeric(done["mean_stage"], errors="coerce"), dtype=float)
             rows.append({
                 "condition": cond.name, "label": cond.label, "group": cond.group, "architecture": arch,
                 "n_seeds": len(done), "n_failed": int((part["status"] == "failed").sum()),
-                "success_mean": sr.mean() if len(done) else math.nan,
+                "success_mean": float(np.mean(sr)) if len(done) else math.nan,
                 "success_std": float(np.std(sr, ddof=0)) if len(done) else math.nan,
-                "stage_mean": st.mean() if len(done) else math.nan,
+                "stage_mean": float(np.mean(st)) if len(done) else math.nan,
                 "stage_std": float(np.std(st, ddof=0)) if len(done) else math.nan,
-                "values": [round(v, 4) for v in sr],
+                "values": [round(float(v), 4) for v in sr],
             })
     return pd.DataFrame(rows)
 
@@ -165,13 +166,13 @@ def correlations(success: pd.DataFrame, conds: pd.DataFrame) -> pd.DataFrame:
                 note = ""
                 if len(ok) < MIN_POINTS:
                     note = f"{len(ok)} conditions; needs {MIN_POINTS}"
-                elif ok[x].nunique() < 2 or ok["success_mean"].nunique() < 2:
+                elif np.unique(np.asarray(ok[x])).size < 2 or np.unique(np.asarray(ok["success_mean"])).size < 2:
                     note = "constant values"
                 else:
                     res = stats.pearsonr(ok[x], ok["success_mean"])
                     r, p = float(res.statistic), float(res.pvalue)  # type: ignore[attr-defined]
                 rows.append({"architecture": arch, "group": group, "x": x, "n": len(ok), "r": r, "p": p, "note": note})
-    return pd.DataFrame(rows, columns=["architecture", "group", "x", "n", "r", "p", "note"])
+    return pd.DataFrame(rows, columns=pd.Index(["architecture", "group", "x", "n", "r", "p", "note"]))
 
 
 def _loss(d: dict[str, Any], split: str) -> float | None:
@@ -226,20 +227,20 @@ def loss_curves(records: Iterable[CellRecord], cells_dir: Path) -> pd.DataFrame:
         curve, spec = read_curve(log), asdict(r.spec)
         parts.append(curve.assign(**spec)[[*spec, *curve.columns]])
     return pd.concat(parts, ignore_index=True) if parts else pd.DataFrame(
-        columns=["condition", "architecture", "seed", "selection_seed", "repeat", "epoch", "train_loss", "valid_loss"])
+        columns=pd.Index(["condition", "architecture", "seed", "selection_seed", "repeat", "epoch", "train_loss", "valid_loss"]))
 
 
 def variance_decomposition(cells: pd.DataFrame, config: StudyConfig) -> pd.DataFrame:
     """Section 5.3: training variance, selection variance, identical repeats (one row each)."""
     v = config.variance
     if v is None:
-        return pd.DataFrame(columns=["source", "runs", "mean", "std", "n"])
-    done = cells[(cells["condition"] == v.condition) & (cells["architecture"] == v.architecture)
+        return pd.DataFrame(columns=pd.Index(["source", "runs", "mean", "std", "spread", "n"]))
+    done = cells.loc[(cells["condition"] == v.condition) & (cells["architecture"] == v.architecture)
                  & (cells["status"] == "done")]
     sel0, seed0 = v.selection_seeds[0], v.seeds[0]
 
     def pick(mask: pd.Series, order: str) -> list[float]:
-        return [float(x) for x in done[mask].sort_values(order)["success_rate"]]
+        return [float(x) for x in done.loc[mask].sort_values(by=order)["success_rate"]]
 
     sources = [
         ("training (fixed selection, varied training seed)",

@@ -71,7 +71,7 @@ def _plt():
 
 def success_figure(success: pd.DataFrame) -> str | None:
     """Table 2 as grouped bars with +- std error bars."""
-    if success.empty or success["success_mean"].isna().all():
+    if success.empty or bool(np.isnan(np.asarray(success["success_mean"], dtype=float)).all()):
         return None
     plt = _plt()
     archs = list(dict.fromkeys(success["architecture"]))
@@ -103,8 +103,9 @@ def scatter_figures(success: pd.DataFrame, conds: pd.DataFrame, corr: pd.DataFra
             ax.errorbar(part[x], part["success_mean"], yerr=part["success_std"], fmt="o", capsize=3)
             for _, row in part.iterrows():
                 ax.annotate(str(row["label"]), (row[x], row["success_mean"]), fontsize=7, alpha=0.8)
-            c = corr[(corr["architecture"] == arch) & (corr["group"] == "all") & (corr["x"] == x)]
-            stat = f"r = {c['r'].iloc[0]:.2f}, p = {c['p'].iloc[0]:.2f}" if len(c) and np.isfinite(c["r"].iloc[0]) else "r: n/a"
+            c = corr.loc[(corr["architecture"] == arch) & (corr["group"] == "all") & (corr["x"] == x)]
+            r, p = (np.asarray(c["r"], dtype=float), np.asarray(c["p"], dtype=float))
+            stat = f"r = {r[0]:.2f}, p = {p[0]:.2f}" if len(r) and np.isfinite(r[0]) else "r: n/a"
             ax.set(xlabel=x, ylabel="success rate", title=f"{arch}: {stat}")
         out.append(figure_png(fig))
     return out
@@ -112,7 +113,7 @@ def scatter_figures(success: pd.DataFrame, conds: pd.DataFrame, corr: pd.DataFra
 
 def curve_figure(curves: pd.DataFrame) -> str | None:
     """Figure 3: valid (solid) and train (dashed) loss per epoch, mean over seeds, per architecture."""
-    if curves.empty or curves[["train_loss", "valid_loss"]].isna().all().all():
+    if curves.empty or bool(np.isnan(np.asarray(curves[["train_loss", "valid_loss"]], dtype=float)).all()):
         return None
     plt = _plt()
     archs = list(dict.fromkeys(curves["architecture"]))
@@ -134,8 +135,8 @@ def variance_figure(variance: pd.DataFrame) -> str | None:
         return None
     plt = _plt()
     fig, ax = plt.subplots(figsize=(6, 3))
-    for i, row in variance.reset_index(drop=True).iterrows():
-        ax.scatter(row["runs"], [i] * len(row["runs"]), s=30)
+    for i, runs in enumerate(variance["runs"]):
+        ax.scatter(list(runs), [i] * len(runs), s=30)
     ax.set_yticks(range(len(variance)), [s.split(" (")[0] for s in variance["source"]])
     ax.set(xlabel="success rate", xlim=(-0.02, 1.02), title="variance decomposition (sec. 5.3)")
     return figure_png(fig)

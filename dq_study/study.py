@@ -17,6 +17,7 @@ epoch per cell) and ``index.html`` (the tables and figures, self-contained).
 from __future__ import annotations
 
 import json
+import math
 import os
 import time
 from collections.abc import Callable
@@ -140,10 +141,14 @@ def write_results(plan_: StudyPlan, results: StudyResults | None = None, wall_s:
 
 def _sections(plan_: StudyPlan, res: StudyResults) -> list[Section]:
     figs = study_figures(res.success, res.conditions, res.correlations, res.curves, res.variance)
-    table2 = res.success.assign(
-        success=[f"{m:.3f} ± {s:.3f}" if pd.notna(m) else "-" for m, s in zip(res.success["success_mean"], res.success["success_std"])]
-    )[["label", "group", "architecture", "success", "n_seeds", "n_failed", "stage_mean"]] if len(res.success) else res.success
-    failed = res.cells[res.cells["status"] == "failed"][["condition", "architecture", "seed", "selection_seed", "repeat", "reason"]]
+    s = res.success
+    table2 = pd.DataFrame({
+        "condition": s["label"], "group": s["group"], "architecture": s["architecture"],
+        "success": [f"{m:.3f} ± {d:.3f}" if not math.isnan(m) else "-" for m, d in zip(s["success_mean"], s["success_std"])],
+        "n_seeds": s["n_seeds"], "n_failed": s["n_failed"], "stage_mean": s["stage_mean"],
+    }) if len(s) else s
+    failed = pd.DataFrame(res.cells.loc[res.cells["status"] == "failed",
+                                        ["condition", "architecture", "seed", "selection_seed", "repeat", "reason"]])
     ev = plan_.config.evaluation
     return [
         Section("Success per condition and architecture (table 2)",
