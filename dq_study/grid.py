@@ -9,8 +9,11 @@ record is never run again; a ``failed`` one records its reason, the grid goes on
 invocation tries it again (the runner resumes its training from its checkpoints).
 
 Backends: in-process (``workers=1``), ``workers`` local processes (spawned, so torch's threads
-are never forked), or Ray tasks on a cluster (``ray="auto" | "local" | ADDRESS``; one CPU per
-cell). Records are always written by the driver, atomically.
+are never forked), or Ray tasks, one CPU per cell: ``ray="local"`` starts a cluster in this
+process with ``workers`` CPUs; ``"auto"`` or ``HOST:PORT`` connect to a running one through the
+rollout engine's Ray backend (``dq_rollouts.ray_backend.connect``). On a cluster the datasets
+and the training configs must be at the same paths on every node, and cell folders are written
+where each task runs. Records are always written by the driver, atomically.
 """
 
 from __future__ import annotations
