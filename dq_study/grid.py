@@ -18,6 +18,7 @@ where each task runs. Records are always written by the driver, atomically.
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import os
 import socket
@@ -147,12 +148,14 @@ class Grid:
             name: {"algorithm": a.algorithm, "config_sha256": file_digest(a.config_path), "overrides": a.overrides}
             for name, a in config.architectures.items()
         }
+        # rollout workers change how fast the final evaluation runs, not its episodes
+        evaluation = {k: v for k, v in asdict(config.evaluation).items() if k != "workers"}
         self.tasks: list[CellTask] = []
         for spec in self.cells:
             sel = (spec.condition, spec.selection_seed)
             key = cell_key({
                 "data": self.selection[sel], "architecture": arch_ids[spec.architecture], "seed": spec.seed,
-                "repeat": spec.repeat, "evaluation": asdict(config.evaluation),
+                "repeat": spec.repeat, "evaluation": evaluation,
             })
             self.tasks.append(CellTask(spec, key, views[sel], config.architectures[spec.architecture],
                                        config.evaluation, self.out / "cells" / key))
@@ -171,11 +174,14 @@ class Grid:
             return None  # unreadable record: the cell runs again
 
     def records(self) -> list[CellRecord]:
-        """The stored record of every cell that has one, in plan order."""
-        return [r for r in (self.record(t) for t in self.tasks) if r is not None]
+        """The stored record of every cell that has one, in plan order. Two cells with the same
+        content (e.g. a tier cut and the equal filter key) share one record, under each name."""
+        return [dataclasses.replace(r, spec=t.spec) for t in self.tasks if (r := self.record(t)) is not None]
 
     def pending(self) -> list[CellTask]:
-        return [t for t in self.tasks if (r := self.record(t)) is None or r.result.status != "done"]
+        """Cells without a ``done`` record, one per key (equal cells train once)."""
+        todo = {t.key: t for t in reversed(self.tasks) if (r := self.record(t)) is None or r.result.status != "done"}
+        return list(reversed(todo.values()))
 
     def _save(self, task: CellTask, result: CellResult, started: float) -> CellRecord:
         old = self.record(task)

@@ -140,3 +140,16 @@ def test_unreachable_ray_cluster_is_a_clear_error(data):
     study = prepare(write_study(data["dir"], SMALL), data["dir"] / "out", runner)
     with pytest.raises(GridError, match="cannot connect to the Ray cluster"):
         study.grid.run(runner, ray="127.0.0.1:1")
+
+
+def test_equal_cells_train_once_and_count_for_each_condition(data):
+    calls = data["dir"] / "calls.txt"
+    runner = FakeRunner(calls=calls)
+    twin = '\n[conditions.full_again]\nfrom = "full"\n'
+    study = prepare(write_study(data["dir"], SMALL, twin), data["dir"] / "out", runner)
+    keys = {t.spec.name: t.key for t in study.grid.tasks}
+    assert keys["full@sel0/bc_rnn/seed0"] == keys["full_again@sel0/bc_rnn/seed0"]
+    study.grid.run(runner)
+    assert len(_calls(calls)) == 10  # the 4 full_again cells are the full cells
+    by_name = {r.spec.name: r.result.success_rate for r in study.grid.records()}
+    assert len(by_name) == 14 and by_name["full_again@sel0/diffusion/seed1"] == by_name["full@sel0/diffusion/seed1"]
