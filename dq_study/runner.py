@@ -8,7 +8,8 @@ marked ``# --- dq_policies / dq_rollouts calls``, so reconciling with their APIs
   loader is configurable: ``PolicyRunner(config_loader="module:function")``);
 * ``dq_policies.train.train(view, config, *, seed, out_dir, device, evaluator, resume, progress)
   -> TrainResult`` with ``TrainResult.best`` (the evaluator's dict at the best checkpoint plus
-  ``epoch``, or None), ``.best_checkpoint`` (path or None) and ``.log`` (the JSON-lines log);
+  ``epoch``, or None), ``.best_checkpoint`` (path or None), ``.log`` (the JSON-lines log),
+  ``.train_loss`` (last epoch's; NaN fails the cell) and ``.epochs``;
 * ``dq_rollouts.make_evaluator(episodes, *, seed, horizon) -> (policy, epoch) -> dict`` with at
   least ``success_rate``, ``mean_stage``, ``episodes`` (a count or the per-episode list);
 * ``dq_rollouts.evaluate(checkpoint_path, dq_rollouts.EvalOptions(episodes, seed, horizon,
@@ -147,6 +148,9 @@ class PolicyRunner:
         t0 = time.perf_counter()
         result = self._train(task, config, self._evaluator(task))
         train_s = time.perf_counter() - t0
+        if not math.isfinite(float(result.train_loss)):
+            return CellResult.failed(f"training loss is {result.train_loss} after epoch {result.epochs}",
+                                     train_s=train_s)
         best = result.best
         checkpoint = result.best_checkpoint
         best_epoch = None if best is None or best.get("epoch") is None else int(best["epoch"])
