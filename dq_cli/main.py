@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import typer
 
-from dq_cli import collect, demo, inspect_
+from dq_cli import collect, demo, inspect_, quality, report
 from dq_cli.export import export_app
 from dq_cli.import_ import import_app
 
@@ -28,6 +28,9 @@ app.command("metrics")(inspect_.metrics)
 app.command("filter")(inspect_.filter_)
 app.add_typer(export_app, name="export")
 app.add_typer(import_app, name="import")
+app.add_typer(quality.quality_app, name="quality")
+app.command("review")(quality.review)
+app.command("report")(report.report)
 
 
 if __name__ == "__main__":

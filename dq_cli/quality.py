@@ -1,0 +1,181 @@
+"""``dq quality run | calibrate | train-classifier`` and ``dq review``: the four-gate pipeline,
+its thresholds, gate 4's classifier and the human review queue (:mod:`dq_quality`).
+
+Exit codes fit CI: 0 when the rejected share is at most ``--max-rejected``, 1 above it, 2 for
+unreadable input or bad arguments (one line on stderr, no traceback).
+"""
+
+from __future__ import annotations
+
+import contextlib
+import json
+from pathlib import Path
+from typing import Callable, Iterator
+
+import typer
+from rich.console import Console
+from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
+from rich.table import Table
+
+from dq_errors import DQError
+
+quality_app = typer.Typer(no_args_is_help=True, help="Seed 000's four-gate quality pipeline.")
+
+PRESET_HELP = "target algorithm: bc, act, diffusion, ibc, gail (seed 000's table)"
+
+
+@contextlib.contextmanager
+def cli_errors() -> Iterator[None]:
+    """Bad input -> one line on stderr and exit 2 (no traceback)."""
+    try:
+        yield
+    except (DQError, FileNotFoundError, KeyError, PermissionError) as exc:
+        msg = exc.args[0] if isinstance(exc, KeyError) and exc.args else exc
+        typer.echo(f"error: {msg}", err=True)
+        raise typer.Exit(2) from None
+
+
+@contextlib.contextmanager
+def progress_bar(total: int, what: str) -> Iterator[Callable[[str], None]]:
+    """A rich progress bar; yields the per-episode callback the pipeline calls."""
+    with Progress(TextColumn(f"[bold]{what}[/]"), BarColumn(), MofNCompleteColumn(), TextColumn("{task.description}"),
+                  TimeElapsedColumn(), transient=True, console=Console(stderr=True)) as bar:
+        task = bar.add_task("", total=total)
+
+        def tick(name: str) -> None:
+            bar.update(task, advance=1, description=name)
+
+        yield tick
+
+
+def _count(file: Path, mask: str | None) -> int:
+    from dq_datasets import open_dataset
+
+    view = open_dataset(file)
+    return len(view.mask(mask) if mask else view)
+
+
+def resolve_thresholds(preset: str, thresholds: Path | None, calibrate_on: Path | None, quantile: float):
+    """Preset -> TOML overrides -> optional calibration on a reference set (checked first)."""
+    from dq_quality.presets import calibrate, load_preset, load_thresholds
+
+    t = load_thresholds(thresholds, preset=preset) if thresholds else load_preset(preset)
+    if calibrate_on is not None:
+        from dq_quality.pipeline import scan
+
+        with progress_bar(_count(calibrate_on, None), f"reference {calibrate_on.name}") as tick:
+            ref = scan(calibrate_on, t, progress=tick).table
+        t = calibrate(t, ref, quantile=quantile, name=calibrate_on.name)
+    return t
+
+
+def run_quality(file: Path, preset: str, thresholds: Path | None, calibrate_on: Path | None, quantile: float,
+                mask: str | None, classifier: Path | None):
+    """Resolve thresholds and classifier (refusing bad ones before reading the data), then run."""
+    from dq_quality.classifier import LowDimSuccessClassifier
+    from dq_quality.pipeline import PipelineOptions, run_pipeline
+
+    t = resolve_thresholds(preset, thresholds, calibrate_on, quantile)
+    clf = LowDimSuccessClassifier.load(classifier) if classifier else None
+    with progress_bar(_count(file, mask), "quality gates") as tick:
+        return run_pipeline(file, PipelineOptions(t, mask=mask, classifier=clf), progress=tick)
+
+
+def print_result(console: Console, result) -> None:
+    table = Table("gate", "entered", "rejected", "rate", "to review", title=f"{result.path.name}: {result.thresholds.source}")
+    for g, c in result.gate_counts().items():
+        table.add_row(g, str(c["entered"]), str(c["rejected"]), f"{c['rejection_rate']:.1%}", str(c["review"]))
+    console.print(table)
+    counts = {s: len(result.names(s)) for s in ("accepted", "review", "rejected")}
+    console.print(f"accepted {counts['accepted']} (filter key dq_accepted), review {counts['review']} (dq_review), "
+                  f"rejected {counts['rejected']} (dq_rejected)")
+    for name, why in result.corrupt.items():
+        console.print(f"[red]corrupt[/] {name}: {why}")
+
+
+@quality_app.command("run")
+def run(file: Path = typer.Argument(..., help="robomimic HDF5 file (filter keys are added, nothing else changes)"),
+        preset: str = typer.Option("bc", help=PRESET_HELP),
+        thresholds: Path = typer.Option(None, help="TOML overriding preset keys (extends = \"bc\" ...)"),
+        calibrate_on: Path = typer.Option(None, help="reference set of good demos: derive sim-scale thresholds"),
+        quantile: float = typer.Option(0.99, help="reference quantile a seed 'good demo' mark maps onto"),
+        mask: str = typer.Option(None, help="only the demos of this filter key"),
+        classifier: Path = typer.Option(None, help="success classifier (from train-classifier) for unlabelled demos"),
+        max_rejected: float = typer.Option(0.25, help="exit 1 when a larger share is rejected"),
+        as_json: bool = typer.Option(False, "--json", help="print the results JSON")) -> None:
+    """Run the four gates; write dq_accepted / dq_review / dq_rejected and <stem>.dq_quality.json."""
+    with cli_errors():
+        result = run_quality(file, preset, thresholds, calibrate_on, quantile, mask, classifier)
+    if as_json:
+        typer.echo(json.dumps(result.to_json(), default=str))
+    else:
+        print_result(Console(), result)
+    if result.rejected_fraction > max_rejected:
+        raise typer.Exit(1)
+
+
+@quality_app.command("calibrate")
+def calibrate_cmd(reference: Path = typer.Argument(..., help="reference set of good demos (e.g. the PH-like set)"),
+                  preset: str = typer.Option("bc", help=PRESET_HELP),
+                  quantile: float = typer.Option(0.99, help="reference quantile a seed mark maps onto"),
+                  out: Path = typer.Option(..., help="thresholds TOML to write")) -> None:
+    """Derive sim-scale thresholds from a reference set and write them as a thresholds TOML."""
+    from dq_quality.presets import to_toml
+
+    with cli_errors():
+        t = resolve_thresholds(preset, None, reference, quantile)
+    out.write_text(to_toml(t))
+    typer.echo(f"{t.source}\nmax_rms_jerk {t.max_rms_jerk:.3g}, max_speed_cv {t.max_speed_cv:.3g}, duration "
+               f"{t.min_duration_s:.3g}-{t.max_duration_s:.3g} s -> {out}")
+
+
+@quality_app.command("train-classifier")
+def train_classifier_cmd(files: list[Path] = typer.Argument(..., help="labelled robomimic files (failed attempts: filter key 'failed')"),
+                         out: Path = typer.Option(..., help="model file (JSON)"),
+                         holdout: float = typer.Option(0.3, help="share held out for validation"),
+                         seed: int = typer.Option(0, help="split and fit seed")) -> None:
+    """Train gate 4's success classifier on labelled episodes; report held-out accuracy/precision/recall."""
+    from dq_quality.classifier import lowdim_features, train_classifier
+    from dq_quality.pipeline import labelled_features
+    from dq_quality.presets import load_preset
+
+    with cli_errors():
+        pairs = [pair for f in files for pair in labelled_features(f, load_preset("bc"), lowdim_features)]
+        clf = train_classifier(pairs, holdout=holdout, seed=seed)
+    clf.save(out)
+    rep = clf.report
+    if rep is None:  # train_classifier always attaches one; a plugged-in trainer might not
+        typer.echo(f"trained -> {out} (no held-out report)")
+        return
+    typer.echo(f"trained on {rep.n_train}, held out {rep.n_test}: accuracy {rep.accuracy:.3f}, precision "
+               f"{rep.precision:.3f}, recall {rep.recall:.3f}, doubtful {rep.doubtful} -> {out}")
+
+
+def review(file: Path = typer.Argument(..., help="dataset the pipeline has run on"),
+           accept: list[str] = typer.Option(None, help="demo to accept (repeatable)"),
+           reject: list[str] = typer.Option(None, help="demo to reject (repeatable)"),
+           note: str = typer.Option("", help="why (goes into the audit log)"),
+           who: str = typer.Option(None, help="reviewer [default: $DQ_REVIEWER or the login name]")) -> None:
+    """List the review queue with reasons, or record decisions (filter keys + audit log)."""
+    from dq_quality import review as rv
+
+    with cli_errors():
+        if accept or reject:
+            entries = rv.decide(file, accept=accept or [], reject=reject or [], note=note, who=who)
+            for e in entries:
+                typer.echo(f"{e['decision']}ed {e['demo']} ({e['who']}, {e['time']}): {e['note']}")
+            typer.echo(f"audit log: {rv.audit_log_path(file)}")
+            return
+        items = rv.queue(file)
+        done = rv.decisions(file)
+    console = Console()
+    table = Table("demo", "gate", "rule", "measured", "threshold", "why", title=f"review queue of {file.name}: {len(items)}")
+    for it in items:
+        for f in it["reasons"] or [{}]:  # type: ignore[union-attr]
+            m = f.get("measured")
+            table.add_row(str(it["demo"]), str(f.get("gate", "")), str(f.get("rule", "")),
+                          f"{m:.3g}" if isinstance(m, float) else str(m), str(f.get("threshold", "")), str(f.get("detail", "")))
+    console.print(table)
+    if done:
+        console.print(f"decided: {sum(v == 'accept' for v in done.values())} accepted, "
+                      f"{sum(v == 'reject' for v in done.values())} rejected (see {rv.audit_log_path(file).name})")

@@ -1,0 +1,16 @@
+"""Seed 000's quality pipeline: four sequential gates (:mod:`.gates`), thresholds per target
+algorithm with sim-scale calibration (:mod:`.presets`), gate 4's success classifier
+(:mod:`.classifier`), the pipeline over a file (:mod:`.pipeline`), the human review queue
+(:mod:`.review`) and seed 001's architecture-aware advice (:mod:`.advice`).
+
+>>> from dq_quality import PipelineOptions, load_preset, run_pipeline            # doctest: +SKIP
+>>> result = run_pipeline("datasets/square_mh.hdf5", PipelineOptions(load_preset("bc")))  # doctest: +SKIP
+>>> result.gate_counts()["smoothness"]["rejected"]                                 # doctest: +SKIP
+"""
+
+from dq_quality.gates import GATES, Finding
+from dq_quality.pipeline import PipelineOptions, PipelineResult, run_pipeline, scan
+from dq_quality.presets import ALGORITHMS, Thresholds, calibrate, load_preset, load_thresholds
+
+__all__ = ["GATES", "Finding", "PipelineOptions", "PipelineResult", "run_pipeline", "scan", "ALGORITHMS",
+           "Thresholds", "calibrate", "load_preset", "load_thresholds"]

@@ -1,0 +1,209 @@
+"""Gate 4's success classifier (seed 000, "Automated success classifiers"): trained on a labelled
+seed set, validated on a held-out labelled set, applied where no simulator label exists.
+
+:class:`SuccessClassifier` is the interface the pipeline drives: ``episode_features`` runs once
+per episode during the pipeline's single pass over the file (an image model would embed camera
+frames there), ``predict_proba`` after it. :class:`LowDimSuccessClassifier` is the shipped one:
+final-state and trajectory features of the low-dimensional observations, scikit-learn's
+``StandardScaler`` + ``LogisticRegression``. It is saved as JSON (coefficients and scaler
+statistics, no pickle), so loading a model file runs no code.
+
+The seed reports 85-92 % accuracy for ResNet/CLIP classifiers on real tasks; calls within
+``margin`` of 0.5 are doubtful and go to the review queue, never to deletion.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+from dataclasses import asdict, dataclass
+from pathlib import Path
+from typing import Iterable, Mapping, Protocol, Sequence, runtime_checkable
+
+import numpy as np
+from sklearn.linear_model import LogisticRegression
+from sklearn.metrics import accuracy_score, confusion_matrix, precision_score, recall_score
+from sklearn.model_selection import train_test_split
+from sklearn.preprocessing import StandardScaler
+
+from dq_datasets.schema import EpisodeRecord
+from dq_errors import InvalidArgument, UnreadableInput
+
+__all__ = ["SuccessClassifier", "LowDimSuccessClassifier", "ClassifierReport", "lowdim_features",
+           "train_classifier", "FEATURES"]
+
+_NUT_REL, _NUT_POS = slice(0, 3), slice(7, 10)  # robosuite 1.5 `object` layout (FORMATS.md)
+RAW_FEATURES = ("nut_x", "nut_y", "nut_z", "nut_z_max", "eef_to_nut", "gripper_gap", "length")
+# The model's inputs: the raw features plus distances to the goal learnt from the positives.
+FEATURES = RAW_FEATURES + ("goal_dist_final", "goal_dist_min_tail")
+_TAIL = 0.2  # the last 20 % of the steps
+
+
+@runtime_checkable
+class SuccessClassifier(Protocol):
+    """What gate 4 needs from a classifier (low-dim, image or anything else)."""
+
+    name: str
+
+    def episode_features(self, ep: EpisodeRecord) -> Mapping[str, object]: ...
+
+    def predict_proba(self, features: Sequence[Mapping[str, object]]) -> np.ndarray: ...
+
+
+def lowdim_features(ep: EpisodeRecord) -> dict[str, object]:
+    """Final-state and trajectory features of one episode (robosuite 1.5 Square ``object`` layout).
+
+    Returns the :data:`RAW_FEATURES` plus ``nut_xy_tail`` (the nut's xy over the last 20 % of
+    the steps, for the goal distances); missing or non-finite inputs give NaN.
+    """
+    obs = ep.obs or {}
+    obj = np.asarray(obs.get("object", np.zeros((0, 14))), dtype=np.float64)
+    grip = np.asarray(obs.get("robot0_gripper_qpos", np.zeros((0, 2))), dtype=np.float64)
+    n = int(np.asarray(ep.actions).shape[0])
+    nan = float("nan")
+    out: dict[str, object] = {k: nan for k in RAW_FEATURES}
+    out["length"] = float(n)
+    out["nut_xy_tail"] = np.zeros((0, 2))
+    if obj.ndim == 2 and obj.shape[1] >= 14 and len(obj) and np.isfinite(obj).all():
+        pos = obj[:, _NUT_POS]
+        out.update(nut_x=pos[-1, 0], nut_y=pos[-1, 1], nut_z=pos[-1, 2], nut_z_max=float(pos[:, 2].max()),
+                   eef_to_nut=float(np.linalg.norm(obj[-1, _NUT_REL])))
+        out["nut_xy_tail"] = pos[-max(1, int(np.ceil(_TAIL * len(pos)))):, :2]
+    if grip.ndim == 2 and grip.shape[1] >= 2 and len(grip) and np.isfinite(grip[-1]).all():
+        out["gripper_gap"] = float(abs(grip[-1, 0]) + abs(grip[-1, 1]))
+    return out
+
+
+def _matrix(features: Sequence[Mapping[str, object]], goal: np.ndarray) -> np.ndarray:
+    rows = []
+    for f in features:
+        tail = np.asarray(f.get("nut_xy_tail", np.zeros((0, 2))), dtype=np.float64).reshape(-1, 2)
+        final = np.array([float(f["nut_x"]), float(f["nut_y"])])  # type: ignore[arg-type]
+        d_final = float(np.linalg.norm(final - goal))
+        d_tail = float(np.linalg.norm(tail - goal, axis=1).min()) if len(tail) else float("nan")
+        rows.append([float(f[k]) for k in RAW_FEATURES] + [d_final, d_tail])  # type: ignore[arg-type]
+    m = np.asarray(rows, dtype=np.float64).reshape(-1, len(FEATURES))
+    return m
+
+
+@dataclass(frozen=True)
+class ClassifierReport:
+    """Held-out validation of a classifier (seed 000: always validate on a fresh labelled set)."""
+
+    n_train: int
+    n_test: int
+    accuracy: float
+    precision: float
+    recall: float
+    confusion: list[list[int]]  # [[tn, fp], [fn, tp]]
+    doubtful: int  # held-out calls within the margin of 0.5
+
+    def as_dict(self) -> dict[str, object]:
+        return asdict(self)
+
+
+class LowDimSuccessClassifier:
+    """Logistic regression on :data:`FEATURES` (standardised). Episodes with a NaN feature get
+    ``p = 0.5``: the most doubtful call, so they go to review."""
+
+    name = "lowdim-logreg"
+
+    def __init__(self, goal_xy: np.ndarray, scaler: StandardScaler, model: LogisticRegression,
+                 report: ClassifierReport | None = None) -> None:
+        self.goal_xy, self.scaler, self.model, self.report = np.asarray(goal_xy, float), scaler, model, report
+
+    def episode_features(self, ep: EpisodeRecord) -> dict[str, object]:
+        return lowdim_features(ep)
+
+    def predict_proba(self, features: Sequence[Mapping[str, object]]) -> np.ndarray:
+        x = _matrix(features, self.goal_xy)
+        p = np.full(len(x), 0.5)
+        ok = np.isfinite(x).all(axis=1)
+        if ok.any():
+            p[ok] = self.model.predict_proba(self.scaler.transform(x[ok]))[:, 1]
+        return p
+
+    @classmethod
+    def fit(cls, features: Sequence[Mapping[str, object]], labels: Sequence[float], seed: int = 0) -> LowDimSuccessClassifier:
+        y = np.asarray(labels, dtype=float)
+        if len(features) != y.size:
+            raise InvalidArgument(f"{len(features)} feature rows but {y.size} labels")
+        pos = [f for f, lab in zip(features, y) if lab == 1]
+        if not pos or (y == 0).sum() == 0:
+            raise InvalidArgument(f"a success classifier needs successes and failures; got {int((y == 1).sum())} "
+                                  f"successes and {int((y == 0).sum())} failures (collect failures with --keep-failures)")
+        goal = np.nanmedian(np.array([[float(f["nut_x"]), float(f["nut_y"])] for f in pos]), axis=0)  # type: ignore[arg-type]
+        x = _matrix(features, goal)
+        ok = np.isfinite(x).all(axis=1)
+        scaler = StandardScaler().fit(x[ok])
+        model = LogisticRegression(max_iter=1000, class_weight="balanced", random_state=seed)
+        model.fit(scaler.transform(x[ok]), y[ok].astype(int))
+        return cls(goal, scaler, model)
+
+    # -- persistence: plain JSON, no pickle ------------------------------------------------------
+    def to_json(self) -> str:
+        return json.dumps({
+            "format": "dq-success-classifier/1", "name": self.name, "features": list(FEATURES),
+            "goal_xy": self.goal_xy.tolist(), "scaler_mean": self.scaler.mean_.tolist(),
+            "scaler_scale": self.scaler.scale_.tolist(), "coef": self.model.coef_.tolist(),
+            "intercept": self.model.intercept_.tolist(),
+            "report": self.report.as_dict() if self.report else None,
+        }, indent=2)
+
+    def save(self, path: str | Path) -> Path:
+        p = Path(path)
+        tmp = p.with_name(f".{p.name}.{os.getpid()}.tmp")
+        tmp.write_text(self.to_json())
+        os.replace(tmp, p)
+        return p
+
+    @classmethod
+    def load(cls, path: str | Path) -> LowDimSuccessClassifier:
+        p = Path(path)
+        try:
+            d = json.loads(p.read_text())
+            if d.get("format") != "dq-success-classifier/1" or d.get("features") != list(FEATURES):
+                raise ValueError("not a DQ low-dim success classifier of this version")
+            scaler = StandardScaler()
+            scaler.mean_, scaler.scale_ = np.array(d["scaler_mean"]), np.array(d["scaler_scale"])
+            scaler.var_ = scaler.scale_ ** 2
+            scaler.n_features_in_ = len(FEATURES)
+            model = LogisticRegression()
+            model.coef_, model.intercept_ = np.array(d["coef"]), np.array(d["intercept"])
+            model.classes_ = np.array([0, 1])
+            report = ClassifierReport(**d["report"]) if d.get("report") else None
+        except (OSError, ValueError, KeyError, TypeError) as exc:
+            raise UnreadableInput(f"{p}: not a readable success classifier ({exc})") from None
+        return cls(np.array(d["goal_xy"]), scaler, model, report)
+
+
+def evaluate(clf: SuccessClassifier, features: Sequence[Mapping[str, object]], labels: Sequence[float],
+             margin: float, n_train: int) -> ClassifierReport:
+    """Accuracy, precision and recall (success = positive class) on a labelled held-out set."""
+    y = np.asarray(labels, dtype=int)
+    p = clf.predict_proba(features)
+    pred = (p >= 0.5).astype(int)
+    cm = confusion_matrix(y, pred, labels=[0, 1])
+    return ClassifierReport(
+        n_train, int(y.size), float(accuracy_score(y, pred)),
+        float(precision_score(y, pred, zero_division=0.0)), float(recall_score(y, pred, zero_division=0.0)),
+        cm.astype(int).tolist(), int(np.count_nonzero(np.abs(p - 0.5) < margin)),
+    )
+
+
+def train_classifier(
+    labelled: Iterable[tuple[Mapping[str, object], float]], *, holdout: float = 0.3, seed: int = 0, margin: float = 0.2
+) -> LowDimSuccessClassifier:
+    """Fit on a stratified ``1 - holdout`` share of ``(features, label)`` pairs, validate on the
+    rest; the returned classifier carries its :class:`ClassifierReport` (``.report``)."""
+    pairs = [(f, float(lab)) for f, lab in labelled if lab in (0.0, 1.0)]
+    feats, y = [f for f, _ in pairs], np.array([lab for _, lab in pairs])
+    if not 0 < holdout < 1:
+        raise InvalidArgument(f"holdout must be in (0, 1), got {holdout}")
+    if min(int((y == 0).sum()), int((y == 1).sum())) < 2:
+        raise InvalidArgument(f"need at least 2 successes and 2 failures with labels; got {int((y == 1).sum())} "
+                              f"and {int((y == 0).sum())} (collect failures with --keep-failures)")
+    idx_train, idx_test = train_test_split(np.arange(y.size), test_size=holdout, random_state=seed, stratify=y)
+    clf = LowDimSuccessClassifier.fit([feats[i] for i in idx_train], y[idx_train], seed=seed)
+    clf.report = evaluate(clf, [feats[i] for i in idx_test], y[idx_test], margin, len(idx_train))
+    return clf

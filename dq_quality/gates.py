@@ -1,0 +1,213 @@
+"""The rules of seed 000's four sequential gates ("Automated Quality Pipeline Architecture").
+
+* Gate 1, ``schema``: layout and dtypes, per-step arrays as long as ``actions``, no NaN/Inf,
+  commands and proprioception in physical range (Panda joint limits), no frozen proprio sensor,
+  non-blank camera frames where image observations exist.
+* Gate 2, ``kinematic``: joint position limits, joint speed above 80 % of the rated limit,
+  duration bounds.
+* Gate 3, ``smoothness``: RMS jerk and velocity CV.
+* Gate 4, ``success``: the simulator's label, else a success classifier (:mod:`.pipeline`
+  applies it; the rule helpers are here).
+
+Each rule returns :class:`Finding` objects naming gate, rule, measured value, threshold and the
+preset the threshold came from. Gates 2-3 read the per-episode metrics of
+:func:`dq_datasets.metrics.episode_metrics` (never re-derived here).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Any, Literal, Mapping
+
+import numpy as np
+
+from dq_datasets.schema import EpisodeRecord
+from dq_quality.presets import Thresholds
+
+__all__ = [
+    "GATES",
+    "Finding",
+    "PANDA_JOINT_LIMITS",
+    "schema_gate",
+    "kinematic_gate",
+    "joint_limit_room",
+    "smoothness_gate",
+    "image_keys",
+]
+
+GATES = ("schema", "kinematic", "smoothness", "success")
+
+# Franka Emika Panda joint position limits, rad, joints 1-7 (Franka datasheet; the same ranges
+# as robosuite 1.5.2's models/assets/robots/panda/robot.xml).
+PANDA_JOINT_LIMITS = np.array([
+    [-2.8973, 2.8973], [-1.7628, 1.7628], [-2.8973, 2.8973], [-3.0718, -0.0698],
+    [-2.8973, 2.8973], [-0.0175, 3.7525], [-2.8973, 2.8973],
+])
+_PROPRIO = ("robot0_joint_pos", "robot0_eef_pos")  # sensors whose exact repeats mean a freeze
+
+
+@dataclass(frozen=True)
+class Finding:
+    """One failed rule of one episode: ``action`` ``reject`` or ``review`` (doubtful)."""
+
+    gate: str
+    rule: str
+    measured: float | str
+    threshold: float | str
+    preset: str
+    detail: str = ""
+    action: Literal["reject", "review"] = "reject"
+
+    def as_dict(self) -> dict[str, Any]:
+        m = self.measured
+        return {"gate": self.gate, "rule": self.rule,
+                "measured": None if isinstance(m, float) and not np.isfinite(m) else m,
+                "threshold": self.threshold, "preset": self.preset, "detail": self.detail, "action": self.action}
+
+
+def image_keys(obs: Mapping[str, np.ndarray]) -> list[str]:
+    """Observation keys holding camera frames: ``(T, H, W, C)`` arrays (robomimic ``*_image``)."""
+    return [k for k, v in obs.items() if np.ndim(v) == 4 or k.endswith("_image")]
+
+
+def _arrays(ep: EpisodeRecord) -> dict[str, Any]:
+    out: dict[str, Any] = {"actions": ep.actions, "rewards": ep.rewards, "dones": ep.dones}
+    if ep.states is not None:
+        out["states"] = ep.states
+    for group, obs in (("obs", ep.obs), ("next_obs", ep.next_obs)):
+        for k, v in (obs or {}).items():
+            out[f"{group}/{k}"] = v
+    return out
+
+
+def _longest_repeat(x: np.ndarray) -> int:
+    """Longest run of consecutive bit-identical rows (1 when no row repeats)."""
+    if x.shape[0] < 2:
+        return int(x.shape[0])
+    same = np.all(x[1:] == x[:-1], axis=tuple(range(1, x.ndim)))
+    best = run = 0
+    for s in same:  # a plain scan: a few hundred booleans
+        run = run + 1 if s else 0
+        best = max(best, run)
+    return best + 1
+
+
+def schema_gate(ep: EpisodeRecord, t: Thresholds) -> list[Finding]:
+    """Gate 1 on one episode as read from the file."""
+    f: list[Finding] = []
+
+    def add(rule: str, measured: float | str, threshold: float | str, detail: str) -> None:
+        f.append(Finding("schema", rule, measured, threshold, t.source, detail))
+
+    acts = np.asarray(ep.actions)
+    if acts.ndim != 2 or acts.shape[1] != 7:
+        add("layout", str(acts.shape), "(T, 7)", "actions must be (T, 7) OSC_POSE deltas + gripper")
+        return f
+    n = acts.shape[0]
+    obs = ep.obs or {}
+    missing = [k for k in t.required_obs if k not in obs]
+    if missing:
+        add("layout", ", ".join(missing), "present", f"required observation keys missing: {missing}")
+    arrays = _arrays(ep)
+    wrong_len = {k: len(v) for k, v in arrays.items() if np.ndim(v) == 0 or len(v) != n}
+    if wrong_len:
+        add("lengths", str(wrong_len), f"{n} steps", f"per-step arrays differ from actions ({n} steps): {wrong_len}")
+    images = set(image_keys(obs)) | {k for k in image_keys(ep.next_obs or {})}
+    bad_dtype = {}
+    for k, v in arrays.items():
+        kind = np.asarray(v).dtype.kind
+        key = k.split("/", 1)[-1]
+        want = "u" if key in images else ("iub" if k == "dones" else "f")
+        if kind not in want:
+            bad_dtype[k] = str(np.asarray(v).dtype)
+    if bad_dtype:
+        add("dtypes", str(bad_dtype), "float (images uint8, dones int)", f"unexpected dtypes: {bad_dtype}")
+    nonfinite = {k: int(np.count_nonzero(~np.isfinite(v))) for k, v in arrays.items()
+                 if np.asarray(v).dtype.kind == "f" and not np.isfinite(v).all()}
+    if nonfinite:
+        add("finite", float(sum(nonfinite.values())), 0.0, f"NaN/Inf values: {nonfinite}")
+    if np.isfinite(acts).all():
+        peak = float(np.abs(acts).max()) if n else 0.0
+        if peak > t.action_limit + 1e-9:
+            step = int(np.unravel_index(np.argmax(np.abs(acts)), acts.shape)[0])
+            add("action_range", peak, t.action_limit, f"|action| {peak:.3g} at step {step} beyond the command range")
+    q = obs.get("robot0_joint_pos")
+    if q is not None and np.ndim(q) == 2 and np.shape(q)[1] == 7 and np.isfinite(q).all() and len(q):
+        excess = float(np.max(np.maximum(PANDA_JOINT_LIMITS[:, 0] - q, q - PANDA_JOINT_LIMITS[:, 1])))
+        if excess > t.joint_range_tolerance_rad:
+            add("proprio_range", excess, t.joint_range_tolerance_rad,
+                f"joint position {excess:.3g} rad beyond a Panda limit: not a physical reading")
+    for k in _PROPRIO:
+        v = obs.get(k)
+        if v is not None and np.ndim(v) == 2 and len(v) == n:
+            run = _longest_repeat(np.asarray(v))
+            if run >= t.frozen_steps:
+                add("frozen_sensor", float(run), float(t.frozen_steps), f"obs[{k!r}] repeats exactly for {run} steps")
+    for k in sorted(images):
+        frames = obs.get(k)
+        if frames is None or np.ndim(frames) != 4 or not len(frames):
+            continue
+        std = np.asarray(frames, dtype=np.float32).reshape(len(frames), -1).std(axis=1)
+        blank = np.flatnonzero(std < t.blank_frame_std)
+        if blank.size:
+            add("blank_frames", float(blank.size), 0.0,
+                f"obs[{k!r}]: {blank.size} blank frame(s) (pixel std < {t.blank_frame_std}), first at step {blank[0]}")
+    return f
+
+
+def _metric(row: Mapping[str, Any], name: str) -> float:
+    v = row.get(name)
+    try:
+        return float(v) if v is not None else float("nan")
+    except (TypeError, ValueError):
+        return float("nan")
+
+
+def _missing(gate: str, rule: str, name: str, row: Mapping[str, Any], t: Thresholds) -> Finding:
+    why = str(row.get("reasons") or "")
+    return Finding(gate, rule, float("nan"), "computable", t.source,
+                   f"{name} could not be computed ({why or 'unknown reason'})", "review")
+
+
+def joint_limit_room(ep: EpisodeRecord) -> float:
+    """Smallest distance (rad) of any joint to its Panda limit over the episode (negative:
+    beyond it); NaN without usable ``robot0_joint_pos``."""
+    q = (ep.obs or {}).get("robot0_joint_pos")
+    if q is None or np.ndim(q) != 2 or np.shape(q)[1] != 7 or not len(q) or not np.isfinite(q).all():
+        return float("nan")
+    return float(np.minimum(q - PANDA_JOINT_LIMITS[:, 0], PANDA_JOINT_LIMITS[:, 1] - q).min())
+
+
+def kinematic_gate(row: Mapping[str, Any], t: Thresholds) -> list[Finding]:
+    """Gate 2 on one episode's metrics row: joint position limits (``joint_limit_room_rad``, from
+    :func:`joint_limit_room`), joint speed, duration bounds."""
+    f: list[Finding] = []
+    room = _metric(row, "joint_limit_room_rad")
+    if np.isfinite(room) and room <= t.joint_limit_margin_rad:
+        f.append(Finding("kinematic", "joint_limits", room, t.joint_limit_margin_rad, t.source,
+                         f"a joint at its Panda limit ({room:.3g} rad of room)"))
+    speed = _metric(row, "joint_speed_frac_max")
+    if not np.isfinite(speed):
+        f.append(_missing("kinematic", "joint_speed", "joint_speed_frac_max", row, t))
+    elif speed > t.max_joint_speed_frac:
+        f.append(Finding("kinematic", "joint_speed", speed, t.max_joint_speed_frac, t.source,
+                         f"a joint reached {speed:.0%} of its rated velocity"))
+    dur = _metric(row, "duration_s")
+    if not np.isfinite(dur) or dur < t.min_duration_s:
+        f.append(Finding("kinematic", "duration_min", dur, t.min_duration_s, t.source, "episode too short"))
+    elif dur > t.max_duration_s:
+        f.append(Finding("kinematic", "duration_max", dur, t.max_duration_s, t.source, "episode too long"))
+    return f
+
+
+def smoothness_gate(row: Mapping[str, Any], t: Thresholds) -> list[Finding]:
+    """Gate 3: RMS jerk (m/s^3) and end-effector speed CV."""
+    f: list[Finding] = []
+    for metric, rule, limit, what in (("rms_jerk", "rms_jerk", t.max_rms_jerk, "RMS jerk (m/s^3)"),
+                                      ("eef_speed_cv", "speed_cv", t.max_speed_cv, "speed CV")):
+        v = _metric(row, metric)
+        if not np.isfinite(v):
+            f.append(_missing("smoothness", rule, metric, row, t))
+        elif v > limit:
+            f.append(Finding("smoothness", rule, v, limit, t.source, f"{what} {v:.3g} above {limit:.3g}"))
+    return f

@@ -1,0 +1,314 @@
+"""The four-gate pipeline over one robomimic HDF5 file (seed 000, "Automated Quality Pipeline").
+
+One pass reads each episode once: gate 1 checks it as read, :func:`~dq_datasets.metrics.metrics_table`
+computes its metrics (gates 2-3 read them), the success classifier (when given) extracts its
+features. Episodes then run through the gates in order; an episode rejected by a gate does not
+enter the next (the funnel). Every finding records gate, rule, measured value, threshold and
+preset. Episodes with doubtful calls go to the review queue. People's review decisions
+(:mod:`.review`) override the gates on every run.
+
+Outputs: filter keys ``dq_accepted``, ``dq_review`` and ``dq_rejected`` (each written atomically
+through the masks API; nothing else in the file changes) and a JSON results file beside the
+dataset (:func:`~dq_quality.review.results_path`). A corrupt episode is reported by name with its
+reason (gate 1, rule ``readable``) and the rest of the file is processed.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Callable, Iterator
+
+import numpy as np
+import pandas as pd
+
+from dq_datasets import open_dataset
+from dq_datasets.hdf5 import RobomimicReader, add_mask
+from dq_datasets.metrics import metrics_table
+from dq_datasets.schema import DatasetError, EpisodeRecord
+from dq_errors import UnreadableInput
+from dq_quality.classifier import SuccessClassifier
+from dq_quality.gates import GATES, Finding, joint_limit_room, kinematic_gate, schema_gate, smoothness_gate
+from dq_quality.presets import Thresholds
+from dq_quality.review import PASS_KEY, QUEUE_KEY, decisions, results_path
+
+__all__ = ["Scan", "scan", "PipelineOptions", "EpisodeVerdict", "PipelineResult", "run_pipeline", "REJECT_KEY", "FAILED_KEY",
+           "RESULTS_SCHEMA", "labelled_features"]
+
+REJECT_KEY = "dq_rejected"
+FAILED_KEY = "failed"  # failed attempts kept by `dq collect --keep-failures`
+RESULTS_SCHEMA = "dq-quality-results/1"
+
+
+@dataclass(frozen=True)
+class PipelineOptions:
+    """What to run: thresholds, an optional filter key to restrict to, an optional classifier."""
+
+    thresholds: Thresholds
+    mask: str | None = None
+    classifier: SuccessClassifier | None = None
+    write_masks: bool = True
+    results_file: Path | None = None  # default: beside the dataset (review.results_path)
+
+
+@dataclass
+class EpisodeVerdict:
+    demo: str
+    status: str  # accepted | review | rejected
+    stopped_at: str | None  # the gate that rejected it
+    findings: list[Finding] = field(default_factory=list)
+    success_source: str = "none"  # label | failed_key | classifier | none
+    p_success: float | None = None
+    decided_by: str = "gates"  # gates | review (a person's decision)
+
+    def as_dict(self) -> dict[str, Any]:
+        return {"demo": self.demo, "status": self.status, "stopped_at": self.stopped_at,
+                "success_source": self.success_source, "p_success": self.p_success,
+                "decided_by": self.decided_by, "findings": [f.as_dict() for f in self.findings]}
+
+
+@dataclass
+class PipelineResult:
+    path: Path
+    thresholds: Thresholds
+    verdicts: list[EpisodeVerdict]
+    table: pd.DataFrame  # metrics of every readable episode (index demo) + operator/tier/gate columns
+    corrupt: dict[str, str]
+    scan: Scan | None = None  # the pass behind it (light episodes for dataset-level metrics)
+
+    def names(self, status: str) -> list[str]:
+        return [v.demo for v in self.verdicts if v.status == status]
+
+    def gate_counts(self) -> dict[str, dict[str, Any]]:
+        """Per gate: episodes entering it, rejected by it (rate), passed; review counts per gate."""
+        out: dict[str, dict[str, Any]] = {}
+        entering = len(self.verdicts)
+        for g in GATES:
+            rejected = sum(1 for v in self.verdicts if v.stopped_at == g)
+            review = sum(1 for v in self.verdicts if v.status == "review"
+                         and any(f.gate == g and f.action == "review" for f in v.findings))
+            out[g] = {"entered": entering, "rejected": rejected, "review": review,
+                      "rejection_rate": rejected / entering if entering else 0.0, "passed": entering - rejected}
+            entering -= rejected
+        return out
+
+    def rule_counts(self) -> dict[str, int]:
+        counts: dict[str, int] = {}
+        for v in self.verdicts:
+            for f in v.findings:
+                key = f"{f.gate}.{f.rule}.{f.action}"
+                counts[key] = counts.get(key, 0) + 1
+        return dict(sorted(counts.items()))
+
+    @property
+    def rejected_fraction(self) -> float:
+        return len(self.names("rejected")) / len(self.verdicts) if self.verdicts else 0.0
+
+    def dataset_checks(self) -> dict[str, Any]:
+        """Dataset-level marks of the preset: success rate of the labelled episodes, demo count."""
+        t = self.thresholds
+        label = pd.to_numeric(self.table["success"], errors="coerce")
+        if "failed_key" in self.table.columns:
+            label = label.where(~self.table["failed_key"].astype(bool), 0.0)
+        labelled = label.dropna()
+        rate = float(labelled.mean()) if len(labelled) else None
+        n_acc = len(self.names("accepted"))
+        return {"labelled": len(labelled), "success_rate": rate, "min_success_rate": t.min_success_rate,
+                "meets_min_success_rate": None if rate is None else rate > t.min_success_rate,
+                "accepted": n_acc, "min_demos": t.min_demos, "meets_min_demos": n_acc >= t.min_demos}
+
+    def to_json(self) -> dict[str, Any]:
+        return {"schema": RESULTS_SCHEMA, "dataset": str(self.path), "thresholds": self.thresholds.as_dict(),
+                "counts": {s: len(self.names(s)) for s in ("accepted", "review", "rejected")},
+                "gates": self.gate_counts(), "rules": self.rule_counts(), "dataset_checks": self.dataset_checks(),
+                "corrupt": self.corrupt, "episodes": [v.as_dict() for v in self.verdicts]}
+
+
+def _stream(path: Path, names: list[str], t: Thresholds, features: Callable[[EpisodeRecord], Any] | None,
+            corrupt: dict[str, str], side: dict[str, dict[str, Any]],
+            progress: Callable[[str], None] | None) -> Iterator[tuple[str, EpisodeRecord]]:
+    """Read each episode once; run what needs the arrays (gate 1, joint room, classifier features)."""
+    with RobomimicReader(path) as r:
+        for name in names:
+            if progress:
+                progress(name)
+            try:
+                ep = r.episode(name)
+            except (DatasetError, OSError, KeyError) as exc:
+                corrupt[name] = str(exc)
+                continue
+            side[name] = {"schema": schema_gate(ep, t), "room": joint_limit_room(ep),
+                          "features": features(ep) if features is not None else None, "light": _light(ep)}
+            yield name, ep
+
+
+@dataclass
+class Scan:
+    """One pass over a file: the metrics table of the readable episodes (plus the columns the
+    gates add), what gate 1 found in each, classifier features, and the unreadable episodes."""
+
+    names: list[str]
+    table: pd.DataFrame
+    side: dict[str, dict[str, Any]]
+    corrupt: dict[str, str]
+    failed: set[str]
+
+    def episodes(self, names: list[str] | None = None) -> list[tuple[str, EpisodeRecord]]:
+        """Readable episodes (light: low-dim obs of :data:`LIGHT_OBS`, actions, labels), in order."""
+        return [(d, self.side[d]["light"]) for d in (self.names if names is None else names) if d in self.side]
+
+
+# Observation keys the dataset-level metrics, DTW and the report need after the pass.
+LIGHT_OBS = ("robot0_eef_pos", "robot0_eef_quat", "robot0_gripper_qpos", "robot0_joint_pos", "object")
+
+
+def _light(ep: EpisodeRecord) -> EpisodeRecord:
+    """The episode without what the dataset-level metrics never read (next_obs, states, images)."""
+    obs = ep.obs or {}
+    return EpisodeRecord(obs={k: obs[k] for k in LIGHT_OBS if k in obs}, actions=ep.actions, rewards=ep.rewards,
+                         dones=ep.dones, successes=ep.successes, task_stages=ep.task_stages, metadata=ep.metadata)
+
+
+def scan(path: str | Path, thresholds: Thresholds, *, mask: str | None = None,
+         features: Callable[[EpisodeRecord], Any] | None = None,
+         progress: Callable[[str], None] | None = None) -> Scan:
+    """Read every episode of ``path`` (or of its filter key ``mask``) once; writes nothing.
+    ``features`` (a classifier's ``episode_features``) runs on each readable episode."""
+    p = Path(path)
+    try:
+        view = open_dataset(p)
+        if mask:
+            view = view.mask(mask)
+        base = view.table()
+        with RobomimicReader(p) as r:
+            failed = set(r.mask(FAILED_KEY)) if FAILED_KEY in r.filter_keys() else set()
+    except (DatasetError, OSError) as exc:
+        raise UnreadableInput(f"{p}: cannot be read as a robomimic dataset ({exc})") from None
+    names = list(view.names)
+    corrupt: dict[str, str] = {}
+    side: dict[str, dict[str, Any]] = {}
+    table = metrics_table(_stream(p, names, thresholds, features, corrupt, side, progress),
+                          control_freq=thresholds.control_freq)
+    table["joint_limit_room_rad"] = [side[d]["room"] for d in table.index]
+    for col in ("operator", "tier"):
+        if col in base.columns:
+            table[col] = base.loc[table.index, col].to_numpy()
+    table["failed_key"] = [d in failed for d in table.index]
+    return Scan(names, table, side, corrupt, failed)
+
+
+def run_pipeline(path: str | Path, options: PipelineOptions,
+                 progress: Callable[[str], None] | None = None) -> PipelineResult:
+    """Run the four gates over ``path`` (or its filter key ``options.mask``) and write the outputs."""
+    p = Path(path)
+    t = options.thresholds
+    clf = options.classifier
+    s = scan(p, t, mask=options.mask, features=clf.episode_features if clf else None, progress=progress)
+    try:
+        decided = decisions(p)
+    except (DatasetError, OSError) as exc:
+        raise UnreadableInput(f"{p}: cannot read its filter keys ({exc})") from None
+    names, table, side, corrupt, failed = s.names, s.table, s.side, s.corrupt, s.failed
+    probs = _classify(options.classifier, table, side, failed)
+    verdicts = []
+    for name in names:
+        if name in corrupt:
+            rule = "lengths" if "length" in corrupt[name] else "readable"
+            v = EpisodeVerdict(name, "rejected", "schema",
+                               [Finding("schema", rule, "unreadable", "readable", t.source, corrupt[name])])
+        else:
+            v = _judge(name, table.loc[name].to_dict(), side[name], t, name in failed, probs.get(name))
+        if name in decided:
+            _apply_decision(v, decided[name], t)
+        verdicts.append(v)
+    status = {v.demo: v.status for v in verdicts}
+    table["dq_status"] = [status[d] for d in table.index]
+    result = PipelineResult(p, t, verdicts, table, corrupt, s)
+    if options.write_masks:
+        for key, st in ((PASS_KEY, "accepted"), (QUEUE_KEY, "review"), (REJECT_KEY, "rejected")):
+            add_mask(p, key, result.names(st), overwrite=True)
+    out = options.results_file or results_path(p)
+    tmp = out.with_name(f".{out.name}.{os.getpid()}.tmp")
+    tmp.write_text(json.dumps(result.to_json(), indent=1, default=_json_default))
+    os.replace(tmp, out)
+    return result
+
+
+def labelled_features(path: str | Path, thresholds: Thresholds, features: Callable[[EpisodeRecord], Any],
+                      mask: str | None = None) -> list[tuple[Any, float]]:
+    """``(features, label)`` of every labelled episode: the simulator's success label, 0 for
+    demos in filter key ``failed``; unlabelled and unreadable episodes are left out."""
+    s = scan(path, thresholds, mask=mask, features=features)
+    out = []
+    for d in s.table.index:
+        label = 0.0 if d in s.failed else float(s.table.at[d, "success"])
+        if np.isfinite(label):
+            out.append((s.side[d]["features"], label))
+    return out
+
+
+def _json_default(x: Any) -> Any:
+    if isinstance(x, (np.floating, np.integer)):
+        return x.item()
+    if isinstance(x, np.ndarray):
+        return x.tolist()
+    return str(x)
+
+
+def _classify(clf: SuccessClassifier | None, table: pd.DataFrame, side: dict[str, dict[str, Any]],
+              failed: set[str]) -> dict[str, float]:
+    """Classifier probabilities for the episodes without a simulator label."""
+    if clf is None:
+        return {}
+    todo = [d for d in table.index if d not in failed and not np.isfinite(float(table.at[d, "success"]))]
+    if not todo:
+        return {}
+    p = clf.predict_proba([side[d]["features"] for d in todo])
+    return {d: float(x) for d, x in zip(todo, p)}
+
+
+def _success_findings(row: dict[str, Any], t: Thresholds, in_failed: bool, p: float | None,
+                      v: EpisodeVerdict) -> list[Finding]:
+    label = float(row.get("success", float("nan")))
+    if in_failed:
+        v.success_source = "failed_key"
+        return [Finding("success", "failed_attempt", 0.0, 1.0, t.source, f"in filter key {FAILED_KEY!r}: a failed attempt")]
+    if np.isfinite(label):
+        v.success_source = "label"
+        return [] if label >= 1 else [Finding("success", "sim_label", label, 1.0, t.source, "the simulator says the task failed")]
+    if p is None:
+        return [Finding("success", "no_label", float("nan"), "label or classifier", t.source,
+                        "no success label and no classifier: a person must look", "review")]
+    v.success_source, v.p_success = "classifier", p
+    lo, hi = 0.5 - t.classifier_margin, 0.5 + t.classifier_margin
+    if p >= hi:
+        return []
+    why = "doubtful classifier call (near the boundary)" if p > lo else "the classifier predicts failure"
+    # seed 000: every episode the classifier flags goes to the review queue, never deleted
+    return [Finding("success", "classifier", p, f"p >= {hi:.2f}", t.source, why, "review")]
+
+
+def _judge(name: str, row: dict[str, Any], side: dict[str, Any], t: Thresholds, in_failed: bool,
+           p: float | None) -> EpisodeVerdict:
+    v = EpisodeVerdict(name, "accepted", None)
+    per_gate = {"schema": side["schema"], "kinematic": kinematic_gate(row, t), "smoothness": smoothness_gate(row, t)}
+    for gate in GATES:
+        found = per_gate[gate] if gate != "success" else _success_findings(row, t, in_failed, p, v)
+        v.findings.extend(found)
+        if any(f.action == "reject" for f in found):
+            v.status, v.stopped_at = "rejected", gate
+            return v
+    if any(f.action == "review" for f in v.findings):
+        v.status = "review"
+    return v
+
+
+def _apply_decision(v: EpisodeVerdict, decision: str, t: Thresholds) -> None:
+    v.decided_by = "review"
+    if decision == "accept":
+        v.status, v.stopped_at = "accepted", None
+    else:
+        v.status, v.stopped_at = "rejected", v.stopped_at or "success"
+        v.findings.append(Finding(v.stopped_at, "human_review", "reject", "accept", t.source, "rejected by a reviewer"))

@@ -1,0 +1,216 @@
+"""Thresholds of the four-gate pipeline per target algorithm (seed 000, "Quality Thresholds by
+Algorithm") and their sim-scale calibration from a reference set.
+
+The shipped presets (``bc``, ``act``, ``diffusion``, ``ibc``, ``gail``) are TOML files beside this
+module, one per algorithm, with the seed table's values. Any key can be overridden in a TOML file
+of the same shape (``extends = "bc"`` plus the keys to change); an unknown key or a value of the
+wrong type is refused (:class:`~dq_errors.InvalidArgument`) before any work starts.
+
+The seed's marks are for real robots. On this simulator RMS jerk of good demonstrations is an
+order of magnitude above the seed's 2 m/s^3, so :func:`calibrate` maps each seed mark that
+describes *good* demos onto a high quantile of a reference set of good demos (e.g. the PH-like
+set) and scales the preset's limits by the same ratio; it never tightens a seed mark the
+reference already meets.
+
+>>> bc = load_preset("bc")
+>>> bc.min_success_rate, bc.max_rms_jerk, bc.source
+(0.85, 3.0, 'seed 000 table (bc)')
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import tomllib
+import typing
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any, Mapping
+
+import numpy as np
+import pandas as pd
+
+from dq_datasets.metrics.kinematics import JERK_GOOD, SPEED_CV_TARGET
+from dq_errors import InvalidArgument, NotFound, UnreadableInput
+
+__all__ = ["Thresholds", "ALGORITHMS", "load_preset", "load_thresholds", "calibrate", "to_toml", "PRESET_DIR"]
+
+PRESET_DIR = Path(__file__).with_name("presets")
+ALGORITHMS = ("bc", "act", "diffusion", "ibc", "gail")
+
+
+@dataclass(frozen=True)
+class Thresholds:
+    """Every threshold the gates use, with the preset it came from (``source``)."""
+
+    algorithm: str
+    min_success_rate: float  # dataset level: share of genuine successes (seed 000 table)
+    max_rms_jerk: float  # m/s^3, gate 3 (seed 000 table)
+    min_demos: int  # dataset level (seed 000 table)
+    typical_max_demos: int
+    noise_sensitivity: str  # seed 000 table: high / medium / low
+    noise_sensitivity_note: str = ""
+    max_speed_cv: float = SPEED_CV_TARGET  # gate 3, seed 000 "Velocity variance"
+    max_joint_speed_frac: float = 0.8  # gate 2, seed 000 "Joint velocity limits"
+    min_duration_s: float = 2.0  # gate 2 duration bounds
+    max_duration_s: float = 25.0
+    control_freq: float = 20.0  # Hz: dt of every time derivative
+    action_limit: float = 1.0  # gate 1: |a| of robosuite's normalised OSC command
+    joint_range_tolerance_rad: float = 0.05  # gate 1: beyond the Panda limits by more = impossible reading
+    joint_limit_margin_rad: float = 0.0  # gate 2: closer than this to a Panda limit = at the limit
+    frozen_steps: int = 5  # gate 1: identical proprio readings for this many steps = frozen sensor
+    blank_frame_std: float = 2.0  # gate 1: a camera frame with pixel std below this is blank
+    classifier_margin: float = 0.2  # gate 4: |p - 0.5| below this = doubtful, to review
+    coverage_drop_warn: float = 0.02  # advice: relative D_pair / Var drop that earns a warning
+    required_obs: tuple[str, ...] = ("robot0_eef_pos", "robot0_joint_pos", "robot0_joint_vel")
+    source: str = "seed 000 table"
+
+    def replace(self, **changes: Any) -> Thresholds:
+        return dataclasses.replace(self, **changes)
+
+    def as_dict(self) -> dict[str, Any]:
+        return {f.name: (list(v) if isinstance(v := getattr(self, f.name), tuple) else v)
+                for f in dataclasses.fields(self)}
+
+
+_HINTS = typing.get_type_hints(Thresholds)
+_FIELDS = {f.name for f in dataclasses.fields(Thresholds)}
+
+
+def _check_value(key: str, value: Any, where: str) -> Any:
+    hint = _HINTS[key]
+    bad = InvalidArgument(f"{where}: {key} = {value!r} has the wrong type; expected {getattr(hint, '__name__', hint)}")
+    if hint is float:
+        if isinstance(value, bool) or not isinstance(value, (int, float)):
+            raise bad
+        return float(value)
+    if hint is int:
+        if isinstance(value, bool) or not isinstance(value, int):
+            raise bad
+        return value
+    if hint is str:
+        if not isinstance(value, str):
+            raise bad
+        return value
+    # tuple[str, ...]
+    if not isinstance(value, list) or not all(isinstance(v, str) for v in value):
+        raise bad
+    return tuple(value)
+
+
+def _from_mapping(data: Mapping[str, Any], where: str, base: Thresholds | None) -> Thresholds:
+    unknown = sorted(set(data) - _FIELDS - {"extends"})
+    if unknown:
+        raise InvalidArgument(f"{where}: unknown key(s) {unknown}; valid keys: {sorted(_FIELDS)}")
+    values = {k: _check_value(k, v, where) for k, v in data.items() if k != "extends"}
+    if base is not None:
+        return base.replace(**values)
+    missing = [f.name for f in dataclasses.fields(Thresholds)
+               if f.default is dataclasses.MISSING and f.name not in values]
+    if missing:
+        raise InvalidArgument(f"{where}: missing key(s) {missing} (or set extends = \"bc\" etc.)")
+    return Thresholds(**values)
+
+
+def _read_toml(path: Path) -> dict[str, Any]:
+    try:
+        with open(path, "rb") as f:
+            return tomllib.load(f)
+    except FileNotFoundError:
+        raise NotFound(f"{path}: no such thresholds file") from None
+    except (OSError, tomllib.TOMLDecodeError) as exc:
+        raise UnreadableInput(f"{path}: not a readable TOML file ({exc})") from None
+
+
+def load_preset(name: str) -> Thresholds:
+    """The shipped preset of algorithm ``name`` (one of :data:`ALGORITHMS`)."""
+    if name not in ALGORITHMS:
+        raise NotFound(f"no preset {name!r}; presets: {list(ALGORITHMS)}")
+    path = PRESET_DIR / f"{name}.toml"
+    t = _from_mapping(_read_toml(path), str(path), None)
+    return t.replace(source=f"seed 000 table ({name})")
+
+
+def load_thresholds(path: str | Path, preset: str | None = None) -> Thresholds:
+    """Thresholds from a TOML file: ``extends`` (or ``preset``) names the base preset, the other
+    keys override it. Unknown keys and wrongly typed values raise :class:`InvalidArgument`.
+    """
+    p = Path(path)
+    data = _read_toml(p)
+    base_name = data.get("extends", preset)
+    if base_name is not None and not isinstance(base_name, str):
+        raise InvalidArgument(f"{p}: extends = {base_name!r} must be a preset name")
+    base = load_preset(base_name) if base_name else None
+    t = _from_mapping(data, str(p), base)
+    return t if "source" in data else t.replace(source=f"{t.source} + overrides from {p.name}")
+
+
+def _quantile(table: pd.DataFrame, column: str, q: float) -> float:
+    v = pd.to_numeric(table[column], errors="coerce").to_numpy(dtype=float)
+    v = v[np.isfinite(v)]
+    if v.size < 5:
+        raise InvalidArgument(f"calibrate: the reference set has {v.size} usable {column!r} values; need at least 5")
+    return float(np.quantile(v, q))
+
+
+def calibrate(preset: Thresholds, reference: pd.DataFrame, *, quantile: float = 0.99, name: str = "reference") -> Thresholds:
+    """Sim-scale thresholds from a reference set of good demos (its metrics table).
+
+    Seed 000 describes good demos by two marks: RMS jerk below 2 m/s^3 and speed CV below 0.6.
+    Each mark is mapped onto the reference's ``quantile`` of that metric; when the reference
+    exceeds the mark, the preset's limit is scaled by ``reference quantile / mark`` (so ``bc``'s
+    3 becomes ``1.5 x`` the reference's 95th percentile, ``diffusion``'s 5 becomes ``2.5 x``);
+    a mark the reference meets is kept. Duration bounds widen to half the reference's
+    ``1 - quantile`` and twice its ``quantile`` duration when those lie outside. With a
+    ``joint_limit_room_rad`` column (the pipeline's table), the joint-limit margin widens to
+    twice the reference's ``1 - quantile`` room when that is negative: MuJoCo's soft joint
+    limits let good sim demos press a few mrad past a limit (the PH-like set reaches joint 4's).
+    The rated joint-speed limit is physical and is never calibrated.
+
+    >>> t = pd.DataFrame({"rms_jerk": np.linspace(10, 40, 50), "eef_speed_cv": np.full(50, 0.4),
+    ...                   "duration_s": np.linspace(6, 12, 50)})
+    >>> c = calibrate(load_preset("bc"), t)
+    >>> round(c.max_rms_jerk, 3), c.max_speed_cv, c.min_duration_s, c.max_duration_s
+    (60.225, 0.6, 2.0, 25.0)
+    """
+    if not 0.5 <= quantile < 1:
+        raise InvalidArgument(f"quantile must be in [0.5, 1), got {quantile}")
+    jerk_scale = max(1.0, _quantile(reference, "rms_jerk", quantile) / JERK_GOOD)
+    cv_scale = max(1.0, _quantile(reference, "eef_speed_cv", quantile) / SPEED_CV_TARGET)
+    lo = 0.5 * _quantile(reference, "duration_s", 1 - quantile)
+    hi = 2.0 * _quantile(reference, "duration_s", quantile)
+    margin = preset.joint_limit_margin_rad
+    if "joint_limit_room_rad" in reference.columns:
+        margin = min(margin, 2.0 * _quantile(reference, "joint_limit_room_rad", 1 - quantile))
+    return preset.replace(
+        joint_limit_margin_rad=margin,
+        max_rms_jerk=preset.max_rms_jerk * jerk_scale,
+        max_speed_cv=preset.max_speed_cv * cv_scale,
+        min_duration_s=min(preset.min_duration_s, lo),
+        max_duration_s=max(preset.max_duration_s, hi),
+        source=(f"{preset.algorithm}: seed 000 table calibrated on {name} (n={len(reference)}, q={quantile}: "
+                f"jerk x{jerk_scale:.2f}, speed CV x{cv_scale:.2f})"),
+    )
+
+
+def _toml_value(v: Any) -> str:
+    if isinstance(v, str):
+        return '"' + v.replace("\\", "\\\\").replace('"', '\\"') + '"'
+    if isinstance(v, (list, tuple)):
+        return "[" + ", ".join(_toml_value(x) for x in v) + "]"
+    if isinstance(v, float):
+        return repr(v)
+    return str(v)
+
+
+def to_toml(t: Thresholds) -> str:
+    """A thresholds file :func:`load_thresholds` reads back to ``t`` (flat ``key = value`` lines;
+    hand-written: the standard library reads TOML but has no writer).
+
+    >>> t = load_preset("act")
+    >>> import tempfile, os
+    >>> with tempfile.TemporaryDirectory() as d:
+    ...     p = os.path.join(d, "t.toml"); _ = open(p, "w").write(to_toml(t))
+    ...     load_thresholds(p) == t
+    True
+    """
+    return "".join(f"{k} = {_toml_value(v)}\n" for k, v in t.as_dict().items())

@@ -1,0 +1,181 @@
+"""Build a dataset report: the pipeline's gate results, every dataset metric, the proposed
+subsets' coverage, architecture advice, and the figures (:mod:`.figures`).
+
+The report reads the dataset and writes only into its output folder: the gates run without
+writing filter keys (``dq quality run`` does that); review decisions already in the file apply.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import re
+from dataclasses import dataclass, field
+from datetime import datetime, timezone
+from pathlib import Path
+from typing import Any, Callable
+
+import numpy as np
+import pandas as pd
+
+from dq_datasets.hdf5 import RobomimicReader
+from dq_datasets.metrics import COLUMNS, dataset_metrics, episode_dtw_matrix, operator_dtw_summary
+from dq_datasets.metrics.diversity import OperatorDTW
+from dq_quality.advice import advise, subset_coverage
+from dq_quality.classifier import SuccessClassifier
+from dq_quality.pipeline import PipelineOptions, PipelineResult, run_pipeline
+from dq_quality.presets import Thresholds
+from dq_quality.review import PASS_KEY
+from dq_report import figures
+
+__all__ = ["ReportOptions", "Report", "build_report", "REPORT_SCHEMA", "jsonable"]
+
+REPORT_SCHEMA = "dq-report/1"
+# Filter keys that are not proposed training subsets (splits, the pipeline's own outputs).
+_NOT_SUBSETS = re.compile(r"^(train|valid|.*_train|.*_valid|dq_.*|failed|.*_operator_\d+)$")
+
+
+@dataclass(frozen=True)
+class ReportOptions:
+    thresholds: Thresholds
+    mask: str | None = None
+    dtw: bool = False
+    classifier: SuccessClassifier | None = None
+
+
+@dataclass
+class Report:
+    data: dict[str, Any]  # report.json
+    figures: dict[str, bytes] = field(default_factory=dict)  # name -> PNG
+    result: PipelineResult | None = None
+
+
+def jsonable(x: Any) -> Any:
+    """Dataclasses, numpy and pandas values as JSON values (NaN/Inf -> null)."""
+    if dataclasses.is_dataclass(x) and not isinstance(x, type):
+        return {f.name: jsonable(getattr(x, f.name)) for f in dataclasses.fields(x)}
+    if isinstance(x, pd.DataFrame):
+        return {str(k): jsonable(v) for k, v in x.to_dict(orient="index").items()}
+    if isinstance(x, pd.Series):
+        return {str(k): jsonable(v) for k, v in x.to_dict().items()}
+    if isinstance(x, dict):
+        return {str(k): jsonable(v) for k, v in x.items()}
+    if isinstance(x, (list, tuple, set)):
+        return [jsonable(v) for v in x]
+    if isinstance(x, np.ndarray):
+        return jsonable(x.tolist())
+    if isinstance(x, (bool, np.bool_)):
+        return bool(x)
+    if isinstance(x, (np.integer,)):
+        return int(x)
+    if isinstance(x, (float, np.floating)):
+        return None if not math.isfinite(float(x)) else float(x)
+    if x is None or isinstance(x, (str, int)):
+        return x
+    if x is pd.NA:
+        return None
+    return str(x)
+
+
+def _subsets(path: Path, view_names: list[str], accepted: list[str]) -> dict[str, list[str]]:
+    inside = set(view_names)
+    out = {PASS_KEY: accepted}
+    with RobomimicReader(path) as r:
+        for k in r.filter_keys():
+            if not _NOT_SUBSETS.match(k):
+                members = [d for d in r.mask(k) if d in inside]
+                if 0 < len(members) < len(inside):
+                    out[k] = members
+    return out
+
+
+def _operators(table: pd.DataFrame, dtw: OperatorDTW | None) -> list[dict[str, Any]]:
+    if "operator" not in table.columns:
+        return []
+    ops = table["operator"].fillna("unknown").astype(str)
+    rows = []
+    for op, t in table.groupby(ops, sort=True):
+        success = pd.to_numeric(t["success"], errors="coerce").where(~t["failed_key"], 0.0)
+        row = {"operator": op, "tier": str(t["tier"].iloc[0]) if "tier" in t.columns else None, "episodes": len(t),
+               "success_rate": float(success.mean()) if success.notna().any() else None,
+               "accepted": float((t["dq_status"] == "accepted").mean())}
+        for col in ("length", "rms_jerk", "eef_speed_cv", "smooth_action", "gripper_transitions"):
+            row[col] = float(pd.to_numeric(t[col], errors="coerce").mean())
+        if dtw is not None and op in dtw.per_operator.index:
+            row["dtw_within"] = float(dtw.per_operator.loc[op, "within"])
+            row["dtw_between"] = float(dtw.per_operator.loc[op, "between"])
+        rows.append(row)
+    return rows
+
+
+def build_report(path: str | Path, options: ReportOptions, out: Path,
+                 progress: Callable[[str], None] | None = None,
+                 step: Callable[[str], None] | None = None) -> Report:
+    """Run the gates (read-only), compute the dataset metrics and draw the figures."""
+    p = Path(path)
+    say = step or (lambda _: None)
+    t = options.thresholds
+    out.mkdir(parents=True, exist_ok=True)
+    result = run_pipeline(p, PipelineOptions(t, mask=options.mask, classifier=options.classifier, write_masks=False,
+                                             results_file=out / "quality_results.json"), progress=progress)
+    scan = result.scan
+    if scan is None:  # run_pipeline always keeps its scan
+        raise RuntimeError("pipeline result without its scan")
+    eps = scan.episodes()
+    table = result.table
+    say("dataset metrics")
+    dm = dataset_metrics(eps)
+    dtw_mat, dtw = None, None
+    if options.dtw and len(eps) > 1:
+        say(f"DTW matrix ({len(eps)} x {len(eps)})")
+        dtw_mat, _ = episode_dtw_matrix(eps)
+        dtw = operator_dtw_summary(dtw_mat.to_numpy(), table.loc[dtw_mat.index, "operator"].fillna("unknown").tolist())
+    say("subset coverage")
+    accepted = result.names("accepted")
+    cov = subset_coverage(eps, _subsets(p, scan.names, accepted))
+    adv = advise(t, cov, table, dtw, accepted)
+    operators = _operators(table, dtw)
+    queue = [v.as_dict() for v in result.verdicts if v.status == "review"]
+    data: dict[str, Any] = {
+        "schema": REPORT_SCHEMA,
+        "generated": datetime.now(timezone.utc).isoformat(timespec="seconds"),
+        "dataset": str(p), "mask": options.mask, "episodes": len(scan.names),
+        "thresholds": t.as_dict(), "calibrated": "calibrated" in t.source,
+        "counts": {s: len(result.names(s)) for s in ("accepted", "review", "rejected")},
+        "rejected_fraction": result.rejected_fraction,
+        "gates": result.gate_counts(), "rules": result.rule_counts(), "dataset_checks": result.dataset_checks(),
+        "corrupt": result.corrupt, "failed_key_episodes": sorted(scan.failed),
+        "metric_columns": {k: dataclasses.asdict(v) for k, v in COLUMNS.items()},
+        "dataset_metrics": jsonable(dm),
+        "dtw": None if dtw is None else jsonable(dtw),
+        "operators": jsonable(operators),
+        "subset_coverage": [c.as_dict() for c in cov],
+        "advice": [a.as_dict() for a in adv],
+        "review_queue": queue,
+        "per_episode": jsonable(table.drop(columns=[c for c in ("reasons",) if c in table.columns])),
+        "verdicts": [v.as_dict() for v in result.verdicts],
+    }
+    data = jsonable(data)
+    say("figures")
+    figs = _figures(result, dm, dtw_mat, eps, data)
+    data["figures"] = sorted(figs)
+    return Report(data, figs, result)
+
+
+def _figures(result: PipelineResult, dm: Any, dtw_mat: pd.DataFrame | None, eps: list, data: dict[str, Any]) -> dict[str, bytes]:
+    table = result.table
+    figs = {"gate_funnel": figures.gate_funnel(result.gate_counts()),
+            "length_histogram": figures.length_histogram(table["length"].to_numpy(), dm.lengths,
+                                                         table["dq_status"].tolist())}
+    if dm.starts is not None:
+        figs["start_heatmap"] = figures.start_heatmap(dm.starts)
+    eef = [ep.obs["robot0_eef_pos"][::5] for _, ep in eps if "robot0_eef_pos" in ep.obs]
+    if eef:
+        figs["workspace"] = figures.workspace(np.concatenate(eef), dm.hull.coverage if dm.hull else None)
+    if dtw_mat is not None:
+        figs["dtw_matrix"] = figures.dtw_heatmap(dtw_mat, table.loc[dtw_mat.index, "operator"].fillna("unknown").tolist())
+    quats = table[["grasp_qx", "grasp_qy", "grasp_qz", "grasp_qw"]].to_numpy(dtype=float)
+    figs["grasp_orientations"] = figures.grasp_orientations(quats)
+    if len(data["subset_coverage"]) > 1:
+        figs["subset_coverage"] = figures.subset_coverage(data["subset_coverage"])
+    return figs

@@ -1,0 +1,112 @@
+"""Render a :class:`~dq_report.build.Report` as one self-contained HTML page (figures embedded as
+base64 PNG, inline CSS, no scripts, no network) and write ``report.json`` + ``report.html``."""
+
+from __future__ import annotations
+
+import base64
+import json
+import os
+from html import escape
+from pathlib import Path
+from typing import Any, Sequence
+
+from dq_report.build import Report
+
+__all__ = ["render_html", "write_report"]
+
+_CSS = """
+body{font-family:system-ui,-apple-system,Segoe UI,sans-serif;margin:24px auto;max-width:1100px;color:#222}
+h1{font-size:1.5em}h2{font-size:1.15em;margin-top:1.8em;border-bottom:1px solid #ddd}
+table{border-collapse:collapse;font-size:.85em;margin:.5em 0}td,th{border:1px solid #ddd;padding:3px 7px;text-align:left}
+th{background:#f4f4f4}.warn{color:#b5461f;font-weight:600}.info{color:#2a6f66}.muted{color:#777;font-size:.85em}
+img{max-width:100%;border:1px solid #eee;margin:.4em 0}.kpi span{display:inline-block;margin-right:2em}
+"""
+
+_CAPTIONS = {
+    "gate_funnel": "Gate funnel (seed 000's four sequential gates)",
+    "length_histogram": "Trajectory-length distribution (seed 000: unimodal, CV < 0.4)",
+    "start_heatmap": "Object start-position coverage (seed 000)",
+    "workspace": "End-effector workspace coverage (seed 000: convex hull vs the task workspace)",
+    "dtw_matrix": "DTW distance matrix on joint trajectories (seed 000: per-operator diversity)",
+    "grasp_orientations": "Grasp-orientation distribution (seed 000: grasp pose diversity)",
+    "subset_coverage": "State coverage of proposed subsets vs the whole set (seed 001 eq. 2-3)",
+}
+
+
+def _fmt(v: Any) -> str:
+    if v is None:
+        return "-"
+    if isinstance(v, float):
+        return f"{v:.3g}"
+    return escape(str(v))
+
+
+def _table(rows: Sequence[dict[str, Any]], columns: Sequence[str]) -> str:
+    if not rows:
+        return '<p class="muted">none</p>'
+    head = "".join(f"<th>{escape(c)}</th>" for c in columns)
+    body = "".join("<tr>" + "".join(f"<td>{_fmt(r.get(c))}</td>" for c in columns) + "</tr>" for r in rows)
+    return f"<table><tr>{head}</tr>{body}</table>"
+
+
+def _img(name: str, data: bytes) -> str:
+    b64 = base64.b64encode(data).decode("ascii")
+    cap = escape(_CAPTIONS.get(name, name))
+    return f'<figure id="fig-{name}"><img alt="{cap}" src="data:image/png;base64,{b64}"><figcaption class="muted">{cap}</figcaption></figure>'
+
+
+def render_html(report: Report) -> str:
+    d = report.data
+    t = d["thresholds"]
+    figs = report.figures
+    checks = d["dataset_checks"]
+    parts = [f"<h1>DQ dataset report: {escape(Path(d['dataset']).name)}</h1>",
+             f'<p class="muted">{escape(d["dataset"])}{" (filter key " + escape(d["mask"]) + ")" if d["mask"] else ""}'
+             f" &middot; {escape(d['generated'])} &middot; schema {escape(d['schema'])}</p>",
+             '<p class="kpi">' + "".join(f"<span><b>{d['counts'][k]}</b> {k}</span>" for k in ("accepted", "review", "rejected"))
+             + f"<span><b>{d['episodes']}</b> episodes</span></p>",
+             f"<p>Thresholds: <b>{escape(t['source'])}</b> "
+             f"({'sim-scale, calibrated' if d['calibrated'] else 'seed 000 real-robot marks, uncalibrated'}): "
+             f"max RMS jerk {t['max_rms_jerk']:.3g} m/s&sup3;, max speed CV {t['max_speed_cv']:.3g}, joint speed "
+             f"&le; {t['max_joint_speed_frac']:.0%} of rated, duration {t['min_duration_s']:.3g}-{t['max_duration_s']:.3g} s.</p>",
+             f"<p>Dataset marks for <b>{escape(t['algorithm'])}</b>: success rate "
+             f"{_fmt(checks['success_rate'])} of {checks['labelled']} labelled (needs &gt; {checks['min_success_rate']:.0%}); "
+             f"{checks['accepted']} accepted demos (typical minimum {checks['min_demos']}).</p>",
+             "<h2>Gates</h2>", _img("gate_funnel", figs["gate_funnel"]) if "gate_funnel" in figs else "",
+             _table([{"gate": g, **c} for g, c in d["gates"].items()], ["gate", "entered", "rejected", "rejection_rate", "review"]),
+             _table([{"rule": k, "episodes": v} for k, v in d["rules"].items()], ["rule", "episodes"])]
+    if d["corrupt"]:
+        parts.append(_table([{"demo": k, "reason": v} for k, v in d["corrupt"].items()], ["demo", "reason"]))
+    parts += ["<h2>Architecture advice</h2>",
+              "<ul>" + "".join(f'<li><span class="{a["level"]}">{escape(a["level"])}</span> {escape(a["text"])}'
+                              f'<br><span class="muted">rests on: {escape(a["finding"])}</span></li>' for a in d["advice"]) + "</ul>",
+              "<h2>Operators</h2>",
+              _table(d["operators"], ["operator", "tier", "episodes", "success_rate", "accepted", "length", "rms_jerk",
+                                      "eef_speed_cv", "smooth_action", "dtw_within", "dtw_between"])]
+    for name in ("length_histogram", "start_heatmap", "workspace", "dtw_matrix", "grasp_orientations", "subset_coverage"):
+        if name in figs:
+            parts.append(f"<h2>{escape(_CAPTIONS[name].split(' (')[0])}</h2>" + _img(name, figs[name]))
+        elif name == "dtw_matrix":
+            parts.append('<h2>DTW matrix</h2><p class="muted">not computed (pass --dtw)</p>')
+    parts.append(_table(d["subset_coverage"], ["name", "n", "pairwise_distance", "variance", "pairwise_change", "variance_change"]))
+    queue = [{"demo": q["demo"], "gate": f["gate"], "rule": f["rule"], "measured": f["measured"], "threshold": f["threshold"],
+              "why": f["detail"]} for q in d["review_queue"] for f in q["findings"] if f["action"] == "review"]
+    parts += [f"<h2>Review queue ({len(d['review_queue'])})</h2>", _table(queue, ["demo", "gate", "rule", "measured", "threshold", "why"]),
+              '<p class="muted">Decide with <code>dq review FILE --accept demo_N --reject demo_M --note ...</code></p>']
+    return ("<!DOCTYPE html><html lang=\"en\"><head><meta charset=\"utf-8\"><title>DQ report: "
+            f"{escape(Path(d['dataset']).name)}</title><style>{_CSS}</style></head><body>" + "\n".join(parts) + "</body></html>")
+
+
+def _atomic_write(path: Path, text: str) -> None:
+    tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
+    tmp.write_text(text, encoding="utf-8")
+    os.replace(tmp, path)
+
+
+def write_report(report: Report, out: Path) -> tuple[Path, Path]:
+    """Write ``report.json`` and ``report.html`` into ``out`` (each atomically)."""
+    out.mkdir(parents=True, exist_ok=True)
+    j, h = out / "report.json", out / "report.html"
+    _atomic_write(j, json.dumps(report.data, indent=1))
+    _atomic_write(h, render_html(report))
+    return j, h
