@@ -147,8 +147,8 @@ def load_thresholds(path: str | Path, preset: str | None = None) -> Thresholds:
 def _quantile(table: pd.DataFrame, column: str, q: float) -> float:
     v = pd.to_numeric(table[column], errors="coerce").to_numpy(dtype=float)
     v = v[np.isfinite(v)]
-    if v.size < 5:
-        raise InvalidArgument(f"calibrate: the reference set has {v.size} usable {column!r} values; need at least 5")
+    if v.size < 3:
+        raise InvalidArgument(f"calibrate: the reference set has {v.size} usable {column!r} values; need at least 3")
     return float(np.quantile(v, q))
 
 

@@ -1,0 +1,93 @@
+"""Inject seed-000-style defects into a copy of a robomimic file, to measure which gate catches
+each (used by ``bench_quality.py`` and ``tests/dq_quality``).
+
+This edits HDF5 arrays in place with h5py on purpose: the dataset layer's writer refuses NaN,
+mismatched lengths and the other defects, so corrupt files can only be made below it. Never
+point it at a source file; :func:`inject` refuses to write into ``/work/data``.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+
+import h5py
+import numpy as np
+
+__all__ = ["DEFECTS", "Defect", "inject"]
+
+
+@dataclass(frozen=True)
+class Defect:
+    name: str
+    gate: str  # the gate that must catch it
+    rule: str  # and the rule
+
+
+DEFECTS = {d.name: d for d in (
+    Defect("nan", "schema", "finite"),
+    Defect("action_spike", "schema", "action_range"),
+    Defect("frozen_state", "schema", "frozen_sensor"),
+    Defect("truncated_array", "schema", "lengths"),
+    Defect("blank_frame", "schema", "blank_frames"),
+    Defect("too_short", "kinematic", "duration_min"),
+    Defect("joint_speed_spike", "kinematic", "joint_speed"),
+    Defect("jerky_segment", "smoothness", "rms_jerk"),
+)}
+
+
+def _replace(grp: h5py.Group, name: str, data: np.ndarray) -> None:
+    del grp[name]
+    grp.create_dataset(name, data=data)
+
+
+def _shorten(f: h5py.File, demo: str, steps: int) -> None:
+    g = f["data"][demo]
+    old = int(g["actions"].shape[0])
+    names: list[str] = []
+    g.visititems(lambda n, o: names.append(n) if isinstance(o, h5py.Dataset) else None)
+    for n in names:
+        _replace(g, n, g[n][:steps])
+    g.attrs["num_samples"] = np.int64(steps)
+    if "total" in f["data"].attrs:
+        f["data"].attrs["total"] = np.int64(int(f["data"].attrs["total"]) - old + steps)
+
+
+def inject(path: str | Path, demo: str, defect: str, *, step: int = 40) -> Defect:
+    """Put ``defect`` into ``demo`` of the file at ``path`` (a copy), around step ``step``."""
+    p = Path(path).resolve()
+    if str(p).startswith("/work/data/"):
+        raise ValueError(f"{p}: refusing to corrupt a shared source file; copy it first")
+    d = DEFECTS[defect]
+    with h5py.File(p, "r+") as f:
+        g = f["data"][demo]
+        obs = g["obs"]
+        if defect == "nan":
+            obs["robot0_eef_pos"][step, 0] = np.nan
+        elif defect == "action_spike":
+            g["actions"][step, 0] = 8.0  # a logging glitch: 8x the command range
+        elif defect == "frozen_state":
+            for k in list(obs.keys()):
+                a = obs[k][()]
+                a[step:step + 15] = a[step]
+                obs[k][...] = a
+        elif defect == "truncated_array":
+            _replace(obs, "object", obs["object"][:-10])
+        elif defect == "blank_frame":
+            keys = [k for k in obs.keys() if obs[k].ndim == 4]
+            if not keys:
+                raise ValueError(f"{p}: no image observations; a blank frame needs a camera")
+            obs[keys[0]][step] = 0
+        elif defect == "too_short":
+            _shorten(f, demo, 25)  # 1.25 s at 20 Hz
+        elif defect == "joint_speed_spike":
+            obs["robot0_joint_vel"][step:step + 3, 1] = 0.95 * 2.175  # 95 % of the rated limit
+        elif defect == "jerky_segment":
+            a = obs["robot0_eef_pos"][()]
+            seg = slice(step, min(step + 30, len(a)))
+            n = seg.stop - seg.start
+            a[seg, 2] += 0.004 * (-1.0) ** np.arange(n)  # 4 mm chatter at the control rate
+            obs["robot0_eef_pos"][...] = a
+        else:
+            raise KeyError(defect)
+    return d

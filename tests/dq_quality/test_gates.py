@@ -1,0 +1,129 @@
+"""The four gates on real small files: recorded Square episodes, defects injected into copies."""
+
+from __future__ import annotations
+
+import json
+import shutil
+
+import numpy as np
+import pytest
+
+from benchmarks.defects import DEFECTS, inject
+from dq_datasets.hdf5 import RobomimicReader, RobomimicWriter
+from dq_datasets.metrics.synthetic import synthetic_episode
+from dq_quality import PipelineOptions, load_thresholds, run_pipeline
+from dq_quality.gates import GATES
+from dq_quality.review import results_path
+
+# Sim-scale marks for the tests (what `dq quality calibrate` derives from the PH-like set).
+SIM_TOML = """extends = "bc"
+max_rms_jerk = 45.0
+max_speed_cv = 0.85
+joint_limit_margin_rad = -0.015
+"""
+
+
+@pytest.fixture(scope="module")
+def sim_thresholds(tmp_path_factory):
+    p = tmp_path_factory.mktemp("thr") / "sim.toml"
+    p.write_text(SIM_TOML)
+    return load_thresholds(p)
+
+
+@pytest.fixture(scope="module")
+def clean_result(recorded_set, sim_thresholds, tmp_path_factory):
+    dst = tmp_path_factory.mktemp("clean") / "clean.hdf5"
+    shutil.copy(recorded_set, dst)
+    return run_pipeline(dst, PipelineOptions(sim_thresholds))
+
+
+def test_clean_recorded_set_passes_gate_1_and_failures_fail_gate_4(clean_result):
+    by = {v.demo: v for v in clean_result.verdicts}
+    assert all(f.gate != "schema" for v in by.values() for f in v.findings)
+    with RobomimicReader(clean_result.path) as r:
+        labels = {d: bool(r.metadata(d)["success"]) for d in r.demos()}
+    for demo, ok in labels.items():
+        if not ok:  # real failed attempts: rejected by some gate, never accepted
+            assert by[demo].status == "rejected", by[demo]
+    accepted = clean_result.names("accepted")
+    assert accepted and all(labels[d] for d in accepted)
+    # each finding names gate, rule, measured value, threshold and preset
+    for v in clean_result.verdicts:
+        for f in v.findings:
+            assert f.gate in GATES and f.rule and f.preset.startswith("seed 000 table (bc) + overrides")
+            assert f.threshold is not None
+
+
+def test_outputs_are_filter_keys_and_results_json(clean_result):
+    p = clean_result.path
+    with RobomimicReader(p) as r:
+        keys = set(r.filter_keys())
+        assert {"dq_accepted", "dq_review", "dq_rejected"} <= keys
+        assert r.mask("dq_accepted") == clean_result.names("accepted")
+        assert set(r.mask("dq_rejected")) == set(clean_result.names("rejected"))
+    data = json.loads(results_path(p).read_text())
+    assert data["schema"] == "dq-quality-results/1"
+    g = data["gates"]
+    assert g["schema"]["entered"] == len(clean_result.verdicts)
+    for a, b in zip(GATES, GATES[1:]):
+        assert g[b]["entered"] == g[a]["entered"] - g[a]["rejected"]
+        assert g[a]["rejection_rate"] == pytest.approx(g[a]["rejected"] / g[a]["entered"])
+
+
+def test_source_demos_are_not_modified(recorded_set, tmp_path, sim_thresholds):
+    dst = tmp_path / "copy.hdf5"
+    shutil.copy(recorded_set, dst)
+    with RobomimicReader(dst) as r:
+        before = {d: (r.fields(d), r.array(d, "actions"), r.metadata(d)) for d in r.demos()}
+    run_pipeline(dst, PipelineOptions(sim_thresholds))
+    with RobomimicReader(dst) as r:
+        for d, (fields, acts, meta) in before.items():
+            assert r.fields(d) == fields and np.array_equal(r.array(d, "actions"), acts) and r.metadata(d) == meta
+
+
+@pytest.mark.parametrize("defect", [d for d in DEFECTS if d != "blank_frame"])
+def test_each_defect_is_caught_by_its_gate(defect, fresh_copy, clean_result, sim_thresholds):
+    victim = clean_result.names("accepted")[0]
+    d = inject(fresh_copy, victim, defect)
+    result = run_pipeline(fresh_copy, PipelineOptions(sim_thresholds))
+    by = {v.demo: v for v in result.verdicts}
+    v = by[victim]
+    assert v.status == "rejected" and v.stopped_at == d.gate, v
+    assert d.rule in {f.rule for f in v.findings}, v.findings
+    # every other episode is judged as before: one bad episode does not spoil the file
+    clean = {u.demo: u.status for u in clean_result.verdicts}
+    assert {k: u.status for k, u in by.items() if k != victim} == {k: s for k, s in clean.items() if k != victim}
+
+
+def test_corrupt_episode_is_reported_by_name_and_the_rest_processed(fresh_copy, sim_thresholds):
+    inject(fresh_copy, "demo_2", "truncated_array")
+    result = run_pipeline(fresh_copy, PipelineOptions(sim_thresholds))
+    assert list(result.corrupt) == ["demo_2"] and "object" in result.corrupt["demo_2"]
+    assert len(result.table) == len(result.verdicts) - 1  # every other episode has its metrics
+
+
+def _image_file(path, frames_per_ep):
+    """A real robomimic file whose episodes carry camera frames (textured, one blanked)."""
+    rng = np.random.default_rng(0)
+    with RobomimicWriter(path, {"env_name": "NutAssemblySquare", "env_version": "1.5.2", "type": 1, "env_kwargs": {}}) as w:
+        for blank in frames_per_ep:
+            ep = synthetic_episode(rng, 60)
+            img = rng.integers(0, 255, (60, 16, 16, 3), dtype=np.uint8)
+            for s in blank:
+                img[s] = 17
+            ep.obs["agentview_image"] = img
+            w.add_episode(ep)
+    return path
+
+
+def test_blank_camera_frames_fail_gate_1(tmp_path, sim_thresholds):
+    p = _image_file(tmp_path / "img.hdf5", [[], [5, 6]])
+    result = run_pipeline(p, PipelineOptions(sim_thresholds.replace(max_rms_jerk=1e9, max_speed_cv=1e9)))
+    by = {v.demo: v for v in result.verdicts}
+    assert "blank_frames" not in {f.rule for f in by["demo_0"].findings}
+    f = next(f for f in by["demo_1"].findings if f.rule == "blank_frames")
+    assert by["demo_1"].stopped_at == "schema" and f.measured == 2.0 and "step 5" in f.detail
+    # the injector's blank frame (all zeros) is caught too
+    inject(p, "demo_0", "blank_frame")
+    again = {v.demo: v for v in run_pipeline(p, PipelineOptions(sim_thresholds)).verdicts}
+    assert "blank_frames" in {f.rule for f in again["demo_0"].findings}
