@@ -61,3 +61,19 @@ def fresh_copy(recorded_set, tmp_path) -> Path:
     dst = tmp_path / "square_small.hdf5"
     shutil.copy(recorded_set, dst)
     return dst
+
+
+@pytest.fixture(scope="session")
+def unlabelled_set(recorded_set, tmp_path_factory) -> Path:
+    """The recorded episodes without any success label (no successes array, no metadata), as a
+    real teleoperation log would have them."""
+    from dq_datasets.hdf5 import RobomimicReader, RobomimicWriter
+
+    dst = tmp_path_factory.mktemp("unlabelled") / "unlabelled.hdf5"
+    with RobomimicReader(recorded_set) as r, RobomimicWriter(dst, r.env_args) as w:
+        for d in r.demos():
+            ep = r.episode(d)
+            ep.successes, ep.task_stages = None, None
+            ep.metadata = {k: v for k, v in ep.metadata.items() if k not in ("success", "max_task_stage")}
+            w.add_episode(ep)
+    return dst

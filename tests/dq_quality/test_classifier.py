@@ -2,10 +2,12 @@
 
 from __future__ import annotations
 
+import shutil
+
 import numpy as np
 import pytest
 
-from dq_datasets.hdf5 import RobomimicReader, RobomimicWriter
+from dq_datasets.hdf5 import RobomimicReader
 from dq_errors import InvalidArgument, UnreadableInput
 from dq_quality import PipelineOptions, load_preset, run_pipeline
 from dq_quality.classifier import LowDimSuccessClassifier, SuccessClassifier, lowdim_features, train_classifier
@@ -45,20 +47,10 @@ def test_needs_both_classes(pairs):
         train_classifier([(f, 1.0) for f, _ in pairs])
 
 
-def _unlabelled_copy(src, dst):
-    """The same episodes without any success label (no successes array, no metadata)."""
-    with RobomimicReader(src) as r, RobomimicWriter(dst, r.env_args) as w:
-        for d in r.demos():
-            ep = r.episode(d)
-            ep.successes, ep.task_stages = None, None
-            ep.metadata = {k: v for k, v in ep.metadata.items() if k not in ("success", "max_task_stage")}
-            w.add_episode(ep)
-    return dst
-
-
-def test_pipeline_uses_the_classifier_without_labels_and_never_rejects_on_it(recorded_set, pairs, tmp_path):
+def test_pipeline_uses_the_classifier_without_labels_and_never_rejects_on_it(recorded_set, unlabelled_set, pairs, tmp_path):
     clf = LowDimSuccessClassifier.fit([f for f, _ in pairs], [lab for _, lab in pairs])
-    p = _unlabelled_copy(recorded_set, tmp_path / "unlabelled.hdf5")
+    p = tmp_path / "unlabelled.hdf5"
+    shutil.copy(unlabelled_set, p)
     t = load_preset("bc").replace(max_rms_jerk=1e9, max_speed_cv=1e9, joint_limit_margin_rad=-1.0,
                                   max_joint_speed_frac=10.0)
     result = run_pipeline(p, PipelineOptions(t, classifier=clf))
