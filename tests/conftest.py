@@ -3,9 +3,11 @@
 from __future__ import annotations
 
 import os
+import shutil
 import sys
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -26,3 +28,75 @@ def subprocess_env() -> dict[str, str]:
     env = dict(os.environ)
     env["PYTHONPATH"] = str(ROOT) + os.pathsep + env.get("PYTHONPATH", "")
     return env
+
+
+# ---- a small real Square set for the quality and report tests (tests/dq_quality, tests/dq_report):
+# scripted operators in the real simulator, recorded through RecordEpisodes -> RobomimicWriter.
+# Successes run to the expert's end; failures are real attempts cut by a short horizon (as
+# `dq collect --keep-failures` keeps them, with the demo attribute success=False).
+# (tier, horizon, reset seed): long horizons end in success, short ones are failed attempts.
+PLAN = [("better", 400, 0), ("okay", 400, 1), ("better", 400, 2), ("better", 400, 4),
+        ("okay", 70, 6), ("better", 90, 7), ("worse", 110, 8), ("better", 60, 10)]
+
+
+def record(path: Path, plan=PLAN) -> Path:
+    import gymnasium as gym
+
+    import dq_envs  # noqa: F401
+    from dq_datasets.hdf5 import RobomimicWriter
+    from dq_envs.operators import SquareExpert, sample_operator
+    from dq_wrappers import RecordEpisodes
+
+    envs: dict[int, RecordEpisodes] = {}
+    writer = None
+    try:
+        for k, (tier, horizon, seed) in enumerate(plan):
+            if horizon not in envs:
+                envs[horizon] = RecordEpisodes(gym.make("DQ/Square-v0", max_episode_steps=horizon))
+            env = envs[horizon]
+            if writer is None:
+                writer = RobomimicWriter(path, env.env_args)
+            env.sink = writer
+            meta = {"operator": f"{tier}_operator_{1 + k % 2}", "tier": tier}
+            env.reset(seed=seed, options={"episode_metadata": meta})
+            expert = SquareExpert(env.unwrapped.robosuite_env, sample_operator(tier, 100 + k), np.random.default_rng(seed))
+            done = False
+            while not done:
+                _, _, term, trunc, _ = env.step(expert.act())
+                done = term or trunc or expert.done
+            env.end_episode()
+    finally:
+        for env in envs.values():
+            env.close()
+        if writer is not None:
+            writer.close()
+    return path
+
+
+@pytest.fixture(scope="session")
+def recorded_set(tmp_path_factory) -> Path:
+    """The pristine recorded file (never written to: copy it with `fresh_copy`)."""
+    return record(tmp_path_factory.mktemp("quality") / "square_small.hdf5")
+
+
+@pytest.fixture
+def fresh_copy(recorded_set, tmp_path) -> Path:
+    dst = tmp_path / "square_small.hdf5"
+    shutil.copy(recorded_set, dst)
+    return dst
+
+
+@pytest.fixture(scope="session")
+def unlabelled_set(recorded_set, tmp_path_factory) -> Path:
+    """The recorded episodes without any success label (no successes array, no metadata), as a
+    real teleoperation log would have them."""
+    from dq_datasets.hdf5 import RobomimicReader, RobomimicWriter
+
+    dst = tmp_path_factory.mktemp("unlabelled") / "unlabelled.hdf5"
+    with RobomimicReader(recorded_set) as r, RobomimicWriter(dst, r.env_args) as w:
+        for d in r.demos():
+            ep = r.episode(d)
+            ep.successes, ep.task_stages = None, None
+            ep.metadata = {k: v for k, v in ep.metadata.items() if k not in ("success", "max_task_stage")}
+            w.add_episode(ep)
+    return dst
