@@ -74,7 +74,7 @@ def inject(path: str | Path, demo: str, defect: str, *, step: int = 40) -> Defec
         elif defect == "truncated_array":
             _replace(obs, "object", obs["object"][:-10])
         elif defect == "blank_frame":
-            keys = [k for k in obs.keys() if obs[k].ndim == 4]
+            keys = [k for k in obs if obs[k].ndim == 4]
             if not keys:
                 raise ValueError(f"{p}: no image observations; a blank frame needs a camera")
             obs[keys[0]][step] = 0

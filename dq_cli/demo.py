@@ -21,7 +21,7 @@ def demo(
     workers: int = typer.Option(2, min=1, help="collection worker processes"),
     seed: int = typer.Option(0, help="dataset seed"),
 ) -> None:
-    """Collect a small MH-like set -> report quality per tier -> filter key -> LeRobot export."""
+    """Collect a small MH-like set -> quality per tier -> filter key -> LeRobot export -> report."""
     from dq_cli.collect import collect
     from dq_cli.inspect_ import tier_summary
     from dq_datasets import open_dataset
@@ -49,6 +49,11 @@ def demo(
     target = out.with_name(out.stem + "_lerobot")
     export_lerobot(out, target, overwrite=True)
     console.print(f"LeRobot v3.0 dataset: {target}")
+    console.rule("5. quality report (seed 000 gates, sim-scale thresholds)")
+    from dq_cli.report import make_report
+
+    _, (_, html) = make_report(out, out.with_name(out.stem + "_report"), sim=True)
+    console.print(f"report: {html}")
 
 
 def rollout(

@@ -9,12 +9,18 @@ from __future__ import annotations
 
 import contextlib
 import json
+from collections.abc import Callable, Iterator
 from pathlib import Path
-from typing import Callable, Iterator
 
 import typer
 from rich.console import Console
-from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
+from rich.progress import (
+    BarColumn,
+    MofNCompleteColumn,
+    Progress,
+    TextColumn,
+    TimeElapsedColumn,
+)
 from rich.table import Table
 
 from dq_errors import DQError
@@ -22,6 +28,7 @@ from dq_errors import DQError
 quality_app = typer.Typer(no_args_is_help=True, help="Seed 000's four-gate quality pipeline.")
 
 PRESET_HELP = "target algorithm: bc, act, diffusion, ibc, gail (seed 000's table)"
+SIM_HELP = "the preset's shipped sim-scale form (calibrated on the PH-like Square set)"
 
 
 @contextlib.contextmanager
@@ -55,11 +62,14 @@ def _count(file: Path, mask: str | None) -> int:
     return len(view.mask(mask) if mask else view)
 
 
-def resolve_thresholds(preset: str, thresholds: Path | None, calibrate_on: Path | None, quantile: float):
-    """Preset -> TOML overrides -> optional calibration on a reference set (checked first)."""
-    from dq_quality.presets import calibrate, load_preset, load_thresholds
+def resolve_thresholds(preset: str, thresholds: Path | None, calibrate_on: Path | None, quantile: float,
+                       sim: bool = False):
+    """Preset (or its shipped sim-scale form) -> TOML overrides -> optional calibration on a
+    reference set; all checked before any data is read."""
+    from dq_quality.presets import calibrate, load_preset, load_sim_preset, load_thresholds
 
-    t = load_thresholds(thresholds, preset=preset) if thresholds else load_preset(preset)
+    base = load_sim_preset(preset) if sim else load_preset(preset)
+    t = load_thresholds(thresholds, base=base) if thresholds else base
     if calibrate_on is not None:
         from dq_quality.pipeline import scan
 
@@ -70,12 +80,12 @@ def resolve_thresholds(preset: str, thresholds: Path | None, calibrate_on: Path 
 
 
 def run_quality(file: Path, preset: str, thresholds: Path | None, calibrate_on: Path | None, quantile: float,
-                mask: str | None, classifier: Path | None):
+                mask: str | None, classifier: Path | None, sim: bool = False):
     """Resolve thresholds and classifier (refusing bad ones before reading the data), then run."""
     from dq_quality.classifier import LowDimSuccessClassifier
     from dq_quality.pipeline import PipelineOptions, run_pipeline
 
-    t = resolve_thresholds(preset, thresholds, calibrate_on, quantile)
+    t = resolve_thresholds(preset, thresholds, calibrate_on, quantile, sim)
     clf = LowDimSuccessClassifier.load(classifier) if classifier else None
     with progress_bar(_count(file, mask), "quality gates") as tick:
         return run_pipeline(file, PipelineOptions(t, mask=mask, classifier=clf), progress=tick)
@@ -96,6 +106,7 @@ def print_result(console: Console, result) -> None:
 @quality_app.command("run")
 def run(file: Path = typer.Argument(..., help="robomimic HDF5 file (filter keys are added, nothing else changes)"),
         preset: str = typer.Option("bc", help=PRESET_HELP),
+        sim: bool = typer.Option(False, help=SIM_HELP),
         thresholds: Path = typer.Option(None, help="TOML overriding preset keys (extends = \"bc\" ...)"),
         calibrate_on: Path = typer.Option(None, help="reference set of good demos: derive sim-scale thresholds"),
         quantile: float = typer.Option(0.99, help="reference quantile a seed 'good demo' mark maps onto"),
@@ -105,7 +116,7 @@ def run(file: Path = typer.Argument(..., help="robomimic HDF5 file (filter keys 
         as_json: bool = typer.Option(False, "--json", help="print the results JSON")) -> None:
     """Run the four gates; write dq_accepted / dq_review / dq_rejected and <stem>.dq_quality.json."""
     with cli_errors():
-        result = run_quality(file, preset, thresholds, calibrate_on, quantile, mask, classifier)
+        result = run_quality(file, preset, thresholds, calibrate_on, quantile, mask, classifier, sim)
     if as_json:
         typer.echo(json.dumps(result.to_json(), default=str))
     else:

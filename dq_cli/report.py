@@ -11,17 +11,24 @@ from pathlib import Path
 import typer
 from rich.console import Console
 
-from dq_cli.quality import PRESET_HELP, _count, cli_errors, progress_bar, resolve_thresholds
+from dq_cli.quality import (
+    PRESET_HELP,
+    SIM_HELP,
+    _count,
+    cli_errors,
+    progress_bar,
+    resolve_thresholds,
+)
 
 
 def make_report(file: Path, out: Path, *, preset: str = "bc", thresholds: Path | None = None,
                 calibrate_on: Path | None = None, quantile: float = 0.99, mask: str | None = None,
-                dtw: bool = False, classifier: Path | None = None):
+                dtw: bool = False, classifier: Path | None = None, sim: bool = False):
     """Thresholds and classifier first (bad ones refused before reading the data), then the report."""
     from dq_quality.classifier import LowDimSuccessClassifier
     from dq_report import ReportOptions, build_report, write_report
 
-    t = resolve_thresholds(preset, thresholds, calibrate_on, quantile)
+    t = resolve_thresholds(preset, thresholds, calibrate_on, quantile, sim)
     clf = LowDimSuccessClassifier.load(classifier) if classifier else None
     err = Console(stderr=True)
     with progress_bar(_count(file, mask), "quality gates") as tick:
@@ -34,6 +41,7 @@ def report(file: Path = typer.Argument(..., help="robomimic HDF5 file (read only
            out: Path = typer.Option(..., help="output folder for report.json and report.html"),
            mask: str = typer.Option(None, help="only the demos of this filter key"),
            preset: str = typer.Option("bc", help=PRESET_HELP),
+           sim: bool = typer.Option(False, help=SIM_HELP),
            thresholds: Path = typer.Option(None, help="TOML overriding preset keys"),
            calibrate_on: Path = typer.Option(None, help="reference set of good demos: sim-scale thresholds"),
            quantile: float = typer.Option(0.99, help="reference quantile a seed 'good demo' mark maps onto"),
@@ -43,7 +51,7 @@ def report(file: Path = typer.Argument(..., help="robomimic HDF5 file (read only
     """Gate funnel, per-operator table, coverage and diversity figures, advice and the review queue."""
     with cli_errors():
         rep, (j, h) = make_report(file, out, preset=preset, thresholds=thresholds, calibrate_on=calibrate_on,
-                                  quantile=quantile, mask=mask, dtw=dtw, classifier=classifier)
+                                  quantile=quantile, mask=mask, dtw=dtw, classifier=classifier, sim=sim)
     c = rep.data["counts"]
     typer.echo(f"accepted {c['accepted']}, review {c['review']}, rejected {c['rejected']} "
                f"({rep.data['rejected_fraction']:.1%}; {rep.data['thresholds']['source']})")

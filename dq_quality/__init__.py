@@ -10,7 +10,24 @@ algorithm with sim-scale calibration (:mod:`.presets`), gate 4's success classif
 
 from dq_quality.gates import GATES, Finding
 from dq_quality.pipeline import PipelineOptions, PipelineResult, run_pipeline, scan
-from dq_quality.presets import ALGORITHMS, Thresholds, calibrate, load_preset, load_thresholds
+from dq_quality.presets import (
+           ALGORITHMS,
+           Thresholds,
+           calibrate,
+           load_preset,
+           load_thresholds,
+)
 
-__all__ = ["GATES", "Finding", "PipelineOptions", "PipelineResult", "run_pipeline", "scan", "ALGORITHMS",
-           "Thresholds", "calibrate", "load_preset", "load_thresholds"]
+__all__ = [
+           "ALGORITHMS",
+           "GATES",
+           "Finding",
+           "PipelineOptions",
+           "PipelineResult",
+           "Thresholds",
+           "calibrate",
+           "load_preset",
+           "load_thresholds",
+           "run_pipeline",
+           "scan",
+]

@@ -9,8 +9,9 @@ seed finding it rests on.
 
 from __future__ import annotations
 
+from collections.abc import Mapping, Sequence
 from dataclasses import asdict, dataclass
-from typing import Any, Mapping, Sequence
+from typing import Any
 
 import numpy as np
 import pandas as pd
@@ -20,7 +21,7 @@ from dq_datasets.metrics.diversity import OperatorDTW
 from dq_datasets.schema import EpisodeRecord
 from dq_quality.presets import Thresholds
 
-__all__ = ["SubsetCoverage", "Advice", "subset_coverage", "advise", "FINDINGS"]
+__all__ = ["FINDINGS", "Advice", "SubsetCoverage", "advise", "subset_coverage"]
 
 # The seed findings the advice cites (section, what was measured).
 FINDINGS = {

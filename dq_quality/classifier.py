@@ -16,21 +16,33 @@ from __future__ import annotations
 
 import json
 import os
+from collections.abc import Iterable, Mapping, Sequence
 from dataclasses import asdict, dataclass
 from pathlib import Path
-from typing import Iterable, Mapping, Protocol, Sequence, runtime_checkable
+from typing import Protocol, runtime_checkable
 
 import numpy as np
 from sklearn.linear_model import LogisticRegression
-from sklearn.metrics import accuracy_score, confusion_matrix, precision_score, recall_score
+from sklearn.metrics import (
+    accuracy_score,
+    confusion_matrix,
+    precision_score,
+    recall_score,
+)
 from sklearn.model_selection import train_test_split
 from sklearn.preprocessing import StandardScaler
 
 from dq_datasets.schema import EpisodeRecord
 from dq_errors import InvalidArgument, UnreadableInput
 
-__all__ = ["SuccessClassifier", "LowDimSuccessClassifier", "ClassifierReport", "lowdim_features",
-           "train_classifier", "FEATURES"]
+__all__ = [
+    "FEATURES",
+    "ClassifierReport",
+    "LowDimSuccessClassifier",
+    "SuccessClassifier",
+    "lowdim_features",
+    "train_classifier",
+]
 
 _NUT_REL, _NUT_POS = slice(0, 3), slice(7, 10)  # robosuite 1.5 `object` layout (FORMATS.md)
 RAW_FEATURES = ("nut_x", "nut_y", "nut_z", "nut_z_max", "eef_to_nut", "gripper_gap", "length")
@@ -124,7 +136,7 @@ class LowDimSuccessClassifier:
         return p
 
     @classmethod
-    def fit(cls, features: Sequence[Mapping[str, object]], labels: Sequence[float], seed: int = 0) -> LowDimSuccessClassifier:
+    def fit(cls, features: Sequence[Mapping[str, object]], labels: Sequence[float] | np.ndarray, seed: int = 0) -> LowDimSuccessClassifier:
         y = np.asarray(labels, dtype=float)
         if len(features) != y.size:
             raise InvalidArgument(f"{len(features)} feature rows but {y.size} labels")
@@ -177,7 +189,7 @@ class LowDimSuccessClassifier:
         return cls(np.array(d["goal_xy"]), scaler, model, report)
 
 
-def evaluate(clf: SuccessClassifier, features: Sequence[Mapping[str, object]], labels: Sequence[float],
+def evaluate(clf: SuccessClassifier, features: Sequence[Mapping[str, object]], labels: Sequence[float] | np.ndarray,
              margin: float, n_train: int) -> ClassifierReport:
     """Accuracy, precision and recall (success = positive class) on a labelled held-out set."""
     y = np.asarray(labels, dtype=int)

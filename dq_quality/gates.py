@@ -16,8 +16,9 @@ preset the threshold came from. Gates 2-3 read the per-episode metrics of
 
 from __future__ import annotations
 
+from collections.abc import Mapping
 from dataclasses import dataclass
-from typing import Any, Literal, Mapping
+from typing import Any, Literal
 
 import numpy as np
 
@@ -26,13 +27,13 @@ from dq_quality.presets import Thresholds
 
 __all__ = [
     "GATES",
-    "Finding",
     "PANDA_JOINT_LIMITS",
-    "schema_gate",
-    "kinematic_gate",
-    "joint_limit_room",
-    "smoothness_gate",
+    "Finding",
     "image_keys",
+    "joint_limit_room",
+    "kinematic_gate",
+    "schema_gate",
+    "smoothness_gate",
 ]
 
 GATES = ("schema", "kinematic", "smoothness", "success")

@@ -17,9 +17,10 @@ from __future__ import annotations
 
 import json
 import os
+from collections.abc import Callable, Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, Callable, Iterator
+from typing import Any
 
 import numpy as np
 import pandas as pd
@@ -30,12 +31,29 @@ from dq_datasets.metrics import metrics_table
 from dq_datasets.schema import DatasetError, EpisodeRecord
 from dq_errors import UnreadableInput
 from dq_quality.classifier import SuccessClassifier
-from dq_quality.gates import GATES, Finding, joint_limit_room, kinematic_gate, schema_gate, smoothness_gate
+from dq_quality.gates import (
+    GATES,
+    Finding,
+    joint_limit_room,
+    kinematic_gate,
+    schema_gate,
+    smoothness_gate,
+)
 from dq_quality.presets import Thresholds
 from dq_quality.review import PASS_KEY, QUEUE_KEY, decisions, results_path
 
-__all__ = ["Scan", "scan", "PipelineOptions", "EpisodeVerdict", "PipelineResult", "run_pipeline", "REJECT_KEY", "FAILED_KEY",
-           "RESULTS_SCHEMA", "labelled_features"]
+__all__ = [
+    "FAILED_KEY",
+    "REJECT_KEY",
+    "RESULTS_SCHEMA",
+    "EpisodeVerdict",
+    "PipelineOptions",
+    "PipelineResult",
+    "Scan",
+    "labelled_features",
+    "run_pipeline",
+    "scan",
+]
 
 REJECT_KEY = "dq_rejected"
 FAILED_KEY = "failed"  # failed attempts kept by `dq collect --keep-failures`

@@ -22,9 +22,10 @@ from __future__ import annotations
 import dataclasses
 import tomllib
 import typing
+from collections.abc import Mapping
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any, Mapping
+from typing import Any
 
 import numpy as np
 import pandas as pd
@@ -32,7 +33,7 @@ import pandas as pd
 from dq_datasets.metrics.kinematics import JERK_GOOD, SPEED_CV_TARGET
 from dq_errors import InvalidArgument, NotFound, UnreadableInput
 
-__all__ = ["Thresholds", "ALGORITHMS", "load_preset", "load_thresholds", "calibrate", "to_toml", "PRESET_DIR"]
+__all__ = ["ALGORITHMS", "PRESET_DIR", "Thresholds", "calibrate", "load_preset", "load_sim_preset", "load_thresholds", "to_toml"]
 
 PRESET_DIR = Path(__file__).with_name("presets")
 ALGORITHMS = ("bc", "act", "diffusion", "ibc", "gail")
@@ -130,16 +131,24 @@ def load_preset(name: str) -> Thresholds:
     return t.replace(source=f"seed 000 table ({name})")
 
 
-def load_thresholds(path: str | Path, preset: str | None = None) -> Thresholds:
-    """Thresholds from a TOML file: ``extends`` (or ``preset``) names the base preset, the other
-    keys override it. Unknown keys and wrongly typed values raise :class:`InvalidArgument`.
+def load_sim_preset(name: str) -> Thresholds:
+    """The shipped sim-scale form of preset ``name``: :func:`calibrate` on the 200-demo PH-like
+    Square set (``presets/calibrated/square_ph_<name>.toml``)."""
+    load_preset(name)  # refuses unknown names
+    return load_thresholds(PRESET_DIR / "calibrated" / f"square_ph_{name}.toml")
+
+
+def load_thresholds(path: str | Path, preset: str | None = None, base: Thresholds | None = None) -> Thresholds:
+    """Thresholds from a TOML file: ``extends`` (or ``preset``, or ``base``) is the base, the
+    other keys override it. Unknown keys and wrongly typed values raise :class:`InvalidArgument`.
     """
     p = Path(path)
     data = _read_toml(p)
     base_name = data.get("extends", preset)
     if base_name is not None and not isinstance(base_name, str):
         raise InvalidArgument(f"{p}: extends = {base_name!r} must be a preset name")
-    base = load_preset(base_name) if base_name else None
+    if "extends" in data or base is None:
+        base = load_preset(base_name) if base_name else None
     t = _from_mapping(data, str(p), base)
     return t if "source" in data else t.replace(source=f"{t.source} + overrides from {p.name}")
 

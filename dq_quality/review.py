@@ -11,16 +11,28 @@ from __future__ import annotations
 import getpass
 import json
 import os
+from collections.abc import Iterable
 from dataclasses import dataclass
-from datetime import datetime, timezone
+from datetime import UTC, datetime
 from pathlib import Path
-from typing import Iterable, Literal
+from typing import Literal
 
 from dq_datasets.hdf5 import RobomimicReader, add_mask
 from dq_errors import InvalidArgument, NotFound, UnreadableInput
 
-__all__ = ["ACCEPTED_KEY", "REJECTED_KEY", "QUEUE_KEY", "PASS_KEY", "Decision", "decisions", "decide",
-           "audit_log_path", "read_audit_log", "results_path", "queue"]
+__all__ = [
+    "ACCEPTED_KEY",
+    "PASS_KEY",
+    "QUEUE_KEY",
+    "REJECTED_KEY",
+    "Decision",
+    "audit_log_path",
+    "decide",
+    "decisions",
+    "queue",
+    "read_audit_log",
+    "results_path",
+]
 
 PASS_KEY = "dq_accepted"
 QUEUE_KEY = "dq_review"
@@ -90,7 +102,7 @@ def decide(path: str | Path, *, accept: Iterable[str] = (), reject: Iterable[str
         passed = (set(keys[PASS_KEY]) | set(acc)) - set(rej)
         add_mask(p, PASS_KEY, sorted(passed, key=order.__getitem__), overwrite=True)
     user = who or os.environ.get("DQ_REVIEWER") or getpass.getuser()
-    when = datetime.now(timezone.utc).isoformat(timespec="seconds")
+    when = datetime.now(UTC).isoformat(timespec="seconds")
     entries = [{"time": when, "who": user, "demo": d, "decision": kind, "note": note, "dataset": p.name}
                for kind, names in (("accept", acc), ("reject", rej)) for d in names]
     log = audit_log_path(p)

@@ -7,7 +7,6 @@ import shutil
 import sys
 from pathlib import Path
 
-import numpy as np
 import pytest
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -39,44 +38,12 @@ PLAN = [("better", 400, 0), ("okay", 400, 1), ("better", 400, 2), ("better", 400
         ("okay", 70, 6), ("better", 90, 7), ("worse", 110, 8), ("better", 60, 10)]
 
 
-def record(path: Path, plan=PLAN) -> Path:
-    import gymnasium as gym
-
-    import dq_envs  # noqa: F401
-    from dq_datasets.hdf5 import RobomimicWriter
-    from dq_envs.operators import SquareExpert, sample_operator
-    from dq_wrappers import RecordEpisodes
-
-    envs: dict[int, RecordEpisodes] = {}
-    writer = None
-    try:
-        for k, (tier, horizon, seed) in enumerate(plan):
-            if horizon not in envs:
-                envs[horizon] = RecordEpisodes(gym.make("DQ/Square-v0", max_episode_steps=horizon))
-            env = envs[horizon]
-            if writer is None:
-                writer = RobomimicWriter(path, env.env_args)
-            env.sink = writer
-            meta = {"operator": f"{tier}_operator_{1 + k % 2}", "tier": tier}
-            env.reset(seed=seed, options={"episode_metadata": meta})
-            expert = SquareExpert(env.unwrapped.robosuite_env, sample_operator(tier, 100 + k), np.random.default_rng(seed))
-            done = False
-            while not done:
-                _, _, term, trunc, _ = env.step(expert.act())
-                done = term or trunc or expert.done
-            env.end_episode()
-    finally:
-        for env in envs.values():
-            env.close()
-        if writer is not None:
-            writer.close()
-    return path
-
-
 @pytest.fixture(scope="session")
 def recorded_set(tmp_path_factory) -> Path:
     """The pristine recorded file (never written to: copy it with `fresh_copy`)."""
-    return record(tmp_path_factory.mktemp("quality") / "square_small.hdf5")
+    from benchmarks.attempts import record_attempts
+
+    return record_attempts(tmp_path_factory.mktemp("quality") / "square_small.hdf5", PLAN)
 
 
 @pytest.fixture

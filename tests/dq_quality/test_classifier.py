@@ -10,7 +10,12 @@ import pytest
 from dq_datasets.hdf5 import RobomimicReader
 from dq_errors import InvalidArgument, UnreadableInput
 from dq_quality import PipelineOptions, load_preset, run_pipeline
-from dq_quality.classifier import LowDimSuccessClassifier, SuccessClassifier, lowdim_features, train_classifier
+from dq_quality.classifier import (
+    LowDimSuccessClassifier,
+    SuccessClassifier,
+    lowdim_features,
+    train_classifier,
+)
 from dq_quality.pipeline import labelled_features
 
 

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import itertools
 import json
 import shutil
 
@@ -65,7 +66,7 @@ def test_outputs_are_filter_keys_and_results_json(clean_result):
     assert data["schema"] == "dq-quality-results/1"
     g = data["gates"]
     assert g["schema"]["entered"] == len(clean_result.verdicts)
-    for a, b in zip(GATES, GATES[1:]):
+    for a, b in itertools.pairwise(GATES):
         assert g[b]["entered"] == g[a]["entered"] - g[a]["rejected"]
         assert g[a]["rejection_rate"] == pytest.approx(g[a]["rejected"] / g[a]["entered"])
 

@@ -51,7 +51,7 @@ def test_bad_thresholds_file_is_refused_before_any_work(recorded_set, tmp_path, 
     bad = tmp_path / "bad.toml"
     bad.write_text('extends = "bc"\nmax_rms_jerkk = 4\n')
     out = subprocess.run([python_exe, "-m", "dq_cli.main", "quality", "run", str(data), "--thresholds", str(bad)],
-                         capture_output=True, text=True, env=subprocess_env, timeout=120)
+                         check=False, capture_output=True, text=True, env=subprocess_env, timeout=120)
     assert out.returncode == 2 and "unknown key" in out.stderr and "Traceback" not in out.stderr
     assert len(out.stderr.strip().splitlines()) == 1
     assert data.stat().st_mtime_ns == before and not data.with_name("d.dq_quality.json").exists()

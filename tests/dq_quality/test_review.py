@@ -43,7 +43,7 @@ def test_decisions_are_keys_and_log_and_reruns_respect_them(fresh_copy, python_e
     assert again[accepted[0]].status == "accepted"
     # CLI: refusals exit 2 with one line
     out = subprocess.run([python_exe, "-m", "dq_cli.main", "review", str(fresh_copy), "--accept", "demo_99"],
-                         capture_output=True, text=True, env=subprocess_env, timeout=120)
+                         check=False, capture_output=True, text=True, env=subprocess_env, timeout=120)
     assert out.returncode == 2 and "demo_99" in out.stderr and "Traceback" not in out.stderr
 
 
@@ -57,7 +57,7 @@ def test_queue_lists_reasons(unlabelled_set, tmp_path, python_exe, subprocess_en
     assert [i["demo"] for i in items] == result.names("review") and items
     assert all(r["rule"] == "no_label" and r["gate"] == "success" for i in items for r in i["reasons"])
     out = subprocess.run([python_exe, "-m", "dq_cli.main", "review", str(p)],
-                         capture_output=True, text=True, env=subprocess_env, timeout=120)
+                         check=False, capture_output=True, text=True, env=subprocess_env, timeout=120)
     assert out.returncode == 0 and "no_label" in out.stdout and items[0]["demo"] in out.stdout
     rv.decide(p, accept=[items[0]["demo"]], note="ok")
     assert [i["demo"] for i in rv.queue(p)] == [i["demo"] for i in items[1:]]

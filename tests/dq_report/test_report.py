@@ -22,7 +22,7 @@ FLAGS = ["--headless", "--no-sandbox", "--disable-gpu", "--disable-background-ne
 
 
 def _dq(args, env, **kw):
-    return subprocess.run([sys.executable, "-m", "dq_cli.main", *map(str, args)], capture_output=True, text=True,
+    return subprocess.run([sys.executable, "-m", "dq_cli.main", *map(str, args)], check=False, capture_output=True, text=True,
                           env=env, timeout=600, **kw)
 
 
@@ -94,7 +94,7 @@ def chromium():
 def _browser(args, tmp_path, url):
     profile = tmp_path / f"profile{len(list(tmp_path.iterdir()))}"
     return subprocess.run([str(CHROMIUM), *FLAGS, f"--user-data-dir={profile}", "--enable-logging=stderr", "--v=0",
-                           *args, url], capture_output=True, text=True, timeout=120)
+                           *args, url], check=False, capture_output=True, text=True, timeout=120)
 
 
 def test_page_in_headless_chromium(built, chromium, tmp_path):
