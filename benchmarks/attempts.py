@@ -38,7 +38,8 @@ def record_attempts(path: Path, plan: Sequence[tuple[str, int, int]]) -> Path:
             env.sink = writer
             meta = {"operator": f"{tier}_operator_{1 + k % 2}", "tier": tier}
             env.reset(seed=seed, options={"episode_metadata": meta})
-            expert = SquareExpert(env.unwrapped.robosuite_env, sample_operator(tier, 100 + k), np.random.default_rng(seed))
+            robot_env = getattr(env.unwrapped, "robosuite_env")  # noqa: B009 - the DQ env exposes it, gym.Env does not
+            expert = SquareExpert(robot_env, sample_operator(tier, 100 + k), np.random.default_rng(seed))  # type: ignore[arg-type]
             done = False
             while not done:
                 _, _, term, trunc, _ = env.step(expert.act())

@@ -23,9 +23,9 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from benchmarks._common import machine  # noqa: E402
-from benchmarks.attempts import record_attempts  # noqa: E402
-from benchmarks.defects import DEFECTS, inject  # noqa: E402
+from benchmarks._common import machine
+from benchmarks.attempts import record_attempts
+from benchmarks.defects import DEFECTS, inject
 
 
 def _timed(fn):
@@ -53,7 +53,7 @@ def speed(mh: Path, work: Path) -> None:
         write_report(rep, out)
         return rep
 
-    import dq_datasets.views as views
+    from dq_datasets import views
 
     views._CACHE.clear()  # a cold start for both: the views cache would serve the baseline twice
     _, base_s = _timed(baseline)
@@ -139,7 +139,7 @@ def classifier(mh: Path, ph: Path, work: Path, n_failures: int) -> None:
     y = np.array([lab for _, lab in pairs])
     clf = train_classifier(pairs, holdout=0.3, seed=0)
     rep = clf.report
-    print(f"\n== success classifier (low-dim logistic regression) ==")
+    print("\n== success classifier (low-dim logistic regression) ==")
     print(f"recorded {n_failures} attempts with short horizons in {rec_s:.0f} s: "
           f"{int((np.array([lab for _, lab in neg]) == 0).sum())} failed, {int(sum(lab for _, lab in neg))} succeeded anyway")
     mh_failed = sum(1 for _, lab in pos if lab == 0)
@@ -154,7 +154,7 @@ def classifier(mh: Path, ph: Path, work: Path, n_failures: int) -> None:
 
 
 def main() -> None:
-    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    p = argparse.ArgumentParser(description=(__doc__ or "").splitlines()[0])
     p.add_argument("--mh", type=Path, default=Path("/work/data/square_mh.hdf5"))
     p.add_argument("--ph", type=Path, default=Path("/work/data/square_ph.hdf5"))
     p.add_argument("--failures", type=int, default=60, help="failed attempts to record for the classifier")

@@ -19,7 +19,7 @@ import pandas as pd
 from dq_datasets.metrics import MetricInputError, coverage_states, state_coverage
 from dq_datasets.metrics.diversity import OperatorDTW
 from dq_datasets.schema import EpisodeRecord
-from dq_quality.presets import Thresholds
+from dq_quality.presets import Thresholds, numeric
 
 __all__ = ["FINDINGS", "Advice", "SubsetCoverage", "advise", "subset_coverage"]
 
@@ -135,32 +135,40 @@ def advise(t: Thresholds, coverage: Sequence[SubsetCoverage], table: pd.DataFram
     return out
 
 
+def _cv(x: np.ndarray) -> float:
+    x = x[np.isfinite(x)]
+    return float(x.std() / x.mean()) if x.size and x.mean() else float("nan")
+
+
 def _bc_advice(t: Thresholds, table: pd.DataFrame, dtw: OperatorDTW | None, accepted: Sequence[str]) -> list[Advice]:
     a = t.algorithm
     out = []
-    sm = pd.to_numeric(table["smooth_action"], errors="coerce")
-    acc = sm[sm.index.isin(accepted)]
-    if sm.notna().any():
-        out.append(Advice(a, "info", "action smoothness",
-                          f"action smoothness (eq. 4, lower is smoother): whole set mean {sm.mean():.3g} "
-                          f"(CV {sm.std() / sm.mean():.2f}), accepted set {acc.mean():.3g}"
-                          if len(acc) else f"action smoothness (eq. 4): whole set mean {sm.mean():.3g}",
+    sm = numeric(table, "smooth_action")
+    acc = sm[np.isin(np.asarray(table.index), list(accepted)) & np.isfinite(sm)]
+    if np.isfinite(sm).any():
+        text = f"action smoothness (eq. 4, lower is smoother): whole set mean {np.nanmean(sm):.3g} (CV {_cv(sm):.2f})"
+        out.append(Advice(a, "info", "action smoothness", text + (f", accepted set {acc.mean():.3g}" if acc.size else ""),
                           FINDINGS["bc_consistency"]))
-    if "operator" in table.columns and table["operator"].notna().any():
-        per_op = sm.groupby(table["operator"].fillna("unknown")).mean()
-        if len(per_op) > 1:
-            spread = float(per_op.std(ddof=0) / per_op.mean()) if per_op.mean() else float("nan")
+    if "operator" in table.columns:
+        ops = np.asarray(table["operator"].fillna("unknown").astype(str))
+        names = sorted(set(ops.tolist()))
+        per_op = np.array([np.nanmean(sm[ops == o]) if np.isfinite(sm[ops == o]).any() else np.nan for o in names])
+        if len(names) > 1 and np.isfinite(per_op).any():
+            spread = _cv(per_op)
             out.append(Advice(a, "warn" if spread > 0.25 else "info", "operators",
-                              f"per-operator action smoothness spread (CV across operators) {spread:.2f}; "
-                              f"roughest operator {per_op.idxmax()}, smoothest {per_op.idxmin()}: mixed label styles "
-                              "make BC average modes", FINDINGS["bc_mixed_sources"]))
+                              f"per-operator action smoothness spread (CV across operators) {spread:.2f}; roughest "
+                              f"operator {names[int(np.nanargmax(per_op))]}, smoothest {names[int(np.nanargmin(per_op))]}: "
+                              "mixed label styles make BC average modes", FINDINGS["bc_mixed_sources"]))
     if dtw is not None:
-        w = dtw.per_operator["within"].astype(float)
-        spread = float(w.std(ddof=0) / w.mean()) if len(w) and w.mean() else float("nan")
+        within = np.asarray(dtw.per_operator["within"], dtype=float)
+        ops_dtw = [str(o) for o in dtw.per_operator.index]
+        between = (f", between {dtw.between_mean:.3g} (x{dtw.between_over_within:.2f})"
+                   if np.isfinite(dtw.between_mean) else " (one operator)")
+        worst = ops_dtw[int(np.nanargmax(within))] if np.isfinite(within).any() else "-"
         out.append(Advice(a, "warn" if dtw.between_over_within > 1.5 else "info", "DTW consistency",
-                          f"per-operator DTW (joint trajectories): within {dtw.within_mean:.3g}, between "
-                          f"{dtw.between_mean:.3g} (x{dtw.between_over_within:.2f}); spread of within-operator means "
-                          f"{spread:.2f}, least consistent operator {w.idxmax()}", FINDINGS["bc_consistency"]))
+                          f"per-operator DTW (joint trajectories): within {dtw.within_mean:.3g}{between}; spread of "
+                          f"within-operator means (CV) {_cv(within):.2f}, least consistent operator {worst}",
+                          FINDINGS["bc_consistency"]))
     else:
         out.append(Advice(a, "info", "DTW consistency", "per-operator DTW spread not computed (run with --dtw)",
                           FINDINGS["bc_consistency"]))

@@ -156,9 +156,9 @@ class LowDimSuccessClassifier:
     def to_json(self) -> str:
         return json.dumps({
             "format": "dq-success-classifier/1", "name": self.name, "features": list(FEATURES),
-            "goal_xy": self.goal_xy.tolist(), "scaler_mean": self.scaler.mean_.tolist(),
-            "scaler_scale": self.scaler.scale_.tolist(), "coef": self.model.coef_.tolist(),
-            "intercept": self.model.intercept_.tolist(),
+            "goal_xy": self.goal_xy.tolist(), "scaler_mean": np.asarray(self.scaler.mean_).tolist(),
+            "scaler_scale": np.asarray(self.scaler.scale_).tolist(), "coef": np.asarray(self.model.coef_).tolist(),
+            "intercept": np.asarray(self.model.intercept_).tolist(),
             "report": self.report.as_dict() if self.report else None,
         }, indent=2)
 
@@ -179,7 +179,7 @@ class LowDimSuccessClassifier:
             scaler = StandardScaler()
             scaler.mean_, scaler.scale_ = np.array(d["scaler_mean"]), np.array(d["scaler_scale"])
             scaler.var_ = scaler.scale_ ** 2
-            scaler.n_features_in_ = len(FEATURES)
+            scaler.n_features_in_ = len(FEATURES)  # pyright: ignore[reportAttributeAccessIssue]
             model = LogisticRegression()
             model.coef_, model.intercept_ = np.array(d["coef"]), np.array(d["intercept"])
             model.classes_ = np.array([0, 1])
@@ -196,9 +196,11 @@ def evaluate(clf: SuccessClassifier, features: Sequence[Mapping[str, object]], l
     p = clf.predict_proba(features)
     pred = (p >= 0.5).astype(int)
     cm = confusion_matrix(y, pred, labels=[0, 1])
+    zero = 0.0  # sklearn's documented value; its type hints list only "warn"
     return ClassifierReport(
         n_train, int(y.size), float(accuracy_score(y, pred)),
-        float(precision_score(y, pred, zero_division=0.0)), float(recall_score(y, pred, zero_division=0.0)),
+        float(precision_score(y, pred, zero_division=zero)),  # pyright: ignore[reportArgumentType]
+        float(recall_score(y, pred, zero_division=zero)),  # pyright: ignore[reportArgumentType]
         cm.astype(int).tolist(), int(np.count_nonzero(np.abs(p - 0.5) < margin)),
     )
 

@@ -39,7 +39,7 @@ from dq_quality.gates import (
     schema_gate,
     smoothness_gate,
 )
-from dq_quality.presets import Thresholds
+from dq_quality.presets import Thresholds, numeric
 from dq_quality.review import PASS_KEY, QUEUE_KEY, decisions, results_path
 
 __all__ = [
@@ -53,6 +53,7 @@ __all__ = [
     "labelled_features",
     "run_pipeline",
     "scan",
+    "success_labels",
 ]
 
 REJECT_KEY = "dq_rejected"
@@ -127,10 +128,8 @@ class PipelineResult:
     def dataset_checks(self) -> dict[str, Any]:
         """Dataset-level marks of the preset: success rate of the labelled episodes, demo count."""
         t = self.thresholds
-        label = pd.to_numeric(self.table["success"], errors="coerce")
-        if "failed_key" in self.table.columns:
-            label = label.where(~self.table["failed_key"].astype(bool), 0.0)
-        labelled = label.dropna()
+        label = success_labels(self.table)
+        labelled = label[np.isfinite(label)]
         rate = float(labelled.mean()) if len(labelled) else None
         n_acc = len(self.names("accepted"))
         return {"labelled": len(labelled), "success_rate": rate, "min_success_rate": t.min_success_rate,
@@ -142,6 +141,15 @@ class PipelineResult:
                 "counts": {s: len(self.names(s)) for s in ("accepted", "review", "rejected")},
                 "gates": self.gate_counts(), "rules": self.rule_counts(), "dataset_checks": self.dataset_checks(),
                 "corrupt": self.corrupt, "episodes": [v.as_dict() for v in self.verdicts]}
+
+
+def success_labels(table: pd.DataFrame) -> np.ndarray:
+    """Per-row success label: the simulator's (metrics ``success``), 0 for demos in filter key
+    ``failed``, NaN where unknown."""
+    label = numeric(table, "success")
+    if "failed_key" in table.columns:
+        label[np.asarray(table["failed_key"], dtype=bool)] = 0.0
+    return label
 
 
 def _stream(path: Path, names: list[str], t: Thresholds, features: Callable[[EpisodeRecord], Any] | None,

@@ -73,6 +73,11 @@ class Thresholds:
                 for f in dataclasses.fields(self)}
 
 
+def numeric(table: pd.DataFrame, column: str) -> np.ndarray:
+    """A table column as float64 (NaN where missing or not a number)."""
+    return np.asarray(pd.to_numeric(table[column], errors="coerce"), dtype=np.float64)
+
+
 _HINTS = typing.get_type_hints(Thresholds)
 _FIELDS = {f.name for f in dataclasses.fields(Thresholds)}
 
@@ -154,7 +159,7 @@ def load_thresholds(path: str | Path, preset: str | None = None, base: Threshold
 
 
 def _quantile(table: pd.DataFrame, column: str, q: float) -> float:
-    v = pd.to_numeric(table[column], errors="coerce").to_numpy(dtype=float)
+    v = numeric(table, column)
     v = v[np.isfinite(v)]
     if v.size < 3:
         raise InvalidArgument(f"calibrate: the reference set has {v.size} usable {column!r} values; need at least 3")

@@ -10,25 +10,36 @@ from __future__ import annotations
 import dataclasses
 import math
 import re
+from collections.abc import Callable
 from dataclasses import dataclass, field
-from datetime import datetime, timezone
+from datetime import UTC, datetime
 from pathlib import Path
-from typing import Any, Callable
+from typing import Any
 
 import numpy as np
 import pandas as pd
 
 from dq_datasets.hdf5 import RobomimicReader
-from dq_datasets.metrics import COLUMNS, dataset_metrics, episode_dtw_matrix, operator_dtw_summary
+from dq_datasets.metrics import (
+    COLUMNS,
+    dataset_metrics,
+    episode_dtw_matrix,
+    operator_dtw_summary,
+)
 from dq_datasets.metrics.diversity import OperatorDTW
 from dq_quality.advice import advise, subset_coverage
 from dq_quality.classifier import SuccessClassifier
-from dq_quality.pipeline import PipelineOptions, PipelineResult, run_pipeline
-from dq_quality.presets import Thresholds
+from dq_quality.pipeline import (
+    PipelineOptions,
+    PipelineResult,
+    run_pipeline,
+    success_labels,
+)
+from dq_quality.presets import Thresholds, numeric
 from dq_quality.review import PASS_KEY
 from dq_report import figures
 
-__all__ = ["ReportOptions", "Report", "build_report", "REPORT_SCHEMA", "jsonable"]
+__all__ = ["REPORT_SCHEMA", "Report", "ReportOptions", "build_report", "jsonable"]
 
 REPORT_SCHEMA = "dq-report/1"
 # Filter keys that are not proposed training subsets (splits, the pipeline's own outputs).
@@ -52,12 +63,12 @@ class Report:
 
 def jsonable(x: Any) -> Any:
     """Dataclasses, numpy and pandas values as JSON values (NaN/Inf -> null)."""
-    if dataclasses.is_dataclass(x) and not isinstance(x, type):
-        return {f.name: jsonable(getattr(x, f.name)) for f in dataclasses.fields(x)}
     if isinstance(x, pd.DataFrame):
         return {str(k): jsonable(v) for k, v in x.to_dict(orient="index").items()}
     if isinstance(x, pd.Series):
         return {str(k): jsonable(v) for k, v in x.to_dict().items()}
+    if dataclasses.is_dataclass(x) and not isinstance(x, type):
+        return {f.name: jsonable(getattr(x, f.name)) for f in dataclasses.fields(x)}
     if isinstance(x, dict):
         return {str(k): jsonable(v) for k, v in x.items()}
     if isinstance(x, (list, tuple, set)):
@@ -95,15 +106,18 @@ def _operators(table: pd.DataFrame, dtw: OperatorDTW | None) -> list[dict[str, A
     ops = table["operator"].fillna("unknown").astype(str)
     rows = []
     for op, t in table.groupby(ops, sort=True):
-        success = pd.to_numeric(t["success"], errors="coerce").where(~t["failed_key"], 0.0)
-        row = {"operator": op, "tier": str(t["tier"].iloc[0]) if "tier" in t.columns else None, "episodes": len(t),
-               "success_rate": float(success.mean()) if success.notna().any() else None,
-               "accepted": float((t["dq_status"] == "accepted").mean())}
+        success = success_labels(t)
+        known = success[np.isfinite(success)]
+        row: dict[str, Any] = {"operator": op, "tier": str(t["tier"].iloc[0]) if "tier" in t.columns else None,
+                               "episodes": len(t), "success_rate": float(known.mean()) if known.size else None,
+                               "accepted": float(np.mean(np.asarray(t["dq_status"]) == "accepted"))}
         for col in ("length", "rms_jerk", "eef_speed_cv", "smooth_action", "gripper_transitions"):
-            row[col] = float(pd.to_numeric(t[col], errors="coerce").mean())
+            v = numeric(t, col)
+            row[col] = float(np.nanmean(v)) if np.isfinite(v).any() else None
         if dtw is not None and op in dtw.per_operator.index:
-            row["dtw_within"] = float(dtw.per_operator.loc[op, "within"])
-            row["dtw_between"] = float(dtw.per_operator.loc[op, "between"])
+            k = [str(o) for o in dtw.per_operator.index].index(str(op))
+            row["dtw_within"] = float(np.asarray(dtw.per_operator["within"], dtype=float)[k])
+            row["dtw_between"] = float(np.asarray(dtw.per_operator["between"], dtype=float)[k])
         rows.append(row)
     return rows
 
@@ -138,7 +152,7 @@ def build_report(path: str | Path, options: ReportOptions, out: Path,
     queue = [v.as_dict() for v in result.verdicts if v.status == "review"]
     data: dict[str, Any] = {
         "schema": REPORT_SCHEMA,
-        "generated": datetime.now(timezone.utc).isoformat(timespec="seconds"),
+        "generated": datetime.now(UTC).isoformat(timespec="seconds"),
         "dataset": str(p), "mask": options.mask, "episodes": len(scan.names),
         "thresholds": t.as_dict(), "calibrated": "calibrated" in t.source,
         "counts": {s: len(result.names(s)) for s in ("accepted", "review", "rejected")},
@@ -165,7 +179,7 @@ def build_report(path: str | Path, options: ReportOptions, out: Path,
 def _figures(result: PipelineResult, dm: Any, dtw_mat: pd.DataFrame | None, eps: list, data: dict[str, Any]) -> dict[str, bytes]:
     table = result.table
     figs = {"gate_funnel": figures.gate_funnel(result.gate_counts()),
-            "length_histogram": figures.length_histogram(table["length"].to_numpy(), dm.lengths,
+            "length_histogram": figures.length_histogram(numeric(table, "length"), dm.lengths,
                                                          table["dq_status"].tolist())}
     if dm.starts is not None:
         figs["start_heatmap"] = figures.start_heatmap(dm.starts)

@@ -7,22 +7,31 @@ and :mod:`dq_quality`) and draws one figure; none computes a metric of its own.
 from __future__ import annotations
 
 import io
-from typing import Any, Mapping, Sequence
+from collections.abc import Mapping, Sequence
+from typing import Any
 
 import matplotlib
 
 matplotlib.use("Agg")  # headless; must precede pyplot
-import matplotlib.pyplot as plt  # noqa: E402
-import numpy as np  # noqa: E402
-import pandas as pd  # noqa: E402
-from matplotlib.patches import Rectangle  # noqa: E402
-from scipy.spatial.transform import Rotation  # noqa: E402
+import matplotlib.pyplot as plt
+import numpy as np
+import pandas as pd
+from matplotlib.patches import Rectangle
+from scipy.spatial.transform import Rotation
 
-from dq_datasets.metrics import SQUARE_WORKSPACE, plot_start_heatmap  # noqa: E402
-from dq_datasets.metrics.coverage import LengthDistribution, StartCoverage  # noqa: E402
+from dq_datasets.metrics import SQUARE_WORKSPACE, plot_start_heatmap
+from dq_datasets.metrics.coverage import LengthDistribution, StartCoverage
 
-__all__ = ["png", "gate_funnel", "length_histogram", "start_heatmap", "workspace", "dtw_heatmap",
-           "grasp_orientations", "subset_coverage"]
+__all__ = [
+    "dtw_heatmap",
+    "gate_funnel",
+    "grasp_orientations",
+    "length_histogram",
+    "png",
+    "start_heatmap",
+    "subset_coverage",
+    "workspace",
+]
 
 _COLORS = {"accepted": "#2a9d8f", "review": "#e9c46a", "rejected": "#e76f51"}
 
@@ -55,15 +64,15 @@ def gate_funnel(gates: Mapping[str, Mapping[str, Any]]) -> bytes:
     return png(fig)
 
 
-def length_histogram(lengths: Sequence[float], dist: LengthDistribution | None, status: Sequence[str]) -> bytes:
+def length_histogram(lengths: Sequence[float] | np.ndarray, dist: LengthDistribution | None, status: Sequence[str]) -> bytes:
     """Trajectory-length histogram by pipeline status, with the CV / bimodality result."""
     x = np.asarray(lengths, dtype=float)
     st = np.asarray(status)
     fig, ax = plt.subplots(figsize=(6, 3))
-    bins = np.histogram_bin_edges(x[np.isfinite(x)], bins=min(30, max(5, len(x) // 4))) if len(x) else 10
+    edges = np.histogram_bin_edges(x[np.isfinite(x)], bins=min(30, max(5, len(x) // 4))) if len(x) else np.arange(11.0)
     parts = [(x[st == s], s) for s in ("accepted", "review", "rejected") if np.any(st == s)]
     if parts:
-        ax.hist([p for p, _ in parts], bins=bins, stacked=True, color=[_COLORS[s] for _, s in parts],
+        ax.hist([p for p, _ in parts], bins=list(edges), stacked=True, color=[_COLORS[s] for _, s in parts],
                 label=[s for _, s in parts])
         ax.legend(fontsize=8)
     title = "trajectory length"

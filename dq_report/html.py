@@ -6,9 +6,10 @@ from __future__ import annotations
 import base64
 import json
 import os
+from collections.abc import Sequence
 from html import escape
 from pathlib import Path
-from typing import Any, Sequence
+from typing import Any
 
 from dq_report.build import Report
 
@@ -61,17 +62,17 @@ def render_html(report: Report) -> str:
     figs = report.figures
     checks = d["dataset_checks"]
     parts = [f"<h1>DQ dataset report: {escape(Path(d['dataset']).name)}</h1>",
-             f'<p class="muted">{escape(d["dataset"])}{" (filter key " + escape(d["mask"]) + ")" if d["mask"] else ""}'
-             f" &middot; {escape(d['generated'])} &middot; schema {escape(d['schema'])}</p>",
+             (f'<p class="muted">{escape(d["dataset"])}{" (filter key " + escape(d["mask"]) + ")" if d["mask"] else ""}'
+             f" &middot; {escape(d['generated'])} &middot; schema {escape(d['schema'])}</p>"),
              '<p class="kpi">' + "".join(f"<span><b>{d['counts'][k]}</b> {k}</span>" for k in ("accepted", "review", "rejected"))
              + f"<span><b>{d['episodes']}</b> episodes</span></p>",
-             f"<p>Thresholds: <b>{escape(t['source'])}</b> "
+             (f"<p>Thresholds: <b>{escape(t['source'])}</b> "
              f"({'sim-scale, calibrated' if d['calibrated'] else 'seed 000 real-robot marks, uncalibrated'}): "
              f"max RMS jerk {t['max_rms_jerk']:.3g} m/s&sup3;, max speed CV {t['max_speed_cv']:.3g}, joint speed "
-             f"&le; {t['max_joint_speed_frac']:.0%} of rated, duration {t['min_duration_s']:.3g}-{t['max_duration_s']:.3g} s.</p>",
-             f"<p>Dataset marks for <b>{escape(t['algorithm'])}</b>: success rate "
+             f"&le; {t['max_joint_speed_frac']:.0%} of rated, duration {t['min_duration_s']:.3g}-{t['max_duration_s']:.3g} s.</p>"),
+             (f"<p>Dataset marks for <b>{escape(t['algorithm'])}</b>: success rate "
              f"{_fmt(checks['success_rate'])} of {checks['labelled']} labelled (needs &gt; {checks['min_success_rate']:.0%}); "
-             f"{checks['accepted']} accepted demos (typical minimum {checks['min_demos']}).</p>",
+             f"{checks['accepted']} accepted demos (typical minimum {checks['min_demos']}).</p>"),
              "<h2>Gates</h2>", _img("gate_funnel", figs["gate_funnel"]) if "gate_funnel" in figs else "",
              _table([{"gate": g, **c} for g, c in d["gates"].items()], ["gate", "entered", "rejected", "rejection_rate", "review"]),
              _table([{"rule": k, "episodes": v} for k, v in d["rules"].items()], ["rule", "episodes"])]
