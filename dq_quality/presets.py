@@ -172,7 +172,7 @@ def calibrate(preset: Thresholds, reference: pd.DataFrame, *, quantile: float = 
     Seed 000 describes good demos by two marks: RMS jerk below 2 m/s^3 and speed CV below 0.6.
     Each mark is mapped onto the reference's ``quantile`` of that metric; when the reference
     exceeds the mark, the preset's limit is scaled by ``reference quantile / mark`` (so ``bc``'s
-    3 becomes ``1.5 x`` the reference's 95th percentile, ``diffusion``'s 5 becomes ``2.5 x``);
+    3 becomes ``1.5 x`` the reference quantile, ``diffusion``'s 5 ``2.5 x``);
     a mark the reference meets is kept. Duration bounds widen to half the reference's
     ``1 - quantile`` and twice its ``quantile`` duration when those lie outside. With a
     ``joint_limit_room_rad`` column (the pipeline's table), the joint-limit margin widens to
@@ -184,7 +184,7 @@ def calibrate(preset: Thresholds, reference: pd.DataFrame, *, quantile: float = 
     ...                   "duration_s": np.linspace(6, 12, 50)})
     >>> c = calibrate(load_preset("bc"), t)
     >>> round(c.max_rms_jerk, 3), c.max_speed_cv, c.min_duration_s, c.max_duration_s
-    (60.225, 0.6, 2.0, 25.0)
+    (59.55, 0.6, 2.0, 25.0)
     """
     if not 0.5 <= quantile < 1:
         raise InvalidArgument(f"quantile must be in [0.5, 1), got {quantile}")
