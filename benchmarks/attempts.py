@@ -26,28 +26,21 @@ def record_attempts(path: Path, plan: Sequence[tuple[str, int, int]]) -> Path:
     from dq_envs.operators import SquareExpert, sample_operator
     from dq_wrappers import RecordEpisodes
 
-    envs: dict[int, RecordEpisodes] = {}
-    writer = None
+    env = RecordEpisodes(gym.make("DQ/Square-v0", max_episode_steps=max(h for _, h, _ in plan)))
     try:
-        for k, (tier, horizon, seed) in enumerate(plan):
-            if horizon not in envs:
-                envs[horizon] = RecordEpisodes(gym.make("DQ/Square-v0", max_episode_steps=horizon))
-            env = envs[horizon]
-            if writer is None:
-                writer = RobomimicWriter(path, env.env_args)
+        with RobomimicWriter(path, env.env_args) as writer:
             env.sink = writer
-            meta = {"operator": f"{tier}_operator_{1 + k % 2}", "tier": tier}
-            env.reset(seed=seed, options={"episode_metadata": meta})
-            robot_env = getattr(env.unwrapped, "robosuite_env")  # noqa: B009 - the DQ env exposes it, gym.Env does not
-            expert = SquareExpert(robot_env, sample_operator(tier, 100 + k), np.random.default_rng(seed))  # type: ignore[arg-type]
-            done = False
-            while not done:
-                _, _, term, trunc, _ = env.step(expert.act())
-                done = term or trunc or expert.done
-            env.end_episode()
+            for k, (tier, horizon, seed) in enumerate(plan):
+                meta = {"operator": f"{tier}_operator_{1 + k % 2}", "tier": tier}
+                env.reset(seed=seed, options={"episode_metadata": meta})
+                robot_env = getattr(env.unwrapped, "robosuite_env")  # noqa: B009 - the DQ env has it, gym.Env does not
+                expert = SquareExpert(robot_env, sample_operator(tier, 100 + k), np.random.default_rng(seed))  # type: ignore[arg-type]
+                steps, done = 0, False
+                while not done:  # one env for every horizon: the attempt is cut after `horizon` steps
+                    _, _, term, trunc, _ = env.step(expert.act())
+                    steps += 1
+                    done = term or trunc or expert.done or steps >= horizon
+                env.end_episode()
     finally:
-        for env in envs.values():
-            env.close()
-        if writer is not None:
-            writer.close()
+        env.close()
     return path

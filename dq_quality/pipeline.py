@@ -152,6 +152,19 @@ def success_labels(table: pd.DataFrame) -> np.ndarray:
     return label
 
 
+_OPTIONAL = ("states", "executed_actions", "successes", "task_stages")
+
+
+def _read(r: RobomimicReader, demo: str) -> EpisodeRecord:
+    """One episode without ``next_obs``: the reader checks its structure (every array as long as
+    ``actions``) but its values, ``obs`` shifted by one step, are not read again (a third of
+    the reading time on square-mh)."""
+    opt = {f: r.array(demo, f) for f in _OPTIONAL if r.has(demo, f)}
+    return EpisodeRecord(obs={k: r.array(demo, f"obs/{k}") for k in r.obs_keys(demo)},
+                         actions=r.array(demo, "actions"), rewards=r.array(demo, "rewards"),
+                         dones=r.array(demo, "dones"), metadata=r.metadata(demo), **opt)
+
+
 def _stream(path: Path, names: list[str], t: Thresholds, features: Callable[[EpisodeRecord], Any] | None,
             corrupt: dict[str, str], side: dict[str, dict[str, Any]],
             progress: Callable[[str], None] | None) -> Iterator[tuple[str, EpisodeRecord]]:
@@ -161,7 +174,7 @@ def _stream(path: Path, names: list[str], t: Thresholds, features: Callable[[Epi
             if progress:
                 progress(name)
             try:
-                ep = r.episode(name)
+                ep = _read(r, name)
             except (DatasetError, OSError, KeyError) as exc:
                 corrupt[name] = str(exc)
                 continue

@@ -39,7 +39,7 @@ _COLORS = {"accepted": "#2a9d8f", "review": "#e9c46a", "rejected": "#e76f51"}
 def png(fig: Any) -> bytes:
     """The figure as PNG bytes (and closed)."""
     buf = io.BytesIO()
-    fig.savefig(buf, format="png", dpi=90, bbox_inches="tight")
+    fig.savefig(buf, format="png", dpi=80)
     plt.close(fig)
     return buf.getvalue()
 
@@ -49,7 +49,7 @@ def gate_funnel(gates: Mapping[str, Mapping[str, Any]]) -> bytes:
     names = list(gates)
     entered = [gates[g]["entered"] for g in names]
     passed = [gates[g]["passed"] for g in names]
-    fig, ax = plt.subplots(figsize=(7, 2.8))
+    fig, ax = plt.subplots(layout="constrained", figsize=(7, 2.8))
     y = np.arange(len(names))[::-1]
     ax.barh(y, entered, color="#d9d9d9", label="entered")
     ax.barh(y, passed, color=_COLORS["accepted"], label="passed")
@@ -68,7 +68,7 @@ def length_histogram(lengths: Sequence[float] | np.ndarray, dist: LengthDistribu
     """Trajectory-length histogram by pipeline status, with the CV / bimodality result."""
     x = np.asarray(lengths, dtype=float)
     st = np.asarray(status)
-    fig, ax = plt.subplots(figsize=(6, 3))
+    fig, ax = plt.subplots(layout="constrained", figsize=(6, 3))
     edges = np.histogram_bin_edges(x[np.isfinite(x)], bins=min(30, max(5, len(x) // 4))) if len(x) else np.arange(11.0)
     parts = [(x[st == s], s) for s in ("accepted", "review", "rejected") if np.any(st == s)]
     if parts:
@@ -85,7 +85,7 @@ def length_histogram(lengths: Sequence[float] | np.ndarray, dist: LengthDistribu
 
 def start_heatmap(cov: StartCoverage) -> bytes:
     """Object start positions over the placement grid (the metrics layer draws it)."""
-    fig, ax = plt.subplots(figsize=(4, 5))
+    fig, ax = plt.subplots(layout="constrained", figsize=(4, 5))
     plot_start_heatmap(cov, ax=ax)
     ax.title.set_fontsize(9)
     return png(fig)
@@ -112,7 +112,7 @@ def dtw_heatmap(matrix: pd.DataFrame, operators: Sequence[str]) -> bytes:
     ops = np.asarray([str(o) for o in operators])
     order = np.argsort(ops, kind="stable")
     m = matrix.to_numpy()[np.ix_(order, order)]
-    fig, ax = plt.subplots(figsize=(5.5, 4.8))
+    fig, ax = plt.subplots(layout="constrained", figsize=(5.5, 4.8))
     im = ax.imshow(m, cmap="magma_r", interpolation="nearest")
     fig.colorbar(im, ax=ax, label="DTW distance (joint positions)")
     sorted_ops = ops[order]
@@ -149,7 +149,7 @@ def grasp_orientations(quats_xyzw: np.ndarray) -> bytes:
 def subset_coverage(rows: Sequence[Mapping[str, Any]]) -> bytes:
     """State coverage (seed 001 eq. 2-3) of each proposed subset relative to the whole set."""
     subs = [r for r in rows if r["name"] != "all"]
-    fig, ax = plt.subplots(figsize=(7, 0.45 * max(3, len(subs)) + 1))
+    fig, ax = plt.subplots(layout="constrained", figsize=(7, 0.45 * max(3, len(subs)) + 1))
     y = np.arange(len(subs))[::-1]
     ax.barh(y + 0.2, [100 * r["pairwise_change"] for r in subs], height=0.4, color="#264653", label="D_pair (eq. 2)")
     ax.barh(y - 0.2, [100 * r["variance_change"] for r in subs], height=0.4, color="#e9c46a", label="Var (eq. 3)")
