@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import typer
 
-from dq_cli import collect, demo, inspect_, rollouts, study
+from dq_cli import collect, demo, inspect_, quality, report, rollouts, study
 from dq_cli.export import export_app
 from dq_cli.import_ import import_app
 
@@ -31,6 +31,9 @@ app.command("filter")(inspect_.filter_)
 app.command("study")(study.study)
 app.add_typer(export_app, name="export")
 app.add_typer(import_app, name="import")
+app.add_typer(quality.quality_app, name="quality")
+app.command("review")(quality.review)
+app.command("report")(report.report)
 
 
 if __name__ == "__main__":

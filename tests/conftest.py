@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import os
+import shutil
 import sys
 from pathlib import Path
 
@@ -26,3 +27,43 @@ def subprocess_env() -> dict[str, str]:
     env = dict(os.environ)
     env["PYTHONPATH"] = str(ROOT) + os.pathsep + env.get("PYTHONPATH", "")
     return env
+
+
+# ---- a small real Square set for the quality and report tests (tests/dq_quality, tests/dq_report):
+# scripted operators in the real simulator, recorded through RecordEpisodes -> RobomimicWriter.
+# Successes run to the expert's end; failures are real attempts cut by a short horizon (as
+# `dq collect --keep-failures` keeps them, with the demo attribute success=False).
+# (tier, horizon, reset seed): long horizons end in success, short ones are failed attempts.
+PLAN = [("better", 400, 0), ("okay", 400, 1), ("better", 400, 2), ("better", 400, 4),
+        ("okay", 70, 6), ("better", 90, 7), ("worse", 110, 8), ("better", 60, 10)]
+
+
+@pytest.fixture(scope="session")
+def recorded_set(tmp_path_factory) -> Path:
+    """The pristine recorded file (never written to: copy it with `fresh_copy`)."""
+    from benchmarks.attempts import record_attempts
+
+    return record_attempts(tmp_path_factory.mktemp("quality") / "square_small.hdf5", PLAN)
+
+
+@pytest.fixture
+def fresh_copy(recorded_set, tmp_path) -> Path:
+    dst = tmp_path / "square_small.hdf5"
+    shutil.copy(recorded_set, dst)
+    return dst
+
+
+@pytest.fixture(scope="session")
+def unlabelled_set(recorded_set, tmp_path_factory) -> Path:
+    """The recorded episodes without any success label (no successes array, no metadata), as a
+    real teleoperation log would have them."""
+    from dq_datasets.hdf5 import RobomimicReader, RobomimicWriter
+
+    dst = tmp_path_factory.mktemp("unlabelled") / "unlabelled.hdf5"
+    with RobomimicReader(recorded_set) as r, RobomimicWriter(dst, r.env_args) as w:
+        for d in r.demos():
+            ep = r.episode(d)
+            ep.successes, ep.task_stages = None, None
+            ep.metadata = {k: v for k, v in ep.metadata.items() if k not in ("success", "max_task_stage")}
+            w.add_episode(ep)
+    return dst
