@@ -5,6 +5,7 @@ from __future__ import annotations
 import typer
 
 from dq_cli import collect, demo, inspect_
+from dq_cli import train as train_cmd
 from dq_cli.export import export_app
 from dq_cli.import_ import import_app
 
@@ -26,6 +27,7 @@ app.command("collect")(collect.collect)
 app.command("info")(inspect_.info)
 app.command("metrics")(inspect_.metrics)
 app.command("filter")(inspect_.filter_)
+app.command("train")(train_cmd.train)
 app.add_typer(export_app, name="export")
 app.add_typer(import_app, name="import")
 

@@ -15,7 +15,7 @@ from dq_datasets.sequences import WindowIndex
 if TYPE_CHECKING:
     from dq_datasets.views import DatasetView
 
-__all__ = ["SequenceDataset"]
+__all__ = ["SequenceDataset", "WindowTensors"]
 
 
 def _to_torch(x: Any) -> Any:
@@ -63,3 +63,35 @@ def _first(item: dict[str, Any]) -> dict[str, Any]:
 
 def _pick(batch: dict[str, Any], j: int) -> dict[str, Any]:
     return {k: _pick(v, j) if isinstance(v, dict) else v[j] for k, v in batch.items()}
+
+
+class WindowTensors:
+    """Whole-batch window gathers on torch tensors, for trainers: the view's selected arrays are
+    concatenated once into one flat ``(frames, D)`` float32 observation tensor (``obs_keys`` in
+    order) and an action tensor, placed on ``device``; :meth:`gather` builds a batch of windows
+    with one index operation, without per-item ``__getitem__`` or collation.
+
+    Same windows as :class:`SequenceDataset` (edge padding, ``pad_mask``); no normalisation (a
+    model owns its statistics)."""
+
+    def __init__(self, index: WindowIndex, device: str | torch.device = "cpu") -> None:
+        self.keys = list(index.obs)
+        flat = np.concatenate([v.reshape(len(v), -1) for v in index.obs.values()], axis=1)
+        self.obs_dims = {k: int(np.prod(v.shape[1:])) for k, v in index.obs.items()}
+        self.obs = torch.as_tensor(flat, dtype=torch.float32, device=device)
+        self.actions = torch.as_tensor(index.actions, dtype=torch.float32, device=device)
+        self.starts = torch.as_tensor(index.starts, dtype=torch.long, device=device)
+        self.ep_first = torch.as_tensor(index.ep_first, dtype=torch.long, device=device)
+        self.ep_last = torch.as_tensor(index.ep_last, dtype=torch.long, device=device)
+        self.offsets = torch.arange(-(index.frame_stack - 1), index.seq_length, device=device)
+
+    def __len__(self) -> int:
+        return len(self.starts)
+
+    def gather(self, samples: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+        """``(obs (B, L, D), actions (B, L, A), pad_mask (B, L))`` for sample indices ``samples``."""
+        samples = samples.to(self.starts.device)
+        raw = self.starts[samples, None] + self.offsets[None, :]
+        lo, hi = self.ep_first[samples, None], self.ep_last[samples, None]
+        frames = torch.minimum(torch.maximum(raw, lo), hi)
+        return self.obs[frames], self.actions[frames], (raw >= lo) & (raw <= hi)

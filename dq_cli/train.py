@@ -1,0 +1,56 @@
+"""``dq train CONFIG DATASET``: train a policy on a dataset (or one of its filter keys)."""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Optional
+
+import typer
+from rich.console import Console
+
+
+def train(
+    config: str = typer.Argument(..., help="config TOML path or packaged name (bc_rnn_cpu, bc_rnn_full, "
+                                           "diffusion_cpu, diffusion_full, bc_mlp_cpu)"),
+    dataset: Path = typer.Argument(..., exists=True, dir_okay=False, help="robomimic HDF5 file"),
+    mask: Optional[str] = typer.Option(None, "--mask", help="train on this filter key (e.g. better)"),
+    seed: int = typer.Option(0, "--seed", help="training seed (weights, batches, noise)"),
+    out: Optional[Path] = typer.Option(None, "--out", help="run folder [runs/<config>_<mask>_seed<S>]"),
+    device: str = typer.Option("cpu", "--device", help="cpu | cuda | auto"),
+    epochs: Optional[int] = typer.Option(None, "--epochs", min=1, help="override the config's epochs"),
+    resume: bool = typer.Option(True, help="continue from the run folder's last checkpoint"),
+    threads: Optional[int] = typer.Option(None, "--threads", min=1,
+                                          help="torch CPU threads (1 on a busy machine: 2 threads that wait "
+                                               "on each other are many times slower)"),
+) -> None:
+    """Train BC-RNN, Diffusion Policy or BC-MLP on a view; writes checkpoints and log.jsonl."""
+    from dq_datasets import open_dataset
+    from dq_errors import DQError
+    from dq_policies.config import load_config
+    from dq_policies.train import train as run_training
+
+    console = Console()
+    try:
+        cfg = load_config(config)
+        if epochs is not None:
+            cfg = cfg.with_epochs(epochs)
+        view = open_dataset(dataset)
+        if mask:
+            view = view.mask(mask)
+        out = out or Path("runs") / f"{cfg.name or cfg.algo}_{mask or 'all'}_seed{seed}"
+        console.print(f"[bold]{cfg.name or cfg.algo}[/] on {dataset} ({len(view)} demos"
+                      f"{', mask ' + mask if mask else ''}), seed {seed} -> {out}")
+        if threads is not None:
+            import torch
+
+            torch.set_num_threads(threads)
+        result = run_training(view, cfg, seed=seed, out_dir=out, device=device, resume=resume,
+                              description=f"{dataset} mask={mask}" if mask else str(dataset))
+    except (DQError, KeyError) as exc:
+        console.print(f"[red]error:[/] {exc}")
+        raise typer.Exit(1) from exc
+    valid = f", valid loss {result.valid_loss:.4f}" if result.valid_loss is not None else ""
+    console.print(f"{result.epochs} epochs, {result.global_step} steps in {result.wall_s:.0f} s: "
+                  f"train loss {result.train_loss:.4f}{valid}")
+    console.print(f"checkpoint: {result.last_checkpoint}" + (f", best: {result.best_checkpoint}"
+                                                             if result.best_checkpoint else ""))
