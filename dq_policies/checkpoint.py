@@ -86,17 +86,19 @@ def _header(path: Path) -> dict[str, Any]:
         raise CheckpointError(path, "file", "no such file")
     size = path.stat().st_size
     with open(path, "rb") as f:
-        head = f.read(8)
-        if head[:1] == b"\x80":
-            raise CheckpointError(path, "format", "a Python pickle (torch.save?); refused, nothing was unpickled")
-        if head[:2] == b"PK":
-            raise CheckpointError(path, "format", "a zip archive (torch.save); refused, nothing was unpickled")
-        if len(head) < 8:
-            raise CheckpointError(path, "header", f"truncated: {size} bytes, no safetensors header")
-        n = int.from_bytes(head, "little")
-        if n > min(MAX_HEADER, size - 8):
-            what = "truncated" if n <= MAX_HEADER else "not a safetensors file"
-            raise CheckpointError(path, "header", f"{what}: header of {n} bytes in a {size}-byte file")
+        head = f.read(9)
+        n = int.from_bytes(head[:8], "little") if len(head) >= 8 else -1
+        if not (0 < n <= min(MAX_HEADER, size - 8) and head[8:9] == b"{"):
+            if head[:1] == b"\x80" and head[1:2] in (b"\x02", b"\x03", b"\x04", b"\x05"):
+                raise CheckpointError(path, "format", "a Python pickle (torch.save?); refused, nothing was unpickled")
+            if head[:4] == b"PK\x03\x04":
+                raise CheckpointError(path, "format", "a zip archive (torch.save); refused, nothing was unpickled")
+            if len(head) < 9:
+                raise CheckpointError(path, "header", f"truncated: {size} bytes, no safetensors header")
+            if head[8:9] == b"{" and n <= MAX_HEADER:
+                raise CheckpointError(path, "header", f"truncated: header of {n} bytes in a {size}-byte file")
+            raise CheckpointError(path, "format", "not a safetensors file (no JSON header)")
+        f.seek(8)
         raw = f.read(n)
     try:
         header = json.loads(raw.decode("utf-8"))

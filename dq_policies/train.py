@@ -271,8 +271,10 @@ def train(view: DatasetView, config: PolicyConfig, *, seed: int, out_dir: str | 
                    "valid_loss": run.valid_loss, "lr": run.optimizer.param_groups[0]["lr"],
                    "epoch_s": dt, "wall_s": run.elapsed, "steps_per_s": t.steps_per_epoch / dt}
             bar.update(task, loss=f"{run.train_loss:.4f}")
+            ckpt = run.save(snapshot=snapshot)
+            _append(log, rec)
+            history.append(rec)
             if evaluate:
-                ckpt = run.save(snapshot=True)
                 result = dict(evaluator(load_checkpoint_policy(ckpt, dev), epoch))  # type: ignore[misc]
                 if "success_rate" not in result:
                     raise InvalidArgument(f"the evaluator returned {sorted(result)}; it must return 'success_rate'")
@@ -282,13 +284,8 @@ def train(view: DatasetView, config: PolicyConfig, *, seed: int, out_dir: str | 
                     shutil.copyfile(ckpt, out / "best.tmp")
                     os.replace(out / "best.tmp", out / "best.safetensors")
                 run.save(snapshot=False)  # the best so far travels with the resumable state
-                _append(log, rec)
                 _append(log, ev)
-                history += [rec, ev]
-            else:
-                run.save(snapshot=snapshot)
-                _append(log, rec)
-                history.append(rec)
+                history.append(ev)
     best = out / "best.safetensors"
     return TrainResult(out, out / "last.safetensors", best if best.is_file() else None, run.epoch, run.step,
                        run.train_loss, run.valid_loss, run.best, run.elapsed, log, history)

@@ -45,7 +45,7 @@ def tiny_config(algo: str, epochs: int = 2, **train) -> PolicyConfig:
     """Configs small enough for seconds-long tests."""
     model = {"bc_rnn": {"rnn_hidden": 16, "gmm_modes": 2},
              "bc_mlp": {"hidden": [16]},
-             "diffusion": {"down_dims": [8, 16], "prediction_horizon": 8, "action_horizon": 4,
+             "diffusion": {"down_dims": [16, 32], "prediction_horizon": 8, "action_horizon": 4,
                            "step_embed_dim": 16, "inference_steps": 4, "train_steps": 20}}[algo]
     opts = {"epochs": epochs, "steps_per_epoch": 3, "batch_size": 4, "valid_batches": 2, "checkpoint_every": 0,
             **train}

@@ -101,16 +101,22 @@ def test_same_seed_same_weights_and_round_trip(small_file, tmp_path, algo):
 def test_resume_matches_uninterrupted_run(small_file, tmp_path, algo):
     view = open_dataset(small_file)
     extra = {"lr_schedule": "cosine", "warmup_steps": 2} if algo == "diffusion" else {}
-    full = train(view, tiny_config(algo, epochs=4, **extra), seed=1, out_dir=tmp_path / "full", progress=False)
-    train(view, tiny_config(algo, epochs=2, **extra), seed=1, out_dir=tmp_path / "part", progress=False)
-    resumed = train(view, tiny_config(algo, epochs=4, **extra), seed=1, out_dir=tmp_path / "part", progress=False)
+    cfg = tiny_config(algo, epochs=4, eval_every=2, **extra)
+    full = train(view, cfg, seed=1, out_dir=tmp_path / "full", progress=False)
+
+    def crash(policy, epoch):  # the run dies after epoch 2's checkpoint is written
+        raise KeyboardInterrupt
+
+    with pytest.raises(KeyboardInterrupt):
+        train(view, cfg, seed=1, out_dir=tmp_path / "part", progress=False, evaluator=crash)
+    resumed = train(view, cfg, seed=1, out_dir=tmp_path / "part", progress=False)
     assert resumed.epochs == 4 and resumed.global_step == full.global_step
     wf, wr = _weights(full.last_checkpoint), _weights(resumed.last_checkpoint)
     assert all(torch.equal(wf[k], wr[k]) for k in wf)
     epochs = [r["epoch"] for r in map(json.loads, resumed.log.read_text().splitlines()) if r["event"] == "epoch"]
     assert epochs == [1, 2, 3, 4]
     with pytest.raises(Exception, match="another config or seed"):
-        train(view, tiny_config(algo, epochs=4, **extra), seed=2, out_dir=tmp_path / "part", progress=False)
+        train(view, cfg, seed=2, out_dir=tmp_path / "part", progress=False)
 
 
 def test_validation_from_valid_key_and_split(small_file, tmp_path):
