@@ -3,25 +3,25 @@
 from __future__ import annotations
 
 from pathlib import Path
-from typing import Optional
+from typing import Annotated
 
 import typer
 from rich.console import Console
 
 
 def train(
-    config: str = typer.Argument(..., help="config TOML path or packaged name (bc_rnn_cpu, bc_rnn_full, "
-                                           "diffusion_cpu, diffusion_full, bc_mlp_cpu)"),
-    dataset: Path = typer.Argument(..., exists=True, dir_okay=False, help="robomimic HDF5 file"),
-    mask: Optional[str] = typer.Option(None, "--mask", help="train on this filter key (e.g. better)"),
-    seed: int = typer.Option(0, "--seed", help="training seed (weights, batches, noise)"),
-    out: Optional[Path] = typer.Option(None, "--out", help="run folder [runs/<config>_<mask>_seed<S>]"),
-    device: str = typer.Option("cpu", "--device", help="cpu | cuda | auto"),
-    epochs: Optional[int] = typer.Option(None, "--epochs", min=1, help="override the config's epochs"),
-    resume: bool = typer.Option(True, help="continue from the run folder's last checkpoint"),
-    threads: Optional[int] = typer.Option(None, "--threads", min=1,
-                                          help="torch CPU threads (1 on a busy machine: 2 threads that wait "
-                                               "on each other are many times slower)"),
+    config: Annotated[str, typer.Argument(help="config TOML path or packaged name (bc_rnn_cpu, bc_rnn_full, "
+                                               "diffusion_cpu, diffusion_full, bc_mlp_cpu)")],
+    dataset: Annotated[Path, typer.Argument(exists=True, dir_okay=False, help="robomimic HDF5 file")],
+    mask: Annotated[str | None, typer.Option("--mask", help="train on this filter key (e.g. better)")] = None,
+    seed: Annotated[int, typer.Option("--seed", help="training seed (weights, batches, noise)")] = 0,
+    out: Annotated[Path | None, typer.Option("--out", help="run folder [runs/<config>_<mask>_seed<S>]")] = None,
+    device: Annotated[str, typer.Option("--device", help="cpu | cuda | auto")] = "cpu",
+    epochs: Annotated[int | None, typer.Option("--epochs", min=1, help="override the config's epochs")] = None,
+    resume: Annotated[bool, typer.Option(help="continue from the run folder's last checkpoint")] = True,
+    threads: Annotated[int | None, typer.Option("--threads", min=1,
+                                                help="torch CPU threads (1 on a busy machine: 2 threads that "
+                                                     "wait on each other are many times slower)")] = None,
 ) -> None:
     """Train BC-RNN, Diffusion Policy or BC-MLP on a view; writes checkpoints and log.jsonl."""
     from dq_datasets import open_dataset

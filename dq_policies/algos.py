@@ -20,7 +20,9 @@ def _model_class(cfg: PolicyConfig) -> type[PolicyModel]:
 
         return BCMLP
     assert isinstance(cfg.model, DiffusionModel)  # config_from_dict admits no other model
-    from dq_policies.diffusion.policy import DiffusionPolicy  # imports diffusers: only when asked for
+    from dq_policies.diffusion.policy import (
+        DiffusionPolicy,  # imports diffusers: only when asked for
+    )
 
     return DiffusionPolicy
 

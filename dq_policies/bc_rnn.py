@@ -69,7 +69,10 @@ def _sample(dist: MixtureSameFamily, generator: torch.Generator) -> torch.Tensor
     probs = dist.mixture_distribution.probs                       # (n, K)
     u = torch.rand(probs.shape[:-1] + (1,), generator=generator, device=probs.device)
     mode = torch.searchsorted(probs.cumsum(-1), u).clamp(max=probs.shape[-1] - 1)  # (n, 1)
-    normal = dist.component_distribution.base_dist
+    comp = dist.component_distribution
+    normal = comp.base_dist if isinstance(comp, Independent) else comp
+    if not isinstance(normal, Normal):  # pragma: no cover - distribution() builds Independent(Normal)
+        raise TypeError(f"expected Gaussian mixture components, got {type(normal).__name__}")
     idx = mode[..., None].expand(*mode.shape, normal.loc.shape[-1])
     loc = normal.loc.gather(-2, idx).squeeze(-2)
     scale = normal.scale.gather(-2, idx).squeeze(-2)

@@ -18,7 +18,7 @@ import tomllib
 import typing
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, Literal, Union
+from typing import Any, Literal
 
 from dq_policies.protocol import PolicyError
 
@@ -99,7 +99,7 @@ class DiffusionModel:
     ema_max_decay: float = 0.9999
 
 
-ModelConfig = Union[BCRNNModel, BCMLPModel, DiffusionModel]
+ModelConfig = BCRNNModel | BCMLPModel | DiffusionModel
 MODEL_CLASSES: dict[str, type] = {"bc_rnn": BCRNNModel, "bc_mlp": BCMLPModel, "diffusion": DiffusionModel}
 
 
@@ -139,7 +139,7 @@ def _check_value(value: Any, tp: Any, where: str) -> Any:
     if tp in (int, str, bool):
         if not isinstance(value, tp) or (tp is int and isinstance(value, bool)):
             raise ConfigError(f"{where}: must be {tp.__name__}, got {type(value).__name__} {value!r}")
-        if tp is int and value < 0:
+        if isinstance(value, int) and not isinstance(value, bool) and value < 0:
             raise ConfigError(f"{where}: must be >= 0, got {value}")
         return value
     raise ConfigError(f"{where}: unsupported type {tp}")  # pragma: no cover - a bug in this module

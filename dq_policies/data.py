@@ -49,7 +49,7 @@ def split_validation(view: DatasetView, cfg: PolicyConfig, seed: int) -> tuple[D
     if len(view) < 2:
         raise InsufficientData(f"{view!r}: a validation split needs at least 2 demos, the view has {len(view)}; "
                                "set [train] validate = false or add a 'valid' filter key")
-    n_valid = max(1, int(round(cfg.train.valid_fraction * len(view))))
+    n_valid = max(1, round(cfg.train.valid_fraction * len(view)))
     train, valid = view.split([1 - n_valid / len(view), n_valid / len(view)], seed=seed)
     return train, valid, f"seeded split {n_valid}/{len(view)} (seed {seed})"
 
@@ -106,7 +106,7 @@ def prepare_data(view: DatasetView, cfg: PolicyConfig, seed: int, device: Any,
         "train_demos": train_view.names,
         "valid_demos": valid_view.names if valid_view is not None else [],
         "validation": how,
-        "train_frames": int(len(tr.actions)),
+        "train_frames": len(tr.actions),
         "content_sha256": _digest(tr, train_view.names),
     }
     return TrainingData(WindowTensors(tr, device), WindowTensors(va, device) if va is not None else None,

@@ -28,20 +28,31 @@ import json
 import os
 import shutil
 import time
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from importlib import metadata as importlib_metadata
 from pathlib import Path
-from typing import Any, Callable, Literal
+from typing import Any, Literal
 
 import numpy as np
 import torch
-from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeRemainingColumn
+from rich.progress import (
+    BarColumn,
+    MofNCompleteColumn,
+    Progress,
+    TextColumn,
+    TimeRemainingColumn,
+)
 
 from dq_datasets.views import DatasetView
 from dq_errors import InvalidArgument
 from dq_policies.algos import build_model, make_optimizer
 from dq_policies.base import BatchWindows, PolicyModel
-from dq_policies.checkpoint import CheckpointError, load_checkpoint_policy, save_checkpoint
+from dq_policies.checkpoint import (
+    CheckpointError,
+    load_checkpoint_policy,
+    save_checkpoint,
+)
 from dq_policies.config import PolicyConfig, config_from_dict
 from dq_policies.data import TrainingData, prepare_data
 from dq_policies.diffusion.ema import EMA

@@ -18,7 +18,8 @@ from collections import deque
 
 import torch
 import torch.nn.functional as F
-from diffusers import DDIMScheduler, DDPMScheduler
+from diffusers.schedulers.scheduling_ddim import DDIMScheduler
+from diffusers.schedulers.scheduling_ddpm import DDPMScheduler
 
 from dq_policies.base import Actor, BatchWindows, NormStats, PolicyModel
 from dq_policies.config import DiffusionModel

@@ -11,6 +11,7 @@ each level but the last; the decoder mirrors it with skip connections.
 
 from __future__ import annotations
 
+import itertools
 import math
 
 import torch
@@ -61,7 +62,7 @@ class ConditionalUnet1D(nn.Module):
             nn.Linear(4 * step_embed_dim, step_embed_dim))
         c = step_embed_dim + cond_dim
         dims = [action_dim, *down_dims]
-        levels = list(zip(dims[:-1], dims[1:]))
+        levels = list(itertools.pairwise(dims))
 
         def block(a: int, b: int) -> FiLMResidualBlock:
             return FiLMResidualBlock(a, b, c, kernel_size, n_groups)
