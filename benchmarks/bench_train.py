@@ -69,6 +69,14 @@ def ours_loading(view, batches: int) -> dict[str, float]:
     for _ in range(batches):
         n += next(it)["actions"].shape[0]
     out["torch_dataset_dataloader"] = n / (time.perf_counter() - t)
+    from torch.utils.data import BatchSampler, RandomSampler
+
+    batched = DataLoader(ds, sampler=BatchSampler(RandomSampler(ds), 100, drop_last=True), batch_size=None)
+    it = iter(batched)
+    t, n = time.perf_counter(), 0
+    for _ in range(batches):
+        n += next(it)["actions"].shape[0]
+    out["torch_dataset_batch_sampler"] = n / (time.perf_counter() - t)
     wt = WindowTensors(WindowIndex.build(view, KEYS, 10, 1))
     g = torch.Generator().manual_seed(0)
     t = time.perf_counter()
@@ -118,6 +126,8 @@ def main() -> None:
           f"  (build {rm['dataset_build_s']:.1f} s)")
     print(f"  view.torch_dataset + DataLoader:                             {loading['torch_dataset_dataloader']:10,.0f}"
           f"  ratio {loading['torch_dataset_dataloader'] / base:5.2f}x  (build {loading['torch_dataset_build_s']:.1f} s)")
+    print(f"  view.torch_dataset + DataLoader(BatchSampler, batch_size=None): {loading['torch_dataset_batch_sampler']:7,.0f}"
+          f"  ratio {loading['torch_dataset_batch_sampler'] / base:5.2f}x  (one gather per batch)")
     print(f"  WindowTensors.gather (the trainer's path):                   {loading['window_tensors_gather']:10,.0f}"
           f"  ratio {loading['window_tensors_gather'] / base:5.2f}x")
 

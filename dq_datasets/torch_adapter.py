@@ -40,7 +40,15 @@ class SequenceDataset(Dataset):
     def __len__(self) -> int:
         return len(self.index)
 
-    def __getitem__(self, i: int) -> dict[str, Any]:
+    def __getitem__(self, i: Any) -> dict[str, Any]:
+        """One sample; or, for a list / array of indices, the whole batch as ``(B, L, ...)``
+        tensors in one gather (``DataLoader(ds, sampler=BatchSampler(...), batch_size=None)``
+        then skips per-item collation)."""
+        if not isinstance(i, (int, np.integer)):
+            idx = np.asarray(i, dtype=np.int64)
+            if idx.ndim != 1 or (len(idx) and (idx.min() < -len(self) or idx.max() >= len(self))):
+                raise IndexError(f"indices must be 1-D within [-{len(self)}, {len(self)}), got shape {idx.shape}")
+            return _to_torch(self.index.gather(idx % len(self)))
         if not -len(self) <= i < len(self):
             raise IndexError(f"index {i} out of range for {len(self)} samples")
         item = self.index.gather(np.array([i % len(self)]))
@@ -77,7 +85,7 @@ class WindowTensors:
     model owns its statistics)."""
 
     def __init__(self, index: WindowIndex, device: str | torch.device = "cpu") -> None:
-        self.keys = list(index.obs)
+        self.keys = list(index.obs)  # the flat observation columns follow this order
         flat = np.concatenate([v.reshape(len(v), -1) for v in index.obs.values()], axis=1)
         self.obs_dims = {k: int(np.prod(v.shape[1:])) for k, v in index.obs.items()}
         self.obs = torch.as_tensor(flat, dtype=torch.float32, device=device)

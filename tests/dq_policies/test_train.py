@@ -170,3 +170,17 @@ def test_evaluator_keeps_the_best_checkpoint(small_file, tmp_path):
     evals = [json.loads(line) for line in r.log.read_text().splitlines() if '"eval"' in line]
     assert [e["success_rate"] for e in evals] == [0.2, 0.6, 0.6, 0.4]
     assert (tmp_path / "e" / "epoch_0003.safetensors").is_file()
+
+
+def test_torch_dataset_whole_batch_index_matches_items(small_file):
+    from torch.utils.data import BatchSampler, DataLoader, SequentialSampler
+
+    ds = open_dataset(small_file).torch_dataset(["robot0_eef_pos", "object"], seq_length=5)
+    batch = ds[[0, 7, 3]]
+    assert batch["obs"]["object"].shape == (3, 5, 14)
+    assert torch.equal(batch["actions"][1], ds[7]["actions"]) and torch.equal(batch["pad_mask"][2], ds[3]["pad_mask"])
+    loader = DataLoader(ds, sampler=BatchSampler(SequentialSampler(ds), 4, drop_last=False), batch_size=None)
+    first = next(iter(loader))
+    assert torch.equal(first["obs"]["robot0_eef_pos"], torch.stack([ds[i]["obs"]["robot0_eef_pos"] for i in range(4)]))
+    with pytest.raises(IndexError):
+        ds[[0, len(ds)]]
