@@ -33,8 +33,9 @@ def steps_per_s(algo: str, model: dict, batch: int, steps: int) -> tuple[float, 
     b = BatchWindows(torch.randn(batch, length, 23), torch.rand(batch, length, 7) * 2 - 1,
                      torch.ones(batch, length, dtype=torch.bool))
     g = torch.Generator().manual_seed(0)
+    t = time.perf_counter()
     for i in range(steps + 3):
-        if i == 3:
+        if i == 3:  # after 3 warm-up steps
             t = time.perf_counter()
         loss = m.loss(b, g)
         opt.zero_grad()
