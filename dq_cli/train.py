@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 from pathlib import Path
 from typing import Annotated
 
@@ -22,6 +23,15 @@ def train(
     threads: Annotated[int | None, typer.Option("--threads", min=1,
                                                 help="torch CPU threads (1 on a busy machine: 2 threads that "
                                                      "wait on each other are many times slower)")] = None,
+    evaluate: Annotated[bool, typer.Option("--eval/--no-eval",
+                                           help="roll out snapshots during training (the config's eval_every / "
+                                                "eval_episodes) and keep the best by success")] = True,
+    eval_every: Annotated[int | None, typer.Option("--eval-every", min=0,
+                                                   help="override the config's epochs between evaluations (0: never)")] = None,
+    eval_episodes: Annotated[int | None, typer.Option("--eval-episodes", min=1,
+                                                      help="override the config's rollouts per evaluation")] = None,
+    eval_seed: Annotated[int, typer.Option("--eval-seed", help="seed of the training-time evaluation episodes; keep it "
+                                                               "apart from the final `dq evaluate --seed`")] = 1000,
 ) -> None:
     """Train BC-RNN, Diffusion Policy or BC-MLP on a view; writes checkpoints and log.jsonl."""
     from dq_datasets import open_dataset
@@ -34,6 +44,11 @@ def train(
         cfg = load_config(config)
         if epochs is not None:
             cfg = cfg.with_epochs(epochs)
+        if eval_every is not None or eval_episodes is not None:
+            cfg = dataclasses.replace(cfg, train=dataclasses.replace(
+                cfg.train,
+                eval_every=cfg.train.eval_every if eval_every is None else eval_every,
+                eval_episodes=cfg.train.eval_episodes if eval_episodes is None else eval_episodes))
         view = open_dataset(dataset)
         if mask:
             view = view.mask(mask)
@@ -44,7 +59,14 @@ def train(
             import torch
 
             torch.set_num_threads(threads)
-        result = run_training(view, cfg, seed=seed, out_dir=out, device=device, resume=resume,
+        evaluator = None
+        if evaluate and cfg.train.eval_every > 0:
+            # The one rollout engine: the same episodes at every evaluation, the env rebuilt from the
+            # training set's env_args (carried by the checkpoint).
+            from dq_rollouts import make_evaluator
+
+            evaluator = make_evaluator(cfg.train.eval_episodes, seed=eval_seed)
+        result = run_training(view, cfg, seed=seed, out_dir=out, device=device, resume=resume, evaluator=evaluator,
                               description=f"{dataset} mask={mask}" if mask else str(dataset))
     except (DQError, KeyError) as exc:
         console.print(f"[red]error:[/] {exc}")

@@ -28,3 +28,35 @@ def test_dq_train_on_a_mask(tmp_path):
     assert again.exit_code == 0 and "2 epochs" in again.output
     bad = CliRunner().invoke(app, ["train", "no_such_config", str(data)])
     assert bad.exit_code == 1 and "no_such_config" in bad.output
+
+
+def test_dq_train_evaluates_with_the_rollout_engine(tmp_path):
+    """``--eval-every`` rolls out snapshots in the env rebuilt from the file's env_args (the one
+    rollout engine) and keeps the best; ``--no-eval`` trains without rollouts."""
+    import gymnasium as gym
+
+    import dq_envs  # noqa: F401
+
+    env = gym.make("DQ/Square-v0")
+    env_args = env.unwrapped.env_metadata()  # type: ignore[attr-defined]
+    env.close()
+    data = make_file(tmp_path / "d.hdf5", [24, 30, 36, 40], env_args=env_args)
+    cfg = tmp_path / "tiny.toml"
+    cfg.write_text('algo = "bc_mlp"\n[train]\nepochs = 2\nsteps_per_epoch = 2\nbatch_size = 4\n'
+                   'validate = false\n[model]\nhidden = [8]\n')
+    out = tmp_path / "run"
+    r = CliRunner().invoke(app, ["train", str(cfg), str(data), "--out", str(out), "--threads", "1",
+                                 "--eval-every", "2", "--eval-episodes", "1", "--eval-seed", "5"])
+    assert r.exit_code == 0, r.output
+    evals = [json.loads(x) for x in (out / "log.jsonl").read_text().splitlines()]
+    evals = [x for x in evals if x["event"] == "eval"]
+    assert [x["epoch"] for x in evals] == [2]
+    result = evals[0]["result"] if "result" in evals[0] else evals[0]
+    assert result["env_id"] == "DQ/Square-v0" and len(result["episodes"]) == 1
+    assert 0.0 <= result["success_rate"] <= 1.0 and result["episodes"][0]["steps"] > 0
+    assert (out / "best.safetensors").is_file()
+    out2 = tmp_path / "run2"
+    r2 = CliRunner().invoke(app, ["train", str(cfg), str(data), "--out", str(out2), "--threads", "1",
+                                  "--eval-every", "1", "--no-eval"])
+    assert r2.exit_code == 0, r2.output
+    assert not [x for x in (out2 / "log.jsonl").read_text().splitlines() if '"eval"' in x]

@@ -31,9 +31,10 @@ def episode(rng: np.random.Generator, n: int) -> EpisodeRecord:
                          metadata={"operator": "better_operator_1", "tier": "better", "success": True})
 
 
-def make_file(path: Path, lengths: list[int], masks: dict[str, list[str]] | None = None, seed: int = 0) -> Path:
+def make_file(path: Path, lengths: list[int], masks: dict[str, list[str]] | None = None, seed: int = 0,
+              env_args: dict | None = None) -> Path:
     rng = np.random.default_rng(seed)
-    with RobomimicWriter(path, ENV_ARGS) as w:
+    with RobomimicWriter(path, env_args or ENV_ARGS) as w:
         for n in lengths:
             w.add_episode(episode(rng, n))
         for k, names in (masks or {}).items():
