@@ -18,7 +18,7 @@ from typing import Any, Protocol, runtime_checkable
 
 import numpy as np
 
-from dq_errors import DQError
+from dq_errors import DQError, InvalidArgument, NotFound, UnreadableInput
 
 __all__ = [
     "EpisodeRecord",
@@ -28,6 +28,12 @@ __all__ = [
     "InvalidEpisodeError",
     "DatasetLockedError",
     "MissingFieldError",
+    "DemoNotFoundError",
+    "FilterKeyNotFoundError",
+    "DatasetFileNotFoundError",
+    "DatasetClosedError",
+    "ForeignStorageError",
+    "InvalidArgument",
 ]
 
 
@@ -35,8 +41,10 @@ class DatasetError(DQError):
     """Base class of every error the dataset layer raises (under the project root ``DQError``)."""
 
 
-class MalformedDatasetError(DatasetError):
-    """A file does not follow the layout it claims; the message names file, demo and field."""
+class MalformedDatasetError(DatasetError, UnreadableInput):
+    """A file does not follow the layout it claims; the message names file, demo and field.
+
+    Also an :class:`~dq_errors.UnreadableInput` (the CLI exits 2 on it)."""
 
     def __init__(
         self,
@@ -73,7 +81,34 @@ class DatasetLockedError(DatasetError):
     """The file is open for writing by another process."""
 
 
-class MissingFieldError(DatasetError, LookupError):
+class DemoNotFoundError(DatasetError, NotFound, KeyError):
+    """A demo name that is not a finished demo of the file (also a ``KeyError``, as it was)."""
+
+    def __str__(self) -> str:  # KeyError would quote the message
+        return str(self.args[0]) if self.args else ""
+
+
+class FilterKeyNotFoundError(DatasetError, NotFound, KeyError):
+    """A filter key (``mask/<name>``) or view column that does not exist (also a ``KeyError``)."""
+
+    def __str__(self) -> str:
+        return str(self.args[0]) if self.args else ""
+
+
+class DatasetFileNotFoundError(DatasetError, UnreadableInput, FileNotFoundError):
+    """The dataset file or folder does not exist (also a ``FileNotFoundError``, as it was)."""
+
+
+class DatasetClosedError(DatasetError, ValueError):
+    """A reader or writer used after ``close()`` (also a ``ValueError``, as the reader's was)."""
+
+
+class ForeignStorageError(MalformedDatasetError):
+    """The file points outside itself (external link, external raw storage, virtual dataset, a
+    symlink out of a LeRobot folder) and the caller did not allow it."""
+
+
+class MissingFieldError(DatasetError, NotFound):
     """A well-formed file lacks an optional part an operation needs (e.g. ``states``, ``next_obs``).
 
     Unlike :class:`MalformedDatasetError` the file is valid; the message names file, demo and field.
@@ -121,8 +156,13 @@ class EpisodeRecord:
 
 @runtime_checkable
 class EpisodeSink(Protocol):
-    """Where finished episodes go. ``add_episode`` returns the stored name (e.g. ``demo_3``)."""
+    """Where finished episodes go.
 
-    def add_episode(self, episode: EpisodeRecord) -> str: ...
+    ``add_episode`` returns the name the episode was stored under (e.g. ``demo_3``), or ``None``
+    when the sink deliberately dropped it (a filtering sink such as ``dq_wrappers.SuccessOnly``
+    keeps only some episodes); a sink that cannot store an episode raises instead.
+    """
+
+    def add_episode(self, episode: EpisodeRecord) -> str | None: ...
 
     def close(self) -> None: ...

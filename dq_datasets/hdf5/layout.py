@@ -10,16 +10,25 @@ Layout facts are those of ``shared/FORMATS.md``. This module adds what DQ needs 
 
 from __future__ import annotations
 
+import functools
 import json
 import re
-from collections.abc import Iterable, Mapping
+from collections.abc import Callable, Iterable, Iterator, Mapping
+from contextlib import contextmanager
 from pathlib import Path
 from typing import Any
 
 import h5py
 import numpy as np
 
-from dq_datasets.schema import DatasetLockedError, MalformedDatasetError
+from dq_datasets.schema import (
+    DatasetError,
+    DatasetFileNotFoundError,
+    DatasetLockedError,
+    ForeignStorageError,
+    MalformedDatasetError,
+)
+from dq_errors import DQError
 
 __all__ = [
     "DQ_FORMAT",
@@ -36,7 +45,124 @@ __all__ = [
     "open_group",
     "is_finite",
     "ClosingContext",
+    "H5_ERRORS",
+    "guard_h5",
+    "guarded",
+    "foreign_storage",
+    "link_problem",
+    "int_attr",
+    "text_value",
+    "parse_json",
+    "MAX_ARRAY_BYTES",
+    "MAX_JSON_BYTES",
 ]
+
+# What h5py / libhdf5 / numpy raise on a corrupt file (not on bad arguments from DQ's own code):
+# libhdf5 errors surface as KeyError / RuntimeError / OSError / ValueError / TypeError from
+# h5py's low-level calls; undecodable strings as UnicodeError; absurd declarations as
+# OverflowError / MemoryError; JSON nested too deep as RecursionError.
+H5_ERRORS: tuple[type[BaseException], ...] = (
+    KeyError, RuntimeError, OSError, ValueError, TypeError, IndexError, AttributeError,
+    UnicodeError, OverflowError, MemoryError, RecursionError, SystemError,
+)
+# A declared array larger than this is refused before it is read (a 4 KB file can declare
+# 10^8 rows); override per reader with ``RobomimicReader(path, max_array_bytes=...)``.
+MAX_ARRAY_BYTES = 1 << 31
+# JSON attributes (``@env_args``, metadata) longer than this are refused before parsing.
+MAX_JSON_BYTES = 64 << 20
+
+
+@contextmanager
+def guard_h5(path: str | Path, demo: str | None = None, field: str | None = None) -> Iterator[None]:
+    """Turn what a corrupt file makes h5py raise into :class:`MalformedDatasetError`.
+
+    DQ's own typed errors pass through unchanged; so does a missing file.
+    """
+    try:
+        yield
+    except (DQError, FileNotFoundError):
+        raise
+    except H5_ERRORS as exc:
+        raise MalformedDatasetError(str(path), f"unreadable ({type(exc).__name__}: {_short(exc)})", demo, field) from exc
+
+
+def _short(exc: BaseException, limit: int = 300) -> str:
+    text = str(exc)
+    return text if len(text) <= limit else text[:limit] + "..."
+
+
+def guarded(method: Callable[..., Any]) -> Callable[..., Any]:
+    """Decorator for reader methods ``(self, demo?, ...)``: :func:`guard_h5` naming ``self.path``
+    and the demo (first positional argument, when it is a string)."""
+
+    @functools.wraps(method)
+    def wrapper(self: Any, *args: Any, **kwargs: Any) -> Any:
+        demo = args[0] if args and isinstance(args[0], str) else None
+        with guard_h5(getattr(self, "path", "?"), demo):
+            return method(self, *args, **kwargs)
+
+    return wrapper
+
+
+def link_problem(parent: h5py.Group, name: str) -> str | None:
+    """Why entry ``name`` of ``parent`` must not be followed (an external link), or ``None``."""
+    link = parent.get(name, getlink=True)
+    if isinstance(link, h5py.ExternalLink):
+        return f"is an external link to {link.filename}:{link.path}"
+    return None
+
+
+def foreign_storage(ds: h5py.Dataset) -> str | None:
+    """Why dataset ``ds`` reads bytes outside its file (external raw storage, a virtual
+    dataset), or ``None``."""
+    if ds.external:
+        return f"stores its data in external file(s) {[e[0] for e in ds.external][:3]}"
+    if ds.is_virtual:
+        return "is a virtual dataset (its data lives in other files)"
+    return None
+
+
+def check_foreign(path: str | Path, ds: h5py.Dataset, demo: str | None, field: str | None) -> None:
+    """Raise :class:`ForeignStorageError` when :func:`foreign_storage` finds something."""
+    why = foreign_storage(ds)
+    if why is not None:
+        raise ForeignStorageError(
+            str(path), why + "; refused (pass allow_external=True to read it)", demo, field
+        )
+
+
+def int_attr(value: Any, path: str, demo: str | None, field: str) -> int:
+    """An integer attribute value, checked (``@seed=nan`` or ``@num_samples="lots"`` are malformed)."""
+    v = _scalar(value)
+    if isinstance(v, np.ndarray) and v.size == 1:
+        v = _scalar(v.reshape(()))
+    if isinstance(v, bool) or not isinstance(v, (int, float)) or (isinstance(v, float) and not v.is_integer()):
+        raise MalformedDatasetError(path, f"must be an integer, got {value!r:.80}", demo, field)
+    return int(v)
+
+
+def text_value(value: Any, path: str, demo: str | None, field: str) -> str:
+    """A string attribute as valid UTF-8 text (no lone surrogates), else malformed."""
+    v = _scalar(value)
+    try:
+        text = v.decode("utf-8") if isinstance(v, bytes) else v
+        if not isinstance(text, str):
+            raise TypeError(f"not a string ({type(v).__name__})")
+        text.encode("utf-8")
+    except (UnicodeError, TypeError) as exc:
+        raise MalformedDatasetError(path, f"not UTF-8 text ({exc})", demo, field) from exc
+    return text
+
+
+def parse_json(value: Any, path: str, demo: str | None, field: str) -> Any:
+    """``json.loads`` of a string attribute, bounded in size and nesting; malformed on failure."""
+    text = text_value(value, path, demo, field)
+    if len(text) > MAX_JSON_BYTES:
+        raise MalformedDatasetError(path, f"JSON of {len(text)} characters is over the {MAX_JSON_BYTES} limit", demo, field)
+    try:
+        return json.loads(text)
+    except (ValueError, RecursionError) as exc:
+        raise MalformedDatasetError(path, f"not valid JSON ({_short(exc, 120)})", demo, field) from exc
 
 DQ_FORMAT = 1
 
@@ -140,6 +266,8 @@ def encode_metadata(metadata: Mapping[str, Any]) -> tuple[dict[str, Any], list[s
 
 
 def _decode_value(value: Any) -> Any:
+    if isinstance(value, h5py.Empty):
+        return None
     if isinstance(value, bytes):
         return value.decode("utf-8", errors="replace")
     if isinstance(value, np.ndarray):
@@ -155,21 +283,22 @@ def decode_attrs(attrs: h5py.AttributeManager, path: str, demo: str) -> dict[str
     on a JSON attribute that does not parse.
     """
     json_names: set[str] = set()
-    if JSON_ATTRS_ATTR in attrs:
-        try:
-            json_names = set(json.loads(_decode_value(attrs[JSON_ATTRS_ATTR])))
-        except (TypeError, ValueError) as exc:
-            raise MalformedDatasetError(path, f"bad JSON list ({exc})", demo, "@" + JSON_ATTRS_ATTR) from exc
+    with guard_h5(path, demo, "@" + JSON_ATTRS_ATTR):
+        if JSON_ATTRS_ATTR in attrs:
+            listed = parse_json(attrs[JSON_ATTRS_ATTR], path, demo, "@" + JSON_ATTRS_ATTR)
+            if not isinstance(listed, list) or not all(isinstance(n, str) for n in listed):
+                raise MalformedDatasetError(path, "must be a JSON list of attribute names", demo, "@" + JSON_ATTRS_ATTR)
+            json_names = set(listed)
     out: dict[str, Any] = {}
-    for key in attrs.keys():
+    with guard_h5(path, demo):
+        keys = list(attrs.keys())
+    for key in keys:
         if key in RESERVED_ATTRS:
             continue
-        value = _decode_value(attrs[key])
-        if key in json_names:
-            try:
-                value = json.loads(value)
-            except (TypeError, ValueError) as exc:
-                raise MalformedDatasetError(path, f"metadata is not valid JSON ({exc})", demo, "@" + key) from exc
+        with guard_h5(path, demo, "@" + key):
+            value = _decode_value(attrs[key])
+            if key in json_names:
+                value = parse_json(value, path, demo, "@" + key)
         out[key] = value
     return out
 
@@ -201,7 +330,9 @@ def open_h5(path: str | Path, mode: str) -> h5py.File:
     """
     try:
         return h5py.File(path, mode)
-    except (FileNotFoundError, FileExistsError):
+    except FileNotFoundError as exc:
+        raise DatasetFileNotFoundError(f"{path}: no such dataset file") from exc
+    except FileExistsError:
         raise
     except OSError as exc:
         msg = str(exc)

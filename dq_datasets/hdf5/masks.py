@@ -7,41 +7,56 @@ may overlap. Reading accepts variable-length strings too.
 
 from __future__ import annotations
 
+from collections import Counter
 from collections.abc import Iterable
 from pathlib import Path
 
 import h5py
 import numpy as np
 
-from dq_datasets.hdf5.layout import COMPLETE_ATTR, DQ_FORMAT_ATTR, demo_index, open_h5
-from dq_datasets.schema import MalformedDatasetError
+from dq_datasets.hdf5.layout import COMPLETE_ATTR, DQ_FORMAT_ATTR, demo_index, guard_h5, open_h5, text_value
+from dq_datasets.schema import (
+    DatasetFileNotFoundError,
+    FilterKeyNotFoundError,
+    InvalidArgument,
+    MalformedDatasetError,
+)
 
-__all__ = ["MASK_GROUP", "filter_keys", "read_mask", "write_mask", "add_mask"]
+__all__ = ["MASK_GROUP", "filter_keys", "read_mask", "write_mask", "add_mask", "check_mask", "FilterKeyExistsError"]
 
 MASK_GROUP = "mask"
 
 
 def filter_keys(f: h5py.File) -> list[str]:
     """Names under ``/mask`` (sorted); empty when the file has no filter keys."""
-    grp = f.get(MASK_GROUP)
-    return sorted(k for k in grp.keys() if not k.startswith(".")) if isinstance(grp, h5py.Group) else []
+    with guard_h5(f.filename, field=MASK_GROUP):
+        grp = f.get(MASK_GROUP)
+        return sorted(k for k in grp.keys() if not k.startswith(".")) if isinstance(grp, h5py.Group) else []
 
 
 def read_mask(f: h5py.File, name: str, *, check: bool = True) -> list[str]:
     """The demo names of filter key ``name``, in stored order.
 
-    Raises ``KeyError`` for an unknown key and :class:`MalformedDatasetError` for a mask that is
-    not a 1-D string array or (``check``) names a demo that is not in ``/data``.
+    Raises :class:`FilterKeyNotFoundError` (a ``KeyError``) for an unknown key and
+    :class:`MalformedDatasetError` for a mask that is not a 1-D string array, is not UTF-8, or
+    (``check``) names a demo that is not in ``/data``.
     """
     path = f.filename
+    field = f"mask/{name}"
+    with guard_h5(path, field=field):
+        return _read_mask(f, name, path, field, check)
+
+
+def _read_mask(f: h5py.File, name: str, path: str, field: str, check: bool) -> list[str]:
     grp = f.get(MASK_GROUP)
     if not isinstance(grp, h5py.Group) or name not in grp:
-        raise KeyError(f"{path}: no filter key {name!r}; filter keys: {filter_keys(f)}")
-    ds = grp[name]
-    field = f"mask/{name}"
+        raise FilterKeyNotFoundError(f"{path}: no filter key {name!r}; filter keys: {filter_keys(f)}")
+    ds = grp.get(name)
     if not isinstance(ds, h5py.Dataset) or ds.ndim != 1 or ds.dtype.kind not in "SOU":
         raise MalformedDatasetError(path, "a filter key must be a 1-D array of byte strings", field=field)
-    names = [v.decode("utf-8") if isinstance(v, bytes) else str(v) for v in ds[()].tolist()]
+    if ds.external or ds.is_virtual:
+        raise MalformedDatasetError(path, "a filter key must be stored in the file itself", field=field)
+    names = [text_value(v, path, None, field) for v in ds[()].tolist()]
     if check:
         data = f.get("data")
         missing = [n for n in names if not isinstance(data, h5py.Group) or n not in data]
@@ -52,40 +67,19 @@ def read_mask(f: h5py.File, name: str, *, check: bool = True) -> list[str]:
 
 def _check_name(name: str) -> None:
     if not isinstance(name, str) or not name or "/" in name or name in (".", ".."):
-        raise ValueError(f"filter key name {name!r} must be a non-empty string without '/' (e.g. 'train')")
+        raise InvalidArgument(f"filter key name {name!r} must be a non-empty string without '/' (e.g. 'train')")
 
 
 def write_mask(f: h5py.File, name: str, demo_names: Iterable[str], *, overwrite: bool = False) -> None:
     """Write filter key ``/mask/<name>`` as ``np.array(demo_names, dtype="S")``.
 
-    Refuses (``FileExistsError``) to replace an existing key unless ``overwrite``. Every name must
-    be a finished demo of ``/data`` and appear once; otherwise ``ValueError`` lists the bad names
-    and nothing is written. An empty selection is allowed.
+    Refuses (:class:`FilterKeyExistsError`, a ``FileExistsError``) to replace an existing key
+    unless ``overwrite``. Every name must be a finished demo of ``/data`` and appear once;
+    otherwise :class:`~dq_errors.InvalidArgument` (a ``ValueError``) lists the bad names and
+    nothing is written. An empty selection is allowed.
     """
-    _check_name(name)
-    names = [str(n) for n in demo_names]
-    data = f.get("data")
-    if not isinstance(data, h5py.Group):
-        raise MalformedDatasetError(f.filename, "no /data group", field="data")
-    tracked = DQ_FORMAT_ATTR in data.attrs
-    bad = [
-        n
-        for n in names
-        if demo_index(n) is None
-        or n not in data
-        or (tracked and COMPLETE_ATTR not in data[n].attrs)
-    ]
-    dupes = sorted({n for n in names if names.count(n) > 1})
-    if bad or dupes:
-        parts = []
-        if bad:
-            parts.append(f"not (finished) demos of /data: {bad[:10]}")
-        if dupes:
-            parts.append(f"listed more than once: {dupes[:10]}")
-        raise ValueError(f"{f.filename}: filter key {name!r} rejected, " + "; ".join(parts))
+    names = check_mask(f, name, demo_names, overwrite=overwrite)
     grp = f.require_group(MASK_GROUP)
-    if name in grp and not overwrite:
-        raise FileExistsError(f"{f.filename}: filter key {name!r} exists; pass overwrite=True to replace it")
     # Write under a temporary name and flush first, then swap it in: an interruption leaves the
     # old key (or none) and a stray ".tmp" key, never a half-written filter key under `name`.
     tmp = f".{name}.tmp"
@@ -99,17 +93,73 @@ def write_mask(f: h5py.File, name: str, demo_names: Iterable[str], *, overwrite:
     f.flush()
 
 
+class FilterKeyExistsError(InvalidArgument, FileExistsError):
+    """A filter key of that name exists and ``overwrite`` was not given (also a ``FileExistsError``)."""
+
+
+def check_mask(f: h5py.File, name: str, demo_names: Iterable[str], *, overwrite: bool = False) -> list[str]:
+    """Every check :func:`write_mask` makes, without writing (works on a read-only file).
+
+    Returns the names as strings; raises what :func:`write_mask` would.
+    """
+    _check_name(name)
+    names = [str(n) for n in demo_names]
+    with guard_h5(f.filename, field="data"):
+        data = f.get("data")
+        if not isinstance(data, h5py.Group):
+            raise MalformedDatasetError(f.filename, "no /data group", field="data")
+        tracked = DQ_FORMAT_ATTR in data.attrs
+        bad = [
+            n
+            for n in names
+            if demo_index(n) is None
+            or n not in data
+            or not isinstance(data.get(n, getlink=True), h5py.HardLink)
+            or (tracked and COMPLETE_ATTR not in data[n].attrs)
+        ]
+        grp = f.get(MASK_GROUP)
+        exists = isinstance(grp, h5py.Group) and name in grp
+        if grp is not None and not isinstance(grp, h5py.Group):
+            raise MalformedDatasetError(f.filename, "must be a group of filter keys", field=MASK_GROUP)
+    dupes = sorted(n for n, c in Counter(names).items() if c > 1)
+    if bad or dupes:
+        parts = []
+        if bad:
+            parts.append(f"not (finished) demos of /data: {bad[:10]}")
+        if dupes:
+            parts.append(f"listed more than once: {dupes[:10]}")
+        raise InvalidArgument(f"{f.filename}: filter key {name!r} rejected, " + "; ".join(parts))
+    if exists and not overwrite:
+        raise FilterKeyExistsError(f"{f.filename}: filter key {name!r} exists; pass overwrite=True to replace it")
+    return names
+
+
 def add_mask(path: str | Path, name: str, demo_names: Iterable[str], *, overwrite: bool = False) -> None:
     """Open an existing file for writing, write one filter key (:func:`write_mask`), close it.
 
-    The path-level entry point for views that materialise a selection as a filter key.
+    The path-level entry point for views that materialise a selection as a filter key. The
+    source is first opened read-only and checked (the whole structure, external links and
+    every check of the new key): a file or a key that fails is never opened read-write, so a
+    refused write cannot change a byte of it (HDF5 may rewrite a corrupt file's metadata when
+    a read-write handle closes).
     """
+    from dq_datasets.hdf5.reader import RobomimicReader
+
     p = Path(path)
-    if not p.exists():
-        raise FileNotFoundError(f"{p}: no such dataset file")
+    if not p.is_file():
+        raise DatasetFileNotFoundError(f"{p}: no such dataset file")
+    names = [str(n) for n in demo_names]
+    with RobomimicReader(p) as r:
+        r.env_args  # noqa: B018 - parses (and so checks) @env_args
+        for demo in r.demos():
+            r.check(demo)
+        for key in r.filter_keys():
+            r.mask(key)
+        check_mask(r._f, name, names, overwrite=overwrite)  # noqa: SLF001 - same package
     f = open_h5(p, "r+")
     try:
-        write_mask(f, name, demo_names, overwrite=overwrite)
+        with guard_h5(p, field=f"mask/{name}"):
+            write_mask(f, name, names, overwrite=overwrite)
     finally:
         f.close()
 

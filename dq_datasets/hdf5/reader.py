@@ -19,7 +19,6 @@ them, and ``RobomimicWriter(path, None, mode="a")`` deletes them.
 
 from __future__ import annotations
 
-import json
 from collections.abc import Iterable, Iterator
 from pathlib import Path
 from typing import Any
@@ -29,48 +28,74 @@ import numpy as np
 
 from dq_datasets.hdf5 import masks as _masks
 from dq_datasets.hdf5.layout import (
-    ClosingContext,
     COMPLETE_ATTR,
     DQ_FORMAT_ATTR,
+    MAX_ARRAY_BYTES,
     STEP_FIELDS,
+    ClosingContext,
     decode_attrs,
     demo_index,
+    foreign_storage,
+    guard_h5,
+    guarded,
+    int_attr,
     is_finite,
+    link_problem,
     open_group,
     open_h5,
+    parse_json,
     sort_demos,
+    text_value,
 )
-from dq_datasets.schema import EpisodeRecord, MalformedDatasetError, MissingFieldError
+from dq_datasets.schema import (
+    DatasetClosedError,
+    DatasetFileNotFoundError,
+    DemoNotFoundError,
+    EpisodeRecord,
+    ForeignStorageError,
+    MalformedDatasetError,
+    MissingFieldError,
+)
+from dq_datasets.tasks import TaskDescriptor, task_descriptor
 
 __all__ = ["RobomimicReader"]
 
+H5_CLOSE_ERRORS = (OSError, RuntimeError, ValueError, KeyError)
+
 _Problem = tuple[str | None, str | None, str]  # (demo, field, message)
-
-
-def _text(value: Any) -> str:
-    return value.decode("utf-8") if isinstance(value, bytes) else str(value)
 
 
 class RobomimicReader(ClosingContext):
     """Read-only, lazy access to a robomimic HDF5 file. Use as a context manager or ``close()``.
 
-    Raises ``FileNotFoundError`` for a missing file, :class:`DatasetLockedError` while another
-    process holds the file open for writing, and :class:`MalformedDatasetError` for a file that
-    is not HDF5 (or truncated), has no ``/data`` group or has non-demo entries under ``/data``
-    (robomimic would fail parsing ``int(name[5:])``).
+    Raises :class:`DatasetFileNotFoundError` (a ``FileNotFoundError``) for a missing file,
+    :class:`DatasetLockedError` while another process holds the file open for writing, and
+    :class:`MalformedDatasetError` for a file that is not HDF5 (or truncated), has no ``/data``
+    group or has non-demo entries under ``/data`` (robomimic would fail parsing ``int(name[5:])``).
+    Whatever a corrupt file makes h5py raise later is a :class:`MalformedDatasetError` too.
+
+    A file that points outside itself (external links, external raw storage, virtual datasets)
+    is refused with :class:`ForeignStorageError` unless ``allow_external=True``. A dataset that
+    declares more than ``max_array_bytes`` is refused before it is read.
     """
 
-    def __init__(self, path: str | Path) -> None:
+    def __init__(
+        self, path: str | Path, *, allow_external: bool = False, max_array_bytes: int = MAX_ARRAY_BYTES
+    ) -> None:
         self.path = Path(path)
-        if not self.path.exists():
-            raise FileNotFoundError(f"{self.path}: no such dataset file")
-        self._file: h5py.File | None = open_h5(self.path, "r")
+        self.allow_external = bool(allow_external)
+        self.max_array_bytes = int(max_array_bytes)
+        self._file: h5py.File | None = None
+        if not self.path.is_file():
+            raise DatasetFileNotFoundError(f"{self.path}: no such dataset file")
+        self._file = open_h5(self.path, "r")
         self._checked: dict[str, int] = {}
         self._env_args: dict[str, Any] | None = None
         self._env_args_read = False
         self._unreadable: set[str] = set()
         try:
-            self._demos, self._incomplete = self._scan()
+            with guard_h5(self.path, field="data"):
+                self._demos, self._incomplete = self._scan()
         except BaseException:
             self.close()
             raise
@@ -88,6 +113,9 @@ class RobomimicReader(ClosingContext):
         tracked = DQ_FORMAT_ATTR in data.attrs
         incomplete = []
         for n in names:
+            why = link_problem(data, n)
+            if why is not None and not self.allow_external:
+                raise ForeignStorageError(str(self.path), why + "; refused (pass allow_external=True)", demo=n)
             grp = open_group(data, n)
             if grp is None and not tracked:
                 raise MalformedDatasetError(str(self.path), "a demo must be a group (this one is not, or is unreadable)", demo=n)
@@ -102,7 +130,7 @@ class RobomimicReader(ClosingContext):
     @property
     def _f(self) -> h5py.File:
         if self._file is None:
-            raise ValueError(f"{self.path}: reader is closed")
+            raise DatasetClosedError(f"{self.path}: reader is closed")
         return self._file
 
     def _malformed(self, message: str, demo: str | None = None, field: str | None = None) -> MalformedDatasetError:
@@ -112,12 +140,10 @@ class RobomimicReader(ClosingContext):
     def env_args(self) -> dict[str, Any] | None:
         """``/data@env_args`` parsed, or ``None`` when absent (robosuite collection files)."""
         if not self._env_args_read:
-            raw = self._f["data"].attrs.get("env_args")
+            with guard_h5(self.path, field="@env_args"):
+                raw = self._f["data"].attrs.get("env_args")
             if raw is not None:
-                try:
-                    parsed = json.loads(_text(raw))
-                except ValueError as exc:
-                    raise self._malformed(f"not valid JSON ({exc})", field="@env_args") from exc
+                parsed = parse_json(raw, str(self.path), None, "@env_args")
                 if not isinstance(parsed, dict):
                     raise self._malformed(f"must be a JSON object, got {type(parsed).__name__}", field="@env_args")
                 self._env_args = parsed
@@ -125,15 +151,24 @@ class RobomimicReader(ClosingContext):
         return self._env_args
 
     @property
+    def task(self) -> TaskDescriptor:
+        """The file's :class:`~dq_datasets.tasks.TaskDescriptor` (object layout, placement,
+        workspace, control frequency) from ``@env_args``; :class:`UnknownTaskError` where DQ
+        cannot know it."""
+        return task_descriptor(self.env_args, source=str(self.path))
+
+    @property
+    @guarded
     def data_attrs(self) -> dict[str, Any]:
         """Every ``/data`` attribute as Python values (strings undecoded)."""
         return decode_attrs(self._f["data"].attrs, str(self.path), "data")
 
     @property
+    @guarded
     def total(self) -> int | None:
         """``/data@total`` as stored, or ``None`` when absent."""
         raw = self._f["data"].attrs.get("total")
-        return None if raw is None else int(raw)
+        return None if raw is None else int_attr(raw, str(self.path), None, "@total")
 
     def demos(self) -> list[str]:
         """Finished demo names in robomimic's order (``int(name[5:])``)."""
@@ -152,12 +187,15 @@ class RobomimicReader(ClosingContext):
     def __contains__(self, demo: object) -> bool:
         return demo in self._demos
 
+    @guarded
     def filter_keys(self) -> list[str]:
         """Names of the ``mask/`` filter keys (sorted)."""
         return _masks.filter_keys(self._f)
 
+    @guarded
     def mask(self, name: str) -> list[str]:
-        """Demo names of filter key ``name``; ``KeyError`` if unknown, malformed if it names a missing demo."""
+        """Demo names of filter key ``name``; :class:`FilterKeyNotFoundError` (a ``KeyError``) if
+        unknown, malformed if it names a missing demo."""
         names = _masks.read_mask(self._f, name, check=True)
         missing = [n for n in names if n not in self._demos]
         if missing:
@@ -168,11 +206,31 @@ class RobomimicReader(ClosingContext):
 
     def _group(self, demo: str) -> h5py.Group:
         if demo not in self._demos:
-            raise KeyError(f"{self.path}: no demo {demo!r} ({len(self._demos)} demos, e.g. {self._demos[:3]})")
-        return self._f["data"][demo]
+            raise DemoNotFoundError(f"{self.path}: no demo {demo!r} ({len(self._demos)} demos, e.g. {self._demos[:3]})")
+        with guard_h5(self.path, demo):
+            return self._f["data"][demo]
+
+    def _foreign(self, parent: h5py.Group, name: str, demo: str, field: str) -> list[_Problem]:
+        if self.allow_external:
+            return []
+        why = link_problem(parent, name)
+        if why is None:
+            obj = parent.get(name)
+            why = foreign_storage(obj) if isinstance(obj, h5py.Dataset) else None
+        return [] if why is None else [(demo, field, why + "; refused (pass allow_external=True)")]
 
     def _demo_problems(self, demo: str) -> tuple[int | None, list[_Problem]]:
+        try:
+            with guard_h5(self.path, demo):
+                return self._demo_problems_unguarded(demo)
+        except MalformedDatasetError as exc:
+            return None, [(demo, exc.field, exc.message)]
+
+    def _demo_problems_unguarded(self, demo: str) -> tuple[int | None, list[_Problem]]:
         grp = self._f["data"][demo]
+        foreign = self._foreign(grp, "actions", demo, "actions") if "actions" in grp else []
+        if foreign:
+            return None, foreign
         acts = grp.get("actions")
         if not isinstance(acts, h5py.Dataset):
             return None, [(demo, "actions", "missing (every robomimic demo needs actions)")]
@@ -180,21 +238,32 @@ class RobomimicReader(ClosingContext):
             return None, [(demo, "actions", f"shape {acts.shape}, expected 2-D (T, A)")]
         n = int(acts.shape[0])
         problems: list[_Problem] = []
-        fields: list[tuple[str, Any]] = [(f, grp.get(f)) for f in STEP_FIELDS[1:] if f in grp]
+        fields: list[tuple[str, Any]] = []
+        for f in STEP_FIELDS[1:]:
+            if f in grp:
+                problems += self._foreign(grp, f, demo, f)
+                fields.append((f, grp.get(f)))
         for sub in ("obs", "next_obs"):
             if sub in grp:
+                problems += self._foreign(grp, sub, demo, sub)
                 g = grp[sub]
                 if not isinstance(g, h5py.Group):
                     problems.append((demo, sub, "must be a group of per-key datasets"))
                     continue
-                fields += [(f"{sub}/{k}", g[k]) for k in g.keys()]
+                for k in g.keys():
+                    problems += self._foreign(g, k, demo, f"{sub}/{k}")
+                    fields.append((f"{sub}/{k}", g[k]))
+        if problems:
+            return n, problems
         for name, ds in fields:
             if not isinstance(ds, h5py.Dataset) or ds.ndim < 1:
                 problems.append((demo, name, "must be a per-step dataset (T, ...)"))
             elif ds.shape[0] != n:
                 problems.append((demo, name, f"length {ds.shape[0]} != {n} (length of actions)"))
-        if "num_samples" in grp.attrs and int(grp.attrs["num_samples"]) != n:
-            problems.append((demo, "@num_samples", f"{int(grp.attrs['num_samples'])} != {n} (length of actions)"))
+        if "num_samples" in grp.attrs:
+            declared = int_attr(grp.attrs["num_samples"], str(self.path), demo, "@num_samples")
+            if declared != n:
+                problems.append((demo, "@num_samples", f"{declared} != {n} (length of actions)"))
         return n, problems
 
     def _checked_group(self, demo: str) -> tuple[h5py.Group, int]:
@@ -217,21 +286,34 @@ class RobomimicReader(ClosingContext):
         if check or demo in self._checked:
             return self._checked_group(demo)[1]
         grp = self._group(demo)
-        if "num_samples" in grp.attrs:
-            return int(grp.attrs["num_samples"])
-        if "actions" not in grp:
-            raise self._malformed("no 'actions' dataset", demo, "actions")
-        return int(grp["actions"].shape[0])
+        with guard_h5(self.path, demo, "@num_samples"):
+            if "num_samples" in grp.attrs:
+                n = int_attr(grp.attrs["num_samples"], str(self.path), demo, "@num_samples")
+                if n < 0:
+                    raise self._malformed(f"negative length {n}", demo, "@num_samples")
+                return n
+            if "actions" not in grp:
+                raise self._malformed("no 'actions' dataset", demo, "actions")
+            return int(grp["actions"].shape[0])
+
+    def check(self, demo: str) -> int:
+        """Check ``demo``'s structure now (lengths, links, storage); its length, or
+        :class:`MalformedDatasetError` naming the problem."""
+        return self._checked_group(demo)[1]
 
     def model_file(self, demo: str) -> str | None:
-        """``@model_file`` (MJCF XML) of ``demo``, or ``None`` when absent."""
-        raw = self._group(demo).attrs.get("model_file")
-        return None if raw is None else _text(raw)
+        """``@model_file`` (MJCF XML) of ``demo``, or ``None`` when absent (checked UTF-8 text)."""
+        grp = self._group(demo)
+        with guard_h5(self.path, demo, "@model_file"):
+            raw = grp.attrs.get("model_file")
+        return None if raw is None else text_value(raw, str(self.path), demo, "@model_file")
 
     def seed(self, demo: str) -> int | None:
-        """``@seed`` of ``demo``, or ``None``."""
-        raw = self._group(demo).attrs.get("seed")
-        return None if raw is None else int(raw)
+        """``@seed`` of ``demo``, or ``None`` (checked: an integer)."""
+        grp = self._group(demo)
+        with guard_h5(self.path, demo, "@seed"):
+            raw = grp.attrs.get("seed")
+        return None if raw is None else int_attr(raw, str(self.path), demo, "@seed")
 
     def metadata(self, demo: str) -> dict[str, Any]:
         """Per-episode metadata: demo attributes except ``num_samples``/``model_file``/``seed``/``dq_*``.
@@ -241,17 +323,20 @@ class RobomimicReader(ClosingContext):
         """
         return decode_attrs(self._group(demo).attrs, str(self.path), demo)
 
+    @guarded
     def fields(self, demo: str) -> list[str]:
         """Dataset paths inside ``demo`` (``actions``, ``obs/<key>``, ...), sorted."""
         out: list[str] = []
         self._group(demo).visititems(lambda name, obj: out.append(name) if isinstance(obj, h5py.Dataset) else None)
         return sorted(out)
 
+    @guarded
     def obs_keys(self, demo: str, group: str = "obs") -> list[str]:
         """Keys under ``obs`` (or ``next_obs``) of ``demo``; empty when the group is absent."""
         g = self._group(demo).get(group)
         return sorted(g.keys()) if isinstance(g, h5py.Group) else []
 
+    @guarded
     def has(self, demo: str, field: str) -> bool:
         """Whether ``demo`` has dataset ``field`` (e.g. ``"states"``, ``"next_obs/object"``)."""
         return isinstance(self._group(demo).get(field), h5py.Dataset)
@@ -259,18 +344,27 @@ class RobomimicReader(ClosingContext):
     def dataset(self, demo: str, field: str) -> h5py.Dataset:
         """The h5py dataset ``field`` of ``demo`` (nothing read yet; slice it to read a window)."""
         grp, _ = self._checked_group(demo)
-        ds = grp.get(field)
-        if not isinstance(ds, h5py.Dataset):
-            raise MissingFieldError(str(self.path), demo, field, f"not in this demo; it has {self.fields(demo)}")
+        with guard_h5(self.path, demo, field):
+            ds = grp.get(field)
+            if not isinstance(ds, h5py.Dataset):
+                raise MissingFieldError(str(self.path), demo, field, f"not in this demo; it has {self.fields(demo)}")
+            if not self.allow_external:
+                why = link_problem(grp, field) if "/" not in field else None
+                why = why or foreign_storage(ds)
+                if why is not None:
+                    raise ForeignStorageError(str(self.path), why + "; refused (pass allow_external=True)", demo, field)
+            nbytes = int(np.prod(ds.shape, dtype=np.float64) * ds.dtype.itemsize)
+            if nbytes > self.max_array_bytes:
+                raise self._malformed(
+                    f"declares {ds.shape} {ds.dtype} ({nbytes} bytes), over the {self.max_array_bytes}-byte limit "
+                    "(pass max_array_bytes= to read it)", demo, field)
         return ds
 
     def array(self, demo: str, field: str) -> np.ndarray:
         """Read dataset ``field`` of ``demo`` now, e.g. ``array("demo_0", "obs/robot0_eef_pos")``."""
         ds = self.dataset(demo, field)
-        try:
+        with guard_h5(self.path, demo, field):
             return ds[()]
-        except OSError as exc:
-            raise self._malformed(f"unreadable ({exc})", demo, field) from exc
 
     def _optional(self, demo: str, field: str) -> np.ndarray | None:
         return self.array(demo, field) if self.has(demo, field) else None
@@ -313,19 +407,18 @@ class RobomimicReader(ClosingContext):
     # -- whole-file check ---------------------------------------------------------------------
 
     def _value_problems(self, demo: str) -> list[_Problem]:
-        grp = self._f["data"][demo]
         out: list[_Problem] = []
-        targets = ["actions", "states"] + [f"obs/{k}" for k in self.obs_keys(demo)]
-        targets += [f"next_obs/{k}" for k in self.obs_keys(demo, "next_obs")]
+        try:
+            targets = ["actions", "states"] + [f"obs/{k}" for k in self.obs_keys(demo)]
+            targets += [f"next_obs/{k}" for k in self.obs_keys(demo, "next_obs")]
+        except MalformedDatasetError as exc:
+            return [(demo, exc.field, exc.message)]
         for name in targets:
-            ds = grp.get(name)
-            if not isinstance(ds, h5py.Dataset):
-                continue
             try:
-                if not is_finite(ds[()]):
+                if self.has(demo, name) and not is_finite(self.array(demo, name)):
                     out.append((demo, name, "contains NaN or Inf"))
-            except OSError as exc:
-                out.append((demo, name, f"unreadable ({exc})"))
+            except MalformedDatasetError as exc:
+                out.append((demo, exc.field or name, exc.message))
         return out
 
     def validate(self, *, strict: bool = True, check_values: bool = True) -> list[str]:
@@ -346,7 +439,7 @@ class RobomimicReader(ClosingContext):
             n, problems = self._demo_problems(demo)
             found += problems
             total += n or 0
-            if check_values and n is not None:
+            if check_values and n is not None and not problems:
                 found += self._value_problems(demo)
         for demo in self._incomplete:
             if demo in self._unreadable:
@@ -354,9 +447,17 @@ class RobomimicReader(ClosingContext):
             else:
                 why = "half-written by an interrupted write; reopen with RobomimicWriter(mode='a') to repair"
             found.append((demo, "@" + COMPLETE_ATTR, why))
-        if self.total is not None and self.total != total:
-            found.append((None, "@total", f"{self.total} != {total} (sum of demo lengths)"))
-        for key in self.filter_keys():
+        try:
+            if self.total is not None and self.total != total:
+                found.append((None, "@total", f"{self.total} != {total} (sum of demo lengths)"))
+        except MalformedDatasetError as exc:
+            found.append((None, exc.field, exc.message))
+        try:
+            keys = self.filter_keys()
+        except MalformedDatasetError as exc:
+            found.append((None, exc.field, exc.message))
+            keys = []
+        for key in keys:
             try:
                 self.mask(key)
             except MalformedDatasetError as exc:
@@ -378,8 +479,12 @@ class RobomimicReader(ClosingContext):
     def close(self) -> None:
         """Close the file; safe to call more than once."""
         f, self._file = self._file, None
-        if f is not None and f.id.valid:
-            f.close()
+        if f is not None:
+            try:
+                if f.id.valid:
+                    f.close()
+            except H5_CLOSE_ERRORS:
+                pass  # a corrupt file can fail to close; the handle is gone either way
 
     def __repr__(self) -> str:
         state = "closed" if self._file is None else f"{len(self._demos)} demos"

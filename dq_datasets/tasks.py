@@ -1,0 +1,149 @@
+"""Task descriptors: what the dataset layer must know about a task to read its arrays right.
+
+A robomimic file says which task it holds in ``/data@env_args`` (``env_name``, ``env_version``,
+``env_kwargs``); it does not say how robosuite laid out the ``object`` observation, where the
+object is placed at reset, or which box the task's motion spans. :func:`task_descriptor` reads
+the file's ``env_args`` and looks the task up in :data:`KNOWN_TASKS`, a small table kept here
+(the dataset layer never imports ``dq_envs``; a test checks these numbers against
+``dq_envs.config`` and against the simulator). A file of a task or robosuite version that is not
+in the table raises :class:`UnknownTaskError` instead of being read with the wrong layout.
+
+``object`` layouts (robosuite ``object-state``, checked in robosuite 1.5.2's task sources):
+
+* robosuite >= 1.5, NutAssemblySquare / PickPlaceCan: ``[obj_to_eef_pos 3, obj_to_eef_quat 4,
+  obj_pos 3, obj_quat 4]``; robosuite < 1.5 (robomimic's downloads) put ``obj_pos`` and
+  ``obj_quat`` first.
+* Lift (every version): ``[cube_pos 3, cube_quat 4, gripper_to_cube_pos 3]``.
+
+>>> t = task_descriptor({"env_name": "NutAssemblySquare", "env_version": "1.5.2", "env_kwargs": {}})
+>>> t.object_slice("object_pos"), t.control_freq
+(slice(7, 10, None), 20.0)
+>>> task_descriptor({"env_name": "NutAssemblySquare", "env_version": "1.4.1"}).object_slice("object_pos")
+slice(0, 3, None)
+"""
+
+from __future__ import annotations
+
+import math
+import re
+from dataclasses import dataclass, replace
+from typing import Any
+
+from dq_datasets.schema import DatasetError, MalformedDatasetError
+
+__all__ = ["TaskDescriptor", "KNOWN_TASKS", "UnknownTaskError", "task_descriptor", "DEFAULT_CONTROL_FREQ"]
+
+# robosuite's default control frequency (the suite and robomimic's datasets use it).
+DEFAULT_CONTROL_FREQ = 20.0
+
+
+class UnknownTaskError(DatasetError, LookupError):
+    """The file's task (or its robosuite version's ``object`` layout) is not known to DQ.
+
+    Pass a :class:`TaskDescriptor` explicitly (``task=``) to read such a file.
+    """
+
+
+Box = tuple[tuple[float, float], tuple[float, float], tuple[float, float]]
+
+
+@dataclass(frozen=True)
+class TaskDescriptor:
+    """The per-task facts the dataset layer needs (all in robosuite's world frame, metres).
+
+    Attributes:
+        env_name: robosuite environment class (``env_args["env_name"]``).
+        object_layout: ``(field, start, stop)`` triples naming the columns of ``obs["object"]``;
+            ``object_pos`` is the manipulated object's position.
+        object_dim: width of ``obs["object"]``.
+        placement_x, placement_y: range the object's start position is sampled from (``None``
+            where robosuite samples it relative to a moving reference).
+        workspace: ``((xlo, xhi), (ylo, yhi), (zlo, zhi))`` box the task's motion spans, or
+            ``None`` where DQ has not measured one.
+        control_freq: Hz (``env_kwargs["control_freq"]`` when the file gives it).
+    """
+
+    env_name: str
+    object_layout: tuple[tuple[str, int, int], ...]
+    object_dim: int
+    placement_x: tuple[float, float] | None
+    placement_y: tuple[float, float] | None
+    workspace: Box | None
+    control_freq: float = DEFAULT_CONTROL_FREQ
+
+    def object_slice(self, field: str) -> slice:
+        """Columns of ``obs["object"]`` holding ``field`` (e.g. ``"object_pos"``)."""
+        for name, start, stop in self.object_layout:
+            if name == field:
+                return slice(start, stop)
+        raise UnknownTaskError(
+            f"task {self.env_name}: no object field {field!r}; fields: {[n for n, _, _ in self.object_layout]}"
+        )
+
+    def placement(self) -> tuple[tuple[float, float], tuple[float, float]]:
+        """``(x_range, y_range)`` of the object's start placement; raises where unknown."""
+        if self.placement_x is None or self.placement_y is None:
+            raise UnknownTaskError(f"task {self.env_name}: no fixed object placement range known; pass x_range/y_range")
+        return self.placement_x, self.placement_y
+
+    def workspace_box(self) -> Box:
+        """The workspace box; raises where DQ has none for this task."""
+        if self.workspace is None:
+            raise UnknownTaskError(f"task {self.env_name}: no workspace box known; pass workspace=")
+        return self.workspace
+
+
+_NEW = (("object_to_eef_pos", 0, 3), ("object_to_eef_quat", 3, 7), ("object_pos", 7, 10), ("object_quat", 10, 14))
+_OLD = (("object_pos", 0, 3), ("object_quat", 3, 7), ("object_to_eef_pos", 7, 10), ("object_to_eef_quat", 10, 14))
+_LIFT = (("object_pos", 0, 3), ("object_quat", 3, 7), ("gripper_to_object_pos", 7, 10))
+
+# The Square workspace (see dq_datasets.metrics.coverage.SQUARE_WORKSPACE for its derivation).
+_SQUARE_BOX: Box = ((-0.21, 0.32), (-0.05, 0.32), (0.82, 1.10))
+
+# (env_name, robosuite >= 1.5) -> descriptor. Placement ranges from robosuite 1.5.2's samplers:
+# NutAssembly square nut x [-0.115, -0.11], y [0.11, 0.225]; Lift cube x, y [-0.03, 0.03];
+# PickPlaceCan samples in bin 1 relative to its (fixed) centre: x [-0.045, 0.245], y [-0.445, -0.055].
+KNOWN_TASKS: dict[tuple[str, bool], TaskDescriptor] = {}
+for _new in (True, False):
+    KNOWN_TASKS[("NutAssemblySquare", _new)] = TaskDescriptor(
+        "NutAssemblySquare", _NEW if _new else _OLD, 14, (-0.115, -0.11), (0.11, 0.225), _SQUARE_BOX
+    )
+    KNOWN_TASKS[("PickPlaceCan", _new)] = TaskDescriptor(
+        "PickPlaceCan", _NEW if _new else _OLD, 14, (-0.045, 0.245), (-0.445, -0.055), None
+    )
+    KNOWN_TASKS[("Lift", _new)] = TaskDescriptor("Lift", _LIFT, 10, (-0.03, 0.03), (-0.03, 0.03), None)
+
+_VERSION = re.compile(r"^(\d+)\.(\d+)")
+
+
+def _is_new_layout(version: Any, where: str) -> bool:
+    m = _VERSION.match(version) if isinstance(version, str) else None
+    if m is None:
+        raise UnknownTaskError(
+            f"{where}: env_args has no usable env_version ({version!r}); the object layout depends on "
+            "the robosuite version: pass task= (a dq_datasets.tasks.TaskDescriptor)"
+        )
+    return (int(m.group(1)), int(m.group(2))) >= (1, 5)
+
+
+def task_descriptor(env_args: dict[str, Any] | None, *, source: str = "dataset") -> TaskDescriptor:
+    """The :class:`TaskDescriptor` of a file with robomimic ``env_args`` (``source`` names it in errors).
+
+    ``control_freq`` comes from ``env_kwargs["control_freq"]`` when present (checked: a positive
+    number), else robosuite's default of 20 Hz. Raises :class:`UnknownTaskError` for a missing
+    ``env_args``, an unknown task or a missing robosuite version.
+    """
+    if not isinstance(env_args, dict):
+        raise UnknownTaskError(f"{source}: no @env_args, so the task is unknown; pass task=")
+    name = env_args.get("env_name")
+    if not isinstance(name, str) or not any(k[0] == name for k in KNOWN_TASKS):
+        known = sorted({k[0] for k in KNOWN_TASKS})
+        raise UnknownTaskError(f"{source}: task {name!r} is not one DQ knows ({known}); pass task=")
+    desc = KNOWN_TASKS[(name, _is_new_layout(env_args.get("env_version"), source))]
+    kwargs = env_args.get("env_kwargs")
+    freq = kwargs.get("control_freq") if isinstance(kwargs, dict) else None
+    if freq is None:
+        return desc
+    if isinstance(freq, bool) or not isinstance(freq, (int, float)) or not math.isfinite(freq) or freq <= 0:
+        raise MalformedDatasetError(source, f"control_freq {freq!r} is not a positive number of Hz", field="@env_args")
+    return replace(desc, control_freq=float(freq))
