@@ -5,7 +5,9 @@
   section 3.4) resampled to a fixed number of points; the next pick is the episode farthest from
   everything picked so far (Gonzalez's 2-approximation of the k-center problem).
 * :func:`stratified_start` - stratified over the object start-position grid: round-robin over
-  the grid cells, a seeded random episode from each cell in turn.
+  the grid cells, a seeded random episode from each cell in turn. Where the object position
+  sits in ``obs["object"]`` and its placement range come from the view's task descriptor
+  (:meth:`DatasetView.task`), never from a fixed column slice.
 * :func:`operator_balanced` - the same number of episodes from each operator (seeded).
 
 scipy has no k-center routine; the greedy loop is a few vectorised lines, written here.
@@ -21,17 +23,23 @@ import numpy as np
 if TYPE_CHECKING:
     from dq_datasets.views import DatasetView
 
+from dq_datasets.schema import InvalidArgument
+from dq_datasets.tasks import KNOWN_TASKS, TaskDescriptor
+
 __all__ = ["k_center", "stratified_start", "operator_balanced", "episode_descriptors", "start_positions"]
 
-# Square nut placement range (robosuite NutAssemblySquare, see shared/DESIGN.md).
-SQUARE_START_X = (-0.115, -0.11)
-SQUARE_START_Y = (0.11, 0.225)
-NUT_POS = slice(7, 10)  # object = [nut_to_eef_pos 3, nut_to_eef_quat 4, nut_pos 3, nut_quat 4]
+# Square nut placement range (robosuite NutAssemblySquare), kept for callers of these names;
+# the samplers read the range from the view's task descriptor.
+SQUARE_START_X = KNOWN_TASKS[("NutAssemblySquare", True)].placement_x
+SQUARE_START_Y = KNOWN_TASKS[("NutAssemblySquare", True)].placement_y
+# robosuite 1.5's Square nut columns of ``object``; kept for callers, unused here (a file of another
+# layout is read through its task descriptor: ``view.task().object_slice("object_pos")``).
+NUT_POS = slice(7, 10)
 
 
 def _check(view: DatasetView, n: int) -> None:
-    if int(n) != n or n < 0 or n > len(view):
-        raise ValueError(f"n must be an integer in [0, {len(view)}], got {n!r}")
+    if isinstance(n, bool) or not isinstance(n, (int, np.integer, float)) or int(n) != n or n < 0 or n > len(view):
+        raise InvalidArgument(f"n must be an integer in [0, {len(view)}], got {n!r}")
 
 
 def episode_descriptors(view: DatasetView, points: int = 16) -> np.ndarray:
@@ -63,9 +71,17 @@ def k_center(view: DatasetView, n: int, seed: int = 0, points: int = 16) -> Data
     return view.take([names[i] for i in picked])
 
 
-def start_positions(view: DatasetView) -> np.ndarray:
-    """``(len(view), 2)`` object start xy (the nut position in the first observation)."""
-    return np.stack([a["obs/object"][0, NUT_POS][:2] for _, a in view.arrays(["obs/object"])])
+def start_positions(view: DatasetView, task: TaskDescriptor | None = None) -> np.ndarray:
+    """``(len(view), 2)`` object start xy: the object position in the first observation, at the
+    columns the task descriptor names (``task`` or :meth:`DatasetView.task`)."""
+    pos = (task or view.task()).object_slice("object_pos")
+    rows = []
+    for name, a in view.arrays(["obs/object"]):
+        obj = a["obs/object"]
+        if obj.ndim != 2 or obj.shape[0] == 0 or obj.shape[1] < pos.stop:
+            raise InvalidArgument(f"{name}: obs/object has shape {obj.shape}; the task's object_pos is columns {pos}")
+        rows.append(obj[0, pos][:2])
+    return np.stack(rows) if rows else np.zeros((0, 2))
 
 
 def stratified_start(
@@ -73,12 +89,21 @@ def stratified_start(
     n: int,
     seed: int = 0,
     grid: tuple[int, int] = (2, 5),
-    x_range: tuple[float, float] = SQUARE_START_X,
-    y_range: tuple[float, float] = SQUARE_START_Y,
+    x_range: tuple[float, float] | None = None,
+    y_range: tuple[float, float] | None = None,
+    *,
+    task: TaskDescriptor | None = None,
 ) -> DatasetView:
-    """Round-robin over start-position cells (``grid`` = x bins, y bins), a random episode each."""
+    """Round-robin over start-position cells (``grid`` = x bins, y bins), a random episode each.
+
+    The placement range defaults to the task descriptor's (``task`` or :meth:`DatasetView.task`).
+    """
     _check(view, n)
-    xy = start_positions(view)
+    task = task or view.task()
+    if x_range is None or y_range is None:
+        px, py = task.placement()
+        x_range, y_range = x_range or px, y_range or py
+    xy = start_positions(view, task)
     gx = np.clip(((xy[:, 0] - x_range[0]) / (x_range[1] - x_range[0]) * grid[0]).astype(int), 0, grid[0] - 1)
     gy = np.clip(((xy[:, 1] - y_range[0]) / (y_range[1] - y_range[0]) * grid[1]).astype(int), 0, grid[1] - 1)
     return _round_robin(view, list(zip(gx.tolist(), gy.tolist())), n, seed)

@@ -16,7 +16,9 @@ Example:
 
 from __future__ import annotations
 
+import hashlib
 import os
+from collections import OrderedDict
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Callable, Iterable, Iterator, Sequence
@@ -25,7 +27,15 @@ import numpy as np
 import pandas as pd
 
 from dq_datasets.hdf5 import RobomimicReader
-from dq_datasets.schema import EpisodeRecord
+from dq_datasets.schema import (
+    DatasetFileNotFoundError,
+    DemoNotFoundError,
+    EpisodeRecord,
+    FilterKeyNotFoundError,
+    InvalidArgument,
+    MalformedDatasetError,
+)
+from dq_datasets.tasks import TaskDescriptor, UnknownTaskError
 
 __all__ = ["DatasetView", "EpisodeRef", "open_dataset"]
 
@@ -42,21 +52,45 @@ class EpisodeRef:
 
 
 # ---------------------------------------------------------------------------- per-source cache
-_CACHE: dict[tuple[str, int, int], dict[str, pd.DataFrame]] = {}
+# Tables per (file, mtime, size), least recently used first; bounded so a long session over
+# many files does not keep every table (no envs or file handles are cached here).
+_CACHE: OrderedDict[tuple[str, int, int], dict[str, Any]] = OrderedDict()
+CACHE_SIZE = 16
+# Column of the base table holding why a demo could not be read (absent when every demo reads).
+UNREADABLE = "unreadable"
 
 
 def _file_key(path: Path) -> tuple[str, int, int]:
-    st = os.stat(path)
+    try:
+        st = os.stat(path)
+    except FileNotFoundError as exc:
+        raise DatasetFileNotFoundError(f"{path}: no such dataset file") from exc
     return (str(path), st.st_mtime_ns, st.st_size)
 
 
-def _source_cache(path: Path) -> dict[str, pd.DataFrame]:
+def _source_cache(path: Path) -> dict[str, Any]:
     key = _file_key(path)
-    if key not in _CACHE:
-        for old in [k for k in _CACHE if k[0] == key[0]]:
-            del _CACHE[old]  # the file changed: forget its old tables
-        _CACHE[key] = {}
+    if key in _CACHE:
+        _CACHE.move_to_end(key)
+        return _CACHE[key]
+    for old in [k for k in _CACHE if k[0] == key[0]]:
+        del _CACHE[old]  # the file changed: forget its old tables
+    _CACHE[key] = {}
+    while len(_CACHE) > CACHE_SIZE:
+        _CACHE.popitem(last=False)
     return _CACHE[key]
+
+
+def _base_row(r: RobomimicReader, demo: str) -> dict[str, Any]:
+    m = r.metadata(demo)
+    return {
+        "demo": demo,
+        "length": r.num_samples(demo, check=False),  # attributes only: fast
+        "operator": m.get("operator"),
+        "tier": m.get("tier"),
+        "success": m.get("success"),
+        **{k: v for k, v in m.items() if k not in ("operator", "tier", "success", "env_spec", UNREADABLE)},
+    }
 
 
 def _base_table(path: Path) -> pd.DataFrame:
@@ -65,29 +99,71 @@ def _base_table(path: Path) -> pd.DataFrame:
         rows = []
         with RobomimicReader(path) as r:
             for demo in r.demos():
-                m = r.metadata(demo)
-                rows.append({
-                    "demo": demo,
-                    "length": r.num_samples(demo, check=False),  # attributes only: fast
-                    "operator": m.get("operator"),
-                    "tier": m.get("tier"),
-                    "success": m.get("success"),
-                    **{k: v for k, v in m.items() if k not in ("operator", "tier", "success", "env_spec")},
-                })
+                try:
+                    rows.append(_base_row(r, demo))
+                except MalformedDatasetError as exc:  # one bad demo: reported by name, the rest read
+                    rows.append({"demo": demo, "length": np.nan, UNREADABLE: str(exc)})
         cache["base"] = pd.DataFrame(rows).set_index("demo", drop=False) if rows else pd.DataFrame(
             columns=["demo", "length", "operator", "tier", "success"]).set_index("demo", drop=False)
     return cache["base"]
 
 
-def _metrics_table(path: Path, control_freq: int) -> pd.DataFrame:
+def _source_task(path: Path) -> TaskDescriptor:
     cache = _source_cache(path)
-    key = f"metrics@{control_freq}"
+    if "task" not in cache:
+        with RobomimicReader(path) as r:
+            try:
+                cache["task"] = r.task
+            except UnknownTaskError as exc:
+                cache["task"] = exc
+    if isinstance(cache["task"], UnknownTaskError):
+        raise cache["task"]
+    return cache["task"]
+
+
+def _metrics_table(path: Path, task: TaskDescriptor | None, control_freq: float) -> pd.DataFrame:
+    cache = _source_cache(path)
+    key = ("metrics", task, control_freq)
     if key not in cache:
         from dq_datasets.metrics.table import metrics_table  # heavy: only when asked for
 
+        bad: dict[str, str] = {}
+
+        def episodes(r: RobomimicReader) -> Iterator[tuple[str, EpisodeRecord]]:
+            for d in r.demos():
+                try:
+                    ep = r.episode(d)
+                except MalformedDatasetError as exc:
+                    bad[d] = str(exc)
+                    continue
+                yield d, ep
+
         with RobomimicReader(path) as r:
-            cache[key] = metrics_table(((d, r.episode(d)) for d in r.demos()), control_freq=control_freq)
+            t = metrics_table(episodes(r), control_freq=control_freq, task=task, object_pos_index=None)
+            order = r.demos()
+        if bad:
+            rows = pd.DataFrame(index=pd.Index(list(bad), name="demo"), columns=t.columns)
+            rows["reasons"] = [f"{UNREADABLE}: {m}" for m in bad.values()]
+            t = pd.concat([t, rows]).loc[order]
+        cache[key] = t
     return cache[key]
+
+
+def _content_digest(path: Path) -> dict[str, bytes]:
+    """Each demo's content identity: a hash of its ``actions`` (bytes, shape, dtype)."""
+    cache = _source_cache(path)
+    if "content" not in cache:
+        out: dict[str, bytes] = {}
+        with RobomimicReader(path) as r:
+            for d in r.demos():
+                try:
+                    a = np.ascontiguousarray(r.array(d, "actions"))
+                    h = hashlib.blake2b(repr((a.shape, a.dtype.str)).encode() + a.tobytes(), digest_size=16)
+                except MalformedDatasetError:
+                    h = hashlib.blake2b(d.encode(), digest_size=16)
+                out[d] = h.digest()
+        cache["content"] = out
+    return cache["content"]
 
 
 # ---------------------------------------------------------------------------- the view
@@ -99,7 +175,7 @@ class DatasetView:
         self._refs = tuple(refs)
         bad = [r for r in self._refs if not 0 <= r.source < len(self._sources)]
         if bad:
-            raise ValueError(f"episode refs point at no source: {bad[:5]}")
+            raise InvalidArgument(f"episode refs point at no source: {bad[:5]}")
 
     # ------------------------------------------------------------------ basics
     @property
@@ -134,9 +210,45 @@ class DatasetView:
         with RobomimicReader(self._sources[0]) as r:
             return r.env_args
 
+    def task(self) -> TaskDescriptor:
+        """The sources' :class:`~dq_datasets.tasks.TaskDescriptor` (object layout, placement,
+        workspace, control frequency), read from their ``env_args``.
+
+        Raises :class:`~dq_datasets.tasks.UnknownTaskError` where a source's task cannot be known
+        and when sources disagree.
+        """
+        tasks = [_source_task(p) for p in self._sources]
+        if any(t != tasks[0] for t in tasks[1:]):
+            raise UnknownTaskError(
+                f"sources describe different tasks ({sorted({t.env_name for t in tasks})} or layouts); "
+                "compute per source or pass task="
+            )
+        return tasks[0]
+
+    def _task_for(self, path: Path, task: TaskDescriptor | None, control_freq: float | None) -> tuple[TaskDescriptor | None, float]:
+        if task is not None:
+            return task, float(control_freq if control_freq is not None else task.control_freq)
+        try:
+            found = _source_task(path)
+        except UnknownTaskError:
+            if control_freq is None:
+                raise
+            return None, float(control_freq)  # layout unknown: nut_x0/nut_y0 NaN with the reason
+        return found, float(control_freq if control_freq is not None else found.control_freq)
+
     # ------------------------------------------------------------------ the table
-    def table(self, metrics: bool = False, control_freq: int = 20) -> pd.DataFrame:
-        """One row per episode, in view order: metadata columns, plus metrics when asked for."""
+    def table(
+        self, metrics: bool = False, control_freq: float | None = None, *, task: TaskDescriptor | None = None
+    ) -> pd.DataFrame:
+        """One row per episode, in view order: metadata columns, plus metrics when asked for.
+
+        Metrics use each source's task descriptor (:meth:`task`): its control frequency for
+        duration, jerk and speed, its object layout for the start position. ``task`` or
+        ``control_freq`` override them; a file whose task is unknown needs one of them (with only
+        ``control_freq``, ``nut_x0``/``nut_y0`` are NaN). ``smooth_ranked`` (a cross-episode
+        rank) is ranked among this view's episodes. A demo that cannot be read has NaN metrics
+        and its error in the ``unreadable`` column (present only then).
+        """
         parts = []
         for i, path in enumerate(self._sources):
             demos = [r.demo for r in self._refs if r.source == i]
@@ -144,7 +256,8 @@ class DatasetView:
                 continue
             t = _base_table(path).loc[demos].copy()
             if metrics:
-                m = _metrics_table(path, control_freq).loc[demos]
+                src_task, freq = self._task_for(path, task, control_freq)
+                m = _metrics_table(path, src_task, freq).loc[demos]
                 t = t.join(m[[c for c in m.columns if c not in t.columns]])
             t.insert(0, "source", str(path))
             t["_ref"] = [EpisodeRef(i, d) for d in demos]
@@ -155,7 +268,30 @@ class DatasetView:
         order = {r: k for k, r in enumerate(self._refs)}
         out = out.iloc[np.argsort([order[r] for r in out["_ref"]], kind="stable")]
         out.index = pd.Index(self.names, name="episode")
+        if metrics:
+            from dq_datasets.metrics.table import add_smooth_ranked
+
+            out = add_smooth_ranked(out)
         return out.drop(columns="_ref")
+
+    def unreadable(self) -> dict[str, str]:
+        """``{name: error}`` for the episodes whose demo cannot be read (structure checked, so
+        about 3 ms per demo); empty for a sound file."""
+        out: dict[str, str] = {}
+        readers: dict[int, RobomimicReader] = {}
+        try:
+            for name, ref in zip(self.names, self._refs):
+                if ref.source not in readers:
+                    readers[ref.source] = RobomimicReader(self._sources[ref.source])
+                try:
+                    readers[ref.source].check(ref.demo)
+                    readers[ref.source].metadata(ref.demo)
+                except MalformedDatasetError as exc:
+                    out[name] = str(exc)
+        finally:
+            for r in readers.values():
+                r.close()
+        return out
 
     def arrow(self, metrics: bool = False):
         """The table as a ``pyarrow.Table``."""
@@ -166,7 +302,7 @@ class DatasetView:
     def _column(self, column: str) -> np.ndarray:
         t = self.table(metrics=column not in _base_columns(self))
         if column not in t.columns:
-            raise KeyError(f"no column {column!r}; columns: {sorted(t.columns)}")
+            raise FilterKeyNotFoundError(f"no column {column!r}; columns: {sorted(t.columns)}")
         return pd.to_numeric(t[column], errors="coerce").to_numpy(dtype=float)
 
     # ------------------------------------------------------------------ selections
@@ -174,30 +310,46 @@ class DatasetView:
         """Episodes whose row satisfies ``predicate(table) -> bool array`` (vectorised)."""
         keep = np.asarray(predicate(self.table(metrics=metrics)), dtype=bool)
         if keep.shape != (len(self),):
-            raise ValueError(f"predicate must return {len(self)} booleans, got shape {keep.shape}")
+            raise InvalidArgument(f"predicate must return {len(self)} booleans, got shape {keep.shape}")
         return self._new(r for r, k in zip(self._refs, keep) if k)
 
-    def top(self, metric: str, n: int) -> DatasetView:
-        """The ``n`` episodes with the largest ``metric`` (NaN never selected; ties: view order)."""
-        return self._rank(metric, n, descending=True)
+    def top(self, metric: str, n: int, *, tie_seed: int = 0) -> DatasetView:
+        """The ``n`` episodes with the largest ``metric``, largest first (NaN never selected).
 
-    def bottom(self, metric: str, n: int) -> DatasetView:
-        """The ``n`` episodes with the smallest ``metric``."""
-        return self._rank(metric, n, descending=False)
+        Ties are broken by a seeded hash of each episode's content identity (a hash of its
+        ``actions``), not by where it sits in the file or view: the same episodes are chosen
+        from a reordered or renumbered copy. ``tie_seed`` picks another tie order.
+        """
+        return self._rank(metric, n, descending=True, tie_seed=tie_seed)
 
-    def _rank(self, metric: str, n: int, descending: bool) -> DatasetView:
+    def bottom(self, metric: str, n: int, *, tie_seed: int = 0) -> DatasetView:
+        """The ``n`` episodes with the smallest ``metric`` (ties: as :meth:`top`)."""
+        return self._rank(metric, n, descending=False, tie_seed=tie_seed)
+
+    def tie_keys(self, tie_seed: int = 0) -> np.ndarray:
+        """Per episode, the seeded tie-break key :meth:`top`/:meth:`bottom` use (uint64)."""
+        salt = int(tie_seed).to_bytes(8, "little", signed=True)
+        digests = {i: _content_digest(p) for i, p in enumerate(self._sources) if any(r.source == i for r in self._refs)}
+        keys = [hashlib.blake2b(salt + digests[r.source][r.demo], digest_size=8).digest() for r in self._refs]
+        return np.array([int.from_bytes(k, "little") for k in keys], dtype=np.uint64)
+
+    def _rank(self, metric: str, n: int, descending: bool, tie_seed: int = 0) -> DatasetView:
         _check_n(n)
         values = self._column(metric)
         ok = np.flatnonzero(~np.isnan(values))
         key = -values[ok] if descending else values[ok]
-        chosen = ok[np.argsort(key, kind="stable")[:n]]
+        if len(np.unique(key)) < len(key):  # ties: only then read the content identities
+            order = np.lexsort((self.tie_keys(tie_seed)[ok], key))
+        else:
+            order = np.argsort(key, kind="stable")
+        chosen = ok[order[:n]]
         return self._new(self._refs[i] for i in chosen)
 
     def sample(self, n: int, seed: int) -> DatasetView:
         """``n`` episodes drawn without replacement (seeded); kept in view order."""
         _check_n(n)
         if n > len(self):
-            raise ValueError(f"cannot sample {n} of {len(self)} episodes")
+            raise InvalidArgument(f"cannot sample {n} of {len(self)} episodes")
         idx = np.sort(np.random.default_rng(seed).choice(len(self), size=n, replace=False))
         return self._new(self._refs[i] for i in idx)
 
@@ -207,14 +359,14 @@ class DatasetView:
         names = list(names)
         missing = [n for n in names if n not in lookup]
         if missing:
-            raise KeyError(f"not in this view: {missing[:10]}")
+            raise DemoNotFoundError(f"not in this view: {missing[:10]}")
         return self._new(lookup[n] for n in names)
 
     def split(self, fractions: Sequence[float], seed: int) -> tuple[DatasetView, ...]:
         """Disjoint seeded parts with the given fractions (summing to 1); the last takes the rest."""
         fr = np.asarray(fractions, dtype=float)
         if fr.ndim != 1 or len(fr) < 2 or np.any(fr < 0) or not np.isclose(fr.sum(), 1.0):
-            raise ValueError(f"fractions must be >= 0 and sum to 1, got {list(fractions)}")
+            raise InvalidArgument(f"fractions must be >= 0 and sum to 1, got {list(fractions)}")
         perm = np.random.default_rng(seed).permutation(len(self))
         cuts = np.round(np.cumsum(fr)[:-1] * len(self)).astype(int)
         return tuple(self._new(self._refs[i] for i in np.sort(part)) for part in np.split(perm, cuts))
@@ -241,7 +393,7 @@ class DatasetView:
                     found = True
                     members.update(EpisodeRef(i, d) for d in r.mask(name))
         if not found:
-            raise KeyError(f"no filter key {name!r} in {[str(p) for p in self._sources]}")
+            raise FilterKeyNotFoundError(f"no filter key {name!r} in {[str(p) for p in self._sources]}")
         return self._new(r for r in self._refs if r in members)
 
     # ------------------------------------------------------------------ reading episodes
@@ -300,18 +452,18 @@ def _base_columns(view: DatasetView) -> set[str]:
 
 
 def _check_n(n: int) -> None:
-    if int(n) != n or n < 0:
-        raise ValueError(f"n must be a non-negative integer, got {n!r}")
+    if isinstance(n, bool) or not isinstance(n, (int, np.integer, float)) or int(n) != n or n < 0:
+        raise InvalidArgument(f"n must be a non-negative integer, got {n!r}")
 
 
 def open_dataset(*paths: str | Path) -> DatasetView:
     """A view over every demo of one or more robomimic HDF5 files (robomimic's numeric order)."""
     if not paths:
-        raise ValueError("open_dataset needs at least one path")
+        raise InvalidArgument("open_dataset needs at least one path")
     refs = []
     for i, p in enumerate(paths):
         if not Path(p).is_file():
-            raise FileNotFoundError(f"{p}: no such file")
+            raise DatasetFileNotFoundError(f"{p}: no such file")
         with RobomimicReader(p) as r:
             refs.extend(EpisodeRef(i, d) for d in r.demos())
     return DatasetView(paths, refs)

@@ -197,8 +197,8 @@ def nut_start_xy(obj: np.ndarray, pos_index: int = 7) -> tuple[float, float]:
     (robomimic's downloads) put ``SquareNut_pos`` first: use ``pos_index=0`` for those.
     """
     o = np.asarray(obj, dtype=np.float64)
-    if o.ndim != 2 or o.shape[0] == 0 or o.shape[1] < 14:
-        raise MetricInputError(f"obs['object']: expected shape (T>0, 14), got {o.shape}")
+    if o.ndim != 2 or o.shape[0] == 0 or o.shape[1] < pos_index + 3:
+        raise MetricInputError(f"obs['object']: expected shape (T>0, >= {pos_index + 3}), got {o.shape}")
     xy = o[0, pos_index : pos_index + 2]
     if not np.isfinite(xy).all():
         raise MetricInputError("obs['object']: NaN/Inf in the nut position at step 0")

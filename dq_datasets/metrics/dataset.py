@@ -27,6 +27,7 @@ from dq_datasets.metrics.coverage import (
 )
 from dq_datasets.metrics.diversity import ActionEntropy, GraspSpread, action_entropy, grasp_orientation, grasp_pose_spread
 from dq_datasets.schema import EpisodeRecord
+from dq_datasets.tasks import TaskDescriptor, UnknownTaskError
 
 __all__ = ["DatasetMetrics", "dataset_metrics"]
 
@@ -54,27 +55,49 @@ def _attempt(errors: dict[str, str], name: str, fn: Callable[..., Any], *args: A
         return None
 
 
+def _none(errors: dict[str, str], name: str, why: str) -> None:
+    errors[name] = why
+    return None
+
+
 def dataset_metrics(
     episodes: Iterable[tuple[str, EpisodeRecord]],
     *,
     n_samples: int = 1000,
     n_trials: int = 5,
     seed: int = 0,
-    workspace: np.ndarray = SQUARE_WORKSPACE,
+    workspace: np.ndarray | None = None,
     start_bins: tuple[int, int] = (5, 10),
     entropy_bins: int = 5,
+    task: TaskDescriptor | None = None,
 ) -> DatasetMetrics:
     """All dataset-level metrics except DTW, reading each episode once.
 
     States for eq. 2-3 are pooled over every step of every usable episode, then sampled
     (``n_samples`` per trial, ``n_trials`` trials, ``seed``) as in seed 001 section 3.4.
+    ``task`` (the file's :class:`~dq_datasets.tasks.TaskDescriptor`, e.g. ``view.task()``)
+    gives the object layout, placement range and workspace box; without it, Square under
+    robosuite 1.5 is assumed. ``workspace`` overrides the task's box.
     """
+    pos_index = 7 if task is None else task.object_slice("object_pos").start
+    placement: dict[str, Any] = {}
+    box_error = None
+    if workspace is None:
+        try:
+            workspace = SQUARE_WORKSPACE if task is None else np.asarray(task.workspace_box(), dtype=float)
+        except UnknownTaskError as exc:
+            box_error = str(exc)
+    if task is not None:
+        try:
+            placement = dict(zip(("x_range", "y_range"), task.placement()))
+        except UnknownTaskError:
+            placement = {}
     parts: dict[str, list] = {k: [] for k in ("states", "eef", "starts", "lengths", "actions", "grasps")}
     skipped: dict[str, dict[str, str]] = {k: {} for k in parts}
     getters = {
         "states": coverage_states,
         "eef": lambda ep: obs_array(ep.obs, "robot0_eef_pos", width=3, cols=slice(0, 3)),
-        "starts": lambda ep: nut_start_xy(obs_array(ep.obs, "object", width=14)),
+        "starts": lambda ep: nut_start_xy(obs_array(ep.obs, "object", width=pos_index + 3), pos_index),
         "lengths": lambda ep: finite_array(ep.actions, "actions", width=7).shape[0],
         "actions": lambda ep: finite_array(ep.actions, "actions", width=7),
         "grasps": lambda ep: grasp_orientation(ep)[1],
@@ -102,8 +125,8 @@ def dataset_metrics(
     return DatasetMetrics(
         n_episodes=n,
         state_coverage=run("states", "state_coverage", state_coverage, n_samples, n_trials, seed),
-        hull=run("eef", "hull", hull_coverage, workspace),
-        starts=run("starts", "starts", lambda xy: start_position_coverage(xy, bins=start_bins)),
+        hull=run("eef", "hull", hull_coverage, workspace) if box_error is None else _none(errors, "hull", box_error),
+        starts=run("starts", "starts", lambda xy: start_position_coverage(xy, bins=start_bins, **placement)),
         lengths=run("lengths", "lengths", length_distribution),
         action_entropy=run("actions", "action_entropy", action_entropy, entropy_bins),
         grasp_spread=run("grasps", "grasp_spread", grasp_pose_spread),

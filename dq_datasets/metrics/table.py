@@ -21,8 +21,11 @@ from dq_datasets.metrics.coverage import nut_start_xy
 from dq_datasets.metrics.diversity import grasp_orientation
 from dq_datasets.metrics.success import RUBRIC_KEEP, episode_success, rubric_score
 from dq_datasets.schema import EpisodeRecord
+from dq_datasets.tasks import TaskDescriptor
 
-__all__ = ["COLUMNS", "Column", "episode_metrics", "metrics_table", "split_reasons", "quality_flags"]
+__all__ = [
+    "COLUMNS", "Column", "episode_metrics", "metrics_table", "add_smooth_ranked", "split_reasons", "quality_flags",
+]
 
 
 @dataclass(frozen=True)
@@ -45,8 +48,8 @@ COLUMNS: dict[str, Column] = {
     "rms_jerk": Column("m/s^3", "RMS third derivative of robot0_eef_pos", "seed 000 Jerk metric"),
     "eef_speed_cv": Column("-", "std / mean of end-effector speed", "seed 000 Velocity variance"),
     "joint_speed_frac_max": Column("-", "max |qdot| / Panda rated limit", "seed 000 Joint velocity limits"),
-    "nut_x0": Column("m", "object start x, obs['object'][0, 7]", "seed 000 Object position coverage"),
-    "nut_y0": Column("m", "object start y, obs['object'][0, 8]", "seed 000 Object position coverage"),
+    "nut_x0": Column("m", "object start x, obs['object'][0, object_pos.start]", "seed 000 Object position coverage"),
+    "nut_y0": Column("m", "object start y, obs['object'][0, object_pos.start + 1]", "seed 000 Object position coverage"),
     "grasp_step": Column("step", "first grasp contact", "seed 000 Grasp pose diversity"),
     "grasp_qx": Column("-", "robot0_eef_quat at grasp (xyzw)", "seed 000 Grasp pose diversity"),
     "grasp_qy": Column("-", "", "seed 000 Grasp pose diversity"),
@@ -62,21 +65,37 @@ def _grasp(ep: EpisodeRecord) -> tuple[float, ...]:
     return (float(step), *map(float, q))
 
 
-def _nut(ep: EpisodeRecord) -> tuple[float, ...]:
+# robosuite >= 1.5's Square/Can layout; a view passes its file's task descriptor instead.
+_DEFAULT_POS_INDEX = 7
+
+
+def _nut(ep: EpisodeRecord, pos_index: int | None) -> tuple[float, ...]:
+    if pos_index is None:
+        raise MetricInputError("obs['object']: the task's object layout is unknown (no task descriptor)")
     if ep.obs is None or "object" not in ep.obs:
         raise MetricInputError("obs['object']: missing")
-    return nut_start_xy(ep.obs["object"])
+    return nut_start_xy(ep.obs["object"], pos_index)
+
+
+def _pos_index(task: TaskDescriptor | None, default: int | None) -> int | None:
+    return default if task is None else task.object_slice("object_pos").start
 
 
 def episode_metrics(
-    ep: EpisodeRecord, control_freq: float = 20.0, rot_scale: float = 1.0
+    ep: EpisodeRecord,
+    control_freq: float = 20.0,
+    rot_scale: float = 1.0,
+    *,
+    object_pos_index: int | None = _DEFAULT_POS_INDEX,
 ) -> tuple[dict[str, float], dict[str, str]]:
     """Every per-episode metric of :data:`COLUMNS` except ``smooth_ranked`` (a cross-episode rank).
 
     Returns ``(values, reasons)``: ``values[name]`` is a float (NaN where it could not be
     computed) and ``reasons[name]`` says why, only for the NaN ones. ``control_freq`` (Hz) sets
     ``dt`` for duration, jerk and speed; ``rot_scale`` goes to
-    :func:`~dq_datasets.metrics.smoothness.orientation_smoothness`.
+    :func:`~dq_datasets.metrics.smoothness.orientation_smoothness`; ``object_pos_index`` is the
+    first column of the object position in ``obs["object"]`` (a task descriptor's
+    ``object_slice("object_pos").start``; ``None``: unknown, ``nut_x0``/``nut_y0`` are NaN).
 
     >>> T = 30; t = np.arange(T) / 20.0
     >>> ep = EpisodeRecord(obs={"robot0_eef_pos": np.column_stack([0.1 * t, 0 * t, 0 * t])},
@@ -109,9 +128,13 @@ def episode_metrics(
             values[name] = float(fn())
         except MetricInputError as exc:
             values[name], reasons[name] = float("nan"), str(exc)
-    for names, fn in ((("nut_x0", "nut_y0"), _nut), (_GRASP, _grasp)):
+    parts: tuple[tuple[tuple[str, ...], Callable[[], tuple[float, ...]]], ...] = (
+        (("nut_x0", "nut_y0"), lambda: _nut(ep, object_pos_index)),
+        (_GRASP, lambda: _grasp(ep)),
+    )
+    for names, fn in parts:
         try:
-            values.update(zip(names, fn(ep)))
+            values.update(zip(names, fn()))
         except MetricInputError as exc:
             for n in names:
                 values[n], reasons[n] = float("nan"), str(exc)
@@ -123,12 +146,19 @@ def metrics_table(
     control_freq: float = 20.0,
     rot_scale: float = 1.0,
     metadata_keys: Sequence[str] = (),
+    *,
+    task: TaskDescriptor | None = None,
+    object_pos_index: int | None = _DEFAULT_POS_INDEX,
 ) -> pd.DataFrame:
     """One row per episode (index ``demo``), one column per :data:`COLUMNS` entry, plus
     ``metadata_keys`` copied from each episode's metadata (e.g. ``("operator", "tier")``) and a
     ``reasons`` column (``"metric: reason; ..."``, empty when all were computed).
 
-    ``smooth_ranked`` (seed 001 eq. 8) ranks the episodes of this table against each other.
+    ``smooth_ranked`` (seed 001 eq. 8) ranks the episodes of this table against each other
+    (:func:`add_smooth_ranked` recomputes it for another set of rows). ``task`` (a
+    :class:`~dq_datasets.tasks.TaskDescriptor`) gives the control frequency and the object
+    layout; without it ``control_freq`` and ``object_pos_index`` (robosuite 1.5's Square layout
+    by default; ``None``: unknown, start position NaN) are used.
 
     >>> T = 10; eps = []
     >>> for i, g in enumerate(([-1] * T, [-1, 1] * 5, [1] * T)):
@@ -138,9 +168,12 @@ def metrics_table(
     >>> tab["gripper_transitions"].tolist(), tab["smooth_ranked"].tolist()
     ([0.0, 9.0, 0.0], [4.5, 7.0, 6.5])
     """
+    if task is not None:
+        control_freq = task.control_freq
+    pos_index = _pos_index(task, object_pos_index)
     rows, index, reason_col = [], [], []
     for name, ep in episodes:
-        values, reasons = episode_metrics(ep, control_freq, rot_scale)
+        values, reasons = episode_metrics(ep, control_freq, rot_scale, object_pos_index=pos_index)
         meta = ep.metadata or {}
         for key in metadata_keys:
             values[key] = meta.get(key)  # type: ignore[assignment]
@@ -151,15 +184,36 @@ def metrics_table(
     table = pd.DataFrame(rows, index=pd.Index(index, name="demo"), columns=cols)
     if table.empty:
         table = table.astype({c: np.float64 for c in _PER_EPISODE})
-    ranked = sm.ranked_combination(
-        table["smooth_pos"].to_numpy(), table["smooth_ori_rad"].to_numpy(), table["gripper_transitions"].to_numpy()
-    )
-    table.insert(list(table.columns).index("gripper_transitions") + 1, "smooth_ranked", ranked)
-    for reasons, r in zip(reason_col, ranked):
-        if not np.isfinite(r):
-            reasons["smooth_ranked"] = "a component (smooth_pos, smooth_ori_rad, gripper_transitions) is NaN"
+    table.insert(list(table.columns).index("gripper_transitions") + 1, "smooth_ranked", np.nan)
     table["reasons"] = ["; ".join(f"{k}: {v}" for k, v in r.items()) for r in reason_col]
-    return table
+    return add_smooth_ranked(table)
+
+
+_RANK_REASON = "smooth_ranked: a component (smooth_pos, smooth_ori_rad, gripper_transitions) is NaN"
+
+
+def add_smooth_ranked(table: pd.DataFrame) -> pd.DataFrame:
+    """``smooth_ranked`` (seed 001 eq. 8) of ``table``'s rows ranked against each other.
+
+    A cross-episode rank is a function of the set it ranks: a view recomputes it over its own
+    episodes (so a sub-view ranks within itself). Returns a new table; ``reasons`` is updated.
+    """
+    out = table.copy()
+    ranked = sm.ranked_combination(
+        out["smooth_pos"].to_numpy(dtype=float),
+        out["smooth_ori_rad"].to_numpy(dtype=float),
+        out["gripper_transitions"].to_numpy(dtype=float),
+    )
+    out["smooth_ranked"] = ranked
+    if "reasons" in out.columns:
+        cleaned = [
+            "; ".join(p for p in str(r).split("; ") if p and not p.startswith("smooth_ranked: "))
+            for r in out["reasons"].fillna("")
+        ]
+        out["reasons"] = [
+            "; ".join(filter(None, [c, _RANK_REASON])) if not np.isfinite(v) else c for c, v in zip(cleaned, ranked)
+        ]
+    return out
 
 
 def split_reasons(text: str) -> dict[str, str]:
