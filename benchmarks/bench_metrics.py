@@ -141,7 +141,7 @@ def main() -> None:
     print(f"  metrics_table        {t_tab:8.3f} s  ({t_tab / len(eps) * 1e3:.2f} ms/episode)  [target < 10 s]")
     print(f"  pure-Python loops    {t_naive:8.3f} s  on {len(cols)} of the columns (max |diff| {diff:.1e})")
     print(f"  ratio                {t_naive / t_tab:8.1f} x faster")
-    print(f"dataset-level metrics (eq. 2-3 on 5 x 1000 states, hull, starts, lengths, entropy, grasps), 1 core:")
+    print("dataset-level metrics (eq. 2-3 on 5 x 1000 states, hull, starts, lengths, entropy, grasps), 1 core:")
     print(f"  dataset_metrics      {t_ds:8.3f} s")
 
     series = [obs_array(ep.obs, "robot0_joint_pos", width=7) for _, ep in eps]

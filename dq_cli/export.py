@@ -24,15 +24,10 @@ def lerobot(
 ) -> None:
     """Export to LeRobot v3.0 (lossless: what LeRobot has no field for goes to OUT/meta/dq/)."""
     from dq_datasets.lerobot import DEFAULT_STATE_KEYS, export_lerobot
-    from dq_datasets.schema import DatasetError
 
     console = Console()
-    try:
-        r = export_lerobot(file, out, mask=mask, state_keys=state_key or DEFAULT_STATE_KEYS, task=task, fps=fps,
-                           precision="float32" if float32 else "float64", images=not no_images, overwrite=overwrite)
-    except (DatasetError, KeyError, ValueError, FileExistsError, FileNotFoundError) as exc:
-        console.print(f"[red]error:[/] {exc}")
-        raise typer.Exit(1) from exc
+    r = export_lerobot(file, out, mask=mask, state_keys=state_key or DEFAULT_STATE_KEYS, task=task, fps=fps,
+                       precision="float32" if float32 else "float64", images=not no_images, overwrite=overwrite)
     console.print(f"{r.episodes} episodes, {r.frames} frames -> {r.path} ({r.data_files} data file(s)) "
                   f"in {r.seconds:.2f} s ({r.frames_per_s:,.0f} frames/s)")
     console.print("features: " + ", ".join(r.features))

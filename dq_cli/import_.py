@@ -19,14 +19,9 @@ def lerobot(
 ) -> None:
     """Import from LeRobot v3.0 (exact for DQ's exports; says what a LeRobot-written dataset lacks)."""
     from dq_datasets.lerobot import import_lerobot
-    from dq_datasets.schema import DatasetError
 
     console = Console()
-    try:
-        r = import_lerobot(src, out, use_sidecar=not no_sidecar, overwrite=overwrite)
-    except (DatasetError, ValueError, FileExistsError, FileNotFoundError) as exc:
-        console.print(f"[red]error:[/] {exc}")
-        raise typer.Exit(1) from exc
+    r = import_lerobot(src, out, use_sidecar=not no_sidecar, overwrite=overwrite)
     how = "exact (DQ sidecar)" if r.exact else "without a DQ sidecar"
     console.print(f"{r.episodes} episodes, {r.frames} frames -> {r.path}, {how}, in {r.seconds:.2f} s")
     for item in r.lacks:

@@ -23,16 +23,40 @@ def _view(file: Path, mask: str | None):
     return view.mask(mask) if mask else view
 
 
+def _report_unreadable(bad: dict[str, str]) -> None:
+    """One stderr line per demo that cannot be read; the command goes on with the rest."""
+    for name, why in bad.items():
+        typer.echo(f"dq: skipped {name}: {' '.join(why.split())}", err=True)
+
+
+def _readable(view):
+    """The view without its unreadable demos (each reported on stderr by name)."""
+    bad = view.unreadable()
+    _report_unreadable(bad)
+    return view.take([n for n in view.names if n not in bad]) if bad else view
+
+
 def info(file: Path = typer.Argument(..., exists=True, dir_okay=False, help="robomimic HDF5 file"),
          metrics: bool = typer.Option(True, help="also summarise per-episode quality metrics by tier")) -> None:
     """Dataset summary like robomimic's get_dataset_info, plus quality metrics per tier."""
     from dq_datasets.hdf5 import RobomimicReader
 
+    from dq_datasets.schema import MalformedDatasetError
+
     console = Console()
     with RobomimicReader(file) as r:
-        demos = r.demos()
-        lengths = np.array([r.num_samples(d) for d in demos])
-        console.print(f"[bold]{file}[/]: {len(demos)} demos, {int(lengths.sum())} samples")
+        bad: dict[str, str] = {}
+        demos = []
+        for d in r.demos():
+            try:
+                r.num_samples(d)
+                demos.append(d)
+            except MalformedDatasetError as exc:
+                bad[d] = str(exc)
+        _report_unreadable(bad)
+        lengths = np.array([r.num_samples(d) for d in demos], dtype=np.int64)
+        skipped = f" ({len(bad)} unreadable, skipped)" if bad else ""
+        console.print(f"[bold]{file}[/]: {len(demos)} demos, {int(lengths.sum())} samples{skipped}")
         if len(demos):
             console.print(f"trajectory length: mean {lengths.mean():.1f}, std {lengths.std():.1f}, "
                           f"min {lengths.min()}, max {lengths.max()}")
@@ -50,7 +74,8 @@ def info(file: Path = typer.Argument(..., exists=True, dir_okay=False, help="rob
             keys.add_row(k, str(len(r.mask(k))))
         console.print(keys)
     if metrics and len(demos):
-        tier_summary(console, _view(file, None).table(metrics=True))
+        view = _view(file, None)
+        tier_summary(console, view.take([n for n in view.names if n not in bad]).table(metrics=True))
 
 
 def tier_summary(console: Console, t) -> None:
@@ -70,10 +95,18 @@ def metrics(file: Path = typer.Argument(..., exists=True, dir_okay=False),
     """Per-episode metrics and dataset-wide metrics (coverage, diversity, consistency)."""
     from dq_datasets.metrics import dataset_metrics, episode_dtw_matrix, operator_dtw_summary
 
-    view = _view(file, mask)
+    from dq_datasets.tasks import UnknownTaskError
+
+    whole = _view(file, mask)
+    view = _readable(whole)
     t = view.table(metrics=True)
-    ds = dataset_metrics(view.episodes())
-    out = {"file": str(file), "mask": mask, "episodes": len(view), "dataset": _plain(ds)}
+    try:
+        task = view.task()
+    except UnknownTaskError:
+        task = None
+    ds = dataset_metrics(view.episodes(), task=task)
+    out = {"file": str(file), "mask": mask, "episodes": len(view), "dataset": _plain(ds),
+           "unreadable": sorted(set(whole.names) - set(view.names))}
     if dtw:
         mat, _ = episode_dtw_matrix(view.episodes(keys=["robot0_joint_pos"]))
         ops = t["operator"].fillna("unknown").tolist()

@@ -5,10 +5,13 @@ from __future__ import annotations
 import typer
 
 from dq_cli import collect, demo, inspect_
+from dq_cli.errors import DQGroup
 from dq_cli.export import export_app
 from dq_cli.import_ import import_app
 
+# DQGroup maps every DQError of every subcommand to one stderr line and an exit code (errors.py).
 app = typer.Typer(
+    cls=DQGroup,
     add_completion=False,
     no_args_is_help=True,
     help="DQ: demonstration quality for robot-manipulation imitation learning.",

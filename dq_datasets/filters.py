@@ -14,6 +14,7 @@ from dataclasses import dataclass
 from typing import TYPE_CHECKING, Literal
 
 import numpy as np
+from dq_datasets.schema import FilterKeyNotFoundError, InvalidArgument
 
 if TYPE_CHECKING:
     from dq_datasets.views import DatasetView
@@ -49,7 +50,7 @@ def apply_filter(view: DatasetView, by: str, n: int, seed: int = 0) -> DatasetVi
     if by == "random":
         return random_n(view, n, seed)
     if by not in FILTERS:
-        raise ValueError(f"unknown filter {by!r}; choose one of {sorted(FILTERS) + ['random']}")
+        raise InvalidArgument(f"unknown filter {by!r}; choose one of {sorted(FILTERS) + ['random']}")
     f = FILTERS[by]
     return view.bottom(f.column, n) if f.direction == "bottom" else view.top(f.column, n)
 
@@ -76,11 +77,11 @@ def threshold(view: DatasetView, metric: str, *, min: float | None = None, max: 
     ``threshold(v, "joint_speed_frac_max", max=0.8)``, ``threshold(v, "rubric", min=3)``.
     """
     if min is None and max is None:
-        raise ValueError("threshold needs min, max or both")
+        raise InvalidArgument("threshold needs min, max or both")
 
     def keep(t):
         if metric not in t.columns:
-            raise KeyError(f"no metric {metric!r}; columns: {sorted(t.columns)}")
+            raise FilterKeyNotFoundError(f"no metric {metric!r}; columns: {sorted(t.columns)}")
         v = t[metric].to_numpy(dtype=float)
         ok = ~np.isnan(v)
         if min is not None:

@@ -18,6 +18,7 @@ import numpy as np
 from dq_datasets.hdf5 import RobomimicReader, add_mask
 from dq_datasets.hdf5.layout import COMPLETE_ATTR, DQ_FORMAT, DQ_FORMAT_ATTR, open_h5
 from dq_datasets.hdf5.masks import write_mask
+from dq_datasets.schema import DatasetError, InvalidArgument, OutputExistsError
 
 if TYPE_CHECKING:
     from dq_datasets.views import DatasetView
@@ -33,7 +34,7 @@ def write_filter_key(view: DatasetView, name: str, *, overwrite: bool = False) -
     :meth:`DatasetView.to_hdf5` a merged file).
     """
     if len(view.sources) != 1:
-        raise ValueError(
+        raise InvalidArgument(
             f"to_mask needs a view over one file, this one spans {len(view.sources)}: "
             "use to_hdf5() to merge them first"
         )
@@ -50,9 +51,9 @@ def write_hdf5(view: DatasetView, path: Path, *, overwrite: bool = False) -> Pat
     """
     path = Path(path)
     if path.exists() and not overwrite:
-        raise FileExistsError(f"{path} exists; pass overwrite=True to replace it")
+        raise OutputExistsError(f"{path} exists; pass overwrite=True to replace it")
     if any(path.resolve() == s for s in view.sources):
-        raise ValueError(f"{path} is a source of this view; write to another file")
+        raise InvalidArgument(f"{path} is a source of this view; write to another file")
     env_args = _common_env_args(view)
     tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
     try:
@@ -70,7 +71,7 @@ def _common_env_args(view: DatasetView) -> dict | None:
         with RobomimicReader(p) as r:
             args.append(r.env_args)
     if any(a != args[0] for a in args[1:]):
-        raise ValueError(f"sources have different env_args; cannot merge {[str(p) for p in view.sources]}")
+        raise InvalidArgument(f"sources have different env_args; cannot merge {[str(p) for p in view.sources]}")
     return args[0]
 
 
@@ -110,4 +111,4 @@ def _write(view: DatasetView, tmp: Path, env_args: dict | None) -> None:
     # Re-open once read-only: a file we cannot read back must not replace anything.
     with RobomimicReader(tmp) as check:
         if len(check.demos()) != len(new_names):
-            raise RuntimeError(f"{tmp}: wrote {len(new_names)} demos, read back {len(check.demos())}")
+            raise DatasetError(f"{tmp}: wrote {len(new_names)} demos, read back {len(check.demos())}")

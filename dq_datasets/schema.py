@@ -33,6 +33,9 @@ __all__ = [
     "DatasetFileNotFoundError",
     "DatasetClosedError",
     "ForeignStorageError",
+    "OutputExistsError",
+    "InvalidIndexError",
+    "UnsupportedValueError",
     "InvalidArgument",
 ]
 
@@ -101,6 +104,18 @@ class DatasetFileNotFoundError(DatasetError, UnreadableInput, FileNotFoundError)
 
 class DatasetClosedError(DatasetError, ValueError):
     """A reader or writer used after ``close()`` (also a ``ValueError``, as the reader's was)."""
+
+
+class OutputExistsError(DatasetError, FileExistsError):
+    """The output (file, folder, filter key) exists and ``overwrite`` was not given (also a ``FileExistsError``)."""
+
+
+class InvalidIndexError(DatasetError, IndexError):
+    """An index out of range for a dataset of samples (also an ``IndexError``)."""
+
+
+class UnsupportedValueError(DatasetError, TypeError):
+    """A value (e.g. an attribute dtype) the target format cannot carry (also a ``TypeError``)."""
 
 
 class ForeignStorageError(MalformedDatasetError):

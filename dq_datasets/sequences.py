@@ -18,6 +18,7 @@ from dataclasses import dataclass
 from typing import TYPE_CHECKING, Iterator, Sequence
 
 import numpy as np
+from dq_errors import InvalidArgument
 
 if TYPE_CHECKING:
     from dq_datasets.views import DatasetView
@@ -53,9 +54,9 @@ class WindowIndex:
         normalize_obs: bool = False,
     ) -> WindowIndex:
         if seq_length < 1 or frame_stack < 1:
-            raise ValueError(f"seq_length and frame_stack must be >= 1, got {seq_length}, {frame_stack}")
+            raise InvalidArgument(f"seq_length and frame_stack must be >= 1, got {seq_length}, {frame_stack}")
         if not obs_keys:
-            raise ValueError("obs_keys must name at least one observation key")
+            raise InvalidArgument("obs_keys must name at least one observation key")
         keys = [f"obs/{k}" for k in obs_keys] + ["actions", "rewards", "dones"]
         cols: dict[str, list[np.ndarray]] = {k: [] for k in keys}
         starts, first, last = [], [], []
@@ -72,7 +73,7 @@ class WindowIndex:
             last.append(np.full(len(t), offset + n - 1))
             offset += n
         if offset == 0:
-            raise ValueError(f"{view!r} holds no frames")
+            raise InvalidArgument(f"{view!r} holds no frames")
         cat = {k: np.concatenate(v) for k, v in cols.items()}
         idx = cls(
             obs={k: cat[f"obs/{k}"] for k in obs_keys},
@@ -125,7 +126,7 @@ def iter_batches(
 ) -> Iterator[dict[str, object]]:
     """Numpy batches of windows; the order is a pure function of ``(seed, epoch)``."""
     if batch_size < 1:
-        raise ValueError(f"batch_size must be >= 1, got {batch_size}")
+        raise InvalidArgument(f"batch_size must be >= 1, got {batch_size}")
     index = WindowIndex.build(view, obs_keys, seq_length, frame_stack, **build_kwargs)
     order = np.arange(len(index))
     if shuffle:

@@ -11,6 +11,7 @@ import torch
 from torch.utils.data import Dataset
 
 from dq_datasets.sequences import WindowIndex
+from dq_datasets.schema import InvalidIndexError
 
 if TYPE_CHECKING:
     from dq_datasets.views import DatasetView
@@ -41,7 +42,7 @@ class SequenceDataset(Dataset):
 
     def __getitem__(self, i: int) -> dict[str, Any]:
         if not -len(self) <= i < len(self):
-            raise IndexError(f"index {i} out of range for {len(self)} samples")
+            raise InvalidIndexError(f"index {i} out of range for {len(self)} samples")
         item = self.index.gather(np.array([i % len(self)]))
         return _to_torch(_first(item))
 

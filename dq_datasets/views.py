@@ -142,9 +142,9 @@ def _metrics_table(path: Path, task: TaskDescriptor | None, control_freq: float)
             t = metrics_table(episodes(r), control_freq=control_freq, task=task, object_pos_index=None)
             order = r.demos()
         if bad:
-            rows = pd.DataFrame(index=pd.Index(list(bad), name="demo"), columns=t.columns)
+            rows = pd.DataFrame(np.nan, index=pd.Index(list(bad), name="demo"), columns=t.columns).astype(t.dtypes)
             rows["reasons"] = [f"{UNREADABLE}: {m}" for m in bad.values()]
-            t = pd.concat([t, rows]).loc[order]
+            t = pd.concat([t, rows]).loc[order] if len(t) else rows.loc[order]
         cache[key] = t
     return cache[key]
 

@@ -29,6 +29,7 @@ from gymnasium import spaces
 
 from dq_envs.config import DEFAULT_OBS_KEYS, OPTIONAL_OBS_KEYS, TASKS, TaskConfig
 from dq_envs.stages import task_stage
+from dq_errors import InvalidArgument
 
 __all__ = ["RobosuiteEnv", "robosuite_kwargs"]
 
@@ -109,15 +110,15 @@ class RobosuiteEnv(gym.Env[dict[str, np.ndarray], np.ndarray]):
         env_kwargs: dict[str, Any] | None = None,
     ) -> None:
         if task not in TASKS:
-            raise ValueError(f"unknown task {task!r}; choose one of {sorted(TASKS)}")
+            raise InvalidArgument(f"unknown task {task!r}; choose one of {sorted(TASKS)}")
         if render_mode is not None:
-            raise ValueError(f"render_mode {render_mode!r} is not supported; use None (no rendering)")
+            raise InvalidArgument(f"render_mode {render_mode!r} is not supported; use None (no rendering)")
         self.task: TaskConfig = TASKS[task]
         keys = tuple(DEFAULT_OBS_KEYS if obs_keys is None else obs_keys)
         known = set(DEFAULT_OBS_KEYS) | set(OPTIONAL_OBS_KEYS)
         unknown = [k for k in keys if k not in known]
         if unknown or not keys or len(set(keys)) != len(keys):
-            raise ValueError(
+            raise InvalidArgument(
                 f"obs_keys {list(keys)!r} invalid (unknown: {unknown}, or empty/duplicated); "
                 f"allowed: {sorted(known)}"
             )
@@ -130,7 +131,7 @@ class RobosuiteEnv(gym.Env[dict[str, np.ndarray], np.ndarray]):
         self._robosuite_version: str = robosuite.__version__
         self._kwargs = robosuite_kwargs(self.task) if env_kwargs is None else dict(copy.deepcopy(env_kwargs))
         if self._kwargs.get("env_name") != self.task.robosuite_env:
-            raise ValueError(
+            raise InvalidArgument(
                 f"env_kwargs env_name {self._kwargs.get('env_name')!r} is not task {task!r} "
                 f"({self.task.robosuite_env})"
             )
@@ -155,7 +156,7 @@ class RobosuiteEnv(gym.Env[dict[str, np.ndarray], np.ndarray]):
         name = env_args.get("env_name")
         tasks = [t.name for t in TASKS.values() if t.robosuite_env == name]
         if not tasks:
-            raise ValueError(f"env_args env_name {name!r} is not a task of this suite ({sorted(TASKS)})")
+            raise InvalidArgument(f"env_args env_name {name!r} is not a task of this suite ({sorted(TASKS)})")
         env_kwargs = dict(env_args.get("env_kwargs") or {})
         env_kwargs.setdefault("env_name", name)
         return cls(task=tasks[0], env_kwargs=env_kwargs, **kwargs)
@@ -186,9 +187,9 @@ class RobosuiteEnv(gym.Env[dict[str, np.ndarray], np.ndarray]):
     ) -> tuple[dict[str, np.ndarray], float, bool, bool, dict[str, Any]]:
         action = np.asarray(action, dtype=np.float64)
         if action.shape != self.action_space.shape:
-            raise ValueError(f"action shape {action.shape} != {self.action_space.shape}")
+            raise InvalidArgument(f"action shape {action.shape} != {self.action_space.shape}")
         if not np.all(np.isfinite(action)):
-            raise ValueError(f"action has NaN/Inf: {action}")
+            raise InvalidArgument(f"action has NaN/Inf: {action}")
         _, reward, _, _ = self.robosuite_env.step(np.clip(action, -1.0, 1.0))
         obs = self._observe()
         info = self._info()
@@ -232,7 +233,7 @@ class RobosuiteEnv(gym.Env[dict[str, np.ndarray], np.ndarray]):
             rs.reset_from_xml_string(model_xml)
         expected = self.sim.get_state().flatten().shape
         if state.shape != expected:
-            raise ValueError(f"state shape {state.shape} != {expected} for task {self.task.name}")
+            raise InvalidArgument(f"state shape {state.shape} != {expected} for task {self.task.name}")
         self.sim.set_state_from_flattened(state)
         self.sim.forward()
         for robot in rs.robots:

@@ -10,6 +10,12 @@ from typing import Any, Sequence
 
 import gymnasium as gym
 import numpy as np
+from dq_errors import InvalidArgument
+
+
+class UnsupportedSpaceError(InvalidArgument, TypeError):
+    """The wrapped env's action space is not one this wrapper handles (also a ``TypeError``)."""
+
 
 __all__ = ["ActionNoise", "CONTINUOUS_DIMS"]
 
@@ -58,16 +64,16 @@ class ActionNoise(gym.ActionWrapper, gym.utils.RecordConstructorArgs):
         gym.ActionWrapper.__init__(self, env)
         space = env.action_space
         if not isinstance(space, gym.spaces.Box) or len(space.shape) != 1:
-            raise TypeError(f"ActionNoise needs a 1-D Box action space, got {space}")
+            raise UnsupportedSpaceError(f"ActionNoise needs a 1-D Box action space, got {space}")
         n = space.shape[0]
         dims_t = tuple(CONTINUOUS_DIMS if dims is None else (int(d) for d in dims))
         if not dims_t or len(set(dims_t)) != len(dims_t) or any(d < 0 or d >= n for d in dims_t):
-            raise ValueError(f"dims must be distinct indices in [0, {n}), got {list(dims_t)}")
+            raise InvalidArgument(f"dims must be distinct indices in [0, {n}), got {list(dims_t)}")
         sig = np.atleast_1d(np.asarray(sigma, dtype=np.float64))
         if sig.ndim != 1 or sig.size not in (1, len(dims_t)):
-            raise ValueError(f"sigma must be a scalar or have one value per dim ({len(dims_t)}), got {sig.tolist()}")
+            raise InvalidArgument(f"sigma must be a scalar or have one value per dim ({len(dims_t)}), got {sig.tolist()}")
         if not np.all(np.isfinite(sig)) or np.any(sig < 0):
-            raise ValueError(f"sigma must be finite and >= 0, got {sig.tolist()}")
+            raise InvalidArgument(f"sigma must be finite and >= 0, got {sig.tolist()}")
         self.dims: tuple[int, ...] = dims_t
         self.sigma: np.ndarray = np.broadcast_to(sig, (len(dims_t),)).copy()
         self._low = np.asarray(space.low, dtype=np.float64)

@@ -17,6 +17,12 @@ import gymnasium as gym
 import numpy as np
 
 from dq_datasets.schema import EpisodeRecord, EpisodeSink
+from dq_errors import DQError
+
+
+class ResetNeededError(DQError, RuntimeError):
+    """``step()`` before ``reset()`` (also a ``RuntimeError``, as it was)."""
+
 
 __all__ = ["RecordEpisodes"]
 
@@ -101,7 +107,7 @@ class RecordEpisodes(gym.Wrapper):
 
     def step(self, action: np.ndarray):
         if self._buf is None:
-            raise RuntimeError("RecordEpisodes: call reset() before step()")
+            raise ResetNeededError("RecordEpisodes: call reset() before step()")
         clean = np.array(action, dtype=np.float64, copy=True)
         obs, reward, terminated, truncated, info = self.env.step(action)
         b = self._buf

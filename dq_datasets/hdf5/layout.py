@@ -22,7 +22,6 @@ import h5py
 import numpy as np
 
 from dq_datasets.schema import (
-    DatasetError,
     DatasetFileNotFoundError,
     DatasetLockedError,
     ForeignStorageError,

@@ -20,6 +20,7 @@ from dq_datasets.schema import (
     FilterKeyNotFoundError,
     InvalidArgument,
     MalformedDatasetError,
+    OutputExistsError,
 )
 
 __all__ = ["MASK_GROUP", "filter_keys", "read_mask", "write_mask", "add_mask", "check_mask", "FilterKeyExistsError"]
@@ -93,7 +94,7 @@ def write_mask(f: h5py.File, name: str, demo_names: Iterable[str], *, overwrite:
     f.flush()
 
 
-class FilterKeyExistsError(InvalidArgument, FileExistsError):
+class FilterKeyExistsError(OutputExistsError, InvalidArgument):
     """A filter key of that name exists and ``overwrite`` was not given (also a ``FileExistsError``)."""
 
 
@@ -150,7 +151,7 @@ def add_mask(path: str | Path, name: str, demo_names: Iterable[str], *, overwrit
         raise DatasetFileNotFoundError(f"{p}: no such dataset file")
     names = [str(n) for n in demo_names]
     with RobomimicReader(p) as r:
-        r.env_args  # noqa: B018 - parses (and so checks) @env_args
+        _ = r.env_args  # parsed, and so checked
         for demo in r.demos():
             r.check(demo)
         for key in r.filter_keys():

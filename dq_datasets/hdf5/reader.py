@@ -431,7 +431,7 @@ class RobomimicReader(ClosingContext):
         """
         found: list[_Problem] = []
         try:
-            self.env_args
+            _ = self.env_args
         except MalformedDatasetError as exc:
             found.append((None, exc.field, exc.message))
         total = 0

@@ -76,6 +76,7 @@ from dq_datasets.schema import (
     InvalidEpisodeError,
     MalformedDatasetError,
 )
+from dq_datasets.schema import InvalidArgument, OutputExistsError
 
 __all__ = ["RobomimicWriter", "prepare_episode"]
 
@@ -236,24 +237,24 @@ class RobomimicWriter(ClosingContext):
         durable: bool = False,
     ) -> None:
         if mode not in ("x", "a"):
-            raise ValueError(f"mode {mode!r}: use 'x' (create a new file) or 'a' (append)")
+            raise InvalidArgument(f"mode {mode!r}: use 'x' (create a new file) or 'a' (append)")
         if env_args is not None and not isinstance(env_args, Mapping):
-            raise TypeError(f"env_args must be a dict (robomimic env metadata), got {type(env_args).__name__}")
+            raise InvalidArgument(f"env_args must be a dict (robomimic env metadata), got {type(env_args).__name__}")
         if mode == "x" and env_args is None:
-            raise ValueError("env_args is required when creating a file (robomimic rebuilds the env from it)")
+            raise InvalidArgument("env_args is required when creating a file (robomimic rebuilds the env from it)")
         env_json = None
         if env_args is not None:
             try:
                 env_json = json.dumps(dict(env_args), indent=4)
             except (TypeError, ValueError) as exc:
-                raise ValueError(f"env_args is not JSON-serialisable: {exc}") from exc
+                raise InvalidArgument(f"env_args is not JSON-serialisable: {exc}") from exc
         self.path = Path(path)
         self.durable = durable
         self._key = str(self.path.resolve())
         if self._key in _OPEN_FOR_WRITE:
             raise DatasetLockedError(f"{self.path}: already open by another RobomimicWriter in this process")
         if mode == "x" and self.path.exists():
-            raise FileExistsError(f"{self.path}: exists; use mode='a' to append to it")
+            raise OutputExistsError(f"{self.path}: exists; use mode='a' to append to it")
         self._file: h5py.File | None = open_h5(self.path, mode)
         _OPEN_FOR_WRITE.add(self._key)
         try:

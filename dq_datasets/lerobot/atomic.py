@@ -21,6 +21,7 @@ import uuid
 from collections.abc import Iterator
 from contextlib import contextmanager
 from pathlib import Path
+from dq_datasets.schema import DatasetFileNotFoundError, OutputExistsError
 
 __all__ = ["atomic_path"]
 
@@ -62,9 +63,9 @@ def atomic_path(target: str | Path, *, is_dir: bool, overwrite: bool = False) ->
     """
     target = Path(target)
     if target.exists() and not overwrite:
-        raise FileExistsError(f"{target}: exists; pass overwrite=True (--overwrite) to replace it")
+        raise OutputExistsError(f"{target}: exists; pass overwrite=True (--overwrite) to replace it")
     if not target.parent.is_dir():
-        raise FileNotFoundError(f"{target.parent}: no such folder for the output")
+        raise DatasetFileNotFoundError(f"{target.parent}: no such folder for the output")
     _clean_stale(target)
     tmp = target.parent / f".{target.name}.dq-tmp-{os.getpid()}-{uuid.uuid4().hex[:8]}"
     if is_dir:
@@ -73,7 +74,7 @@ def atomic_path(target: str | Path, *, is_dir: bool, overwrite: bool = False) ->
         yield tmp
         if target.exists():
             if not overwrite:
-                raise FileExistsError(f"{target}: appeared while writing; the new output was discarded")
+                raise OutputExistsError(f"{target}: appeared while writing; the new output was discarded")
             old = target.parent / f".{target.name}.dq-tmp-{os.getpid()}-old-{uuid.uuid4().hex[:8]}"
             os.rename(target, old)
             os.rename(tmp, target)

@@ -53,6 +53,7 @@ from dq_datasets.lerobot.stats import (
 )
 from dq_datasets.lerobot.write import DataFiles, list_column, png_column, write_episodes, write_tasks
 from dq_datasets.schema import MalformedDatasetError
+from dq_datasets.schema import DemoNotFoundError, InvalidArgument
 
 __all__ = ["export_lerobot", "ExportResult", "DEFAULT_STATE_KEYS"]
 
@@ -375,9 +376,9 @@ def _select(reader: RobomimicReader, demos: Sequence[str] | None, mask: str | No
         selected = [str(d) for d in demos]
         missing = [d for d in selected if d not in reader]
         if missing:
-            raise KeyError(f"{reader.path}: demos not in the file: {missing[:10]}")
+            raise DemoNotFoundError(f"{reader.path}: demos not in the file: {missing[:10]}")
         if len(set(selected)) != len(selected):
-            raise ValueError(f"demos listed more than once: {sorted({d for d in selected if selected.count(d) > 1})[:10]}")
+            raise InvalidArgument(f"demos listed more than once: {sorted({d for d in selected if selected.count(d) > 1})[:10]}")
     if mask is not None:
         keep = set(reader.mask(mask))
         selected = [d for d in selected if d in keep]
@@ -421,7 +422,7 @@ def export_lerobot(
     """
     t0 = time.perf_counter()
     if chunks_size < 1 or data_files_size_in_mb <= 0:
-        raise ValueError(f"chunks_size ({chunks_size}) and data_files_size_in_mb ({data_files_size_in_mb}) must be positive")
+        raise InvalidArgument(f"chunks_size ({chunks_size}) and data_files_size_in_mb ({data_files_size_in_mb}) must be positive")
     out = Path(out_dir)
     with RobomimicReader(source_path) as reader, open_h5(reader.path, "r") as h5:
         selected = _select(reader, demos, mask)

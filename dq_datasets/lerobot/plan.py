@@ -17,6 +17,7 @@ import numpy as np
 from dq_datasets.hdf5 import RobomimicReader
 from dq_datasets.lerobot.layout import ACTION_NAMES_7, DEFAULT_FEATURES, element_names
 from dq_datasets.schema import MalformedDatasetError, MissingFieldError
+from dq_errors import InvalidArgument
 
 __all__ = ["DEFAULT_STATE_KEYS", "ENV_STATE_KEY", "TASK_TEXT", "Plan", "make_plan", "image_feature_name"]
 
@@ -68,7 +69,7 @@ class Plan:
 def _fps(env_args: dict[str, Any] | None, fps: int | None, path: str) -> int:
     if fps is not None:
         if isinstance(fps, bool) or not isinstance(fps, int) or fps <= 0:
-            raise ValueError(f"fps must be a positive int, got {fps!r}")
+            raise InvalidArgument(f"fps must be a positive int, got {fps!r}")
         return fps
     freq = ((env_args or {}).get("env_kwargs") or {}).get("control_freq")
     if freq is None:
@@ -81,7 +82,7 @@ def _fps(env_args: dict[str, Any] | None, fps: int | None, path: str) -> int:
 def _task(env_args: dict[str, Any] | None, task: str | None) -> str:
     if task is not None:
         if not isinstance(task, str) or not task.strip():
-            raise ValueError(f"task must be a non-empty string, got {task!r}")
+            raise InvalidArgument(f"task must be a non-empty string, got {task!r}")
         return task
     name = (env_args or {}).get("env_name")
     return TASK_TEXT.get(str(name), str(name)) if name else "robomimic demonstration"
@@ -123,9 +124,9 @@ def make_plan(
     """
     path = str(reader.path)
     if precision not in ("float64", "float32"):
-        raise ValueError(f"precision {precision!r}: use 'float64' (exact) or 'float32' (LeRobot's usual)")
+        raise InvalidArgument(f"precision {precision!r}: use 'float64' (exact) or 'float32' (LeRobot's usual)")
     if not demos:
-        raise ValueError(f"{path}: nothing to export (no demos selected)")
+        raise InvalidArgument(f"{path}: nothing to export (no demos selected)")
     first = demos[0]
     keys = reader.obs_keys(first)
     dtypes = {k: reader.dataset(first, f"obs/{k}").dtype for k in keys}

@@ -27,6 +27,7 @@ from dq_datasets.lerobot.layout import (
     CODEBASE_VERSION, DEFAULT_FEATURES, INFO_PATH, TASKS_PATH, UnsupportedVersionError, format_path,
 )
 from dq_datasets.schema import MalformedDatasetError
+from dq_datasets.schema import DatasetFileNotFoundError
 
 __all__ = ["LeRobotSource", "read_parquet", "EpisodeSpan"]
 
@@ -72,7 +73,7 @@ class LeRobotSource:
     def __init__(self, root: str | Path) -> None:
         self.root = Path(root)
         if not self.root.is_dir():
-            raise FileNotFoundError(f"{self.root}: no such dataset folder")
+            raise DatasetFileNotFoundError(f"{self.root}: no such dataset folder")
         self.info = self._info()
         self.fps = self.info["fps"]
         self.features: dict[str, dict[str, Any]] = self.info["features"]

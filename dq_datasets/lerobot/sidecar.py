@@ -39,6 +39,7 @@ import pyarrow as pa
 import pyarrow.parquet as pq
 
 from dq_datasets.schema import MalformedDatasetError
+from dq_datasets.schema import UnsupportedValueError
 
 __all__ = [
     "SIDECAR_DIR",
@@ -121,7 +122,7 @@ def encode_attr(value: Any) -> dict[str, Any]:
         items = [v.decode("utf-8", "surrogateescape") if isinstance(v, bytes) else str(v) for v in arr.reshape(-1).tolist()]
         return {"kind": "strings", "dtype": arr.dtype.str, "shape": list(arr.shape), "value": items}
     if arr.dtype.kind not in "biuf":
-        raise TypeError(f"attribute of dtype {arr.dtype} is not supported")
+        raise UnsupportedValueError(f"attribute of dtype {arr.dtype} is not supported")
     return {"kind": "array" if arr.ndim else "scalar", "dtype": arr.dtype.str, "shape": list(arr.shape), "value": arr.tolist()}
 
 

@@ -11,6 +11,7 @@ import numpy as np
 import pandas as pd
 
 from dq_datasets.metrics._checks import MetricInputError
+from dq_errors import InvalidArgument
 
 __all__ = [
     "success_rates",
@@ -37,7 +38,7 @@ def success_rates(success: Sequence[float], operators: Sequence[str]) -> pd.Seri
     """
     v = np.asarray(success, dtype=np.float64).ravel()
     if v.size != len(operators):
-        raise ValueError(f"success ({v.size}) and operators ({len(operators)}) differ in length")
+        raise InvalidArgument(f"success ({v.size}) and operators ({len(operators)}) differ in length")
     s = pd.Series(v, index=[str(o) for o in operators])
     return s.groupby(level=0, sort=False).mean().dropna()
 
@@ -99,7 +100,7 @@ def gold_standard_similarity(
     ops = np.asarray([str(o) for o in operators])
     g = np.asarray(gold, dtype=bool).ravel()
     if d.ndim != 2 or d.shape != (ops.size, ops.size) or g.size != ops.size:
-        raise ValueError(f"need an (n, n) matrix, n operators and n gold flags; got {d.shape}, {ops.size}, {g.size}")
+        raise InvalidArgument(f"need an (n, n) matrix, n operators and n gold flags; got {d.shape}, {ops.size}, {g.size}")
     if g.sum() < 2:
         raise MetricInputError(f"gold set: need at least 2 gold demos for a median, got {int(g.sum())}")
     to_gold = d[:, g].copy()

@@ -20,6 +20,7 @@ from scipy.spatial.distance import pdist
 
 from dq_datasets.metrics._checks import MetricInputError, obs_array
 from dq_datasets.schema import EpisodeRecord
+from dq_errors import InvalidArgument
 
 __all__ = [
     "coverage_states",
@@ -108,7 +109,7 @@ def state_coverage(states: np.ndarray, n_samples: int = 1000, n_trials: int = 5,
     if not np.isfinite(s).all():
         raise MetricInputError("states: NaN/Inf present; drop the bad episodes first")
     if n_samples < 2 or n_trials < 1:
-        raise ValueError(f"need n_samples >= 2 and n_trials >= 1, got {n_samples}, {n_trials}")
+        raise InvalidArgument(f"need n_samples >= 2 and n_trials >= 1, got {n_samples}, {n_trials}")
     n = min(int(n_samples), s.shape[0])
     rng = np.random.default_rng(seed)
     dists, variances = [], []
@@ -173,7 +174,7 @@ def hull_coverage(points: np.ndarray, workspace: np.ndarray = SQUARE_WORKSPACE) 
     """
     box = np.asarray(workspace, dtype=np.float64)
     if box.shape != (3, 2) or not np.all(box[:, 1] > box[:, 0]):
-        raise ValueError(f"workspace must be [[xlo, xhi], [ylo, yhi], [zlo, zhi]] with lo < hi, got {box.tolist()}")
+        raise InvalidArgument(f"workspace must be [[xlo, xhi], [ylo, yhi], [zlo, zhi]] with lo < hi, got {box.tolist()}")
     p = np.asarray(points, dtype=np.float64)
     if p.ndim != 2 or p.shape[1] != 3:
         raise MetricInputError(f"end-effector positions: expected shape (N, 3), got {p.shape}")

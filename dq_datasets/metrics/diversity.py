@@ -15,6 +15,7 @@ from scipy.spatial.transform import Rotation
 
 from dq_datasets.metrics._checks import MetricInputError, finite_array, obs_array
 from dq_datasets.schema import EpisodeRecord
+from dq_errors import InvalidArgument
 
 __all__ = [
     "action_entropy",
@@ -62,7 +63,7 @@ def action_entropy(actions: np.ndarray, bins: int = 5, low: float = -1.0, high: 
     1.0
     """
     if bins < 1:
-        raise ValueError(f"bins must be >= 1, got {bins}")
+        raise InvalidArgument(f"bins must be >= 1, got {bins}")
     a = finite_array(actions, "actions", width=7)
     cont = np.clip(((a[:, :6] - low) / (high - low) * bins).astype(np.int64), 0, bins - 1)
     cells = np.column_stack([cont, (a[:, 6] > 0).astype(np.int64)])
@@ -96,7 +97,7 @@ def dtw_distance_matrix(
     """
     arrs = [np.ascontiguousarray(s, dtype=np.float64) for s in series]
     if any(a.ndim != 2 for a in arrs) or len({a.shape[1] for a in arrs}) > 1:
-        raise ValueError(f"series must be (T_i, D) arrays with one D, got shapes {[a.shape for a in arrs]}")
+        raise InvalidArgument(f"series must be (T_i, D) arrays with one D, got shapes {[a.shape for a in arrs]}")
     n = len(arrs)
     if n < 2:
         return np.zeros((n, n))
@@ -156,7 +157,7 @@ def operator_dtw_summary(distances: np.ndarray | pd.DataFrame, operators: Sequen
     d = np.asarray(distances, dtype=np.float64)
     ops = np.asarray([str(o) for o in operators])
     if d.ndim != 2 or d.shape[0] != d.shape[1] or d.shape[0] != ops.size:
-        raise ValueError(f"distances must be (n, n) with n = len(operators) = {ops.size}, got {d.shape}")
+        raise InvalidArgument(f"distances must be (n, n) with n = len(operators) = {ops.size}, got {d.shape}")
     # pair masks by hand: no library summarises a distance matrix by group
     same = ops[:, None] == ops[None, :]
     off = ~np.eye(ops.size, dtype=bool)

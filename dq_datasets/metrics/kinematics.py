@@ -10,6 +10,7 @@ import numpy as np
 from scipy.stats import variation
 
 from dq_datasets.metrics._checks import MetricInputError, finite_array
+from dq_errors import InvalidArgument
 
 __all__ = [
     "rms_jerk",
@@ -36,7 +37,7 @@ JOINT_SPEED_REJECT = 0.8  # reject above this fraction of the rated limit (seed 
 
 def _dt(control_freq: float) -> float:
     if not np.isfinite(control_freq) or control_freq <= 0:
-        raise ValueError(f"control_freq must be a positive number of Hz, got {control_freq!r}")
+        raise InvalidArgument(f"control_freq must be a positive number of Hz, got {control_freq!r}")
     return 1.0 / float(control_freq)
 
 
@@ -93,7 +94,7 @@ def max_joint_speed_fraction(
     """
     lim = np.asarray(limits, dtype=np.float64).ravel()
     if lim.size == 0 or not np.all(lim > 0):
-        raise ValueError(f"limits must be positive, got {lim.tolist()}")
+        raise InvalidArgument(f"limits must be positive, got {lim.tolist()}")
     q = finite_array(joint_vel, "obs['robot0_joint_vel']", width=lim.size, cols=slice(0, lim.size))
     return float((np.abs(q) / lim).max())
 

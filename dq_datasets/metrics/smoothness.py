@@ -12,6 +12,7 @@ from scipy.spatial.transform import Rotation
 from scipy.stats import rankdata
 
 from dq_datasets.metrics._checks import MetricInputError, finite_array
+from dq_errors import InvalidArgument
 
 __all__ = [
     "trajectory_length",
@@ -118,7 +119,7 @@ def ranked_combination(pos: np.ndarray, ori: np.ndarray, grip: np.ndarray) -> np
     """
     cols = [np.asarray(c, dtype=np.float64).ravel() for c in (pos, ori, grip)]
     if len({c.size for c in cols}) != 1:
-        raise ValueError(f"ranked_combination: components differ in length {[c.size for c in cols]}")
+        raise InvalidArgument(f"ranked_combination: components differ in length {[c.size for c in cols]}")
     m = np.column_stack(cols)
     ok = np.isfinite(m).all(axis=1)
     out = np.full(m.shape[0], np.nan)

@@ -22,6 +22,7 @@ from dataclasses import dataclass
 from typing import Final, Literal, get_args
 
 import numpy as np
+from dq_errors import InvalidArgument
 
 Tier = Literal["better", "okay", "worse", "proficient"]
 TIERS: Final[tuple[str, ...]] = get_args(Tier)
@@ -134,7 +135,7 @@ class OperatorProfile:
             problems.append(f"carry_height={self.carry_height!r} must lie in [0.98, 1.08]: lower "
                             "hits the peg, higher leaves the arm little reach over the peg")
         if problems:
-            raise ValueError("invalid OperatorProfile: " + "; ".join(problems))
+            raise InvalidArgument("invalid OperatorProfile: " + "; ".join(problems))
 
     def to_dict(self) -> dict[str, object]:
         """The profile as a plain dict (for file headers / episode metadata)."""
@@ -201,9 +202,9 @@ def sample_operator(tier: Tier, operator_seed: int) -> OperatorProfile:
     'okay-0'
     """
     if tier not in _TIER_COLUMN:
-        raise ValueError(f"unknown operator tier {tier!r}; use one of {list(_TIER_COLUMN)}")
+        raise InvalidArgument(f"unknown operator tier {tier!r}; use one of {list(_TIER_COLUMN)}")
     if int(operator_seed) != operator_seed or operator_seed < 0:
-        raise ValueError(f"operator_seed must be a non-negative integer, got {operator_seed!r}")
+        raise InvalidArgument(f"operator_seed must be a non-negative integer, got {operator_seed!r}")
     rng = np.random.default_rng([int(operator_seed), _TIER_SALT[tier]])
     values: dict[str, object] = {}
     column = _TIER_COLUMN[tier]

@@ -36,6 +36,12 @@ from typing import Any, NamedTuple
 import numpy as np
 
 from dq_envs.operators.profiles import EXPERT, OperatorProfile
+from dq_errors import InvalidArgument
+
+
+class InvalidArgumentType(InvalidArgument, TypeError):
+    """An argument of the wrong type (also a ``TypeError``, as it was)."""
+
 
 __all__ = ["Phase", "SquareExpert"]
 
@@ -103,11 +109,11 @@ class SquareExpert:
     def __init__(self, env: Any, profile: OperatorProfile = EXPERT,
                  rng: np.random.Generator | None = None) -> None:
         if not isinstance(profile, OperatorProfile):
-            raise TypeError(f"profile must be an OperatorProfile, got {type(profile).__name__}")
+            raise InvalidArgumentType(f"profile must be an OperatorProfile, got {type(profile).__name__}")
         if rng is not None and not isinstance(rng, np.random.Generator):
-            raise TypeError(f"rng must be a numpy Generator, got {type(rng).__name__}")
+            raise InvalidArgumentType(f"rng must be a numpy Generator, got {type(rng).__name__}")
         if not hasattr(env, "sim") or not hasattr(env, "robots"):
-            raise TypeError("env must be a robosuite env (for a Gymnasium env pass "
+            raise InvalidArgumentType("env must be a robosuite env (for a Gymnasium env pass "
                             "gym_env.unwrapped.robosuite_env)")
         self.env = env
         self.profile = profile

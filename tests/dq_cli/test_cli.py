@@ -54,6 +54,40 @@ def test_filter_writes_mask(mh):
         lengths = sorted(r.num_samples(d) for d in r.demos())
         assert sorted(r.num_samples(d) for d in names) == lengths[:5]
     again = runner.invoke(app, ["filter", str(mh), "--by", "shortest", "--n", "5", "--name", "short5"])
-    assert again.exit_code != 0 and "exists" in str(again.exception)
+    assert again.exit_code == 1 and "exists" in again.stderr
     bad = runner.invoke(app, ["filter", str(mh), "--by", "tallest", "--n", "5"])
-    assert bad.exit_code != 0 and "unknown filter" in str(bad.exception)
+    assert bad.exit_code == 1 and "unknown filter" in bad.stderr
+
+
+def _one_line_error(res, code, *words):
+    assert res.exit_code == code, res.output
+    lines = res.stderr.strip().splitlines()
+    assert len(lines) == 1 and lines[0].startswith("dq: error: "), res.stderr
+    assert "Traceback" not in res.output and all(w in lines[0] for w in words), lines[0]
+
+
+def test_errors_are_one_line_without_traceback(mh, tmp_path):
+    junk = tmp_path / "junk.hdf5"
+    junk.write_bytes(b"not an hdf5 file" * 100)
+    for cmd in (["info"], ["metrics"], ["filter", "--by", "shortest", "--n", "2"]):
+        _one_line_error(runner.invoke(app, [cmd[0], str(junk), *cmd[1:]]), 2, str(junk))
+    _one_line_error(runner.invoke(app, ["metrics", str(mh), "--mask", "nope"]), 1, "nope")
+    assert junk.read_bytes() == b"not an hdf5 file" * 100
+
+
+def test_one_bad_demo_is_reported_and_the_rest_processed(mh):
+    import h5py
+
+    with h5py.File(mh, "r+") as f:  # obs one row shorter than actions in demo_3
+        g = f["data/demo_3/obs"]
+        short = g["robot0_eef_pos"][:-1]
+        del g["robot0_eef_pos"]
+        g["robot0_eef_pos"] = short
+    info = runner.invoke(app, ["info", str(mh), "--no-metrics"])
+    assert info.exit_code == 0, info.output
+    assert "23 demos" in info.stdout and "demo_3" in info.stderr and "skipped" in info.stderr
+    res = runner.invoke(app, ["metrics", str(mh), "--json"])
+    assert res.exit_code == 0, res.output
+    data = json.loads(res.stdout)
+    assert data["episodes"] == 23 and data["unreadable"] == ["demo_3"] and "demo_3" not in data["per_episode"]
+    assert "demo_3" in res.stderr
