@@ -8,17 +8,13 @@ leaves no half file at the target.
 
 from __future__ import annotations
 
-import json
 import os
 from pathlib import Path
 from typing import TYPE_CHECKING
 
-import numpy as np
-
 from dq_datasets.hdf5 import RobomimicReader, add_mask
-from dq_datasets.hdf5.layout import COMPLETE_ATTR, DQ_FORMAT, DQ_FORMAT_ATTR, open_h5
-from dq_datasets.hdf5.masks import write_mask
-from dq_datasets.schema import DatasetError, InvalidArgument, OutputExistsError
+from dq_datasets.hdf5.copy import copy_demos
+from dq_datasets.schema import InvalidArgument, OutputExistsError
 
 if TYPE_CHECKING:
     from dq_datasets.views import DatasetView
@@ -76,39 +72,5 @@ def _common_env_args(view: DatasetView) -> dict | None:
 
 
 def _write(view: DatasetView, tmp: Path, env_args: dict | None) -> None:
-    new_names: dict[tuple[int, str], str] = {}
-    total = 0
-    masks: dict[str, list[str]] = {}
-    with open_h5(tmp, "w") as out:
-        data = out.create_group("data")
-        for i, src_path in enumerate(view.sources):
-            refs = [r for r in view.refs if r.source == i]
-            if not refs:
-                continue
-            with open_h5(src_path, "r") as src:
-                for r in refs:
-                    new = f"demo_{len(new_names)}"
-                    new_names[(i, r.demo)] = new
-                    src.copy(src["data"][r.demo], data, name=new)
-                    data[new].attrs[COMPLETE_ATTR] = True
-                    total += int(data[new]["actions"].shape[0])
-                for key in src["mask"].keys() if "mask" in src else []:
-                    if key.startswith("."):
-                        continue
-                    members = {n.decode() if isinstance(n, bytes) else str(n) for n in src["mask"][key][()]}
-                    masks.setdefault(key, []).extend(
-                        new_names[(i, r.demo)] for r in refs if r.demo in members
-                    )
-        # Keep robomimic's order of keys within the file: names in new (view) order.
-        order = {n: k for k, n in enumerate(new_names.values())}
-        data.attrs["total"] = np.int64(total)
-        if env_args is not None:
-            data.attrs["env_args"] = json.dumps(env_args, indent=4)
-        data.attrs[DQ_FORMAT_ATTR] = DQ_FORMAT
-        for key, names in masks.items():
-            write_mask(out, key, sorted(names, key=order.__getitem__), overwrite=True)
-        out.flush()
-    # Re-open once read-only: a file we cannot read back must not replace anything.
-    with RobomimicReader(tmp) as check:
-        if len(check.demos()) != len(new_names):
-            raise DatasetError(f"{tmp}: wrote {len(new_names)} demos, read back {len(check.demos())}")
+    selections = [(p, [r.demo for r in view.refs if r.source == i]) for i, p in enumerate(view.sources)]
+    copy_demos(tmp, selections, env_args)

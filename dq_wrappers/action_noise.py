@@ -48,7 +48,7 @@ class ActionNoise(gym.ActionWrapper, gym.utils.RecordConstructorArgs):
         >>> ActionNoise(gym.make("Pendulum-v1"), sigma=-1.0, dims=[0])
         Traceback (most recent call last):
         ...
-        ValueError: sigma must be finite and >= 0, got [-1.0]
+        dq_errors.InvalidArgument: sigma must be finite and >= 0, got [-1.0]
     """
 
     def __init__(

@@ -72,16 +72,19 @@ MAX_JSON_BYTES = 64 << 20
 
 
 @contextmanager
-def guard_h5(path: str | Path, demo: str | None = None, field: str | None = None) -> Iterator[None]:
+def guard_h5(
+    path: str | Path, demo: str | None = None, field: str | None = None, extra: tuple[type[BaseException], ...] = ()
+) -> Iterator[None]:
     """Turn what a corrupt file makes h5py raise into :class:`MalformedDatasetError`.
 
-    DQ's own typed errors pass through unchanged; so does a missing file.
+    DQ's own typed errors pass through unchanged. ``extra``: more exception types to convert
+    (the LeRobot reader adds pyarrow's).
     """
     try:
         yield
-    except (DQError, FileNotFoundError):
+    except DQError:
         raise
-    except H5_ERRORS as exc:
+    except H5_ERRORS + extra as exc:
         raise MalformedDatasetError(str(path), f"unreadable ({type(exc).__name__}: {_short(exc)})", demo, field) from exc
 
 

@@ -59,6 +59,9 @@ def _read_mask(f: h5py.File, name: str, path: str, field: str, check: bool) -> l
         raise MalformedDatasetError(path, "a filter key must be stored in the file itself", field=field)
     names = [text_value(v, path, None, field) for v in ds[()].tolist()]
     if check:
+        dupes = sorted(n for n, c in Counter(names).items() if c > 1)
+        if dupes:
+            raise MalformedDatasetError(path, f"filter key lists demos more than once: {dupes[:10]}", field=field)
         data = f.get("data")
         missing = [n for n in names if not isinstance(data, h5py.Group) or n not in data]
         if missing:

@@ -255,6 +255,13 @@ class RobomimicReader(ClosingContext):
                     fields.append((f"{sub}/{k}", g[k]))
         if problems:
             return n, problems
+        for name, ds in [("actions", acts), *fields]:
+            if isinstance(ds, h5py.Dataset):
+                nbytes = float(np.prod(ds.shape, dtype=np.float64)) * ds.dtype.itemsize
+                if nbytes > self.max_array_bytes:
+                    problems.append((demo, name, f"declares {ds.shape} {ds.dtype}, over the {self.max_array_bytes}-byte limit"))
+        if problems:
+            return n, problems
         for name, ds in fields:
             if not isinstance(ds, h5py.Dataset) or ds.ndim < 1:
                 problems.append((demo, name, "must be a per-step dataset (T, ...)"))

@@ -43,7 +43,7 @@ import pyarrow as pa
 import pyarrow.parquet as pq
 
 from dq_datasets.hdf5 import RobomimicReader
-from dq_datasets.hdf5.layout import decode_attrs, open_h5
+from dq_datasets.hdf5.layout import decode_attrs, guard_h5, int_attr, is_finite, open_h5, text_value
 from dq_datasets.lerobot import sidecar as sc
 from dq_datasets.lerobot.atomic import atomic_path
 from dq_datasets.lerobot.layout import CODEBASE_VERSION, DATA_PATH, DEFAULT_CHUNKS_SIZE, DEFAULT_DATA_FILE_MB, DEFAULT_VIDEO_FILE_MB, INFO_PATH, STATS_PATH, column
@@ -225,6 +225,9 @@ class _Exporter:
             problems.append("dones: values must be 0/1 to become LeRobot's next.done")
         if n == 0:
             problems.append("empty demo (0 steps)")
+        # What import (the HDF5 writer) rejects must not be exported: NaN/Inf in float arrays.
+        problems += [f"{name}: contains NaN or Inf" for name, a in [*fields.items(), *(("obs/" + k, v) for k, v in obs.items()),
+                     *(("next_obs/" + k, v) for k, v in nxt.items())] if not is_finite(a)]
         if problems:
             raise MalformedDatasetError(path, "; ".join(problems), demo)
         return n, obs, nxt, fields
@@ -234,10 +237,14 @@ class _Exporter:
         n, obs, nxt, fields = self._read(demo)
         attrs = self._h5.attrs(h5py.h5g.open(self.data.id, demo.encode()), _UNUSED_ATTRS)
         seed, mf = attrs.get("seed"), attrs.get("model_file")
-        entry: dict[str, Any] = {"demo": demo, "length": n, "seed": None if seed is None else int(seed),
+        if seed is not None:
+            seed = int_attr(seed, str(self.r.path), demo, "@seed")
+            if not -(2**63) <= seed < 2**63:
+                raise MalformedDatasetError(str(self.r.path), f"{seed} does not fit int64 (import would reject it)", demo, "@seed")
+        entry: dict[str, Any] = {"demo": demo, "length": n, "seed": seed,
                                  "metadata": decode_attrs(attrs, str(self.r.path), demo)}  # type: ignore[arg-type]
-        if isinstance(mf, bytes):
-            mf = mf.decode("utf-8")
+        if mf is not None:
+            mf = text_value(mf, str(self.r.path), demo, "@model_file")
         entry["model_file"] = None if mf is None else self.model_files.setdefault(str(mf), len(self.model_files))
         start = self.frames
         self.frames += n
@@ -424,10 +431,19 @@ def export_lerobot(
     if chunks_size < 1 or data_files_size_in_mb <= 0:
         raise InvalidArgument(f"chunks_size ({chunks_size}) and data_files_size_in_mb ({data_files_size_in_mb}) must be positive")
     out = Path(out_dir)
+    with guard_h5(source_path):
+        return _export(source_path, out, demos, mask, t0, overwrite, data_files_size_in_mb, chunks_size,
+                       dict(state_keys=state_keys, env_state_key=env_state_key, task=task, fps=fps,
+                            precision=precision, images=images, robot_type=robot_type))
+
+
+def _export(source_path: str | Path, out: Path, demos: Sequence[str] | None, mask: str | None, t0: float, overwrite: bool,
+            data_files_size_in_mb: float, chunks_size: int, plan_options: dict[str, Any]) -> ExportResult:
     with RobomimicReader(source_path) as reader, open_h5(reader.path, "r") as h5:
         selected = _select(reader, demos, mask)
-        plan = make_plan(reader, h5, selected, state_keys=state_keys, env_state_key=env_state_key, task=task, fps=fps,
-                         precision=precision, images=images, robot_type=robot_type)
+        for demo in selected:  # structure, external links/storage, declared sizes: before any raw read
+            reader.check(demo)
+        plan = make_plan(reader, h5, selected, **plan_options)
         position = {d: i for i, d in enumerate(selected)}
         masks = {k: [position[d] for d in reader.mask(k) if d in position] for k in reader.filter_keys()}
         env_raw, data_attrs = _raw_data_attrs(h5)

@@ -27,6 +27,7 @@ import numpy as np
 import pyarrow as pa
 
 from dq_datasets.hdf5 import RobomimicWriter
+from dq_datasets.hdf5.layout import guard_h5
 from dq_datasets.hdf5.masks import write_mask
 from dq_datasets.lerobot import sidecar as sc
 from dq_datasets.lerobot.atomic import atomic_path
@@ -241,6 +242,11 @@ def import_lerobot(src_dir: str | Path, out_path: str | Path, *, use_sidecar: bo
     :class:`~dq_datasets.lerobot.layout.UnsupportedVersionError`,
     :class:`~dq_datasets.lerobot.layout.UnsafePathError`); nothing is left at ``out_path``.
     """
+    with guard_h5(src_dir, extra=(pa.ArrowException,)):
+        return _import(src_dir, out_path, use_sidecar, overwrite)
+
+
+def _import(src_dir: str | Path, out_path: str | Path, use_sidecar: bool, overwrite: bool) -> ImportReport:
     t0 = time.perf_counter()
     src = LeRobotSource(src_dir)
     car = sc.read_sidecar(src.root) if use_sidecar else None

@@ -103,6 +103,23 @@ def element_names(key: str, width: int) -> list[str]:
 
 
 _TEMPLATE_FIELD = re.compile(r"{([a-z_]+)(:[^}]*)?}")
+# Format specs a path template may use: an optional zero-padded width of at most two digits.
+_SAFE_SPEC = re.compile(r"^:0?\d{0,2}d$")
+_MAX_TEMPLATE = 512
+
+
+def inside(root: Path, path: Path, field: str) -> Path:
+    """``path`` if it (after resolving symlinks) lies inside ``root``; else :class:`UnsafePathError`.
+
+    A symlink loop or an unresolvable path is a :class:`MalformedDatasetError`.
+    """
+    try:
+        resolved, base = path.resolve(), root.resolve()
+    except (OSError, RuntimeError) as exc:
+        raise MalformedDatasetError(str(root), f"cannot resolve {path} ({exc})", field=field) from exc
+    if not resolved.is_relative_to(base):
+        raise UnsafePathError(str(root), f"{path} resolves outside the dataset folder (symlink?): refused", field=field)
+    return path
 
 
 def format_path(root: Path, template: Any, field: str, **values: Any) -> Path:
@@ -116,10 +133,17 @@ def format_path(root: Path, template: Any, field: str, **values: Any) -> Path:
     '/d/data/chunk-000/file-002.parquet'
     """
     if not isinstance(template, str) or not template:
-        raise MalformedDatasetError(str(root), f"must be a path template string, got {template!r}", field=field)
+        raise MalformedDatasetError(str(root), f"must be a path template string, got {template!r:.80}", field=field)
+    if len(template) > _MAX_TEMPLATE or "\x00" in template:
+        raise MalformedDatasetError(str(root), f"path template too long or holds NUL bytes ({len(template)} chars)", field=field)
     unknown = [m.group(1) for m in _TEMPLATE_FIELD.finditer(template) if m.group(1) not in values]
     if unknown:
         raise MalformedDatasetError(str(root), f"template {template!r} uses unknown fields {unknown}", field=field)
+    bad_spec = [m.group(2) for m in _TEMPLATE_FIELD.finditer(template) if m.group(2) and not _SAFE_SPEC.match(m.group(2))]
+    if bad_spec or "{" in _TEMPLATE_FIELD.sub("", template) or "}" in _TEMPLATE_FIELD.sub("", template):
+        raise MalformedDatasetError(
+            str(root), f"template {template!r:.120} may only use {{name}} or {{name:0Nd}} fields (N <= 99)", field=field
+        )
     try:
         rel = template.format(**values)
     except (KeyError, ValueError, IndexError) as exc:
@@ -127,11 +151,7 @@ def format_path(root: Path, template: Any, field: str, **values: Any) -> Path:
     parts = Path(rel).parts
     if Path(rel).is_absolute() or ".." in parts or "\\" in rel:
         raise UnsafePathError(str(root), f"path template {template!r} escapes the dataset folder", field=field)
-    path = root / rel
-    base = root.resolve()
-    if not path.resolve().is_relative_to(base):
-        raise UnsafePathError(str(root), f"{rel!r} resolves outside the dataset folder (symlink?)", field=field)
-    return path
+    return inside(root, root / rel, field)
 
 
 def feature_arrow_type(feature: dict[str, Any]) -> pa.DataType:
@@ -175,6 +195,6 @@ def column_to_numpy(col: pa.ChunkedArray | pa.Array, shape: list[int]) -> np.nda
     flat = col
     for _ in shape:
         if flat.null_count:
-            raise ValueError("null entries in a fixed-size list column")
+            raise MalformedDatasetError("?", "null entries in a fixed-size list column")
         flat = flat.flatten()
     return flat.to_numpy(zero_copy_only=False).reshape(n, *shape)

@@ -24,8 +24,9 @@ import pyarrow as pa
 import pyarrow.parquet as pq
 
 from dq_datasets.lerobot.layout import (
-    CODEBASE_VERSION, DEFAULT_FEATURES, INFO_PATH, TASKS_PATH, UnsupportedVersionError, format_path,
+    CODEBASE_VERSION, DEFAULT_FEATURES, INFO_PATH, TASKS_PATH, UnsupportedVersionError, format_path, inside,
 )
+from dq_datasets.hdf5.layout import MAX_JSON_BYTES, guard_h5
 from dq_datasets.schema import MalformedDatasetError
 from dq_datasets.schema import DatasetFileNotFoundError
 
@@ -41,6 +42,7 @@ V21_HINT = (
 def read_parquet(path: Path, root: Path, columns: list[str] | None = None) -> pa.Table:
     """``pq.read_table`` with LeRobot-specific failures turned into :class:`MalformedDatasetError`."""
     rel = str(path.relative_to(root)) if path.is_relative_to(root) else str(path)
+    inside(root, path, rel)
     if not path.is_file():
         raise MalformedDatasetError(str(root), "missing file", field=rel)
     try:
@@ -74,6 +76,10 @@ class LeRobotSource:
         self.root = Path(root)
         if not self.root.is_dir():
             raise DatasetFileNotFoundError(f"{self.root}: no such dataset folder")
+        with guard_h5(self.root, extra=(pa.ArrowException,)):
+            self._open()
+
+    def _open(self) -> None:
         self.info = self._info()
         self.fps = self.info["fps"]
         self.features: dict[str, dict[str, Any]] = self.info["features"]
@@ -94,12 +100,14 @@ class LeRobotSource:
         return MalformedDatasetError(str(self.root), message, field=field)
 
     def _info(self) -> dict[str, Any]:
-        path = self.root / INFO_PATH
+        path = inside(self.root, self.root / INFO_PATH, INFO_PATH)
         if not path.is_file():
             raise self._err("missing: not a LeRobot dataset folder (or an incomplete copy of one)", INFO_PATH)
+        if path.stat().st_size > MAX_JSON_BYTES:
+            raise self._err(f"{path.stat().st_size} bytes, over the {MAX_JSON_BYTES}-byte limit", INFO_PATH)
         try:
             info = json.loads(path.read_text(encoding="utf-8"))
-        except (ValueError, UnicodeDecodeError) as exc:
+        except (ValueError, UnicodeDecodeError, RecursionError) as exc:
             raise self._err(f"not valid JSON ({exc})", INFO_PATH) from exc
         if not isinstance(info, dict):
             raise self._err("must be a JSON object", INFO_PATH)

@@ -40,6 +40,8 @@ import pyarrow.parquet as pq
 
 from dq_datasets.schema import MalformedDatasetError
 from dq_datasets.schema import UnsupportedValueError
+from dq_datasets.hdf5.layout import MAX_JSON_BYTES
+from dq_datasets.lerobot.layout import inside
 
 __all__ = [
     "SIDECAR_DIR",
@@ -90,8 +92,8 @@ class Sidecar:
         """Parse ``sidecar.json``; :class:`MalformedDatasetError` when it is not DQ's sidecar v1."""
         try:
             raw = json.loads(text)
-        except ValueError as exc:
-            raise MalformedDatasetError(where, f"not valid JSON ({exc})", field=SIDECAR_JSON) from exc
+        except (ValueError, RecursionError) as exc:
+            raise MalformedDatasetError(where, f"not valid JSON ({str(exc)[:200]})", field=SIDECAR_JSON) from exc
         if not isinstance(raw, dict) or raw.get("format") != FORMAT:
             raise MalformedDatasetError(where, f"not a DQ sidecar (format != {FORMAT!r})", field=SIDECAR_JSON)
         if raw.get("version") != VERSION:
@@ -150,10 +152,16 @@ def write_sidecar(root: Path, sidecar: Sidecar) -> None:
 
 def read_sidecar(root: Path) -> Sidecar | None:
     """The sidecar of the dataset at ``root``, or ``None`` when it has none (written by LeRobot)."""
-    path = root / SIDECAR_JSON
+    path = inside(root, root / SIDECAR_JSON, SIDECAR_JSON)
     if not path.is_file():
         return None
-    return Sidecar.from_json(path.read_text(encoding="utf-8"), str(root))
+    if path.stat().st_size > MAX_JSON_BYTES:
+        raise MalformedDatasetError(str(root), f"over the {MAX_JSON_BYTES}-byte limit", field=SIDECAR_JSON)
+    try:
+        text = path.read_text(encoding="utf-8")
+    except UnicodeDecodeError as exc:
+        raise MalformedDatasetError(str(root), f"not UTF-8 ({exc})", field=SIDECAR_JSON) from exc
+    return Sidecar.from_json(text, str(root))
 
 
 def write_strings(path: Path, name: str, values: list[str]) -> None:
@@ -164,6 +172,7 @@ def write_strings(path: Path, name: str, values: list[str]) -> None:
 
 def read_strings(path: Path, name: str, root: Path) -> list[str]:
     """Read back :func:`write_strings`; :class:`MalformedDatasetError` if missing or unreadable."""
+    inside(root, path, str(path))
     try:
         return [str(v) for v in pq.read_table(path, columns=[name]).column(name).to_pylist()]
     except (OSError, KeyError, pa.ArrowException) as exc:
