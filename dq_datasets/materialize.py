@@ -1,9 +1,10 @@
 """Writing a view out: as a robomimic filter key in its source, or as a new robomimic file.
 
 Sources are never modified except by :func:`write_filter_key`, which adds one ``mask/`` key
-(written under a temporary name, flushed, then swapped in). :func:`write_hdf5` builds the new
-file under a temporary name beside the target and renames it into place, so an interruption
-leaves no half file at the target.
+(checked read-only first, written into a copy of the file, read back, then renamed over the
+source: see :func:`~dq_datasets.hdf5.masks.add_mask`). :func:`write_hdf5` builds the new file
+under a temporary name beside the target and renames it into place, so an interruption leaves
+no half file at the target.
 """
 
 from __future__ import annotations

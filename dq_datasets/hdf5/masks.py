@@ -7,6 +7,8 @@ may overlap. Reading accepts variable-length strings too.
 
 from __future__ import annotations
 
+import os
+import shutil
 from collections import Counter
 from collections.abc import Iterable
 from pathlib import Path
@@ -142,10 +144,11 @@ def add_mask(path: str | Path, name: str, demo_names: Iterable[str], *, overwrit
     """Open an existing file for writing, write one filter key (:func:`write_mask`), close it.
 
     The path-level entry point for views that materialise a selection as a filter key. The
-    source is first opened read-only and checked (the whole structure, external links and
-    every check of the new key): a file or a key that fails is never opened read-write, so a
-    refused write cannot change a byte of it (HDF5 may rewrite a corrupt file's metadata when
-    a read-write handle closes).
+    write is atomic and cannot damage the source: the file is first checked read-only (its
+    structure, external links and every check of the new key), then the key is written into a
+    copy beside it, the copy is read back, and only then renamed over the source. (Writing in
+    place is not safe: HDF5 rewrites a corrupt file's metadata when a read-write handle closes,
+    even after a failed write.) Costs one copy of the file (page-cache speed).
     """
     from dq_datasets.hdf5.reader import RobomimicReader
 
@@ -160,10 +163,20 @@ def add_mask(path: str | Path, name: str, demo_names: Iterable[str], *, overwrit
         for key in r.filter_keys():
             r.mask(key)
         check_mask(r._f, name, names, overwrite=overwrite)  # noqa: SLF001 - same package
-    f = open_h5(p, "r+")
+    tmp = p.with_name(f".{p.name}.{os.getpid()}.mask.tmp")
     try:
-        with guard_h5(p, field=f"mask/{name}"):
-            write_mask(f, name, names, overwrite=overwrite)
+        shutil.copyfile(p, tmp)
+        shutil.copymode(p, tmp)
+        f = open_h5(tmp, "r+")
+        try:
+            with guard_h5(p, field=f"mask/{name}"):
+                write_mask(f, name, names, overwrite=overwrite)
+        finally:
+            f.close()
+        with RobomimicReader(tmp) as back:
+            if back.mask(name) != names:
+                raise MalformedDatasetError(str(p), "filter key did not read back as written; source left unchanged", field=f"mask/{name}")
+        os.replace(tmp, p)
     finally:
-        f.close()
-
+        if tmp.exists():
+            tmp.unlink()

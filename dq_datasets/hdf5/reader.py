@@ -60,6 +60,7 @@ from dq_datasets.tasks import TaskDescriptor, task_descriptor
 
 __all__ = ["RobomimicReader"]
 
+_REFUSED = "; refused (pass allow_external=True)"
 H5_CLOSE_ERRORS = (OSError, RuntimeError, ValueError, KeyError)
 
 _Problem = tuple[str | None, str | None, str]  # (demo, field, message)
@@ -115,7 +116,7 @@ class RobomimicReader(ClosingContext):
         for n in names:
             why = link_problem(data, n)
             if why is not None and not self.allow_external:
-                raise ForeignStorageError(str(self.path), why + "; refused (pass allow_external=True)", demo=n)
+                raise ForeignStorageError(str(self.path), why + _REFUSED, demo=n)
             grp = open_group(data, n)
             if grp is None and not tracked:
                 raise MalformedDatasetError(str(self.path), "a demo must be a group (this one is not, or is unreadable)", demo=n)
@@ -217,7 +218,7 @@ class RobomimicReader(ClosingContext):
         if why is None:
             obj = parent.get(name)
             why = foreign_storage(obj) if isinstance(obj, h5py.Dataset) else None
-        return [] if why is None else [(demo, field, why + "; refused (pass allow_external=True)")]
+        return [] if why is None else [(demo, field, why + _REFUSED)]
 
     def _demo_problems(self, demo: str) -> tuple[int | None, list[_Problem]]:
         try:
@@ -279,7 +280,10 @@ class RobomimicReader(ClosingContext):
             n, problems = self._demo_problems(demo)
             if problems:
                 _, field, _ = problems[0]
-                raise self._malformed("; ".join(f"{f}: {m}" for _, f, m in problems), demo, field)
+                message = "; ".join(f"{f}: {m}" for _, f, m in problems)
+                if any(m.endswith(_REFUSED) for _, _, m in problems):
+                    raise ForeignStorageError(str(self.path), message, demo, field)
+                raise self._malformed(message, demo, field)
             self._checked[demo] = int(n or 0)  # no problems: n is the length of actions
         return grp, self._checked[demo]
 
@@ -359,7 +363,7 @@ class RobomimicReader(ClosingContext):
                 why = link_problem(grp, field) if "/" not in field else None
                 why = why or foreign_storage(ds)
                 if why is not None:
-                    raise ForeignStorageError(str(self.path), why + "; refused (pass allow_external=True)", demo, field)
+                    raise ForeignStorageError(str(self.path), why + _REFUSED, demo, field)
             nbytes = int(np.prod(ds.shape, dtype=np.float64) * ds.dtype.itemsize)
             if nbytes > self.max_array_bytes:
                 raise self._malformed(
