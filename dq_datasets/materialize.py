@@ -30,6 +30,9 @@ def write_filter_key(view: DatasetView, name: str, *, overwrite: bool = False) -
     unless ``overwrite``; refuses a view over several files (write one key per source, or
     :meth:`DatasetView.to_hdf5` a merged file).
     """
+    if view.sources and view.sources[0].is_dir():
+        raise InvalidArgument(f"{view.sources[0]}: filter keys are written into robomimic HDF5 files; "
+                              "to_hdf5() the view first, or export it again with --mask")
     if len(view.sources) != 1:
         raise InvalidArgument(
             f"to_mask needs a view over one file, this one spans {len(view.sources)}: "
@@ -51,6 +54,9 @@ def write_hdf5(view: DatasetView, path: Path, *, overwrite: bool = False) -> Pat
         raise OutputExistsError(f"{path} exists; pass overwrite=True to replace it")
     if any(path.resolve() == s for s in view.sources):
         raise InvalidArgument(f"{path} is a source of this view; write to another file")
+    folders = [str(s) for s in view.sources if s.is_dir()]
+    if folders:
+        raise InvalidArgument(f"to_hdf5 copies from robomimic HDF5 files; import these LeRobot folders first: {folders}")
     env_args = _common_env_args(view)
     tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
     try:

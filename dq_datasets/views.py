@@ -26,7 +26,7 @@ from typing import Any, Callable, Iterable, Iterator, Sequence
 import numpy as np
 import pandas as pd
 
-from dq_datasets.hdf5 import RobomimicReader
+from dq_datasets.protocol import EpisodeReader, open_reader
 from dq_datasets.schema import (
     DatasetFileNotFoundError,
     DemoNotFoundError,
@@ -62,6 +62,11 @@ UNREADABLE = "unreadable"
 
 def _file_key(path: Path) -> tuple[str, int, int]:
     try:
+        if path.is_dir():  # a LeRobot folder: changes when any of its files does
+            from dq_datasets.lerobot.reader import folder_key
+
+            files = folder_key(path)
+            return (str(path), hash(files), sum(f[2] for f in files))
         st = os.stat(path)
     except FileNotFoundError as exc:
         raise DatasetFileNotFoundError(f"{path}: no such dataset file") from exc
@@ -81,7 +86,7 @@ def _source_cache(path: Path) -> dict[str, Any]:
     return _CACHE[key]
 
 
-def _base_row(r: RobomimicReader, demo: str) -> dict[str, Any]:
+def _base_row(r: EpisodeReader, demo: str) -> dict[str, Any]:
     m = r.metadata(demo)
     return {
         "demo": demo,
@@ -97,7 +102,7 @@ def _base_table(path: Path) -> pd.DataFrame:
     cache = _source_cache(path)
     if "base" not in cache:
         rows = []
-        with RobomimicReader(path) as r:
+        with open_reader(path) as r:
             for demo in r.demos():
                 try:
                     rows.append(_base_row(r, demo))
@@ -111,7 +116,7 @@ def _base_table(path: Path) -> pd.DataFrame:
 def _source_task(path: Path) -> TaskDescriptor:
     cache = _source_cache(path)
     if "task" not in cache:
-        with RobomimicReader(path) as r:
+        with open_reader(path) as r:
             try:
                 cache["task"] = r.task
             except UnknownTaskError as exc:
@@ -129,7 +134,7 @@ def _metrics_table(path: Path, task: TaskDescriptor | None, control_freq: float)
 
         bad: dict[str, str] = {}
 
-        def episodes(r: RobomimicReader) -> Iterator[tuple[str, EpisodeRecord]]:
+        def episodes(r: EpisodeReader) -> Iterator[tuple[str, EpisodeRecord]]:
             for d in r.demos():
                 try:
                     ep = r.episode(d)
@@ -138,7 +143,7 @@ def _metrics_table(path: Path, task: TaskDescriptor | None, control_freq: float)
                     continue
                 yield d, ep
 
-        with RobomimicReader(path) as r:
+        with open_reader(path) as r:
             t = metrics_table(episodes(r), control_freq=control_freq, task=task, object_pos_index=None)
             order = r.demos()
         if bad:
@@ -154,7 +159,7 @@ def _content_digest(path: Path) -> dict[str, bytes]:
     cache = _source_cache(path)
     if "content" not in cache:
         out: dict[str, bytes] = {}
-        with RobomimicReader(path) as r:
+        with open_reader(path) as r:
             for d in r.demos():
                 try:
                     a = np.ascontiguousarray(r.array(d, "actions"))
@@ -207,7 +212,7 @@ class DatasetView:
         return DatasetView(self._sources, refs)
 
     def env_args(self) -> dict[str, Any] | None:
-        with RobomimicReader(self._sources[0]) as r:
+        with open_reader(self._sources[0]) as r:
             return r.env_args
 
     def task(self) -> TaskDescriptor:
@@ -278,11 +283,11 @@ class DatasetView:
         """``{name: error}`` for the episodes whose demo cannot be read (structure checked, so
         about 3 ms per demo); empty for a sound file."""
         out: dict[str, str] = {}
-        readers: dict[int, RobomimicReader] = {}
+        readers: dict[int, EpisodeReader] = {}
         try:
             for name, ref in zip(self.names, self._refs):
                 if ref.source not in readers:
-                    readers[ref.source] = RobomimicReader(self._sources[ref.source])
+                    readers[ref.source] = open_reader(self._sources[ref.source])
                 try:
                     readers[ref.source].check(ref.demo)
                     readers[ref.source].metadata(ref.demo)
@@ -388,7 +393,7 @@ class DatasetView:
         members: set[EpisodeRef] = set()
         found = False
         for i, path in enumerate(self._sources):
-            with RobomimicReader(path) as r:
+            with open_reader(path) as r:
                 if name in r.filter_keys():
                     found = True
                     members.update(EpisodeRef(i, d) for d in r.mask(name))
@@ -397,12 +402,12 @@ class DatasetView:
         return self._new(r for r in self._refs if r in members)
 
     # ------------------------------------------------------------------ reading episodes
-    def _read(self, read: Callable[[RobomimicReader, str], Any]) -> Iterator[tuple[str, Any]]:
-        readers: dict[int, RobomimicReader] = {}
+    def _read(self, read: Callable[[EpisodeReader, str], Any]) -> Iterator[tuple[str, Any]]:
+        readers: dict[int, EpisodeReader] = {}
         try:
             for name, ref in zip(self.names, self._refs):
                 if ref.source not in readers:
-                    readers[ref.source] = RobomimicReader(self._sources[ref.source])
+                    readers[ref.source] = open_reader(self._sources[ref.source])
                 yield name, read(readers[ref.source], ref.demo)
         finally:
             for r in readers.values():
@@ -457,13 +462,15 @@ def _check_n(n: int) -> None:
 
 
 def open_dataset(*paths: str | Path) -> DatasetView:
-    """A view over every demo of one or more robomimic HDF5 files (robomimic's numeric order)."""
+    """A view over every demo of one or more datasets (robomimic's numeric order): robomimic HDF5
+    files or LeRobot v3.0 folders (:func:`~dq_datasets.protocol.open_reader` picks the backend),
+    with the same table and metrics either way."""
     if not paths:
         raise InvalidArgument("open_dataset needs at least one path")
     refs = []
     for i, p in enumerate(paths):
-        if not Path(p).is_file():
-            raise DatasetFileNotFoundError(f"{p}: no such file")
-        with RobomimicReader(p) as r:
+        if not Path(p).exists():
+            raise DatasetFileNotFoundError(f"{p}: no such file or folder")
+        with open_reader(p) as r:
             refs.extend(EpisodeRef(i, d) for d in r.demos())
     return DatasetView(paths, refs)

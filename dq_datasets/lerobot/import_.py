@@ -18,17 +18,17 @@ from __future__ import annotations
 import io
 import json
 import time
+from collections.abc import Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-import h5py
 import numpy as np
 import pyarrow as pa
 
 from dq_datasets.hdf5 import RobomimicWriter
 from dq_datasets.hdf5.layout import guard_h5
-from dq_datasets.hdf5.masks import write_mask
+from dq_datasets.hdf5.finish import finish_file
 from dq_datasets.lerobot import sidecar as sc
 from dq_datasets.lerobot.atomic import atomic_path
 from dq_datasets.lerobot.layout import DEFAULT_FEATURES, column_to_numpy, format_path
@@ -215,22 +215,33 @@ class _Exact:
 
 def _finish(path: Path, written: list[str], names: list[str], masks: dict[str, list[str]], car: sc.Sidecar | None) -> None:
     """Give demos their names, write filter keys and (from the sidecar) the exact ``/data`` attributes."""
-    with h5py.File(path, "r+") as f:
-        data = f["data"]
-        if written != names:
-            for i, w in enumerate(written):
-                data.move(w, f"dq_tmp_{i}")
-            for i, name in enumerate(names):
-                data.move(f"dq_tmp_{i}", name)
-        for key, demos in masks.items():
-            write_mask(f, key, demos, overwrite=True)
-        if car is not None:
-            for key, enc in car.data_attrs.items():
-                data.attrs[key] = sc.decode_attr(enc)
-            if car.env_args is not None:
-                data.attrs["env_args"] = car.env_args
-            elif "env_args" in data.attrs:  # the source had none; the writer needed a placeholder
-                del data.attrs["env_args"]
+    data_attrs = None if car is None else {key: sc.decode_attr(enc) for key, enc in car.data_attrs.items()}
+    finish_file(path, list(zip(written, names)), masks, data_attrs=data_attrs,
+                env_args=None if car is None else car.env_args, replace_env_args=car is not None)
+
+
+def converter(src: LeRobotSource, use_sidecar: bool, report: ImportReport) -> tuple[_Exact | _Native, sc.Sidecar | None, list[str]]:
+    """How to rebuild ``src``'s episodes: from DQ's sidecar (exact) or from LeRobot's features; and
+    the demo names."""
+    car = sc.read_sidecar(src.root) if use_sidecar else None
+    conv: _Exact | _Native = _Exact(src, car) if car is not None else _Native(src, report)
+    if car is None and use_sidecar:
+        report.notes.append("no DQ sidecar (meta/dq/sidecar.json): a dataset LeRobot wrote; see lacks")
+    names = [str(e["demo"]) for e in car.episodes] if car is not None else [f"demo_{e.index}" for e in src.episodes]
+    if len(names) != len(src.episodes) or len(set(names)) != len(names):
+        raise MalformedDatasetError(str(src.root), "demo names in the sidecar are not one distinct name per episode", field=sc.SIDECAR_JSON)
+    return conv, car, names
+
+
+def iter_records(src: LeRobotSource, conv: _Exact | _Native) -> Iterator[EpisodeRecord]:
+    """Every episode of ``src`` as an :class:`EpisodeRecord`, in episode order (one data file at a time)."""
+    for (chunk, file), path, eps in src.data_files():
+        parts = src.episode_frames(read_parquet(path, src.root), path, eps)
+        steps = conv.steps_table(chunk, file) if isinstance(conv, _Exact) else None
+        rows = {} if steps is None else {int(e): i for i, e in enumerate(steps.column("episode_index").to_pylist())}
+        for ep in eps:
+            part = None if steps is None else steps.slice(rows.get(ep.index, steps.num_rows), 1)
+            yield conv.record(ep, parts[ep.index], part)
 
 
 def import_lerobot(src_dir: str | Path, out_path: str | Path, *, use_sidecar: bool = True, overwrite: bool = False) -> ImportReport:
@@ -249,22 +260,15 @@ def import_lerobot(src_dir: str | Path, out_path: str | Path, *, use_sidecar: bo
 def _import(src_dir: str | Path, out_path: str | Path, use_sidecar: bool, overwrite: bool) -> ImportReport:
     t0 = time.perf_counter()
     src = LeRobotSource(src_dir)
-    car = sc.read_sidecar(src.root) if use_sidecar else None
-    report = ImportReport(Path(out_path), len(src.episodes), sum(e.length for e in src.episodes), exact=car is not None)
-    conv: _Exact | _Native = _Exact(src, car) if car is not None else _Native(src, report)
-    if car is None and use_sidecar:
-        report.notes.append("no DQ sidecar (meta/dq/sidecar.json): a dataset LeRobot wrote; see lacks")
-    names = [e["demo"] for e in car.episodes] if car is not None else [f"demo_{e.index}" for e in src.episodes]
+    report = ImportReport(Path(out_path), len(src.episodes), sum(e.length for e in src.episodes), exact=False)
+    conv, car, names = converter(src, use_sidecar, report)
+    report.exact = car is not None
     with atomic_path(out_path, is_dir=False, overwrite=overwrite) as tmp:
         written: list[str] = []
         with RobomimicWriter(tmp, conv.env_args() or {}, mode="x") as writer:
-            for (chunk, file), path, eps in src.data_files():
-                parts = src.episode_frames(read_parquet(path, src.root), path, eps)
-                steps = conv.steps_table(chunk, file) if isinstance(conv, _Exact) else None
-                rows = {} if steps is None else {int(e): i for i, e in enumerate(steps.column("episode_index").to_pylist())}
-                for ep in eps:
-                    part = None if steps is None else steps.slice(rows.get(ep.index, steps.num_rows), 1)
-                    written.append(writer.add_episode(conv.record(ep, parts[ep.index], part)))
+            for record in iter_records(src, conv):
+                name = writer.add_episode(record)
+                written.append(name)
         _finish(tmp, written, names, conv.masks(names), car)
     report.seconds = time.perf_counter() - t0
     return report

@@ -1,0 +1,94 @@
+"""The reader protocol: what views, metrics and exports need from a stored dataset.
+
+Two backends implement it: :class:`~dq_datasets.hdf5.RobomimicReader` (robomimic HDF5, lazy)
+and :class:`~dq_datasets.lerobot.reader.LeRobotReader` (a LeRobot v3.0 folder, rebuilt exactly
+from DQ's sidecar when it has one). :func:`open_reader` picks the backend from the path: a
+folder is LeRobot, a file robomimic HDF5. Both raise the dataset layer's typed errors: a missing
+demo :class:`~dq_datasets.schema.DemoNotFoundError`, an unknown filter key
+:class:`~dq_datasets.schema.FilterKeyNotFoundError`, a bad input
+:class:`~dq_datasets.schema.MalformedDatasetError`.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Iterable
+from pathlib import Path
+from typing import Any, Protocol, runtime_checkable
+
+import numpy as np
+
+from dq_datasets.schema import DatasetFileNotFoundError, EpisodeRecord
+from dq_datasets.tasks import TaskDescriptor
+
+__all__ = ["EpisodeReader", "open_reader"]
+
+
+@runtime_checkable
+class EpisodeReader(Protocol):
+    """Read-only access to the demos of one stored dataset (use as a context manager)."""
+
+    path: Path
+
+    def demos(self) -> list[str]:
+        """Finished demo names, in the dataset's order."""
+        ...
+
+    def num_samples(self, demo: str, *, check: bool = True) -> int:
+        """Steps of ``demo``."""
+        ...
+
+    def check(self, demo: str) -> int:
+        """Check ``demo`` can be read (raise :class:`MalformedDatasetError` if not); its length."""
+        ...
+
+    def metadata(self, demo: str) -> dict[str, Any]:
+        """Per-demo metadata (operator, tier, success, ...)."""
+        ...
+
+    def seed(self, demo: str) -> int | None: ...
+
+    def model_file(self, demo: str) -> str | None: ...
+
+    def fields(self, demo: str) -> list[str]:
+        """Per-step arrays of ``demo`` (``actions``, ``obs/<key>``, ...)."""
+        ...
+
+    def obs_keys(self, demo: str, group: str = "obs") -> list[str]: ...
+
+    def has(self, demo: str, field: str) -> bool: ...
+
+    def array(self, demo: str, field: str) -> np.ndarray:
+        """One array by field, e.g. ``array("demo_0", "obs/object")``."""
+        ...
+
+    def episode(self, demo: str, keys: Iterable[str] | None = None) -> EpisodeRecord: ...
+
+    def filter_keys(self) -> list[str]: ...
+
+    def mask(self, name: str) -> list[str]: ...
+
+    @property
+    def env_args(self) -> dict[str, Any] | None: ...
+
+    @property
+    def task(self) -> TaskDescriptor: ...
+
+    def close(self) -> None: ...
+
+    def __enter__(self) -> Any: ...
+
+    def __exit__(self, *exc: object) -> None: ...
+
+
+def open_reader(path: str | Path) -> EpisodeReader:
+    """The reader for ``path``: a LeRobot v3.0 folder or a robomimic HDF5 file."""
+    p = Path(path)
+    if p.is_dir():
+        from dq_datasets.lerobot.reader import LeRobotReader
+
+        return LeRobotReader(p)
+    if not p.is_file():
+        raise DatasetFileNotFoundError(f"{p}: no such dataset file or folder")
+    from dq_datasets.hdf5.reader import RobomimicReader
+
+    return RobomimicReader(p)

@@ -1,0 +1,88 @@
+"""One suite over both storage backends: a LeRobot v3.0 export opened with ``open_dataset`` gives
+the same view, table, metrics, selections and typed errors as the HDF5 file it came from."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+import pytest
+
+from dq_datasets import open_dataset, samplers
+from dq_datasets.filters import apply_filter
+from dq_datasets.hdf5 import RobomimicWriter
+from dq_datasets.lerobot import export_lerobot
+from dq_datasets.metrics import dataset_metrics
+from dq_datasets.metrics.synthetic import synthetic_dataset
+from dq_datasets.protocol import EpisodeReader, open_reader
+from dq_datasets.schema import DemoNotFoundError, FilterKeyNotFoundError
+
+ENV_ARGS = {"env_name": "NutAssemblySquare", "env_version": "1.5.2", "type": 1, "env_kwargs": {"control_freq": 20}}
+
+
+@pytest.fixture(scope="module")
+def files(tmp_path_factory: pytest.TempPathFactory) -> dict[str, Path]:
+    d = tmp_path_factory.mktemp("backends")
+    h5 = d / "square.hdf5"
+    with RobomimicWriter(h5, ENV_ARGS) as w:
+        names = []
+        for i, (_, ep) in enumerate(synthetic_dataset(3, seed=4, mean_length=50)):
+            ep.seed = 100 + i
+            names.append(w.add_episode(ep))
+        w.write_mask("better", names[:3])
+        w.write_mask("train", names[::2])
+    export_lerobot(h5, d / "square_lerobot")
+    return {"hdf5": h5, "lerobot": d / "square_lerobot"}
+
+
+@pytest.fixture(params=["hdf5", "lerobot"])
+def backend(request: pytest.FixtureRequest, files: dict[str, Path]) -> Path:
+    return files[request.param]
+
+
+def _table(path: Path) -> pd.DataFrame:
+    return open_dataset(path).table(metrics=True).drop(columns=["source"])
+
+
+def test_reader_protocol(backend: Path, files: dict[str, Path]) -> None:
+    with open_reader(backend) as r, open_reader(files["hdf5"]) as ref:
+        assert isinstance(r, EpisodeReader)
+        assert r.demos() == ref.demos() and r.filter_keys() == ref.filter_keys() and r.env_args == ref.env_args
+        assert r.task == ref.task and r.mask("train") == ref.mask("train")
+        for d in ref.demos():
+            assert r.metadata(d) == ref.metadata(d) and r.seed(d) == ref.seed(d) and r.num_samples(d) == ref.num_samples(d)
+            for field in ref.fields(d):
+                np.testing.assert_array_equal(r.array(d, field), ref.array(d, field))
+        with pytest.raises(DemoNotFoundError):
+            r.array("demo_99", "actions")
+        with pytest.raises(FilterKeyNotFoundError):
+            r.mask("nope")
+
+
+def test_same_view_table_and_metrics(backend: Path, files: dict[str, Path]) -> None:
+    v, ref = open_dataset(backend), open_dataset(files["hdf5"])
+    assert v.names == ref.names and v.task() == ref.task()
+    pd.testing.assert_frame_equal(_table(backend), _table(files["hdf5"]))
+    a = dataset_metrics(v.episodes(), task=v.task())
+    b = dataset_metrics(ref.episodes(), task=ref.task())
+    assert a.state_coverage == b.state_coverage and a.lengths == b.lengths and a.hull == b.hull
+
+
+def test_same_selections(backend: Path, files: dict[str, Path]) -> None:
+    v, ref = open_dataset(backend), open_dataset(files["hdf5"])
+    assert v.mask("better").names == ref.mask("better").names
+    for by in ("shortest", "fewest_gripper_changes", "smoothest_ranked"):
+        assert apply_filter(v, by, 4).names == apply_filter(ref, by, 4).names
+    assert samplers.k_center(v, 3).names == samplers.k_center(ref, 3).names
+    assert samplers.stratified_start(v, 4, seed=1).names == samplers.stratified_start(ref, 4, seed=1).names
+
+
+def test_lerobot_views_refuse_in_place_writes(files: dict[str, Path], tmp_path: Path) -> None:
+    from dq_errors import InvalidArgument
+
+    v = open_dataset(files["lerobot"])
+    with pytest.raises(InvalidArgument, match="HDF5"):
+        v.to_mask("x")
+    with pytest.raises(InvalidArgument, match="import"):
+        v.to_hdf5(tmp_path / "x.hdf5")
