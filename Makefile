@@ -5,7 +5,7 @@ VENV   := .venv
 PY     := $(VENV)/bin/python
 STAMP  := $(VENV)/.installed
 
-.PHONY: demo test bench venv clean
+.PHONY: demo test lint bench venv clean
 
 venv: $(STAMP)
 
@@ -20,7 +20,16 @@ $(STAMP): pyproject.toml
 demo: $(STAMP)
 	$(PY) -m dq_cli.main demo
 
-test: $(STAMP)
+# Static checks, run by `make test` before the tests: ruff on the whole tree; pyright (basic, see
+# pyproject.toml) on the packages listed in PYRIGHT_PATHS (the ones clean so far; add a package
+# here once it is clean).
+PYRIGHT_PATHS ?= dq_errors dq_datasets dq_cli tests/fuzz benchmarks/bench_fuzz.py
+
+lint: $(STAMP)
+	$(VENV)/bin/ruff check .
+	$(VENV)/bin/pyright --pythonpath $(PY) $(PYRIGHT_PATHS)
+
+test: $(STAMP) lint
 	$(PY) -m pytest -q -p no:cacheprovider
 
 bench: $(STAMP)

@@ -6,7 +6,7 @@ Format facts: ``shared/FORMATS.md``. What LeRobot has no field for travels in a 
 ``tools/lerobot_check.sh`` checks exports with LeRobot 0.4.4's own reader.
 """
 
-from dq_datasets.lerobot.export import DEFAULT_STATE_KEYS, ExportResult, export_lerobot
+from dq_datasets.lerobot.export import DEFAULT_STATE_KEYS, ExportOptions, ExportResult, export_lerobot
 from dq_datasets.lerobot.import_ import ImportReport, import_lerobot
 from dq_datasets.lerobot.layout import UnsafePathError, UnsupportedVersionError
 from dq_datasets.lerobot.read import LeRobotSource
@@ -14,6 +14,8 @@ from dq_datasets.lerobot.read import LeRobotSource
 __all__ = [
     "export_lerobot",
     "ExportResult",
+    "ExportOptions",
+    "LeRobotReader",
     "DEFAULT_STATE_KEYS",
     "import_lerobot",
     "ImportReport",
@@ -21,3 +23,11 @@ __all__ = [
     "UnsupportedVersionError",
     "UnsafePathError",
 ]
+
+
+def __getattr__(name: str):  # the reader imports the importer; load it on first use
+    if name == "LeRobotReader":
+        from dq_datasets.lerobot.reader import LeRobotReader
+
+        return LeRobotReader
+    raise AttributeError(f"module 'dq_datasets.lerobot' has no attribute {name!r}")

@@ -33,7 +33,7 @@ import json
 import os
 import time
 from collections.abc import Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Any, Literal
 
@@ -55,7 +55,7 @@ from dq_datasets.lerobot.write import DataFiles, list_column, png_column, write_
 from dq_datasets.schema import MalformedDatasetError
 from dq_datasets.schema import DemoNotFoundError, InvalidArgument
 
-__all__ = ["export_lerobot", "ExportResult", "DEFAULT_STATE_KEYS"]
+__all__ = ["export_lerobot", "ExportOptions", "ExportResult", "DEFAULT_STATE_KEYS"]
 
 _EPISODE_SCHEMA = pa.schema([
     ("episode_index", pa.int64()), ("tasks", pa.list_(pa.string())), ("length", pa.int64()), ("data/chunk_index", pa.int64()),
@@ -399,42 +399,66 @@ def _raw_data_attrs(h5: h5py.File) -> tuple[str | None, dict[str, Any]]:
     return env_raw, {k: sc.encode_attr(attrs[k]) for k in attrs.keys() if k not in ("total", "env_args")}
 
 
+@dataclass(frozen=True)
+class ExportOptions:
+    """How :func:`export_lerobot` writes a dataset (every field has LeRobot's or DQ's default).
+
+    ``mask`` keeps only the demos of that filter key. ``observation.state`` concatenates
+    ``state_keys`` (per-element ``names``); ``observation.environment_state`` is
+    ``env_state_key`` when the file has it; uint8 ``(H, W, 3)`` observations become PNG image
+    features unless ``images=False`` (video is not implemented). ``fps`` defaults to
+    ``env_kwargs.control_freq``; ``task`` to a sentence for the env.
+    """
+
+    mask: str | None = None
+    state_keys: tuple[str, ...] = DEFAULT_STATE_KEYS
+    env_state_key: str | None = ENV_STATE_KEY
+    task: str | None = None
+    fps: int | None = None
+    precision: Literal["float64", "float32"] = "float64"
+    images: bool = True
+    robot_type: str | None = None
+    overwrite: bool = False
+    data_files_size_in_mb: float = DEFAULT_DATA_FILE_MB
+    chunks_size: int = DEFAULT_CHUNKS_SIZE
+
+    def plan_options(self) -> dict[str, Any]:
+        """The part of the options :func:`~dq_datasets.lerobot.plan.make_plan` decides with."""
+        return {"state_keys": list(self.state_keys), "env_state_key": self.env_state_key, "task": self.task, "fps": self.fps,
+                "precision": self.precision, "images": self.images, "robot_type": self.robot_type}
+
+
 def export_lerobot(
     source_path: str | Path,
     out_dir: str | Path,
     demos: Sequence[str] | None = None,
-    *,
-    mask: str | None = None,
-    state_keys: Sequence[str] = DEFAULT_STATE_KEYS,
-    env_state_key: str | None = ENV_STATE_KEY,
-    task: str | None = None,
-    fps: int | None = None,
-    precision: Literal["float64", "float32"] = "float64",
-    images: bool = True,
-    robot_type: str | None = None,
-    overwrite: bool = False,
-    data_files_size_in_mb: float = DEFAULT_DATA_FILE_MB,
-    chunks_size: int = DEFAULT_CHUNKS_SIZE,
+    options: ExportOptions | None = None,
+    **overrides: Any,
 ) -> ExportResult:
     """Write demos of ``source_path`` as a LeRobot v3.0 dataset at ``out_dir``; return what was written.
 
-    ``demos`` (a view's selection, in its order) defaults to every demo; ``mask`` keeps only the
-    demos of that filter key. ``observation.state`` concatenates ``state_keys`` (per-element
-    ``names``); ``observation.environment_state`` is ``env_state_key`` when the file has it;
-    uint8 ``(H, W, 3)`` observations become PNG image features unless ``images=False`` (video is
-    not implemented). ``fps`` defaults to ``env_kwargs.control_freq``; ``task`` to a sentence for
-    the env. Every other field travels in the sidecar. Raises ``FileExistsError`` if ``out_dir``
-    exists (unless ``overwrite``) and the dataset layer's typed errors for bad input; nothing is
-    left at ``out_dir`` on failure.
+    ``demos`` (a view's selection, in its order) defaults to every demo. ``options`` (an
+    :class:`ExportOptions`) says how; keyword ``overrides`` replace single fields of it
+    (``export_lerobot(src, out, mask="better", precision="float32")``, as before the options
+    existed). Every field LeRobot has no place for travels in the sidecar. Raises
+    :class:`~dq_datasets.schema.OutputExistsError` (a ``FileExistsError``) if ``out_dir`` exists
+    (unless ``overwrite``) and the dataset layer's typed errors for bad input; nothing is left at
+    ``out_dir`` on failure.
     """
     t0 = time.perf_counter()
-    if chunks_size < 1 or data_files_size_in_mb <= 0:
-        raise InvalidArgument(f"chunks_size ({chunks_size}) and data_files_size_in_mb ({data_files_size_in_mb}) must be positive")
+    unknown = sorted(set(overrides) - set(ExportOptions.__dataclass_fields__))
+    if unknown:
+        raise InvalidArgument(f"export_lerobot: unknown options {unknown}; see ExportOptions")
+    if "state_keys" in overrides:
+        overrides["state_keys"] = tuple(overrides["state_keys"])
+    opts = replace(options or ExportOptions(), **overrides)
+    if opts.chunks_size < 1 or opts.data_files_size_in_mb <= 0:
+        raise InvalidArgument(
+            f"chunks_size ({opts.chunks_size}) and data_files_size_in_mb ({opts.data_files_size_in_mb}) must be positive")
     out = Path(out_dir)
     with guard_h5(source_path):
-        return _export(source_path, out, demos, mask, t0, overwrite, data_files_size_in_mb, chunks_size,
-                       dict(state_keys=state_keys, env_state_key=env_state_key, task=task, fps=fps,
-                            precision=precision, images=images, robot_type=robot_type))
+        return _export(source_path, out, demos, opts.mask, t0, opts.overwrite, opts.data_files_size_in_mb, opts.chunks_size,
+                       opts.plan_options())
 
 
 def _export(source_path: str | Path, out: Path, demos: Sequence[str] | None, mask: str | None, t0: float, overwrite: bool,

@@ -44,9 +44,9 @@ def image_feature_name(key: str) -> str:
     return "observation.images." + (key[: -len("_image")] if key.endswith("_image") and len(key) > 6 else key)
 
 
-@dataclass
+@dataclass(frozen=True)
 class Plan:
-    """Decisions of one export (see :func:`make_plan`)."""
+    """Decisions of one export (see :func:`make_plan`); frozen once made."""
 
     demos: list[str]
     fps: int

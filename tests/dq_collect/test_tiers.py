@@ -5,17 +5,15 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from dq_collect import collect, load_recipe
 from dq_datasets import open_dataset
 
-PER_OPERATOR = 4
+PER_OPERATOR = 4  # tests/conftest.py's collected_mh
 
 
 @pytest.fixture(scope="module")
-def small_mh(tmp_path_factory):
-    out = tmp_path_factory.mktemp("mh") / "small_mh.hdf5"
-    summary = collect(load_recipe("square-mh").scaled(PER_OPERATOR), out, seed=0, workers=2)
-    return open_dataset(out), summary
+def small_mh(collected_mh):
+    path, summary = collected_mh
+    return open_dataset(path), summary
 
 
 def test_tiers_ordered(small_mh):

@@ -86,3 +86,13 @@ def test_lerobot_views_refuse_in_place_writes(files: dict[str, Path], tmp_path: 
         v.to_mask("x")
     with pytest.raises(InvalidArgument, match="import"):
         v.to_hdf5(tmp_path / "x.hdf5")
+
+
+def test_collected_file_same_table_through_lerobot(collected_mh, tmp_path: Path) -> None:
+    """Real simulator demos: the LeRobot export's view ranks and measures exactly as the HDF5's."""
+    path, _ = collected_mh
+    export_lerobot(path, tmp_path / "lr")
+    pd.testing.assert_frame_equal(_table(tmp_path / "lr"), _table(path))
+    v, ref = open_dataset(tmp_path / "lr"), open_dataset(path)
+    assert apply_filter(v, "fewest_gripper_changes", 8).names == apply_filter(ref, "fewest_gripper_changes", 8).names
+    assert samplers.stratified_start(v, 6).names == samplers.stratified_start(ref, 6).names

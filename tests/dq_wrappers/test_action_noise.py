@@ -38,15 +38,19 @@ def test_seeded_from_reset_and_independent_of_env_stream(echo_env):
         env = ActionNoise(echo_env(), sigma=0.1)
         env.reset(seed=seed)
         env_draw = env.unwrapped.env_rng_draw
-        return np.array([env.step(np.zeros(7))[4]["action_noise"] for _ in range(5)]), env_draw
+        noise = np.array([env.step(np.zeros(7))[4]["action_noise"] for _ in range(5)])
+        return noise, env_draw, env.unwrapped.np_random.random()  # the env's stream after the steps
 
-    a, env_a = draw(1)
-    b, _ = draw(1)
-    c, _ = draw(2)
+    a, env_a, after_a = draw(1)
+    b, _, _ = draw(1)
+    c, _, _ = draw(2)
     assert np.array_equal(a, b) and not np.array_equal(a, c)
     bare = echo_env()
     bare.reset(seed=1)
-    assert bare.env_rng_draw == env_a  # the env's own generator was not touched
+    assert bare.env_rng_draw == env_a
+    # Stepping with noise must leave the env's own generator where it was: drawing the noise from
+    # env.np_random would shift the simulator's random stream (and fail here).
+    assert bare.np_random.random() == after_a
 
 
 @pytest.mark.parametrize(
