@@ -72,7 +72,7 @@ def rollout(
         total, max_stage, success, n, done = 0.0, info["task_stage"], False, 0, False
         while not done:
             obs, reward, terminated, truncated, info = env.step(rng.uniform(-1, 1, 7))
-            total += reward
+            total += float(reward)
             n += 1
             max_stage = max(max_stage, info["task_stage"])
             success |= info["is_success"]

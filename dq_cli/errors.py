@@ -12,7 +12,6 @@ from __future__ import annotations
 
 from typing import Any
 
-import click
 import typer
 from typer.core import TyperGroup
 
@@ -39,7 +38,7 @@ def one_line(exc: BaseException) -> str:
 class DQGroup(TyperGroup):
     """The root command group: runs a subcommand and maps a DQError to one stderr line + exit code."""
 
-    def invoke(self, ctx: click.Context) -> Any:
+    def invoke(self, ctx: Any) -> Any:
         try:
             return super().invoke(ctx)
         except DQError as exc:

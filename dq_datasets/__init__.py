@@ -6,7 +6,10 @@ lazily, so ``import dq_datasets.schema`` (what ``dq_wrappers`` uses) stays light
 
 from __future__ import annotations
 
-from typing import Any
+from typing import TYPE_CHECKING, Any
+
+if TYPE_CHECKING:  # for type checkers; at run time the names load lazily (below)
+    from dq_datasets.views import DatasetView, EpisodeRef, open_dataset
 
 __all__ = ["open_dataset", "DatasetView", "EpisodeRef"]
 

@@ -99,7 +99,7 @@ class WindowIndex:
         obs = {}
         for k, v in self.obs.items():
             x = v[frames]
-            if self.obs_mean is not None:
+            if self.obs_mean is not None and self.obs_std is not None:
                 x = (x - self.obs_mean[k]) / self.obs_std[k]
             obs[k] = x
         return {

@@ -53,9 +53,10 @@ class SequenceDataset(Dataset):
 
     @property
     def obs_normalization_stats(self) -> dict[str, dict[str, np.ndarray]] | None:
-        if self.index.obs_mean is None:
+        mean, std = self.index.obs_mean, self.index.obs_std
+        if mean is None or std is None:
             return None
-        return {k: {"mean": self.index.obs_mean[k], "std": self.index.obs_std[k]} for k in self.index.obs}
+        return {k: {"mean": mean[k], "std": std[k]} for k in self.index.obs}
 
 
 def _first(item: dict[str, Any]) -> dict[str, Any]:

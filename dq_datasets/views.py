@@ -54,7 +54,7 @@ class EpisodeRef:
 # ---------------------------------------------------------------------------- per-source cache
 # Tables per (file, mtime, size), least recently used first; bounded so a long session over
 # many files does not keep every table (no envs or file handles are cached here).
-_CACHE: OrderedDict[tuple[str, int, int], dict[str, Any]] = OrderedDict()
+_CACHE: OrderedDict[tuple[str, int, int], dict[Any, Any]] = OrderedDict()
 CACHE_SIZE = 16
 # Column of the base table holding why a demo could not be read (absent when every demo reads).
 UNREADABLE = "unreadable"
@@ -73,7 +73,7 @@ def _file_key(path: Path) -> tuple[str, int, int]:
     return (str(path), st.st_mtime_ns, st.st_size)
 
 
-def _source_cache(path: Path) -> dict[str, Any]:
+def _source_cache(path: Path) -> dict[Any, Any]:
     key = _file_key(path)
     if key in _CACHE:
         _CACHE.move_to_end(key)
@@ -109,7 +109,7 @@ def _base_table(path: Path) -> pd.DataFrame:
                 except MalformedDatasetError as exc:  # one bad demo: reported by name, the rest read
                     rows.append({"demo": demo, "length": np.nan, UNREADABLE: str(exc)})
         cache["base"] = pd.DataFrame(rows).set_index("demo", drop=False) if rows else pd.DataFrame(
-            columns=["demo", "length", "operator", "tier", "success"]).set_index("demo", drop=False)
+            columns=pd.Index(["demo", "length", "operator", "tier", "success"])).set_index("demo", drop=False)
     return cache["base"]
 
 
@@ -268,7 +268,7 @@ class DatasetView:
             t["_ref"] = [EpisodeRef(i, d) for d in demos]
             parts.append(t)
         if not parts:
-            return pd.DataFrame(columns=list(BASE_COLUMNS))
+            return pd.DataFrame(columns=pd.Index(list(BASE_COLUMNS)))
         out = pd.concat(parts)
         order = {r: k for k, r in enumerate(self._refs)}
         out = out.iloc[np.argsort([order[r] for r in out["_ref"]], kind="stable")]
@@ -308,7 +308,7 @@ class DatasetView:
         t = self.table(metrics=column not in _base_columns(self))
         if column not in t.columns:
             raise FilterKeyNotFoundError(f"no column {column!r}; columns: {sorted(t.columns)}")
-        return pd.to_numeric(t[column], errors="coerce").to_numpy(dtype=float)
+        return np.asarray(pd.to_numeric(t[column], errors="coerce"), dtype=float)
 
     # ------------------------------------------------------------------ selections
     def where(self, predicate: Callable[[pd.DataFrame], Any], metrics: bool = False) -> DatasetView:
@@ -450,7 +450,7 @@ class DatasetView:
 
 
 def _base_columns(view: DatasetView) -> set[str]:
-    cols = set(BASE_COLUMNS)
+    cols: set[str] = set(BASE_COLUMNS)
     for p in view.sources:
         cols.update(_base_table(p).columns)
     return cols

@@ -14,7 +14,7 @@ from typing import Any
 
 import numpy as np
 
-from dq_datasets.hdf5.layout import COMPLETE_ATTR, DQ_FORMAT, DQ_FORMAT_ATTR, guard_h5, open_h5
+from dq_datasets.hdf5.layout import COMPLETE_ATTR, DQ_FORMAT, DQ_FORMAT_ATTR, as_dataset, as_group, guard_h5, open_h5
 from dq_datasets.hdf5.masks import write_mask
 from dq_datasets.hdf5.reader import RobomimicReader
 from dq_datasets.schema import DatasetError
@@ -45,9 +45,10 @@ def copy_demos(target: Path, selections: Sequence[tuple[Path, Sequence[str]]], e
                 for d in demos:
                     new = f"demo_{len(new_names)}"
                     new_names[(i, d)] = new
-                    src.copy(src["data"][d], data, name=new)
-                    data[new].attrs[COMPLETE_ATTR] = True
-                    total += int(data[new]["actions"].shape[0])
+                    src.copy(as_group(src["data"], src_path)[d], data, name=new)
+                    copied = as_group(data[new], target, new)
+                    copied.attrs[COMPLETE_ATTR] = True
+                    total += int(as_dataset(copied["actions"], target, new, "actions").shape[0])
             for key, members in masks_of[i].items():
                 masks.setdefault(key, []).extend(new_names[(i, d)] for d in demos if d in members)
         # Keep robomimic's order of keys within the file: names in new (view) order.

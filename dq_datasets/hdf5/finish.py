@@ -7,7 +7,7 @@ from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
-from dq_datasets.hdf5.layout import guard_h5, open_h5
+from dq_datasets.hdf5.layout import as_group, guard_h5, open_h5
 from dq_datasets.hdf5.masks import write_mask
 
 __all__ = ["finish_file"]
@@ -29,7 +29,7 @@ def finish_file(
     Meant for a new file that is not yet in place (the importer renames it in afterwards).
     """
     with guard_h5(path), open_h5(path, "r+") as f:
-        data = f["data"]
+        data = as_group(f["data"], path, field="data")
         if any(w != n for w, n in renames):
             for i, (w, _) in enumerate(renames):
                 data.move(w, f"dq_tmp_{i}")

@@ -54,6 +54,9 @@ __all__ = [
     "parse_json",
     "MAX_ARRAY_BYTES",
     "MAX_JSON_BYTES",
+    "as_group",
+    "as_dataset",
+    "check_foreign",
 ]
 
 # What h5py / libhdf5 / numpy raise on a corrupt file (not on bad arguments from DQ's own code):
@@ -104,6 +107,20 @@ def guarded(method: Callable[..., Any]) -> Callable[..., Any]:
             return method(self, *args, **kwargs)
 
     return wrapper
+
+
+def as_group(obj: object, path: str | Path, demo: str | None = None, field: str | None = None) -> h5py.Group:
+    """``obj`` if it is an HDF5 group, else :class:`MalformedDatasetError`."""
+    if not isinstance(obj, h5py.Group):
+        raise MalformedDatasetError(str(path), f"must be a group, found {type(obj).__name__}", demo, field)
+    return obj
+
+
+def as_dataset(obj: object, path: str | Path, demo: str | None = None, field: str | None = None) -> h5py.Dataset:
+    """``obj`` if it is an HDF5 dataset, else :class:`MalformedDatasetError`."""
+    if not isinstance(obj, h5py.Dataset):
+        raise MalformedDatasetError(str(path), f"must be a dataset, found {type(obj).__name__}", demo, field)
+    return obj
 
 
 def link_problem(parent: h5py.Group, name: str) -> str | None:

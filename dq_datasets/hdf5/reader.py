@@ -33,6 +33,8 @@ from dq_datasets.hdf5.layout import (
     MAX_ARRAY_BYTES,
     STEP_FIELDS,
     ClosingContext,
+    as_dataset,
+    as_group,
     decode_attrs,
     demo_index,
     foreign_storage,
@@ -209,7 +211,7 @@ class RobomimicReader(ClosingContext):
         if demo not in self._demos:
             raise DemoNotFoundError(f"{self.path}: no demo {demo!r} ({len(self._demos)} demos, e.g. {self._demos[:3]})")
         with guard_h5(self.path, demo):
-            return self._f["data"][demo]
+            return as_group(self._f["data"][demo], self.path, demo)
 
     def _foreign(self, parent: h5py.Group, name: str, demo: str, field: str) -> list[_Problem]:
         if self.allow_external:
@@ -228,7 +230,7 @@ class RobomimicReader(ClosingContext):
             return None, [(demo, exc.field, exc.message)]
 
     def _demo_problems_unguarded(self, demo: str) -> tuple[int | None, list[_Problem]]:
-        grp = self._f["data"][demo]
+        grp = as_group(self._f["data"][demo], self.path, demo)
         foreign = self._foreign(grp, "actions", demo, "actions") if "actions" in grp else []
         if foreign:
             return None, foreign
@@ -247,7 +249,7 @@ class RobomimicReader(ClosingContext):
         for sub in ("obs", "next_obs"):
             if sub in grp:
                 problems += self._foreign(grp, sub, demo, sub)
-                g = grp[sub]
+                g = grp.get(sub)
                 if not isinstance(g, h5py.Group):
                     problems.append((demo, sub, "must be a group of per-key datasets"))
                     continue
@@ -305,7 +307,7 @@ class RobomimicReader(ClosingContext):
                 return n
             if "actions" not in grp:
                 raise self._malformed("no 'actions' dataset", demo, "actions")
-            return int(grp["actions"].shape[0])
+            return int(as_dataset(grp["actions"], self.path, demo, "actions").shape[0])
 
     def check(self, demo: str) -> int:
         """Check ``demo``'s structure now (lengths, links, storage); its length, or

@@ -62,8 +62,11 @@ from dq_datasets.hdf5.layout import (
     DQ_FORMAT,
     DQ_FORMAT_ATTR,
     JSON_ATTRS_ATTR,
+    as_dataset,
+    as_group,
     demo_index,
     encode_metadata,
+    int_attr,
     is_finite,
     open_group,
     open_h5,
@@ -317,9 +320,9 @@ class RobomimicWriter(ClosingContext):
         total = 0
         for grp in finished:
             if "num_samples" in grp.attrs:
-                total += int(grp.attrs["num_samples"])
+                total += int_attr(grp.attrs["num_samples"], str(self.path), grp.name, "@num_samples")
             elif "actions" in grp:
-                total += int(grp["actions"].shape[0])
+                total += int(as_dataset(grp["actions"], self.path, grp.name, "actions").shape[0])
         data.attrs["total"] = np.int64(total)
         return removed, stuck
 
@@ -347,7 +350,7 @@ class RobomimicWriter(ClosingContext):
         (arrays, attrs), problems = prepare_episode(episode)
         if problems:
             raise InvalidEpisodeError(problems, episode=name)
-        data = f["data"]
+        data = as_group(f["data"], self.path, field="data")
         # Built as an anonymous group, linked into /data only when complete: until then nothing
         # on disk refers to it, so HDF5's cache evictions mid-write cannot corrupt /data.
         grp = h5py.Group(h5py.h5g.create(f.id, None))
@@ -358,7 +361,7 @@ class RobomimicWriter(ClosingContext):
         grp.attrs[COMPLETE_ATTR] = True  # last: marks the group finished
         f.flush()  # the group's objects reach the disk before anything points at them
         data[name] = grp
-        data.attrs["total"] = np.int64(int(data.attrs.get("total", 0)) + int(attrs["num_samples"]))
+        data.attrs["total"] = np.int64(int_attr(data.attrs.get("total", 0), str(self.path), None, "@total") + int(attrs["num_samples"]))
         self._flush()
         self._next += 1
         return name
@@ -372,11 +375,11 @@ class RobomimicWriter(ClosingContext):
     @property
     def total(self) -> int:
         """``/data@total``: steps over all demos."""
-        return int(self._require_open()["data"].attrs["total"])
+        return int_attr(self._require_open()["data"].attrs["total"], str(self.path), None, "@total")
 
     def demos(self) -> list[str]:
         """Demo names in the file, robomimic's numeric order."""
-        return sort_demos(self._require_open()["data"].keys())
+        return sort_demos(as_group(self._require_open()["data"], self.path, field="data").keys())
 
     @property
     def closed(self) -> bool:

@@ -151,7 +151,7 @@ class _H5Reads:
             arr = np.empty(aid.shape, dtype=dtype)
             aid.read(arr, mtype=htype)
             if string is not None and string.length is None:  # variable-length: bytes -> str, as h5py does
-                arr = np.array([b.decode("utf-8", "surrogateescape") for b in arr.flat], dtype=dtype).reshape(arr.shape)
+                arr = np.array([bytes(b).decode("utf-8", "surrogateescape") for b in arr.flat], dtype=dtype).reshape(arr.shape)
             out[name] = arr[()] if arr.ndim == 0 else arr
         return out
 

@@ -40,7 +40,7 @@ def success_rates(success: Sequence[float], operators: Sequence[str]) -> pd.Seri
     if v.size != len(operators):
         raise InvalidArgument(f"success ({v.size}) and operators ({len(operators)}) differ in length")
     s = pd.Series(v, index=[str(o) for o in operators])
-    return s.groupby(level=0, sort=False).mean().dropna()
+    return pd.Series(s.groupby(level=0, sort=False).mean().dropna())
 
 
 @dataclass(frozen=True)

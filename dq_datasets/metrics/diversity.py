@@ -68,7 +68,7 @@ def action_entropy(actions: np.ndarray, bins: int = 5, low: float = -1.0, high: 
     cont = np.clip(((a[:, :6] - low) / (high - low) * bins).astype(np.int64), 0, bins - 1)
     cells = np.column_stack([cont, (a[:, 6] > 0).astype(np.int64)])
     dims = (bins,) * 6 + (2,)
-    flat = np.ravel_multi_index(cells.T, dims)
+    flat = np.ravel_multi_index(tuple(cells.T), dims)
     _, counts = np.unique(flat, return_counts=True)
     per_dim = tuple(
         float(stats.entropy(np.bincount(cells[:, d], minlength=dims[d]), base=2)) for d in range(7)
@@ -129,7 +129,7 @@ def episode_dtw_matrix(
     out = np.full((len(names), len(names)), np.nan)
     if ok:
         out[np.ix_(ok, ok)] = dtw_distance_matrix([series[i] for i in ok], **kwargs)  # type: ignore[arg-type]
-    return pd.DataFrame(out, index=names, columns=names), reasons
+    return pd.DataFrame(out, index=pd.Index(names), columns=pd.Index(names)), reasons
 
 
 @dataclass(frozen=True)
@@ -184,7 +184,7 @@ def operator_dtw_summary(distances: np.ndarray | pd.DataFrame, operators: Sequen
 
 
 def grasp_step(
-    actions: np.ndarray, gripper_qpos: np.ndarray, task_stages: np.ndarray | None = None
+    actions: np.ndarray, gripper_qpos: np.ndarray | None, task_stages: np.ndarray | None = None
 ) -> int:
     """The step of grasp contact: the gripper has closed on the object (seed 000, "Grasp pose diversity").
 

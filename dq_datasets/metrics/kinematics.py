@@ -41,7 +41,7 @@ def _dt(control_freq: float) -> float:
     return 1.0 / float(control_freq)
 
 
-def rms_jerk(eef_pos: np.ndarray, control_freq: float = 20.0) -> float:
+def rms_jerk(eef_pos: np.ndarray | None, control_freq: float = 20.0) -> float:
     """RMS jerk of the end-effector position in m/s^3 (seed 000, "Jerk metric").
 
     Jerk is the third derivative of position, here the third finite difference divided by
@@ -61,7 +61,7 @@ def rms_jerk(eef_pos: np.ndarray, control_freq: float = 20.0) -> float:
     return float(np.sqrt(np.mean(np.einsum("ij,ij->i", jerk, jerk))))
 
 
-def speed_cv(eef_pos: np.ndarray, control_freq: float = 20.0) -> float:
+def speed_cv(eef_pos: np.ndarray | None, control_freq: float = 20.0) -> float:
     """Coefficient of variation of the end-effector speed ``|p'|`` (seed 000, "Velocity variance").
 
     ``|p'_t| = ||p_{t+1} - p_t|| / dt``; CV = population std / mean over the ``T - 1`` speeds
@@ -82,7 +82,7 @@ def speed_cv(eef_pos: np.ndarray, control_freq: float = 20.0) -> float:
 
 
 def max_joint_speed_fraction(
-    joint_vel: np.ndarray, limits: np.ndarray = PANDA_JOINT_VEL_LIMITS
+    joint_vel: np.ndarray | None, limits: np.ndarray = PANDA_JOINT_VEL_LIMITS
 ) -> float:
     """Largest ``|qdot_j(t)| / qdot_max_j`` over the episode (seed 000, "Joint velocity limits").
 

@@ -181,7 +181,7 @@ def metrics_table(
         index.append(str(name))
         reason_col.append(reasons)
     cols = _PER_EPISODE + list(metadata_keys)
-    table = pd.DataFrame(rows, index=pd.Index(index, name="demo"), columns=cols)
+    table = pd.DataFrame(rows, index=pd.Index(index, name="demo"), columns=pd.Index(cols))
     if table.empty:
         table = table.astype({c: np.float64 for c in _PER_EPISODE})
     table.insert(list(table.columns).index("gripper_transitions") + 1, "smooth_ranked", np.nan)
@@ -235,8 +235,8 @@ def quality_flags(table: pd.DataFrame) -> pd.DataFrame:
     (< 0.6), ``joint_speed_reject`` (> 80 % of the rated limit), ``rubric_keep`` (>= 3).
     """
     def flag(col: str, test: Callable[[pd.Series], Any]) -> pd.Series:
-        v = table[col]
-        return test(v).astype("boolean").mask(v.isna())
+        v = pd.Series(table[col])
+        return pd.Series(test(v).astype("boolean")).mask(v.isna())
 
     return pd.DataFrame(
         {

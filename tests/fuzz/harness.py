@@ -19,6 +19,10 @@ Used by ``tests/fuzz/test_fuzz.py`` (quick mode, a few hundred cases) and
 ``benchmarks/bench_fuzz.py`` (long mode, ``--cases 10000``).
 """
 
+# The mutations poke at h5py objects whose precise types h5py does not declare (an item of a
+# group is a Group, Dataset or Datatype); the checks below would only flag that.
+# pyright: reportIndexIssue=false, reportAttributeAccessIssue=false, reportArgumentType=false, reportCallIssue=false
+
 from __future__ import annotations
 
 import hashlib
@@ -410,7 +414,7 @@ def op_validate(src: Path, scratch: Path) -> None:
         r.validate(strict=True)
         for d in r.demos():
             r.episode(d)
-            r.model_file(d), r.seed(d), r.metadata(d)
+            _ = (r.model_file(d), r.seed(d), r.metadata(d))
 
 
 def op_table(src: Path, scratch: Path) -> None:

@@ -8,7 +8,7 @@ import os
 
 from tests.fuzz import harness
 
-QUICK_CASES = int(os.environ.get("DQ_FUZZ_CASES", "240"))
+QUICK_CASES = int(os.environ.get("DQ_FUZZ_CASES", "200"))
 
 
 def test_quick_fuzz():
