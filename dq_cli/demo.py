@@ -64,7 +64,7 @@ def rollout(
 
     console = Console()
     env = gym.make(env_id, max_episode_steps=steps)
-    console.print(f"[bold]{env_id}[/]: {env.unwrapped.task.robosuite_env}, action {env.action_space}")
+    console.print(f"[bold]{env_id}[/]: {env.unwrapped.get_wrapper_attr('task').robosuite_env}, action {env.action_space}")
     table = Table("episode", "seed", "steps", "return", "max stage", "success")
     rng = np.random.default_rng(seed)
     for ep in range(episodes):

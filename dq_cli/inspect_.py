@@ -112,7 +112,7 @@ def metrics(file: Path = typer.Argument(..., exists=True, dir_okay=False),
         ops = t["operator"].fillna("unknown").tolist()
         out["dtw"] = _plain(operator_dtw_summary(mat.to_numpy(), ops))
     if as_json:
-        out["per_episode"] = json.loads(t.drop(columns=["source"]).to_json(orient="index"))
+        out["per_episode"] = json.loads(t.drop(columns=["source"]).to_json(orient="index") or "{}")
         typer.echo(json.dumps(out, indent=2, default=str))
         return
     console = Console()

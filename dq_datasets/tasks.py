@@ -30,6 +30,7 @@ from dataclasses import dataclass, replace
 from typing import Any
 
 from dq_datasets.schema import DatasetError, MalformedDatasetError
+from dq_errors import NotFound
 
 __all__ = ["TaskDescriptor", "KNOWN_TASKS", "UnknownTaskError", "task_descriptor", "DEFAULT_CONTROL_FREQ"]
 
@@ -37,7 +38,7 @@ __all__ = ["TaskDescriptor", "KNOWN_TASKS", "UnknownTaskError", "task_descriptor
 DEFAULT_CONTROL_FREQ = 20.0
 
 
-class UnknownTaskError(DatasetError, LookupError):
+class UnknownTaskError(DatasetError, NotFound):
     """The file's task (or its robosuite version's ``object`` layout) is not known to DQ.
 
     Pass a :class:`TaskDescriptor` explicitly (``task=``) to read such a file.

@@ -24,7 +24,6 @@ import numpy as np
 from dq_datasets.schema import (
     DatasetFileNotFoundError,
     DatasetLockedError,
-    ForeignStorageError,
     MalformedDatasetError,
 )
 from dq_errors import DQError
@@ -56,7 +55,6 @@ __all__ = [
     "MAX_JSON_BYTES",
     "as_group",
     "as_dataset",
-    "check_foreign",
 ]
 
 # What h5py / libhdf5 / numpy raise on a corrupt file (not on bad arguments from DQ's own code):
@@ -139,15 +137,6 @@ def foreign_storage(ds: h5py.Dataset) -> str | None:
     if ds.is_virtual:
         return "is a virtual dataset (its data lives in other files)"
     return None
-
-
-def check_foreign(path: str | Path, ds: h5py.Dataset, demo: str | None, field: str | None) -> None:
-    """Raise :class:`ForeignStorageError` when :func:`foreign_storage` finds something."""
-    why = foreign_storage(ds)
-    if why is not None:
-        raise ForeignStorageError(
-            str(path), why + "; refused (pass allow_external=True to read it)", demo, field
-        )
 
 
 def int_attr(value: Any, path: str, demo: str | None, field: str) -> int:

@@ -211,7 +211,7 @@ class RobomimicReader(ClosingContext):
         if demo not in self._demos:
             raise DemoNotFoundError(f"{self.path}: no demo {demo!r} ({len(self._demos)} demos, e.g. {self._demos[:3]})")
         with guard_h5(self.path, demo):
-            return as_group(self._f["data"][demo], self.path, demo)
+            return as_group(as_group(self._f["data"], self.path, field="data")[demo], self.path, demo)
 
     def _foreign(self, parent: h5py.Group, name: str, demo: str, field: str) -> list[_Problem]:
         if self.allow_external:
@@ -230,7 +230,7 @@ class RobomimicReader(ClosingContext):
             return None, [(demo, exc.field, exc.message)]
 
     def _demo_problems_unguarded(self, demo: str) -> tuple[int | None, list[_Problem]]:
-        grp = as_group(self._f["data"][demo], self.path, demo)
+        grp = as_group(as_group(self._f["data"], self.path, field="data")[demo], self.path, demo)
         foreign = self._foreign(grp, "actions", demo, "actions") if "actions" in grp else []
         if foreign:
             return None, foreign

@@ -73,6 +73,7 @@ from dq_datasets.hdf5.layout import (
     sort_demos,
 )
 from dq_datasets.schema import (
+    DatasetClosedError,
     DatasetError,
     DatasetLockedError,
     EpisodeRecord,
@@ -330,7 +331,7 @@ class RobomimicWriter(ClosingContext):
 
     def _require_open(self) -> h5py.File:
         if self._file is None:
-            raise DatasetError(f"{self.path}: writer is closed")
+            raise DatasetClosedError(f"{self.path}: writer is closed")
         return self._file
 
     def _flush(self) -> None:

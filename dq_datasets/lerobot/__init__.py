@@ -6,10 +6,15 @@ Format facts: ``shared/FORMATS.md``. What LeRobot has no field for travels in a 
 ``tools/lerobot_check.sh`` checks exports with LeRobot 0.4.4's own reader.
 """
 
+from typing import TYPE_CHECKING
+
 from dq_datasets.lerobot.export import DEFAULT_STATE_KEYS, ExportOptions, ExportResult, export_lerobot
 from dq_datasets.lerobot.import_ import ImportReport, import_lerobot
 from dq_datasets.lerobot.layout import UnsafePathError, UnsupportedVersionError
 from dq_datasets.lerobot.read import LeRobotSource
+
+if TYPE_CHECKING:  # loaded lazily at run time (see __getattr__)
+    from dq_datasets.lerobot.reader import LeRobotReader
 
 __all__ = [
     "export_lerobot",
