@@ -36,6 +36,7 @@ __all__ = [
     "OutputExistsError",
     "InvalidIndexError",
     "UnsupportedValueError",
+    "ArgumentTypeError",
     "InvalidArgument",
 ]
 
@@ -116,6 +117,10 @@ class InvalidIndexError(DatasetError, IndexError):
 
 class UnsupportedValueError(DatasetError, TypeError):
     """A value (e.g. an attribute dtype) the target format cannot carry (also a ``TypeError``)."""
+
+
+class ArgumentTypeError(DatasetError, InvalidArgument, TypeError):
+    """An argument of the wrong type (also a ``TypeError``, as it was, and a ``ValueError``)."""
 
 
 class ForeignStorageError(MalformedDatasetError):

@@ -80,7 +80,7 @@ from dq_datasets.schema import (
     InvalidEpisodeError,
     MalformedDatasetError,
 )
-from dq_datasets.schema import InvalidArgument, OutputExistsError
+from dq_datasets.schema import ArgumentTypeError, InvalidArgument, OutputExistsError
 
 __all__ = ["RobomimicWriter", "prepare_episode"]
 
@@ -243,7 +243,7 @@ class RobomimicWriter(ClosingContext):
         if mode not in ("x", "a"):
             raise InvalidArgument(f"mode {mode!r}: use 'x' (create a new file) or 'a' (append)")
         if env_args is not None and not isinstance(env_args, Mapping):
-            raise InvalidArgument(f"env_args must be a dict (robomimic env metadata), got {type(env_args).__name__}")
+            raise ArgumentTypeError(f"env_args must be a dict (robomimic env metadata), got {type(env_args).__name__}")
         if mode == "x" and env_args is None:
             raise InvalidArgument("env_args is required when creating a file (robomimic rebuilds the env from it)")
         env_json = None
