@@ -17,6 +17,7 @@ import numpy as np
 from dq_datasets.hdf5.layout import COMPLETE_ATTR, DQ_FORMAT, DQ_FORMAT_ATTR, as_dataset, as_group, guard_h5, open_h5
 from dq_datasets.hdf5.masks import write_mask
 from dq_datasets.hdf5.reader import RobomimicReader
+from dq_datasets.hdf5.watchdog import probe_attributes
 from dq_datasets.schema import DatasetError
 
 __all__ = ["copy_demos"]
@@ -29,6 +30,7 @@ def copy_demos(target: Path, selections: Sequence[tuple[Path, Sequence[str]]], e
     """
     masks_of: list[dict[str, set[str]]] = []
     for src, demos in selections:  # read-only checks before anything is copied
+        probe_attributes(src, demos)  # the group copy reads every attribute: bound it first
         with RobomimicReader(src) as r:
             for d in demos:
                 r.check(d)

@@ -299,11 +299,11 @@ def decode_attrs(attrs: h5py.AttributeManager, path: str, demo: str) -> dict[str
             json_names = set(listed)
     out: dict[str, Any] = {}
     with guard_h5(path, demo):
-        keys = list(attrs.keys())
+        keys = [k if isinstance(k, str) else bytes(k).decode("utf-8", "replace") for k in attrs.keys()]
     for key in keys:
         if key in RESERVED_ATTRS:
             continue
-        with guard_h5(path, demo, "@" + key):
+        with guard_h5(path, demo, f"@{key}"):
             value = _decode_value(attrs[key])
             if key in json_names:
                 value = parse_json(value, path, demo, "@" + key)

@@ -58,6 +58,7 @@ from dq_datasets.schema import (
     MalformedDatasetError,
     MissingFieldError,
 )
+from dq_datasets.hdf5.watchdog import probe_data_attributes
 from dq_datasets.tasks import TaskDescriptor, task_descriptor
 
 __all__ = ["RobomimicReader"]
@@ -143,6 +144,7 @@ class RobomimicReader(ClosingContext):
     def env_args(self) -> dict[str, Any] | None:
         """``/data@env_args`` parsed, or ``None`` when absent (robosuite collection files)."""
         if not self._env_args_read:
+            probe_data_attributes(self.path)  # a corrupt string attribute can make libhdf5 spin
             with guard_h5(self.path, field="@env_args"):
                 raw = self._f["data"].attrs.get("env_args")
             if raw is not None:
@@ -164,6 +166,7 @@ class RobomimicReader(ClosingContext):
     @guarded
     def data_attrs(self) -> dict[str, Any]:
         """Every ``/data`` attribute as Python values (strings undecoded)."""
+        probe_data_attributes(self.path)
         return decode_attrs(self._f["data"].attrs, str(self.path), "data")
 
     @property

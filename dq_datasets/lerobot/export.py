@@ -43,6 +43,7 @@ import pyarrow as pa
 import pyarrow.parquet as pq
 
 from dq_datasets.hdf5 import RobomimicReader
+from dq_datasets.hdf5.watchdog import probe_attributes
 from dq_datasets.hdf5.layout import decode_attrs, guard_h5, int_attr, is_finite, open_h5, text_value
 from dq_datasets.lerobot import sidecar as sc
 from dq_datasets.lerobot.atomic import atomic_path
@@ -465,6 +466,7 @@ def _export(source_path: str | Path, out: Path, demos: Sequence[str] | None, mas
             data_files_size_in_mb: float, chunks_size: int, plan_options: dict[str, Any]) -> ExportResult:
     with RobomimicReader(source_path) as reader, open_h5(reader.path, "r") as h5:
         selected = _select(reader, demos, mask)
+        probe_attributes(reader.path, selected)  # the export reads every attribute: bound it first
         for demo in selected:  # structure, external links/storage, declared sizes: before any raw read
             reader.check(demo)
         plan = make_plan(reader, h5, selected, **plan_options)

@@ -145,13 +145,18 @@ def _box_halfspaces(box: np.ndarray) -> np.ndarray:
 
 def _intersection_volume(hull: ConvexHull, box: np.ndarray) -> float:
     hs = np.vstack([hull.equations, _box_halfspaces(box)])
+    if not np.isfinite(hs).all():
+        raise MetricInputError("end-effector positions: the hull of these points is not finite (absurd values?)")
     a, b = hs[:, :-1], hs[:, -1]
     # Chebyshev centre of the intersection (the interior point HalfspaceIntersection needs):
     # maximise r s.t. a x + r ||a_i|| <= -b (the recipe of scipy's HalfspaceIntersection docs).
     norm = np.linalg.norm(a, axis=1, keepdims=True)
     c = np.zeros(a.shape[1] + 1)
     c[-1] = -1.0
-    res = linprog(c, A_ub=np.hstack([a, norm]), b_ub=-b, bounds=[(None, None)] * a.shape[1] + [(0, None)])
+    try:
+        res = linprog(c, A_ub=np.hstack([a, norm]), b_ub=-b, bounds=[(None, None)] * a.shape[1] + [(0, None)])
+    except ValueError as exc:  # scipy refuses ill-conditioned input
+        raise MetricInputError(f"end-effector positions: hull intersection failed ({exc})") from exc
     if not res.success or res.x[-1] <= 1e-12:
         return 0.0  # empty or flat intersection
     try:

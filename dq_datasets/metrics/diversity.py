@@ -265,10 +265,15 @@ def grasp_pose_spread(quats_xyzw: np.ndarray) -> GraspSpread:
     0.133333333
     """
     q = np.asarray(quats_xyzw, dtype=np.float64).reshape(-1, 4)
-    q = q[np.isfinite(q).all(axis=1) & (np.linalg.norm(q, axis=1) > 0)]
+    with np.errstate(over="ignore", invalid="ignore"):
+        norms = np.linalg.norm(q, axis=1)
+    q = q[np.isfinite(q).all(axis=1) & np.isfinite(norms) & (norms > 1e-12)]
     if q.shape[0] == 0:
         raise MetricInputError("grasp orientations: none usable")
-    r = Rotation.from_quat(q)  # scipy's default order is scalar-last (xyzw), as robosuite's obs
+    try:
+        r = Rotation.from_quat(q)  # scipy's default order is scalar-last (xyzw), as robosuite's obs
+    except ValueError as exc:
+        raise MetricInputError(f"grasp quaternions: {exc}") from exc
     m = r.mean()
     d = (m.inv() * r).magnitude()
     return GraspSpread(float(d.mean()), float(np.median(d)), float(d.max()), m.as_quat(), int(q.shape[0]))

@@ -570,6 +570,7 @@ def run_case(seed: int, index: int, seeds: tuple[Path, Path], scratch_root: Path
 
 def _worker(conn: Any, seed: int, seeds: tuple[Path, Path], scratch_root: str) -> None:
     os.environ.setdefault("HDF5_USE_FILE_LOCKING", "FALSE")
+    os.environ.setdefault("DQ_HDF5_WATCHDOG_S", "10")  # below the per-case timeout: a spin is refused, typed
     while True:
         index = conn.recv()
         if index is None:
