@@ -270,10 +270,11 @@ def grasp_pose_spread(quats_xyzw: np.ndarray) -> GraspSpread:
     q = q[np.isfinite(q).all(axis=1) & np.isfinite(norms) & (norms > 1e-12)]
     if q.shape[0] == 0:
         raise MetricInputError("grasp orientations: none usable")
-    try:
-        r = Rotation.from_quat(q)  # scipy's default order is scalar-last (xyzw), as robosuite's obs
+    try:  # scipy refuses quaternions whose norm (or whose mean's norm) under/overflows
+        with np.errstate(over="ignore", invalid="ignore"):
+            r = Rotation.from_quat(q)  # scipy's default order is scalar-last (xyzw), as robosuite's obs
+            m = r.mean()
+            d = (m.inv() * r).magnitude()
     except ValueError as exc:
         raise MetricInputError(f"grasp quaternions: {exc}") from exc
-    m = r.mean()
-    d = (m.inv() * r).magnitude()
     return GraspSpread(float(d.mean()), float(np.median(d)), float(d.max()), m.as_quat(), int(q.shape[0]))
