@@ -5,7 +5,7 @@ VENV   := .venv
 PY     := $(VENV)/bin/python
 STAMP  := $(VENV)/.installed
 
-.PHONY: demo test bench venv clean chromium
+.PHONY: demo test lint bench venv clean chromium
 
 venv: $(STAMP)
 
@@ -24,7 +24,16 @@ demo: $(STAMP)
 chromium:
 	@test -x /usr/bin/chromium || (apt-get update -qq && apt-get install -y -qq chromium)
 
-test: $(STAMP) chromium
+# Static checks, run by `make test` before the tests: ruff on the whole tree; pyright (basic, see
+# pyproject.toml) on the packages listed in PYRIGHT_PATHS (the ones clean so far; add a package
+# here once it is clean).
+PYRIGHT_PATHS ?= dq_errors dq_datasets dq_cli tests/fuzz benchmarks/bench_fuzz.py
+
+lint: $(STAMP)
+	$(VENV)/bin/ruff check .
+	$(VENV)/bin/pyright --pythonpath $(PY) $(PYRIGHT_PATHS)
+
+test: $(STAMP) lint chromium
 	$(PY) -m pytest -q -p no:cacheprovider
 
 bench: $(STAMP)

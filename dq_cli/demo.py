@@ -70,7 +70,7 @@ def rollout(
 
     console = Console()
     env = gym.make(env_id, max_episode_steps=steps)
-    console.print(f"[bold]{env_id}[/]: {env.unwrapped.task.robosuite_env}, action {env.action_space}")
+    console.print(f"[bold]{env_id}[/]: {env.unwrapped.get_wrapper_attr('task').robosuite_env}, action {env.action_space}")
     table = Table("episode", "seed", "steps", "return", "max stage", "success")
     rng = np.random.default_rng(seed)
     for ep in range(episodes):
@@ -78,7 +78,7 @@ def rollout(
         total, max_stage, success, n, done = 0.0, info["task_stage"], False, 0, False
         while not done:
             obs, reward, terminated, truncated, info = env.step(rng.uniform(-1, 1, 7))
-            total += reward
+            total += float(reward)
             n += 1
             max_stage = max(max_stage, info["task_stage"])
             success |= info["is_success"]

@@ -1,23 +1,21 @@
 """Writing a view out: as a robomimic filter key in its source, or as a new robomimic file.
 
 Sources are never modified except by :func:`write_filter_key`, which adds one ``mask/`` key
-(written under a temporary name, flushed, then swapped in). :func:`write_hdf5` builds the new
-file under a temporary name beside the target and renames it into place, so an interruption
-leaves no half file at the target.
+(checked read-only first, written into a copy of the file, read back, then renamed over the
+source: see :func:`~dq_datasets.hdf5.masks.add_mask`). :func:`write_hdf5` builds the new file
+under a temporary name beside the target and renames it into place, so an interruption leaves
+no half file at the target.
 """
 
 from __future__ import annotations
 
-import json
 import os
 from pathlib import Path
 from typing import TYPE_CHECKING
 
-import numpy as np
-
 from dq_datasets.hdf5 import RobomimicReader, add_mask
-from dq_datasets.hdf5.layout import COMPLETE_ATTR, DQ_FORMAT, DQ_FORMAT_ATTR, open_h5
-from dq_datasets.hdf5.masks import write_mask
+from dq_datasets.hdf5.copy import copy_demos
+from dq_datasets.schema import InvalidArgument, OutputExistsError
 
 if TYPE_CHECKING:
     from dq_datasets.views import DatasetView
@@ -32,8 +30,11 @@ def write_filter_key(view: DatasetView, name: str, *, overwrite: bool = False) -
     unless ``overwrite``; refuses a view over several files (write one key per source, or
     :meth:`DatasetView.to_hdf5` a merged file).
     """
+    if view.sources and view.sources[0].is_dir():
+        raise InvalidArgument(f"{view.sources[0]}: filter keys are written into robomimic HDF5 files; "
+                              "to_hdf5() the view first, or export it again with --mask")
     if len(view.sources) != 1:
-        raise ValueError(
+        raise InvalidArgument(
             f"to_mask needs a view over one file, this one spans {len(view.sources)}: "
             "use to_hdf5() to merge them first"
         )
@@ -50,9 +51,12 @@ def write_hdf5(view: DatasetView, path: Path, *, overwrite: bool = False) -> Pat
     """
     path = Path(path)
     if path.exists() and not overwrite:
-        raise FileExistsError(f"{path} exists; pass overwrite=True to replace it")
+        raise OutputExistsError(f"{path} exists; pass overwrite=True to replace it")
     if any(path.resolve() == s for s in view.sources):
-        raise ValueError(f"{path} is a source of this view; write to another file")
+        raise InvalidArgument(f"{path} is a source of this view; write to another file")
+    folders = [str(s) for s in view.sources if s.is_dir()]
+    if folders:
+        raise InvalidArgument(f"to_hdf5 copies from robomimic HDF5 files; import these LeRobot folders first: {folders}")
     env_args = _common_env_args(view)
     tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
     try:
@@ -70,44 +74,10 @@ def _common_env_args(view: DatasetView) -> dict | None:
         with RobomimicReader(p) as r:
             args.append(r.env_args)
     if any(a != args[0] for a in args[1:]):
-        raise ValueError(f"sources have different env_args; cannot merge {[str(p) for p in view.sources]}")
+        raise InvalidArgument(f"sources have different env_args; cannot merge {[str(p) for p in view.sources]}")
     return args[0]
 
 
 def _write(view: DatasetView, tmp: Path, env_args: dict | None) -> None:
-    new_names: dict[tuple[int, str], str] = {}
-    total = 0
-    masks: dict[str, list[str]] = {}
-    with open_h5(tmp, "w") as out:
-        data = out.create_group("data")
-        for i, src_path in enumerate(view.sources):
-            refs = [r for r in view.refs if r.source == i]
-            if not refs:
-                continue
-            with open_h5(src_path, "r") as src:
-                for r in refs:
-                    new = f"demo_{len(new_names)}"
-                    new_names[(i, r.demo)] = new
-                    src.copy(src["data"][r.demo], data, name=new)
-                    data[new].attrs[COMPLETE_ATTR] = True
-                    total += int(data[new]["actions"].shape[0])
-                for key in src["mask"].keys() if "mask" in src else []:
-                    if key.startswith("."):
-                        continue
-                    members = {n.decode() if isinstance(n, bytes) else str(n) for n in src["mask"][key][()]}
-                    masks.setdefault(key, []).extend(
-                        new_names[(i, r.demo)] for r in refs if r.demo in members
-                    )
-        # Keep robomimic's order of keys within the file: names in new (view) order.
-        order = {n: k for k, n in enumerate(new_names.values())}
-        data.attrs["total"] = np.int64(total)
-        if env_args is not None:
-            data.attrs["env_args"] = json.dumps(env_args, indent=4)
-        data.attrs[DQ_FORMAT_ATTR] = DQ_FORMAT
-        for key, names in masks.items():
-            write_mask(out, key, sorted(names, key=order.__getitem__), overwrite=True)
-        out.flush()
-    # Re-open once read-only: a file we cannot read back must not replace anything.
-    with RobomimicReader(tmp) as check:
-        if len(check.demos()) != len(new_names):
-            raise RuntimeError(f"{tmp}: wrote {len(new_names)} demos, read back {len(check.demos())}")
+    selections = [(p, [r.demo for r in view.refs if r.source == i]) for i, p in enumerate(view.sources)]
+    copy_demos(tmp, selections, env_args)

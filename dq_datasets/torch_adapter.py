@@ -12,6 +12,7 @@ import torch
 from torch.utils.data import Dataset
 
 from dq_datasets.sequences import WindowIndex
+from dq_datasets.schema import InvalidIndexError
 
 if TYPE_CHECKING:
     from dq_datasets.views import DatasetView
@@ -50,7 +51,7 @@ class SequenceDataset(Dataset):
                 raise IndexError(f"indices must be 1-D within [-{len(self)}, {len(self)}), got shape {idx.shape}")
             return _to_torch(self.index.gather(idx % len(self)))
         if not -len(self) <= i < len(self):
-            raise IndexError(f"index {i} out of range for {len(self)} samples")
+            raise InvalidIndexError(f"index {i} out of range for {len(self)} samples")
         item = self.index.gather(np.array([i % len(self)]))
         return _to_torch(_first(item))
 

@@ -62,20 +62,25 @@ from dq_datasets.hdf5.layout import (
     DQ_FORMAT,
     DQ_FORMAT_ATTR,
     JSON_ATTRS_ATTR,
+    as_dataset,
+    as_group,
     demo_index,
     encode_metadata,
+    int_attr,
     is_finite,
     open_group,
     open_h5,
     sort_demos,
 )
 from dq_datasets.schema import (
+    DatasetClosedError,
     DatasetError,
     DatasetLockedError,
     EpisodeRecord,
     InvalidEpisodeError,
     MalformedDatasetError,
 )
+from dq_datasets.schema import ArgumentTypeError, InvalidArgument, OutputExistsError
 
 __all__ = ["RobomimicWriter", "prepare_episode"]
 
@@ -236,24 +241,24 @@ class RobomimicWriter(ClosingContext):
         durable: bool = False,
     ) -> None:
         if mode not in ("x", "a"):
-            raise ValueError(f"mode {mode!r}: use 'x' (create a new file) or 'a' (append)")
+            raise InvalidArgument(f"mode {mode!r}: use 'x' (create a new file) or 'a' (append)")
         if env_args is not None and not isinstance(env_args, Mapping):
-            raise TypeError(f"env_args must be a dict (robomimic env metadata), got {type(env_args).__name__}")
+            raise ArgumentTypeError(f"env_args must be a dict (robomimic env metadata), got {type(env_args).__name__}")
         if mode == "x" and env_args is None:
-            raise ValueError("env_args is required when creating a file (robomimic rebuilds the env from it)")
+            raise InvalidArgument("env_args is required when creating a file (robomimic rebuilds the env from it)")
         env_json = None
         if env_args is not None:
             try:
                 env_json = json.dumps(dict(env_args), indent=4)
             except (TypeError, ValueError) as exc:
-                raise ValueError(f"env_args is not JSON-serialisable: {exc}") from exc
+                raise InvalidArgument(f"env_args is not JSON-serialisable: {exc}") from exc
         self.path = Path(path)
         self.durable = durable
         self._key = str(self.path.resolve())
         if self._key in _OPEN_FOR_WRITE:
             raise DatasetLockedError(f"{self.path}: already open by another RobomimicWriter in this process")
         if mode == "x" and self.path.exists():
-            raise FileExistsError(f"{self.path}: exists; use mode='a' to append to it")
+            raise OutputExistsError(f"{self.path}: exists; use mode='a' to append to it")
         self._file: h5py.File | None = open_h5(self.path, mode)
         _OPEN_FOR_WRITE.add(self._key)
         try:
@@ -316,9 +321,9 @@ class RobomimicWriter(ClosingContext):
         total = 0
         for grp in finished:
             if "num_samples" in grp.attrs:
-                total += int(grp.attrs["num_samples"])
+                total += int_attr(grp.attrs["num_samples"], str(self.path), grp.name, "@num_samples")
             elif "actions" in grp:
-                total += int(grp["actions"].shape[0])
+                total += int(as_dataset(grp["actions"], self.path, grp.name, "actions").shape[0])
         data.attrs["total"] = np.int64(total)
         return removed, stuck
 
@@ -326,7 +331,7 @@ class RobomimicWriter(ClosingContext):
 
     def _require_open(self) -> h5py.File:
         if self._file is None:
-            raise DatasetError(f"{self.path}: writer is closed")
+            raise DatasetClosedError(f"{self.path}: writer is closed")
         return self._file
 
     def _flush(self) -> None:
@@ -346,7 +351,7 @@ class RobomimicWriter(ClosingContext):
         (arrays, attrs), problems = prepare_episode(episode)
         if problems:
             raise InvalidEpisodeError(problems, episode=name)
-        data = f["data"]
+        data = as_group(f["data"], self.path, field="data")
         # Built as an anonymous group, linked into /data only when complete: until then nothing
         # on disk refers to it, so HDF5's cache evictions mid-write cannot corrupt /data.
         grp = h5py.Group(h5py.h5g.create(f.id, None))
@@ -357,7 +362,7 @@ class RobomimicWriter(ClosingContext):
         grp.attrs[COMPLETE_ATTR] = True  # last: marks the group finished
         f.flush()  # the group's objects reach the disk before anything points at them
         data[name] = grp
-        data.attrs["total"] = np.int64(int(data.attrs.get("total", 0)) + int(attrs["num_samples"]))
+        data.attrs["total"] = np.int64(int_attr(data.attrs.get("total", 0), str(self.path), None, "@total") + int(attrs["num_samples"]))
         self._flush()
         self._next += 1
         return name
@@ -387,11 +392,11 @@ class RobomimicWriter(ClosingContext):
     @property
     def total(self) -> int:
         """``/data@total``: steps over all demos."""
-        return int(self._require_open()["data"].attrs["total"])
+        return int_attr(self._require_open()["data"].attrs["total"], str(self.path), None, "@total")
 
     def demos(self) -> list[str]:
         """Demo names in the file, robomimic's numeric order."""
-        return sort_demos(self._require_open()["data"].keys())
+        return sort_demos(as_group(self._require_open()["data"], self.path, field="data").keys())
 
     @property
     def closed(self) -> bool:

@@ -33,7 +33,7 @@ import json
 import os
 import time
 from collections.abc import Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Any, Literal
 
@@ -43,7 +43,8 @@ import pyarrow as pa
 import pyarrow.parquet as pq
 
 from dq_datasets.hdf5 import RobomimicReader
-from dq_datasets.hdf5.layout import decode_attrs, open_h5
+from dq_datasets.hdf5.watchdog import probe_attributes
+from dq_datasets.hdf5.layout import decode_attrs, guard_h5, int_attr, is_finite, open_h5, text_value
 from dq_datasets.lerobot import sidecar as sc
 from dq_datasets.lerobot.atomic import atomic_path
 from dq_datasets.lerobot.layout import CODEBASE_VERSION, DATA_PATH, DEFAULT_CHUNKS_SIZE, DEFAULT_DATA_FILE_MB, DEFAULT_VIDEO_FILE_MB, INFO_PATH, STATS_PATH, column
@@ -53,8 +54,9 @@ from dq_datasets.lerobot.stats import (
 )
 from dq_datasets.lerobot.write import DataFiles, list_column, png_column, write_episodes, write_tasks
 from dq_datasets.schema import MalformedDatasetError
+from dq_datasets.schema import DemoNotFoundError, InvalidArgument
 
-__all__ = ["export_lerobot", "ExportResult", "DEFAULT_STATE_KEYS"]
+__all__ = ["export_lerobot", "ExportOptions", "ExportResult", "DEFAULT_STATE_KEYS"]
 
 _EPISODE_SCHEMA = pa.schema([
     ("episode_index", pa.int64()), ("tasks", pa.list_(pa.string())), ("length", pa.int64()), ("data/chunk_index", pa.int64()),
@@ -150,7 +152,7 @@ class _H5Reads:
             arr = np.empty(aid.shape, dtype=dtype)
             aid.read(arr, mtype=htype)
             if string is not None and string.length is None:  # variable-length: bytes -> str, as h5py does
-                arr = np.array([b.decode("utf-8", "surrogateescape") for b in arr.flat], dtype=dtype).reshape(arr.shape)
+                arr = np.array([bytes(b).decode("utf-8", "surrogateescape") for b in arr.flat], dtype=dtype).reshape(arr.shape)
             out[name] = arr[()] if arr.ndim == 0 else arr
         return out
 
@@ -224,6 +226,9 @@ class _Exporter:
             problems.append("dones: values must be 0/1 to become LeRobot's next.done")
         if n == 0:
             problems.append("empty demo (0 steps)")
+        # What import (the HDF5 writer) rejects must not be exported: NaN/Inf in float arrays.
+        problems += [f"{name}: contains NaN or Inf" for name, a in [*fields.items(), *(("obs/" + k, v) for k, v in obs.items()),
+                     *(("next_obs/" + k, v) for k, v in nxt.items())] if not is_finite(a)]
         if problems:
             raise MalformedDatasetError(path, "; ".join(problems), demo)
         return n, obs, nxt, fields
@@ -233,10 +238,14 @@ class _Exporter:
         n, obs, nxt, fields = self._read(demo)
         attrs = self._h5.attrs(h5py.h5g.open(self.data.id, demo.encode()), _UNUSED_ATTRS)
         seed, mf = attrs.get("seed"), attrs.get("model_file")
-        entry: dict[str, Any] = {"demo": demo, "length": n, "seed": None if seed is None else int(seed),
+        if seed is not None:
+            seed = int_attr(seed, str(self.r.path), demo, "@seed")
+            if not -(2**63) <= seed < 2**63:
+                raise MalformedDatasetError(str(self.r.path), f"{seed} does not fit int64 (import would reject it)", demo, "@seed")
+        entry: dict[str, Any] = {"demo": demo, "length": n, "seed": seed,
                                  "metadata": decode_attrs(attrs, str(self.r.path), demo)}  # type: ignore[arg-type]
-        if isinstance(mf, bytes):
-            mf = mf.decode("utf-8")
+        if mf is not None:
+            mf = text_value(mf, str(self.r.path), demo, "@model_file")
         entry["model_file"] = None if mf is None else self.model_files.setdefault(str(mf), len(self.model_files))
         start = self.frames
         self.frames += n
@@ -375,9 +384,9 @@ def _select(reader: RobomimicReader, demos: Sequence[str] | None, mask: str | No
         selected = [str(d) for d in demos]
         missing = [d for d in selected if d not in reader]
         if missing:
-            raise KeyError(f"{reader.path}: demos not in the file: {missing[:10]}")
+            raise DemoNotFoundError(f"{reader.path}: demos not in the file: {missing[:10]}")
         if len(set(selected)) != len(selected):
-            raise ValueError(f"demos listed more than once: {sorted({d for d in selected if selected.count(d) > 1})[:10]}")
+            raise InvalidArgument(f"demos listed more than once: {sorted({d for d in selected if selected.count(d) > 1})[:10]}")
     if mask is not None:
         keep = set(reader.mask(mask))
         selected = [d for d in selected if d in keep]
@@ -391,42 +400,76 @@ def _raw_data_attrs(h5: h5py.File) -> tuple[str | None, dict[str, Any]]:
     return env_raw, {k: sc.encode_attr(attrs[k]) for k in attrs.keys() if k not in ("total", "env_args")}
 
 
+@dataclass(frozen=True)
+class ExportOptions:
+    """How :func:`export_lerobot` writes a dataset (every field has LeRobot's or DQ's default).
+
+    ``mask`` keeps only the demos of that filter key. ``observation.state`` concatenates
+    ``state_keys`` (per-element ``names``); ``observation.environment_state`` is
+    ``env_state_key`` when the file has it; uint8 ``(H, W, 3)`` observations become PNG image
+    features unless ``images=False`` (video is not implemented). ``fps`` defaults to
+    ``env_kwargs.control_freq``; ``task`` to a sentence for the env.
+    """
+
+    mask: str | None = None
+    state_keys: tuple[str, ...] = DEFAULT_STATE_KEYS
+    env_state_key: str | None = ENV_STATE_KEY
+    task: str | None = None
+    fps: int | None = None
+    precision: Literal["float64", "float32"] = "float64"
+    images: bool = True
+    robot_type: str | None = None
+    overwrite: bool = False
+    data_files_size_in_mb: float = DEFAULT_DATA_FILE_MB
+    chunks_size: int = DEFAULT_CHUNKS_SIZE
+
+    def plan_options(self) -> dict[str, Any]:
+        """The part of the options :func:`~dq_datasets.lerobot.plan.make_plan` decides with."""
+        return {"state_keys": list(self.state_keys), "env_state_key": self.env_state_key, "task": self.task, "fps": self.fps,
+                "precision": self.precision, "images": self.images, "robot_type": self.robot_type}
+
+
 def export_lerobot(
     source_path: str | Path,
     out_dir: str | Path,
     demos: Sequence[str] | None = None,
-    *,
-    mask: str | None = None,
-    state_keys: Sequence[str] = DEFAULT_STATE_KEYS,
-    env_state_key: str | None = ENV_STATE_KEY,
-    task: str | None = None,
-    fps: int | None = None,
-    precision: Literal["float64", "float32"] = "float64",
-    images: bool = True,
-    robot_type: str | None = None,
-    overwrite: bool = False,
-    data_files_size_in_mb: float = DEFAULT_DATA_FILE_MB,
-    chunks_size: int = DEFAULT_CHUNKS_SIZE,
+    options: ExportOptions | None = None,
+    **overrides: Any,
 ) -> ExportResult:
     """Write demos of ``source_path`` as a LeRobot v3.0 dataset at ``out_dir``; return what was written.
 
-    ``demos`` (a view's selection, in its order) defaults to every demo; ``mask`` keeps only the
-    demos of that filter key. ``observation.state`` concatenates ``state_keys`` (per-element
-    ``names``); ``observation.environment_state`` is ``env_state_key`` when the file has it;
-    uint8 ``(H, W, 3)`` observations become PNG image features unless ``images=False`` (video is
-    not implemented). ``fps`` defaults to ``env_kwargs.control_freq``; ``task`` to a sentence for
-    the env. Every other field travels in the sidecar. Raises ``FileExistsError`` if ``out_dir``
-    exists (unless ``overwrite``) and the dataset layer's typed errors for bad input; nothing is
-    left at ``out_dir`` on failure.
+    ``demos`` (a view's selection, in its order) defaults to every demo. ``options`` (an
+    :class:`ExportOptions`) says how; keyword ``overrides`` replace single fields of it
+    (``export_lerobot(src, out, mask="better", precision="float32")``, as before the options
+    existed). Every field LeRobot has no place for travels in the sidecar. Raises
+    :class:`~dq_datasets.schema.OutputExistsError` (a ``FileExistsError``) if ``out_dir`` exists
+    (unless ``overwrite``) and the dataset layer's typed errors for bad input; nothing is left at
+    ``out_dir`` on failure.
     """
     t0 = time.perf_counter()
-    if chunks_size < 1 or data_files_size_in_mb <= 0:
-        raise ValueError(f"chunks_size ({chunks_size}) and data_files_size_in_mb ({data_files_size_in_mb}) must be positive")
+    unknown = sorted(set(overrides) - set(ExportOptions.__dataclass_fields__))
+    if unknown:
+        raise InvalidArgument(f"export_lerobot: unknown options {unknown}; see ExportOptions")
+    if "state_keys" in overrides:
+        overrides["state_keys"] = tuple(overrides["state_keys"])
+    opts = replace(options or ExportOptions(), **overrides)
+    if opts.chunks_size < 1 or opts.data_files_size_in_mb <= 0:
+        raise InvalidArgument(
+            f"chunks_size ({opts.chunks_size}) and data_files_size_in_mb ({opts.data_files_size_in_mb}) must be positive")
     out = Path(out_dir)
+    with guard_h5(source_path):
+        return _export(source_path, out, demos, opts.mask, t0, opts.overwrite, opts.data_files_size_in_mb, opts.chunks_size,
+                       opts.plan_options())
+
+
+def _export(source_path: str | Path, out: Path, demos: Sequence[str] | None, mask: str | None, t0: float, overwrite: bool,
+            data_files_size_in_mb: float, chunks_size: int, plan_options: dict[str, Any]) -> ExportResult:
     with RobomimicReader(source_path) as reader, open_h5(reader.path, "r") as h5:
         selected = _select(reader, demos, mask)
-        plan = make_plan(reader, h5, selected, state_keys=state_keys, env_state_key=env_state_key, task=task, fps=fps,
-                         precision=precision, images=images, robot_type=robot_type)
+        probe_attributes(reader.path, selected)  # the export reads every attribute: bound it first
+        for demo in selected:  # structure, external links/storage, declared sizes: before any raw read
+            reader.check(demo)
+        plan = make_plan(reader, h5, selected, **plan_options)
         position = {d: i for i, d in enumerate(selected)}
         masks = {k: [position[d] for d in reader.mask(k) if d in position] for k in reader.filter_keys()}
         env_raw, data_attrs = _raw_data_attrs(h5)

@@ -20,6 +20,7 @@ from scipy.spatial.distance import pdist
 
 from dq_datasets.metrics._checks import MetricInputError, obs_array
 from dq_datasets.schema import EpisodeRecord
+from dq_errors import InvalidArgument
 
 __all__ = [
     "coverage_states",
@@ -108,7 +109,7 @@ def state_coverage(states: np.ndarray, n_samples: int = 1000, n_trials: int = 5,
     if not np.isfinite(s).all():
         raise MetricInputError("states: NaN/Inf present; drop the bad episodes first")
     if n_samples < 2 or n_trials < 1:
-        raise ValueError(f"need n_samples >= 2 and n_trials >= 1, got {n_samples}, {n_trials}")
+        raise InvalidArgument(f"need n_samples >= 2 and n_trials >= 1, got {n_samples}, {n_trials}")
     n = min(int(n_samples), s.shape[0])
     rng = np.random.default_rng(seed)
     dists, variances = [], []
@@ -144,13 +145,18 @@ def _box_halfspaces(box: np.ndarray) -> np.ndarray:
 
 def _intersection_volume(hull: ConvexHull, box: np.ndarray) -> float:
     hs = np.vstack([hull.equations, _box_halfspaces(box)])
+    if not np.isfinite(hs).all():
+        raise MetricInputError("end-effector positions: the hull of these points is not finite (absurd values?)")
     a, b = hs[:, :-1], hs[:, -1]
     # Chebyshev centre of the intersection (the interior point HalfspaceIntersection needs):
     # maximise r s.t. a x + r ||a_i|| <= -b (the recipe of scipy's HalfspaceIntersection docs).
     norm = np.linalg.norm(a, axis=1, keepdims=True)
     c = np.zeros(a.shape[1] + 1)
     c[-1] = -1.0
-    res = linprog(c, A_ub=np.hstack([a, norm]), b_ub=-b, bounds=[(None, None)] * a.shape[1] + [(0, None)])
+    try:
+        res = linprog(c, A_ub=np.hstack([a, norm]), b_ub=-b, bounds=[(None, None)] * a.shape[1] + [(0, None)])
+    except ValueError as exc:  # scipy refuses ill-conditioned input
+        raise MetricInputError(f"end-effector positions: hull intersection failed ({exc})") from exc
     if not res.success or res.x[-1] <= 1e-12:
         return 0.0  # empty or flat intersection
     try:
@@ -173,7 +179,7 @@ def hull_coverage(points: np.ndarray, workspace: np.ndarray = SQUARE_WORKSPACE) 
     """
     box = np.asarray(workspace, dtype=np.float64)
     if box.shape != (3, 2) or not np.all(box[:, 1] > box[:, 0]):
-        raise ValueError(f"workspace must be [[xlo, xhi], [ylo, yhi], [zlo, zhi]] with lo < hi, got {box.tolist()}")
+        raise InvalidArgument(f"workspace must be [[xlo, xhi], [ylo, yhi], [zlo, zhi]] with lo < hi, got {box.tolist()}")
     p = np.asarray(points, dtype=np.float64)
     if p.ndim != 2 or p.shape[1] != 3:
         raise MetricInputError(f"end-effector positions: expected shape (N, 3), got {p.shape}")
@@ -197,8 +203,8 @@ def nut_start_xy(obj: np.ndarray, pos_index: int = 7) -> tuple[float, float]:
     (robomimic's downloads) put ``SquareNut_pos`` first: use ``pos_index=0`` for those.
     """
     o = np.asarray(obj, dtype=np.float64)
-    if o.ndim != 2 or o.shape[0] == 0 or o.shape[1] < 14:
-        raise MetricInputError(f"obs['object']: expected shape (T>0, 14), got {o.shape}")
+    if o.ndim != 2 or o.shape[0] == 0 or o.shape[1] < pos_index + 3:
+        raise MetricInputError(f"obs['object']: expected shape (T>0, >= {pos_index + 3}), got {o.shape}")
     xy = o[0, pos_index : pos_index + 2]
     if not np.isfinite(xy).all():
         raise MetricInputError("obs['object']: NaN/Inf in the nut position at step 0")

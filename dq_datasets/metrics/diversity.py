@@ -15,6 +15,7 @@ from scipy.spatial.transform import Rotation
 
 from dq_datasets.metrics._checks import MetricInputError, finite_array, obs_array
 from dq_datasets.schema import EpisodeRecord
+from dq_errors import InvalidArgument
 
 __all__ = [
     "action_entropy",
@@ -62,12 +63,12 @@ def action_entropy(actions: np.ndarray, bins: int = 5, low: float = -1.0, high: 
     1.0
     """
     if bins < 1:
-        raise ValueError(f"bins must be >= 1, got {bins}")
+        raise InvalidArgument(f"bins must be >= 1, got {bins}")
     a = finite_array(actions, "actions", width=7)
     cont = np.clip(((a[:, :6] - low) / (high - low) * bins).astype(np.int64), 0, bins - 1)
     cells = np.column_stack([cont, (a[:, 6] > 0).astype(np.int64)])
     dims = (bins,) * 6 + (2,)
-    flat = np.ravel_multi_index(cells.T, dims)
+    flat = np.ravel_multi_index(tuple(cells.T), dims)
     _, counts = np.unique(flat, return_counts=True)
     per_dim = tuple(
         float(stats.entropy(np.bincount(cells[:, d], minlength=dims[d]), base=2)) for d in range(7)
@@ -96,7 +97,7 @@ def dtw_distance_matrix(
     """
     arrs = [np.ascontiguousarray(s, dtype=np.float64) for s in series]
     if any(a.ndim != 2 for a in arrs) or len({a.shape[1] for a in arrs}) > 1:
-        raise ValueError(f"series must be (T_i, D) arrays with one D, got shapes {[a.shape for a in arrs]}")
+        raise InvalidArgument(f"series must be (T_i, D) arrays with one D, got shapes {[a.shape for a in arrs]}")
     n = len(arrs)
     if n < 2:
         return np.zeros((n, n))
@@ -128,7 +129,7 @@ def episode_dtw_matrix(
     out = np.full((len(names), len(names)), np.nan)
     if ok:
         out[np.ix_(ok, ok)] = dtw_distance_matrix([series[i] for i in ok], **kwargs)  # type: ignore[arg-type]
-    return pd.DataFrame(out, index=names, columns=names), reasons
+    return pd.DataFrame(out, index=pd.Index(names), columns=pd.Index(names)), reasons
 
 
 @dataclass(frozen=True)
@@ -156,7 +157,7 @@ def operator_dtw_summary(distances: np.ndarray | pd.DataFrame, operators: Sequen
     d = np.asarray(distances, dtype=np.float64)
     ops = np.asarray([str(o) for o in operators])
     if d.ndim != 2 or d.shape[0] != d.shape[1] or d.shape[0] != ops.size:
-        raise ValueError(f"distances must be (n, n) with n = len(operators) = {ops.size}, got {d.shape}")
+        raise InvalidArgument(f"distances must be (n, n) with n = len(operators) = {ops.size}, got {d.shape}")
     # pair masks by hand: no library summarises a distance matrix by group
     same = ops[:, None] == ops[None, :]
     off = ~np.eye(ops.size, dtype=bool)
@@ -183,7 +184,7 @@ def operator_dtw_summary(distances: np.ndarray | pd.DataFrame, operators: Sequen
 
 
 def grasp_step(
-    actions: np.ndarray, gripper_qpos: np.ndarray, task_stages: np.ndarray | None = None
+    actions: np.ndarray, gripper_qpos: np.ndarray | None, task_stages: np.ndarray | None = None
 ) -> int:
     """The step of grasp contact: the gripper has closed on the object (seed 000, "Grasp pose diversity").
 
@@ -264,10 +265,16 @@ def grasp_pose_spread(quats_xyzw: np.ndarray) -> GraspSpread:
     0.133333333
     """
     q = np.asarray(quats_xyzw, dtype=np.float64).reshape(-1, 4)
-    q = q[np.isfinite(q).all(axis=1) & (np.linalg.norm(q, axis=1) > 0)]
+    with np.errstate(over="ignore", invalid="ignore"):
+        norms = np.linalg.norm(q, axis=1)
+    q = q[np.isfinite(q).all(axis=1) & np.isfinite(norms) & (norms > 1e-12)]
     if q.shape[0] == 0:
         raise MetricInputError("grasp orientations: none usable")
-    r = Rotation.from_quat(q)  # scipy's default order is scalar-last (xyzw), as robosuite's obs
-    m = r.mean()
-    d = (m.inv() * r).magnitude()
+    try:  # scipy refuses quaternions whose norm (or whose mean's norm) under/overflows
+        with np.errstate(over="ignore", invalid="ignore"):
+            r = Rotation.from_quat(q)  # scipy's default order is scalar-last (xyzw), as robosuite's obs
+            m = r.mean()
+            d = (m.inv() * r).magnitude()
+    except ValueError as exc:
+        raise MetricInputError(f"grasp quaternions: {exc}") from exc
     return GraspSpread(float(d.mean()), float(np.median(d)), float(d.max()), m.as_quat(), int(q.shape[0]))

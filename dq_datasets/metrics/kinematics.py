@@ -10,6 +10,7 @@ import numpy as np
 from scipy.stats import variation
 
 from dq_datasets.metrics._checks import MetricInputError, finite_array
+from dq_errors import InvalidArgument
 
 __all__ = [
     "rms_jerk",
@@ -36,11 +37,11 @@ JOINT_SPEED_REJECT = 0.8  # reject above this fraction of the rated limit (seed 
 
 def _dt(control_freq: float) -> float:
     if not np.isfinite(control_freq) or control_freq <= 0:
-        raise ValueError(f"control_freq must be a positive number of Hz, got {control_freq!r}")
+        raise InvalidArgument(f"control_freq must be a positive number of Hz, got {control_freq!r}")
     return 1.0 / float(control_freq)
 
 
-def rms_jerk(eef_pos: np.ndarray, control_freq: float = 20.0) -> float:
+def rms_jerk(eef_pos: np.ndarray | None, control_freq: float = 20.0) -> float:
     """RMS jerk of the end-effector position in m/s^3 (seed 000, "Jerk metric").
 
     Jerk is the third derivative of position, here the third finite difference divided by
@@ -60,7 +61,7 @@ def rms_jerk(eef_pos: np.ndarray, control_freq: float = 20.0) -> float:
     return float(np.sqrt(np.mean(np.einsum("ij,ij->i", jerk, jerk))))
 
 
-def speed_cv(eef_pos: np.ndarray, control_freq: float = 20.0) -> float:
+def speed_cv(eef_pos: np.ndarray | None, control_freq: float = 20.0) -> float:
     """Coefficient of variation of the end-effector speed ``|p'|`` (seed 000, "Velocity variance").
 
     ``|p'_t| = ||p_{t+1} - p_t|| / dt``; CV = population std / mean over the ``T - 1`` speeds
@@ -81,7 +82,7 @@ def speed_cv(eef_pos: np.ndarray, control_freq: float = 20.0) -> float:
 
 
 def max_joint_speed_fraction(
-    joint_vel: np.ndarray, limits: np.ndarray = PANDA_JOINT_VEL_LIMITS
+    joint_vel: np.ndarray | None, limits: np.ndarray = PANDA_JOINT_VEL_LIMITS
 ) -> float:
     """Largest ``|qdot_j(t)| / qdot_max_j`` over the episode (seed 000, "Joint velocity limits").
 
@@ -93,7 +94,7 @@ def max_joint_speed_fraction(
     """
     lim = np.asarray(limits, dtype=np.float64).ravel()
     if lim.size == 0 or not np.all(lim > 0):
-        raise ValueError(f"limits must be positive, got {lim.tolist()}")
+        raise InvalidArgument(f"limits must be positive, got {lim.tolist()}")
     q = finite_array(joint_vel, "obs['robot0_joint_vel']", width=lim.size, cols=slice(0, lim.size))
     return float((np.abs(q) / lim).max())
 
