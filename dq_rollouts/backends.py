@@ -15,6 +15,8 @@ engine's (:mod:`dq_rollouts.engine`), so results do not depend on the backend.
 
 from __future__ import annotations
 
+import os
+import sys
 from collections import deque
 from collections.abc import Mapping
 from concurrent.futures import FIRST_COMPLETED, Future, ProcessPoolExecutor, wait
@@ -69,13 +71,27 @@ class InProcessBackend:
         self.close()
 
 
+def _one_thread_per_worker() -> None:
+    """Each worker is one of ``workers`` processes sharing the cores: one intra-op thread each.
+
+    torch's default (a thread per core) in every worker oversubscribes the machine; on 2 cores
+    two OpenMP threads waiting on each other made a small model's step about 30x slower (measured
+    while sizing the cpu training configs). Ray already sets OMP_NUM_THREADS per task.
+    """
+    os.environ["OMP_NUM_THREADS"] = "1"
+    os.environ["MKL_NUM_THREADS"] = "1"
+    if "torch" in sys.modules:
+        sys.modules["torch"].set_num_threads(1)
+
+
 class ProcessBackend:
     """Run jobs in ``workers`` local processes (spawned: no MuJoCo or HDF5 state crosses over)."""
 
     def __init__(self, workers: int) -> None:
         check_positive("workers", workers)
         self.capacity = 2 * int(workers)
-        self._pool = ProcessPoolExecutor(max_workers=int(workers), mp_context=get_context("spawn"))
+        self._pool = ProcessPoolExecutor(max_workers=int(workers), mp_context=get_context("spawn"),
+                                         initializer=_one_thread_per_worker)
         self._running: set[Future[EpisodeResult]] = set()
 
     def submit(self, job: EpisodeJob) -> None:
