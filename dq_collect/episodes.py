@@ -15,7 +15,7 @@ import numpy as np
 
 from dq_datasets.schema import EpisodeRecord
 
-__all__ = ["AttemptJob", "AttemptResult", "run_attempts", "attempt_seed", "operator_seed", "recorder"]
+__all__ = ["AttemptJob", "AttemptResult", "attempt_seed", "operator_seed", "recorder", "run_attempts"]
 
 _OPERATOR_STREAM = 1
 _ATTEMPT_STREAM = 2
@@ -73,7 +73,8 @@ def run_attempts(job: AttemptJob) -> list[AttemptResult]:
     from dq_envs.operators import SquareExpert, sample_operator
 
     rec = recorder(job.env_id, job.max_episode_steps)
-    profile = sample_operator(job.tier, operator_seed(job.dataset_seed, job.position))
+    index = int(job.operator.rsplit("_", 1)[1])  # <tier>_operator_<index>: style stratum
+    profile = sample_operator(job.tier, operator_seed(job.dataset_seed, job.position), index)
     results = []
     for attempt in range(job.first_attempt, job.first_attempt + job.n_attempts):
         seed = attempt_seed(job.dataset_seed, job.position, attempt)

@@ -12,7 +12,7 @@ from pathlib import Path
 
 from dq_envs.operators import TIERS
 
-__all__ = ["OperatorSlot", "Recipe", "load_recipe", "RECIPE_DIR", "preset_names"]
+__all__ = ["RECIPE_DIR", "OperatorSlot", "Recipe", "load_recipe", "preset_names"]
 
 RECIPE_DIR = Path(__file__).resolve().parents[1] / "datasets"
 
@@ -39,8 +39,9 @@ class Recipe:
     operators: tuple[OperatorSlot, ...]
     valid_fraction: float = 0.1
     size_percents: tuple[int, ...] = (20, 50)
+    version: int = 1  # the recipe's `version`: bumped when the operator model changes
 
-    def scaled(self, episodes_per_operator: int | None) -> "Recipe":
+    def scaled(self, episodes_per_operator: int | None) -> Recipe:
         if episodes_per_operator is None:
             return self
         if episodes_per_operator < 1:
@@ -55,6 +56,8 @@ class Recipe:
         """A short hash of everything that decides the episodes (not the per-operator count)."""
         d = dataclasses.asdict(self)
         d.pop("episodes_per_operator")
+        if d["version"] == 1:  # version 1 recipes had no version: keep their fingerprints
+            d.pop("version")
         return hashlib.sha256(json.dumps(d, sort_keys=True).encode()).hexdigest()[:16]
 
 
@@ -101,4 +104,5 @@ def load_recipe(name_or_path: str | Path) -> Recipe:
         operators=tuple(slots),
         valid_fraction=float(vf),
         size_percents=tuple(int(p) for p in raw.get("size_percents", (20, 50))),
+        version=int(raw.get("version", 1)),
     )

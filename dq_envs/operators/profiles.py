@@ -19,7 +19,7 @@ from __future__ import annotations
 
 import dataclasses
 from dataclasses import dataclass
-from typing import Final, Literal, get_args
+from typing import Any, Final, Literal, get_args
 
 import numpy as np
 
@@ -58,11 +58,15 @@ class OperatorProfile:
     """Observation / reaction delay: the operator acts on the state this many steps old."""
     # --- noise ---------------------------------------------------------------------------------
     noise_prop: float = 0.0
-    """Std of translational action noise, as a fraction of the commanded speed (per axis)."""
+    """Std of translational action noise, as a fraction of the commanded speed (per axis):
+    signal-dependent motor noise, so a fast operator's actions change more from step to step."""
     noise_floor: float = 0.0
     """Std of speed-independent tremor on the translational action (per axis)."""
     rot_noise: float = 0.0
     """Std of rotational action noise (per axis), scaled like the translational noise."""
+    noise_corr: float = 0.0
+    """Step-to-step correlation of the action noise, in [0, 1): a steadier hand (higher value)
+    gives the same noise power with smaller action changes."""
     drift_std: float = 0.0
     """Std of a slow (Ornstein-Uhlenbeck) drift added to the translational command."""
     # --- timing -------------------------------------------------------------------------------
@@ -74,6 +78,8 @@ class OperatorProfile:
     """Steps the gripper is held closed before lifting."""
     release_steps: int = 5
     """Steps the gripper is held open before retreating."""
+    tempo_std: float = 0.0
+    """Std of the per-episode log speed factor (some attempts are brisker than others)."""
     # --- aim ----------------------------------------------------------------------------------
     aim_std: float = 0.0
     """Std of the per-attempt grasp aim error in the horizontal plane (m)."""
@@ -96,6 +102,12 @@ class OperatorProfile:
     """Chance per grasp attempt of lifting before the fingers have closed."""
     fidget_prob: float = 0.0
     """Chance per grasp attempt of a nervous close-reopen of the gripper on the way down."""
+    give_up_prob: float = 0.0
+    """Chance of abandoning the attempt after each fumble (a grasp that closes on nothing, a nut
+    lost on the way, an insertion that will not go); an abandoned attempt ends as a failure, like
+    a teleoperator resetting the scene."""
+    max_grasps: int = 8
+    """Grasp attempts after which the operator abandons the attempt (patience)."""
     # --- approach style ------------------------------------------------------------------------
     approach_height: float = 0.06
     """Hover height above the grasp point before descending (m)."""
@@ -108,6 +120,12 @@ class OperatorProfile:
     """Chance of choosing a random feasible grasp / placement instead of the shortest turn."""
     height_jitter: float = 0.0
     """Std of the per-episode jitter of the approach and carry heights (m)."""
+    place_yaw_pref: float | None = None
+    """Habitual gripper yaw (world, rad) at the placement: the operator picks the grasp side and
+    the nut placement whose final hand orientation is closest to it (None: the shortest turn)."""
+    tilt: tuple[float, float] = (0.0, 0.0)
+    """Habitual tilt of the hand away from vertical while moving with an empty hand, as a
+    (x, y) component of the approach axis in the world frame (about sin of the tilt angle)."""
 
     def __post_init__(self) -> None:
         problems = []
@@ -125,8 +143,14 @@ class OperatorProfile:
         if lo < 0 or hi < lo:
             problems.append(f"hesitate_steps={self.hesitate_steps!r} must be (lo, hi) with "
                             "0 <= lo <= hi")
+        if not 0.0 <= self.noise_corr < 1.0:
+            problems.append(f"noise_corr={self.noise_corr!r} must lie in [0, 1)")
+        if self.max_grasps < 1:
+            problems.append(f"max_grasps={self.max_grasps!r} must be >= 1")
+        if float(np.hypot(*self.tilt)) > 0.25:
+            problems.append(f"tilt={self.tilt!r} must have a norm <= 0.25 (about 14 degrees)")
         for field in ("hesitate_prob", "premature_close_prob", "early_lift_prob", "fidget_prob",
-                      "random_yaw_prob"):
+                      "random_yaw_prob", "give_up_prob"):
             value = getattr(self, field)
             if not 0.0 <= value <= 1.0:
                 problems.append(f"{field}={value!r} must be a probability in [0, 1]")
@@ -144,48 +168,74 @@ class OperatorProfile:
 EXPERT: Final[OperatorProfile] = OperatorProfile()
 """The noise-free scripted expert."""
 
-# Per-operator ranges, one row per OperatorProfile field (plus two helpers): (low, high) for the
-# tiers (proficient, better, okay, worse), drawn uniformly per operator. Reading across a row shows
-# how skill degrades; integer fields are drawn inclusive.
+# Skill: per-operator ranges that depend on the tier, one row per OperatorProfile field (plus
+# helpers): (low, high) for (proficient, better, okay, worse), drawn uniformly per operator;
+# integer fields inclusive. The model of human teleoperation behind them (seed 001, table 9
+# reading): better operators are fast and decisive (high caps and gains, little smoothing, few
+# pauses) and, by the speed-accuracy trade-off, commit to a grasp with a looser tolerance, so
+# they now and then regrasp, quickly; okay operators are slower and careful; worse operators are
+# slow and cautious (heavy smoothing, long hesitations), fumble the gripper (premature closes,
+# nervous close-reopens) and give up on an attempt after a fumble more often. Okay and worse
+# operators also jiggle the input while unsure (speed-independent ``noise_floor``), a steady part
+# of their action changes; a better operator's action changes come from moving fast.
 _P, _B, _O, _W = 0, 1, 2, 3
 _RANGES: Final[dict[str, tuple[tuple[float, float], ...]]] = {
     #                        proficient      better          okay            worse
-    "pos_gain":             ((1.4, 1.5),     (1.3, 1.6),     (0.9, 1.3),     (0.7, 1.0)),
+    "pos_gain":             ((1.4, 1.5),     (1.5, 1.8),     (1.0, 1.3),     (0.7, 1.0)),
     "integral":             ((0.15, 0.2),    (0.12, 0.2),    (0.06, 0.12),   (0.03, 0.08)),
-    "anticipation":         ((1.4, 1.5),     (1.2, 1.6),     (0.8, 1.3),     (0.4, 0.9)),
-    "speed_cap":            ((0.85, 0.9),    (0.7, 0.85),    (0.5, 0.7),     (0.35, 0.5)),
-    "fine_speed_cap":       ((0.45, 0.5),    (0.35, 0.45),   (0.25, 0.35),   (0.18, 0.28)),
-    "inertia":              ((0.1, 0.15),    (0.05, 0.2),    (0.2, 0.35),    (0.3, 0.5)),
-    "lag_steps":            ((0, 1),         (0, 1),         (1, 2),         (1, 3)),
-    "noise_prop":           ((0.05, 0.07),    (0.05, 0.12),   (0.15, 0.3),    (0.3, 0.5)),
-    "noise_floor":          ((0.005, 0.01),  (0.005, 0.02),  (0.01, 0.025),  (0.02, 0.04)),
+    "anticipation":         ((1.4, 1.5),     (1.2, 1.6),     (0.9, 1.3),     (0.5, 0.9)),
+    "speed_cap":            ((0.85, 0.9),    (0.9, 1.0),     (0.65, 0.8),    (0.4, 0.55)),
+    "fine_speed_cap":       ((0.45, 0.5),    (0.4, 0.55),    (0.32, 0.42),   (0.2, 0.3)),
+    "inertia":              ((0.1, 0.15),    (0.0, 0.1),     (0.15, 0.3),    (0.35, 0.55)),
+    "lag_steps":            ((0, 1),         (0, 1),         (0, 2),         (1, 3)),
+    "noise_floor":          ((0.005, 0.01),  (0.005, 0.015), (0.01, 0.025),  (0.03, 0.045)),
     "drift_std":            ((0.005, 0.01),  (0.005, 0.02),  (0.01, 0.03),   (0.02, 0.04)),
-    "hesitate_prob":        ((0.1, 0.15),    (0.1, 0.25),    (0.25, 0.45),   (0.4, 0.7)),
-    "hesitate_max":         ((3, 5),         (3, 8),         (5, 12),        (8, 20)),
-    "grasp_steps":          ((9, 10),        (8, 11),        (8, 14),        (7, 16)),
-    "release_steps":        ((5, 6),         (4, 7),         (5, 10),        (6, 14)),
-    "aim_std":              ((0.001, 0.0015), (0.0005, 0.002), (0.002, 0.004), (0.004, 0.007)),
-    "aim_bias":             ((0.0, 0.001),   (0.0, 0.0015),  (0.001, 0.003), (0.002, 0.005)),
-    "yaw_std":              ((0.02, 0.03),   (0.01, 0.04),   (0.04, 0.08),   (0.08, 0.15)),
-    "place_std":            ((0.001, 0.0015), (0.0005, 0.002), (0.002, 0.004), (0.004, 0.007)),
-    "correction":           ((0.3, 0.35),    (0.25, 0.4),    (0.1, 0.2),     (0.05, 0.12)),
-    "tolerance":            ((0.004, 0.005), (0.004, 0.006), (0.005, 0.008), (0.007, 0.011)),
-    "premature_close_prob": ((0.0, 0.0),     (0.0, 0.02),    (0.05, 0.15),   (0.12, 0.25)),
-    "early_lift_prob":      ((0.0, 0.0),     (0.0, 0.02),    (0.02, 0.06),   (0.05, 0.12)),
-    "fidget_prob":          ((0.0, 0.0),     (0.0, 0.05),    (0.1, 0.25),    (0.2, 0.4)),
-    "approach_height":      ((0.06, 0.07),   (0.05, 0.08),   (0.05, 0.12),   (0.04, 0.15)),
-    "carry_height":         ((1.0, 1.02),    (1.0, 1.03),    (1.0, 1.045),   (1.0, 1.06)),
-    "curvature":            ((0.05, 0.1),    (0.0, 0.15),    (0.1, 0.3),     (0.2, 0.45)),
-    "random_yaw_prob":      ((0.0, 0.05),    (0.0, 0.15),    (0.1, 0.35),    (0.3, 0.6)),
-    "height_jitter":        ((0.004, 0.006), (0.002, 0.008), (0.004, 0.01),  (0.005, 0.012)),
+    "hesitate_prob":        ((0.1, 0.15),    (0.05, 0.15),   (0.2, 0.35),    (0.4, 0.7)),
+    "hesitate_max":         ((3, 5),         (3, 8),         (5, 12),        (8, 16)),
+    "grasp_steps":          ((9, 10),        (7, 9),         (9, 13),        (8, 16)),
+    "release_steps":        ((5, 6),         (3, 5),         (5, 9),         (6, 14)),
+    "tempo_std":            ((0.02, 0.04),   (0.15, 0.25),   (0.1, 0.2),     (0.15, 0.3)),
+    "aim_std":              ((0.001, 0.0015), (0.002, 0.004), (0.0015, 0.003), (0.003, 0.006)),
+    "aim_bias":             ((0.0, 0.001),   (0.0, 0.0015),  (0.001, 0.002), (0.002, 0.004)),
+    "yaw_std":              ((0.02, 0.03),   (0.03, 0.06),   (0.03, 0.06),   (0.06, 0.12)),
+    "place_std":            ((0.001, 0.0015), (0.001, 0.003), (0.001, 0.002), (0.003, 0.006)),
+    "correction":           ((0.3, 0.35),    (0.3, 0.4),     (0.2, 0.3),     (0.05, 0.12)),
+    "tolerance":            ((0.004, 0.005), (0.006, 0.009), (0.004, 0.006), (0.006, 0.01)),
+    "premature_close_prob": ((0.0, 0.0),     (0.0, 0.03),    (0.02, 0.08),   (0.3, 0.5)),
+    "early_lift_prob":      ((0.0, 0.0),     (0.15, 0.25),   (0.0, 0.03),    (0.1, 0.2)),
+    "fidget_prob":          ((0.0, 0.0),     (0.0, 0.0),     (0.15, 0.3),    (0.75, 0.9)),
+    "give_up_prob":         ((0.0, 0.0),     (0.0, 0.05),    (0.15, 0.3),    (0.65, 0.85)),
+    "max_grasps":           ((8, 8),         (6, 8),         (4, 6),         (2, 3)),
+}
+# Style: persistent habits of one operator that do not depend on skill (drawn from the same ranges
+# for better, okay and worse; the proficient PH-like operator keeps the expert's habits): how
+# shaky and how steady the hand is, hover and carry heights, path curvature, hand tilt and the
+# habitual hand orientation at the placement. They make one operator's demos resemble each other.
+_STYLE: Final[dict[str, tuple[float, float]]] = {
+    "noise_prop":           (0.03, 0.38),
+    "noise_corr":           (0.0, 0.4),
+    "approach_height":      (0.04, 0.13),
+    "carry_height":         (1.0, 1.055),
+    "curvature":            (0.0, 0.4),
+    "tilt":                 (0.04, 0.12),
+    "random_yaw_prob":      (0.0, 0.1),
+    "height_jitter":        (0.002, 0.008),
+}
+_PROFICIENT_STYLE: Final[dict[str, float]] = {
+    "noise_prop": 0.06, "noise_corr": 0.0, "approach_height": 0.065, "carry_height": 1.01,
+    "curvature": 0.07, "random_yaw_prob": 0.02, "height_jitter": 0.005,
 }
 _TIER_COLUMN: Final[dict[str, int]] = {"proficient": _P, "better": _B, "okay": _O, "worse": _W}
 _TIER_SALT: Final[dict[str, int]] = {"proficient": 11, "better": 23, "okay": 37, "worse": 41}
 _INT_FIELDS: Final[frozenset[str]] = frozenset({"lag_steps", "grasp_steps", "release_steps",
-                                                "hesitate_max"})
+                                                "hesitate_max", "max_grasps"})
 
 
-def sample_operator(tier: Tier, operator_seed: int) -> OperatorProfile:
+_STRATIFIED: Final[tuple[str, ...]] = ("noise_prop",)
+"""Style fields drawn stratified by the operator's index within its tier (see sample_operator)."""
+
+
+def sample_operator(tier: Tier, operator_seed: int, index: int | None = None) -> OperatorProfile:
     """Draw the fixed personality of one operator of ``tier``, deterministically from the seed.
 
     Args:
@@ -193,6 +243,10 @@ def sample_operator(tier: Tier, operator_seed: int) -> OperatorProfile:
             ``"proficient"`` (PH-like: narrow ranges near the expert; a PH-like set uses one
             proficient operator, e.g. seed 0, for all its demos).
         operator_seed: any non-negative integer; the same (tier, seed) gives the same profile.
+        index: the operator's 1-based index within its tier in a recipe, or None. With it, the
+            hand's steadiness (``noise_prop``) is drawn stratified: odd indices from the steadier
+            half of the range, even ones from the shakier half, so that a tier's operators (two
+            per tier in robomimic's MH) span the habit instead of landing in one corner of it.
 
     Raises:
         ValueError: for an unknown tier or a negative seed.
@@ -205,7 +259,7 @@ def sample_operator(tier: Tier, operator_seed: int) -> OperatorProfile:
     if int(operator_seed) != operator_seed or operator_seed < 0:
         raise ValueError(f"operator_seed must be a non-negative integer, got {operator_seed!r}")
     rng = np.random.default_rng([int(operator_seed), _TIER_SALT[tier]])
-    values: dict[str, object] = {}
+    values: dict[str, Any] = {}
     column = _TIER_COLUMN[tier]
     for key, row in _RANGES.items():
         lo, hi = row[column]
@@ -213,11 +267,31 @@ def sample_operator(tier: Tier, operator_seed: int) -> OperatorProfile:
             values[key] = int(rng.integers(int(lo), int(hi) + 1))
         else:
             values[key] = float(rng.uniform(lo, hi))
+    # Style, from its own generator so that skill ranges can change without reshuffling habits.
+    srng = np.random.default_rng([int(operator_seed), _TIER_SALT[tier], 1])
+    style = {key: float(srng.uniform(lo, hi)) for key, (lo, hi) in _STYLE.items()}
+    if index is not None:
+        if int(index) != index or index < 1:
+            raise ValueError(f"index must be a positive integer, got {index!r}")
+        for key in _STRATIFIED:
+            lo, hi = _STYLE[key]
+            u = (float(style[key]) - lo) / (hi - lo)  # uniform in [0, 1)
+            style[key] = lo + (hi - lo) * ((int(index) - 1) % 2 + u) / 2.0
+    tilt_dir = float(srng.uniform(0.0, 2.0 * np.pi))
+    curv_sign = float(srng.choice([-1.0, 1.0]))
+    yaw_pref = float(srng.uniform(-np.pi, np.pi))
+    if tier == "proficient":
+        values.update(_PROFICIENT_STYLE)
+    else:
+        tilt = style.pop("tilt")
+        values.update(style)
+        values["curvature"] = float(values["curvature"]) * curv_sign
+        values["tilt"] = (tilt * float(np.cos(tilt_dir)), tilt * float(np.sin(tilt_dir)))
+        values["place_yaw_pref"] = yaw_pref
     # Signed / structured fields.
     bias = float(values.pop("aim_bias"))
     angle = rng.uniform(0.0, 2.0 * np.pi)
     values["aim_bias"] = (bias * float(np.cos(angle)), bias * float(np.sin(angle)))
-    values["curvature"] = float(values["curvature"]) * float(rng.choice([-1.0, 1.0]))
     hmax = int(values.pop("hesitate_max"))
     values["hesitate_steps"] = (max(1, hmax // 3), hmax)
     # A human with a long reaction delay moves more gently: cap the gain so that the delayed loop

@@ -7,7 +7,12 @@ the square hole allows, lower, release and retreat. The placement (and which of 
 grasps to use) is planned with arm reach and the joint-7 range in mind. An
 :class:`~dq_envs.operators.profiles.OperatorProfile` turns the expert into a simulated human of
 some skill: lagged perception, capped and smoothed commands (overshoot and corrections), noise
-proportional to speed, hesitation at phase changes, aim errors, failed grasps and regrasps.
+proportional to speed plus an unsure operator's speed-independent jiggle, a per-attempt tempo,
+hesitation at phase changes, aim errors, failed grasps and regrasps, giving up on an attempt after
+a fumble; and personal habits that persist across an operator's attempts (hand tilt while the hand
+is empty, hover and carry heights, path curvature, the hand orientation it likes to place with).
+When the operator gives up, :attr:`SquareExpert.done` turns true with
+:attr:`SquareExpert.gave_up` set (the attempt is a failure).
 
 It works on the robosuite env object itself (``suite.make(...)`` or
 ``gym_env.unwrapped.robosuite_env``); the env must use the Panda ``BASIC`` composite controller
@@ -66,6 +71,7 @@ class Phase(str, enum.Enum):
     RETREAT = "retreat"
     RECOVER = "recover"
     DONE = "done"
+    GAVE_UP = "gave_up"
 
 
 class _Seen(NamedTuple):
@@ -96,7 +102,10 @@ class SquareExpert:
 
     Attributes:
         phase: the current :class:`Phase`.
-        done: True once the nut is released on the peg and the gripper has retreated.
+        done: True once the nut is released on the peg and the gripper has retreated, or once
+            the operator has given up on this attempt (then :attr:`gave_up` is True too).
+        gave_up: True once the operator has abandoned the attempt after a fumble
+            (:attr:`OperatorProfile.give_up_prob`) or after ``max_grasps`` grasp attempts.
         grasp_attempts: grasp attempts in this episode (1 without regrasps).
     """
 
@@ -125,7 +134,7 @@ class SquareExpert:
             Phase.APPROACH: self._approach, Phase.DESCEND: self._descend,
             Phase.GRASP: self._grasp, Phase.LIFT: self._lift, Phase.CARRY: self._carry,
             Phase.LOWER: self._lower, Phase.RELEASE: self._release, Phase.RETREAT: self._retreat,
-            Phase.RECOVER: self._recover, Phase.DONE: self._idle,
+            Phase.RECOVER: self._recover, Phase.DONE: self._idle, Phase.GAVE_UP: self._idle,
         }
         self.reset()
 
@@ -135,6 +144,7 @@ class SquareExpert:
         p = self.profile
         self.phase = Phase.APPROACH
         self.done = False
+        self.gave_up = False
         self.grasp_attempts = 0
         self.steps = 0
         self._yaw_prev: float | None = None
@@ -154,6 +164,14 @@ class SquareExpert:
         carry = p.carry_height + abs(float(self.rng.normal(0.0, jitter)))
         self._carry_h = min(1.08, max(0.99, carry))
         self._curv = p.curvature * float(self.rng.uniform(0.5, 1.5))
+        # This attempt's tempo: one log-normal factor on every speed cap.
+        tempo = float(np.exp(self.rng.normal(0.0, p.tempo_std))) if p.tempo_std > 0 else 1.0
+        self._speed_cap = min(1.0, p.speed_cap * tempo)
+        self._fine_cap = min(1.0, p.fine_speed_cap * tempo)
+        self._rot_cap = min(1.0, p.rot_cap * tempo)
+        self._tremor = np.zeros(6)
+        self._tilted = True  # the habitual hand tilt applies while the hand is empty
+        self._fumble = False
         self._seen = self._observe()
         self._nut_vel = np.zeros(3)
         self._eef_vel = np.zeros(3)
@@ -241,6 +259,8 @@ class SquareExpert:
                 if max(abs(q7_g), abs(q7_f)) > _Q7_LIMIT - _Q7_MARGIN:
                     continue
                 cost = abs(psi_g - psi) + 0.8 * abs(delta)
+                if p.place_yaw_pref is not None:  # habit first, then the shorter turn
+                    cost = 0.1 * cost + 2.0 * abs(_wrap(psi_g + delta - p.place_yaw_pref))
                 options.append((cost, psi_g - theta, delta))
         if not options:  # cannot happen with the Panda's range; fall back to the nearest grasp
             options.append((0.0, base + k0 * np.pi - theta, 0.0))
@@ -265,7 +285,9 @@ class SquareExpert:
         # An early lift leaves before the fingers have closed on the handle.
         early_lift = rng.random() < p.early_lift_prob
         self._grasp_wait = int(rng.integers(2, 5)) if early_lift else p.grasp_steps
-        self._fidget_at = float(rng.uniform(0.3, 0.8)) if rng.random() < p.fidget_prob else -1.0
+        # Early in the descent, so that it comes before a premature close would end it.
+        self._fidget_at = float(rng.uniform(0.05, 0.35)) if rng.random() < p.fidget_prob else -1.0
+        self._fidget_left = int(rng.integers(3, 7))  # steps the nervous close lasts
 
     def _grasp_point(self, seen: _Seen) -> np.ndarray:
         c, s = np.cos(seen.nut_yaw), np.sin(seen.nut_yaw)
@@ -278,8 +300,14 @@ class SquareExpert:
         p = self.profile
         self.phase = phase
         self._phase_steps = 0
-        self.done = phase is Phase.DONE
-        if phase is not Phase.DONE and self.rng.random() < p.hesitate_prob:
+        self.done = phase in (Phase.DONE, Phase.GAVE_UP)
+        self.gave_up = phase is Phase.GAVE_UP
+        # Carrying with a tilted hand can drive the wrist into its limits over the peg.
+        self._tilted = phase in (Phase.APPROACH, Phase.RETREAT, Phase.RECOVER)
+        if phase is Phase.RECOVER and self._fumble and self.rng.random() < p.give_up_prob:
+            self._enter(Phase.GAVE_UP)
+            return
+        if not self.done and self.rng.random() < p.hesitate_prob:
             lo, hi = p.hesitate_steps
             self._pause = int(self.rng.integers(lo, hi + 1))
 
@@ -303,9 +331,13 @@ class SquareExpert:
             v[:2] *= cap / norm
         zc = cap if z_cap is None else z_cap
         v[2] = min(max(v[2], -zc), zc)
-        tilt = np.cross(seen.zaxis, np.array([0.0, 0.0, -1.0]))
+        down = np.array([0.0, 0.0, -1.0])
+        if self._tilted:  # the habitual approach axis, a little off vertical
+            down = np.array([p.tilt[0], p.tilt[1], -1.0])
+            down /= np.linalg.norm(down)
+        tilt = np.cross(seen.zaxis, down)
         w = np.array([tilt[0], tilt[1], 0.0 if yaw is None else yaw - seen.yaw])
-        w = np.clip(p.rot_gain * w / _ROT_SCALE, -p.rot_cap, p.rot_cap)
+        w = np.clip(p.rot_gain * w / _ROT_SCALE, -self._rot_cap, self._rot_cap)
         return np.concatenate([v, w])
 
     def _noise(self, cmd: np.ndarray) -> np.ndarray:
@@ -314,11 +346,15 @@ class SquareExpert:
             return np.zeros(6)
         speed = float(np.linalg.norm(cmd[:3]))
         self._drift = 0.9 * self._drift + self.rng.normal(0.0, p.drift_std * 0.436, 3)
-        out = np.empty(6)
-        out[:3] = self.rng.normal(0.0, p.noise_prop * speed + p.noise_floor, 3)
-        out[:3] += self._drift * min(1.0, 0.3 + speed)
         rot_speed = float(np.linalg.norm(cmd[3:]))
-        out[3:] = self.rng.normal(0.0, p.rot_noise * (rot_speed + speed) + 0.2 * p.noise_floor, 3)
+        eps = np.empty(6)
+        eps[:3] = self.rng.normal(0.0, p.noise_prop * speed + p.noise_floor, 3)
+        eps[3:] = self.rng.normal(0.0, p.rot_noise * (rot_speed + speed) + 0.2 * p.noise_floor, 3)
+        # AR(1) noise of the same power: a steadier hand changes its error more slowly.
+        rho = p.noise_corr
+        self._tremor = rho * self._tremor + np.sqrt(1.0 - rho * rho) * eps
+        out = self._tremor.copy()
+        out[:3] += self._drift * min(1.0, 0.3 + speed)
         return out
 
     def _control(self, seen: _Seen) -> np.ndarray:
@@ -336,7 +372,7 @@ class SquareExpert:
         if (np.linalg.norm(err[:2]) < max(p.tolerance, 0.004) * 1.5 and abs(err[2]) < 0.02
                 and abs(yaw_err) < 0.1):
             self._enter(Phase.DESCEND)
-        return self._move(seen, target, self._grasp_yaw(seen), self.profile.speed_cap, curved=True)
+        return self._move(seen, target, self._grasp_yaw(seen), self._speed_cap, curved=True)
 
     def _descend(self, seen: _Seen) -> np.ndarray:
         p = self.profile
@@ -346,30 +382,33 @@ class SquareExpert:
         err = target - seen.eef
         height = float(err[2]) * -1.0  # how far above the grasp height
         frac = 1.0 - height / max(self._approach_h, 1e-3)
+        # A nervous close-reopen once the descent passes the fidget point (timed in steps, so a
+        # fast descent cannot skip it).
         fidget = self._fidget_at
-        self._grip = 1.0 if (fidget > 0 and fidget <= frac < fidget + 0.25) else -1.0
+        closing = fidget > 0 and frac >= fidget and self._fidget_left > 0
+        if closing:
+            self._fidget_left -= 1
+        self._grip = 1.0 if closing else -1.0
         xy_ok = np.linalg.norm(err[:2]) < max(p.tolerance, 0.004)
-        if self._premature and height < self._premature_h:
-            self._enter(Phase.GRASP)
-        elif (xy_ok and height < 0.005) or self._phase_steps > 80:
+        if self._premature and height < self._premature_h or (xy_ok and height < 0.005) or self._phase_steps > 80:
             self._enter(Phase.GRASP)
         # Keep the fingers above the handle until centred over it.
         if not xy_ok and height < 0.02:
             target = target + np.array([0.0, 0.0, 0.02 - height])
-        return self._move(seen, target, self._grasp_yaw(seen), p.speed_cap, z_cap=p.fine_speed_cap)
+        return self._move(seen, target, self._grasp_yaw(seen), self._speed_cap, z_cap=self._fine_cap)
 
     def _grasp(self, seen: _Seen) -> np.ndarray:
-        p = self.profile
         if self._phase_steps == 1:
             self._hold = seen.eef.copy()
         self._grip = 1.0
         if self._phase_steps >= self._grasp_wait:
-            if seen.gap < _CLOSED_GAP:
+            if seen.gap < _CLOSED_GAP:  # closed on nothing: above or beside the handle
+                self._fumble = True
                 self._enter(Phase.RECOVER)
             else:
                 self._not_holding = 0
                 self._enter(Phase.LIFT)
-        return self._move(seen, self._hold, None, p.fine_speed_cap)
+        return self._move(seen, self._hold, None, self._fine_cap)
 
     def _holding(self, seen: _Seen) -> bool:
         """Whether the nut still seems to be in the hand (with a short grace period)."""
@@ -383,11 +422,12 @@ class SquareExpert:
     def _lift(self, seen: _Seen) -> np.ndarray:
         self._grip = 1.0
         if not self._holding(seen):
+            self._fumble = True
             self._enter(Phase.RECOVER)
         elif seen.nut[2] > 0.975:
             self._enter(Phase.CARRY)
         target = np.array([self._hold[0], self._hold[1], self._carry_h])
-        return self._move(seen, target, None, self.profile.speed_cap)
+        return self._move(seen, target, None, self._speed_cap)
 
     def _place_error(self, seen: _Seen) -> tuple[np.ndarray, float]:
         """Horizontal nut-to-peg error (with the operator's aim error) and nut yaw error."""
@@ -395,10 +435,10 @@ class SquareExpert:
         return xy, self._place_nut_yaw - seen.nut_yaw
 
     def _carry(self, seen: _Seen) -> np.ndarray:
-        p = self.profile
         self._grip = 1.0
         xy, yaw_err = self._place_error(seen)
         if not self._holding(seen):
+            self._fumble = True
             self._enter(Phase.RECOVER)
         elif (np.linalg.norm(xy) < self._place_tol and abs(yaw_err) < self._yaw_tol
               and (seen.eef[2] > self._carry_h - 0.03 or (self._realign and seen.nut[2] > 0.975))
@@ -408,7 +448,7 @@ class SquareExpert:
         # After a failed insertion lift just clear of the peg top, not back to carry height.
         z = seen.eef[2] + (0.99 - seen.nut[2]) if self._realign else self._carry_h
         target = np.array([seen.eef[0] + xy[0], seen.eef[1] + xy[1], z])
-        return self._move(seen, target, seen.yaw + yaw_err, p.speed_cap, curved=True)
+        return self._move(seen, target, seen.yaw + yaw_err, self._speed_cap, curved=True)
 
     def _lower(self, seen: _Seen) -> np.ndarray:
         p = self.profile
@@ -421,6 +461,7 @@ class SquareExpert:
         else:
             self._lower_stall += 1
         if not self._holding(seen):
+            self._fumble = True
             self._enter(Phase.RETREAT if self._nut_on_peg() else Phase.RECOVER)
         elif nut_z < _NUT_RELEASE_Z or (self._lower_stall > 6 and nut_z < _SUCCESS_Z - 0.005):
             self._enter(Phase.RELEASE)
@@ -433,13 +474,13 @@ class SquareExpert:
         # Funnel: descend only as fast as the nut is centred; slow where it meets the peg top.
         align = max(0.0, 1.0 - float(np.linalg.norm(xy)) / (2.0 * self._place_tol + 0.004))
         if nut_z < 0.935:  # on the peg: the peg guides the nut down
-            align, z_cap = 1.0, p.speed_cap
+            align, z_cap = 1.0, self._speed_cap
         elif nut_z < 0.975:
-            z_cap = 0.6 * p.fine_speed_cap
+            z_cap = 0.6 * self._fine_cap
         else:
-            z_cap = p.fine_speed_cap
+            z_cap = self._fine_cap
         target = seen.eef + np.array([xy[0], xy[1], _NUT_RELEASE_Z - 0.01 - nut_z])
-        return self._move(seen, target, seen.yaw + yaw_err, p.fine_speed_cap,
+        return self._move(seen, target, seen.yaw + yaw_err, self._fine_cap,
                           z_cap=max(0.05, z_cap * align))
 
     def _release(self, seen: _Seen) -> np.ndarray:
@@ -449,15 +490,16 @@ class SquareExpert:
         self._grip = -1.0
         if self._phase_steps >= p.release_steps and seen.gap > 0.03:
             self._enter(Phase.RETREAT)
-        return self._move(seen, self._hold, None, p.fine_speed_cap)
+        return self._move(seen, self._hold, None, self._fine_cap)
 
     def _retreat(self, seen: _Seen) -> np.ndarray:
         self._grip = -1.0
         if self._phase_steps == 1:
             self._hold = seen.eef.copy() + np.array([0.0, 0.0, 0.06])
         if seen.eef[2] > self._hold[2] - 0.015:
+            self._fumble = True
             self._enter(Phase.DONE if self._nut_on_peg() else Phase.RECOVER)
-        return self._move(seen, self._hold, None, self.profile.speed_cap)
+        return self._move(seen, self._hold, None, self._speed_cap)
 
     def _recover(self, seen: _Seen) -> np.ndarray:
         """Open, back off upwards, then plan a fresh grasp attempt."""
@@ -468,9 +510,12 @@ class SquareExpert:
         if self._nut_on_peg() and seen.gap > 0.03:
             self._enter(Phase.RETREAT)
         elif seen.gap > 0.05 and seen.eef[2] > self._hold[2] - 0.02:
-            self._start_attempt(seen)
-            self._enter(Phase.APPROACH)
-        return self._move(seen, self._hold, None, self.profile.speed_cap)
+            if self.grasp_attempts >= self.profile.max_grasps:  # out of patience
+                self._enter(Phase.GAVE_UP)
+            else:
+                self._start_attempt(seen)
+                self._enter(Phase.APPROACH)
+        return self._move(seen, self._hold, None, self._speed_cap)
 
     def _idle(self, seen: _Seen) -> np.ndarray:
         self._grip = -1.0

@@ -1,8 +1,9 @@
-"""Tests for the scripted Square expert and the operator model (real simulator, ~30 s)."""
+"""Tests for the scripted Square expert and the operator model (real simulator)."""
 
 from __future__ import annotations
 
 import dataclasses
+import itertools
 from collections.abc import Iterator
 from typing import Any
 
@@ -36,14 +37,35 @@ def test_tiers_differ_from_each_other_for_the_same_seed() -> None:
 
 @pytest.mark.parametrize(
     ("field", "direction"),
-    [("speed_cap", -1), ("pos_gain", -1), ("noise_prop", +1), ("lag_steps", +1),
-     ("hesitate_prob", +1), ("aim_std", +1), ("tolerance", +1), ("premature_close_prob", +1)],
+    [("speed_cap", -1), ("fine_speed_cap", -1), ("pos_gain", -1), ("inertia", +1),
+     ("lag_steps", +1), ("hesitate_prob", +1), ("premature_close_prob", +1),
+     ("fidget_prob", +1), ("give_up_prob", +1), ("max_grasps", -1)],
 )
 def test_profiles_are_ordered_by_tier(field: str, direction: int) -> None:
     tiers: tuple[Tier, ...] = ("better", "okay", "worse")
     means = [np.mean([getattr(sample_operator(tier, s), field) for s in range(12)])
              for tier in tiers]
-    assert all(direction * (b - a) > 0 for a, b in zip(means, means[1:])), (field, means)
+    assert all(direction * (b - a) > 0 for a, b in itertools.pairwise(means)), (field, means)
+
+
+def test_style_does_not_depend_on_the_tier() -> None:
+    # Habits (hand steadiness, heights, tilt, placement habit) come from one range for every MH
+    # tier: over many operators their spread is alike, and each tier spans most of the range.
+    tiers: tuple[Tier, ...] = ("better", "okay", "worse")
+    for field in ("noise_prop", "approach_height", "carry_height", "noise_corr"):
+        lows, highs = [], []
+        for tier in tiers:
+            v = [getattr(sample_operator(tier, s), field) for s in range(30)]
+            lows.append(min(v))
+            highs.append(max(v))
+        assert max(lows) < min(highs), (field, lows, highs)
+        assert max(highs) - min(highs) < 0.3 * (max(highs) - min(lows)), (field, lows, highs)
+    prefs = [sample_operator("okay", s).place_yaw_pref for s in range(30)]
+    assert all(p is not None and -np.pi <= p < np.pi for p in prefs)
+    assert np.ptp([p for p in prefs if p is not None]) > np.pi  # habits differ between operators
+    # The PH-like proficient operator keeps the expert's habits: no tilt, shortest turns.
+    prof = sample_operator("proficient", 0)
+    assert prof.place_yaw_pref is None and prof.tilt == (0.0, 0.0)
 
 
 def test_invalid_tier_and_seed_raise_value_error() -> None:
@@ -60,6 +82,14 @@ def test_profile_validates_its_fields() -> None:
         OperatorProfile(carry_height=0.9)
     with pytest.raises(ValueError, match="hesitate_prob"):
         OperatorProfile(hesitate_prob=2.0)
+    with pytest.raises(ValueError, match="give_up_prob"):
+        OperatorProfile(give_up_prob=-0.1)
+    with pytest.raises(ValueError, match="noise_corr"):
+        OperatorProfile(noise_corr=1.0)
+    with pytest.raises(ValueError, match="tilt"):
+        OperatorProfile(tilt=(0.3, 0.0))
+    with pytest.raises(ValueError, match="max_grasps"):
+        OperatorProfile(max_grasps=0)
     assert EXPERT.to_dict()["name"] == "expert"
 
 
@@ -127,6 +157,39 @@ def test_each_tier_runs_an_episode(env: Any, tier: Tier) -> None:
     assert expert.grasp_attempts >= 1
     if tier in ("proficient", "better"):
         assert ok and steps < 400
+
+
+def test_operator_gives_up_after_a_fumble(env: Any) -> None:
+    # Aimed 2.5 cm beside the handle and never corrected: the fingers close on nothing beside
+    # it (a fumble), and an operator who always gives up then ends the attempt, failed.
+    clumsy = dataclasses.replace(EXPERT, aim_bias=(0.0, 0.025), correction=0.01, give_up_prob=1.0)
+    expert = SquareExpert(env, clumsy, np.random.default_rng(0))
+    ok, steps, _ = _episode(env, expert, seed=2, cap=300)
+    assert not ok and expert.done and expert.gave_up and expert.phase is Phase.GAVE_UP
+    assert steps < 300 and expert.grasp_attempts == 1
+
+
+def test_operator_runs_out_of_patience(env: Any) -> None:
+    # Each premature close uses up a grasp attempt; with no give-up chance the operator goes on
+    # until out of patience.
+    hasty = dataclasses.replace(EXPERT, premature_close_prob=1.0, give_up_prob=0.0, max_grasps=2)
+    expert = SquareExpert(env, hasty, np.random.default_rng(0))
+    ok, _, actions = _episode(env, expert, seed=3, cap=400)
+    assert not ok and expert.gave_up and expert.grasp_attempts == 2
+    assert np.count_nonzero(np.diff(np.sign(actions[:, 6]))) == 4  # two closes, two reopens
+
+
+def test_placement_habit_sets_the_final_hand_yaw(env: Any) -> None:
+    # Whatever the nut's start yaw, an operator with a placement habit ends with the hand turned
+    # close to it (within the pi/4 the four grasp-and-placement choices allow, plus slack).
+    for pref in (-2.0, 1.0):
+        habit = dataclasses.replace(EXPERT, place_yaw_pref=pref)
+        expert = SquareExpert(env, habit, np.random.default_rng(0))
+        for seed in (4, 5):
+            ok, _, _ = _episode(env, expert, seed=seed, cap=400)
+            assert ok, (pref, seed)
+            final = expert._seen.yaw
+            assert abs((final - pref + np.pi) % (2 * np.pi) - np.pi) < np.pi / 4 + 0.3, (pref, final)
 
 
 def test_expert_rejects_a_gymnasium_style_object() -> None:
