@@ -180,6 +180,11 @@ class SquareExpert:
         self._start_attempt(self._seen)
 
     @property
+    def planned_place_yaw(self) -> float:
+        """The gripper yaw (world, rad, unwrapped) this grasp attempt plans to place the nut with."""
+        return float(self._place_nut_yaw + self._grasp_yaw_offset)
+
+    @property
     def phase_name(self) -> str:
         """The current phase as a string (``"approach"``, ..., ``"done"``)."""
         return self.phase.value

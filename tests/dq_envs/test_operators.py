@@ -120,6 +120,8 @@ def _episode(env: Any, expert: SquareExpert, seed: int, cap: int) -> tuple[bool,
         env.step(action)
         if expert.done and env._check_success():
             return True, step + 1, np.asarray(actions)
+        if expert.gave_up:  # the operator abandoned the attempt
+            return False, step + 1, np.asarray(actions)
     return False, cap, np.asarray(actions)
 
 
@@ -179,17 +181,29 @@ def test_operator_runs_out_of_patience(env: Any) -> None:
     assert np.count_nonzero(np.diff(np.sign(actions[:, 6]))) == 4  # two closes, two reopens
 
 
-def test_placement_habit_sets_the_final_hand_yaw(env: Any) -> None:
-    # Whatever the nut's start yaw, an operator with a placement habit ends with the hand turned
-    # close to it (within the pi/4 the four grasp-and-placement choices allow, plus slack).
+def test_placement_habit_sets_the_planned_hand_yaw(env: Any) -> None:
+    # Whatever the nut's start yaw, an operator with a placement habit plans to place with the
+    # hand turned close to it: the four grasp-and-placement choices are pi/2 apart, and the plan
+    # is one of the two nearest the habit (the nearest when the wrist's range allows). Without a
+    # habit the plan follows the nut.
+    def mismatch(profile: OperatorProfile, pref: float) -> np.ndarray:
+        out = []
+        for seed in range(12):
+            env.rng.bit_generator.state = np.random.default_rng(seed).bit_generator.state
+            env.reset()
+            expert = SquareExpert(env, profile, np.random.default_rng(seed))
+            out.append(abs((expert.planned_place_yaw - pref + np.pi) % (2 * np.pi) - np.pi))
+        return np.asarray(out)
+
     for pref in (-2.0, 1.0):
-        habit = dataclasses.replace(EXPERT, place_yaw_pref=pref)
-        expert = SquareExpert(env, habit, np.random.default_rng(0))
-        for seed in (4, 5):
-            ok, _, _ = _episode(env, expert, seed=seed, cap=400)
-            assert ok, (pref, seed)
-            final = expert._seen.yaw
-            assert abs((final - pref + np.pi) % (2 * np.pi) - np.pi) < np.pi / 4 + 0.3, (pref, final)
+        habit = mismatch(dataclasses.replace(EXPERT, place_yaw_pref=pref), pref)
+        free = mismatch(EXPERT, pref)
+        assert habit.max() <= 3 * np.pi / 4 + 1e-6, (pref, habit.round(2))
+        assert habit.mean() < 0.6 * free.mean(), (pref, habit.round(2), free.round(2))
+    # And the habit is followed through: a full episode places with the planned yaw.
+    expert = SquareExpert(env, dataclasses.replace(EXPERT, place_yaw_pref=1.0), np.random.default_rng(0))
+    ok, _, _ = _episode(env, expert, seed=4, cap=400)
+    assert ok and abs(expert._seen.yaw - expert.planned_place_yaw) < 0.3
 
 
 def test_expert_rejects_a_gymnasium_style_object() -> None:
