@@ -37,7 +37,7 @@ def operator_policy(slot: OperatorSlot, dataset_seed: int) -> str:
     """The policy spec of a recipe's operator (:func:`dq_policies.registry.scripted_spec`)."""
     from dq_policies.registry import scripted_spec
 
-    return scripted_spec(slot.tier, operator_seed(dataset_seed, slot.position))
+    return scripted_spec(slot.tier, operator_seed(dataset_seed, slot.position), slot.index)
 
 
 def attempt_jobs(recipe: Recipe, slot: OperatorSlot, dataset_seed: int, meta: tuple[tuple[str, Any], ...],

@@ -54,6 +54,7 @@ class Recipe:
     operators: tuple[OperatorSlot, ...]
     valid_fraction: float = 0.1
     size_percents: tuple[int, ...] = (20, 50)
+    version: int = 1  # the recipe's `version`: bumped when the operator model changes
 
     def scaled(self, episodes_per_operator: int | None) -> Recipe:
         if episodes_per_operator is None:
@@ -70,6 +71,8 @@ class Recipe:
         """A short hash of everything that decides the episodes (not the per-operator count)."""
         d = dataclasses.asdict(self)
         d.pop("episodes_per_operator")
+        if d["version"] == 1:  # version 1 recipes had no version: keep their fingerprints
+            d.pop("version")
         return hashlib.sha256(json.dumps(d, sort_keys=True).encode()).hexdigest()[:16]
 
 
@@ -146,4 +149,5 @@ def load_recipe(name_or_path: str | Path) -> Recipe:
         operators=tuple(slots),
         valid_fraction=float(vf),
         size_percents=tuple(int(p) for p in raw.get("size_percents", (20, 50))),
+        version=int(raw.get("version", 1)),
     )

@@ -19,7 +19,7 @@ True
 >>> load_policy("nonsense")
 Traceback (most recent call last):
 ...
-dq_policies.protocol.PolicyError: unknown policy 'nonsense': not a registry name (random), not scripted:... (scripted:expert, scripted:<tier>-<seed>, scripted:[<preset>/]<tier>_operator_<k>[@<seed>]; tiers better, okay, worse, proficient), not sb3:PATH.zip, and no checkpoint file of that name
+dq_policies.protocol.PolicyError: unknown policy 'nonsense': not a registry name (random), not scripted:... (scripted:expert, scripted:<tier>-<seed>[-<index>], scripted:[<preset>/]<tier>_operator_<k>[@<seed>]; tiers better, okay, worse, proficient), not sb3:PATH.zip, and no checkpoint file of that name
 """
 
 from __future__ import annotations
@@ -45,7 +45,7 @@ __all__ = [
 _REGISTRY: dict[str, Callable[[], Policy]] = {"random": lambda: RandomPolicy()}
 
 _OPERATOR = re.compile(r"^(?:(?P<preset>[\w.-]+)/)?(?P<name>(?P<tier>[a-z]+)_operator_(?P<k>\d+))(?:@(?P<seed>\d+))?$")
-_PROFILE = re.compile(r"^(?P<tier>[a-z]+)-(?P<seed>\d+)$")
+_PROFILE = re.compile(r"^(?P<tier>[a-z]+)-(?P<seed>\d+)(?:-(?P<index>\d+))?$")
 
 
 def register_policy(name: str, factory: Callable[[], Policy], *, overwrite: bool = False) -> None:
@@ -61,9 +61,12 @@ def registered_policies() -> list[str]:
     return sorted(_REGISTRY)
 
 
-def scripted_spec(tier: str, operator_seed: int) -> str:
-    """The spec of one operator personality (what ``dq collect`` runs)."""
-    return f"scripted:{tier}-{int(operator_seed)}"
+def scripted_spec(tier: str, operator_seed: int, index: int | None = None) -> str:
+    """The spec of one operator personality (what ``dq collect`` runs): ``scripted:<tier>-<seed>``,
+    or ``scripted:<tier>-<seed>-<index>`` for the ``index``-th operator of its tier in a recipe
+    (the index picks the operator's style stratum, see :func:`dq_envs.operators.sample_operator`)."""
+    head = f"scripted:{tier}-{int(operator_seed)}"
+    return head if index is None else f"{head}-{int(index)}"
 
 
 def _unknown(spec: str) -> PolicyError:
@@ -71,7 +74,7 @@ def _unknown(spec: str) -> PolicyError:
 
     return PolicyError(
         f"unknown policy {spec!r}: not a registry name ({', '.join(registered_policies())}), not scripted:... "
-        "(scripted:expert, scripted:<tier>-<seed>, scripted:[<preset>/]<tier>_operator_<k>[@<seed>]; tiers "
+        "(scripted:expert, scripted:<tier>-<seed>[-<index>], scripted:[<preset>/]<tier>_operator_<k>[@<seed>]; tiers "
         f"{', '.join(TIERS)}), not sb3:PATH.zip, and no checkpoint file of that name"
     )
 
@@ -84,7 +87,8 @@ def _scripted(spec: str) -> ScriptedOperatorPolicy:
         return ScriptedOperatorPolicy(EXPERT, spec)
     m = _PROFILE.match(body)
     if m and m["tier"] in TIERS:
-        return ScriptedOperatorPolicy(sample_operator(m["tier"], int(m["seed"])), spec)  # type: ignore[arg-type]
+        index = None if m["index"] is None else int(m["index"])
+        return ScriptedOperatorPolicy(sample_operator(m["tier"], int(m["seed"]), index), spec)  # type: ignore[arg-type]
     m = _OPERATOR.match(body)
     if m and m["tier"] in TIERS:
         from dq_collect.episodes import operator_seed
@@ -100,7 +104,7 @@ def _scripted(spec: str) -> ScriptedOperatorPolicy:
             raise PolicyError(f"{spec}: recipe {preset!r} has no {m['name']} (has {sorted(slots)})")
         slot = slots[m["name"]]
         seed = int(m["seed"] or 0)
-        profile = sample_operator(slot.tier, operator_seed(seed, slot.position))  # type: ignore[arg-type]
+        profile = sample_operator(slot.tier, operator_seed(seed, slot.position), slot.index)  # type: ignore[arg-type]
         return ScriptedOperatorPolicy(profile, spec)
     raise _unknown(spec)
 
