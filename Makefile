@@ -27,7 +27,7 @@ chromium:
 # Static checks, run by `make test` before the tests: ruff on the whole tree; pyright (basic, see
 # pyproject.toml) on the packages listed in PYRIGHT_PATHS (the ones clean so far; add a package
 # here once it is clean).
-PYRIGHT_PATHS ?= dq_errors dq_datasets dq_cli tests/fuzz benchmarks/bench_fuzz.py
+PYRIGHT_PATHS ?= dq_errors dq_datasets dq_cli dq_policies dq_rollouts dq_quality dq_report dq_study tests/fuzz benchmarks/bench_fuzz.py
 
 lint: $(STAMP)
 	$(VENV)/bin/ruff check .

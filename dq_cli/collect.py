@@ -18,7 +18,7 @@ def collect(
     episodes_per_operator: int = typer.Option(None, min=1, help="successful demos per operator [default: the preset's]"),
     keep_failures: bool = typer.Option(False, "--keep-failures",
                                        help="also write failed attempts (success=False, filter key 'failed')"),
-    ray: str = typer.Option(None, "--ray", help="run attempts as Ray tasks: 'auto' or a cluster address"),
+    ray: str | None = typer.Option(None, "--ray", help="run attempts as Ray tasks: 'auto' or a cluster address"),
 ) -> None:
     """Collect a preset; rerunning the same command continues an interrupted file."""
     from dq_collect import collect as run_collect

@@ -159,10 +159,12 @@ def _read(r: RobomimicReader, demo: str) -> EpisodeRecord:
     """One episode without ``next_obs``: the reader checks its structure (every array as long as
     ``actions``) but its values, ``obs`` shifted by one step, are not read again (a third of
     the reading time on square-mh)."""
-    opt = {f: r.array(demo, f) for f in _OPTIONAL if r.has(demo, f)}
+    opt = {f: (r.array(demo, f) if r.has(demo, f) else None) for f in _OPTIONAL}
     return EpisodeRecord(obs={k: r.array(demo, f"obs/{k}") for k in r.obs_keys(demo)},
                          actions=r.array(demo, "actions"), rewards=r.array(demo, "rewards"),
-                         dones=r.array(demo, "dones"), metadata=r.metadata(demo), **opt)
+                         dones=r.array(demo, "dones"), metadata=r.metadata(demo), states=opt["states"],
+                         executed_actions=opt["executed_actions"], successes=opt["successes"],
+                         task_stages=opt["task_stages"])
 
 
 def _stream(path: Path, names: list[str], t: Thresholds, features: Callable[[EpisodeRecord], Any] | None,
