@@ -145,7 +145,9 @@ def add_mask(path: str | Path, name: str, demo_names: Iterable[str], *, overwrit
 
     The path-level entry point for views that materialise a selection as a filter key. The
     write is atomic and cannot damage the source: the file is first checked read-only (its
-    structure, external links and every check of the new key), then the key is written into a
+    HDF5 structure and storage (:meth:`RobomimicReader.check_storage`: unreadable metadata and
+    external links are refused; a demo whose arrays disagree in length may still be named, as a
+    quality gate's rejection list names it) and every check of the new key), then the key is written into a
     copy beside it, the copy is read back, and only then renamed over the source. (Writing in
     place is not safe: HDF5 rewrites a corrupt file's metadata when a read-write handle closes,
     even after a failed write.) Costs one copy of the file (page-cache speed).
@@ -159,7 +161,7 @@ def add_mask(path: str | Path, name: str, demo_names: Iterable[str], *, overwrit
     with RobomimicReader(p) as r:
         _ = r.env_args  # parsed, and so checked
         for demo in r.demos():
-            r.check(demo)
+            r.check_storage(demo)
         for key in r.filter_keys():
             r.mask(key)
         check_mask(r._f, name, names, overwrite=overwrite)  # noqa: SLF001 - same package

@@ -317,6 +317,19 @@ class RobomimicReader(ClosingContext):
         :class:`MalformedDatasetError` naming the problem."""
         return self._checked_group(demo)[1]
 
+    def check_storage(self, demo: str) -> None:
+        """Check only that libhdf5 can read ``demo``'s metadata and that it keeps its data in
+        this file (no external links, external raw storage or virtual datasets): what a writer
+        must know before copying the file. Content problems (an array shorter than ``actions``)
+        are left to :meth:`check`, so a filter key can still name a malformed demo (a quality
+        gate's rejection list does)."""
+        with guard_h5(self.path, demo):
+            _, problems = self._demo_problems_unguarded(demo)
+        foreign = [(d, f, m) for d, f, m in problems if m.endswith(_REFUSED)]
+        if foreign:
+            _, field, message = foreign[0]
+            raise ForeignStorageError(str(self.path), message, demo, field)
+
     def model_file(self, demo: str) -> str | None:
         """``@model_file`` (MJCF XML) of ``demo``, or ``None`` when absent (checked UTF-8 text)."""
         grp = self._group(demo)
