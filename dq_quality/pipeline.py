@@ -26,7 +26,7 @@ import numpy as np
 import pandas as pd
 
 from dq_datasets import open_dataset
-from dq_datasets.hdf5 import RobomimicReader, add_mask
+from dq_datasets.hdf5 import RobomimicReader, add_masks
 from dq_datasets.metrics import metrics_table
 from dq_datasets.schema import DatasetError, EpisodeRecord
 from dq_errors import UnreadableInput
@@ -268,8 +268,8 @@ def run_pipeline(path: str | Path, options: PipelineOptions,
     table["dq_status"] = [status[d] for d in table.index]
     result = PipelineResult(p, t, verdicts, table, corrupt, s)
     if options.write_masks:
-        for key, st in ((PASS_KEY, "accepted"), (QUEUE_KEY, "review"), (REJECT_KEY, "rejected")):
-            add_mask(p, key, result.names(st), overwrite=True)
+        add_masks(p, {key: result.names(st) for key, st in
+                      ((PASS_KEY, "accepted"), (QUEUE_KEY, "review"), (REJECT_KEY, "rejected"))}, overwrite=True)
     out = options.results_file or results_path(p)
     tmp = out.with_name(f".{out.name}.{os.getpid()}.tmp")
     tmp.write_text(json.dumps(result.to_json(), indent=1, default=_json_default))

@@ -17,7 +17,7 @@ from datetime import UTC, datetime
 from pathlib import Path
 from typing import Literal
 
-from dq_datasets.hdf5 import RobomimicReader, add_mask
+from dq_datasets.hdf5 import RobomimicReader, add_masks
 from dq_errors import InvalidArgument, NotFound, UnreadableInput
 
 __all__ = [
@@ -93,14 +93,14 @@ def decide(path: str | Path, *, accept: Iterable[str] = (), reject: Iterable[str
         raise NotFound(f"{p}: no such demo(s) {unknown}")
     accepted = [d for d in keys.get(ACCEPTED_KEY, []) if d not in rej] + [d for d in acc if d not in keys.get(ACCEPTED_KEY, [])]
     rejected = [d for d in keys.get(REJECTED_KEY, []) if d not in acc] + [d for d in rej if d not in keys.get(REJECTED_KEY, [])]
-    add_mask(p, ACCEPTED_KEY, accepted, overwrite=True)
-    add_mask(p, REJECTED_KEY, rejected, overwrite=True)
+    updates = {ACCEPTED_KEY: accepted, REJECTED_KEY: rejected}
     if QUEUE_KEY in keys:
-        add_mask(p, QUEUE_KEY, [d for d in keys[QUEUE_KEY] if d not in set(acc + rej)], overwrite=True)
+        updates[QUEUE_KEY] = [d for d in keys[QUEUE_KEY] if d not in set(acc + rej)]
     if PASS_KEY in keys:
         order = {d: i for i, d in enumerate(keys["_demos"])}
         passed = (set(keys[PASS_KEY]) | set(acc)) - set(rej)
-        add_mask(p, PASS_KEY, sorted(passed, key=order.__getitem__), overwrite=True)
+        updates[PASS_KEY] = sorted(passed, key=order.__getitem__)
+    add_masks(p, updates, overwrite=True)  # one atomic step: the keys never disagree
     user = who or os.environ.get("DQ_REVIEWER") or getpass.getuser()
     when = datetime.now(UTC).isoformat(timespec="seconds")
     entries = [{"time": when, "who": user, "demo": d, "decision": kind, "note": note, "dataset": p.name}

@@ -243,7 +243,7 @@ def augment(out: str | Path, options: AugmentOptions,
 def _write_keys(out: Path) -> None:
     """Filter keys per policy and per sigma and, with several sigmas in the file, per both,
     from the demos' metadata (so keys of earlier runs into the same file stay complete)."""
-    from dq_datasets.hdf5 import RobomimicReader, add_mask
+    from dq_datasets.hdf5 import RobomimicReader, add_masks
 
     keys: dict[str, list[str]] = {}
     sigmas: set[float] = set()
@@ -254,6 +254,5 @@ def _write_keys(out: Path) -> None:
             sigmas.add(s)
             for key in (f"policy_{p + 1}", sigma_key(s), f"policy_{p + 1}_{sigma_key(s)}"):
                 keys.setdefault(key, []).append(demo)
-    for key, names in keys.items():
-        if "_sigma_" not in key or len(sigmas) > 1:
-            add_mask(out, key, names, overwrite=True)
+    add_masks(out, {key: names for key, names in keys.items() if "_sigma_" not in key or len(sigmas) > 1},
+              overwrite=True)

@@ -3,7 +3,7 @@ and ``mask/`` filter keys. Layout and dtypes: ``shared/FORMATS.md``; DQ's additi
 marker, metadata encoding): :mod:`dq_datasets.hdf5.layout`.
 """
 
-from dq_datasets.hdf5.masks import add_mask, filter_keys, read_mask, write_mask
+from dq_datasets.hdf5.masks import add_mask, add_masks, filter_keys, read_mask, write_mask
 from dq_datasets.hdf5.reader import RobomimicReader
 from dq_datasets.hdf5.writer import RobomimicWriter, prepare_episode
 
@@ -12,6 +12,7 @@ __all__ = [
     "RobomimicWriter",
     "prepare_episode",
     "add_mask",
+    "add_masks",
     "filter_keys",
     "read_mask",
     "write_mask",

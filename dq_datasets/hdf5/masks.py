@@ -10,7 +10,7 @@ from __future__ import annotations
 import os
 import shutil
 from collections import Counter
-from collections.abc import Iterable
+from collections.abc import Iterable, Mapping
 from pathlib import Path
 
 import h5py
@@ -25,7 +25,7 @@ from dq_datasets.schema import (
     OutputExistsError,
 )
 
-__all__ = ["MASK_GROUP", "filter_keys", "read_mask", "write_mask", "add_mask", "check_mask", "FilterKeyExistsError"]
+__all__ = ["MASK_GROUP", "filter_keys", "read_mask", "write_mask", "add_mask", "add_masks", "check_mask", "FilterKeyExistsError"]
 
 MASK_GROUP = "mask"
 
@@ -143,41 +143,56 @@ def check_mask(f: h5py.File, name: str, demo_names: Iterable[str], *, overwrite:
 def add_mask(path: str | Path, name: str, demo_names: Iterable[str], *, overwrite: bool = False) -> None:
     """Open an existing file for writing, write one filter key (:func:`write_mask`), close it.
 
-    The path-level entry point for views that materialise a selection as a filter key. The
-    write is atomic and cannot damage the source: the file is first checked read-only (its
-    HDF5 structure and storage (:meth:`RobomimicReader.check_storage`: unreadable metadata and
+    The path-level entry point for views that materialise a selection as a filter key; see
+    :func:`add_masks` for how the write is made safe.
+    """
+    add_masks(path, {name: demo_names}, overwrite=overwrite)
+
+
+def add_masks(path: str | Path, masks: Mapping[str, Iterable[str]], *, overwrite: bool = False) -> None:
+    """Write several filter keys into an existing file in one atomic step.
+
+    The write cannot damage the source: the file is first checked read-only (its HDF5
+    structure and storage (:meth:`RobomimicReader.check_storage`: unreadable metadata and
     external links are refused; a demo whose arrays disagree in length may still be named, as a
-    quality gate's rejection list names it) and every check of the new key), then the key is written into a
-    copy beside it, the copy is read back, and only then renamed over the source. (Writing in
-    place is not safe: HDF5 rewrites a corrupt file's metadata when a read-write handle closes,
-    even after a failed write.) Costs one copy of the file (page-cache speed).
+    quality gate's rejection list names it) and every check of the new keys), then the keys are
+    written into a copy beside it, the copy is read back, and only then renamed over the source.
+    (Writing in place is not safe: HDF5 rewrites a corrupt file's metadata when a read-write
+    handle closes, even after a failed write.) Costs one copy of the file (page-cache speed)
+    whatever the number of keys, and readers see all of them or none.
     """
     from dq_datasets.hdf5.reader import RobomimicReader
 
     p = Path(path)
     if not p.is_file():
         raise DatasetFileNotFoundError(f"{p}: no such dataset file")
-    names = [str(n) for n in demo_names]
+    todo = {str(k): [str(n) for n in v] for k, v in masks.items()}
+    if not todo:
+        return
     with RobomimicReader(p) as r:
         _ = r.env_args  # parsed, and so checked
         for demo in r.demos():
             r.check_storage(demo)
         for key in r.filter_keys():
             r.mask(key)
-        check_mask(r._f, name, names, overwrite=overwrite)  # noqa: SLF001 - same package
+        for name, names in todo.items():
+            check_mask(r._f, name, names, overwrite=overwrite)  # noqa: SLF001 - same package
     tmp = p.with_name(f".{p.name}.{os.getpid()}.mask.tmp")
     try:
         shutil.copyfile(p, tmp)
         shutil.copymode(p, tmp)
         f = open_h5(tmp, "r+")
         try:
-            with guard_h5(p, field=f"mask/{name}"):
-                write_mask(f, name, names, overwrite=overwrite)
+            for name, names in todo.items():
+                with guard_h5(p, field=f"mask/{name}"):
+                    write_mask(f, name, names, overwrite=overwrite)
         finally:
             f.close()
         with RobomimicReader(tmp) as back:
-            if back.mask(name) != names:
-                raise MalformedDatasetError(str(p), "filter key did not read back as written; source left unchanged", field=f"mask/{name}")
+            for name, names in todo.items():
+                if back.mask(name) != names:
+                    raise MalformedDatasetError(str(p), "filter key did not read back as written; source left unchanged",
+                                                field=f"mask/{name}")
         os.replace(tmp, p)
     finally:
         if tmp.exists():
