@@ -176,44 +176,51 @@ EXPERT: Final[OperatorProfile] = OperatorProfile()
 # pauses) and, by the speed-accuracy trade-off, commit to a grasp with a looser tolerance, so
 # they now and then regrasp, quickly; okay operators are slower and careful; worse operators are
 # slow and cautious (heavy smoothing, long hesitations), fumble the gripper (premature closes,
-# nervous close-reopens) and give up on an attempt after a fumble more often. Okay and worse
-# operators also jiggle the input while unsure (speed-independent ``noise_floor``), a steady part
-# of their action changes; a better operator's action changes come from moving fast.
+# nervous close-reopens, nearly always) and give up on an attempt after a fumble more often. Okay
+# and worse operators also jiggle the input while unsure (speed-independent ``noise_floor``), a
+# steady part of their action changes; a better operator's action changes come from moving fast.
+# ``noise_gain`` is practice: it scales the hand's motor-noise habit (``_NOISE_BANDS``), so a worse
+# operator's shaky hand is shakier than a better one's at the same speed.
+# What each group does to seed 001's filters (measured with benchmarks/bench_realism.py, model 2
+# -> 3): speed caps, gains, hesitations and tempo set the length rows; the hand bands with speed
+# and noise_gain set the smoothness rows (steady better and worse hands smoothest, okay jiggle in
+# the middle, fast shaky better hands roughest); fidget / premature-close / early-lift set the
+# gripper rows; give_up and max_grasps set attempt success (and so seed 000's agreement check).
 _P, _B, _O, _W = 0, 1, 2, 3
 _RANGES: Final[dict[str, tuple[tuple[float, float], ...]]] = {
     #                        proficient      better          okay            worse
     "pos_gain":             ((1.4, 1.5),     (1.5, 1.8),     (1.0, 1.3),     (0.7, 1.0)),
     "integral":             ((0.15, 0.2),    (0.12, 0.2),    (0.06, 0.12),   (0.03, 0.08)),
     "anticipation":         ((1.4, 1.5),     (1.2, 1.6),     (0.9, 1.3),     (0.5, 0.9)),
-    "speed_cap":            ((0.85, 0.9),    (0.9, 1.0),     (0.65, 0.8),    (0.4, 0.55)),
-    "fine_speed_cap":       ((0.45, 0.5),    (0.4, 0.55),    (0.32, 0.42),   (0.2, 0.3)),
+    "speed_cap":            ((0.85, 0.9),    (0.9, 1.0),     (0.65, 0.8),    (0.45, 0.6)),
+    "fine_speed_cap":       ((0.45, 0.5),    (0.4, 0.55),    (0.32, 0.42),   (0.22, 0.32)),
     "inertia":              ((0.1, 0.15),    (0.0, 0.1),     (0.15, 0.3),    (0.35, 0.55)),
     "lag_steps":            ((0, 1),         (0, 1),         (0, 2),         (1, 3)),
-    "noise_floor":          ((0.005, 0.01),  (0.005, 0.015), (0.01, 0.025),  (0.03, 0.045)),
+    "noise_floor":          ((0.005, 0.01),  (0.005, 0.015), (0.055, 0.07),  (0.04, 0.055)),
     "drift_std":            ((0.005, 0.01),  (0.005, 0.02),  (0.01, 0.03),   (0.02, 0.04)),
-    "hesitate_prob":        ((0.1, 0.15),    (0.05, 0.15),   (0.2, 0.35),    (0.4, 0.7)),
-    "hesitate_max":         ((3, 5),         (3, 8),         (5, 12),        (8, 16)),
+    "hesitate_prob":        ((0.1, 0.15),    (0.05, 0.15),   (0.2, 0.35),    (0.3, 0.55)),
+    "hesitate_max":         ((3, 5),         (3, 8),         (5, 12),        (6, 13)),
     "grasp_steps":          ((9, 10),        (7, 9),         (9, 13),        (8, 16)),
     "release_steps":        ((5, 6),         (3, 5),         (5, 9),         (6, 14)),
-    "tempo_std":            ((0.02, 0.04),   (0.15, 0.25),   (0.1, 0.2),     (0.15, 0.3)),
+    "tempo_std":            ((0.02, 0.04),   (0.2, 0.3),     (0.15, 0.3),    (0.2, 0.35)),
     "aim_std":              ((0.001, 0.0015), (0.002, 0.004), (0.0015, 0.003), (0.003, 0.006)),
     "aim_bias":             ((0.0, 0.001),   (0.0, 0.0015),  (0.001, 0.002), (0.002, 0.004)),
     "yaw_std":              ((0.02, 0.03),   (0.03, 0.06),   (0.03, 0.06),   (0.06, 0.12)),
-    "place_std":            ((0.001, 0.0015), (0.001, 0.003), (0.001, 0.002), (0.003, 0.006)),
+    "place_std":            ((0.001, 0.0015), (0.001, 0.003), (0.002, 0.004), (0.003, 0.006)),
     "correction":           ((0.3, 0.35),    (0.3, 0.4),     (0.2, 0.3),     (0.05, 0.12)),
     "tolerance":            ((0.004, 0.005), (0.006, 0.009), (0.004, 0.006), (0.006, 0.01)),
     "premature_close_prob": ((0.0, 0.0),     (0.0, 0.03),    (0.02, 0.08),   (0.3, 0.5)),
-    "early_lift_prob":      ((0.0, 0.0),     (0.15, 0.25),   (0.0, 0.03),    (0.1, 0.2)),
-    "fidget_prob":          ((0.0, 0.0),     (0.0, 0.0),     (0.15, 0.3),    (0.75, 0.9)),
-    "give_up_prob":         ((0.0, 0.0),     (0.0, 0.05),    (0.15, 0.3),    (0.65, 0.85)),
-    "max_grasps":           ((8, 8),         (6, 8),         (4, 6),         (2, 3)),
+    "early_lift_prob":      ((0.0, 0.0),     (0.18, 0.28),   (0.0, 0.03),    (0.1, 0.2)),
+    "fidget_prob":          ((0.0, 0.0),     (0.0, 0.0),     (0.1, 0.22),    (0.92, 0.98)),
+    "give_up_prob":         ((0.0, 0.0),     (0.0, 0.05),    (0.15, 0.3),    (0.78, 0.88)),
+    "max_grasps":           ((8, 8),         (6, 8),         (4, 6),         (3, 3)),
+    "noise_gain":           ((1.0, 1.0),     (0.9, 1.0),     (1.0, 1.1),     (1.35, 1.55)),
 }
 # Style: persistent habits of one operator that do not depend on skill (drawn from the same ranges
 # for better, okay and worse; the proficient PH-like operator keeps the expert's habits): how
 # shaky and how steady the hand is, hover and carry heights, path curvature, hand tilt and the
 # habitual hand orientation at the placement. They make one operator's demos resemble each other.
 _STYLE: Final[dict[str, tuple[float, float]]] = {
-    "noise_prop":           (0.03, 0.38),
     "noise_corr":           (0.0, 0.4),
     "approach_height":      (0.04, 0.13),
     "carry_height":         (1.0, 1.055),
@@ -222,6 +229,11 @@ _STYLE: Final[dict[str, tuple[float, float]]] = {
     "random_yaw_prob":      (0.0, 0.1),
     "height_jitter":        (0.002, 0.008),
 }
+# The hand's steadiness habit: speed-proportional motor noise (``noise_prop``) comes in two
+# bands, a steady hand and a shaky one, whatever the skill; with it, how much an operator's
+# actions change from step to step follows speed (a fast shaky hand changes most), so action
+# smoothness says little about skill, as on robomimic's MH (seed 001 table 9).
+_NOISE_BANDS: Final[tuple[tuple[float, float], tuple[float, float]]] = ((0.04, 0.09), (0.22, 0.30))
 _PROFICIENT_STYLE: Final[dict[str, float]] = {
     "noise_prop": 0.06, "noise_corr": 0.0, "approach_height": 0.065, "carry_height": 1.01,
     "curvature": 0.07, "random_yaw_prob": 0.02, "height_jitter": 0.005,
@@ -230,10 +242,6 @@ _TIER_COLUMN: Final[dict[str, int]] = {"proficient": _P, "better": _B, "okay": _
 _TIER_SALT: Final[dict[str, int]] = {"proficient": 11, "better": 23, "okay": 37, "worse": 41}
 _INT_FIELDS: Final[frozenset[str]] = frozenset({"lag_steps", "grasp_steps", "release_steps",
                                                 "hesitate_max", "max_grasps"})
-
-
-_STRATIFIED: Final[tuple[str, ...]] = ("noise_prop",)
-"""Style fields drawn stratified by the operator's index within its tier (see sample_operator)."""
 
 
 def sample_operator(tier: Tier, operator_seed: int, index: int | None = None) -> OperatorProfile:
@@ -245,9 +253,9 @@ def sample_operator(tier: Tier, operator_seed: int, index: int | None = None) ->
             proficient operator, e.g. seed 0, for all its demos).
         operator_seed: any non-negative integer; the same (tier, seed) gives the same profile.
         index: the operator's 1-based index within its tier in a recipe, or None. With it, the
-            hand's steadiness (``noise_prop``) is drawn stratified: odd indices from the steadier
-            half of the range, even ones from the shakier half, so that a tier's operators (two
-            per tier in robomimic's MH) span the habit instead of landing in one corner of it.
+            hand's steadiness (``noise_prop``) is stratified: odd indices get a steady hand, even
+            ones a shaky hand, so that a tier's operators (two per tier in robomimic's MH) span
+            the habit instead of landing in one corner of it; without it, the band is drawn.
 
     Raises:
         ValueError: for an unknown tier or a negative seed.
@@ -271,13 +279,16 @@ def sample_operator(tier: Tier, operator_seed: int, index: int | None = None) ->
     # Style, from its own generator so that skill ranges can change without reshuffling habits.
     srng = np.random.default_rng([int(operator_seed), _TIER_SALT[tier], 1])
     style = {key: float(srng.uniform(lo, hi)) for key, (lo, hi) in _STYLE.items()}
+    u = float(srng.uniform())
     if index is not None:
         if int(index) != index or index < 1:
-            raise ValueError(f"index must be a positive integer, got {index!r}")
-        for key in _STRATIFIED:
-            lo, hi = _STYLE[key]
-            u = (float(style[key]) - lo) / (hi - lo)  # uniform in [0, 1)
-            style[key] = lo + (hi - lo) * ((int(index) - 1) % 2 + u) / 2.0
+            raise InvalidArgument(f"index must be a positive integer, got {index!r}")
+        band = (int(index) - 1) % 2
+    else:
+        band = int(srng.integers(2))
+    lo, hi = _NOISE_BANDS[band]
+    # Practice lowers signal-dependent motor noise: the tier scales the habit's level.
+    style["noise_prop"] = (lo + (hi - lo) * u) * float(values.pop("noise_gain"))
     tilt_dir = float(srng.uniform(0.0, 2.0 * np.pi))
     curv_sign = float(srng.choice([-1.0, 1.0]))
     yaw_pref = float(srng.uniform(-np.pi, np.pi))

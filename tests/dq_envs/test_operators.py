@@ -52,7 +52,7 @@ def test_style_does_not_depend_on_the_tier() -> None:
     # Habits (hand steadiness, heights, tilt, placement habit) come from one range for every MH
     # tier: over many operators their spread is alike, and each tier spans most of the range.
     tiers: tuple[Tier, ...] = ("better", "okay", "worse")
-    for field in ("noise_prop", "approach_height", "carry_height", "noise_corr"):
+    for field in ("approach_height", "carry_height", "noise_corr"):
         lows, highs = [], []
         for tier in tiers:
             v = [getattr(sample_operator(tier, s), field) for s in range(30)]
@@ -66,6 +66,20 @@ def test_style_does_not_depend_on_the_tier() -> None:
     # The PH-like proficient operator keeps the expert's habits: no tilt, shortest turns.
     prof = sample_operator("proficient", 0)
     assert prof.place_yaw_pref is None and prof.tilt == (0.0, 0.0)
+
+
+def test_hand_steadiness_is_a_habit_in_two_bands_scaled_by_practice() -> None:
+    # Every tier has steady and shaky hands (the index picks the band: one of each per tier in a
+    # recipe); practice scales the level, so a worse operator's hand is shakier than a better
+    # one's in the same band, and any shaky hand is shakier than any steady one.
+    tiers: tuple[Tier, ...] = ("better", "okay", "worse")
+    steady = {t: [sample_operator(t, s, 1).noise_prop for s in range(20)] for t in tiers}
+    shaky = {t: [sample_operator(t, s, 2).noise_prop for s in range(20)] for t in tiers}
+    assert max(max(v) for v in steady.values()) < min(min(v) for v in shaky.values())
+    for band in (steady, shaky):
+        assert np.mean(band["better"]) < np.mean(band["worse"]), band
+    drawn = [sample_operator("okay", s).noise_prop for s in range(40)]  # no index: band drawn
+    assert min(drawn) < 0.1 < 0.2 < max(drawn)
 
 
 def test_invalid_tier_and_seed_raise_value_error() -> None:
