@@ -131,12 +131,24 @@ def _check_reachable(address: str, timeout_s: float = 5.0) -> None:
         raise GridError(f"cannot connect to the Ray cluster at {address!r}: {exc}") from None
 
 
+def resolve_device(device: str | None) -> str | None:
+    """``"auto"`` as the device it picks (cuda where torch sees one, else cpu); others unchanged."""
+    if device != "auto":
+        return device
+    import torch
+
+    return "cuda" if torch.cuda.is_available() else "cpu"
+
+
 class Grid:
     """The cells of one study over resolved views, stored under ``out``."""
 
     def __init__(self, config: StudyConfig, views: dict[tuple[str, int], DatasetView], out: Path,
-                 cells: list[CellSpec] | None = None) -> None:
+                 cells: list[CellSpec] | None = None, device: str | None = None) -> None:
         self.config = config
+        # the training device is part of a cell's identity: CPU and CUDA kernels give different
+        # (each deterministic) weights, so a cell trained on one is not the other's cached result
+        self.device = resolve_device(device)
         self.out = Path(out)
         self.cells = cells if cells is not None else plan(config)
         cache = self.out / "cache" / "demo_digests"
@@ -156,6 +168,7 @@ class Grid:
             key = cell_key({
                 "data": self.selection[sel], "architecture": arch_ids[spec.architecture], "seed": spec.seed,
                 "repeat": spec.repeat, "evaluation": evaluation,
+                **({"device": self.device} if self.device is not None else {}),
             })
             self.tasks.append(CellTask(spec, key, views[sel], config.architectures[spec.architecture],
                                        config.evaluation, self.out / "cells" / key))

@@ -72,7 +72,8 @@ def prepare(config_path: str | Path, out: str | Path, runner: CellRunner) -> Stu
     if problems:
         raise StudyConfigError(config.file, problems)
     out = Path(out)
-    return StudyPlan(config, Grid(config, views, out, cells), out)
+    device = getattr(runner, "device", None)  # a runner that trains on a device names it
+    return StudyPlan(config, Grid(config, views, out, cells, device=device if isinstance(device, str) else None), out)
 
 
 def run_cells(plan_: StudyPlan, runner: CellRunner, *, workers: int = 1, ray: str | None = None,

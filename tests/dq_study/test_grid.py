@@ -153,3 +153,13 @@ def test_equal_cells_train_once_and_count_for_each_condition(data):
     assert len(_calls(calls)) == 10  # the 4 full_again cells are the full cells
     by_name = {r.spec.name: r.result.success_rate for r in study.grid.records()}
     assert len(by_name) == 14 and by_name["full_again@sel0/diffusion/seed1"] == by_name["full@sel0/diffusion/seed1"]
+
+
+def test_the_training_device_is_part_of_a_cells_key(data):
+    study = prepare(write_study(data["dir"], SMALL), data["dir"] / "out", FakeRunner())
+    g = study.grid
+    keys = {d: [t.key for t in Grid(study.config, g.views, g.out, g.cells, device=d).tasks]
+            for d in (None, "cpu", "cuda")}
+    assert keys[None] == [t.key for t in g.tasks]  # a runner without a device: keys as before
+    assert not set(keys["cpu"]) & set(keys["cuda"]) and not set(keys["cpu"]) & set(keys[None])
+    assert keys["cpu"] == [t.key for t in Grid(study.config, g.views, g.out, g.cells, device="cpu").tasks]
