@@ -1,8 +1,8 @@
 """``dq quality run | calibrate | train-classifier`` and ``dq review``: the four-gate pipeline,
 its thresholds, gate 4's classifier and the human review queue (:mod:`dq_quality`).
 
-Exit codes fit CI: 0 when the rejected share is at most ``--max-rejected``, 1 above it, 2 for
-unreadable input or bad arguments (one line on stderr, no traceback).
+Exit codes fit CI: 0 when the rejected share is at most ``--max-rejected``, 1 above it; a refused
+operation is one stderr line and exit 1, unreadable input exit 2 (:mod:`dq_cli.errors`).
 """
 
 from __future__ import annotations
@@ -23,23 +23,10 @@ from rich.progress import (
 )
 from rich.table import Table
 
-from dq_errors import DQError
-
 quality_app = typer.Typer(no_args_is_help=True, help="Seed 000's four-gate quality pipeline.")
 
 PRESET_HELP = "target algorithm: bc, act, diffusion, ibc, gail (seed 000's table)"
 SIM_HELP = "the preset's shipped sim-scale form (calibrated on the PH-like Square set)"
-
-
-@contextlib.contextmanager
-def cli_errors() -> Iterator[None]:
-    """Bad input -> one line on stderr and exit 2 (no traceback)."""
-    try:
-        yield
-    except (DQError, FileNotFoundError, KeyError, PermissionError) as exc:
-        msg = exc.args[0] if isinstance(exc, KeyError) and exc.args else exc
-        typer.echo(f"error: {msg}", err=True)
-        raise typer.Exit(2) from None
 
 
 @contextlib.contextmanager
@@ -115,8 +102,7 @@ def run(file: Path = typer.Argument(..., help="robomimic HDF5 file (filter keys 
         max_rejected: float = typer.Option(0.25, help="exit 1 when a larger share is rejected"),
         as_json: bool = typer.Option(False, "--json", help="print the results JSON")) -> None:
     """Run the four gates; write dq_accepted / dq_review / dq_rejected and <stem>.dq_quality.json."""
-    with cli_errors():
-        result = run_quality(file, preset, thresholds, calibrate_on, quantile, mask, classifier, sim)
+    result = run_quality(file, preset, thresholds, calibrate_on, quantile, mask, classifier, sim)
     if as_json:
         typer.echo(json.dumps(result.to_json(), default=str))
     else:
@@ -133,8 +119,7 @@ def calibrate_cmd(reference: Path = typer.Argument(..., help="reference set of g
     """Derive sim-scale thresholds from a reference set and write them as a thresholds TOML."""
     from dq_quality.presets import to_toml
 
-    with cli_errors():
-        t = resolve_thresholds(preset, None, reference, quantile)
+    t = resolve_thresholds(preset, None, reference, quantile)
     out.write_text(to_toml(t))
     typer.echo(f"{t.source}\nmax_rms_jerk {t.max_rms_jerk:.3g}, max_speed_cv {t.max_speed_cv:.3g}, duration "
                f"{t.min_duration_s:.3g}-{t.max_duration_s:.3g} s -> {out}")
@@ -150,9 +135,8 @@ def train_classifier_cmd(files: list[Path] = typer.Argument(..., help="labelled 
     from dq_quality.pipeline import labelled_features
     from dq_quality.presets import load_preset
 
-    with cli_errors():
-        pairs = [pair for f in files for pair in labelled_features(f, load_preset("bc"), lowdim_features)]
-        clf = train_classifier(pairs, holdout=holdout, seed=seed)
+    pairs = [pair for f in files for pair in labelled_features(f, load_preset("bc"), lowdim_features)]
+    clf = train_classifier(pairs, holdout=holdout, seed=seed)
     clf.save(out)
     rep = clf.report
     if rep is None:  # train_classifier always attaches one; a plugged-in trainer might not
@@ -170,15 +154,14 @@ def review(file: Path = typer.Argument(..., help="dataset the pipeline has run o
     """List the review queue with reasons, or record decisions (filter keys + audit log)."""
     from dq_quality import review as rv
 
-    with cli_errors():
-        if accept or reject:
-            entries = rv.decide(file, accept=accept or [], reject=reject or [], note=note, who=who)
-            for e in entries:
-                typer.echo(f"{e['decision']}ed {e['demo']} ({e['who']}, {e['time']}): {e['note']}")
-            typer.echo(f"audit log: {rv.audit_log_path(file)}")
-            return
-        items = rv.queue(file)
-        done = rv.decisions(file)
+    if accept or reject:
+        entries = rv.decide(file, accept=accept or [], reject=reject or [], note=note, who=who)
+        for e in entries:
+            typer.echo(f"{e['decision']}ed {e['demo']} ({e['who']}, {e['time']}): {e['note']}")
+        typer.echo(f"audit log: {rv.audit_log_path(file)}")
+        return
+    items = rv.queue(file)
+    done = rv.decisions(file)
     console = Console()
     table = Table("demo", "gate", "rule", "measured", "threshold", "why", title=f"review queue of {file.name}: {len(items)}")
     for it in items:

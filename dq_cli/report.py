@@ -1,7 +1,8 @@
 """``dq report FILE --out DIR``: report.json + a self-contained report.html (:mod:`dq_report`).
 
-Exit codes fit CI: 0 when the rejected share is at most ``--max-rejected``, 1 above it, 2 for
-unreadable input (one line on stderr, no traceback). The dataset is only read.
+Exit codes fit CI: 0 when the rejected share is at most ``--max-rejected``, 1 above it; a refused
+operation is one stderr line and exit 1, unreadable input exit 2 (:mod:`dq_cli.errors`). The dataset
+is only read.
 """
 
 from __future__ import annotations
@@ -15,7 +16,6 @@ from dq_cli.quality import (
     PRESET_HELP,
     SIM_HELP,
     _count,
-    cli_errors,
     progress_bar,
     resolve_thresholds,
 )
@@ -49,9 +49,8 @@ def report(file: Path = typer.Argument(..., help="robomimic HDF5 file (read only
            classifier: Path = typer.Option(None, help="success classifier for unlabelled demos"),
            max_rejected: float = typer.Option(0.25, help="exit 1 when a larger share is rejected")) -> None:
     """Gate funnel, per-operator table, coverage and diversity figures, advice and the review queue."""
-    with cli_errors():
-        rep, (j, h) = make_report(file, out, preset=preset, thresholds=thresholds, calibrate_on=calibrate_on,
-                                  quantile=quantile, mask=mask, dtw=dtw, classifier=classifier, sim=sim)
+    rep, (j, h) = make_report(file, out, preset=preset, thresholds=thresholds, calibrate_on=calibrate_on,
+                              quantile=quantile, mask=mask, dtw=dtw, classifier=classifier, sim=sim)
     c = rep.data["counts"]
     typer.echo(f"accepted {c['accepted']}, review {c['review']}, rejected {c['rejected']} "
                f"({rep.data['rejected_fraction']:.1%}; {rep.data['thresholds']['source']})")

@@ -21,11 +21,6 @@ _COLUMNS = (TextColumn("{task.description}"), BarColumn(), MofNCompleteColumn(),
             TimeElapsedColumn(), TextColumn("ETA"), TimeRemainingColumn())
 
 
-def _fail(exc: Exception) -> None:
-    typer.echo(f"error: {exc}", err=True)
-    raise typer.Exit(2)
-
-
 def evaluate(
     policy: str = typer.Argument(..., help="policy: checkpoint path, scripted:expert, scripted:<operator>, sb3:PATH.zip, random"),
     episodes: int = typer.Option(50, min=1, help="evaluation episodes"),
@@ -39,20 +34,15 @@ def evaluate(
     json_out: Path = typer.Option(None, "--json", help="write the results (per episode too) as JSON here"),
 ) -> None:
     """Roll a policy out for seeded episodes: success rate (95 % Wilson interval), mean rubric stage, lengths."""
-    from dq_errors import DQError
     from dq_rollouts import EvalOptions
     from dq_rollouts import evaluate as run_evaluate
 
     console = Console()
-    try:
-        opts = EvalOptions(episodes=episodes, seed=seed, workers=workers, env_id=env, horizon=horizon,
-                           record=record, sigma=sigma, ray=ray)
-        with Progress(*_COLUMNS, console=console) as bar:
-            task = bar.add_task("episodes", total=episodes, note="")
-            result = run_evaluate(policy, opts, progress=lambda done, total: bar.update(task, completed=done))
-    except (DQError, FileExistsError) as exc:
-        _fail(exc)
-        return
+    opts = EvalOptions(episodes=episodes, seed=seed, workers=workers, env_id=env, horizon=horizon,
+                       record=record, sigma=sigma, ray=ray)
+    with Progress(*_COLUMNS, console=console) as bar:
+        task = bar.add_task("episodes", total=episodes, note="")
+        result = run_evaluate(policy, opts, progress=lambda done, total: bar.update(task, completed=done))
     out = result.to_dict()
     lo, hi = out["success_ci95"]
     console.print(f"[bold]{policy}[/] on {result.env_id} (horizon {result.horizon}, seed {seed}): "
@@ -83,25 +73,20 @@ def augment(
     max_attempts_factor: int = typer.Option(20, min=1, help="give up on a policy after this many attempts per wanted episode"),
 ) -> None:
     """Noisy-rollout augmentation (seed 001 sec. 3.3): noisy execution, clean labels, successes kept."""
-    from dq_errors import DQError
     from dq_rollouts.augment import AugmentOptions, parse_sigmas
     from dq_rollouts.augment import augment as run_augment
 
     console = Console()
-    try:
-        opts = AugmentOptions(policies=tuple(policy), sigmas=parse_sigmas(sigma), episodes=episodes, seed=seed,
-                              workers=workers, ray=ray, env_id=env, horizon=horizon,
-                              max_attempts_factor=max_attempts_factor)
-        with Progress(*_COLUMNS, console=console) as bar:
-            task = bar.add_task("rollouts kept", total=episodes * len(opts.sigmas), note="")
+    opts = AugmentOptions(policies=tuple(policy), sigmas=parse_sigmas(sigma), episodes=episodes, seed=seed,
+                          workers=workers, ray=ray, env_id=env, horizon=horizon,
+                          max_attempts_factor=max_attempts_factor)
+    with Progress(*_COLUMNS, console=console) as bar:
+        task = bar.add_task("rollouts kept", total=episodes * len(opts.sigmas), note="")
 
-            def update(kept: int, attempts: int) -> None:
-                bar.update(task, completed=kept, note=f"success {kept / max(attempts, 1):.0%}")
+        def update(kept: int, attempts: int) -> None:
+            bar.update(task, completed=kept, note=f"success {kept / max(attempts, 1):.0%}")
 
-            summary = run_augment(out, opts, progress=update)
-    except (DQError, FileExistsError) as exc:
-        _fail(exc)
-        return
+        summary = run_augment(out, opts, progress=update)
     table = Table("policy", "sigma", "kept", "attempts", "success", "filter key")
     for part in summary.parts:
         table.add_row(part.policy, f"{part.sigma:g}", str(part.kept), str(part.attempts),

@@ -48,7 +48,6 @@ def study(
 ) -> None:
     """Train and evaluate every (condition, architecture, seed) cell once, then write results.json,
     CSVs and index.html. Rerunning continues: finished cells are never rerun, failed ones are retried."""
-    from dq_errors import DQError
     from dq_study.config import load_config
     from dq_study.study import prepare, write_results
 
@@ -56,13 +55,9 @@ def study(
     if ray is not None and workers > 1 and ray != "local":
         raise typer.BadParameter("give --workers N or --ray ADDRESS, not both (--ray local uses --workers as its CPUs)")
     threads = threads or (max(1, (os.cpu_count() or 1) // workers) if workers > 1 else None)
-    try:
-        cell_runner = _runner(runner, device, threads)
-        name = load_config(config).name
-        plan = prepare(config, out or Path("studies") / name, cell_runner)
-    except DQError as exc:
-        console.print(f"[red]{exc}[/]")
-        raise typer.Exit(2) from None
+    cell_runner = _runner(runner, device, threads)
+    name = load_config(config).name
+    plan = prepare(config, out or Path("studies") / name, cell_runner)
     grid = plan.grid
     pending = grid.pending()
     console.print(f"[bold]study {plan.config.name}[/]: {len(grid.tasks)} cells, {len(grid.tasks) - len(pending)} "
@@ -89,11 +84,7 @@ def study(
                 if rec.result.status == "failed":
                     console.print(f"[yellow]failed[/] {rec.spec.name}: {rec.result.reason}")
 
-            try:
-                grid.run(cell_runner, workers=workers, ray=ray, progress=update)
-            except DQError as exc:
-                console.print(f"[red]{exc}[/]")
-                raise typer.Exit(2) from None
+            grid.run(cell_runner, workers=workers, ray=ray, progress=update)
     index = write_results(plan, wall_s=time.perf_counter() - start)
     _print_summary(console, index.parent)
     console.print(f"results: {index}")

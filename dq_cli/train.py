@@ -35,42 +35,37 @@ def train(
 ) -> None:
     """Train BC-RNN, Diffusion Policy or BC-MLP on a view; writes checkpoints and log.jsonl."""
     from dq_datasets import open_dataset
-    from dq_errors import DQError
     from dq_policies.config import load_config
     from dq_policies.train import train as run_training
 
     console = Console()
-    try:
-        cfg = load_config(config)
-        if epochs is not None:
-            cfg = cfg.with_epochs(epochs)
-        if eval_every is not None or eval_episodes is not None:
-            cfg = dataclasses.replace(cfg, train=dataclasses.replace(
-                cfg.train,
-                eval_every=cfg.train.eval_every if eval_every is None else eval_every,
-                eval_episodes=cfg.train.eval_episodes if eval_episodes is None else eval_episodes))
-        view = open_dataset(dataset)
-        if mask:
-            view = view.mask(mask)
-        out = out or Path("runs") / f"{cfg.name or cfg.algo}_{mask or 'all'}_seed{seed}"
-        console.print(f"[bold]{cfg.name or cfg.algo}[/] on {dataset} ({len(view)} demos"
-                      f"{', mask ' + mask if mask else ''}), seed {seed} -> {out}")
-        if threads is not None:
-            import torch
+    cfg = load_config(config)
+    if epochs is not None:
+        cfg = cfg.with_epochs(epochs)
+    if eval_every is not None or eval_episodes is not None:
+        cfg = dataclasses.replace(cfg, train=dataclasses.replace(
+            cfg.train,
+            eval_every=cfg.train.eval_every if eval_every is None else eval_every,
+            eval_episodes=cfg.train.eval_episodes if eval_episodes is None else eval_episodes))
+    view = open_dataset(dataset)
+    if mask:
+        view = view.mask(mask)
+    out = out or Path("runs") / f"{cfg.name or cfg.algo}_{mask or 'all'}_seed{seed}"
+    console.print(f"[bold]{cfg.name or cfg.algo}[/] on {dataset} ({len(view)} demos"
+                  f"{', mask ' + mask if mask else ''}), seed {seed} -> {out}")
+    if threads is not None:
+        import torch
 
-            torch.set_num_threads(threads)
-        evaluator = None
-        if evaluate and cfg.train.eval_every > 0:
-            # The one rollout engine: the same episodes at every evaluation, the env rebuilt from the
-            # training set's env_args (carried by the checkpoint).
-            from dq_rollouts import make_evaluator
+        torch.set_num_threads(threads)
+    evaluator = None
+    if evaluate and cfg.train.eval_every > 0:
+        # The one rollout engine: the same episodes at every evaluation, the env rebuilt from the
+        # training set's env_args (carried by the checkpoint).
+        from dq_rollouts import make_evaluator
 
-            evaluator = make_evaluator(cfg.train.eval_episodes, seed=eval_seed)
-        result = run_training(view, cfg, seed=seed, out_dir=out, device=device, resume=resume, evaluator=evaluator,
-                              description=f"{dataset} mask={mask}" if mask else str(dataset))
-    except (DQError, KeyError) as exc:
-        console.print(f"[red]error:[/] {exc}")
-        raise typer.Exit(1) from exc
+        evaluator = make_evaluator(cfg.train.eval_episodes, seed=eval_seed)
+    result = run_training(view, cfg, seed=seed, out_dir=out, device=device, resume=resume, evaluator=evaluator,
+                          description=f"{dataset} mask={mask}" if mask else str(dataset))
     valid = f", valid loss {result.valid_loss:.4f}" if result.valid_loss is not None else ""
     console.print(f"{result.epochs} epochs, {result.global_step} steps in {result.wall_s:.0f} s: "
                   f"train loss {result.train_loss:.4f}{valid}")

@@ -122,7 +122,7 @@ def _read_toml(path: Path) -> dict[str, Any]:
         with open(path, "rb") as f:
             return tomllib.load(f)
     except FileNotFoundError:
-        raise NotFound(f"{path}: no such thresholds file") from None
+        raise UnreadableInput(f"{path}: no such thresholds file") from None
     except (OSError, tomllib.TOMLDecodeError) as exc:
         raise UnreadableInput(f"{path}: not a readable TOML file ({exc})") from None
 

@@ -34,6 +34,23 @@ def subprocess_env() -> dict[str, str]:
     return env
 
 
+@pytest.fixture(scope="session")
+def assert_cli_error():
+    """A checker of the CLI's one error rule (``dq_cli.errors``) on a CliRunner or subprocess result:
+    the exit status, exactly one stderr line ``dq: error: ...`` containing each of ``words``, no traceback."""
+
+    def check(res, code: int, *words: str) -> str:
+        rc = res.exit_code if hasattr(res, "exit_code") else res.returncode
+        out = res.output if hasattr(res, "output") else res.stdout + res.stderr
+        assert rc == code, out
+        lines = res.stderr.strip().splitlines()
+        assert len(lines) == 1 and lines[0].startswith("dq: error: "), res.stderr
+        assert "Traceback" not in out and all(w in lines[0] for w in words), lines[0]
+        return lines[0]
+
+    return check
+
+
 COLLECTED_PER_OPERATOR = 4
 
 

@@ -46,7 +46,7 @@ def test_metrics_json(mh):
     assert cov["n_samples"] == min(1000, cov["n_states"]) and cov["pairwise_distance"] > 0
 
 
-def test_filter_writes_mask(mh):
+def test_filter_writes_mask(mh, assert_cli_error):
     out = runner.invoke(app, ["filter", str(mh), "--by", "shortest", "--n", "5", "--name", "short5"])
     assert out.exit_code == 0, out.output
     with RobomimicReader(mh) as r:
@@ -54,24 +54,16 @@ def test_filter_writes_mask(mh):
         lengths = sorted(r.num_samples(d) for d in r.demos())
         assert sorted(r.num_samples(d) for d in names) == lengths[:5]
     again = runner.invoke(app, ["filter", str(mh), "--by", "shortest", "--n", "5", "--name", "short5"])
-    assert again.exit_code == 1 and "exists" in again.stderr
-    bad = runner.invoke(app, ["filter", str(mh), "--by", "tallest", "--n", "5"])
-    assert bad.exit_code == 1 and "unknown filter" in bad.stderr
+    assert_cli_error(again, 1, "exists")
+    assert_cli_error(runner.invoke(app, ["filter", str(mh), "--by", "tallest", "--n", "5"]), 1, "unknown filter")
 
 
-def _one_line_error(res, code, *words):
-    assert res.exit_code == code, res.output
-    lines = res.stderr.strip().splitlines()
-    assert len(lines) == 1 and lines[0].startswith("dq: error: "), res.stderr
-    assert "Traceback" not in res.output and all(w in lines[0] for w in words), lines[0]
-
-
-def test_errors_are_one_line_without_traceback(mh, tmp_path):
+def test_errors_are_one_line_without_traceback(mh, tmp_path, assert_cli_error):
     junk = tmp_path / "junk.hdf5"
     junk.write_bytes(b"not an hdf5 file" * 100)
     for cmd in (["info"], ["metrics"], ["filter", "--by", "shortest", "--n", "2"]):
-        _one_line_error(runner.invoke(app, [cmd[0], str(junk), *cmd[1:]]), 2, str(junk))
-    _one_line_error(runner.invoke(app, ["metrics", str(mh), "--mask", "nope"]), 1, "nope")
+        assert_cli_error(runner.invoke(app, [cmd[0], str(junk), *cmd[1:]]), 2, str(junk))
+    assert_cli_error(runner.invoke(app, ["metrics", str(mh), "--mask", "nope"]), 1, "nope")
     assert junk.read_bytes() == b"not an hdf5 file" * 100
 
 

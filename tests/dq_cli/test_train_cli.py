@@ -10,7 +10,7 @@ from dq_cli.main import app
 from tests.dq_policies.policy_data import make_file
 
 
-def test_dq_train_on_a_mask(tmp_path):
+def test_dq_train_on_a_mask(tmp_path, assert_cli_error):
     data = make_file(tmp_path / "d.hdf5", [24, 30, 36, 40], masks={"better": ["demo_0", "demo_1", "demo_2"]})
     cfg = tmp_path / "tiny.toml"
     cfg.write_text('algo = "bc_mlp"\n[train]\nepochs = 3\nsteps_per_epoch = 2\nbatch_size = 4\n'
@@ -26,8 +26,7 @@ def test_dq_train_on_a_mask(tmp_path):
     assert (out / "last.safetensors").is_file() and "2 epochs" in r.output
     again = CliRunner().invoke(app, args)  # resumes: nothing left to do, same checkpoint
     assert again.exit_code == 0 and "2 epochs" in again.output
-    bad = CliRunner().invoke(app, ["train", "no_such_config", str(data)])
-    assert bad.exit_code == 1 and "no_such_config" in bad.output
+    assert_cli_error(CliRunner().invoke(app, ["train", "no_such_config", str(data)]), 1, "no_such_config")
 
 
 def test_dq_train_evaluates_with_the_rollout_engine(tmp_path):

@@ -44,7 +44,8 @@ def test_toml_overrides_and_refusals(tmp_path):
             load_thresholds(bad)
 
 
-def test_bad_thresholds_file_is_refused_before_any_work(recorded_set, tmp_path, python_exe, subprocess_env):
+def test_bad_thresholds_file_is_refused_before_any_work(recorded_set, tmp_path, python_exe, subprocess_env,
+                                                         assert_cli_error):
     data = tmp_path / "d.hdf5"
     shutil.copy(recorded_set, data)
     before = data.stat().st_mtime_ns
@@ -52,8 +53,7 @@ def test_bad_thresholds_file_is_refused_before_any_work(recorded_set, tmp_path, 
     bad.write_text('extends = "bc"\nmax_rms_jerkk = 4\n')
     out = subprocess.run([python_exe, "-m", "dq_cli.main", "quality", "run", str(data), "--thresholds", str(bad)],
                          check=False, capture_output=True, text=True, env=subprocess_env, timeout=120)
-    assert out.returncode == 2 and "unknown key" in out.stderr and "Traceback" not in out.stderr
-    assert len(out.stderr.strip().splitlines()) == 1
+    assert_cli_error(out, 1, "unknown key", str(bad))  # a refused argument: exit 1 (dq_cli.errors)
     assert data.stat().st_mtime_ns == before and not data.with_name("d.dq_quality.json").exists()
 
 

@@ -18,7 +18,7 @@ def _lenient(path):
                                      max_joint_speed_frac=10.0)
 
 
-def test_decisions_are_keys_and_log_and_reruns_respect_them(fresh_copy, python_exe, subprocess_env):
+def test_decisions_are_keys_and_log_and_reruns_respect_them(fresh_copy, python_exe, subprocess_env, assert_cli_error):
     t = _lenient(fresh_copy)
     with pytest.raises(NotFound, match="no review queue yet"):
         rv.queue(fresh_copy)
@@ -41,10 +41,10 @@ def test_decisions_are_keys_and_log_and_reruns_respect_them(fresh_copy, python_e
     again = {v.demo: v for v in run_pipeline(fresh_copy, PipelineOptions(t)).verdicts}
     assert again[rejected[0]].status == "accepted" and again[rejected[0]].decided_by == "review"
     assert again[accepted[0]].status == "accepted"
-    # CLI: refusals exit 2 with one line
+    # CLI: a refused decision (no such demo) exits 1 with one line
     out = subprocess.run([python_exe, "-m", "dq_cli.main", "review", str(fresh_copy), "--accept", "demo_99"],
                          check=False, capture_output=True, text=True, env=subprocess_env, timeout=120)
-    assert out.returncode == 2 and "demo_99" in out.stderr and "Traceback" not in out.stderr
+    assert_cli_error(out, 1, "demo_99")
 
 
 def test_queue_lists_reasons(unlabelled_set, tmp_path, python_exe, subprocess_env):

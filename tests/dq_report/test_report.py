@@ -71,15 +71,14 @@ def test_every_embedded_image_decodes_and_nothing_is_fetched(built):
         assert im.size[0] > 100 and im.size[1] > 100
 
 
-def test_exit_codes(built, tmp_path, subprocess_env):
+def test_exit_codes(built, tmp_path, subprocess_env, assert_cli_error):
     data, _, _ = built
     strict = _dq(["report", data, "--out", tmp_path / "o", "--max-rejected", "0.0"], subprocess_env)
     assert strict.returncode == 1, strict.stderr  # the real failed attempts are rejected
     junk = tmp_path / "junk.hdf5"
     junk.write_text("not hdf5")
     bad = _dq(["report", junk, "--out", tmp_path / "o2"], subprocess_env)
-    assert bad.returncode == 2 and "Traceback" not in bad.stderr
-    assert len(bad.stderr.strip().splitlines()) == 1 and "junk.hdf5" in bad.stderr
+    assert_cli_error(bad, 2, "junk.hdf5")
 
 
 @pytest.fixture(scope="module")

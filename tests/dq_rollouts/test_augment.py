@@ -76,7 +76,7 @@ def test_same_file_from_two_workers_uninterrupted(resumed, tmp_path):
                 assert a.array(d, f).tobytes() == b.array(d, f).tobytes(), (d, f)
 
 
-def test_refused_before_any_work(resumed, tmp_path):
+def test_refused_before_any_work(resumed, tmp_path, assert_cli_error):
     out, _ = resumed
     before = out.read_bytes()
     for bad in ("-0.1", "nan", "abc", "0.05,0.05", ""):
@@ -88,7 +88,8 @@ def test_refused_before_any_work(resumed, tmp_path):
         augment(out, AugmentOptions(**{**OPTS.__dict__, "seed": 6}))
     assert out.read_bytes() == before
     res = runner.invoke(app, ["augment", "--policy", "scripted:expert", "--sigma", "-1", "--out", str(tmp_path / "x.hdf5")])
-    assert res.exit_code == 2 and "sigma" in res.output and not (tmp_path / "x.hdf5").exists()
+    assert_cli_error(res, 1, "sigma")
+    assert not (tmp_path / "x.hdf5").exists()
 
 
 def test_metrics_on_the_union_reports_each_part(resumed, tmp_path):

@@ -88,13 +88,13 @@ def test_evaluator_callback_on_an_in_memory_policy():
     assert a["episodes"] == b["episodes"] and len(a["episodes"]) == 2  # the same episodes every epoch
 
 
-def test_bad_input_refused_before_work(tmp_path):
+def test_bad_input_refused_before_work(tmp_path, assert_cli_error):
     with pytest.raises(PolicyError):
         evaluate("no_such_policy", EvalOptions(episodes=1))
     with pytest.raises(InvalidArgument, match="sigma"):
         EvalOptions(sigma=-1)
     res = runner.invoke(app, ["evaluate", "no_such_policy", "--episodes", "1"])
-    assert res.exit_code == 2 and "unknown policy" in res.output and "Traceback" not in res.output
+    assert_cli_error(res, 1, "unknown policy")
 
 
 def test_env_and_horizon_come_from_the_policy_metadata():

@@ -14,12 +14,11 @@ cli = CliRunner()
 FAKE = ["--runner", "dq_study.testing:FakeRunner"]
 
 
-def test_bad_config_refused_with_line_and_key_before_training(data):
+def test_bad_config_refused_with_line_and_key_before_training(data, assert_cli_error):
     path = write_study(data["dir"], extra='\n[conditions.bad]\ndataset = "mh"\nfilter = "wiggliest"\nn = 5\n')
     out = cli.invoke(app, ["study", str(path), "--out", str(data["dir"] / "out"), *FAKE])
-    assert out.exit_code == 2, out.output
     line = path.read_text().splitlines().index('filter = "wiggliest"') + 1
-    assert f"study.toml:{line}: conditions.bad.filter: unknown filter 'wiggliest'" in out.output.replace("\n", "")
+    assert_cli_error(out, 1, f"study.toml:{line}: conditions.bad.filter: unknown filter 'wiggliest'")
     assert not (data["dir"] / "out" / "cells").exists()
 
 
@@ -31,10 +30,10 @@ def test_failed_cells_exit_1_and_are_listed(data):
     assert "--runner" in out.output
 
 
-def test_too_few_demos_refused(data):
+def test_too_few_demos_refused(data, assert_cli_error):
     path = write_study(data["dir"], extra='\n[conditions.bad]\ndataset = "mh"\ntier = ["okay"]\nn = 50\n')
     out = cli.invoke(app, ["study", str(path), "--out", str(data["dir"] / "out"), *FAKE])
-    assert out.exit_code == 2 and "fewer than the n = 50" in out.output.replace("\n", "")
+    assert_cli_error(out, 1, "fewer than the n = 50")
 
 
 TWO = HEAD + '\n[conditions.full]\ndataset = "mh"\n\n[conditions.aug]\ndataset = "aug"\nmask = "sigma_0.05"\n'
