@@ -24,14 +24,11 @@ demo: $(STAMP)
 chromium:
 	@test -x /usr/bin/chromium || (apt-get update -qq && apt-get install -y -qq chromium)
 
-# Static checks, run by `make test` before the tests: ruff on the whole tree; pyright (basic, see
-# pyproject.toml) on the packages listed in PYRIGHT_PATHS (the ones clean so far; add a package
-# here once it is clean).
-PYRIGHT_PATHS ?= dq_errors dq_datasets dq_cli dq_policies dq_rollouts dq_quality dq_report dq_study tests/fuzz benchmarks/bench_fuzz.py
-
+# Static checks, run by `make test` before the tests: ruff and pyright (basic) on the whole tree
+# (pyright's include list, mode and paths are in pyproject.toml's [tool.pyright]).
 lint: $(STAMP)
 	$(VENV)/bin/ruff check .
-	$(VENV)/bin/pyright --pythonpath $(PY) $(PYRIGHT_PATHS)
+	$(VENV)/bin/pyright --pythonpath $(PY)
 
 test: $(STAMP) lint chromium
 	$(PY) -m pytest -q -p no:cacheprovider

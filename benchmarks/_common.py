@@ -1,11 +1,15 @@
-"""Shared helpers of the benchmark scripts: machine description and interleaved timing."""
+"""Shared helpers of the benchmark scripts: machine description, interleaved timing, and typed
+access to raw HDF5 nodes (baselines and defect injection work below the dataset layer)."""
 
 from __future__ import annotations
 
 import os
 import platform
 import time
-from typing import Callable
+from typing import TYPE_CHECKING, Callable
+
+if TYPE_CHECKING:
+    import h5py
 
 
 def machine() -> str:
@@ -48,3 +52,23 @@ def interleaved_rounds(runs: dict[str, Callable[[], int]], rounds: int) -> dict[
 # Process CPU seconds per candidate, filled by interleaved_rounds: less sensitive than wall time
 # to CPU taken by other tenants of the host (steal), so benchmarks print both.
 CPU_SECONDS: dict[str, float] = {}
+
+
+def h5_group(parent: h5py.Group, key: str) -> h5py.Group:
+    """``parent[key]``, which must be a group (h5py types it as Group | Dataset | Datatype)."""
+    import h5py
+
+    node = parent[key]
+    if not isinstance(node, h5py.Group):
+        raise TypeError(f"{parent.name}/{key}: not an HDF5 group")
+    return node
+
+
+def h5_dataset(parent: h5py.Group, key: str) -> h5py.Dataset:
+    """``parent[key]``, which must be a dataset."""
+    import h5py
+
+    node = parent[key]
+    if not isinstance(node, h5py.Dataset):
+        raise TypeError(f"{parent.name}/{key}: not an HDF5 dataset")
+    return node

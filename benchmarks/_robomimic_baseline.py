@@ -6,6 +6,9 @@ Prints one JSON object: gradient steps/s of robomimic's own BC-RNN-GMM trainer
 utilities are imported (its robosuite env module imports mujoco_py, which is not installed).
 """
 
+# robomimic lives in that other environment, not in the project's: its imports cannot resolve here.
+# pyright: reportMissingImports=false
+
 from __future__ import annotations
 
 import argparse

@@ -27,7 +27,7 @@ def report(label, s) -> None:
 
 
 def main() -> None:
-    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    p = argparse.ArgumentParser(description=(__doc__ or "").partition("\n")[0])
     p.add_argument("--per-operator", type=int, default=8, help="demos per operator for the speedup runs")
     p.add_argument("--workers", type=int, default=2)
     p.add_argument("--skip-full", action="store_true")

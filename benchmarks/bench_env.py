@@ -22,7 +22,7 @@ from _common import CPU_SECONDS, interleaved, interleaved_rounds, machine  # noq
 
 
 def main() -> None:
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser = argparse.ArgumentParser(description=(__doc__ or "").partition("\n")[0])
     parser.add_argument("--steps", type=int, default=400, help="steps per batch (one episode)")
     parser.add_argument("--rounds", type=int, default=5, help="interleaved batches per candidate")
     args = parser.parse_args()
@@ -31,6 +31,7 @@ def main() -> None:
     import robosuite
 
     import dq_envs  # noqa: F401
+    from dq_envs.robosuite_env import RobosuiteEnv
     from dq_datasets.hdf5 import RobomimicWriter
     from dq_wrappers import ActionNoise, RecordEpisodes
 
@@ -39,7 +40,10 @@ def main() -> None:
     rec = RecordEpisodes(ActionNoise(gym.make("DQ/Square-v0", max_episode_steps=args.steps), sigma=0.05))
     writer = RobomimicWriter(Path(tmp.name) / "bench.hdf5", rec.env_args)
     rec.sink = writer
-    raw = robosuite.make(**dq.unwrapped.env_metadata()["env_kwargs"])
+    dq_raw = dq.unwrapped
+    if not isinstance(dq_raw, RobosuiteEnv):
+        raise TypeError(f"DQ/Square-v0 is not a RobosuiteEnv: {dq_raw!r}")
+    raw = robosuite.make(**dq_raw.env_metadata()["env_kwargs"])
     actions = np.random.default_rng(0).uniform(-1, 1, (args.steps, 7))
 
     def run_dq() -> int:

@@ -22,6 +22,7 @@ import resource
 import sys
 import time
 from pathlib import Path
+from typing import Callable, TypeVar
 
 import numpy as np
 
@@ -93,16 +94,22 @@ def load(args):
     return eps, f"synthetic Square-like ({len(eps)} episodes, mean length {args.length})"
 
 
-def best_of(fn, rounds):
-    times, out = [], None
-    for _ in range(rounds):
+T = TypeVar("T")
+
+
+def best_of(fn: Callable[[], T], rounds: int) -> tuple[float, T]:
+    """(best wall s of ``rounds`` calls, the last call's result)."""
+    t0 = time.perf_counter()
+    out = fn()
+    times = [time.perf_counter() - t0]
+    for _ in range(rounds - 1):
         t0 = time.perf_counter()
         out = fn()
         times.append(time.perf_counter() - t0)
     return min(times), out
 
 
-def timed_cpu(fn):
+def timed_cpu(fn: Callable[[], T]) -> tuple[float, float, T]:
     """(wall s, CPU s of all threads, result): CPU/wall shows how many cores it really got."""
     r0, t0 = resource.getrusage(resource.RUSAGE_SELF), time.perf_counter()
     out = fn()
@@ -111,7 +118,7 @@ def timed_cpu(fn):
 
 
 def main() -> None:
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser = argparse.ArgumentParser(description=(__doc__ or "").partition("\n")[0])
     parser.add_argument("--episodes", type=int, default=300)
     parser.add_argument("--length", type=int, default=250, help="mean steps per synthetic episode")
     parser.add_argument("--rounds", type=int, default=3, help="repeats of the fast parts (best kept)")

@@ -54,7 +54,7 @@ def run_episode(env, expert, seed: int, cap: int) -> dict[str, float]:  # noqa: 
 
 
 def main() -> None:
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser = argparse.ArgumentParser(description=(__doc__ or "").partition("\n")[0])
     parser.add_argument("--seeds", type=int, default=20,
                         help="episodes (placement seeds) per tier")
     parser.add_argument("--first-seed", type=int, default=0)

@@ -20,7 +20,7 @@ import h5py
 import numpy as np
 
 sys.path.insert(0, os.path.dirname(__file__))
-from _common import machine  # noqa: E402
+from _common import h5_dataset, machine  # noqa: E402
 
 KEYS = ["robot0_eef_pos", "robot0_eef_quat", "robot0_gripper_qpos", "object"]
 
@@ -30,10 +30,10 @@ class NaiveSequenceDataset:
 
     def __init__(self, path, demos, seq_length, frame_stack):
         self.path, self.seq, self.fs = str(path), seq_length, frame_stack
-        self.f = None
+        self.f: h5py.File | None = None
         with h5py.File(self.path, "r") as f:
-            self.items = [(d, t) for d in demos for t in range(f[f"data/{d}/actions"].shape[0])]
-            self.lengths = {d: f[f"data/{d}/actions"].shape[0] for d in demos}
+            self.items = [(d, t) for d in demos for t in range(h5_dataset(f, f"data/{d}/actions").shape[0])]
+            self.lengths = {d: h5_dataset(f, f"data/{d}/actions").shape[0] for d in demos}
 
     def __len__(self):
         return len(self.items)
@@ -43,12 +43,13 @@ class NaiveSequenceDataset:
 
         if self.f is None:
             self.f = h5py.File(self.path, "r")
+        f = self.f
         d, t = self.items[i]
         n = self.lengths[d]
         lo, hi = t - (self.fs - 1), t + self.seq
         a, b = max(lo, 0), min(hi, n)
         def window(key):
-            x = self.f[f"data/{d}/{key}"][a:b]
+            x = h5_dataset(f, f"data/{d}/{key}")[a:b]
             return np.concatenate([np.repeat(x[:1], a - lo, 0), x, np.repeat(x[-1:], hi - b, 0)])
         out = {"obs": {k: torch.from_numpy(window(f"obs/{k}").astype(np.float32)) for k in KEYS},
                "actions": torch.from_numpy(window("actions").astype(np.float32))}
@@ -82,7 +83,7 @@ def loader_rate(ds, batches, workers):
 
 
 def main() -> None:
-    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    p = argparse.ArgumentParser(description=(__doc__ or "").partition("\n")[0])
     p.add_argument("--file", type=Path)
     p.add_argument("--batches", type=int, default=50)
     p.add_argument("--workers", type=int, default=2)

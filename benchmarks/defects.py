@@ -14,6 +14,8 @@ from pathlib import Path
 import h5py
 import numpy as np
 
+from benchmarks._common import h5_dataset, h5_group
+
 __all__ = ["DEFECTS", "Defect", "inject"]
 
 
@@ -42,15 +44,18 @@ def _replace(grp: h5py.Group, name: str, data: np.ndarray) -> None:
 
 
 def _shorten(f: h5py.File, demo: str, steps: int) -> None:
-    g = f["data"][demo]
-    old = int(g["actions"].shape[0])
+    data = h5_group(f, "data")
+    g = h5_group(data, demo)
+    old = int(h5_dataset(g, "actions").shape[0])
     names: list[str] = []
     g.visititems(lambda n, o: names.append(n) if isinstance(o, h5py.Dataset) else None)
     for n in names:
-        _replace(g, n, g[n][:steps])
+        _replace(g, n, h5_dataset(g, n)[:steps])
     g.attrs["num_samples"] = np.int64(steps)
-    if "total" in f["data"].attrs:
-        f["data"].attrs["total"] = np.int64(int(f["data"].attrs["total"]) - old + steps)
+    if "total" in data.attrs:
+        # h5py annotates attribute reads ndarray | Empty; a scalar attribute reads as a numpy scalar
+        total = int(data.attrs["total"])  # pyright: ignore[reportArgumentType]
+        data.attrs["total"] = np.int64(total - old + steps)
 
 
 def inject(path: str | Path, demo: str, defect: str, *, step: int = 40) -> Defect:
@@ -60,34 +65,34 @@ def inject(path: str | Path, demo: str, defect: str, *, step: int = 40) -> Defec
         raise ValueError(f"{p}: refusing to corrupt a shared source file; copy it first")
     d = DEFECTS[defect]
     with h5py.File(p, "r+") as f:
-        g = f["data"][demo]
-        obs = g["obs"]
+        g = h5_group(h5_group(f, "data"), demo)
+        obs = h5_group(g, "obs")
         if defect == "nan":
-            obs["robot0_eef_pos"][step, 0] = np.nan
+            h5_dataset(obs, "robot0_eef_pos")[step, 0] = np.nan
         elif defect == "action_spike":
-            g["actions"][step, 0] = 8.0  # a logging glitch: 8x the command range
+            h5_dataset(g, "actions")[step, 0] = 8.0  # a logging glitch: 8x the command range
         elif defect == "frozen_state":
             for k in list(obs.keys()):
-                a = obs[k][()]
+                a = h5_dataset(obs, k)[()]
                 a[step:step + 15] = a[step]
-                obs[k][...] = a
+                h5_dataset(obs, k)[...] = a
         elif defect == "truncated_array":
-            _replace(obs, "object", obs["object"][:-10])
+            _replace(obs, "object", h5_dataset(obs, "object")[:-10])
         elif defect == "blank_frame":
-            keys = [k for k in obs if obs[k].ndim == 4]
+            keys = [k for k in obs.keys() if h5_dataset(obs, k).ndim == 4]
             if not keys:
                 raise ValueError(f"{p}: no image observations; a blank frame needs a camera")
-            obs[keys[0]][step] = 0
+            h5_dataset(obs, keys[0])[step] = 0
         elif defect == "too_short":
             _shorten(f, demo, 25)  # 1.25 s at 20 Hz
         elif defect == "joint_speed_spike":
-            obs["robot0_joint_vel"][step:step + 3, 1] = 0.95 * 2.175  # 95 % of the rated limit
+            h5_dataset(obs, "robot0_joint_vel")[step:step + 3, 1] = 0.95 * 2.175  # 95 % of the rated limit
         elif defect == "jerky_segment":
-            a = obs["robot0_eef_pos"][()]
+            a = h5_dataset(obs, "robot0_eef_pos")[()]
             seg = slice(step, min(step + 30, len(a)))
             n = seg.stop - seg.start
             a[seg, 2] += 0.004 * (-1.0) ** np.arange(n)  # 4 mm chatter at the control rate
-            obs["robot0_eef_pos"][...] = a
+            h5_dataset(obs, "robot0_eef_pos")[...] = a
         else:
             raise KeyError(defect)
     return d

@@ -165,7 +165,7 @@ def review(file: Path = typer.Argument(..., help="dataset the pipeline has run o
     console = Console()
     table = Table("demo", "gate", "rule", "measured", "threshold", "why", title=f"review queue of {file.name}: {len(items)}")
     for it in items:
-        for f in it["reasons"] or [{}]:  # type: ignore[union-attr]
+        for f in it["reasons"] or [{}]:
             m = f.get("measured")
             table.add_row(str(it["demo"]), str(f.get("gate", "")), str(f.get("rule", "")),
                           f"{m:.3g}" if isinstance(m, float) else str(m), str(f.get("threshold", "")), str(f.get("detail", "")))

@@ -21,7 +21,7 @@ Guarantees (tested in ``tests/dq_envs``):
 from __future__ import annotations
 
 import copy
-from typing import Any, Sequence
+from typing import Any, Sequence, cast
 
 import gymnasium as gym
 import numpy as np
@@ -45,7 +45,8 @@ def robosuite_kwargs(task: TaskConfig) -> dict[str, Any]:
     """
     from robosuite.controllers import load_composite_controller_config
 
-    controller = load_composite_controller_config(controller="BASIC", robot=task.robot)
+    # robosuite annotates the result Optional but always returns the loaded dict (its one return).
+    controller = cast("dict[str, Any]", load_composite_controller_config(controller="BASIC", robot=task.robot))
     # The BASIC config lists parts a single-arm Panda lacks (left, torso, head, base, legs);
     # robosuite drops them with a warning each. Keep only the arm, as robosuite ends up using.
     controller["body_parts"] = {"right": controller["body_parts"]["right"]}
@@ -140,7 +141,9 @@ class RobosuiteEnv(gym.Env[dict[str, np.ndarray], np.ndarray]):
         self.robosuite_env.reset()
 
         first = self._observe()
-        self.observation_space = spaces.Dict(
+        # gymnasium declares spaces.Dict a Space[dict[str, Space]] though its elements are dicts of
+        # the sub-spaces' elements (arrays here): the stub is wrong, the assignment is right.
+        self.observation_space = spaces.Dict(  # pyright: ignore[reportAttributeAccessIssue]
             {
                 k: spaces.Box(-_UNBOUNDED, _UNBOUNDED, shape=first[k].shape, dtype=np.float64)
                 for k in self.obs_keys

@@ -15,7 +15,7 @@ from collections.abc import Iterable
 from dataclasses import dataclass
 from datetime import UTC, datetime
 from pathlib import Path
-from typing import Literal
+from typing import Literal, TypedDict
 
 from dq_datasets.hdf5 import RobomimicReader, add_masks
 from dq_errors import InvalidArgument, NotFound, UnreadableInput
@@ -26,6 +26,7 @@ __all__ = [
     "QUEUE_KEY",
     "REJECTED_KEY",
     "Decision",
+    "QueueItem",
     "audit_log_path",
     "decide",
     "decisions",
@@ -38,6 +39,13 @@ PASS_KEY = "dq_accepted"
 QUEUE_KEY = "dq_review"
 ACCEPTED_KEY = "dq_review_accepted"
 REJECTED_KEY = "dq_review_rejected"
+
+
+class QueueItem(TypedDict):
+    """One queued demo: its name and the pipeline's findings that sent it to review."""
+
+    demo: str
+    reasons: list[dict[str, object]]
 
 
 def audit_log_path(dataset: str | Path) -> Path:
@@ -128,7 +136,7 @@ def read_audit_log(path: str | Path) -> list[dict[str, str]]:
     return out
 
 
-def queue(path: str | Path) -> list[dict[str, object]]:
+def queue(path: str | Path) -> list[QueueItem]:
     """The queued demos (filter key ``dq_review``) with the pipeline's reasons for each."""
     p = Path(path)
     keys = _keys(p)

@@ -6,7 +6,7 @@
 
 from __future__ import annotations
 
-from typing import Any, Sequence
+from typing import Any, Sequence, cast
 
 import gymnasium as gym
 import numpy as np
@@ -58,7 +58,7 @@ class ActionNoise(gym.ActionWrapper, gym.utils.RecordConstructorArgs):
         dims: Sequence[int] | None = None,
     ) -> None:
         gym.utils.RecordConstructorArgs.__init__(
-            self, sigma=sigma if np.isscalar(sigma) else list(map(float, sigma)),
+            self, sigma=sigma if np.isscalar(sigma) else list(map(float, cast("Sequence[float]", sigma))),
             dims=None if dims is None else list(map(int, dims)),
         )
         gym.ActionWrapper.__init__(self, env)

@@ -80,7 +80,7 @@ class RecordEpisodes(gym.Wrapper):
         self.on_episode = on_episode
         self.episodes: list[EpisodeRecord] = []
         self.episode_names: list[str | None] = []
-        self._buf: dict[str, list[Any]] | None = None
+        self._buf: dict[str, Any] | None = None
         self._episode_meta: dict[str, Any] = {}
 
     # ------------------------------------------------------------------ Gymnasium API
@@ -133,7 +133,7 @@ class RecordEpisodes(gym.Wrapper):
     @property
     def env_args(self) -> dict[str, Any] | None:
         """robomimic ``env_args`` of the recorded env (for the writer's file header)."""
-        fn = getattr(self.env.unwrapped, "env_metadata", None)
+        fn: Callable[[], dict[str, Any]] | None = getattr(self.env.unwrapped, "env_metadata", None)
         return fn() if callable(fn) else None
 
     def end_episode(self) -> str | None:
@@ -151,7 +151,7 @@ class RecordEpisodes(gym.Wrapper):
         return name
 
     def _model_xml(self) -> str | None:
-        fn = getattr(self.env.unwrapped, "get_model_xml", None)
+        fn: Callable[[], str] | None = getattr(self.env.unwrapped, "get_model_xml", None)
         return fn() if (self.record_model and callable(fn)) else None
 
     def _to_record(self, b: dict[str, Any]) -> EpisodeRecord:

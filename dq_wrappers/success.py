@@ -28,7 +28,7 @@ class SuccessOnly:
         self.sink = sink
         self.kept = 0
         self.dropped = 0
-        self.kept_names: list[str] = []
+        self.kept_names: list[str | None] = []  # None where the inner sink dropped it too
 
     @property
     def attempts(self) -> int:

@@ -37,12 +37,16 @@ def make_policy(env: gym.Env, kind: str, seed: int):
     if kind == "random":
         return RandomPolicy(seed)
     from dq_envs.operators import SquareExpert, sample_operator
+    from dq_envs.robosuite_env import RobosuiteEnv
 
-    return SquareExpert(env.unwrapped.robosuite_env, sample_operator("proficient", seed), np.random.default_rng(seed))
+    raw = env.unwrapped
+    if not isinstance(raw, RobosuiteEnv):
+        raise TypeError(f"the scripted expert drives a DQ env, got {raw!r}")
+    return SquareExpert(raw.robosuite_env, sample_operator("proficient", seed), np.random.default_rng(seed))
 
 
 def main() -> None:
-    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    p = argparse.ArgumentParser(description=(__doc__ or "").partition("\n")[0])
     p.add_argument("--out", type=Path, default=Path("datasets/noisy_rollouts.hdf5"))
     p.add_argument("--episodes", type=int, default=3)
     p.add_argument("--sigma", type=float, default=0.05)

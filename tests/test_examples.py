@@ -26,6 +26,7 @@ def test_record_noisy_rollouts_example(python_exe, project_root, subprocess_env,
     with RobomimicReader(out_file) as r:
         assert len(r.demos()) == 2
         ep = r.episode("demo_0")
+        assert ep.successes is not None and ep.executed_actions is not None
         assert ep.successes[-1] and r.metadata("demo_0")["sigma"] == 0.05
         assert abs(ep.executed_actions - ep.actions)[:, :6].max() > 0
 

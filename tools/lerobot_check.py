@@ -13,6 +13,9 @@ the project's side (tools/lerobot_driver.py) prepares inputs as .npz/.json and c
 Both print one JSON line (the last line of stdout) and exit non-zero on a failed check.
 """
 
+# LeRobot lives only in that isolated environment, not in the project's: its imports cannot resolve here.
+# pyright: reportMissingImports=false
+
 from __future__ import annotations
 
 import argparse

@@ -72,7 +72,10 @@ def test_one_bad_demo_is_reported_and_the_rest_processed(mh):
 
     with h5py.File(mh, "r+") as f:  # obs one row shorter than actions in demo_3
         g = f["data/demo_3/obs"]
-        short = g["robot0_eef_pos"][:-1]
+        assert isinstance(g, h5py.Group)
+        pos = g["robot0_eef_pos"]
+        assert isinstance(pos, h5py.Dataset)
+        short = pos[:-1]
         del g["robot0_eef_pos"]
         g["robot0_eef_pos"] = short
     info = runner.invoke(app, ["info", str(mh), "--no-metrics"])

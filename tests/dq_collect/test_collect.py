@@ -76,9 +76,9 @@ def test_collected_file(sequential, tiny_recipe):
     assert demos == ["demo_0", "demo_1", "demo_2", "demo_3"] and summary.kept == 4
     assert [m["operator"] for m in metas] == ["better_operator_1"] * 2 + ["okay_operator_1"] * 2
     for ep, m in zip(eps, metas):
-        assert ep.successes[-1] and m["success"] and m["tier"] in ("better", "okay")
+        assert ep.successes is not None and ep.successes[-1] and m["success"] and m["tier"] in ("better", "okay")
         assert m["attempts"] >= 1 and m["attempt"] == m["attempts"] - 1 and isinstance(m["reset_seed"], int)
-        assert ep.num_samples <= 400 and ep.states.shape[1] == 45
+        assert ep.num_samples <= 400 and ep.states is not None and ep.states.shape[1] == 45
     assert masks["better"] == ["demo_0", "demo_1"] and masks["okay_operator_1"] == ["demo_2", "demo_3"]
     assert masks["okay_better"] == demos
     assert sorted(masks["train"] + masks["valid"]) == demos and len(masks["valid"]) == 1
@@ -94,6 +94,7 @@ def test_same_file_with_two_workers(sequential, tiny_recipe, tmp_path):
     d2, e2, m2, k2 = _content(out2)
     assert d1 == d2 and k1 == k2
     for a, b, ma, mb in zip(e1, e2, m1, m2):
+        assert a.states is not None and b.states is not None
         assert np.array_equal(a.actions, b.actions) and np.array_equal(a.states, b.states)
         assert ma["reset_seed"] == mb["reset_seed"] and ma["attempts"] == mb["attempts"]
 

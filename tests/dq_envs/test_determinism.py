@@ -9,6 +9,7 @@ import numpy as np
 import pytest
 
 import dq_envs  # noqa: F401
+from dq_envs.robosuite_env import RobosuiteEnv
 
 ROLLOUT = """
 import hashlib, sys, numpy as np, gymnasium as gym, dq_envs
@@ -85,15 +86,17 @@ def test_reset_to_reproduces_observations_exactly(square):
 
 def test_reset_to_with_model_xml():
     env = gym.make("DQ/Square-v0")  # its own env: loading XML replaces the model
+    u = env.unwrapped
+    assert isinstance(u, RobosuiteEnv)
     obs, info = env.reset(seed=4)
-    xml = env.unwrapped.get_model_xml()
+    xml = u.get_model_xml()
     env.reset(seed=40)
-    got, got_info = env.unwrapped.reset_to(info["state"], model_xml=xml)
+    got, got_info = u.reset_to(info["state"], model_xml=xml)
     assert np.array_equal(got_info["state"], info["state"])
     for k in obs:  # the model recompiled from XML text differs in the last printed digits
         np.testing.assert_allclose(got[k], obs[k], rtol=0, atol=1e-6, err_msg=k)
     with pytest.raises(ValueError, match="state shape"):
-        env.unwrapped.reset_to(np.zeros(3))
+        u.reset_to(np.zeros(3))
     env.close()
 
 
@@ -132,7 +135,8 @@ def test_replaying_actions_from_first_state_follows_the_trajectory(square):
 def test_async_vector_env_steps():
     envs = gym.make_vec("DQ/Lift-v0", num_envs=2, vectorization_mode="async")
     try:
-        obs, info = envs.reset(seed=[0, 1])
+        # VectorEnv.reset is annotated seed: int | None; the sync/async vector envs take one seed per env
+        obs, info = envs.reset(seed=[0, 1])  # pyright: ignore[reportArgumentType]
         assert obs["object"].shape == (2, 10)
         assert not np.array_equal(obs["object"][0], obs["object"][1])
         for _ in range(3):

@@ -13,6 +13,7 @@ from gymnasium.wrappers import FlattenObservation
 
 import dq_envs
 from dq_envs.config import DEFAULT_OBS_KEYS, POLICY_OBS_KEYS
+from dq_envs.robosuite_env import RobosuiteEnv
 
 OBJECT_DIMS = {"DQ/Square-v0": 14, "DQ/Lift-v0": 10, "DQ/Can-v0": 14}
 STATE_DIMS = {"DQ/Square-v0": 45, "DQ/Lift-v0": 32, "DQ/Can-v0": 71}
@@ -91,15 +92,15 @@ def test_horizon_truncates():
 def test_obs_keys_narrowing_and_bad_kwargs():
     env = gym.make("DQ/Square-v0", obs_keys=POLICY_OBS_KEYS)
     obs, _ = env.reset(seed=0)
-    assert list(env.unwrapped.obs_keys) == list(POLICY_OBS_KEYS) and set(obs) == set(POLICY_OBS_KEYS)
+    u = env.unwrapped
+    assert isinstance(u, RobosuiteEnv)
+    assert list(u.obs_keys) == list(POLICY_OBS_KEYS) and set(obs) == set(POLICY_OBS_KEYS)
     env.close()
     with pytest.raises(ValueError, match="nope"):
         gym.make("DQ/Square-v0", obs_keys=["nope"])
     with pytest.raises(ValueError, match="render_mode"):
         gym.make("DQ/Square-v0", render_mode="human")
     with pytest.raises(ValueError, match="unknown task"):
-        from dq_envs.robosuite_env import RobosuiteEnv
-
         RobosuiteEnv(task="Stack")
 
 
@@ -119,6 +120,7 @@ def test_terminate_on_success_kwarg():
         env = gym.make("DQ/Lift-v0", terminate_on_success=terminate)
         env.reset(seed=0)
         u = env.unwrapped
+        assert isinstance(u, RobosuiteEnv)
         state = u.get_state()
         qpos_addr = u.sim.model.get_joint_qpos_addr(u.robosuite_env.cube.joints[0])[0]
         state[1 + qpos_addr + 2] = 0.95  # [time, qpos..., qvel...]: cube z well above the table

@@ -7,12 +7,15 @@ import numpy as np
 
 import dq_envs  # noqa: F401
 from dq_envs.operators import EXPERT, SquareExpert
+from dq_envs.robosuite_env import RobosuiteEnv
 
 
 def test_square_stages_climb_during_an_expert_demo():
     env = gym.make("DQ/Square-v0")
     _, info = env.reset(seed=2)
-    expert = SquareExpert(env.unwrapped.robosuite_env, EXPERT, np.random.default_rng(0))
+    u = env.unwrapped
+    assert isinstance(u, RobosuiteEnv)
+    expert = SquareExpert(u.robosuite_env, EXPERT, np.random.default_rng(0))
     stages = [info["task_stage"]]
     while not expert.done and len(stages) < 400:
         stages.append(env.step(expert.act())[4]["task_stage"])

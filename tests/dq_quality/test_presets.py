@@ -59,7 +59,7 @@ def test_bad_thresholds_file_is_refused_before_any_work(recorded_set, tmp_path, 
 
 def test_calibrate_on_a_real_reference_set(recorded_set):
     ref = scan(recorded_set, load_preset("bc")).table
-    good = ref[ref["success"] == 1.0]
+    good = ref.loc[ref["success"] == 1.0]
     for name in ("bc", "diffusion"):
         t = calibrate(load_preset(name), good, name="recorded")
         q = good["rms_jerk"].quantile(0.99)

@@ -79,9 +79,9 @@ def test_correlations_per_architecture_and_group():
     assert c.loc[("x", "all", "tier_entropy"), "note"] == "constant values"
     from scipy.stats import pearsonr
 
-    ref = pearsonr([5, 1, 4, 2, 3], [0.1, 0.2, 0.3, 0.4, 0.5])
-    assert c.loc[("x", "all", "total_timesteps"), "r"] == pytest.approx(ref.statistic)
-    assert c.loc[("x", "all", "total_timesteps"), "p"] == pytest.approx(ref.pvalue)
+    r, p = pearsonr([5, 1, 4, 2, 3], [0.1, 0.2, 0.3, 0.4, 0.5])
+    assert c.loc[("x", "all", "total_timesteps"), "r"] == pytest.approx(r)
+    assert c.loc[("x", "all", "total_timesteps"), "p"] == pytest.approx(p)
 
 
 def test_condition_stats_composition_and_coverage(data):
@@ -97,6 +97,7 @@ def test_condition_stats_composition_and_coverage(data):
     assert better.tiers == {"better": 10} and better.tier_entropy == 0.0
     aug = analysis.condition_stats(views[("aug", 0)], cfg.coverage)
     assert aug.tiers == {"none": 8}
+    assert aug.d_pair is not None and full.d_pair is not None and aug.var is not None and full.var is not None
     assert aug.d_pair < 0.75 * full.d_pair and aug.var < 0.5 * full.var  # generated with half the spread
     dup = analysis.condition_stats(views[("full_x2", 0)], cfg.coverage)
     assert (dup.n_demos, dup.n_unique, dup.total_timesteps) == (60, 30, 2 * full.total_timesteps)

@@ -17,6 +17,12 @@ def _line_of(path, needle: str) -> int:
     return next(i for i, line in enumerate(path.read_text().splitlines(), 1) if needle in line)
 
 
+def _select(condition):
+    """The condition's selection, which it must have."""
+    assert condition.select is not None, condition
+    return condition.select
+
+
 def test_parses_every_kind_of_condition(data):
     cfg = load_config(write_study(data["dir"]))
     c = cfg.conditions
@@ -24,13 +30,13 @@ def test_parses_every_kind_of_condition(data):
     assert cfg.architectures["bc_rnn"].algorithm == "bc_rnn"
     assert cfg.architectures["bc_rnn"].config_path == data["dir"] / "bc_rnn_tiny.toml"
     assert c["full"].select is None and c["full"].group == "baseline"
-    assert (c["random_10"].select.method, c["random_10"].n, c["random_10"].group) == ("random", 10, "baseline")
-    assert c["better_only"].select.values == ("better",) and c["better_only"].group == "cut"
+    assert (_select(c["random_10"]).method, c["random_10"].n, c["random_10"].group) == ("random", 10, "baseline")
+    assert _select(c["better_only"]).values == ("better",) and c["better_only"].group == "cut"
     assert c["shortest_10"].group == "filter"
-    assert c["kcenter_10"].select.family == "sampler" and c["kcenter_10"].runs_on("bc_rnn")
+    assert _select(c["kcenter_10"]).family == "sampler" and c["kcenter_10"].runs_on("bc_rnn")
     assert not c["kcenter_10"].runs_on("diffusion")
     assert c["mh_plus_aug"].union == ("full", "aug")
-    assert (c["full_x2"].parent, c["full_x2"].select.method, c["full_x2"].group) == ("full", "duplicate", "control")
+    assert (c["full_x2"].parent, _select(c["full_x2"]).method, c["full_x2"].group) == ("full", "duplicate", "control")
     assert cfg.datasets["mh"].path == data["mh"]  # relative to the config's folder
     assert cfg.evaluation.episodes == 10 and cfg.coverage.n_samples == 200
 
@@ -86,7 +92,7 @@ def test_resolve_builds_views(data):
     assert size == {"full": 30, "random_10": 10, "better_only": 10, "shortest_10": 10, "kcenter_10": 10,
                     "aug": 8, "mh_plus_aug": 38, "full_x2": 60}
     short = views[("shortest_10", 0)].table()["length"]
-    assert short.max() <= views[("full", 0)].table()["length"].sort_values().iloc[9]
+    assert short.max() <= sorted(views[("full", 0)].table()["length"])[9]
     assert set(views[("better_only", 0)].table()["tier"]) == {"better"}
     dup = Counter(views[("full_x2", 0)].refs)
     assert len(dup) == 30 and set(dup.values()) == {2}

@@ -89,7 +89,7 @@ def test_study_end_to_end(square_mh, tmp_path):
     assert conds.loc["full", "n_demos"] == 12 and conds.loc["better_only", "tier_better"] == 4
     assert conds.loc["full", "d_pair"] > 0 and conds.loc["full", "var"] > 0
     curves = pd.read_csv(out / "curves.csv")
-    assert set(curves["epoch"]) == {1, 2} and curves["train_loss"].notna().all()
+    assert set(curves["epoch"]) == {1, 2} and bool(curves["train_loss"].notna().all())
     assert curves.groupby(["condition", "architecture"]).ngroups == 4
     assert (out / "index.html").read_text().count("data:image/png;base64,") >= 3
     # rerun: every cell is cached, nothing trains again

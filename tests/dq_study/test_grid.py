@@ -98,7 +98,7 @@ def test_failed_cells_recorded_and_grid_goes_on(data):
     study = prepare(write_study(data["dir"], SMALL), data["dir"] / "out", bad)
     recs = {r.spec.name: r for r in study.grid.run(bad)}
     assert len(recs) == 10
-    failed = {n: r.result.reason for n, r in recs.items() if r.result.status == "failed"}
+    failed = {n: r.result.reason or "" for n, r in recs.items() if r.result.status == "failed"}
     assert set(failed) == {n for n in recs if n.startswith(("shortest_10", "random_10"))}
     assert "simulated policy error" in failed["shortest_10@sel0/bc_rnn/seed0"]
     assert "success rate nan" in failed["random_10@sel0/diffusion/seed1"]

@@ -8,6 +8,8 @@ import pytest
 
 from dq_wrappers import ActionNoise
 
+from .conftest import EchoEnv
+
 
 def test_noise_only_on_chosen_dims_and_clipped(echo_env):
     env = ActionNoise(echo_env(), sigma=0.5)
@@ -37,9 +39,11 @@ def test_seeded_from_reset_and_independent_of_env_stream(echo_env):
     def draw(seed):
         env = ActionNoise(echo_env(), sigma=0.1)
         env.reset(seed=seed)
-        env_draw = env.unwrapped.env_rng_draw
+        u = env.unwrapped
+        assert isinstance(u, EchoEnv)
+        env_draw = u.env_rng_draw
         noise = np.array([env.step(np.zeros(7))[4]["action_noise"] for _ in range(5)])
-        return noise, env_draw, env.unwrapped.np_random.random()  # the env's stream after the steps
+        return noise, env_draw, u.np_random.random()  # the env's stream after the steps
 
     a, env_a, after_a = draw(1)
     b, _, _ = draw(1)
@@ -73,6 +77,7 @@ def test_settings_travel_into_env_spec():
 
     env = ActionNoise(gym.make("DQ/Lift-v0"), sigma=0.08)
     spec = env.spec
+    assert spec is not None
     assert spec.additional_wrappers[-1].name == "ActionNoise"
     assert spec.additional_wrappers[-1].kwargs == {"sigma": 0.08, "dims": None}
     assert "ActionNoise" in spec.to_json()

@@ -11,6 +11,7 @@ import pytest
 import dq_envs  # noqa: F401
 from dq_datasets.hdf5 import RobomimicReader, RobomimicWriter
 from dq_envs.replay import env_from_args, replay_episode
+from dq_envs.robosuite_env import RobosuiteEnv
 from dq_wrappers import ActionNoise, RecordEpisodes, SuccessOnly
 
 STEPS = 30
@@ -35,9 +36,12 @@ def recorded(tmp_path_factory):
 def test_file_holds_labels_executed_actions_and_metadata(recorded):
     with RobomimicReader(recorded) as r:
         assert r.demos() == ["demo_0", "demo_1"] and r.total == 2 * STEPS
+        assert r.env_args is not None
         assert r.env_args["env_name"] == "NutAssemblySquare" and r.env_args["type"] == 1
         ep = r.episode("demo_1")
         assert ep.actions.shape == (STEPS, 7) and ep.actions.dtype == np.float64
+        assert ep.executed_actions is not None and ep.states is not None and ep.next_obs is not None
+        assert ep.model_file is not None
         assert ep.executed_actions.shape == (STEPS, 7)
         diff = ep.executed_actions - ep.actions
         assert np.all(diff[:, 6] == 0) and np.abs(diff[:, :6]).max() > 0.05
@@ -54,18 +58,23 @@ def test_file_holds_labels_executed_actions_and_metadata(recorded):
 
 def test_state_replay_reproduces_obs_and_action_replay_follows(recorded):
     with RobomimicReader(recorded) as r:
+        assert r.env_args is not None
         env = env_from_args(r.env_args, obs_keys=r.obs_keys("demo_0"))
         try:
             for demo in r.demos():
                 ep = r.episode(demo)
+                assert ep.states is not None
                 exact = replay_episode(env, ep.states, ep.obs, actions=ep.executed_actions)
                 assert exact.steps_checked == STEPS
                 assert exact.max_obs_error == 0.0, exact.obs_error
-                assert exact.action_replay_state_error < 1e-4, exact.action_replay_state_error
+                exact_err = exact.action_replay_state_error
+                assert exact_err is not None and exact_err < 1e-4, exact_err
                 # the labels are not what ran: replaying them drifts away
                 drift = replay_episode(env, ep.states, {}, actions=ep.actions, every=STEPS)
-                assert drift.action_replay_state_error > 10 * exact.action_replay_state_error
+                assert drift.action_replay_state_error is not None
+                assert drift.action_replay_state_error > 10 * exact_err
             # last: loading the XML replaces the model (recompiled from text, last digits differ)
+            assert ep.states is not None
             with_xml = replay_episode(env, ep.states, ep.obs, model_xml=ep.model_file, every=5)
             assert 0 < with_xml.max_obs_error < 1e-6
         finally:
@@ -84,6 +93,7 @@ def test_success_only_with_real_writer(tmp_path):
             rec.reset(seed=seed)
             if lift:
                 u = base.unwrapped
+                assert isinstance(u, RobosuiteEnv)
                 s = u.get_state()
                 s[1 + u.sim.model.get_joint_qpos_addr(u.robosuite_env.cube.joints[0])[0] + 2] = 0.95
                 u.reset_to(s)

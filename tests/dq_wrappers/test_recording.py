@@ -22,6 +22,7 @@ def test_noise_inside_stores_clean_label_env_sees_noisy(echo_env):
     rec.end_episode()
     ep = rec.episodes[0]
     assert np.array_equal(ep.actions, np.tile(clean, (6, 1)))  # the label is clean
+    assert ep.next_obs is not None and ep.executed_actions is not None
     seen = ep.next_obs["executed"]  # what the env executed, echoed back
     assert np.array_equal(ep.executed_actions, seen)
     assert not np.allclose(seen[:, :6], clean[:6])
@@ -35,6 +36,7 @@ def test_noise_outside_would_store_the_noisy_action(echo_env):
     for _ in range(4):
         env.step(clean)
     rec = env.env
+    assert isinstance(rec, RecordEpisodes)
     rec.end_episode()
     assert not np.allclose(rec.episodes[0].actions[:, :6], 0.0)
     assert rec.episodes[0].executed_actions is None
@@ -46,6 +48,8 @@ def test_record_contents_and_alignment(echo_env):
     rec.end_episode()
     ep = rec.episodes[0]
     assert ep.num_samples == 5
+    assert ep.next_obs is not None and ep.states is not None and ep.successes is not None
+    assert ep.task_stages is not None and rec.env_args is not None
     assert np.array_equal(ep.obs["t"][:, 0], np.arange(5)) and np.array_equal(ep.next_obs["t"][:, 0], np.arange(1, 6))
     assert np.array_equal(ep.states[:, 0], np.arange(5))  # states[t] belongs to obs[t]
     assert ep.successes.tolist() == [False, False, True, True, True]
@@ -82,8 +86,8 @@ def test_success_only_counts(echo_env):
     kept = []
 
     class ListSink:
-        def add_episode(self, ep):
-            kept.append(ep)
+        def add_episode(self, episode):
+            kept.append(episode)
             return f"demo_{len(kept) - 1}"
 
         def close(self):
