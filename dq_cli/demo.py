@@ -42,11 +42,8 @@ def demo(
     console.print(f"filter key 'shortest_{n}' written to {out}: tiers {tiers} "
                   f"(robomimic: config.train.hdf5_filter_key = 'shortest_{n}')")
     console.rule("4. export")
-    try:
-        from dq_datasets.lerobot import export_lerobot
-    except ImportError:
-        console.print("LeRobot exporter not available in this version")
-        return
+    from dq_datasets.lerobot import export_lerobot
+
     target = out.with_name(out.stem + "_lerobot")
     export_lerobot(out, target, overwrite=True)
     console.print(f"LeRobot v3.0 dataset: {target}")

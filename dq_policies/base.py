@@ -98,10 +98,6 @@ class PolicyModel(nn.Module):
     def actor(self) -> Actor:
         raise NotImplementedError
 
-    def inference_module(self) -> PolicyModel:
-        """The weights used at rollout and saved in a policy checkpoint (diffusion: the EMA copy)."""
-        return self
-
 
 def mlp(sizes: tuple[int, ...] | list[int], in_dim: int, act: type[nn.Module] = nn.ReLU) -> tuple[nn.Sequential, int]:
     """``Linear -> act`` layers of the given widths; returns the stack and its output width."""

@@ -169,8 +169,6 @@ def load_policy(spec: str, *, device: str = "cpu") -> Policy:
         return SB3Policy.load(path, algo=algo, device=device)
     if not Path(spec).is_file():
         raise _unknown(spec)
-    try:
-        from dq_policies.checkpoint import load_checkpoint_policy  # pyright: ignore[reportMissingImports]
-    except ImportError as exc:
-        raise PolicyError(f"{spec}: DQ checkpoints need dq_policies.checkpoint, which is not available ({exc})") from exc
+    from dq_policies.checkpoint import load_checkpoint_policy
+
     return load_checkpoint_policy(spec, device=device)

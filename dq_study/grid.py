@@ -105,12 +105,8 @@ def _connect_ray(ray: Any, address: str, workers: int) -> None:
         ray.init(num_cpus=max(workers, 1), include_dashboard=False, log_to_driver=False)
         return
     _check_reachable(address)
-    try:
-        from dq_rollouts.ray_backend import connect
-    except ImportError:
-        raise GridError("--ray ADDRESS connects through the rollout engine's Ray backend "
-                        "(dq_rollouts.ray_backend.connect), which this installation does not have yet; "
-                        "use --ray local or --workers N") from None
+    from dq_rollouts.ray_backend import connect
+
     try:
         connect(address)
     except DQError as exc:
@@ -236,10 +232,8 @@ class Grid:
 
     def _run_ray(self, runner: CellRunner, todo: list[CellTask], address: str, workers: int,
                  progress: Callable[[CellRecord], None] | None) -> list[CellRecord]:
-        try:
-            import ray
-        except ImportError:
-            raise GridError("--ray needs the ray package (pip install 'ray[default]==2.61.0')") from None
+        import ray
+
         started_here = not ray.is_initialized()
         if started_here:
             _connect_ray(ray, address, workers)
