@@ -34,7 +34,7 @@ def test_help_lists_commands():
 def test_info(mh):
     out = runner.invoke(app, ["info", str(mh)])
     assert out.exit_code == 0, out.output
-    assert "24 demos" in out.output and "NutAssemblySquare" in out.output and "better" in out.output
+    assert "24 demos" in " ".join(out.output.split()) and "NutAssemblySquare" in out.output and "better" in out.output
 
 
 def test_metrics_json(mh):
@@ -80,7 +80,8 @@ def test_one_bad_demo_is_reported_and_the_rest_processed(mh):
         g["robot0_eef_pos"] = short
     info = runner.invoke(app, ["info", str(mh), "--no-metrics"])
     assert info.exit_code == 0, info.output
-    assert "23 demos" in info.stdout and "demo_3" in info.stderr and "skipped" in info.stderr
+    # rich wraps at the terminal width, so a long tmp path can break "23 demos" over two lines
+    assert "23 demos" in " ".join(info.stdout.split()) and "demo_3" in info.stderr and "skipped" in info.stderr
     res = runner.invoke(app, ["metrics", str(mh), "--json"])
     assert res.exit_code == 0, res.output
     data = json.loads(res.stdout)
