@@ -1,7 +1,7 @@
 """Export a robomimic HDF5 file (or a selection of its demos) as a LeRobot v3.0 dataset.
 
 Written directly with pyarrow (no LeRobot needed, no per-frame loop): each demo is read once
-(low-level h5py, contiguous datasets by file offset), turned into whole-episode columns, and
+(:class:`~dq_datasets.hdf5.bulk.DemoReads`: low-level, contiguous datasets by file offset), turned into whole-episode columns, and
 buffered into row groups of the current ``data/chunk-XXX/file-YYY.parquet``; a new file starts
 when the next episode would pass ``data_files_size_in_mb`` (uncompressed Arrow size, so files
 on disk stay below it), a new chunk folder after ``chunks_size`` files. Per-episode stats come
@@ -30,21 +30,19 @@ Example (a real file round trip lives in the tests):
 from __future__ import annotations
 
 import json
-import os
 import time
 from collections.abc import Sequence
 from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Any, Literal
 
-import h5py
 import numpy as np
 import pyarrow as pa
 import pyarrow.parquet as pq
 
 from dq_datasets.hdf5 import RobomimicReader
-from dq_datasets.hdf5.watchdog import probe_attributes
-from dq_datasets.hdf5.layout import decode_attrs, guard_h5, int_attr, is_finite, open_h5, text_value
+from dq_datasets.hdf5.bulk import DemoReads
+from dq_datasets.hdf5.layout import decode_attrs, guard_h5, int_attr, is_finite, text_value
 from dq_datasets.lerobot import sidecar as sc
 from dq_datasets.lerobot.atomic import atomic_path
 from dq_datasets.lerobot.layout import CODEBASE_VERSION, DATA_PATH, DEFAULT_CHUNKS_SIZE, DEFAULT_DATA_FILE_MB, DEFAULT_VIDEO_FILE_MB, INFO_PATH, STATS_PATH, column
@@ -53,8 +51,7 @@ from dq_datasets.lerobot.stats import (
     aggregate_stats, episodes_stats_matrix, image_stats, merged_stats_matrix, split_stats, stack_columns, stats_to_json,
 )
 from dq_datasets.lerobot.write import DataFiles, list_column, png_column, write_episodes, write_tasks
-from dq_datasets.schema import MalformedDatasetError
-from dq_datasets.schema import DemoNotFoundError, InvalidArgument
+from dq_datasets.schema import DemoNotFoundError, InvalidArgument, MalformedDatasetError, MissingFieldError
 
 __all__ = ["export_lerobot", "ExportOptions", "ExportResult", "DEFAULT_STATE_KEYS"]
 
@@ -86,77 +83,6 @@ class ExportResult:
         return self.frames / self.seconds if self.seconds > 0 else float("inf")
 
 
-class _H5Reads:
-    """Read whole datasets with h5py's low-level API: about 3x less overhead per dataset than ``ds[()]``.
-
-    The dtype of each (group, name) is looked up once; later reads compare the HDF5 type (cheap)
-    and fall back to a full lookup when it differs. Contiguous datasets (DQ's, robomimic's) are
-    read with ``os.preadv`` at their file offset (no HDF5 read call, GIL released); chunked or
-    compressed ones, or files with a user block, through HDF5.
-    """
-
-    def __init__(self, h5: h5py.File) -> None:
-        self._types: dict[str, tuple[h5py.h5t.TypeID, np.dtype, bytes]] = {}
-        self._attr_types: dict[str, tuple[Any, ...]] = {}
-        self._fd = os.open(h5.filename, os.O_RDONLY) if h5.driver == "sec2" and h5.userblock_size == 0 else None
-
-    def close(self) -> None:
-        fd, self._fd = self._fd, None
-        if fd is not None:
-            os.close(fd)
-
-    def __call__(self, gid: h5py.h5g.GroupID, name: str, where: str = "") -> np.ndarray:
-        key = where + name
-        known = self._types.get(key)
-        try:
-            ds = h5py.h5d.open(gid, known[2] if known is not None else name.encode())
-        except KeyError as exc:
-            raise KeyError(key) from exc
-        if known is not None and ds.get_type() == known[0]:
-            dtype = known[1]
-        else:
-            dtype = ds.dtype
-            if known is None:
-                self._types[key] = (ds.get_type(), dtype, name.encode())
-        out = np.empty(ds.get_space().shape, dtype=dtype)
-        fd = self._fd
-        if fd is not None and out.size and dtype.kind in "biuf":
-            offset = ds.get_offset()
-            if offset is not None and os.preadv(fd, [out.data], offset) == out.nbytes:
-                return out  # contiguous: the raw bytes at that offset
-        if out.size:
-            ds.read(h5py.h5s.ALL, h5py.h5s.ALL, out)
-        return out
-
-    def attrs(self, gid: h5py.h5g.GroupID, skip: frozenset[str]) -> dict[str, Any]:
-        """Every attribute of a group but ``skip``, as h5py's ``attrs[name]`` returns it.
-
-        Types are cached by name like datasets (h5py converts each attribute's type anew, about
-        a third of the cost); anything unusual (empty, array-typed) goes through h5py.
-        """
-        out: dict[str, Any] = {}
-        for i in range(h5py.h5a.get_num_attrs(gid)):
-            aid = h5py.h5a.open(gid, index=i)
-            name = aid.name.decode("utf-8", "surrogateescape")
-            if name in skip:
-                continue
-            tid, known = aid.get_type(), self._attr_types.get(name)
-            if known is None or not tid == known[0]:
-                dtype = aid.dtype
-                if aid.shape is None or dtype.subdtype is not None:
-                    out[name] = h5py.AttributeManager(h5py.Group(gid))[name]
-                    continue
-                known = (tid, dtype, h5py.h5t.py_create(dtype), h5py.h5t.check_string_dtype(dtype))
-                self._attr_types[name] = known
-            _, dtype, htype, string = known
-            arr = np.empty(aid.shape, dtype=dtype)
-            aid.read(arr, mtype=htype)
-            if string is not None and string.length is None:  # variable-length: bytes -> str, as h5py does
-                arr = np.array([bytes(b).decode("utf-8", "surrogateescape") for b in arr.flat], dtype=dtype).reshape(arr.shape)
-            out[name] = arr[()] if arr.ndim == 0 else arr
-        return out
-
-
 _STATS_BATCH = 64  # episodes per stats batch (bounds the stacked copy; stats come out the same)
 
 
@@ -177,12 +103,12 @@ def _same_bytes(a: np.ndarray, b: np.ndarray) -> bool:
 
 
 class _Exporter:
-    """One export run: reads each demo once (h5py), buffers its columns, collects stats and sidecar entries."""
+    """One export run: reads each demo once (:class:`DemoReads`), buffers its columns, collects stats and sidecar entries."""
 
-    def __init__(self, reader: RobomimicReader, h5: h5py.File, plan: Plan, root: Path, limit_mb: float, chunks_size: int):
-        self.r, self.data, self.p, self.root = reader, h5["data"], plan, root
+    def __init__(self, reader: RobomimicReader, reads: DemoReads, plan: Plan, root: Path, limit_mb: float, chunks_size: int):
+        self.r, self.p, self.root = reader, plan, root
         self.fdt = np.dtype(plan.float_dtype)
-        self._h5 = _H5Reads(h5)
+        self._reads = reads
         self.files = DataFiles(root, plan.features, plan.steps, limit_mb, chunks_size)
         self.image_of = {f: k for k, f in plan.image_keys.items()}
         self.frames = 0
@@ -199,21 +125,22 @@ class _Exporter:
     def _read(self, demo: str) -> tuple[int, dict[str, np.ndarray], dict[str, np.ndarray], dict[str, np.ndarray]]:
         """``(n, obs, next_obs, fields)`` of ``demo``, checked against the plan (lengths, dtypes, shapes)."""
         p, path = self.p, str(self.r.path)
-        rd = self._h5
-        gid = h5py.h5g.open(self.data.id, demo.encode())
+        members = self._reads.members(demo)
+        base = ("actions", "rewards", "dones")
+        names = [*base, *(f for f in p.steps if not f.startswith("obs/") and f not in base and f in members.names)]
+        obs_names = [f"obs/{k}" for k in p.obs_dtypes]
+        next_names = [f"next_obs/{k}" for k in p.obs_dtypes] if "next_obs" in members.names and members.next_obs else []
+        if "obs" not in members.names:
+            raise MalformedDatasetError(path, f"has no obs group: its obs keys differ from the first demo's {sorted(p.obs_dtypes)}",
+                                        demo, "obs")
         try:
-            fields = {f: rd(gid, f) for f in ("actions", "rewards", "dones")}
-            fields.update({f: rd(gid, f) for f in p.steps if not f.startswith("obs/") and f not in fields and gid.__contains__(f.encode())})
-            obs_id = h5py.h5g.open(gid, b"obs")
-            obs = {k: rd(obs_id, k, "obs/") for k in p.obs_dtypes}
-            nxt = {}
-            if gid.__contains__(b"next_obs"):
-                nxt_id = h5py.h5g.open(gid, b"next_obs")
-                if nxt_id.get_num_objs():
-                    nxt = {k: rd(nxt_id, k, "next_obs/") for k in p.obs_dtypes}
-        except KeyError as exc:
-            raise MalformedDatasetError(path, f"has no {exc.args[0]}: its obs keys differ from the first demo's {sorted(p.obs_dtypes)}",
-                                        demo, str(exc.args[0])) from None
+            arrays = self._reads.arrays(demo, [*names, *obs_names, *next_names])
+        except MissingFieldError as exc:
+            raise MalformedDatasetError(path, f"has no {exc.field}: its obs keys differ from the first demo's {sorted(p.obs_dtypes)}",
+                                        demo, exc.field) from None
+        fields = {f: arrays[f] for f in names}
+        obs = {k: arrays["obs/" + k] for k in p.obs_dtypes}
+        nxt = {k: arrays["next_obs/" + k] for k in p.obs_dtypes} if next_names else {}
         n = int(fields["actions"].shape[0])
         problems = [f"{name}: {a.shape[0]} steps, actions has {n}" for name, a in [*fields.items(), *obs.items(), *nxt.items()] if a.shape[0] != n]
         problems += [f"obs/{k}: {v.dtype}{list(v.shape[1:])} differs from the first demo's {p.obs_dtypes[k]}{p.obs_shapes[k]}"
@@ -236,7 +163,7 @@ class _Exporter:
     def read(self, ep: int, demo: str) -> tuple[Any, ...]:
         """Everything of ``demo`` from the HDF5 file."""
         n, obs, nxt, fields = self._read(demo)
-        attrs = self._h5.attrs(h5py.h5g.open(self.data.id, demo.encode()), _UNUSED_ATTRS)
+        attrs = self._reads.attrs(demo, _UNUSED_ATTRS)
         seed, mf = attrs.get("seed"), attrs.get("model_file")
         if seed is not None:
             seed = int_attr(seed, str(self.r.path), demo, "@seed")
@@ -292,7 +219,7 @@ class _Exporter:
             self._stats.append(_batch_stats(batch))
 
     def run(self, demos: Sequence[str]) -> None:
-        """Export ``demos`` in order. (Threads measured slower: the reads hold the GIL in short h5py calls.)"""
+        """Export ``demos`` in order. (Threads measured slower: the reads hold the GIL in short HDF5 calls.)"""
         for ep, demo in enumerate(demos):
             self.process(*self.read(ep, demo))
 
@@ -393,11 +320,11 @@ def _select(reader: RobomimicReader, demos: Sequence[str] | None, mask: str | No
     return selected
 
 
-def _raw_data_attrs(h5: h5py.File) -> tuple[str | None, dict[str, Any]]:
-    attrs = h5["data"].attrs
+def _raw_data_attrs(reads: DemoReads) -> tuple[str | None, dict[str, Any]]:
+    attrs = reads.data_attrs()
     env = attrs.get("env_args")
     env_raw = env.decode("utf-8") if isinstance(env, bytes) else (None if env is None else str(env))
-    return env_raw, {k: sc.encode_attr(attrs[k]) for k in attrs.keys() if k not in ("total", "env_args")}
+    return env_raw, {k: sc.encode_attr(v) for k, v in attrs.items() if k not in ("total", "env_args")}
 
 
 @dataclass(frozen=True)
@@ -464,25 +391,21 @@ def export_lerobot(
 
 def _export(source_path: str | Path, out: Path, demos: Sequence[str] | None, mask: str | None, t0: float, overwrite: bool,
             data_files_size_in_mb: float, chunks_size: int, plan_options: dict[str, Any]) -> ExportResult:
-    with RobomimicReader(source_path) as reader, open_h5(reader.path, "r") as h5:
+    with RobomimicReader(source_path) as reader:
         selected = _select(reader, demos, mask)
-        probe_attributes(reader.path, selected)  # the export reads every attribute: bound it first
-        for demo in selected:  # structure, external links/storage, declared sizes: before any raw read
-            reader.check(demo)
-        plan = make_plan(reader, h5, selected, **plan_options)
-        position = {d: i for i, d in enumerate(selected)}
-        masks = {k: [position[d] for d in reader.mask(k) if d in position] for k in reader.filter_keys()}
-        env_raw, data_attrs = _raw_data_attrs(h5)
-        with atomic_path(out, is_dir=True, overwrite=overwrite) as tmp:
-            (tmp / "meta").mkdir()
-            job = _Exporter(reader, h5, plan, tmp, data_files_size_in_mb, chunks_size)
-            try:
-                job.run(selected)
-                job.finish(masks, env_raw, data_attrs)
-            except BaseException:
-                job.files.abort()
-                raise
-            finally:
-                job._h5.close()
+        with DemoReads(reader, selected) as reads:  # probes attributes and checks every demo before any read
+            plan = make_plan(reader, reads, selected, **plan_options)
+            position = {d: i for i, d in enumerate(selected)}
+            masks = {k: [position[d] for d in reader.mask(k) if d in position] for k in reader.filter_keys()}
+            env_raw, data_attrs = _raw_data_attrs(reads)
+            with atomic_path(out, is_dir=True, overwrite=overwrite) as tmp:
+                (tmp / "meta").mkdir()
+                job = _Exporter(reader, reads, plan, tmp, data_files_size_in_mb, chunks_size)
+                try:
+                    job.run(selected)
+                    job.finish(masks, env_raw, data_attrs)
+                except BaseException:
+                    job.files.abort()
+                    raise
     return ExportResult(out, len(selected), job.frames, job.files.count, list(plan.features), list(plan.steps),
                         plan.notes, time.perf_counter() - t0)

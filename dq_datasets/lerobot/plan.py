@@ -11,10 +11,10 @@ from collections.abc import Sequence
 from dataclasses import dataclass, field
 from typing import Any, Literal
 
-import h5py
 import numpy as np
 
 from dq_datasets.hdf5 import RobomimicReader
+from dq_datasets.hdf5.bulk import DemoReads
 from dq_datasets.lerobot.layout import ACTION_NAMES_7, DEFAULT_FEATURES, element_names
 from dq_datasets.schema import MalformedDatasetError, MissingFieldError
 from dq_errors import InvalidArgument
@@ -105,7 +105,7 @@ def _vec(dtype: str, width: int, names: list[str] | None) -> dict[str, Any]:
 
 def make_plan(
     reader: RobomimicReader,
-    h5: h5py.File,
+    reads: DemoReads,
     demos: Sequence[str],
     *,
     state_keys: Sequence[str],
@@ -116,7 +116,7 @@ def make_plan(
     images: bool,
     robot_type: str | None,
 ) -> Plan:
-    """Decide features and sidecar columns for exporting ``demos`` of ``reader`` (``h5``: the same file, raw).
+    """Decide features and sidecar columns for exporting ``demos`` of ``reader`` (``reads``: bulk reads of them).
 
     Every demo must have the same obs keys with the same per-step shapes and dtypes, and the
     ``state_keys`` must be float observations; otherwise :class:`MalformedDatasetError` /
@@ -134,17 +134,15 @@ def make_plan(
     act = reader.dataset(first, "actions")
     present: set[str] = set()
     has_next = False
-    data_id = h5["data"].id
-    # Cheap per-demo checks (low-level h5py, counts only): the export opens every expected key of
+    # Cheap per-demo checks (link tables, counts only): the export opens every expected key of
     # each demo as it reads it, so the same count means the same keys.
     for demo in demos:
-        gid = h5py.h5g.open(data_id, demo.encode())
+        members = reads.members(demo)
         for f in ("actions", "rewards", "dones"):
-            if f.encode() not in gid:
+            if f not in members.names:
                 why = "every demo needs actions" if f == "actions" else "LeRobot's next.reward/next.done need it (robosuite collection files lack it)"
                 raise MissingFieldError(path, demo, f, why)
-        n_obs = h5py.h5g.open(gid, b"obs").get_num_objs() if b"obs" in gid else 0
-        n_next = h5py.h5g.open(gid, b"next_obs").get_num_objs() if b"next_obs" in gid else 0
+        n_obs, n_next = members.obs, members.next_obs
         if n_obs != len(keys) or n_next not in (0, len(keys)):
             other = reader.obs_keys(demo)
             nxt = reader.obs_keys(demo, "next_obs")
@@ -152,7 +150,7 @@ def make_plan(
             raise MalformedDatasetError(path, f"{group} keys {found} differ from {first}'s obs keys {keys}; export demos with the same keys",
                                         demo, group)
         has_next = has_next or n_next > 0
-        present |= {f for f in OPTIONAL_STEPS if f.encode() in gid}
+        present |= {f for f in OPTIONAL_STEPS if f in members.names}
     fdt = np.dtype(precision)
     state_keys = list(state_keys)
     slices: dict[str, tuple[int, int]] = {}

@@ -1,0 +1,201 @@
+"""Whole-demo reads for bulk consumers (the LeRobot export): :class:`DemoReads`.
+
+``RobomimicReader.array`` costs about 30 us per dataset (h5py's high-level objects, a
+structure check, a guard); an export reads ten or more datasets per demo for hundreds of demos.
+:class:`DemoReads` reads the same arrays through h5py's low-level API with each (field) dtype
+looked up once, contiguous datasets straight from their file offset (``os.preadv``, the GIL
+released), about 3x less overhead per dataset than ``ds[()]``.
+
+It is safe on the files the reader accepts because construction does, for the whole selection,
+what the reader does lazily: every demo's attributes are read first in a watchdog child
+(:func:`~dq_datasets.hdf5.watchdog.probe_attributes`: corrupt attribute storage can make
+libhdf5 spin), and every demo is checked (:meth:`RobomimicReader.check`: per-step lengths,
+declared sizes under ``max_array_bytes``, no external links / external storage / virtual
+datasets unless the reader allows them). Reads are limited to the selection and to the
+per-step datasets that check covered.
+
+>>> import tempfile, os
+>>> from dq_datasets.hdf5 import RobomimicReader
+>>> from dq_datasets.lerobot.testing import synth_square
+>>> with tempfile.TemporaryDirectory() as d:
+...     _ = synth_square(os.path.join(d, "s.hdf5"), demos=2, steps=5)
+...     with RobomimicReader(os.path.join(d, "s.hdf5")) as r, DemoReads(r, r.demos()) as reads:
+...         m = reads.members("demo_1")
+...         a = reads.arrays("demo_1", ["actions", "obs/object"])
+>>> "states" in m.names, m.obs, {k: v.shape for k, v in a.items()}
+(True, 10, {'actions': (5, 7), 'obs/object': (5, 14)})
+"""
+
+from __future__ import annotations
+
+import os
+from collections.abc import Iterable, Sequence
+from dataclasses import dataclass
+from typing import Any
+
+import h5py
+import numpy as np
+
+from dq_datasets.hdf5.layout import ClosingContext, guard_h5
+from dq_datasets.hdf5.reader import RobomimicReader
+from dq_datasets.hdf5.watchdog import probe_attributes, probe_data_attributes
+from dq_datasets.schema import DemoNotFoundError, MalformedDatasetError, MissingFieldError
+
+__all__ = ["DemoMembers", "DemoReads"]
+
+
+@dataclass(frozen=True)
+class DemoMembers:
+    """What a demo group holds, from its link table only (nothing read).
+
+    ``names``: the entries directly in the group that resolve (``actions``, ``obs``, ``states``, ...);
+    ``obs`` / ``next_obs``: how many entries those subgroups hold (0 when absent).
+    """
+
+    names: frozenset[str]
+    obs: int
+    next_obs: int
+
+
+class DemoReads(ClosingContext):
+    """Fast whole-array reads of the demos ``demos`` of ``reader`` (see the module docstring).
+
+    Use as a context manager or ``close()`` it (it holds a file descriptor); the reader must
+    stay open meanwhile. Every error names the file and the demo: a corrupt file raises
+    :class:`MalformedDatasetError`, a missing dataset :class:`MissingFieldError`, a demo outside
+    the selection :class:`DemoNotFoundError`.
+    """
+
+    def __init__(self, reader: RobomimicReader, demos: Sequence[str]) -> None:
+        self._fd: int | None = None
+        self.reader = reader
+        self.path = str(reader.path)
+        selected = list(demos)
+        probe_attributes(reader.path, selected)  # bulk attribute reads: bounded in a child first
+        for demo in selected:  # structure, sizes, external links/storage: before any raw read
+            reader.check(demo)
+        self._selected = frozenset(selected)
+        f = reader._f
+        with guard_h5(self.path, field="data"):
+            self._data = f["data"].id
+            if f.driver == "sec2" and f.userblock_size == 0:
+                self._fd = os.open(f.filename, os.O_RDONLY)
+        self._types: dict[str, tuple[h5py.h5t.TypeID, np.dtype, bytes]] = {}
+        self._attr_types: dict[str, tuple[Any, ...]] = {}
+        self._last: tuple[str, h5py.h5g.GroupID] | None = None
+
+    def close(self) -> None:
+        """Release the file descriptor; safe to call more than once."""
+        fd, self._fd = getattr(self, "_fd", None), None
+        if fd is not None:
+            os.close(fd)
+
+    def _gid(self, demo: str) -> h5py.h5g.GroupID:
+        if demo not in self._selected:
+            raise DemoNotFoundError(f"{self.path}: demo {demo!r} is not among the {len(self._selected)} selected for reading")
+        last = self._last
+        if last is not None and last[0] == demo:
+            return last[1]
+        gid = h5py.h5g.open(self._data, demo.encode())
+        self._last = (demo, gid)
+        return gid
+
+    def members(self, demo: str) -> DemoMembers:
+        """The entries of ``demo`` and the sizes of its ``obs``/``next_obs`` groups (link table only)."""
+        with guard_h5(self.path, demo):
+            gid = self._gid(demo)
+            listed = [gid.get_objname_by_idx(i) for i in range(gid.get_num_objs())]
+            # Entries that resolve (a dangling soft link is listed but does not), as ``name in group``.
+            names = frozenset(n.decode("utf-8", "surrogateescape") for n in listed if gid.__contains__(n))
+            counts = [h5py.h5g.open(gid, sub.encode()).get_num_objs() if sub in names else 0 for sub in ("obs", "next_obs")]
+        return DemoMembers(names, int(counts[0]), int(counts[1]))
+
+    def arrays(self, demo: str, fields: Iterable[str]) -> dict[str, np.ndarray]:
+        """Read the datasets ``fields`` of ``demo`` whole (``actions``, ``obs/<key>``, ...), as
+        ``RobomimicReader.array`` returns them (same dtype, shape and bytes)."""
+        out: dict[str, np.ndarray] = {}
+        with guard_h5(self.path, demo):
+            gid = self._gid(demo)
+            groups: dict[str, h5py.h5g.GroupID] = {}
+            for field in fields:
+                sub, _, name = field.rpartition("/")
+                parent = gid
+                if sub:
+                    if sub not in groups:
+                        groups[sub] = self._open_group(gid, sub, demo)
+                    parent = groups[sub]
+                out[field] = self._read(parent, field, name, demo)
+        return out
+
+    def _open_group(self, gid: h5py.h5g.GroupID, sub: str, demo: str) -> h5py.h5g.GroupID:
+        if sub not in ("obs", "next_obs"):  # the check covered only these subgroups
+            raise MalformedDatasetError(self.path, "bulk reads cover actions, the per-step fields, obs/ and next_obs/", demo, sub)
+        try:
+            return h5py.h5g.open(gid, sub.encode())
+        except KeyError:
+            raise MissingFieldError(self.path, demo, sub, "not in this demo") from None
+
+    def _read(self, gid: h5py.h5g.GroupID, key: str, name: str, demo: str) -> np.ndarray:
+        known = self._types.get(key)
+        try:
+            ds = h5py.h5d.open(gid, known[2] if known is not None else name.encode())
+        except KeyError:
+            raise MissingFieldError(self.path, demo, key, "not in this demo") from None
+        if known is not None and ds.get_type() == known[0]:
+            dtype = known[1]
+        else:
+            dtype = ds.dtype
+            if known is None:
+                self._types[key] = (ds.get_type(), dtype, name.encode())
+        shape = ds.get_space().shape
+        nbytes = float(np.prod(shape, dtype=np.float64)) * dtype.itemsize
+        if nbytes > self.reader.max_array_bytes:  # the check bounds the fields it knows; this bounds every read
+            raise MalformedDatasetError(self.path, f"declares {shape} {dtype}, over the {self.reader.max_array_bytes}-byte limit",
+                                        demo, key)
+        out = np.empty(shape, dtype=dtype)
+        fd = self._fd
+        if fd is not None and out.size and dtype.kind in "biuf":
+            offset = ds.get_offset()
+            if offset is not None and os.preadv(fd, [out.data], offset) == out.nbytes:
+                return out  # contiguous: the raw bytes at that offset
+        if out.size:
+            ds.read(h5py.h5s.ALL, h5py.h5s.ALL, out)
+        return out
+
+    def attrs(self, demo: str, skip: frozenset[str] = frozenset()) -> dict[str, Any]:
+        """Every attribute of ``demo`` but ``skip``, as h5py's ``attrs[name]`` returns it.
+
+        Types are cached by name like datasets (h5py converts each attribute's type anew, about
+        a third of the cost); anything unusual (empty, array-typed) goes through h5py.
+        """
+        out: dict[str, Any] = {}
+        with guard_h5(self.path, demo):
+            gid = self._gid(demo)
+            for i in range(h5py.h5a.get_num_attrs(gid)):
+                aid = h5py.h5a.open(gid, index=i)
+                name = aid.name.decode("utf-8", "surrogateescape")
+                if name in skip:
+                    continue
+                tid, known = aid.get_type(), self._attr_types.get(name)
+                if known is None or not tid == known[0]:
+                    dtype = aid.dtype
+                    if aid.shape is None or dtype.subdtype is not None:
+                        out[name] = h5py.AttributeManager(h5py.Group(gid))[name]
+                        continue
+                    known = (tid, dtype, h5py.h5t.py_create(dtype), h5py.h5t.check_string_dtype(dtype))
+                    self._attr_types[name] = known
+                _, dtype, htype, string = known
+                arr = np.empty(aid.shape, dtype=dtype)
+                aid.read(arr, mtype=htype)
+                if string is not None and string.length is None:  # variable-length: bytes -> str, as h5py does
+                    arr = np.array([bytes(b).decode("utf-8", "surrogateescape") for b in arr.flat], dtype=dtype).reshape(arr.shape)
+                out[name] = arr[()] if arr.ndim == 0 else arr
+        return out
+
+    def data_attrs(self) -> dict[str, Any]:
+        """Every ``/data`` attribute as h5py returns it (strings undecoded; the reader's
+        :attr:`~RobomimicReader.data_attrs` decodes them)."""
+        probe_data_attributes(self.reader.path)
+        with guard_h5(self.path, field="data"):
+            attrs = self.reader._f["data"].attrs
+            return {k: attrs[k] for k in attrs.keys()}
