@@ -49,6 +49,8 @@ from __future__ import annotations
 import json
 import os
 from collections.abc import Iterable, Mapping
+from dataclasses import dataclass
+from enum import Enum
 from pathlib import Path
 from typing import Any, Literal
 
@@ -82,7 +84,7 @@ from dq_datasets.schema import (
 )
 from dq_datasets.schema import ArgumentTypeError, InvalidArgument, OutputExistsError
 
-__all__ = ["RobomimicWriter", "prepare_episode"]
+__all__ = ["RobomimicWriter", "prepare_episode", "Stored", "StepField", "STEP_FIELD_RULES"]
 
 # Absolute paths of files a RobomimicWriter of this process holds open.
 _OPEN_FOR_WRITE: set[str] = set()
@@ -135,64 +137,80 @@ def _check_obs(group: str, obs: Any, problems: list[str]) -> dict[str, np.ndarra
     return out
 
 
-def prepare_episode(ep: EpisodeRecord) -> tuple[Prepared, list[str]]:
-    """Check an episode and convert its arrays to the stored dtypes, collecting every problem.
+class Stored(Enum):
+    """How a per-step field besides actions and obs is checked and converted before it is written."""
 
-    Returns ``((datasets, attrs), problems)``: ``datasets`` maps paths inside the demo group
-    (``actions``, ``obs/<key>``, ...) to arrays ready to write; ``attrs`` the demo attributes.
-    Nothing is written when ``problems`` is not empty.
-    """
-    problems: list[str] = []
-    data: dict[str, np.ndarray] = {}
-    actions = _as_array(ep.actions, "actions", problems)
-    if actions is not None:
-        if actions.ndim != 2:
-            problems.append(f"actions: ndim {actions.ndim} (shape {actions.shape}), expected 2 (T, A)")
-        elif actions.shape[0] == 0:
-            problems.append("actions: empty episode (0 steps)")
-        if not is_finite(actions):
-            problems.append("actions: contains NaN or Inf")
-        data["actions"] = _float64(actions)
-    data.update(_check_obs("obs", ep.obs, problems))
-    if ep.next_obs is not None:
-        data.update(_check_obs("next_obs", ep.next_obs, problems))
-        if isinstance(ep.obs, Mapping) and isinstance(ep.next_obs, Mapping) and set(ep.obs) != set(ep.next_obs):
-            problems.append(f"next_obs keys {sorted(ep.next_obs)} differ from obs keys {sorted(ep.obs)}")
-    # (name, value, ndim, kind): kind "f" float64 + finite check, "i" int64, "b01" 0/1 -> int64,
-    # "bi" bool kept or int64.
-    optional: list[tuple[str, Any, int, str]] = [
-        ("rewards", ep.rewards, 1, "f"),
-        ("dones", ep.dones, 1, "b01"),
-        ("states", ep.states, 2, "f"),
-        ("executed_actions", ep.executed_actions, 2, "f"),
-        ("successes", ep.successes, 1, "bi"),
-        ("task_stages", ep.task_stages, 1, "i"),
-    ]
-    for name, value, ndim, kind in optional:
-        if value is None:
-            if name in ("rewards", "dones"):
-                problems.append(f"{name}: missing (required by robomimic)")
-            continue
-        arr = _as_array(value, name, problems)
-        if arr is None:
-            continue
-        if arr.ndim != ndim:
-            problems.append(f"{name}: ndim {arr.ndim} (shape {arr.shape}), expected {ndim}")
-            continue
-        if kind == "f":
-            if not is_finite(arr):
-                problems.append(f"{name}: contains NaN or Inf")
-            arr = _float64(arr)
-        elif arr.dtype.kind == "f" and kind != "b01":
-            problems.append(f"{name}: dtype {arr.dtype}, expected integer or bool")
-            continue
-        elif kind == "b01":  # bool, integer, or float holding exactly 0.0/1.0
-            if arr.size and not np.isin(arr, (0, 1)).all():
-                problems.append(f"{name}: values must be 0/1, got {np.unique(arr)[:5].tolist()}")
-            arr = arr.astype(np.int64)
-        elif kind == "i" or arr.dtype.kind != "b":
-            arr = arr.astype(np.int64)
-        data[name] = arr
+    FLOAT64 = "float64"  # any numeric -> float64, NaN/Inf refused
+    INT64 = "int64"  # integer or bool -> int64; float refused
+    ZERO_ONE = "zero_one"  # bool, integer or float holding exactly 0/1 -> int64 (robomimic's dones)
+    BOOL_OR_INT64 = "bool_or_int64"  # bool kept, integer -> int64; float refused
+
+
+@dataclass(frozen=True)
+class StepField:
+    """One optional per-step field of :class:`EpisodeRecord`: its rank and how it is stored."""
+
+    name: str
+    ndim: int
+    stored: Stored
+    required: bool = False  # robomimic's trainers need it
+
+
+# The EpisodeRecord fields besides actions/obs/next_obs, in the order they are checked.
+STEP_FIELD_RULES: tuple[StepField, ...] = (
+    StepField("rewards", 1, Stored.FLOAT64, required=True),
+    StepField("dones", 1, Stored.ZERO_ONE, required=True),
+    StepField("states", 2, Stored.FLOAT64),
+    StepField("executed_actions", 2, Stored.FLOAT64),
+    StepField("successes", 1, Stored.BOOL_OR_INT64),
+    StepField("task_stages", 1, Stored.INT64),
+)
+
+
+def _step_field(rule: StepField, value: Any, problems: list[str]) -> np.ndarray | None:
+    """``value`` checked and converted as ``rule`` says (``None``, with ``problems`` filled, when it cannot be)."""
+    name = rule.name
+    if value is None:
+        if rule.required:
+            problems.append(f"{name}: missing (required by robomimic)")
+        return None
+    arr = _as_array(value, name, problems)
+    if arr is None:
+        return None
+    if arr.ndim != rule.ndim:
+        problems.append(f"{name}: ndim {arr.ndim} (shape {arr.shape}), expected {rule.ndim}")
+        return None
+    if rule.stored is Stored.FLOAT64:
+        if not is_finite(arr):
+            problems.append(f"{name}: contains NaN or Inf")
+        return _float64(arr)
+    if rule.stored is Stored.ZERO_ONE:
+        if arr.size and not np.isin(arr, (0, 1)).all():
+            problems.append(f"{name}: values must be 0/1, got {np.unique(arr)[:5].tolist()}")
+        return arr.astype(np.int64)
+    if arr.dtype.kind == "f":
+        problems.append(f"{name}: dtype {arr.dtype}, expected integer or bool")
+        return None
+    if rule.stored is Stored.BOOL_OR_INT64 and arr.dtype.kind == "b":
+        return arr
+    return arr.astype(np.int64)
+
+
+def _check_actions(value: Any, problems: list[str]) -> np.ndarray | None:
+    actions = _as_array(value, "actions", problems)
+    if actions is None:
+        return None
+    if actions.ndim != 2:
+        problems.append(f"actions: ndim {actions.ndim} (shape {actions.shape}), expected 2 (T, A)")
+    elif actions.shape[0] == 0:
+        problems.append("actions: empty episode (0 steps)")
+    if not is_finite(actions):
+        problems.append("actions: contains NaN or Inf")
+    return _float64(actions)
+
+
+def _check_shapes(data: dict[str, np.ndarray], problems: list[str]) -> None:
+    """executed_actions shaped like actions; every array as long as actions."""
     if "actions" in data and "executed_actions" in data and data["executed_actions"].shape != data["actions"].shape:
         problems.append(f"executed_actions: shape {data['executed_actions'].shape} != actions shape {data['actions'].shape}")
     lengths = {name: int(arr.shape[0]) for name, arr in data.items() if arr.ndim >= 1}
@@ -200,6 +218,10 @@ def prepare_episode(ep: EpisodeRecord) -> tuple[Prepared, list[str]]:
         ref = lengths.get("actions", next(iter(lengths.values())))
         off = {n: t for n, t in lengths.items() if t != ref}
         problems.append(f"length mismatch: {ref} steps in actions, but {off}")
+
+
+def _episode_attrs(ep: EpisodeRecord, data: dict[str, np.ndarray], problems: list[str]) -> dict[str, Any]:
+    """The demo attributes: encoded metadata, ``@model_file``, ``@seed``, ``@num_samples``."""
     attrs, json_names, meta_problems = encode_metadata(ep.metadata or {})
     problems.extend(meta_problems)
     if ep.model_file is not None:
@@ -217,7 +239,33 @@ def prepare_episode(ep: EpisodeRecord) -> tuple[Prepared, list[str]]:
         attrs[JSON_ATTRS_ATTR] = json.dumps(sorted(json_names))
     if "actions" in data and data["actions"].ndim >= 1:
         attrs["num_samples"] = np.int64(data["actions"].shape[0])
-    return (data, attrs), problems
+    return attrs
+
+
+def prepare_episode(ep: EpisodeRecord) -> tuple[Prepared, list[str]]:
+    """Check an episode and convert its arrays to the stored dtypes, collecting every problem.
+
+    Returns ``((datasets, attrs), problems)``: ``datasets`` maps paths inside the demo group
+    (``actions``, ``obs/<key>``, ...) to arrays ready to write (per-step fields as
+    :data:`STEP_FIELD_RULES` say); ``attrs`` the demo attributes. Nothing is written when
+    ``problems`` is not empty.
+    """
+    problems: list[str] = []
+    data: dict[str, np.ndarray] = {}
+    actions = _check_actions(ep.actions, problems)
+    if actions is not None:
+        data["actions"] = actions
+    data.update(_check_obs("obs", ep.obs, problems))
+    if ep.next_obs is not None:
+        data.update(_check_obs("next_obs", ep.next_obs, problems))
+        if isinstance(ep.obs, Mapping) and isinstance(ep.next_obs, Mapping) and set(ep.obs) != set(ep.next_obs):
+            problems.append(f"next_obs keys {sorted(ep.next_obs)} differ from obs keys {sorted(ep.obs)}")
+    for rule in STEP_FIELD_RULES:
+        arr = _step_field(rule, getattr(ep, rule.name), problems)
+        if arr is not None:
+            data[rule.name] = arr
+    _check_shapes(data, problems)
+    return (data, _episode_attrs(ep, data, problems)), problems
 
 
 class RobomimicWriter(ClosingContext):

@@ -34,7 +34,7 @@ import time
 from collections.abc import Sequence
 from dataclasses import dataclass, replace
 from pathlib import Path
-from typing import Any, Literal
+from typing import Any
 
 import numpy as np
 import pyarrow as pa
@@ -42,16 +42,17 @@ import pyarrow.parquet as pq
 
 from dq_datasets.hdf5 import RobomimicReader
 from dq_datasets.hdf5.bulk import DemoReads
-from dq_datasets.hdf5.layout import decode_attrs, guard_h5, int_attr, is_finite, text_value
+from dq_datasets.hdf5.layout import decode_attrs, guard_h5, int_attr, text_value
 from dq_datasets.lerobot import sidecar as sc
 from dq_datasets.lerobot.atomic import atomic_path
-from dq_datasets.lerobot.layout import CODEBASE_VERSION, DATA_PATH, DEFAULT_CHUNKS_SIZE, DEFAULT_DATA_FILE_MB, DEFAULT_VIDEO_FILE_MB, INFO_PATH, STATS_PATH, column
-from dq_datasets.lerobot.plan import DEFAULT_STATE_KEYS, ENV_STATE_KEY, Plan, make_plan
+from dq_datasets.lerobot.episode import EpisodeArrays, frame_columns, read_episode, sidecar_steps
+from dq_datasets.lerobot.layout import CODEBASE_VERSION, DATA_PATH, DEFAULT_VIDEO_FILE_MB, INFO_PATH, STATS_PATH, column
+from dq_datasets.lerobot.plan import DEFAULT_STATE_KEYS, ExportOptions, Plan, make_plan
 from dq_datasets.lerobot.stats import (
     aggregate_stats, episodes_stats_matrix, image_stats, merged_stats_matrix, split_stats, stack_columns, stats_to_json,
 )
 from dq_datasets.lerobot.write import DataFiles, list_column, png_column, write_episodes, write_tasks
-from dq_datasets.schema import DemoNotFoundError, InvalidArgument, MalformedDatasetError, MissingFieldError
+from dq_datasets.schema import DemoNotFoundError, InvalidArgument, MalformedDatasetError
 
 __all__ = ["export_lerobot", "ExportOptions", "ExportResult", "DEFAULT_STATE_KEYS"]
 
@@ -107,9 +108,8 @@ class _Exporter:
 
     def __init__(self, reader: RobomimicReader, reads: DemoReads, plan: Plan, root: Path, limit_mb: float, chunks_size: int):
         self.r, self.p, self.root = reader, plan, root
-        self.fdt = np.dtype(plan.float_dtype)
         self._reads = reads
-        self.files = DataFiles(root, plan.features, plan.steps, limit_mb, chunks_size)
+        self.files = DataFiles(root, plan.features, list(plan.steps), limit_mb, chunks_size)
         self.image_of = {f: k for k, f in plan.image_keys.items()}
         self.frames = 0
         self.rows: list[dict[str, Any]] = []
@@ -122,47 +122,10 @@ class _Exporter:
         self.episodes: list[dict[str, Any]] = []
         self.last_next: dict[str, list[np.ndarray]] = {}
 
-    def _read(self, demo: str) -> tuple[int, dict[str, np.ndarray], dict[str, np.ndarray], dict[str, np.ndarray]]:
-        """``(n, obs, next_obs, fields)`` of ``demo``, checked against the plan (lengths, dtypes, shapes)."""
-        p, path = self.p, str(self.r.path)
-        members = self._reads.members(demo)
-        base = ("actions", "rewards", "dones")
-        names = [*base, *(f for f in p.steps if not f.startswith("obs/") and f not in base and f in members.names)]
-        obs_names = [f"obs/{k}" for k in p.obs_dtypes]
-        next_names = [f"next_obs/{k}" for k in p.obs_dtypes] if "next_obs" in members.names and members.next_obs else []
-        if "obs" not in members.names:
-            raise MalformedDatasetError(path, f"has no obs group: its obs keys differ from the first demo's {sorted(p.obs_dtypes)}",
-                                        demo, "obs")
-        try:
-            arrays = self._reads.arrays(demo, [*names, *obs_names, *next_names])
-        except MissingFieldError as exc:
-            raise MalformedDatasetError(path, f"has no {exc.field}: its obs keys differ from the first demo's {sorted(p.obs_dtypes)}",
-                                        demo, exc.field) from None
-        fields = {f: arrays[f] for f in names}
-        obs = {k: arrays["obs/" + k] for k in p.obs_dtypes}
-        nxt = {k: arrays["next_obs/" + k] for k in p.obs_dtypes} if next_names else {}
-        n = int(fields["actions"].shape[0])
-        problems = [f"{name}: {a.shape[0]} steps, actions has {n}" for name, a in [*fields.items(), *obs.items(), *nxt.items()] if a.shape[0] != n]
-        problems += [f"obs/{k}: {v.dtype}{list(v.shape[1:])} differs from the first demo's {p.obs_dtypes[k]}{p.obs_shapes[k]}"
-                     for k, v in obs.items() if v.dtype.str != p.obs_dtypes[k] or list(v.shape[1:]) != p.obs_shapes[k]]
-        problems += [f"{f}: dtype {fields[f].dtype} differs from the first demo's {d}" for f, d in p.field_dtypes.items() if fields[f].dtype.str != d]
-        if fields["actions"].ndim != 2 or fields["actions"].shape[1] != p.features["action"]["shape"][0]:
-            problems.append(f"actions: shape {fields['actions'].shape}, the first demo's are (T, {p.features['action']['shape'][0]})")
-        problems += [f"{f}: shape {fields[f].shape}, expected ({n},)" for f in ("rewards", "dones") if fields[f].ndim != 1]
-        if not ((fields["dones"] == 0) | (fields["dones"] == 1)).all():
-            problems.append("dones: values must be 0/1 to become LeRobot's next.done")
-        if n == 0:
-            problems.append("empty demo (0 steps)")
-        # What import (the HDF5 writer) rejects must not be exported: NaN/Inf in float arrays.
-        problems += [f"{name}: contains NaN or Inf" for name, a in [*fields.items(), *(("obs/" + k, v) for k, v in obs.items()),
-                     *(("next_obs/" + k, v) for k, v in nxt.items())] if not is_finite(a)]
-        if problems:
-            raise MalformedDatasetError(path, "; ".join(problems), demo)
-        return n, obs, nxt, fields
-
-    def read(self, ep: int, demo: str) -> tuple[Any, ...]:
-        """Everything of ``demo`` from the HDF5 file."""
-        n, obs, nxt, fields = self._read(demo)
+    def read(self, ep: int, demo: str) -> tuple[int, int, EpisodeArrays, dict[str, Any]]:
+        """Everything of ``demo`` from the HDF5 file: its arrays and its sidecar entry."""
+        arrays = read_episode(self._reads, self.p, demo)
+        n = arrays.n
         attrs = self._reads.attrs(demo, _UNUSED_ATTRS)
         seed, mf = attrs.get("seed"), attrs.get("model_file")
         if seed is not None:
@@ -176,25 +139,12 @@ class _Exporter:
         entry["model_file"] = None if mf is None else self.model_files.setdefault(str(mf), len(self.model_files))
         start = self.frames
         self.frames += n
-        return ep, start, n, obs, nxt, fields, entry
+        return ep, start, arrays, entry
 
-    def process(self, ep: int, start: int, n: int, obs: dict[str, np.ndarray], nxt: dict[str, np.ndarray],
-                fields: dict[str, np.ndarray], entry: dict[str, Any]) -> None:
+    def process(self, ep: int, start: int, arrays: EpisodeArrays, entry: dict[str, Any]) -> None:
         """Columns, stats and sidecar rows of one episode read by :meth:`read` (episodes in order)."""
-        p = self.p
-        cols: dict[str, Any] = {}
-        if p.state_keys:
-            cols["observation.state"] = np.concatenate([obs[k].reshape(n, -1) for k in p.state_keys], axis=1).astype(self.fdt)
-        if p.env_state_key is not None:
-            cols["observation.environment_state"] = obs[p.env_state_key].astype(self.fdt)
-        cols["action"] = fields["actions"].astype(self.fdt)
-        cols["next.reward"] = fields["rewards"].astype(self.fdt)
-        cols["next.done"] = fields["dones"].astype(bool)
-        cols["timestamp"] = (np.arange(n) / p.fps).astype(np.float32)
-        cols["frame_index"] = np.arange(n, dtype=np.int64)
-        cols["episode_index"] = np.full(n, ep, dtype=np.int64)
-        cols["index"] = np.arange(start, start + n, dtype=np.int64)
-        cols["task_index"] = np.zeros(n, dtype=np.int64)
+        p, n, obs = self.p, arrays.n, arrays.obs
+        cols: dict[str, Any] = dict(frame_columns(p, arrays, ep, start))
         if not self.spec:
             self.spec = {name: (int(np.prod(cols[name].shape[1:], dtype=int)), cols[name].dtype) for name in self.numeric}
         nbytes = sum(v.nbytes for v in cols.values())
@@ -207,7 +157,7 @@ class _Exporter:
         self._batch.append([cols[name] for name in self.numeric])
         if len(self._batch) >= _STATS_BATCH:
             self._submit_stats()
-        steps = self._steps(ep, n, obs, nxt, fields, entry)
+        steps = self._steps(ep, arrays, entry)
         chunk, file = self.files.add(cols, steps, nbytes + (sum(getattr(v, "nbytes", 8) for v in steps.values()) if steps else 0))
         self.episodes.append(entry)
         self.rows.append({"episode_index": ep, "tasks": [p.task], "length": n, "data/chunk_index": chunk, "data/file_index": file,
@@ -223,9 +173,10 @@ class _Exporter:
         for ep, demo in enumerate(demos):
             self.process(*self.read(ep, demo))
 
-    def _steps(self, ep: int, n: int, obs: dict[str, np.ndarray], nxt: dict[str, np.ndarray], fields: dict[str, np.ndarray],
-               entry: dict[str, Any]) -> dict[str, Any] | None:
-        p = self.p
+    def _steps(self, ep: int, arrays: EpisodeArrays, entry: dict[str, Any]) -> dict[str, Any] | None:
+        """The sidecar's per-step row of episode ``ep`` (``None`` without sidecar steps); keeps
+        ``next_obs`` (its last row, or all of it when it is not ``obs`` shifted by one)."""
+        obs, nxt = arrays.obs, arrays.next_obs
         entry["next_obs"] = None
         if nxt:
             shifted = all(_same_bytes(nxt[k][:-1], obs[k][1:]) for k in nxt)
@@ -236,21 +187,10 @@ class _Exporter:
                 path = self.root / sc.SIDECAR_DIR / "next_obs" / f"episode-{ep:06d}.parquet"
                 path.parent.mkdir(parents=True, exist_ok=True)
                 pq.write_table(pa.table({k: column(v, list(v.shape[1:]) or [1]) for k, v in nxt.items()}), path)
-        if not p.steps:
+        if not self.p.steps:
             return None
-        out: dict[str, Any] = {"episode_index": ep}
-        absent = []
-        for name, spec in p.steps.items():
-            values = obs[name[4:]] if name.startswith("obs/") else fields.get(name)
-            if values is None:
-                values = np.zeros((n, *spec["shape"]), dtype=spec["dtype"])
-                absent.append(name)
-            elif values.dtype.str != spec["dtype"] or list(values.shape[1:]) != spec["shape"]:
-                raise MalformedDatasetError(str(self.r.path), f"{values.dtype}{list(values.shape[1:])} differs from the first demo's "
-                                            f"{spec['dtype']}{spec['shape']}", entry["demo"], name)
-            out[name] = values
-        entry["absent"] = absent
-        return out
+        steps, entry["absent"] = sidecar_steps(self.p, arrays, str(self.r.path))
+        return {"episode_index": ep, **steps}
 
     def finish(self, masks: dict[str, list[int]], env_args: str | None, data_attrs: dict[str, Any]) -> None:
         self._submit_stats()
@@ -296,12 +236,9 @@ class _Exporter:
                 cols[k] = column(arr, list(arr.shape[1:]) or [1])
                 last[k] = {"shape": list(arr.shape[1:]), "dtype": arr.dtype.str}
             pq.write_table(pa.table(cols), root / sc.LAST_NEXT_OBS_PATH, compression="zstd")
-        layout = {
-            "state": {k: list(v) for k, v in p.state_slices.items()}, "environment_state": p.env_state_key,
-            "images": p.image_keys, "obs_dtypes": p.obs_dtypes, "obs_shapes": p.obs_shapes, "fields": p.field_dtypes,
-        }
         sc.write_sidecar(root, sc.Sidecar(env_args=env_args, data_attrs=data_attrs, masks=masks, episodes=self.episodes,
-                                          layout=layout, steps=p.steps, last_next_obs=last, source=str(self.r.path)))
+                                          layout=p.layout_json(), steps={k: v.to_json() for k, v in p.steps.items()},
+                                          last_next_obs=last, source=str(self.r.path)))
 
 
 def _select(reader: RobomimicReader, demos: Sequence[str] | None, mask: str | None) -> list[str]:
@@ -325,35 +262,6 @@ def _raw_data_attrs(reads: DemoReads) -> tuple[str | None, dict[str, Any]]:
     env = attrs.get("env_args")
     env_raw = env.decode("utf-8") if isinstance(env, bytes) else (None if env is None else str(env))
     return env_raw, {k: sc.encode_attr(v) for k, v in attrs.items() if k not in ("total", "env_args")}
-
-
-@dataclass(frozen=True)
-class ExportOptions:
-    """How :func:`export_lerobot` writes a dataset (every field has LeRobot's or DQ's default).
-
-    ``mask`` keeps only the demos of that filter key. ``observation.state`` concatenates
-    ``state_keys`` (per-element ``names``); ``observation.environment_state`` is
-    ``env_state_key`` when the file has it; uint8 ``(H, W, 3)`` observations become PNG image
-    features unless ``images=False`` (video is not implemented). ``fps`` defaults to
-    ``env_kwargs.control_freq``; ``task`` to a sentence for the env.
-    """
-
-    mask: str | None = None
-    state_keys: tuple[str, ...] = DEFAULT_STATE_KEYS
-    env_state_key: str | None = ENV_STATE_KEY
-    task: str | None = None
-    fps: int | None = None
-    precision: Literal["float64", "float32"] = "float64"
-    images: bool = True
-    robot_type: str | None = None
-    overwrite: bool = False
-    data_files_size_in_mb: float = DEFAULT_DATA_FILE_MB
-    chunks_size: int = DEFAULT_CHUNKS_SIZE
-
-    def plan_options(self) -> dict[str, Any]:
-        """The part of the options :func:`~dq_datasets.lerobot.plan.make_plan` decides with."""
-        return {"state_keys": list(self.state_keys), "env_state_key": self.env_state_key, "task": self.task, "fps": self.fps,
-                "precision": self.precision, "images": self.images, "robot_type": self.robot_type}
 
 
 def export_lerobot(
@@ -383,24 +291,21 @@ def export_lerobot(
     if opts.chunks_size < 1 or opts.data_files_size_in_mb <= 0:
         raise InvalidArgument(
             f"chunks_size ({opts.chunks_size}) and data_files_size_in_mb ({opts.data_files_size_in_mb}) must be positive")
-    out = Path(out_dir)
     with guard_h5(source_path):
-        return _export(source_path, out, demos, opts.mask, t0, opts.overwrite, opts.data_files_size_in_mb, opts.chunks_size,
-                       opts.plan_options())
+        return _export(source_path, Path(out_dir), demos, opts, t0)
 
 
-def _export(source_path: str | Path, out: Path, demos: Sequence[str] | None, mask: str | None, t0: float, overwrite: bool,
-            data_files_size_in_mb: float, chunks_size: int, plan_options: dict[str, Any]) -> ExportResult:
+def _export(source_path: str | Path, out: Path, demos: Sequence[str] | None, opts: ExportOptions, t0: float) -> ExportResult:
     with RobomimicReader(source_path) as reader:
-        selected = _select(reader, demos, mask)
+        selected = _select(reader, demos, opts.mask)
         with DemoReads(reader, selected) as reads:  # probes attributes and checks every demo before any read
-            plan = make_plan(reader, reads, selected, **plan_options)
+            plan = make_plan(reader, reads, selected, opts)
             position = {d: i for i, d in enumerate(selected)}
             masks = {k: [position[d] for d in reader.mask(k) if d in position] for k in reader.filter_keys()}
             env_raw, data_attrs = _raw_data_attrs(reads)
-            with atomic_path(out, is_dir=True, overwrite=overwrite) as tmp:
+            with atomic_path(out, is_dir=True, overwrite=opts.overwrite) as tmp:
                 (tmp / "meta").mkdir()
-                job = _Exporter(reader, reads, plan, tmp, data_files_size_in_mb, chunks_size)
+                job = _Exporter(reader, reads, plan, tmp, opts.data_files_size_in_mb, opts.chunks_size)
                 try:
                     job.run(selected)
                     job.finish(masks, env_raw, data_attrs)
@@ -408,4 +313,4 @@ def _export(source_path: str | Path, out: Path, demos: Sequence[str] | None, mas
                     job.files.abort()
                     raise
     return ExportResult(out, len(selected), job.frames, job.files.count, list(plan.features), list(plan.steps),
-                        plan.notes, time.perf_counter() - t0)
+                        list(plan.notes), time.perf_counter() - t0)

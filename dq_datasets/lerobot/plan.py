@@ -8,18 +8,18 @@ data file has the same schema.
 from __future__ import annotations
 
 from collections.abc import Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from typing import Any, Literal
 
 import numpy as np
 
 from dq_datasets.hdf5 import RobomimicReader
 from dq_datasets.hdf5.bulk import DemoReads
-from dq_datasets.lerobot.layout import ACTION_NAMES_7, DEFAULT_FEATURES, element_names
+from dq_datasets.lerobot.layout import ACTION_NAMES_7, DEFAULT_CHUNKS_SIZE, DEFAULT_DATA_FILE_MB, DEFAULT_FEATURES, element_names
 from dq_datasets.schema import MalformedDatasetError, MissingFieldError
 from dq_errors import InvalidArgument
 
-__all__ = ["DEFAULT_STATE_KEYS", "ENV_STATE_KEY", "TASK_TEXT", "Plan", "make_plan", "image_feature_name"]
+__all__ = ["DEFAULT_STATE_KEYS", "ENV_STATE_KEY", "TASK_TEXT", "ArraySpec", "ExportOptions", "Plan", "make_plan", "image_feature_name"]
 
 # robomimic's low-dim policies observe these (FORMATS.md); "object" is also the environment state.
 DEFAULT_STATE_KEYS: tuple[str, ...] = ("robot0_eef_pos", "robot0_eef_quat", "robot0_gripper_qpos", "object")
@@ -45,25 +45,91 @@ def image_feature_name(key: str) -> str:
 
 
 @dataclass(frozen=True)
-class Plan:
-    """Decisions of one export (see :func:`make_plan`); frozen once made."""
+class ArraySpec:
+    """The dtype and per-step shape (leading ``T`` left out) of one stored array.
 
-    demos: list[str]
+    >>> spec = ArraySpec(np.dtype("<f8"), (3,))
+    >>> spec.matches(np.zeros((5, 3))), spec.matches(np.zeros((5, 3), np.float32)), str(spec)
+    (True, False, '<f8[3]')
+    """
+
+    dtype: np.dtype
+    shape: tuple[int, ...]
+
+    @classmethod
+    def of(cls, stored: Any) -> ArraySpec:
+        """The spec of an array or an (unread) HDF5 dataset: anything with ``dtype`` and ``shape``."""
+        return cls(np.dtype(stored.dtype), tuple(int(d) for d in stored.shape[1:]))
+
+    def matches(self, values: np.ndarray) -> bool:
+        """Same dtype (byte order included) and per-step shape as ``values``."""
+        return values.dtype.str == self.dtype.str and tuple(values.shape[1:]) == self.shape
+
+    def to_json(self) -> dict[str, Any]:
+        """As the sidecar stores it: ``{"shape": [...], "dtype": "<f8"}``."""
+        return {"shape": list(self.shape), "dtype": self.dtype.str}
+
+    def __str__(self) -> str:
+        return f"{self.dtype.str}{list(self.shape)}"
+
+
+@dataclass(frozen=True)
+class Plan:
+    """Decisions of one export (see :func:`make_plan`), from metadata only; frozen once made.
+
+    ``obs``: every obs key of the first demo (every demo has the same); ``fields``: actions,
+    rewards and dones as stored; ``steps``: the sidecar's per-step columns (what LeRobot has no
+    exact place for); ``features``: LeRobot's ``info.json`` features.
+    """
+
+    demos: tuple[str, ...]
     fps: int
     task: str
     robot_type: str | None
-    float_dtype: str
-    state_keys: list[str]
-    state_slices: dict[str, tuple[int, int]]
+    float_dtype: np.dtype
+    state_keys: tuple[str, ...]
+    state_slices: dict[str, tuple[int, int]]  # obs key -> columns of observation.state
     env_state_key: str | None
     image_keys: dict[str, str]  # obs key -> feature name
-    obs_dtypes: dict[str, str]
-    obs_shapes: dict[str, list[int]]
+    obs: dict[str, ArraySpec]
+    fields: dict[str, ArraySpec]
     features: dict[str, dict[str, Any]]
-    steps: dict[str, dict[str, Any]]  # sidecar per-step column -> {"shape", "dtype"}
+    steps: dict[str, ArraySpec]
     has_next_obs: bool
-    field_dtypes: dict[str, str] = field(default_factory=dict)  # actions/rewards/dones as stored
-    notes: list[str] = field(default_factory=list)
+    notes: tuple[str, ...] = ()
+
+    def layout_json(self) -> dict[str, Any]:
+        """The sidecar's ``layout``: where each obs key went and every stored dtype/shape."""
+        return {
+            "state": {k: list(v) for k, v in self.state_slices.items()}, "environment_state": self.env_state_key,
+            "images": self.image_keys, "obs_dtypes": {k: v.dtype.str for k, v in self.obs.items()},
+            "obs_shapes": {k: list(v.shape) for k, v in self.obs.items()}, "fields": {k: v.dtype.str for k, v in self.fields.items()},
+        }
+
+
+@dataclass(frozen=True)
+class ExportOptions:
+    """How :func:`export_lerobot` writes a dataset (every field has LeRobot's or DQ's default).
+
+    ``mask`` keeps only the demos of that filter key. ``observation.state`` concatenates
+    ``state_keys`` (per-element ``names``); ``observation.environment_state`` is
+    ``env_state_key`` when the file has it; uint8 ``(H, W, 3)`` observations become PNG image
+    features unless ``images=False`` (video is not implemented). ``fps`` defaults to
+    ``env_kwargs.control_freq``; ``task`` to a sentence for the env. (Defined here, beside
+    :func:`make_plan` that decides with most of it; :mod:`.export` re-exports it.)
+    """
+
+    mask: str | None = None
+    state_keys: tuple[str, ...] = DEFAULT_STATE_KEYS
+    env_state_key: str | None = ENV_STATE_KEY
+    task: str | None = None
+    fps: int | None = None
+    precision: Literal["float64", "float32"] = "float64"
+    images: bool = True
+    robot_type: str | None = None
+    overwrite: bool = False
+    data_files_size_in_mb: float = DEFAULT_DATA_FILE_MB
+    chunks_size: int = DEFAULT_CHUNKS_SIZE
 
 
 def _fps(env_args: dict[str, Any] | None, fps: int | None, path: str) -> int:
@@ -103,111 +169,133 @@ def _vec(dtype: str, width: int, names: list[str] | None) -> dict[str, Any]:
     return {"dtype": dtype, "shape": [width], "names": names}
 
 
-def make_plan(
-    reader: RobomimicReader,
-    reads: DemoReads,
-    demos: Sequence[str],
-    *,
-    state_keys: Sequence[str],
-    env_state_key: str | None,
-    task: str | None,
-    fps: int | None,
-    precision: Literal["float64", "float32"],
-    images: bool,
-    robot_type: str | None,
-) -> Plan:
-    """Decide features and sidecar columns for exporting ``demos`` of ``reader`` (``reads``: bulk reads of them).
+def _check_demos(reader: RobomimicReader, reads: DemoReads, demos: Sequence[str], keys: list[str]) -> tuple[bool, set[str]]:
+    """Every demo has actions/rewards/dones and the first demo's obs keys (``next_obs`` too, or
+    none); return ``(any next_obs, optional per-step fields present in some demo)``.
 
-    Every demo must have the same obs keys with the same per-step shapes and dtypes, and the
-    ``state_keys`` must be float observations; otherwise :class:`MalformedDatasetError` /
-    :class:`MissingFieldError` name the demo and key.
+    Link tables and counts only: the export opens every expected key of each demo as it reads it,
+    so the same count means the same keys.
     """
-    path = str(reader.path)
-    if precision not in ("float64", "float32"):
-        raise InvalidArgument(f"precision {precision!r}: use 'float64' (exact) or 'float32' (LeRobot's usual)")
-    if not demos:
-        raise InvalidArgument(f"{path}: nothing to export (no demos selected)")
-    first = demos[0]
-    keys = reader.obs_keys(first)
-    dtypes = {k: reader.dataset(first, f"obs/{k}").dtype for k in keys}
-    shapes = {k: list(reader.dataset(first, f"obs/{k}").shape[1:]) for k in keys}
-    act = reader.dataset(first, "actions")
+    path, first = str(reader.path), demos[0]
     present: set[str] = set()
     has_next = False
-    # Cheap per-demo checks (link tables, counts only): the export opens every expected key of
-    # each demo as it reads it, so the same count means the same keys.
     for demo in demos:
         members = reads.members(demo)
         for f in ("actions", "rewards", "dones"):
             if f not in members.names:
                 why = "every demo needs actions" if f == "actions" else "LeRobot's next.reward/next.done need it (robosuite collection files lack it)"
                 raise MissingFieldError(path, demo, f, why)
-        n_obs, n_next = members.obs, members.next_obs
-        if n_obs != len(keys) or n_next not in (0, len(keys)):
-            other = reader.obs_keys(demo)
-            nxt = reader.obs_keys(demo, "next_obs")
-            group, found = ("obs", other) if n_obs != len(keys) else ("next_obs", nxt)
-            raise MalformedDatasetError(path, f"{group} keys {found} differ from {first}'s obs keys {keys}; export demos with the same keys",
-                                        demo, group)
-        has_next = has_next or n_next > 0
+        if members.obs != len(keys) or members.next_obs not in (0, len(keys)):
+            group = "obs" if members.obs != len(keys) else "next_obs"
+            raise MalformedDatasetError(path, f"{group} keys {reader.obs_keys(demo, group)} differ from {first}'s obs keys {keys}; "
+                                        "export demos with the same keys", demo, group)
+        has_next = has_next or members.next_obs > 0
         present |= {f for f in OPTIONAL_STEPS if f in members.names}
-    fdt = np.dtype(precision)
-    state_keys = list(state_keys)
+    return has_next, present
+
+
+def _float_vector(obs: dict[str, ArraySpec], key: str, path: str, demo: str, what: str) -> int:
+    """Width of float-vector observation ``key``, else malformed (``what`` says which role)."""
+    spec = obs[key]
+    if spec.dtype.kind != "f" or len(spec.shape) != 1:
+        raise MalformedDatasetError(path, f"{what} must be a float vector per step, got {spec.dtype} {list(spec.shape)}", demo, f"obs/{key}")
+    return spec.shape[0]
+
+
+def _state(obs: dict[str, ArraySpec], state_keys: Sequence[str], path: str, demo: str) -> tuple[dict[str, tuple[int, int]], list[str]]:
+    """Columns of ``observation.state`` per state key and their element names."""
     slices: dict[str, tuple[int, int]] = {}
     names: list[str] = []
     for k in state_keys:
-        if k not in dtypes:
-            raise MissingFieldError(path, first, f"obs/{k}", f"state key not in this file; obs keys: {keys}")
-        if dtypes[k].kind != "f" or len(shapes[k]) != 1:
-            raise MalformedDatasetError(path, f"a state key must be a float vector per step, got {dtypes[k]} {shapes[k]}", first, f"obs/{k}")
+        if k not in obs:
+            raise MissingFieldError(path, demo, f"obs/{k}", f"state key not in this file; obs keys: {list(obs)}")
+        width = _float_vector(obs, k, path, demo, "a state key")
         start = len(names)
-        names += element_names(k, shapes[k][0])
+        names += element_names(k, width)
         slices[k] = (start, len(names))
+    return slices, names
+
+
+def _features(obs: dict[str, ArraySpec], state_names: list[str], env_key: str | None, image_keys: dict[str, str],
+              action_width: int, precision: str) -> dict[str, dict[str, Any]]:
+    """LeRobot's ``info.json`` features, in the order the data files hold them."""
     features: dict[str, dict[str, Any]] = {}
-    if state_keys:
-        features["observation.state"] = _vec(precision, len(names), names)
-    env_key = env_state_key if env_state_key in dtypes else None
+    if state_names:
+        features["observation.state"] = _vec(precision, len(state_names), state_names)
     if env_key is not None:
-        if dtypes[env_key].kind != "f" or len(shapes[env_key]) != 1:
-            raise MalformedDatasetError(path, "the environment state must be a float vector per step", first, f"obs/{env_key}")
-        features["observation.environment_state"] = _vec(precision, shapes[env_key][0], element_names(env_key, shapes[env_key][0]))
-    image_keys = {}
-    if images:
-        image_keys = {k: image_feature_name(k) for k in keys if dtypes[k] == np.uint8 and len(shapes[k]) == 3 and shapes[k][2] == 3}
+        width = obs[env_key].shape[0]
+        features["observation.environment_state"] = _vec(precision, width, element_names(env_key, width))
     for k, name in image_keys.items():
-        features[name] = {"dtype": "image", "shape": shapes[k], "names": ["height", "width", "channels"]}
-    width = int(act.shape[1])
-    features["action"] = _vec(precision, width, ACTION_NAMES_7 if width == 7 else [f"a{i}" for i in range(width)])
+        features[name] = {"dtype": "image", "shape": list(obs[k].shape), "names": ["height", "width", "channels"]}
+    features["action"] = _vec(precision, action_width, ACTION_NAMES_7 if action_width == 7 else [f"a{i}" for i in range(action_width)])
     features["next.reward"] = {"dtype": precision, "shape": [1], "names": None}
     features["next.done"] = {"dtype": "bool", "shape": [1], "names": None}
     features.update({k: dict(v) for k, v in DEFAULT_FEATURES.items()})
+    return features
 
-    steps: dict[str, dict[str, Any]] = {}
-    # Originals of fields whose LeRobot copy cannot be cast back exactly (float32 precision).
-    rounded = [k for k in slices if not np.can_cast(dtypes[k], fdt, "safe")]
-    if env_key is not None and env_key not in slices and not np.can_cast(dtypes[env_key], fdt, "safe"):
-        rounded.append(env_key)
-    covered = set(slices) | set(image_keys) | ({env_key} if env_key else set())
-    for k in keys:
-        if k not in covered or k in rounded:
-            steps[f"obs/{k}"] = {"shape": shapes[k], "dtype": dtypes[k].str}
+
+def _sidecar_steps(reader: RobomimicReader, demos: Sequence[str], obs: dict[str, ArraySpec], fields: dict[str, ArraySpec],
+                   numeric: set[str], images: set[str], fdt: np.dtype, present: set[str]) -> dict[str, ArraySpec]:
+    """Per-step columns LeRobot has no exact place for: obs keys no feature holds, or holds
+    rounded (``numeric`` keys that do not cast exactly to ``fdt``), actions/rewards likewise, and
+    the optional fields present."""
+    steps: dict[str, ArraySpec] = {}
+    for k, spec in obs.items():
+        if k in images:
+            continue  # PNG is lossless
+        if k not in numeric or not np.can_cast(spec.dtype, fdt, "safe"):
+            steps[f"obs/{k}"] = spec
     for f in ("actions", "rewards"):
-        ds = reader.dataset(first, f)
-        if not np.can_cast(ds.dtype, fdt, "safe"):
-            steps[f] = {"shape": list(ds.shape[1:]), "dtype": ds.dtype.str}
+        if not np.can_cast(fields[f].dtype, fdt, "safe"):
+            steps[f] = fields[f]
     for f in sorted(present):
-        ds = reader.dataset(next(d for d in demos if reader.has(d, f)), f)
-        steps[f] = {"shape": list(ds.shape[1:]), "dtype": ds.dtype.str}
+        steps[f] = ArraySpec.of(reader.dataset(next(d for d in demos if reader.has(d, f)), f))
+    return steps
+
+
+def make_plan(
+    reader: RobomimicReader,
+    reads: DemoReads,
+    demos: Sequence[str],
+    options: ExportOptions,
+) -> Plan:
+    """Decide features and sidecar columns for exporting ``demos`` of ``reader`` (``reads``: bulk
+    reads of them) as ``options`` say (its ``mask``, ``overwrite`` and file sizes are the export's).
+
+    Every demo must have the same obs keys with the same per-step shapes and dtypes, and the
+    ``state_keys`` must be float observations; otherwise :class:`MalformedDatasetError` /
+    :class:`MissingFieldError` name the demo and key.
+    """
+    path, precision = str(reader.path), options.precision
+    if precision not in ("float64", "float32"):
+        raise InvalidArgument(f"precision {precision!r}: use 'float64' (exact) or 'float32' (LeRobot's usual)")
+    if not demos:
+        raise InvalidArgument(f"{path}: nothing to export (no demos selected)")
+    first = demos[0]
+    keys = reader.obs_keys(first)
+    obs = {k: ArraySpec.of(reader.dataset(first, f"obs/{k}")) for k in keys}
+    has_next, present = _check_demos(reader, reads, demos, keys)
+    fields = {f: ArraySpec.of(reader.dataset(first, f)) for f in ("actions", "rewards", "dones")}
+    slices, state_names = _state(obs, options.state_keys, path, first)
+    env_key = options.env_state_key if options.env_state_key in obs else None
+    if env_key is not None:
+        _float_vector(obs, env_key, path, first, "the environment state")
+    image_keys: dict[str, str] = {}
+    if options.images:
+        image_keys = {k: image_feature_name(k) for k, v in obs.items() if v.dtype == np.uint8 and len(v.shape) == 3 and v.shape[2] == 3}
+    action_width = int(reader.dataset(first, "actions").shape[1])
+    numeric = set(slices) | ({env_key} if env_key else set())
+    steps = _sidecar_steps(reader, demos, obs, fields, numeric, set(image_keys), np.dtype(precision), present)
     notes = []
     if precision == "float32":
         notes.append("float32 features; the float64 originals travel in the sidecar (meta/dq/steps)")
     if image_keys:
         notes.append("images stored as lossless PNG image features; video encoding is not implemented")
     return Plan(
-        demos=list(demos), fps=_fps(reader.env_args, fps, path), task=_task(reader.env_args, task),
-        robot_type=_robot_type(reader.env_args, robot_type), float_dtype=precision, state_keys=state_keys,
-        state_slices=slices, env_state_key=env_key, image_keys=image_keys,
-        obs_dtypes={k: v.str for k, v in dtypes.items()}, obs_shapes=shapes, features=features, steps=steps,
-        has_next_obs=has_next, notes=notes,
-        field_dtypes={f: reader.dataset(first, f).dtype.str for f in ("actions", "rewards", "dones")},
+        demos=tuple(demos), fps=_fps(reader.env_args, options.fps, path), task=_task(reader.env_args, options.task),
+        robot_type=_robot_type(reader.env_args, options.robot_type), float_dtype=np.dtype(precision),
+        state_keys=tuple(options.state_keys),
+        state_slices=slices, env_state_key=env_key, image_keys=image_keys, obs=obs, fields=fields,
+        features=_features(obs, state_names, env_key, image_keys, action_width, precision), steps=steps,
+        has_next_obs=has_next, notes=tuple(notes),
     )

@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import io
 import json
+from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
@@ -130,10 +131,8 @@ class DataFiles:
     background thread measured slower here: the reads hold the GIL in many short h5py calls.)
     """
 
-    def __init__(self, root: Path, features: dict[str, dict[str, Any]], steps: dict[str, dict[str, Any]], limit_mb: float,
-                 chunks_size: int):
+    def __init__(self, root: Path, features: dict[str, dict[str, Any]], steps: Sequence[str], limit_mb: float, chunks_size: int):
         self.root, self.features, self.chunks_size = root, features, chunks_size
-        self.steps = steps
         self.limit = limit_mb * 1024 * 1024
         self.schema = pa.schema([(n, feature_arrow_type(f)) for n, f in features.items()], metadata={b"huggingface": hf_metadata(features)})
         # The sidecar's per-step arrays: one row per episode, each array as its raw bytes (dtype and
@@ -163,6 +162,7 @@ class DataFiles:
         return self.chunk, self.file
 
     def _table(self, parts: list[dict[str, Any]], specs: dict[str, dict[str, Any]], schema: pa.Schema) -> pa.Table:
+        """One row group: ``specs`` (the features) give data columns their shapes; sidecar steps are blobs."""
         if schema is self.steps_schema:
             blobs = [pa.array([p[name] for p in parts], pa.int64()) if name == "episode_index"
                      else _blobs([p[name] for p in parts]) for name in schema.names]
@@ -184,7 +184,7 @@ class DataFiles:
             return
         pairs = [(DATA_PATH, data, self.features, self.schema)]
         if steps:
-            pairs.append((sc.STEPS_PATH, steps, self.steps, self.steps_schema))
+            pairs.append((sc.STEPS_PATH, steps, {}, self.steps_schema))
         if not self._writers:
             for template, _, _, schema in pairs:
                 path = self.root / template.format(chunk_index=chunk, file_index=file)

@@ -243,3 +243,36 @@ def test_set_data_attr(tmp_path):
     with RobomimicReader(path) as r:
         assert json.loads(r.data_attrs["dq_collection"]) == {"kept": 1} and r.data_attrs["n_runs"] == 3
         assert r.total == 12
+
+
+def test_step_field_rules_cover_every_optional_array_of_the_record() -> None:
+    """A per-step field added to EpisodeRecord without a storage rule would be silently dropped."""
+    import dataclasses
+
+    from dq_datasets.hdf5.writer import STEP_FIELD_RULES
+
+    others = {"obs", "next_obs", "actions", "model_file", "seed", "metadata"}
+    assert {r.name for r in STEP_FIELD_RULES} == {f.name for f in dataclasses.fields(EpisodeRecord)} - others
+    assert [r.name for r in STEP_FIELD_RULES if r.required] == ["rewards", "dones"]
+
+
+def test_stored_kinds_convert_and_refuse_as_documented() -> None:
+    from dq_datasets.hdf5 import prepare_episode
+
+    base = dict(obs={"x": np.zeros((3, 1))}, actions=np.zeros((3, 2), np.float32), rewards=np.array([0, 0, 1]),
+                dones=np.array([0.0, 0.0, 1.0]), successes=np.array([False, True, True]), task_stages=np.array([True, False, True]))
+    (data, attrs), problems = prepare_episode(EpisodeRecord(**base))  # type: ignore[arg-type]
+    assert problems == []
+    assert data["actions"].dtype == np.float64 and data["rewards"].dtype == np.float64
+    assert data["dones"].dtype == np.int64 and data["dones"].tolist() == [0, 0, 1]  # 0.0/1.0 floats are fine for dones
+    assert data["successes"].dtype == np.bool_  # bool kept
+    assert data["task_stages"].dtype == np.int64 and data["task_stages"].tolist() == [1, 0, 1]  # bool -> int64
+    assert int(attrs["num_samples"]) == 3
+    (data, _), problems = prepare_episode(EpisodeRecord(**{**base, "successes": np.array([0, 1, 1], np.uint8)}))  # type: ignore[arg-type]
+    assert problems == [] and data["successes"].dtype == np.int64
+    bad = {**base, "successes": np.array([0.0, 1.0, 1.0]), "task_stages": np.array([0.5, 1, 2]), "dones": np.array([0, 2, 1]),
+           "states": np.array([[0.0], [np.nan], [1.0]])}
+    (data, _), problems = prepare_episode(EpisodeRecord(**bad))  # type: ignore[arg-type]
+    assert problems == ["dones: values must be 0/1, got [0, 1, 2]", "states: contains NaN or Inf",
+                        "successes: dtype float64, expected integer or bool", "task_stages: dtype float64, expected integer or bool"]
+    assert "successes" not in data and "task_stages" not in data
