@@ -149,6 +149,7 @@ def test_external_storage_and_virtual_datasets_are_refused(src: Path, tmp_path: 
 
 def test_failed_filter_key_write_leaves_the_source_byte_identical(src: Path) -> None:
     data = src.read_bytes()
+    shortest = sorted(open_dataset(src).bottom("length", 2).names)
     # one byte inserted in the middle: the read-only checks may pass, the write must not touch it
     for offset in range(len(data) // 3, len(data) // 3 + 2048, 97):
         broken = data[:offset] + b"\x00" + data[offset:]
@@ -159,7 +160,7 @@ def test_failed_filter_key_write_leaves_the_source_byte_identical(src: Path) -> 
             assert src.read_bytes() == broken
         else:
             with RobomimicReader(src) as r:
-                assert len(r.mask("short2")) == 2
+                assert sorted(r.mask("short2")) == shortest  # a write that went through wrote the right key
 
 
 def test_mask_duplicates_are_found_in_linear_time(src: Path) -> None:

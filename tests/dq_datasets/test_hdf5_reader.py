@@ -136,4 +136,5 @@ def test_many_demos_open_lazily(tmp_path: Path) -> None:
     with RobomimicReader(path) as r:
         assert len(r.demos()) == 300 and r.demos()[-1] == "demo_299"
         assert r.num_samples("demo_3") == 2
-        assert len(r.validate(strict=False)) == 1
+        [problem] = r.validate(strict=False)
+        assert "demo_299" in problem and "rewards" in problem and "length 5 != 2" in problem

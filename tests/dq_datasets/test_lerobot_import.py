@@ -112,7 +112,7 @@ def test_lerobot_only_dataset(exported: Path, src: Path, tmp_path: Path) -> None
     with RobomimicReader(tmp_path / "native.hdf5") as b, RobomimicReader(src) as a:
         assert b.demos() == [f"demo_{i}" for i in range(6)]
         assert b.obs_keys("demo_0") == ["agentview_image", "environment_state", "state"]
-        assert b.filter_keys() == ["train"] and len(b.mask("train")) == 6
+        assert b.filter_keys() == ["train"] and b.mask("train") == b.demos()  # info.json's split "train": "0:6"
         assert np.array_equal(b.array("demo_2", "actions"), a.array("demo_2", "actions"))
         assert np.array_equal(b.array("demo_2", "obs/agentview_image"), a.array("demo_2", "obs/agentview_image"))
         assert b.metadata("demo_0")["task"].startswith("Pick up the square nut")

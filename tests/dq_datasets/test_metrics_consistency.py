@@ -14,7 +14,8 @@ def test_success_rates_and_sigma():
     r = success_rates(ok, ops)
     assert r.to_dict() == {"a": 0.75, "b": 0.25, "c": 1.0}
     agg = inter_operator_agreement(r)
-    assert agg.sigma == pytest.approx(np.std([0.75, 0.25, 1.0])) and agg.variance == pytest.approx(agg.sigma**2)
+    # rates 0.75, 0.25, 1.0: mean 2/3, squared deviations 1/144, 25/144, 16/144 -> population variance 7/72
+    assert agg.variance == pytest.approx(7 / 72, rel=1e-12) and agg.sigma == pytest.approx(np.sqrt(7 / 72), rel=1e-12)
     assert agg.flagged
     assert not inter_operator_agreement({"a": 0.8, "b": 0.9, "c": 0.85}).flagged  # sigma 0.041
     with pytest.raises(ValueError):

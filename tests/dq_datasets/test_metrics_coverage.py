@@ -6,7 +6,6 @@ import itertools
 
 import numpy as np
 import pytest
-from scipy import stats
 
 from dq_datasets.metrics import (
     SQUARE_WORKSPACE,
@@ -23,15 +22,19 @@ from dq_datasets.metrics.synthetic import synthetic_episode
 CUBE = np.array([[0.0, 1.0], [0.0, 1.0], [0.0, 1.0]])
 
 
-def test_eq2_eq3_match_the_formulas_on_a_small_set():
-    s = np.random.default_rng(0).normal(size=(12, 4))
-    n = len(s)
-    pair = sum(np.linalg.norm(s[i] - s[j]) for i in range(n) for j in range(n) if i != j) / (n * (n - 1))
-    var = np.mean([np.sum((x - s.mean(0)) ** 2) for x in s])
+def test_eq2_eq3_known_values_on_the_unit_square():
+    # corners of the unit square: each has two neighbours at 1 and one at sqrt(2); each lies
+    # at squared distance 0.5 from the centre
+    s = np.array([[0.0, 0.0], [1.0, 0.0], [0.0, 1.0], [1.0, 1.0]])
     c = state_coverage(s, n_samples=1000)  # fewer states than the sample size: all are used
-    assert c.n_samples == 12 and c.pairwise_distance_std == 0.0
-    assert c.pairwise_distance == pytest.approx(pair)
-    assert c.variance == pytest.approx(var)
+    assert c.n_samples == 4 and c.pairwise_distance_std == 0.0
+    assert c.pairwise_distance == pytest.approx((2 + np.sqrt(2)) / 3, rel=1e-12)
+    assert c.variance == pytest.approx(0.5, rel=1e-12)
+    # invariants: translation changes neither, scaling by k scales eq. 2 by k and eq. 3 by k^2
+    x = np.random.default_rng(0).normal(size=(12, 4))
+    a, b = state_coverage(x), state_coverage(3.0 * x + 5.0)
+    assert b.pairwise_distance == pytest.approx(3 * a.pairwise_distance, rel=1e-12)
+    assert b.variance == pytest.approx(9 * a.variance, rel=1e-12)
 
 
 def test_state_coverage_samples_fixed_size_and_is_seeded():
@@ -116,11 +119,17 @@ def test_length_distribution_bimodality():
     assert not uni.bimodal and uni.cv_ok and uni.bimodality_coefficient < 0.45  # normal: about 1/3
     two = length_distribution(np.r_[rng.normal(150, 10, 150), rng.normal(350, 10, 150)].round())
     assert two.bimodal and two.bimodality_coefficient > 5 / 9
+    # [100, 200, 300, 400] by hand: skew 0; m2 = 12500, m4 = 2.5625e8, g2 = m4 / m2^2 - 3 = -1.36,
+    # sample excess kurtosis ((n + 1) g2 + 6)(n - 1) / ((n - 2)(n - 3)) = -1.2, so
+    # BC = 1 / (-1.2 + 3 * 9 / 2) = 1 / 12.3; CV = sqrt(12500) / 250 (population std)
+    d = length_distribution([100, 200, 300, 400])
+    assert d.bimodality_coefficient == pytest.approx(1 / 12.3, rel=1e-12)
+    assert d.cv == pytest.approx(np.sqrt(12500) / 250, rel=1e-12)
+    # BC is a shape statistic: unchanged by shifting and scaling the lengths, or mirroring them
     x = rng.integers(100, 400, 50).astype(float)
-    d = length_distribution(x)
-    g, k, n = stats.skew(x, bias=False), stats.kurtosis(x, bias=False), len(x)
-    assert d.bimodality_coefficient == pytest.approx((g**2 + 1) / (k + 3 * (n - 1) ** 2 / ((n - 2) * (n - 3))))
-    assert d.cv == pytest.approx(x.std() / x.mean())
+    bc = length_distribution(x).bimodality_coefficient
+    assert length_distribution(2 * x + 30).bimodality_coefficient == pytest.approx(bc, rel=1e-9)
+    assert length_distribution(1000 - x).bimodality_coefficient == pytest.approx(bc, rel=1e-9)
     wide = length_distribution(np.r_[np.full(10, 50.0), np.full(10, 500.0)])
     assert not wide.cv_ok
     const = length_distribution(np.full(10, 200.0))

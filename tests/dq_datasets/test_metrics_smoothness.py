@@ -2,8 +2,6 @@
 
 from __future__ import annotations
 
-import math
-
 import numpy as np
 import pytest
 from scipy.spatial.transform import Rotation
@@ -31,11 +29,17 @@ def test_length():
         trajectory_length(np.zeros((0, 7)))
 
 
-def test_eq4_matches_the_formula_loop():
-    a = _actions(9)
-    want = sum(math.dist(a[t + 1], a[t]) for t in range(8)) / 8
-    assert action_smoothness(a) == pytest.approx(want, rel=1e-12)
+def test_eq4_known_steps_over_all_seven_columns():
+    a = np.zeros((4, 7))
+    a[1, :2] = [3.0, 4.0]  # step 0 -> 1: distance 5
+    a[2] = a[1]  # 1 -> 2: 0
+    a[3] = a[2]
+    a[3, 6] = 1.0  # 2 -> 3: 1 (the gripper column counts)
+    assert action_smoothness(a) == pytest.approx((5 + 0 + 1) / 3, rel=1e-12)
     assert action_smoothness(np.ones((5, 7))) == 0.0
+    b = _actions(9)
+    assert action_smoothness(b[::-1]) == pytest.approx(action_smoothness(b), rel=1e-12)  # symmetric in time
+    assert action_smoothness(b + 0.7) == pytest.approx(action_smoothness(b), rel=1e-12)  # translation-free
 
 
 def test_eq5_uses_only_position_columns():

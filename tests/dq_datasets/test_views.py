@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import hashlib
+import itertools
 
 import numpy as np
 import pytest
@@ -61,7 +62,8 @@ def test_selections_and_table(mh):
     assert s1.names == s2.names and len(set(s1.names)) == 3
     a, b = v.split([0.5, 0.5], seed=0)
     assert sorted(a.names + b.names) == sorted(v.names) and not set(a.names) & set(b.names)
-    assert v.arrow().num_rows == 6
+    arrow = v.arrow()
+    assert arrow.column("length").to_pylist() == [30, 10, 50, 20, 40, 60] and arrow.column("demo").to_pylist() == v.names
     assert _digest(mh) == before  # nothing above touched the file
     with pytest.raises(KeyError, match="nope"):
         v.mask("nope")
@@ -133,8 +135,9 @@ def test_torch_dataset_with_workers(mh):
     item = ds[0]
     assert item["obs"]["object"].shape == (5, 14) and item["obs"]["object"].dtype == torch.float32
     loader = DataLoader(ds, batch_size=16, shuffle=True, num_workers=2, generator=torch.Generator().manual_seed(0))
-    seen = sum(b["actions"].shape[0] for b in loader)
-    assert seen == len(ds)
+    # with 2 workers and shuffling every window still comes exactly once (first actions are unique per window)
+    seen = sorted(map(tuple, torch.cat([b["actions"][:, 0] for b in loader]).tolist()))
+    assert seen == sorted(tuple(ds[i]["actions"][0].tolist()) for i in range(len(ds)))
     allpos = torch.cat([b["obs"]["robot0_eef_pos"][:, 0] for b in DataLoader(ds, batch_size=64)])
     assert torch.allclose(allpos.mean(0), torch.zeros(3), atol=0.05)  # normalised over the view
     assert np.all(stats["robot0_eef_pos"]["std"] > 1e-3)
@@ -145,14 +148,43 @@ def test_samplers(mh, tmp_path):
 
     v = open_dataset(mh)
     kc = samplers.k_center(v, 3, seed=0)
-    assert len(kc) == 3 and kc.names == samplers.k_center(v, 3, seed=0).names
-    # farthest point: the second pick maximises distance to the first
+    assert len(set(kc.names)) == 3 and kc.names == samplers.k_center(v, 3, seed=0).names
     x = samplers.episode_descriptors(v)
-    first, second = (v.names.index(n) for n in kc.names[:2])
-    assert second == int(np.argmax(np.linalg.norm(x - x[first], axis=1)))
+    d = np.linalg.norm(x[:, None] - x[None], axis=2)
+
+    def radius(idx: list[int]) -> float:  # how far the worst-covered episode is from its nearest pick
+        return float(d[:, idx].min(axis=1).max())
+
+    picked = [v.names.index(n) for n in kc.names]
+    # Gonzalez's guarantees, against brute force over all 20 triples: within 2x of the best
+    # covering radius, and the picks are at least that radius apart from each other
+    assert radius(picked) <= 2 * min(radius(list(c)) for c in itertools.combinations(range(len(v)), 3)) + 1e-12
+    assert min(d[i, j] for i, j in itertools.combinations(picked, 2)) >= radius(picked) - 1e-12
     ob = samplers.operator_balanced(v, 3, seed=1)
     assert sorted(ob.table()["tier"]) == ["better", "okay", "worse"]
     st = samplers.stratified_start(v, 4, seed=0)
-    assert len(st) == 4 and len(set(st.names)) == 4
+    assert len(set(st.names)) == 4 and set(st.names) <= set(v.names)
     with pytest.raises(ValueError):
         samplers.k_center(v, 7)
+
+
+def test_stratified_start_takes_the_start_cells_in_turn(tmp_path):
+    from dq_datasets import samplers
+
+    rng = np.random.default_rng(3)
+    # Square's placement range split 2 x 5: four starts in cell (0, 0), two in cell (1, 4)
+    starts = [(-0.1145, 0.115)] * 4 + [(-0.1105, 0.22)] * 2
+    with RobomimicWriter(tmp_path / "s.hdf5", dict(ENV_ARGS, env_version="1.5.2")) as w:
+        for x, y in starts:
+            ep = _episode(rng, 5, "op", "better")
+            ep.obs["object"][0, 7:9] = (x, y)  # the nut position columns of robosuite 1.5's object
+            w.add_episode(ep)
+    v = open_dataset(tmp_path / "s.hdf5")
+    rare = {"demo_4", "demo_5"}
+    common = set()
+    for seed in range(4):
+        two = set(samplers.stratified_start(v, 2, seed=seed).names)
+        assert len(two & rare) == 1  # one from each cell
+        common |= two - rare
+        assert set(samplers.stratified_start(v, 4, seed=seed).names) >= rare  # the rare cell is used up first
+    assert len(common) > 1  # the seed varies the pick inside a cell
