@@ -24,17 +24,9 @@ if TYPE_CHECKING:
     from dq_datasets.views import DatasetView
 
 from dq_datasets.schema import InvalidArgument
-from dq_datasets.tasks import KNOWN_TASKS, TaskDescriptor
+from dq_datasets.tasks import TaskDescriptor
 
 __all__ = ["k_center", "stratified_start", "operator_balanced", "episode_descriptors", "start_positions"]
-
-# Square nut placement range (robosuite NutAssemblySquare), kept for callers of these names;
-# the samplers read the range from the view's task descriptor.
-SQUARE_START_X = KNOWN_TASKS[("NutAssemblySquare", True)].placement_x
-SQUARE_START_Y = KNOWN_TASKS[("NutAssemblySquare", True)].placement_y
-# robosuite 1.5's Square nut columns of ``object``; kept for callers, unused here (a file of another
-# layout is read through its task descriptor: ``view.task().object_slice("object_pos")``).
-NUT_POS = slice(7, 10)
 
 
 def _check(view: DatasetView, n: int) -> None:

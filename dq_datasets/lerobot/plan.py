@@ -82,7 +82,6 @@ class Plan:
     exact place for); ``features``: LeRobot's ``info.json`` features.
     """
 
-    demos: tuple[str, ...]
     fps: int
     task: str
     robot_type: str | None
@@ -95,7 +94,6 @@ class Plan:
     fields: dict[str, ArraySpec]
     features: dict[str, dict[str, Any]]
     steps: dict[str, ArraySpec]
-    has_next_obs: bool
     notes: tuple[str, ...] = ()
 
     def layout_json(self) -> dict[str, Any]:
@@ -169,16 +167,15 @@ def _vec(dtype: str, width: int, names: list[str] | None) -> dict[str, Any]:
     return {"dtype": dtype, "shape": [width], "names": names}
 
 
-def _check_demos(reader: RobomimicReader, reads: DemoReads, demos: Sequence[str], keys: list[str]) -> tuple[bool, set[str]]:
+def _check_demos(reader: RobomimicReader, reads: DemoReads, demos: Sequence[str], keys: list[str]) -> set[str]:
     """Every demo has actions/rewards/dones and the first demo's obs keys (``next_obs`` too, or
-    none); return ``(any next_obs, optional per-step fields present in some demo)``.
+    none); return the optional per-step fields present in some demo.
 
     Link tables and counts only: the export opens every expected key of each demo as it reads it,
     so the same count means the same keys.
     """
     path, first = str(reader.path), demos[0]
     present: set[str] = set()
-    has_next = False
     for demo in demos:
         members = reads.members(demo)
         for f in ("actions", "rewards", "dones"):
@@ -189,9 +186,8 @@ def _check_demos(reader: RobomimicReader, reads: DemoReads, demos: Sequence[str]
             group = "obs" if members.obs != len(keys) else "next_obs"
             raise MalformedDatasetError(path, f"{group} keys {reader.obs_keys(demo, group)} differ from {first}'s obs keys {keys}; "
                                         "export demos with the same keys", demo, group)
-        has_next = has_next or members.next_obs > 0
         present |= {f for f in OPTIONAL_STEPS if f in members.names}
-    return has_next, present
+    return present
 
 
 def _float_vector(obs: dict[str, ArraySpec], key: str, path: str, demo: str, what: str) -> int:
@@ -274,7 +270,7 @@ def make_plan(
     first = demos[0]
     keys = reader.obs_keys(first)
     obs = {k: ArraySpec.of(reader.dataset(first, f"obs/{k}")) for k in keys}
-    has_next, present = _check_demos(reader, reads, demos, keys)
+    present = _check_demos(reader, reads, demos, keys)
     fields = {f: ArraySpec.of(reader.dataset(first, f)) for f in ("actions", "rewards", "dones")}
     slices, state_names = _state(obs, options.state_keys, path, first)
     env_key = options.env_state_key if options.env_state_key in obs else None
@@ -292,10 +288,10 @@ def make_plan(
     if image_keys:
         notes.append("images stored as lossless PNG image features; video encoding is not implemented")
     return Plan(
-        demos=tuple(demos), fps=_fps(reader.env_args, options.fps, path), task=_task(reader.env_args, options.task),
+        fps=_fps(reader.env_args, options.fps, path), task=_task(reader.env_args, options.task),
         robot_type=_robot_type(reader.env_args, options.robot_type), float_dtype=np.dtype(precision),
         state_keys=tuple(options.state_keys),
         state_slices=slices, env_state_key=env_key, image_keys=image_keys, obs=obs, fields=fields,
         features=_features(obs, state_names, env_key, image_keys, action_width, precision), steps=steps,
-        has_next_obs=has_next, notes=tuple(notes),
+        notes=tuple(notes),
     )
