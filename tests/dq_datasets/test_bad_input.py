@@ -25,6 +25,7 @@ from dq_datasets.schema import (
     MalformedDatasetError,
 )
 from dq_errors import DQError, UnreadableInput
+from tests.h5nodes import h5_dataset, h5_group
 
 ENV_ARGS = {"env_name": "NutAssemblySquare", "env_version": "1.5.2", "type": 1, "env_kwargs": {"control_freq": 20}}
 
@@ -51,7 +52,7 @@ def test_typed_lookup_errors_keep_their_builtin_bases(src: Path) -> None:
     assert isinstance(exc2.value, KeyError)
     r.close()
     with pytest.raises(DatasetClosedError) as exc3:
-        r.demos() and r.array("demo_0", "actions")
+        _ = r.demos() and r.array("demo_0", "actions")
     assert isinstance(exc3.value, ValueError)
     with pytest.raises(FileNotFoundError) as exc4:
         RobomimicReader(src.with_name("missing.hdf5"))
@@ -85,7 +86,7 @@ def test_empty_and_deep_json_attributes(src: Path) -> None:
 def test_huge_declared_dataset_is_refused_before_reading(src: Path) -> None:
     with h5py.File(src, "r+") as f:
         del f["data/demo_2/actions"]
-        f["data/demo_2"].create_dataset("actions", shape=(10**9, 7), dtype="f8", chunks=(1024, 7), compression="gzip")
+        h5_group(f, "data/demo_2").create_dataset("actions", shape=(10**9, 7), dtype="f8", chunks=(1024, 7), compression="gzip")
     with RobomimicReader(src) as r:
         with pytest.raises(MalformedDatasetError, match="limit") as exc:
             r.array("demo_2", "actions")
@@ -103,8 +104,8 @@ def _other(tmp_path: Path) -> Path:
 def test_external_link_is_refused_unless_allowed(src: Path, tmp_path: Path) -> None:
     other = _other(tmp_path)
     with h5py.File(src, "r+") as f, h5py.File(other, "a") as o:
-        o["x_obj"] = f["data/demo_1/obs/object"][()]
-        n = o["x_obj"].shape
+        o["x_obj"] = h5_dataset(f, "data/demo_1/obs/object")[()]
+        n = h5_dataset(o, "x_obj").shape
         del f["data/demo_1/obs/object"]
         f["data/demo_1/obs/object"] = h5py.ExternalLink(str(other), "/x_obj")
     before = src.read_bytes()
@@ -128,14 +129,14 @@ def test_external_storage_and_virtual_datasets_are_refused(src: Path, tmp_path: 
     secret.write_bytes(b"\x01" * 8 * 100)
     other = _other(tmp_path)
     with h5py.File(src, "r+") as f:
-        n = f["data/demo_0/actions"].shape[0]
+        n = h5_dataset(f, "data/demo_0/actions").shape[0]
         del f["data/demo_0/rewards"]
-        f["data/demo_0"].create_dataset("rewards", shape=(n,), dtype="f8", external=[(str(secret), 0, n * 8)])
-        m = f["data/demo_1/actions"].shape[0]
+        h5_group(f, "data/demo_0").create_dataset("rewards", shape=(n,), dtype="f8", external=[(str(secret), 0, n * 8)])
+        m = h5_dataset(f, "data/demo_1/actions").shape[0]
         layout = h5py.VirtualLayout(shape=(m, 7), dtype="f8")
         layout[:] = h5py.VirtualSource(str(other), "x", shape=(500, 7))[:m]
         del f["data/demo_1/actions"]
-        f["data/demo_1"].create_virtual_dataset("actions", layout)
+        h5_group(f, "data/demo_1").create_virtual_dataset("actions", layout)
     with RobomimicReader(src) as r:
         with pytest.raises(ForeignStorageError, match="external"):
             r.array("demo_0", "rewards")

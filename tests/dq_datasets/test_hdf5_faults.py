@@ -16,6 +16,7 @@ import pytest
 
 from dq_datasets.hdf5 import RobomimicReader, RobomimicWriter
 from dq_datasets.schema import DatasetLockedError, EpisodeRecord, MalformedDatasetError
+from tests.h5nodes import h5_dataset
 
 ROOT = Path(__file__).resolve().parents[2]
 ENV_ARGS = {"env_name": "NutAssemblySquare", "type": 1, "env_kwargs": {}}
@@ -34,7 +35,7 @@ def good_file(path: Path, n: int = 2) -> Path:
     return path
 
 
-def _edit(path: Path, fn: Callable[[h5py.File], None]) -> Path:
+def _edit(path: Path, fn: Callable[[h5py.File], object]) -> Path:
     with h5py.File(path, "r+") as f:
         fn(f)
     return path
@@ -107,7 +108,7 @@ def test_validate_collects_every_problem(tmp_path: Path) -> None:
     path = good_file(tmp_path / "a.hdf5", n=3)
     for fn in (_no_actions, _short_obs, _bad_mask):
         _edit(path, fn)
-    _edit(path, lambda f: f["data/demo_2/actions"].__setitem__((0, 0), np.nan))
+    _edit(path, lambda f: h5_dataset(f, "data/demo_2/actions").__setitem__((0, 0), np.nan))
     with RobomimicReader(path) as r:
         problems = r.validate(strict=False)
     text = " | ".join(problems)

@@ -11,8 +11,11 @@ import pytest
 
 from dq_datasets.hdf5 import RobomimicReader, RobomimicWriter, add_mask
 from dq_datasets.schema import DatasetError, DatasetLockedError, EpisodeRecord, EpisodeSink, InvalidEpisodeError
+from tests.h5nodes import h5_dataset, h5_group
 
 ENV_ARGS = {"env_name": "NutAssemblySquare", "env_version": "1.5.2", "type": 1, "env_kwargs": {"control_freq": 20}}
+# pyright reads np.int64 as the generic alias signedinteger[_64Bit], which isinstance refuses; this is the same class.
+INT64 = np.dtype(np.int64).type
 
 
 def make_episode(T: int = 12, seed: int = 0, **overrides: object) -> EpisodeRecord:
@@ -57,14 +60,15 @@ def test_layout_and_dtypes_match_formats(tmp_path: Path) -> None:
         assert w.add_episode(make_episode(10)) == "demo_0"
         assert w.add_episode(make_episode(7, seed=1)) == "demo_1"
     with h5py.File(path, "r") as f:
-        data = f["data"]
-        assert isinstance(data.attrs["total"], np.int64) and data.attrs["total"] == 17
+        data = h5_group(f, "data")
+        assert isinstance(data.attrs["total"], INT64) and data.attrs["total"] == 17
         assert data.attrs["env_args"] == json.dumps(ENV_ARGS, indent=4)
         assert h5py.check_string_dtype(data.attrs.get_id("env_args").dtype) is not None
-        d = data["demo_0"]
-        assert isinstance(d.attrs["num_samples"], np.int64) and d.attrs["num_samples"] == 10
-        assert isinstance(d.attrs["model_file"], str) and len(d.attrs["model_file"]) > 200_000
-        assert isinstance(d.attrs["seed"], np.int64)
+        d = h5_group(data, "demo_0")
+        assert isinstance(d.attrs["num_samples"], INT64) and d.attrs["num_samples"] == 10
+        model_file = d.attrs["model_file"]
+        assert isinstance(model_file, str) and len(model_file) > 200_000
+        assert isinstance(d.attrs["seed"], INT64)
         expected = {
             "actions": np.float64, "states": np.float64, "rewards": np.float64, "dones": np.int64,
             "executed_actions": np.float64, "task_stages": np.int64, "successes": np.bool_,
@@ -72,8 +76,8 @@ def test_layout_and_dtypes_match_formats(tmp_path: Path) -> None:
             "obs/agentview_image": np.uint8, "next_obs/agentview_image": np.uint8,
         }  # fmt: skip
         for name, dtype in expected.items():
-            assert d[name].dtype == dtype, name
-        assert d["actions"].shape == (10, 7) and d["obs/agentview_image"].shape == (10, 8, 8, 3)
+            assert h5_dataset(d, name).dtype == dtype, name
+        assert h5_dataset(d, "actions").shape == (10, 7) and h5_dataset(d, "obs/agentview_image").shape == (10, 8, 8, 3)
         assert "mask" not in f
 
 
@@ -181,9 +185,9 @@ def test_masks(tmp_path: Path) -> None:
             w.write_mask("a/b", ["demo_0"])
     add_mask(path, "20_percent", ["demo_1"])
     with h5py.File(path, "r") as f:
-        assert f["mask/train"].dtype.kind == "S"
-        assert f["mask/train"][()].tolist() == [b"demo_0", b"demo_2"]
-        assert "bad" not in f["mask"]
+        assert h5_dataset(f, "mask/train").dtype.kind == "S"
+        assert h5_dataset(f, "mask/train")[()].tolist() == [b"demo_0", b"demo_2"]
+        assert "bad" not in h5_group(f, "mask")
     with RobomimicReader(path) as r:
         assert r.filter_keys() == ["20_percent", "train", "valid"]
         assert r.mask("train") == ["demo_0", "demo_2"] and r.mask("valid") == ["demo_3"]
@@ -211,6 +215,7 @@ def test_invalid_episode_collects_every_problem(tmp_path: Path) -> None:
     ep = make_episode(6)
     ep.rewards = ep.rewards[:5]  # length mismatch
     ep.obs["robot0_eef_pos"][0, 0] = np.inf  # Inf in obs
+    assert ep.states is not None
     ep.states = ep.states[:, 0]  # wrong ndim
     ep.dones = np.full(6, 2)  # not 0/1
     ep.metadata["num_samples"] = 3  # reserved

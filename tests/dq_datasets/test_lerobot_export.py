@@ -19,6 +19,7 @@ from dq_datasets.lerobot import export as export_mod
 from dq_datasets.lerobot.layout import STAT_KEYS
 from dq_datasets.lerobot.testing import synth_square
 from dq_datasets.schema import MalformedDatasetError, MissingFieldError
+from tests.h5nodes import h5_group
 
 STATE_KEYS = ["robot0_eef_pos", "robot0_eef_quat", "robot0_gripper_qpos", "object"]
 
@@ -199,7 +200,7 @@ def test_demos_with_different_keys(tmp_path: Path, change: str) -> None:
     path = tmp_path / "mixed.hdf5"
     synth_square(path, demos=3, steps=5)
     with h5py.File(path, "a") as f:
-        grp = f["data/demo_2"]
+        grp = h5_group(f, "data/demo_2")
         if change == "rename":
             grp.move("obs/object", "obs/objekt")
         elif change == "extra":

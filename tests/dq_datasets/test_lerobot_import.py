@@ -19,6 +19,7 @@ from dq_datasets.hdf5 import RobomimicReader, RobomimicWriter
 from dq_datasets.lerobot import UnsafePathError, UnsupportedVersionError, export_lerobot, import_lerobot
 from dq_datasets.lerobot.testing import h5_snapshot, snapshot_diff, synth_square
 from dq_datasets.schema import EpisodeRecord, MalformedDatasetError
+from tests.h5nodes import h5_dataset, h5_group
 
 
 @pytest.fixture(scope="module")
@@ -71,9 +72,9 @@ def test_roundtrip_of_unusual_files(tmp_path: Path) -> None:
             w.add_episode(EpisodeRecord(obs=obs, next_obs=nxt, actions=rng.normal(size=(t, 7)), rewards=rng.normal(size=t),
                                         dones=np.zeros(t, int), states=rng.normal(size=(t, 9)) if i != 3 else None))
     with h5py.File(path, "a") as f:
-        f["data"].move("demo_0", "demo_1x")
-        f["data"].move("demo_3", "demo_7")
-        f["data"].move("demo_1x", "demo_10")
+        h5_group(f, "data").move("demo_0", "demo_1x")
+        h5_group(f, "data").move("demo_3", "demo_7")
+        h5_group(f, "data").move("demo_1x", "demo_10")
     assert _roundtrip(path, tmp_path) == []
 
 
@@ -83,7 +84,7 @@ def test_roundtrip_of_chunked_compressed_source(tmp_path: Path) -> None:
     synth_square(path, demos=2, steps=6)
     with h5py.File(path, "a") as f:
         for name in ("data/demo_0/obs/object", "data/demo_1/states"):
-            values = f[name][()]
+            values = h5_dataset(f, name)[()]
             del f[name]
             f.create_dataset(name, data=values, compression="gzip", chunks=True)
     assert _roundtrip(path, tmp_path) == []

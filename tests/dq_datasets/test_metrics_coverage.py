@@ -122,7 +122,7 @@ def test_length_distribution_bimodality():
     # [100, 200, 300, 400] by hand: skew 0; m2 = 12500, m4 = 2.5625e8, g2 = m4 / m2^2 - 3 = -1.36,
     # sample excess kurtosis ((n + 1) g2 + 6)(n - 1) / ((n - 2)(n - 3)) = -1.2, so
     # BC = 1 / (-1.2 + 3 * 9 / 2) = 1 / 12.3; CV = sqrt(12500) / 250 (population std)
-    d = length_distribution([100, 200, 300, 400])
+    d = length_distribution(np.array([100, 200, 300, 400]))
     assert d.bimodality_coefficient == pytest.approx(1 / 12.3, rel=1e-12)
     assert d.cv == pytest.approx(np.sqrt(12500) / 250, rel=1e-12)
     # BC is a shape statistic: unchanged by shifting and scaling the lengths, or mirroring them
@@ -135,4 +135,4 @@ def test_length_distribution_bimodality():
     const = length_distribution(np.full(10, 200.0))
     assert const.cv == 0.0 and np.isnan(const.bimodality_coefficient) and not const.bimodal
     with pytest.raises(MetricInputError, match="at least 4"):
-        length_distribution([100, 200, 300])
+        length_distribution(np.array([100, 200, 300]))

@@ -104,4 +104,4 @@ def test_bad_input_only_voids_the_metric_that_needs_it():
     with pytest.raises(MetricInputError, match=r"shape \(T, 7\)"):
         action_smoothness(np.zeros((5, 3)))
     with pytest.raises(MetricInputError, match="missing"):
-        action_smoothness(None)
+        action_smoothness(None)  # pyright: ignore[reportArgumentType] - None on purpose: the missing-field error

@@ -87,7 +87,7 @@ def test_table_bad_episodes_report_nan_with_reason_for_that_metric_only(eps):
     assert tab.loc["empty", metric_cols].isna().all()
     assert "zero-length" in split_reasons(tab.loc["empty", "reasons"])["length"]
     # eq. 8 ranks over the episodes whose three components are finite, the others do not count
-    ok = tab[["smooth_pos", "smooth_ori_rad", "gripper_transitions"]].notna().all(axis=1)
+    ok = tab[["smooth_pos", "smooth_ori_rad", "gripper_transitions"]].notna().to_numpy().all(axis=1)
     assert ok.sum() == len(eps) + 3 and tab.loc[ok, "smooth_ranked"].notna().all()
     # each component's ranks (ties averaged) sum to n(n+1)/2 over the n valid episodes: ranking in
     # the NaN rows, or ranking over the whole table, would break the total
@@ -120,7 +120,7 @@ def test_quality_flags():
     tab = pd.DataFrame(
         {"rms_jerk": [1.0, 3.0, 6.0, np.nan], "eef_speed_cv": [0.5, 0.7, np.nan, 0.1],
          "joint_speed_frac_max": [0.2, 0.81, 0.8, np.nan], "rubric": [4.0, 2.0, 3.0, np.nan]},
-        index=list("abcd"),
+        index=pd.Index(list("abcd")),
     )
     f = quality_flags(tab)
     assert f.loc["a"].tolist() == [True, False, True, False, True]
@@ -132,6 +132,8 @@ def test_quality_flags():
 def test_dataset_metrics_pool_usable_episodes(eps):
     dm = dataset_metrics(_bad_set(eps), n_samples=200, n_trials=2)
     assert dm.n_episodes == len(eps) + 5
+    assert dm.state_coverage is not None and dm.hull is not None and dm.starts is not None
+    assert dm.lengths is not None and dm.action_entropy is not None and dm.grasp_spread is not None
     assert dm.state_coverage.n_samples == 200 and dm.state_coverage.pairwise_distance > 0
     assert 0 < dm.hull.coverage < 1
     assert dm.starts.n_inside == len(eps) + 4  # all but the empty one

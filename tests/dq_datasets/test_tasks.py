@@ -13,6 +13,7 @@ from dq_datasets.hdf5 import RobomimicWriter
 from dq_datasets.metrics.synthetic import synthetic_dataset
 from dq_datasets.metrics.table import metrics_table
 from dq_datasets.tasks import KNOWN_TASKS, UnknownTaskError, task_descriptor
+from dq_envs.robosuite_env import RobosuiteEnv
 
 NEW = {"env_name": "NutAssemblySquare", "env_version": "1.5.2", "type": 1, "env_kwargs": {}}
 OLD = {"env_name": "NutAssemblySquare", "env_version": "1.4.1", "type": 1, "env_kwargs": {}}
@@ -54,6 +55,7 @@ def test_object_pos_columns_are_the_object_position_in_the_simulator(task):
     try:
         obs, _ = env.reset(seed=3)
         u = env.unwrapped
+        assert isinstance(u, RobosuiteEnv)
         desc = task_descriptor(u.env_metadata())
         rs = u.robosuite_env
         body = {"Square": "SquareNut", "Can": "Can"}.get(task)
@@ -85,7 +87,7 @@ def test_unknown_task_is_a_clear_error(tmp_path):
     with pytest.raises(UnknownTaskError):
         v.table(metrics=True)
     t = v.table(metrics=True, control_freq=20)  # explicit rate: metrics, start position unknown
-    assert t["nut_x0"].isna().all() and t["length"].notna().all()
+    assert bool(t["nut_x0"].isna().all()) and bool(t["length"].notna().all())
     with pytest.raises(UnknownTaskError, match="env_version"):
         task_descriptor({"env_name": "NutAssemblySquare"})
 

@@ -113,16 +113,19 @@ def test_windows_match_robomimic_semantics(mh):
         act = r.array("demo_1", "actions")
         pos = r.array("demo_1", "obs/robot0_eef_pos")
     batches = list(v.iter_batches(["robot0_eef_pos"], batch_size=100, seq_length=3, frame_stack=2, shuffle=False))
-    b = batches[0]
-    assert b["actions"].shape == (10, 4, 7) and b["obs"]["robot0_eef_pos"].shape == (10, 4, 3)
+    actions, obs, pad = batches[0]["actions"], batches[0]["obs"], batches[0]["pad_mask"]
+    assert isinstance(actions, np.ndarray) and isinstance(obs, dict) and isinstance(pad, np.ndarray)
+    assert actions.shape == (10, 4, 7) and obs["robot0_eef_pos"].shape == (10, 4, 3)
     # sample t=0: frames [-1, 0, 1, 2] -> [0, 0, 1, 2] with the first padded
-    assert np.array_equal(b["actions"][0], act[[0, 0, 1, 2]]) and b["pad_mask"][0].tolist() == [False, True, True, True]
+    assert np.array_equal(actions[0], act[[0, 0, 1, 2]]) and pad[0].tolist() == [False, True, True, True]
     # sample t=9 (last): frames [8, 9, 10, 11] -> [8, 9, 9, 9]
-    assert np.array_equal(b["obs"]["robot0_eef_pos"][9], pos[[8, 9, 9, 9]])
-    assert b["pad_mask"][9].tolist() == [True, True, False, False]
+    assert np.array_equal(obs["robot0_eef_pos"][9], pos[[8, 9, 9, 9]])
+    assert pad[9].tolist() == [True, True, False, False]
     nopad = list(v.iter_batches(["robot0_eef_pos"], 100, seq_length=3, frame_stack=2, shuffle=False,
                                 pad_seq_length=False, pad_frame_stack=False))[0]
-    assert len(nopad["actions"]) == 10 - 2 - 1 and nopad["pad_mask"].all()
+    nopad_actions, nopad_pad = nopad["actions"], nopad["pad_mask"]
+    assert isinstance(nopad_actions, np.ndarray) and isinstance(nopad_pad, np.ndarray)
+    assert len(nopad_actions) == 10 - 2 - 1 and nopad_pad.all()
 
 
 def test_torch_dataset_with_workers(mh):
@@ -132,6 +135,7 @@ def test_torch_dataset_with_workers(mh):
     ds = open_dataset(mh).mask("train").torch_dataset(["robot0_eef_pos", "object"], seq_length=5, normalize_obs=True)
     assert len(ds) == 30 + 10 + 50
     stats = ds.obs_normalization_stats
+    assert stats is not None
     item = ds[0]
     assert item["obs"]["object"].shape == (5, 14) and item["obs"]["object"].dtype == torch.float32
     loader = DataLoader(ds, batch_size=16, shuffle=True, num_workers=2, generator=torch.Generator().manual_seed(0))
