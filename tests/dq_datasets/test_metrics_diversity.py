@@ -56,8 +56,8 @@ def test_episode_dtw_matrix_skips_bad_episodes_only():
     d, reasons = episode_dtw_matrix(eps)
     assert list(d.index) == [n for n, _ in eps]
     assert set(reasons) == {"demo_1", "demo_3"} and "NaN" in reasons["demo_1"] and "missing" in reasons["demo_3"]
-    assert d.loc["demo_1"].isna().all() and d["demo_3"].isna().all()
-    assert bool(d.loc["demo_0", "demo_2"] > 0) and bool(d.loc["demo_2", "demo_0"] == d.loc["demo_0", "demo_2"])
+    assert bool(d.loc["demo_1"].isna().all()) and bool(d["demo_3"].isna().all())
+    assert d.loc["demo_0", "demo_2"] > 0 and d.loc["demo_2", "demo_0"] == d.loc["demo_0", "demo_2"]
 
 
 def test_operator_summary():
