@@ -33,6 +33,7 @@ from sklearn.model_selection import train_test_split
 from sklearn.preprocessing import StandardScaler
 
 from dq_datasets.schema import EpisodeRecord
+from dq_datasets.tasks import TaskDescriptor, UnknownTaskError
 from dq_errors import InvalidArgument, UnreadableInput
 
 __all__ = [
@@ -44,7 +45,6 @@ __all__ = [
     "train_classifier",
 ]
 
-_NUT_REL, _NUT_POS = slice(0, 3), slice(7, 10)  # robosuite 1.5 `object` layout (FORMATS.md)
 RAW_FEATURES = ("nut_x", "nut_y", "nut_z", "nut_z_max", "eef_to_nut", "gripper_gap", "length")
 # The model's inputs: the raw features plus distances to the goal learnt from the positives.
 FEATURES = RAW_FEATURES + ("goal_dist_final", "goal_dist_min_tail")
@@ -57,16 +57,32 @@ class SuccessClassifier(Protocol):
 
     name: str
 
-    def episode_features(self, ep: EpisodeRecord) -> Mapping[str, object]: ...
+    def episode_features(self, ep: EpisodeRecord, task: TaskDescriptor | None = None) -> Mapping[str, object]:
+        """Features of one episode; ``task`` is its file's descriptor (object layout), None where unknown."""
+        ...
 
     def predict_proba(self, features: Sequence[Mapping[str, object]]) -> np.ndarray: ...
 
 
-def lowdim_features(ep: EpisodeRecord) -> dict[str, object]:
-    """Final-state and trajectory features of one episode (robosuite 1.5 Square ``object`` layout).
+def _object_slices(task: TaskDescriptor | None) -> tuple[slice, slice] | None:
+    """``(object_pos, object_to_eef_pos)`` columns of ``obs["object"]`` from the file's task
+    descriptor (robosuite 1.4 and 1.5 order them differently); None where the layout is unknown."""
+    if task is None:
+        return None
+    try:
+        return task.object_slice("object_pos"), task.object_slice("object_to_eef_pos")
+    except UnknownTaskError:
+        return None
 
-    Returns the :data:`RAW_FEATURES` plus ``nut_xy_tail`` (the nut's xy over the last 20 % of
-    the steps, for the goal distances); missing or non-finite inputs give NaN.
+
+def lowdim_features(ep: EpisodeRecord, task: TaskDescriptor | None = None) -> dict[str, object]:
+    """Final-state and trajectory features of one episode.
+
+    The nut's columns in ``obs["object"]`` come from ``task`` (the file's
+    :class:`~dq_datasets.tasks.TaskDescriptor`); without one (or for a task without those fields)
+    the nut features are NaN rather than read from a guessed layout. Returns the
+    :data:`RAW_FEATURES` plus ``nut_xy_tail`` (the nut's xy over the last 20 % of the steps, for
+    the goal distances); missing or non-finite inputs give NaN.
     """
     obs = ep.obs or {}
     obj = np.asarray(obs.get("object", np.zeros((0, 14))), dtype=np.float64)
@@ -76,10 +92,13 @@ def lowdim_features(ep: EpisodeRecord) -> dict[str, object]:
     out: dict[str, object] = {k: nan for k in RAW_FEATURES}
     out["length"] = float(n)
     out["nut_xy_tail"] = np.zeros((0, 2))
-    if obj.ndim == 2 and obj.shape[1] >= 14 and len(obj) and np.isfinite(obj).all():
-        pos = obj[:, _NUT_POS]
+    cols = _object_slices(task)
+    if (cols is not None and obj.ndim == 2 and obj.shape[1] >= max(c.stop for c in cols) and len(obj)
+            and np.isfinite(obj).all()):
+        nut_pos, nut_rel = cols
+        pos = obj[:, nut_pos]
         out.update(nut_x=pos[-1, 0], nut_y=pos[-1, 1], nut_z=pos[-1, 2], nut_z_max=float(pos[:, 2].max()),
-                   eef_to_nut=float(np.linalg.norm(obj[-1, _NUT_REL])))
+                   eef_to_nut=float(np.linalg.norm(obj[-1, nut_rel])))
         out["nut_xy_tail"] = pos[-max(1, int(np.ceil(_TAIL * len(pos)))):, :2]
     if grip.ndim == 2 and grip.shape[1] >= 2 and len(grip) and np.isfinite(grip[-1]).all():
         out["gripper_gap"] = float(abs(grip[-1, 0]) + abs(grip[-1, 1]))
@@ -124,8 +143,8 @@ class LowDimSuccessClassifier:
                  report: ClassifierReport | None = None) -> None:
         self.goal_xy, self.scaler, self.model, self.report = np.asarray(goal_xy, float), scaler, model, report
 
-    def episode_features(self, ep: EpisodeRecord) -> dict[str, object]:
-        return lowdim_features(ep)
+    def episode_features(self, ep: EpisodeRecord, task: TaskDescriptor | None = None) -> dict[str, object]:
+        return lowdim_features(ep, task)
 
     def predict_proba(self, features: Sequence[Mapping[str, object]]) -> np.ndarray:
         x = _matrix(features, self.goal_xy)

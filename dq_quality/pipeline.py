@@ -29,6 +29,7 @@ from dq_datasets import open_dataset
 from dq_datasets.hdf5 import RobomimicReader, add_masks
 from dq_datasets.metrics import metrics_table
 from dq_datasets.schema import DatasetError, EpisodeRecord
+from dq_datasets.tasks import TaskDescriptor, UnknownTaskError
 from dq_errors import UnreadableInput
 from dq_quality.classifier import SuccessClassifier
 from dq_quality.gates import (
@@ -41,6 +42,10 @@ from dq_quality.gates import (
 )
 from dq_quality.presets import Thresholds, numeric
 from dq_quality.review import PASS_KEY, QUEUE_KEY, decisions, results_path
+
+Features = Callable[[EpisodeRecord, TaskDescriptor | None], Any]
+"""A classifier's ``episode_features``: one episode and its file's task descriptor (None where
+DQ cannot know the task) -> that episode's features."""
 
 __all__ = [
     "FAILED_KEY",
@@ -167,11 +172,15 @@ def _read(r: RobomimicReader, demo: str) -> EpisodeRecord:
                          task_stages=opt["task_stages"])
 
 
-def _stream(path: Path, names: list[str], t: Thresholds, features: Callable[[EpisodeRecord], Any] | None,
+def _stream(path: Path, names: list[str], t: Thresholds, features: Features | None,
             corrupt: dict[str, str], side: dict[str, dict[str, Any]],
             progress: Callable[[str], None] | None) -> Iterator[tuple[str, EpisodeRecord]]:
     """Read each episode once; run what needs the arrays (gate 1, joint room, classifier features)."""
     with RobomimicReader(path) as r:
+        try:
+            task: TaskDescriptor | None = r.task if features is not None else None
+        except UnknownTaskError:
+            task = None  # features that need the object layout come out NaN, not guessed
         for name in names:
             if progress:
                 progress(name)
@@ -181,7 +190,7 @@ def _stream(path: Path, names: list[str], t: Thresholds, features: Callable[[Epi
                 corrupt[name] = str(exc)
                 continue
             side[name] = {"schema": schema_gate(ep, t), "room": joint_limit_room(ep),
-                          "features": features(ep) if features is not None else None, "light": _light(ep)}
+                          "features": features(ep, task) if features is not None else None, "light": _light(ep)}
             yield name, ep
 
 
@@ -213,7 +222,7 @@ def _light(ep: EpisodeRecord) -> EpisodeRecord:
 
 
 def scan(path: str | Path, thresholds: Thresholds, *, mask: str | None = None,
-         features: Callable[[EpisodeRecord], Any] | None = None,
+         features: Features | None = None,
          progress: Callable[[str], None] | None = None) -> Scan:
     """Read every episode of ``path`` (or of its filter key ``mask``) once; writes nothing.
     ``features`` (a classifier's ``episode_features``) runs on each readable episode."""
@@ -277,7 +286,7 @@ def run_pipeline(path: str | Path, options: PipelineOptions,
     return result
 
 
-def labelled_features(path: str | Path, thresholds: Thresholds, features: Callable[[EpisodeRecord], Any],
+def labelled_features(path: str | Path, thresholds: Thresholds, features: Features,
                       mask: str | None = None) -> list[tuple[Any, float]]:
     """``(features, label)`` of every labelled episode: the simulator's success label, 0 for
     demos in filter key ``failed``; unlabelled and unreadable episodes are left out."""

@@ -72,3 +72,23 @@ def test_pipeline_uses_the_classifier_without_labels_and_never_rejects_on_it(rec
     # without a classifier and without labels, everything is queued for a person
     bare = run_pipeline(p, PipelineOptions(t))
     assert {v.status for v in bare.verdicts} == {"review"}
+
+
+def test_nut_features_follow_the_files_object_layout():
+    # robosuite 1.5 puts the nut's position at object[7:10], robomimic's 1.4 downloads at [0:3]:
+    # the features read the columns the file's task descriptor names, never a guessed layout.
+    from dq_datasets.schema import EpisodeRecord
+    from dq_datasets.tasks import task_descriptor
+
+    obj = np.zeros((4, 14))
+    obj[:, 0:3] = [0.1, 0.2, 0.9]   # 1.5: nut-to-eef vector; 1.4: nut position
+    obj[:, 7:10] = [0.5, 0.6, 0.8]  # 1.5: nut position; 1.4: nut-to-eef vector
+    ep = EpisodeRecord(obs={"object": obj, "robot0_gripper_qpos": np.zeros((4, 2))},
+                       actions=np.zeros((4, 7)), rewards=np.zeros(4), dones=np.zeros(4))
+    new = lowdim_features(ep, task_descriptor({"env_name": "NutAssemblySquare", "env_version": "1.5.2"}))
+    old = lowdim_features(ep, task_descriptor({"env_name": "NutAssemblySquare", "env_version": "1.4.1"}))
+    assert (new["nut_x"], new["nut_z"]) == (0.5, 0.8) and (old["nut_x"], old["nut_z"]) == (0.1, 0.9)
+    assert new["eef_to_nut"] == pytest.approx(np.linalg.norm([0.1, 0.2, 0.9]))
+    assert old["eef_to_nut"] == pytest.approx(np.linalg.norm([0.5, 0.6, 0.8]))
+    unknown = lowdim_features(ep)  # no descriptor: NaN, not the 1.5 columns
+    assert np.isnan(float(unknown["nut_x"])) and unknown["length"] == 4.0  # type: ignore[arg-type]
