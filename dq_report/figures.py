@@ -131,7 +131,10 @@ def dtw_heatmap(matrix: pd.DataFrame, operators: Sequence[str]) -> bytes:
 def grasp_orientations(quats_xyzw: np.ndarray) -> bytes:
     """Grasp orientations: the approach axis (gripper z) on the sphere and the yaw about world z."""
     q = np.asarray(quats_xyzw, dtype=float).reshape(-1, 4)
-    q = q[np.isfinite(q).all(axis=1) & (np.linalg.norm(q, axis=1) > 0)]
+    with np.errstate(over="ignore", invalid="ignore"):
+        norms = np.linalg.norm(q, axis=1)
+    keep = np.isfinite(q).all(axis=1) & np.isfinite(norms) & (norms > 1e-12)
+    q = q[keep] / norms[keep, None]  # unit quaternions: scipy refuses norms that under/overflow
     fig, axes = plt.subplots(1, 2, figsize=(8, 3.2))
     if len(q):
         r = Rotation.from_quat(q)

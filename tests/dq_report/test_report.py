@@ -112,3 +112,13 @@ def test_page_in_headless_chromium(built, chromium, tmp_path):
     probe.write_text(html.read_text().replace("</body>", js + "</body>"))
     dom = _browser(["--virtual-time-budget=5000", "--dump-dom"], tmp_path, probe.as_uri())
     assert 'data-dq-check="7:0"' in dom.stdout, dom.stdout[-500:]
+
+
+def test_grasp_figure_takes_quaternions_whose_norm_under_or_overflows():
+    # scipy's from_quat refuses norms it cannot normalise (a fuzz case reached it untyped)
+    import numpy as np
+
+    from dq_report.figures import grasp_orientations
+
+    q = np.array([[1e-200, 0, 0, 1e-200], [1e300, 1e300, 0, 0], [0, 0, 0, 1.0], [np.nan, 0, 0, 1], [0, 0, 0, 0]])
+    assert grasp_orientations(q)[:8] == b"\x89PNG\r\n\x1a\n"
