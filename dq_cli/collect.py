@@ -6,8 +6,10 @@ from pathlib import Path
 
 import typer
 from rich.console import Console
-from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn, TimeRemainingColumn
+from rich.progress import Progress
 from rich.table import Table
+
+from dq_cli.progress import progress_columns
 
 
 def collect(
@@ -31,11 +33,7 @@ def collect(
         f"[bold]{recipe.name}[/]: {len(recipe.operators)} operators x {recipe.episodes_per_operator} "
         f"demos -> {out} (seed {seed}, " + (f"Ray {ray}" if ray else f"{workers} worker{'s' if workers > 1 else ''}") + ")"
     )
-    columns = (
-        TextColumn("{task.description}"), BarColumn(), MofNCompleteColumn(),
-        TextColumn("success {task.fields[rate]}"), TimeElapsedColumn(), TextColumn("ETA"), TimeRemainingColumn(),
-    )
-    with Progress(*columns, console=console, transient=False) as bar:
+    with Progress(*progress_columns("success {task.fields[rate]}"), console=console, transient=False) as bar:
         task = bar.add_task("demos kept", total=recipe.total_episodes, rate="-")
 
         def update(summary) -> None:

@@ -10,15 +10,10 @@ from typing import Annotated
 
 import typer
 from rich.console import Console
-from rich.progress import (
-    BarColumn,
-    MofNCompleteColumn,
-    Progress,
-    TextColumn,
-    TimeElapsedColumn,
-    TimeRemainingColumn,
-)
+from rich.progress import Progress
 from rich.table import Table
+
+from dq_cli.progress import progress_columns
 
 
 def _runner(spec: str | None, device: str, threads: int | None):
@@ -72,9 +67,7 @@ def study(
     start = time.perf_counter()
     failed = 0
     if not report_only and pending:
-        columns = (TextColumn("{task.description}"), BarColumn(), MofNCompleteColumn(),
-                   TextColumn("failed {task.fields[failed]}"), TimeElapsedColumn(), TextColumn("ETA"), TimeRemainingColumn())
-        with Progress(*columns, console=console) as bar:
+        with Progress(*progress_columns("failed {task.fields[failed]}"), console=console) as bar:
             task = bar.add_task("cells", total=len(pending), failed=0)
 
             def update(rec) -> None:
