@@ -17,15 +17,19 @@ from importlib import resources
 from pathlib import Path
 
 from dq_envs.operators import TIERS
-from dq_errors import InvalidArgument, NotFound
+from dq_errors import InvalidArgument, NotFound, UnreadableInput
 
-__all__ = ["OperatorSlot", "Recipe", "RecipeError", "RecipeNotFound", "load_recipe", "preset_names", "preset_text"]
+__all__ = ["OperatorSlot", "Recipe", "RecipeError", "RecipeNotFound", "RecipeUnreadable", "load_recipe", "preset_names", "preset_text"]
 
 _PRESETS = resources.files("dq_collect") / "presets"
 
 
 class RecipeError(InvalidArgument):
     """A recipe file that cannot be used (the message names the file and every problem)."""
+
+
+class RecipeUnreadable(RecipeError, UnreadableInput):
+    """A recipe file that is not valid TOML (UTF-8): unreadable input, like a corrupt dataset."""
 
 
 class RecipeNotFound(NotFound, FileNotFoundError):
@@ -114,11 +118,15 @@ def load_recipe(name_or_path: str | Path) -> Recipe:
     elif not path.is_file():
         raise RecipeNotFound(f"recipe {name_or_path!r} not found (presets: {preset_names()})")
     else:
-        where, text = str(path), path.read_text()
+        where = str(path)
+        try:
+            text = path.read_text()
+        except (OSError, UnicodeDecodeError) as exc:
+            raise RecipeUnreadable(f"{where}: cannot read the recipe: {exc}") from None
     try:
         raw = tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:
-        raise RecipeError(f"{where}: invalid TOML: {exc}") from exc
+        raise RecipeUnreadable(f"{where}: invalid TOML: {exc}") from exc
     problems = []
     if "env_id" in raw and (why := _env_problem(str(raw["env_id"]))):
         problems.append(why)

@@ -20,10 +20,11 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Literal
 
+from dq_errors import UnreadableInput
 from dq_policies.protocol import PolicyError
 
 __all__ = [
-    "BCMLPModel", "BCRNNModel", "ConfigError", "DiffusionModel", "PolicyConfig", "TrainOptions",
+    "BCMLPModel", "BCRNNModel", "ConfigError", "ConfigUnreadable", "DiffusionModel", "PolicyConfig", "TrainOptions",
     "config_from_dict", "config_names", "load_config",
 ]
 
@@ -34,6 +35,10 @@ Algo = Literal["bc_rnn", "bc_mlp", "diffusion"]
 
 class ConfigError(PolicyError, ValueError):
     """A training config is malformed (unknown key, wrong type, impossible value)."""
+
+
+class ConfigUnreadable(ConfigError, UnreadableInput):
+    """A training config file that is not valid TOML (UTF-8): unreadable input (CLI exit 2)."""
 
 
 @dataclass(frozen=True)
@@ -216,8 +221,10 @@ def load_config(name_or_path: str | Path) -> PolicyConfig:
         path = packaged
     try:
         data = tomllib.loads(path.read_text())
+    except OSError as e:
+        raise ConfigUnreadable(f"{path}: cannot read the config: {e}") from e
     except (tomllib.TOMLDecodeError, UnicodeDecodeError) as e:
-        raise ConfigError(f"{path}: not valid TOML: {e}") from e
+        raise ConfigUnreadable(f"{path}: not valid TOML: {e}") from e
     data.setdefault("name", path.stem)
     return config_from_dict(data, source=str(path))
 

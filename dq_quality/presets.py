@@ -123,7 +123,7 @@ def _read_toml(path: Path) -> dict[str, Any]:
             return tomllib.load(f)
     except FileNotFoundError:
         raise UnreadableInput(f"{path}: no such thresholds file") from None
-    except (OSError, tomllib.TOMLDecodeError) as exc:
+    except (OSError, tomllib.TOMLDecodeError, UnicodeDecodeError) as exc:
         raise UnreadableInput(f"{path}: not a readable TOML file ({exc})") from None
 
 

@@ -33,7 +33,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Literal
 
-from dq_errors import InvalidArgument
+from dq_errors import InvalidArgument, UnreadableInput
 from dq_study.tomlpos import find_line
 
 __all__ = [
@@ -49,6 +49,7 @@ __all__ = [
     "SelectSpec",
     "StudyConfig",
     "StudyConfigError",
+    "StudyConfigUnreadable",
     "VarianceSpec",
     "load_config",
     "parse_config",
@@ -81,6 +82,10 @@ class StudyConfigError(InvalidArgument):
         self.problems = sorted(problems, key=lambda p: (p.line or 0, p.path))
         lines = "\n  ".join(p.render(file) for p in self.problems)
         super().__init__(f"{len(problems)} problem(s) in study config {file}:\n  {lines}")
+
+
+class StudyConfigUnreadable(StudyConfigError, UnreadableInput):
+    """A study config file that is not valid TOML: unreadable input (the CLI exits 2 on it)."""
 
 
 @dataclass(frozen=True)
@@ -490,7 +495,7 @@ def parse_config(text: str, file: str | Path = "<study>", base: Path | None = No
     try:
         raw = tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:
-        raise StudyConfigError(file, [Problem((), f"not valid TOML: {exc}")]) from None
+        raise StudyConfigUnreadable(file, [Problem((), f"not valid TOML: {exc}")]) from None
     c = _Checker(text)
     c.unknown(raw, (), ("study", "datasets", "conditions", "architectures", "evaluation", "coverage", "variance"))
     study = c.table(raw, (), "study", required=True)
@@ -520,5 +525,7 @@ def load_config(path: str | Path) -> StudyConfig:
     try:
         text = path.read_text()
     except OSError as exc:
-        raise StudyConfigError(path, [Problem((), f"cannot read: {exc.strerror or exc}")]) from None
+        raise StudyConfigUnreadable(path, [Problem((), f"cannot read: {exc.strerror or exc}")]) from None
+    except UnicodeDecodeError as exc:
+        raise StudyConfigUnreadable(path, [Problem((), f"not UTF-8 text: {exc}")]) from None
     return parse_config(text, path)

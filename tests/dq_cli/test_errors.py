@@ -32,6 +32,11 @@ UNREADABLE = {
     "train": ["train", "bc_mlp_cpu", "{junk}"],
     "evaluate": ["evaluate", "{junk}", "--episodes", "1"],
     "augment": ["augment", "--policy", "scripted:expert", "--out", "{junk}", "--episodes", "1"],
+    # a config file that is not TOML is unreadable input too (exit 2), like a thresholds file
+    "study (config not TOML)": ["study", "{tmp}/not_toml.toml", "--dry-run"],
+    "train (config not TOML)": ["train", "{tmp}/not_toml.toml", "{good}"],
+    "collect (recipe not TOML)": ["collect", "--preset", "{tmp}/not_toml.toml", "--out", "{tmp}/c.hdf5"],
+    "quality run --thresholds (not TOML)": ["quality", "run", "{good}", "--thresholds", "{tmp}/not_toml.toml"],
 }
 # a readable file with an argument DQ refuses (exit 1), and a word the message must name
 BAD_ARGUMENT = {
@@ -61,6 +66,7 @@ def files(tmp_path_factory) -> dict[str, Path]:
     (tmp / "junk.hdf5").write_bytes(JUNK)
     (tmp / "empty").mkdir()
     (tmp / "study.toml").write_text('name = "s"\nunknown_key = 1\n')
+    (tmp / "not_toml.toml").write_bytes(b"[study\nname = \xff\xfe\n")
     return {"tmp": tmp, "good": good, "junk": tmp / "junk.hdf5"}
 
 
@@ -75,6 +81,7 @@ def test_unreadable_input_exits_2_with_one_line(name, files, assert_cli_error):
     line = assert_cli_error(res, EXIT_UNREADABLE)
     assert str(files["tmp"]) in line  # names the file it could not read
     assert files["junk"].read_bytes() == JUNK and files["good"].read_bytes() == good_before
+    assert not (files["tmp"] / "c.hdf5").exists()
 
 
 @pytest.mark.parametrize("name", sorted(BAD_ARGUMENT))
