@@ -68,6 +68,22 @@ def _feature(table: pa.Table, name: str, ft: dict[str, Any]) -> np.ndarray:
     return column_to_numpy(table.column(name), ft["shape"])
 
 
+def _cast(values: np.ndarray, dtype: Any, root: Path, episode: int, name: str) -> np.ndarray:
+    """``values`` as ``dtype`` where that loses nothing; else a typed error naming the episode and
+    feature (an edited table with NaN or 0.5 in an integer/bool field is refused, not cast to junk)."""
+    dtype = np.dtype(dtype)
+    if values.dtype == dtype:
+        return values
+    with np.errstate(invalid="ignore", over="ignore"):
+        out = values.astype(dtype)
+        back = out.astype(values.dtype)
+    nan_ok = dtype.kind in "fc" and values.dtype.kind in "fc"
+    if not np.array_equal(back, values, equal_nan=nan_ok):
+        raise MalformedDatasetError(str(root), f"episode {episode}: {name} values do not fit the stored dtype {dtype} "
+                                    "(NaN, fractions or out-of-range values in an integer/bool field?)", field=name)
+    return out
+
+
 def _obs_name(feature: str) -> str:
     """``observation.images.top`` -> ``top_image``; ``observation.state`` -> ``state``.
 
@@ -113,8 +129,8 @@ class _Native:
         obs = {key: _feature(table, name, feats[name]) for name, key in self.obs.items()}
         actions = _feature(table, "action", feats["action"]).reshape(n, -1)
         rewards = _feature(table, "next.reward", feats["next.reward"]).reshape(n) if "next.reward" in feats else np.zeros(n)
-        dones = (_feature(table, "next.done", feats["next.done"]).reshape(n) if "next.done" in feats
-                 else np.arange(n) == n - 1).astype(np.int64)
+        dones = _cast(_feature(table, "next.done", feats["next.done"]).reshape(n) if "next.done" in feats
+                      else np.arange(n) == n - 1, np.int64, self.src.root, ep.index, "next.done")
         succ = _feature(table, "next.success", feats["next.success"]).reshape(n) if "next.success" in feats else None
         task_idx = sorted(set(table.column("task_index").to_numpy().tolist()))
         tasks = [self.src.tasks.get(i, str(i)) for i in task_idx]
@@ -168,17 +184,17 @@ class _Exact:
         if lay["state"]:
             state = _feature(table, "observation.state", feats["observation.state"])
             for k, (a, b) in lay["state"].items():
-                obs[k] = state[:, a:b].reshape(n, *shapes[k]).astype(dt[k])
+                obs[k] = _cast(state[:, a:b].reshape(n, *shapes[k]), dt[k], self.src.root, ep.index, f"observation.state:{k}")
         env = lay.get("environment_state")
         if env is not None and env not in obs:
-            obs[env] = _feature(table, "observation.environment_state", feats["observation.environment_state"]).astype(dt[env])
+            obs[env] = _cast(_feature(table, "observation.environment_state", feats["observation.environment_state"]), dt[env],
+                             self.src.root, ep.index, "observation.environment_state")
         for k, name in lay["images"].items():
             obs[k] = _feature(table, name, feats[name])
         fields = lay["fields"]
         rec: dict[str, Any] = {
-            "actions": _feature(table, "action", feats["action"]).astype(fields["actions"]),
-            "rewards": _feature(table, "next.reward", feats["next.reward"]).reshape(n).astype(fields["rewards"]),
-            "dones": _feature(table, "next.done", feats["next.done"]).reshape(n).astype(fields["dones"]),
+            name: _cast(_feature(table, feature, feats[feature]).reshape(shape), fields[name], self.src.root, ep.index, feature)
+            for name, feature, shape in (("actions", "action", (n, -1)), ("rewards", "next.reward", (n,)), ("dones", "next.done", (n,)))
         }
         if steps is not None:
             row = steps.slice(0, 1).to_pylist()[0] if steps.num_rows == 1 else None

@@ -5,6 +5,7 @@ from __future__ import annotations
 import json
 import os
 import shutil
+import warnings
 from pathlib import Path
 
 import h5py
@@ -224,6 +225,27 @@ def test_data_rows_that_do_not_match_the_episode_table(exported: Path, tmp_path:
     with pytest.raises(MalformedDatasetError, match="total_frames"):
         import_lerobot(bad, tmp_path / "out.hdf5")
     assert sorted(os.listdir(tmp_path)) == ["bad"]
+
+
+@pytest.mark.parametrize("bad_value", [float("nan"), 0.5, 2.0**70])
+@pytest.mark.parametrize("use_sidecar", [True, False])
+def test_integer_field_edited_to_values_it_cannot_hold(exported: Path, tmp_path: Path, bad_value: float,
+                                                       use_sidecar: bool) -> None:
+    """A float ``next.done`` column with NaN, a fraction or an overflow is refused by name, never
+    cast to junk (numpy's cast gives an arbitrary integer and only a RuntimeWarning)."""
+    bad = _copy(exported, tmp_path)
+    path = bad / "data/chunk-000/file-000.parquet"
+    table = pq.read_table(path)
+    done = np.asarray(table.column("next.done").to_pylist(), dtype=np.float64)
+    done[3] = bad_value
+    i = table.column_names.index("next.done")
+    pq.write_table(table.set_column(i, "next.done", pa.array(done, pa.float64())), path)
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")  # no "invalid value encountered in cast"
+        with pytest.raises(MalformedDatasetError, match="next.done") as info:
+            import_lerobot(bad, tmp_path / "out.hdf5", use_sidecar=use_sidecar)
+    assert "episode 0" in str(info.value) and str(bad) in str(info.value)
+    assert not (tmp_path / "out.hdf5").exists()
 
 
 def test_edited_dataset_with_stale_sidecar(exported: Path, tmp_path: Path) -> None:
