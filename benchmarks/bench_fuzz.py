@@ -40,6 +40,8 @@ def main() -> int:
     print(f"per case: {1000 * s.seconds / max(s.cases, 1):.0f} ms")
     for cls, n in s.untyped.most_common():
         print(f"  untyped {n:5d}  {cls}")
+    for label in s.untyped_cases[:20]:
+        print(f"  untyped   {label}")
     for label in s.hangs[:20]:
         print(f"  hang      {label}")
     for label in s.crashes[:20]:

@@ -88,8 +88,12 @@ def orientation_smoothness(actions: np.ndarray, rot_scale: float = 1.0) -> float
     0.75
     """
     rv = finite_array(actions, "actions[:, 3:6]", width=ACTION_DIM, cols=_ROT, min_len=2)
-    r = Rotation.from_rotvec(rv * float(rot_scale))
-    return float((r[:-1].inv() * r[1:]).magnitude().mean())
+    try:  # finite but huge (|v| ~ 1e155 and up) rotation vectors overflow scipy's quaternions
+        with np.errstate(over="ignore", invalid="ignore"):
+            r = Rotation.from_rotvec(rv * float(rot_scale))
+            return float((r[:-1].inv() * r[1:]).magnitude().mean())
+    except ValueError as exc:
+        raise MetricInputError(f"actions[:, 3:6]: not usable as rotation vectors ({exc})") from None
 
 
 def gripper_transitions(actions: np.ndarray) -> int:

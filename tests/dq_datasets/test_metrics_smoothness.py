@@ -99,6 +99,9 @@ def test_bad_input_only_voids_the_metric_that_needs_it():
     assert gripper_transitions(a) >= 0
     with pytest.raises(MetricInputError, match="NaN"):
         action_smoothness(a)
+    a[2, 4] = 1e200  # finite, but no rotation vector scipy can turn into a quaternion (the 10k fuzz)
+    with pytest.raises(MetricInputError, match=r"actions\[:, 3:6\]: not usable as rotation"):
+        orientation_smoothness(a)
     with pytest.raises(MetricInputError, match="at least 2"):
         position_smoothness(a[:1])
     with pytest.raises(MetricInputError, match=r"shape \(T, 7\)"):

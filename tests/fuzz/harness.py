@@ -586,6 +586,7 @@ class Summary:
     hangs: list[str] = field(default_factory=list)
     crashes: list[str] = field(default_factory=list)
     modified: list[str] = field(default_factory=list)
+    untyped_cases: list[str] = field(default_factory=list)  # "label: detail", to rerun one by index
     seconds: float = 0.0
 
     def line(self) -> str:
@@ -598,6 +599,7 @@ def _record(summary: Summary, label: str, res: dict[str, Any]) -> None:
     summary.counts[res["outcome"]] += 1
     if res["outcome"] == "untyped":
         summary.untyped[res["detail"].split(": ")[0]] += 1
+        summary.untyped_cases.append(f"{label}: {res['detail']}")
     if res["modified"]:
         summary.modified.append(f"{label} ({res['outcome']})")
 
