@@ -68,6 +68,7 @@ class Realism:
     mean_length: dict[str, float]
     success: pd.DataFrame  # index operator; columns tier, kept, attempts, rate
     dtw: pd.DataFrame | None  # index operator; columns within, between
+    per_operator: pd.DataFrame  # index operator; medians of the filter columns and of their ranks
 
     @property
     def l1_sum(self) -> float:
@@ -108,6 +109,17 @@ def composition(table: pd.DataFrame, tie_seed: int = 0) -> dict[str, tuple[float
     return out  # type: ignore[return-value]
 
 
+def per_operator(table: pd.DataFrame) -> pd.DataFrame:
+    """Each operator's medians of the filters' columns and of its demos' rank fractions in the file
+    (0 smoothest / shortest, 1 roughest / longest; ties averaged): which operators a filter picks."""
+    cols = ["length", "smooth_action", "smooth_pos", "smooth_ori_rad", "gripper_transitions", "smooth_ranked"]
+    ranks = table[cols].rank(pct=True).add_prefix("r_")
+    out = pd.concat([table[["operator"]], table[cols], ranks], axis=1).groupby("operator").median()
+    return out.rename(columns={"smooth_ori_rad": "smooth_ori", "gripper_transitions": "grip",
+                               "r_smooth_ori_rad": "r_ori", "r_gripper_transitions": "r_grip",
+                               "r_smooth_pos": "r_pos", "r_smooth_action": "r_action", "r_smooth_ranked": "r_ranked"})
+
+
 def l1_distance(comp: dict[str, tuple[float, float, float]]) -> dict[str, float]:
     return {k: float(np.abs(np.subtract(v, TABLE9[k])).sum()) for k, v in comp.items()}
 
@@ -146,7 +158,7 @@ def measure(path: str | Path, tie_seed: int = 0, dtw: bool = True) -> Realism:
             for o in summary.get("operators", [])}
     success = pd.DataFrame.from_dict(rows, orient="index")
     per_op = dtw_by_operator(series, ops) if dtw else None
-    return Realism(comp, l1_distance(comp), mean_length, success, per_op)
+    return Realism(comp, l1_distance(comp), mean_length, success, per_op, per_operator(table))
 
 
 def report(path: str, m: Realism) -> str:
@@ -169,6 +181,8 @@ def report(path: str, m: Realism) -> str:
         in_range = bool(((s["rate"] >= 0.6) & (s["rate"] <= 1.0)).all())
         lines.append(f"  all in [0.6, 1]: {in_range}; worse tier lowest: {worse_lowest}; "
                      f"sigma {m.success_sigma:.3f} (flag > 0.15: {m.success_sigma > 0.15})")
+    lines.append("per operator (medians; r_* = rank fraction in the file):")
+    lines.append(m.per_operator.to_string(float_format=lambda x: f"{x:.3g}"))
     if m.dtw is not None:
         lines.append(f"DTW (joints resampled to {DTW_POINTS} points): within < between for "
                      f"{m.dtw_operators_ok} of {len(m.dtw)} operators")

@@ -186,6 +186,12 @@ EXPERT: Final[OperatorProfile] = OperatorProfile()
 # and noise_gain set the smoothness rows (steady better and worse hands smoothest, okay jiggle in
 # the middle, fast shaky better hands roughest); fidget / premature-close / early-lift set the
 # gripper rows; give_up and max_grasps set attempt success (and so seed 000's agreement check).
+# Model 3 -> 4: the worse tier's reaction delay is at most 2 steps and its tempo spread narrower
+# (a 3-step lag with heavy smoothing made one worse operator per seed or two run out of the
+# 500-step horizon on 10-18 % of its attempts, so the horizon, not the operator, set its success),
+# and its fumble rate (premature closes) and give-up chance after a fumble are narrower and
+# higher, so that a worse operator fails about a third of its attempts by giving up, whichever
+# draw it gets (model 3: 0.48-0.78 attempt success across seeds 0-2).
 _P, _B, _O, _W = 0, 1, 2, 3
 _RANGES: Final[dict[str, tuple[tuple[float, float], ...]]] = {
     #                        proficient      better          okay            worse
@@ -195,24 +201,24 @@ _RANGES: Final[dict[str, tuple[tuple[float, float], ...]]] = {
     "speed_cap":            ((0.85, 0.9),    (0.9, 1.0),     (0.65, 0.8),    (0.45, 0.6)),
     "fine_speed_cap":       ((0.45, 0.5),    (0.4, 0.55),    (0.32, 0.42),   (0.22, 0.32)),
     "inertia":              ((0.1, 0.15),    (0.0, 0.1),     (0.15, 0.3),    (0.35, 0.55)),
-    "lag_steps":            ((0, 1),         (0, 1),         (0, 2),         (1, 3)),
+    "lag_steps":            ((0, 1),         (0, 1),         (0, 2),         (1, 2)),
     "noise_floor":          ((0.005, 0.01),  (0.005, 0.015), (0.055, 0.07),  (0.04, 0.055)),
     "drift_std":            ((0.005, 0.01),  (0.005, 0.02),  (0.01, 0.03),   (0.02, 0.04)),
     "hesitate_prob":        ((0.1, 0.15),    (0.05, 0.15),   (0.2, 0.35),    (0.3, 0.55)),
     "hesitate_max":         ((3, 5),         (3, 8),         (5, 12),        (6, 13)),
     "grasp_steps":          ((9, 10),        (7, 9),         (9, 13),        (8, 16)),
     "release_steps":        ((5, 6),         (3, 5),         (5, 9),         (6, 14)),
-    "tempo_std":            ((0.02, 0.04),   (0.2, 0.3),     (0.15, 0.3),    (0.2, 0.35)),
+    "tempo_std":            ((0.02, 0.04),   (0.2, 0.3),     (0.15, 0.3),    (0.15, 0.28)),
     "aim_std":              ((0.001, 0.0015), (0.002, 0.004), (0.0015, 0.003), (0.003, 0.006)),
     "aim_bias":             ((0.0, 0.001),   (0.0, 0.0015),  (0.001, 0.002), (0.002, 0.004)),
     "yaw_std":              ((0.02, 0.03),   (0.03, 0.06),   (0.03, 0.06),   (0.06, 0.12)),
     "place_std":            ((0.001, 0.0015), (0.001, 0.003), (0.002, 0.004), (0.003, 0.006)),
     "correction":           ((0.3, 0.35),    (0.3, 0.4),     (0.2, 0.3),     (0.05, 0.12)),
     "tolerance":            ((0.004, 0.005), (0.006, 0.009), (0.004, 0.006), (0.006, 0.01)),
-    "premature_close_prob": ((0.0, 0.0),     (0.0, 0.03),    (0.02, 0.08),   (0.3, 0.5)),
+    "premature_close_prob": ((0.0, 0.0),     (0.0, 0.03),    (0.02, 0.08),   (0.4, 0.48)),
     "early_lift_prob":      ((0.0, 0.0),     (0.18, 0.28),   (0.0, 0.03),    (0.1, 0.2)),
     "fidget_prob":          ((0.0, 0.0),     (0.0, 0.0),     (0.1, 0.22),    (0.92, 0.98)),
-    "give_up_prob":         ((0.0, 0.0),     (0.0, 0.05),    (0.15, 0.3),    (0.78, 0.88)),
+    "give_up_prob":         ((0.0, 0.0),     (0.0, 0.05),    (0.15, 0.3),    (0.84, 0.9)),
     "max_grasps":           ((8, 8),         (6, 8),         (4, 6),         (3, 3)),
     "noise_gain":           ((1.0, 1.0),     (0.9, 1.0),     (1.0, 1.1),     (1.35, 1.55)),
 }

@@ -79,7 +79,11 @@ def test_the_benchmark_measures_the_file(small_mh):
     assert len(m.success) == 6 and m.dtw is not None and len(m.dtw) == 6
     # One operator's demos resemble each other more than other operators' (habits persist).
     assert m.dtw_operators_ok >= 4, m.dtw
-    assert "summed L1" in bench.report(str(path), m)
+    po = m.per_operator
+    assert len(po) == 6 and ((po.filter(like="r_") > 0) & (po.filter(like="r_") <= 1)).all().all(), po
+    assert po.loc["worse_operator_1", "length"] > po.loc["better_operator_1", "length"]
+    text = bench.report(str(path), m)
+    assert "summed L1" in text and "worse_operator_2" in text.split("per operator")[1]
 
 
 def test_ties_are_broken_by_a_seeded_shuffle_not_file_order():
