@@ -192,6 +192,18 @@ EXPERT: Final[OperatorProfile] = OperatorProfile()
 # and its fumble rate (premature closes) and give-up chance after a fumble are narrower and
 # higher, so that a worse operator fails about a third of its attempts by giving up, whichever
 # draw it gets (model 3: 0.48-0.78 attempt success across seeds 0-2).
+# Model 4 -> 5: the steady hand's band is narrower ((0.04, 0.09) -> (0.05, 0.075)): where in the
+# band two operators landed decided the smoothest-ranked row (seed 1: a better steady hand at the
+# band's bottom against a worse one at its top took that row to 12 worse demos of 100, table 9:
+# 35), so practice (``noise_gain``), not the draw, now sets a steady hand's level. (The expert
+# itself changed too: see square_expert.py, carry stalls and jammed nuts.) With the stalls gone
+# the horizon no longer ends worse attempts (model 4: 2-10 % of them). A premature close now comes
+# 3-5 cm above the grasp height instead of 1.5-3.5 cm: at the lower heights a slow, smoothed hand
+# often still caught the handle, so whether a premature close was a fumble depended on the
+# operator's inertia and speed (under model 5's expert, worse premature-close chance 0.6-0.68:
+# attempt success 0.75 vs 0.49 for seed 0's two worse operators); now nearly every one is, and
+# the worse tier's premature-close chance (0.4, 0.48) -> (0.28, 0.34) with give-up after a fumble
+# (0.84, 0.9) -> (0.92, 0.97) sets its attempt success near two thirds.
 _P, _B, _O, _W = 0, 1, 2, 3
 _RANGES: Final[dict[str, tuple[tuple[float, float], ...]]] = {
     #                        proficient      better          okay            worse
@@ -215,10 +227,10 @@ _RANGES: Final[dict[str, tuple[tuple[float, float], ...]]] = {
     "place_std":            ((0.001, 0.0015), (0.001, 0.003), (0.002, 0.004), (0.003, 0.006)),
     "correction":           ((0.3, 0.35),    (0.3, 0.4),     (0.2, 0.3),     (0.05, 0.12)),
     "tolerance":            ((0.004, 0.005), (0.006, 0.009), (0.004, 0.006), (0.006, 0.01)),
-    "premature_close_prob": ((0.0, 0.0),     (0.0, 0.03),    (0.02, 0.08),   (0.4, 0.48)),
+    "premature_close_prob": ((0.0, 0.0),     (0.0, 0.03),    (0.02, 0.08),   (0.28, 0.34)),
     "early_lift_prob":      ((0.0, 0.0),     (0.18, 0.28),   (0.0, 0.03),    (0.1, 0.2)),
     "fidget_prob":          ((0.0, 0.0),     (0.0, 0.0),     (0.1, 0.22),    (0.92, 0.98)),
-    "give_up_prob":         ((0.0, 0.0),     (0.0, 0.05),    (0.15, 0.3),    (0.84, 0.9)),
+    "give_up_prob":         ((0.0, 0.0),     (0.0, 0.05),    (0.15, 0.3),    (0.92, 0.97)),
     "max_grasps":           ((8, 8),         (6, 8),         (4, 6),         (3, 3)),
     "noise_gain":           ((1.0, 1.0),     (0.9, 1.0),     (1.0, 1.1),     (1.35, 1.55)),
 }
@@ -239,7 +251,7 @@ _STYLE: Final[dict[str, tuple[float, float]]] = {
 # bands, a steady hand and a shaky one, whatever the skill; with it, how much an operator's
 # actions change from step to step follows speed (a fast shaky hand changes most), so action
 # smoothness says little about skill, as on robomimic's MH (seed 001 table 9).
-_NOISE_BANDS: Final[tuple[tuple[float, float], tuple[float, float]]] = ((0.04, 0.09), (0.22, 0.30))
+_NOISE_BANDS: Final[tuple[tuple[float, float], tuple[float, float]]] = ((0.05, 0.075), (0.22, 0.30))
 _PROFICIENT_STYLE: Final[dict[str, float]] = {
     "noise_prop": 0.06, "noise_corr": 0.0, "approach_height": 0.065, "carry_height": 1.01,
     "curvature": 0.07, "random_yaw_prob": 0.02, "height_jitter": 0.005,

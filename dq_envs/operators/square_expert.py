@@ -9,7 +9,9 @@ grasps to use) is planned with arm reach and the joint-7 range in mind. An
 some skill: lagged perception, capped and smoothed commands (overshoot and corrections), noise
 proportional to speed plus an unsure operator's speed-independent jiggle, a per-attempt tempo,
 hesitation at phase changes, aim errors, failed grasps and regrasps, giving up on an attempt after
-a fumble; and personal habits that persist across an operator's attempts (hand tilt while the hand
+a fumble, adapting when the hand stalls short of the peg (it stops holding the hand vertical) or
+the nut jams part way down it (it lets go and, if the nut does not drop, comes back for it); and
+personal habits that persist across an operator's attempts (hand tilt while the hand
 is empty, hover and carry heights, path curvature, the hand orientation it likes to place with).
 When the operator gives up, :attr:`SquareExpert.done` turns true with
 :attr:`SquareExpert.gave_up` set (the attempt is a failure).
@@ -62,6 +64,9 @@ _Q7_MARGIN = 0.45  # the q1 - q7 yaw model is good to a few tenths of a radian
 # the handle pointing to +x puts the grasp out of comfortable reach.
 _PLACEMENTS = (0.5 * np.pi, np.pi, 1.5 * np.pi)
 _CLOSED_GAP = 0.008  # finger gap below which the gripper holds nothing
+_PREMATURE_CLOSE_HEIGHT = (0.03, 0.05)  # how far above the grasp height a premature close comes, m
+_JAM_STEPS = 25  # lowering steps without 1 mm of progress, nut on the peg, before letting go
+_CARRY_STALL_STEPS = 15  # carry steps without 1 mm of progress before the operator adapts
 
 
 class Phase(str, enum.Enum):
@@ -165,6 +170,9 @@ class SquareExpert:
         self._not_holding = 0
         self._lower_best = np.inf
         self._lower_stall = 0
+        self._carry_best = np.inf
+        self._carry_stall = 0
+        self._tilt_free = False  # stop correcting the hand's tilt (see _carry)
         jitter = p.height_jitter
         self._approach_h = max(0.03, p.approach_height + float(self.rng.normal(0.0, jitter)))
         carry = p.carry_height + abs(float(self.rng.normal(0.0, jitter)))
@@ -243,9 +251,10 @@ class SquareExpert:
     def _peg_xy(self) -> np.ndarray:
         return np.array(self.env.sim.data.body_xpos[self._peg_body][:2])
 
-    def _nut_on_peg(self) -> bool:
+    def _nut_on_peg(self, below: float = _SUCCESS_Z) -> bool:
+        """The nut is around the peg with its centre below ``below`` (default: seated)."""
         nut = self.env.sim.data.body_xpos[self._nut_body]
-        return bool(np.all(np.abs(nut[:2] - self._peg_xy()) < 0.03) and nut[2] < _SUCCESS_Z)
+        return bool(np.all(np.abs(nut[:2] - self._peg_xy()) < 0.03) and nut[2] < below)
 
     # ------------------------------------------------------------------ planning
     def _start_attempt(self, seen: _Seen) -> None:
@@ -291,8 +300,10 @@ class SquareExpert:
         # With the nut centred any yaw fits the hole; sloppier operators accept more yaw error.
         self._yaw_tol = 0.08 + 8.0 * max(0.0, p.tolerance - 0.004)
         self._realign = False
+        self._carry_best, self._carry_stall = np.inf, 0
+        self._tilt_free = False
         self._premature = rng.random() < p.premature_close_prob
-        self._premature_h = float(rng.uniform(0.015, 0.035))
+        self._premature_h = float(rng.uniform(*_PREMATURE_CLOSE_HEIGHT))
         # An early lift leaves before the fingers have closed on the handle.
         early_lift = rng.random() < p.early_lift_prob
         self._grasp_wait = int(rng.integers(2, 5)) if early_lift else p.grasp_steps
@@ -346,7 +357,7 @@ class SquareExpert:
         if self._tilted:  # the habitual approach axis, a little off vertical
             down = np.array([p.tilt[0], p.tilt[1], -1.0])
             down /= np.linalg.norm(down)
-        tilt = np.cross(seen.zaxis, down)
+        tilt = np.zeros(3) if self._tilt_free else np.cross(seen.zaxis, down)
         w = np.array([tilt[0], tilt[1], 0.0 if yaw is None else yaw - seen.yaw])
         w = np.clip(p.rot_gain * w / _ROT_SCALE, -self._rot_cap, self._rot_cap)
         return np.concatenate([v, w])
@@ -448,6 +459,15 @@ class SquareExpert:
     def _carry(self, seen: _Seen) -> np.ndarray:
         self._grip = 1.0
         xy, yaw_err = self._place_error(seen)
+        # Far out over the peg the Panda's elbow can reach its straight limit, and then holding
+        # the hand vertical and moving it back are one infeasible command for the OSC: the hand
+        # stops. An operator whose hand stops short of the peg stops fighting its tilt.
+        dist = float(np.linalg.norm(xy))
+        if dist < self._carry_best - 0.001:
+            self._carry_best, self._carry_stall = dist, 0
+        elif dist > self._place_tol:
+            self._carry_stall += 1
+            self._tilt_free = self._tilt_free or self._carry_stall > _CARRY_STALL_STEPS
         if not self._holding(seen):
             self._fumble = True
             self._enter(Phase.RECOVER)
@@ -474,7 +494,10 @@ class SquareExpert:
         if not self._holding(seen):
             self._fumble = True
             self._enter(Phase.RETREAT if self._nut_on_peg() else Phase.RECOVER)
-        elif nut_z < _NUT_RELEASE_Z or (self._lower_stall > 6 and nut_z < _SUCCESS_Z - 0.005):
+        elif nut_z < _NUT_RELEASE_Z or (self._lower_stall > 6 and nut_z < _SUCCESS_Z - 0.005) or (
+                self._lower_stall > _JAM_STEPS and self._nut_on_peg(below=0.935)):
+            # Down, or resting on the peg; or jammed part way down it, when the operator lets go
+            # (the nut may drop into place; if not, the hand comes back for it).
             self._enter(Phase.RELEASE)
         elif nut_z > 0.94 and (np.linalg.norm(xy) > 2.5 * self._place_tol + 0.004
                                or self._lower_stall > 8):

@@ -10,6 +10,7 @@ from typing import Any
 import numpy as np
 import pytest
 
+from dq_envs.operators import square_expert
 from dq_envs.operators import (
     EXPERT,
     TIERS,
@@ -218,6 +219,22 @@ def test_placement_habit_sets_the_planned_hand_yaw(env: Any) -> None:
     expert = SquareExpert(env, dataclasses.replace(EXPERT, place_yaw_pref=1.0), np.random.default_rng(0))
     ok, _, _ = _episode(env, expert, seed=4, cap=400)
     assert ok and abs(expert._seen.yaw - expert.planned_place_yaw) < 0.3
+
+
+def test_operator_adapts_when_the_carry_stalls(env: Any, monkeypatch: pytest.MonkeyPatch) -> None:
+    # Far out over the peg the Panda's elbow can reach its straight limit, where holding the hand
+    # vertical and moving it back are one infeasible command for the OSC: the hand stops short of
+    # the peg. This better operator meets that in episode 13; it then stops correcting the hand's
+    # tilt and places the nut. Without that adaptation it stays in CARRY until the horizon.
+    profile = sample_operator("better", 0, 1)
+    expert = SquareExpert(env, profile, np.random.default_rng(13))
+    ok, steps, _ = _episode(env, expert, seed=13, cap=500)
+    assert ok and steps < 400 and expert._tilt_free, (ok, steps)
+    monkeypatch.setattr(square_expert, "_CARRY_STALL_STEPS", 10**9)
+    stuck = SquareExpert(env, profile, np.random.default_rng(13))
+    ok, steps, _ = _episode(env, stuck, seed=13, cap=500)
+    assert not ok and steps == 500 and stuck.phase is Phase.CARRY, (
+        "episode 13 no longer stalls without the adaptation: pick an episode that does", ok, steps)
 
 
 def test_expert_rejects_a_gymnasium_style_object() -> None:
