@@ -202,7 +202,7 @@ EXPERT: Final[OperatorProfile] = OperatorProfile()
 # often still caught the handle, so whether a premature close was a fumble depended on the
 # operator's inertia and speed (under model 5's expert, worse premature-close chance 0.6-0.68:
 # attempt success 0.75 vs 0.49 for seed 0's two worse operators); now nearly every one is, and
-# the worse tier's premature-close chance (0.4, 0.48) -> (0.28, 0.34) with give-up after a fumble
+# the worse tier's premature-close chance (0.4, 0.48) -> (0.22, 0.28) with give-up after a fumble
 # (0.84, 0.9) -> (0.92, 0.97) sets its attempt success near two thirds.
 _P, _B, _O, _W = 0, 1, 2, 3
 _RANGES: Final[dict[str, tuple[tuple[float, float], ...]]] = {
@@ -227,7 +227,7 @@ _RANGES: Final[dict[str, tuple[tuple[float, float], ...]]] = {
     "place_std":            ((0.001, 0.0015), (0.001, 0.003), (0.002, 0.004), (0.003, 0.006)),
     "correction":           ((0.3, 0.35),    (0.3, 0.4),     (0.2, 0.3),     (0.05, 0.12)),
     "tolerance":            ((0.004, 0.005), (0.006, 0.009), (0.004, 0.006), (0.006, 0.01)),
-    "premature_close_prob": ((0.0, 0.0),     (0.0, 0.03),    (0.02, 0.08),   (0.28, 0.34)),
+    "premature_close_prob": ((0.0, 0.0),     (0.0, 0.03),    (0.02, 0.08),   (0.22, 0.28)),
     "early_lift_prob":      ((0.0, 0.0),     (0.18, 0.28),   (0.0, 0.03),    (0.1, 0.2)),
     "fidget_prob":          ((0.0, 0.0),     (0.0, 0.0),     (0.1, 0.22),    (0.92, 0.98)),
     "give_up_prob":         ((0.0, 0.0),     (0.0, 0.05),    (0.15, 0.3),    (0.92, 0.97)),
