@@ -112,12 +112,11 @@ def composition(table: pd.DataFrame, tie_seed: int = 0) -> dict[str, tuple[float
 def per_operator(table: pd.DataFrame) -> pd.DataFrame:
     """Each operator's medians of the filters' columns and of its demos' rank fractions in the file
     (0 smoothest / shortest, 1 roughest / longest; ties averaged): which operators a filter picks."""
-    cols = ["length", "smooth_action", "smooth_pos", "smooth_ori_rad", "gripper_transitions", "smooth_ranked"]
-    ranks = table[cols].rank(pct=True).add_prefix("r_")
-    out = pd.concat([table[["operator"]], table[cols], ranks], axis=1).groupby("operator").median()
-    return out.rename(columns={"smooth_ori_rad": "smooth_ori", "gripper_transitions": "grip",
-                               "r_smooth_ori_rad": "r_ori", "r_gripper_transitions": "r_grip",
-                               "r_smooth_pos": "r_pos", "r_smooth_action": "r_action", "r_smooth_ranked": "r_ranked"})
+    table = table.rename(columns={"smooth_ori_rad": "smooth_ori", "gripper_transitions": "grip"})
+    cols = ["length", "smooth_action", "smooth_pos", "smooth_ori", "grip", "smooth_ranked"]
+    ranks = table[cols].rank(pct=True)
+    ranks.columns = ["r_" + c.removeprefix("smooth_") for c in cols]
+    return pd.concat([table[["operator"]], table[cols], ranks], axis=1).groupby("operator").median()
 
 
 def l1_distance(comp: dict[str, tuple[float, float, float]]) -> dict[str, float]:

@@ -64,6 +64,7 @@ _Q7_MARGIN = 0.45  # the q1 - q7 yaw model is good to a few tenths of a radian
 # the handle pointing to +x puts the grasp out of comfortable reach.
 _PLACEMENTS = (0.5 * np.pi, np.pi, 1.5 * np.pi)
 _CLOSED_GAP = 0.008  # finger gap below which the gripper holds nothing
+_ON_PEG_Z = 0.935  # nut centre below this: the nut is on the peg, which guides it down
 _PREMATURE_CLOSE_HEIGHT = (0.03, 0.05)  # how far above the grasp height a premature close comes, m
 _JAM_STEPS = 25  # lowering steps without 1 mm of progress, nut on the peg, before letting go
 _CARRY_STALL_STEPS = 15  # carry steps without 1 mm of progress before the operator adapts
@@ -83,6 +84,21 @@ class Phase(str, enum.Enum):
     RECOVER = "recover"
     DONE = "done"
     GAVE_UP = "gave_up"
+
+
+class _Progress:
+    """Steps since a distance last shrank by 1 mm: how long a move has stalled."""
+
+    def __init__(self) -> None:
+        self.best, self.stall = np.inf, 0
+
+    def update(self, value: float, count: bool = True) -> int:
+        """Record ``value``; a step without progress counts only if ``count``."""
+        if value < self.best - 0.001:
+            self.best, self.stall = value, 0
+        elif count:
+            self.stall += 1
+        return self.stall
 
 
 class _Seen(NamedTuple):
@@ -168,11 +184,7 @@ class SquareExpert:
         self._phase_steps = 0
         self._hold = np.zeros(3)
         self._not_holding = 0
-        self._lower_best = np.inf
-        self._lower_stall = 0
-        self._carry_best = np.inf
-        self._carry_stall = 0
-        self._tilt_free = False  # stop correcting the hand's tilt (see _carry)
+        self._lower_progress = _Progress()  # nut height while lowering
         jitter = p.height_jitter
         self._approach_h = max(0.03, p.approach_height + float(self.rng.normal(0.0, jitter)))
         carry = p.carry_height + abs(float(self.rng.normal(0.0, jitter)))
@@ -300,8 +312,8 @@ class SquareExpert:
         # With the nut centred any yaw fits the hole; sloppier operators accept more yaw error.
         self._yaw_tol = 0.08 + 8.0 * max(0.0, p.tolerance - 0.004)
         self._realign = False
-        self._carry_best, self._carry_stall = np.inf, 0
-        self._tilt_free = False
+        self._carry_progress = _Progress()  # nut-to-peg distance while carrying
+        self._tilt_free = False  # stop correcting the hand's tilt (see _carry)
         self._premature = rng.random() < p.premature_close_prob
         self._premature_h = float(rng.uniform(*_PREMATURE_CLOSE_HEIGHT))
         # An early lift leaves before the fingers have closed on the handle.
@@ -463,18 +475,15 @@ class SquareExpert:
         # the hand vertical and moving it back are one infeasible command for the OSC: the hand
         # stops. An operator whose hand stops short of the peg stops fighting its tilt.
         dist = float(np.linalg.norm(xy))
-        if dist < self._carry_best - 0.001:
-            self._carry_best, self._carry_stall = dist, 0
-        elif dist > self._place_tol:
-            self._carry_stall += 1
-            self._tilt_free = self._tilt_free or self._carry_stall > _CARRY_STALL_STEPS
+        if self._carry_progress.update(dist, count=dist > self._place_tol) > _CARRY_STALL_STEPS:
+            self._tilt_free = True
         if not self._holding(seen):
             self._fumble = True
             self._enter(Phase.RECOVER)
         elif (np.linalg.norm(xy) < self._place_tol and abs(yaw_err) < self._yaw_tol
               and (seen.eef[2] > self._carry_h - 0.03 or (self._realign and seen.nut[2] > 0.975))
               and np.linalg.norm(self._nut_vel[:2]) < max(0.3 * self._place_tol, 0.002)):
-            self._lower_best, self._lower_stall = np.inf, 0
+            self._lower_progress = _Progress()
             self._enter(Phase.LOWER)
         # After a failed insertion lift just clear of the peg top, not back to carry height.
         z = seen.eef[2] + (0.99 - seen.nut[2]) if self._realign else self._carry_h
@@ -487,27 +496,24 @@ class SquareExpert:
         self._place_err *= 1.0 - p.correction
         xy, yaw_err = self._place_error(seen)
         nut_z = float(seen.nut[2])
-        if nut_z < self._lower_best - 0.001:
-            self._lower_best, self._lower_stall = nut_z, 0
-        else:
-            self._lower_stall += 1
+        stall = self._lower_progress.update(nut_z)
         if not self._holding(seen):
             self._fumble = True
             self._enter(Phase.RETREAT if self._nut_on_peg() else Phase.RECOVER)
-        elif nut_z < _NUT_RELEASE_Z or (self._lower_stall > 6 and nut_z < _SUCCESS_Z - 0.005) or (
-                self._lower_stall > _JAM_STEPS and self._nut_on_peg(below=0.935)):
+        elif nut_z < _NUT_RELEASE_Z or (stall > 6 and nut_z < _SUCCESS_Z - 0.005) or (
+                stall > _JAM_STEPS and self._nut_on_peg(below=_ON_PEG_Z)):
             # Down, or resting on the peg; or jammed part way down it, when the operator lets go
             # (the nut may drop into place; if not, the hand comes back for it).
             self._enter(Phase.RELEASE)
         elif nut_z > 0.94 and (np.linalg.norm(xy) > 2.5 * self._place_tol + 0.004
-                               or self._lower_stall > 8):
+                               or stall > 8):
             # Stuck on the peg top or drifted: lift, realign, and be more careful next time.
             self._realign = True
             self._place_tol = max(0.003, 0.7 * self._place_tol)
             self._enter(Phase.CARRY)
         # Funnel: descend only as fast as the nut is centred; slow where it meets the peg top.
         align = max(0.0, 1.0 - float(np.linalg.norm(xy)) / (2.0 * self._place_tol + 0.004))
-        if nut_z < 0.935:  # on the peg: the peg guides the nut down
+        if nut_z < _ON_PEG_Z:  # on the peg: the peg guides the nut down
             align, z_cap = 1.0, self._speed_cap
         elif nut_z < 0.975:
             z_cap = 0.6 * self._fine_cap
