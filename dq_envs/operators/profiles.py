@@ -204,13 +204,22 @@ EXPERT: Final[OperatorProfile] = OperatorProfile()
 # attempt success 0.75 vs 0.49 for seed 0's two worse operators); now nearly every one is, and
 # the worse tier's premature-close chance (0.4, 0.48) -> (0.22, 0.28) with give-up after a fumble
 # (0.84, 0.9) -> (0.92, 0.97) sets its attempt success near two thirds.
+# Model 5 -> 6: the shaky band is narrower ((0.22, 0.30) -> (0.24, 0.28)) and the okay tier's
+# practice nearer the better one's (noise_gain (1.0, 1.1) -> (0.95, 1.05)): seed 2's fast okay
+# operator with a shaky hand at the band's top was rougher than the better shaky one and took the
+# least-smooth rows from it (least smooth ranked: 39 okay demos of 100, table 9: 15). The worse
+# tier's slowest speed caps are gone ((0.45, 0.6) -> (0.5, 0.6)): seed 2's two worse operators
+# at 0.45 / 0.48 made 88 of the 100 longest demos (table 9: 69). (The expert changed too: a
+# shaky hand that is still not over the handle after a long descent backs off and lines up again
+# instead of closing beside it, see square_expert.py; that closing was most of why a worse
+# shaky hand succeeded on 0.54-0.62 of its attempts and a steady one on 0.67-0.77.)
 _P, _B, _O, _W = 0, 1, 2, 3
 _RANGES: Final[dict[str, tuple[tuple[float, float], ...]]] = {
     #                        proficient      better          okay            worse
     "pos_gain":             ((1.4, 1.5),     (1.5, 1.8),     (1.0, 1.3),     (0.7, 1.0)),
     "integral":             ((0.15, 0.2),    (0.12, 0.2),    (0.06, 0.12),   (0.03, 0.08)),
     "anticipation":         ((1.4, 1.5),     (1.2, 1.6),     (0.9, 1.3),     (0.5, 0.9)),
-    "speed_cap":            ((0.85, 0.9),    (0.9, 1.0),     (0.65, 0.8),    (0.45, 0.6)),
+    "speed_cap":            ((0.85, 0.9),    (0.9, 1.0),     (0.65, 0.8),    (0.5, 0.6)),
     "fine_speed_cap":       ((0.45, 0.5),    (0.4, 0.55),    (0.32, 0.42),   (0.22, 0.32)),
     "inertia":              ((0.1, 0.15),    (0.0, 0.1),     (0.15, 0.3),    (0.35, 0.55)),
     "lag_steps":            ((0, 1),         (0, 1),         (0, 2),         (1, 2)),
@@ -227,12 +236,12 @@ _RANGES: Final[dict[str, tuple[tuple[float, float], ...]]] = {
     "place_std":            ((0.001, 0.0015), (0.001, 0.003), (0.002, 0.004), (0.003, 0.006)),
     "correction":           ((0.3, 0.35),    (0.3, 0.4),     (0.2, 0.3),     (0.05, 0.12)),
     "tolerance":            ((0.004, 0.005), (0.006, 0.009), (0.004, 0.006), (0.006, 0.01)),
-    "premature_close_prob": ((0.0, 0.0),     (0.0, 0.03),    (0.02, 0.08),   (0.22, 0.28)),
+    "premature_close_prob": ((0.0, 0.0),     (0.0, 0.03),    (0.02, 0.08),   (0.23, 0.29)),
     "early_lift_prob":      ((0.0, 0.0),     (0.18, 0.28),   (0.0, 0.03),    (0.1, 0.2)),
     "fidget_prob":          ((0.0, 0.0),     (0.0, 0.0),     (0.1, 0.22),    (0.92, 0.98)),
     "give_up_prob":         ((0.0, 0.0),     (0.0, 0.05),    (0.15, 0.3),    (0.92, 0.97)),
     "max_grasps":           ((8, 8),         (6, 8),         (4, 6),         (3, 3)),
-    "noise_gain":           ((1.0, 1.0),     (0.9, 1.0),     (1.0, 1.1),     (1.35, 1.55)),
+    "noise_gain":           ((1.0, 1.0),     (0.9, 1.0),     (0.95, 1.05),   (1.35, 1.55)),
 }
 # Style: persistent habits of one operator that do not depend on skill (drawn from the same ranges
 # for better, okay and worse; the proficient PH-like operator keeps the expert's habits): how
@@ -251,7 +260,7 @@ _STYLE: Final[dict[str, tuple[float, float]]] = {
 # bands, a steady hand and a shaky one, whatever the skill; with it, how much an operator's
 # actions change from step to step follows speed (a fast shaky hand changes most), so action
 # smoothness says little about skill, as on robomimic's MH (seed 001 table 9).
-_NOISE_BANDS: Final[tuple[tuple[float, float], tuple[float, float]]] = ((0.05, 0.075), (0.22, 0.30))
+_NOISE_BANDS: Final[tuple[tuple[float, float], tuple[float, float]]] = ((0.05, 0.075), (0.24, 0.28))
 _PROFICIENT_STYLE: Final[dict[str, float]] = {
     "noise_prop": 0.06, "noise_corr": 0.0, "approach_height": 0.065, "carry_height": 1.01,
     "curvature": 0.07, "random_yaw_prob": 0.02, "height_jitter": 0.005,

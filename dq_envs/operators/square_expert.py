@@ -10,7 +10,9 @@ some skill: lagged perception, capped and smoothed commands (overshoot and corre
 proportional to speed plus an unsure operator's speed-independent jiggle, a per-attempt tempo,
 hesitation at phase changes, aim errors, failed grasps and regrasps, giving up on an attempt after
 a fumble, adapting when the hand stalls short of the peg (it stops holding the hand vertical) or
-the nut jams part way down it (it lets go and, if the nut does not drop, comes back for it); and
+the nut jams part way down it (it lets go and, if the nut does not drop, comes back for it), and
+backing off to line up again when a long descent has still not brought the hand over the handle;
+and
 personal habits that persist across an operator's attempts (hand tilt while the hand
 is empty, hover and carry heights, path curvature, the hand orientation it likes to place with).
 When the operator gives up, :attr:`SquareExpert.done` turns true with
@@ -68,6 +70,8 @@ _ON_PEG_Z = 0.935  # nut centre below this: the nut is on the peg, which guides 
 _PREMATURE_CLOSE_HEIGHT = (0.03, 0.05)  # how far above the grasp height a premature close comes, m
 _JAM_STEPS = 25  # lowering steps without 1 mm of progress, nut on the peg, before letting go
 _CARRY_STALL_STEPS = 15  # carry steps without 1 mm of progress before the operator adapts
+_DESCEND_STEPS = 80  # descent steps before an operator who is not lined up backs off
+_FINE_NOISE = 0.5  # motor noise while descending onto the handle and closing, a fraction
 
 
 class Phase(str, enum.Enum):
@@ -134,6 +138,12 @@ class SquareExpert:
         gave_up: True once the operator has abandoned the attempt after a fumble
             (:attr:`OperatorProfile.give_up_prob`) or after ``max_grasps`` grasp attempts.
         grasp_attempts: grasp attempts in this episode (1 without regrasps).
+        fumbles: the phase of each fumble in this episode, in order (``"grasp"``: the fingers
+            closed on nothing within the grasp wait; ``"lift"``: the nut was never held or slipped
+            out as the hand rose, as when a slow close or an early lift outlasts the wait;
+            ``"carry"`` / ``"lower"``: it slipped out later; ``"retreat"``: released off the peg).
+        realigns: descents abandoned in this episode because the hand was still not over the
+            handle after a long descent (each starts a new grasp attempt, without a fumble).
     """
 
     def __init__(self, env: Any, profile: OperatorProfile = EXPERT,
@@ -197,7 +207,8 @@ class SquareExpert:
         self._rot_cap = min(1.0, p.rot_cap * tempo)
         self._tremor = np.zeros(6)
         self._tilted = True  # the habitual hand tilt applies while the hand is empty
-        self._fumble = False
+        self.fumbles: list[str] = []
+        self.realigns = 0
         self._seen = self._observe()
         self._nut_vel = np.zeros(3)
         self._eef_vel = np.zeros(3)
@@ -312,6 +323,7 @@ class SquareExpert:
         # With the nut centred any yaw fits the hole; sloppier operators accept more yaw error.
         self._yaw_tol = 0.08 + 8.0 * max(0.0, p.tolerance - 0.004)
         self._realign = False
+        self._fumble = False  # set by a fumble in this attempt (then the give-up chance applies)
         self._carry_progress = _Progress()  # nut-to-peg distance while carrying
         self._tilt_free = False  # stop correcting the hand's tilt (see _carry)
         self._premature = rng.random() < p.premature_close_prob
@@ -344,6 +356,11 @@ class SquareExpert:
         if not self.done and self.rng.random() < p.hesitate_prob:
             lo, hi = p.hesitate_steps
             self._pause = int(self.rng.integers(lo, hi + 1))
+
+    def _fumbled(self) -> None:
+        """Note a fumble in the current phase (the give-up chance applies on recovery)."""
+        self._fumble = True
+        self.fumbles.append(self.phase.value)
 
     def _move(self, seen: _Seen, target: np.ndarray, yaw: float | None, cap: float,
               curved: bool = False, z_cap: float | None = None) -> np.ndarray:
@@ -382,8 +399,11 @@ class SquareExpert:
         self._drift = 0.9 * self._drift + self.rng.normal(0.0, p.drift_std * 0.436, 3)
         rot_speed = float(np.linalg.norm(cmd[3:]))
         eps = np.empty(6)
-        eps[:3] = self.rng.normal(0.0, p.noise_prop * speed + p.noise_floor, 3)
-        eps[3:] = self.rng.normal(0.0, p.rot_noise * (rot_speed + speed) + 0.2 * p.noise_floor, 3)
+        # Aiming at the handle a person steadies the hand: co-contraction halves the motor noise
+        # (not the unsure operator's jiggle, ``noise_floor``).
+        motor = _FINE_NOISE if self.phase in (Phase.DESCEND, Phase.GRASP) else 1.0
+        eps[:3] = self.rng.normal(0.0, motor * p.noise_prop * speed + p.noise_floor, 3)
+        eps[3:] = self.rng.normal(0.0, motor * p.rot_noise * (rot_speed + speed) + 0.2 * p.noise_floor, 3)
         # AR(1) noise of the same power: a steadier hand changes its error more slowly.
         rho = p.noise_corr
         self._tremor = rho * self._tremor + np.sqrt(1.0 - rho * rho) * eps
@@ -424,8 +444,14 @@ class SquareExpert:
             self._fidget_left -= 1
         self._grip = 1.0 if closing else -1.0
         xy_ok = np.linalg.norm(err[:2]) < max(p.tolerance, 0.004)
-        if self._premature and height < self._premature_h or (xy_ok and height < 0.005) or self._phase_steps > 80:
+        if self._premature and height < self._premature_h or (xy_ok and height < 0.005) or (
+                xy_ok and self._phase_steps > _DESCEND_STEPS):
             self._enter(Phase.GRASP)
+        elif self._phase_steps > _DESCEND_STEPS:
+            # Still not over the handle after a long descent (a shaky hand): back off and line
+            # up again, a fresh grasp attempt, instead of closing beside the handle.
+            self.realigns += 1
+            self._enter(Phase.RECOVER)
         # Keep the fingers above the handle until centred over it.
         if not xy_ok and height < 0.02:
             target = target + np.array([0.0, 0.0, 0.02 - height])
@@ -437,7 +463,7 @@ class SquareExpert:
         self._grip = 1.0
         if self._phase_steps >= self._grasp_wait:
             if seen.gap < _CLOSED_GAP:  # closed on nothing: above or beside the handle
-                self._fumble = True
+                self._fumbled()
                 self._enter(Phase.RECOVER)
             else:
                 self._not_holding = 0
@@ -456,7 +482,7 @@ class SquareExpert:
     def _lift(self, seen: _Seen) -> np.ndarray:
         self._grip = 1.0
         if not self._holding(seen):
-            self._fumble = True
+            self._fumbled()
             self._enter(Phase.RECOVER)
         elif seen.nut[2] > 0.975:
             self._enter(Phase.CARRY)
@@ -478,7 +504,7 @@ class SquareExpert:
         if self._carry_progress.update(dist, count=dist > self._place_tol) > _CARRY_STALL_STEPS:
             self._tilt_free = True
         if not self._holding(seen):
-            self._fumble = True
+            self._fumbled()
             self._enter(Phase.RECOVER)
         elif (np.linalg.norm(xy) < self._place_tol and abs(yaw_err) < self._yaw_tol
               and (seen.eef[2] > self._carry_h - 0.03 or (self._realign and seen.nut[2] > 0.975))
@@ -498,7 +524,7 @@ class SquareExpert:
         nut_z = float(seen.nut[2])
         stall = self._lower_progress.update(nut_z)
         if not self._holding(seen):
-            self._fumble = True
+            self._fumbled()
             self._enter(Phase.RETREAT if self._nut_on_peg() else Phase.RECOVER)
         elif nut_z < _NUT_RELEASE_Z or (stall > 6 and nut_z < _SUCCESS_Z - 0.005) or (
                 stall > _JAM_STEPS and self._nut_on_peg(below=_ON_PEG_Z)):
@@ -537,8 +563,11 @@ class SquareExpert:
         if self._phase_steps == 1:
             self._hold = seen.eef.copy() + np.array([0.0, 0.0, 0.06])
         if seen.eef[2] > self._hold[2] - 0.015:
-            self._fumble = True
-            self._enter(Phase.DONE if self._nut_on_peg() else Phase.RECOVER)
+            if self._nut_on_peg():
+                self._enter(Phase.DONE)
+            else:  # released off the peg
+                self._fumbled()
+                self._enter(Phase.RECOVER)
         return self._move(seen, self._hold, None, self._speed_cap)
 
     def _recover(self, seen: _Seen) -> np.ndarray:

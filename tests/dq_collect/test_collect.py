@@ -156,11 +156,11 @@ count = 1
 
 
 def test_keep_failures_writes_failed_attempts_apart(tmp_path):
-    # At dataset seed 2 this operator's attempt 0 fails within 300 steps and attempt 1 succeeds
-    # (operator models 3 to 5; the seed is picked for that, so a model change may need another one).
+    # At dataset seed 7 this operator's attempt 0 fails within 300 steps and attempt 1 succeeds
+    # (operator model 6; the seed is picked for that, so a model change may need another one).
     path = tmp_path / "worse.toml"
     path.write_text(WORSE_ONE)
-    summary = collect(load_recipe(path), tmp_path / "w.hdf5", seed=2, keep_failures=True)
+    summary = collect(load_recipe(path), tmp_path / "w.hdf5", seed=7, keep_failures=True)
     assert summary.kept == 1 and summary.failed_written == 1 and summary.operators[0].attempts == 2
     with RobomimicReader(tmp_path / "w.hdf5") as r:
         assert r.demos() == ["demo_0", "demo_1"]
@@ -168,5 +168,5 @@ def test_keep_failures_writes_failed_attempts_apart(tmp_path):
         assert r.metadata("demo_0")["attempt"] == 0 and not r.array("demo_0", "successes")[-1]
         assert r.mask("failed") == ["demo_0"]
         assert r.mask("worse") == r.mask("worse_operator_1") == r.mask("train") == ["demo_1"]
-    again = collect(load_recipe(path), tmp_path / "w.hdf5", seed=2, keep_failures=True)  # resumes: nothing to do
+    again = collect(load_recipe(path), tmp_path / "w.hdf5", seed=7, keep_failures=True)  # resumes: nothing to do
     assert again.resumed_demos == 1 and again.operators[0].attempts == 2

@@ -184,6 +184,8 @@ def test_operator_gives_up_after_a_fumble(env: Any) -> None:
     ok, steps, _ = _episode(env, expert, seed=2, cap=300)
     assert not ok and expert.done and expert.gave_up and expert.phase is Phase.GAVE_UP
     assert steps < 300 and expert.grasp_attempts == 1
+    # The fingers are still closing when the grasp wait ends: the empty hand shows in the lift.
+    assert expert.fumbles == ["lift"]
 
 
 def test_operator_runs_out_of_patience(env: Any) -> None:
@@ -193,6 +195,7 @@ def test_operator_runs_out_of_patience(env: Any) -> None:
     expert = SquareExpert(env, hasty, np.random.default_rng(0))
     ok, _, actions = _episode(env, expert, seed=3, cap=400)
     assert not ok and expert.gave_up and expert.grasp_attempts == 2
+    assert len(expert.fumbles) == 2
     assert np.count_nonzero(np.diff(np.sign(actions[:, 6]))) == 4  # two closes, two reopens
 
 
@@ -235,6 +238,21 @@ def test_operator_adapts_when_the_carry_stalls(env: Any, monkeypatch: pytest.Mon
     ok, steps, _ = _episode(env, stuck, seed=13, cap=500)
     assert not ok and steps == 500 and stuck.phase is Phase.CARRY, (
         "episode 13 no longer stalls without the adaptation: pick an episode that does", ok, steps)
+
+
+def test_operator_not_over_the_handle_lines_up_again(env: Any, monkeypatch: pytest.MonkeyPatch) -> None:
+    # When a descent runs out of time with the hand still not over the handle, the operator backs
+    # off for a new grasp attempt instead of closing beside the handle. With the descent cut to 3
+    # steps this shaky worse hand is not yet over the handle in episode 0; out of patience after
+    # one attempt it gives up without ever closing the gripper and without a fumble.
+    monkeypatch.setattr(square_expert, "_DESCEND_STEPS", 3)
+    shaky = dataclasses.replace(sample_operator("worse", 0, 2), noise_floor=0.05, max_grasps=1,
+                                premature_close_prob=0.0, early_lift_prob=0.0, fidget_prob=0.0,
+                                hesitate_prob=0.0)
+    expert = SquareExpert(env, shaky, np.random.default_rng(0))
+    ok, _, actions = _episode(env, expert, seed=0, cap=200)
+    assert not ok and expert.gave_up and expert.realigns == 1 and expert.fumbles == []
+    assert np.all(actions[:, 6] < 0)  # never closed
 
 
 def test_expert_rejects_a_gymnasium_style_object() -> None:
