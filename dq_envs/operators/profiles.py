@@ -209,10 +209,14 @@ EXPERT: Final[OperatorProfile] = OperatorProfile()
 # operator with a shaky hand at the band's top was rougher than the better shaky one and took the
 # least-smooth rows from it (least smooth ranked: 39 okay demos of 100, table 9: 15). The worse
 # tier's slowest speed caps are gone ((0.45, 0.6) -> (0.5, 0.6)): seed 2's two worse operators
-# at 0.45 / 0.48 made 88 of the 100 longest demos (table 9: 69). (The expert changed too: a
-# shaky hand that is still not over the handle after a long descent backs off and lines up again
-# instead of closing beside it, see square_expert.py; that closing was most of why a worse
-# shaky hand succeeded on 0.54-0.62 of its attempts and a steady one on 0.67-0.77.)
+# at 0.45 / 0.48 made 88 of the 100 longest demos (table 9: 69). Worse premature-close chance
+# (0.22, 0.28) -> (0.23, 0.29). (The expert changed too, see square_expert.py: the hand's motor
+# noise halves while descending onto the handle and closing, and a hand still not over the handle
+# after a long descent backs off and lines up again instead of closing beside it. Under model 5 a
+# worse shaky hand succeeded on 0.54-0.62 of its attempts and a steady one on 0.67-0.77; the
+# descent noise was the difference on clean attempts - 8 of 48 failed with a shaky hand's noise,
+# 0 of 47 with a steady one's. Model 6: 0.58-0.60 vs 0.69-0.75; the rest of the gap is mostly
+# early lifts, which a shaky hand survives less often.)
 _P, _B, _O, _W = 0, 1, 2, 3
 _RANGES: Final[dict[str, tuple[tuple[float, float], ...]]] = {
     #                        proficient      better          okay            worse

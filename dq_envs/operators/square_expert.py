@@ -12,9 +12,8 @@ hesitation at phase changes, aim errors, failed grasps and regrasps, giving up o
 a fumble, adapting when the hand stalls short of the peg (it stops holding the hand vertical) or
 the nut jams part way down it (it lets go and, if the nut does not drop, comes back for it), and
 backing off to line up again when a long descent has still not brought the hand over the handle;
-and
-personal habits that persist across an operator's attempts (hand tilt while the hand
-is empty, hover and carry heights, path curvature, the hand orientation it likes to place with).
+and personal habits that persist across an operator's attempts (hand tilt while the hand is
+empty, hover and carry heights, path curvature, the hand orientation it likes to place with).
 When the operator gives up, :attr:`SquareExpert.done` turns true with
 :attr:`SquareExpert.gave_up` set (the attempt is a failure).
 
@@ -323,7 +322,7 @@ class SquareExpert:
         # With the nut centred any yaw fits the hole; sloppier operators accept more yaw error.
         self._yaw_tol = 0.08 + 8.0 * max(0.0, p.tolerance - 0.004)
         self._realign = False
-        self._fumble = False  # set by a fumble in this attempt (then the give-up chance applies)
+        self._attempt_fumbles = len(self.fumbles)  # fumbles before this attempt
         self._carry_progress = _Progress()  # nut-to-peg distance while carrying
         self._tilt_free = False  # stop correcting the hand's tilt (see _carry)
         self._premature = rng.random() < p.premature_close_prob
@@ -350,7 +349,8 @@ class SquareExpert:
         self.gave_up = phase is Phase.GAVE_UP
         # Carrying with a tilted hand can drive the wrist into its limits over the peg.
         self._tilted = phase in (Phase.APPROACH, Phase.RETREAT, Phase.RECOVER)
-        if phase is Phase.RECOVER and self._fumble and self.rng.random() < p.give_up_prob:
+        fumbled = len(self.fumbles) > self._attempt_fumbles  # in this attempt
+        if phase is Phase.RECOVER and fumbled and self.rng.random() < p.give_up_prob:
             self._enter(Phase.GAVE_UP)
             return
         if not self.done and self.rng.random() < p.hesitate_prob:
@@ -359,7 +359,6 @@ class SquareExpert:
 
     def _fumbled(self) -> None:
         """Note a fumble in the current phase (the give-up chance applies on recovery)."""
-        self._fumble = True
         self.fumbles.append(self.phase.value)
 
     def _move(self, seen: _Seen, target: np.ndarray, yaw: float | None, cap: float,
@@ -444,10 +443,10 @@ class SquareExpert:
             self._fidget_left -= 1
         self._grip = 1.0 if closing else -1.0
         xy_ok = np.linalg.norm(err[:2]) < max(p.tolerance, 0.004)
-        if self._premature and height < self._premature_h or (xy_ok and height < 0.005) or (
-                xy_ok and self._phase_steps > _DESCEND_STEPS):
+        timed_out = self._phase_steps > _DESCEND_STEPS
+        if self._premature and height < self._premature_h or (xy_ok and (height < 0.005 or timed_out)):
             self._enter(Phase.GRASP)
-        elif self._phase_steps > _DESCEND_STEPS:
+        elif timed_out:
             # Still not over the handle after a long descent (a shaky hand): back off and line
             # up again, a fresh grasp attempt, instead of closing beside the handle.
             self.realigns += 1
