@@ -217,6 +217,13 @@ EXPERT: Final[OperatorProfile] = OperatorProfile()
 # descent noise was the difference on clean attempts - 8 of 48 failed with a shaky hand's noise,
 # 0 of 47 with a steady one's. Model 6: 0.58-0.60 vs 0.69-0.75; the rest of the gap is mostly
 # early lifts, which a shaky hand survives less often.)
+# Model 6 -> 7: a premature close comes 4.5-6.5 cm above the grasp height (was 3-5, see
+# square_expert.py), where no hand catches the handle: at 3-5 cm a steady worse hand coasting
+# down still caught it on 5 of 21 premature closes and a shaky one on 1 of 30 (seed 0, the
+# collection's own attempts), a hand-dependent survival that kept the steady worse operator above
+# the shaky one; at 4.5-6.5 cm, 0 of 30 for either. So every premature close is a fumble, and the
+# worse tier's chance of one comes down to keep its attempt success near two thirds:
+# (0.23, 0.29) -> (0.18, 0.24).
 _P, _B, _O, _W = 0, 1, 2, 3
 _RANGES: Final[dict[str, tuple[tuple[float, float], ...]]] = {
     #                        proficient      better          okay            worse
@@ -240,7 +247,7 @@ _RANGES: Final[dict[str, tuple[tuple[float, float], ...]]] = {
     "place_std":            ((0.001, 0.0015), (0.001, 0.003), (0.002, 0.004), (0.003, 0.006)),
     "correction":           ((0.3, 0.35),    (0.3, 0.4),     (0.2, 0.3),     (0.05, 0.12)),
     "tolerance":            ((0.004, 0.005), (0.006, 0.009), (0.004, 0.006), (0.006, 0.01)),
-    "premature_close_prob": ((0.0, 0.0),     (0.0, 0.03),    (0.02, 0.08),   (0.23, 0.29)),
+    "premature_close_prob": ((0.0, 0.0),     (0.0, 0.03),    (0.02, 0.08),   (0.18, 0.24)),
     "early_lift_prob":      ((0.0, 0.0),     (0.18, 0.28),   (0.0, 0.03),    (0.1, 0.2)),
     "fidget_prob":          ((0.0, 0.0),     (0.0, 0.0),     (0.1, 0.22),    (0.92, 0.98)),
     "give_up_prob":         ((0.0, 0.0),     (0.0, 0.05),    (0.15, 0.3),    (0.92, 0.97)),

@@ -66,7 +66,9 @@ _Q7_MARGIN = 0.45  # the q1 - q7 yaw model is good to a few tenths of a radian
 _PLACEMENTS = (0.5 * np.pi, np.pi, 1.5 * np.pi)
 _CLOSED_GAP = 0.008  # finger gap below which the gripper holds nothing
 _ON_PEG_Z = 0.935  # nut centre below this: the nut is on the peg, which guides it down
-_PREMATURE_CLOSE_HEIGHT = (0.03, 0.05)  # how far above the grasp height a premature close comes, m
+# How far above the grasp height a premature close comes, m: high enough that no hand, steady or
+# shaky, still catches the handle (at 3-5 cm a steady hand coasting down caught it on about 1 in 5).
+_PREMATURE_CLOSE_HEIGHT = (0.045, 0.065)
 _JAM_STEPS = 25  # lowering steps without 1 mm of progress, nut on the peg, before letting go
 _CARRY_STALL_STEPS = 15  # carry steps without 1 mm of progress before the operator adapts
 _DESCEND_STEPS = 80  # descent steps before an operator who is not lined up backs off

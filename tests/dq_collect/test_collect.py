@@ -157,7 +157,7 @@ count = 1
 
 def test_keep_failures_writes_failed_attempts_apart(tmp_path):
     # At dataset seed 7 this operator's attempt 0 fails within 300 steps and attempt 1 succeeds
-    # (operator model 6; the seed is picked for that, so a model change may need another one).
+    # (operator models 6 and 7; the seed is picked for that, so a model change may need another one).
     path = tmp_path / "worse.toml"
     path.write_text(WORSE_ONE)
     summary = collect(load_recipe(path), tmp_path / "w.hdf5", seed=7, keep_failures=True)
