@@ -221,9 +221,12 @@ EXPERT: Final[OperatorProfile] = OperatorProfile()
 # square_expert.py), where no hand catches the handle: at 3-5 cm a steady worse hand coasting
 # down still caught it on 5 of 21 premature closes and a shaky one on 1 of 30 (seed 0, the
 # collection's own attempts), a hand-dependent survival that kept the steady worse operator above
-# the shaky one; at 4.5-6.5 cm, 0 of 30 for either. So every premature close is a fumble, and the
-# worse tier's chance of one comes down to keep its attempt success near two thirds:
-# (0.23, 0.29) -> (0.18, 0.24).
+# the shaky one; at 4.5-6.5 cm, 0 of 30 for either. So every premature close is a fumble. The worse
+# tier's premature-close chance stays (0.23, 0.29): tried at (0.18, 0.24), the worse operators of
+# seeds 0-5 succeeded on 600 of 870 attempts (0.69; steady 0.71, shaky 0.67, so the hand gap is
+# mostly gone), above the window that seed 000's check needs (sigma > 0.15 with the better and
+# okay operators near 1.0 wants the worse pair near 0.65), and 0.05 more chance per grasp is the
+# 0.046 more fumbles per attempt that 0.65 takes.
 _P, _B, _O, _W = 0, 1, 2, 3
 _RANGES: Final[dict[str, tuple[tuple[float, float], ...]]] = {
     #                        proficient      better          okay            worse
@@ -247,7 +250,7 @@ _RANGES: Final[dict[str, tuple[tuple[float, float], ...]]] = {
     "place_std":            ((0.001, 0.0015), (0.001, 0.003), (0.002, 0.004), (0.003, 0.006)),
     "correction":           ((0.3, 0.35),    (0.3, 0.4),     (0.2, 0.3),     (0.05, 0.12)),
     "tolerance":            ((0.004, 0.005), (0.006, 0.009), (0.004, 0.006), (0.006, 0.01)),
-    "premature_close_prob": ((0.0, 0.0),     (0.0, 0.03),    (0.02, 0.08),   (0.18, 0.24)),
+    "premature_close_prob": ((0.0, 0.0),     (0.0, 0.03),    (0.02, 0.08),   (0.23, 0.29)),
     "early_lift_prob":      ((0.0, 0.0),     (0.18, 0.28),   (0.0, 0.03),    (0.1, 0.2)),
     "fidget_prob":          ((0.0, 0.0),     (0.0, 0.0),     (0.1, 0.22),    (0.92, 0.98)),
     "give_up_prob":         ((0.0, 0.0),     (0.0, 0.05),    (0.15, 0.3),    (0.92, 0.97)),
