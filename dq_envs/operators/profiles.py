@@ -186,47 +186,7 @@ EXPERT: Final[OperatorProfile] = OperatorProfile()
 # and noise_gain set the smoothness rows (steady better and worse hands smoothest, okay jiggle in
 # the middle, fast shaky better hands roughest); fidget / premature-close / early-lift set the
 # gripper rows; give_up and max_grasps set attempt success (and so seed 000's agreement check).
-# Model 3 -> 4: the worse tier's reaction delay is at most 2 steps and its tempo spread narrower
-# (a 3-step lag with heavy smoothing made one worse operator per seed or two run out of the
-# 500-step horizon on 10-18 % of its attempts, so the horizon, not the operator, set its success),
-# and its fumble rate (premature closes) and give-up chance after a fumble are narrower and
-# higher, so that a worse operator fails about a third of its attempts by giving up, whichever
-# draw it gets (model 3: 0.48-0.78 attempt success across seeds 0-2).
-# Model 4 -> 5: the steady hand's band is narrower ((0.04, 0.09) -> (0.05, 0.075)): where in the
-# band two operators landed decided the smoothest-ranked row (seed 1: a better steady hand at the
-# band's bottom against a worse one at its top took that row to 12 worse demos of 100, table 9:
-# 35), so practice (``noise_gain``), not the draw, now sets a steady hand's level. (The expert
-# itself changed too: see square_expert.py, carry stalls and jammed nuts.) With the stalls gone
-# the horizon no longer ends worse attempts (model 4: 2-10 % of them). A premature close now comes
-# 3-5 cm above the grasp height instead of 1.5-3.5 cm: at the lower heights a slow, smoothed hand
-# often still caught the handle, so whether a premature close was a fumble depended on the
-# operator's inertia and speed (under model 5's expert, worse premature-close chance 0.6-0.68:
-# attempt success 0.75 vs 0.49 for seed 0's two worse operators); now nearly every one is, and
-# the worse tier's premature-close chance (0.4, 0.48) -> (0.22, 0.28) with give-up after a fumble
-# (0.84, 0.9) -> (0.92, 0.97) sets its attempt success near two thirds.
-# Model 5 -> 6: the shaky band is narrower ((0.22, 0.30) -> (0.24, 0.28)) and the okay tier's
-# practice nearer the better one's (noise_gain (1.0, 1.1) -> (0.95, 1.05)): seed 2's fast okay
-# operator with a shaky hand at the band's top was rougher than the better shaky one and took the
-# least-smooth rows from it (least smooth ranked: 39 okay demos of 100, table 9: 15). The worse
-# tier's slowest speed caps are gone ((0.45, 0.6) -> (0.5, 0.6)): seed 2's two worse operators
-# at 0.45 / 0.48 made 88 of the 100 longest demos (table 9: 69). Worse premature-close chance
-# (0.22, 0.28) -> (0.23, 0.29). (The expert changed too, see square_expert.py: the hand's motor
-# noise halves while descending onto the handle and closing, and a hand still not over the handle
-# after a long descent backs off and lines up again instead of closing beside it. Under model 5 a
-# worse shaky hand succeeded on 0.54-0.62 of its attempts and a steady one on 0.67-0.77; the
-# descent noise was the difference on clean attempts - 8 of 48 failed with a shaky hand's noise,
-# 0 of 47 with a steady one's. Model 6: 0.58-0.60 vs 0.69-0.75; the rest of the gap is mostly
-# early lifts, which a shaky hand survives less often.)
-# Model 6 -> 7: a premature close comes 4.5-6.5 cm above the grasp height (was 3-5, see
-# square_expert.py), where no hand catches the handle: at 3-5 cm a steady worse hand coasting
-# down still caught it on 5 of 21 premature closes and a shaky one on 1 of 30 (seed 0, the
-# collection's own attempts), a hand-dependent survival that kept the steady worse operator above
-# the shaky one; at 4.5-6.5 cm, 0 of 30 for either. So every premature close is a fumble. The worse
-# tier's premature-close chance stays (0.23, 0.29): tried at (0.18, 0.24), the worse operators of
-# seeds 0-5 succeeded on 600 of 870 attempts (0.69; steady 0.71, shaky 0.67, so the hand gap is
-# mostly gone), above the window that seed 000's check needs (sigma > 0.15 with the better and
-# okay operators near 1.0 wants the worse pair near 0.65), and 0.05 more chance per grasp is the
-# 0.046 more fumbles per attempt that 0.65 takes.
+# How each model since 3 changed these ranges, and what was measured: HISTORY.md (this folder).
 _P, _B, _O, _W = 0, 1, 2, 3
 _RANGES: Final[dict[str, tuple[tuple[float, float], ...]]] = {
     #                        proficient      better          okay            worse

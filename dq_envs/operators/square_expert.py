@@ -351,8 +351,8 @@ class SquareExpert:
         self.gave_up = phase is Phase.GAVE_UP
         # Carrying with a tilted hand can drive the wrist into its limits over the peg.
         self._tilted = phase in (Phase.APPROACH, Phase.RETREAT, Phase.RECOVER)
-        fumbled = len(self.fumbles) > self._attempt_fumbles  # in this attempt
-        if phase is Phase.RECOVER and fumbled and self.rng.random() < p.give_up_prob:
+        fumbled = phase is Phase.RECOVER and len(self.fumbles) > self._attempt_fumbles  # this attempt
+        if fumbled and self.rng.random() < p.give_up_prob:
             self._enter(Phase.GAVE_UP)
             return
         if not self.done and self.rng.random() < p.hesitate_prob:
