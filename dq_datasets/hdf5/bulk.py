@@ -36,9 +36,10 @@ from typing import Any
 import h5py
 import numpy as np
 
+from dq_datasets.hdf5.attributes import AttributeReads
 from dq_datasets.hdf5.layout import ClosingContext, guard_h5
 from dq_datasets.hdf5.reader import RobomimicReader
-from dq_datasets.hdf5.watchdog import probe_attributes, probe_data_attributes
+from dq_datasets.hdf5.watchdog import probe_data_attributes, start_probe
 from dq_datasets.schema import DemoNotFoundError, MalformedDatasetError, MissingFieldError
 
 __all__ = ["DemoMembers", "DemoReads"]
@@ -71,9 +72,11 @@ class DemoReads(ClosingContext):
         self.reader = reader
         self.path = str(reader.path)
         selected = list(demos)
-        probe_attributes(reader.path, selected)  # bulk attribute reads: bounded in a child first
-        for demo in selected:  # structure, sizes, external links/storage: before any raw read
-            reader.check(demo)
+        # The demos' attributes are read later: a child reads them first, within a time limit, while
+        # this process checks every demo (structure, sizes, external links/storage) before any raw read.
+        with start_probe(reader.path, selected, deep=False):
+            for demo in selected:
+                reader.check(demo)
         self._selected = frozenset(selected)
         f = reader._f
         with guard_h5(self.path, field="data"):
@@ -81,7 +84,7 @@ class DemoReads(ClosingContext):
             if f.driver == "sec2" and f.userblock_size == 0:
                 self._fd = os.open(f.filename, os.O_RDONLY)
         self._types: dict[str, tuple[h5py.h5t.TypeID, np.dtype, bytes]] = {}
-        self._attr_types: dict[str, tuple[Any, ...]] = {}
+        self._attrs = AttributeReads()
         self._last: tuple[str, h5py.h5g.GroupID] | None = None
 
     def close(self) -> None:
@@ -101,23 +104,32 @@ class DemoReads(ClosingContext):
         return gid
 
     def members(self, demo: str) -> DemoMembers:
-        """The entries of ``demo`` and the sizes of its ``obs``/``next_obs`` groups (link table only)."""
-        with guard_h5(self.path, demo):
-            gid = self._gid(demo)
-            listed = [gid.get_objname_by_idx(i) for i in range(gid.get_num_objs())]
-            # Entries that resolve (a dangling soft link is listed but does not), as ``name in group``.
-            names = frozenset(n.decode("utf-8", "surrogateescape") for n in listed if gid.__contains__(n))
-            counts = [h5py.h5g.open(gid, sub.encode()).get_num_objs() if sub in names else 0 for sub in ("obs", "next_obs")]
-        return DemoMembers(names, int(counts[0]), int(counts[1]))
+        """The entries of ``demo`` and the sizes of its ``obs``/``next_obs`` groups (from its check)."""
+        if demo not in self._selected:
+            self._gid(demo)  # refuses it
+        layout = self.reader.layout(demo)
+        return DemoMembers(layout.entries, layout.obs, layout.next_obs)
 
     def arrays(self, demo: str, fields: Iterable[str]) -> dict[str, np.ndarray]:
         """Read the datasets ``fields`` of ``demo`` whole (``actions``, ``obs/<key>``, ...), as
         ``RobomimicReader.array`` returns them (same dtype, shape and bytes)."""
+        fields = list(fields)
         out: dict[str, np.ndarray] = {}
         with guard_h5(self.path, demo):
-            gid = self._gid(demo)
-            groups: dict[str, h5py.h5g.GroupID] = {}
+            if demo not in self._selected:
+                self._gid(demo)  # refuses it
+            arrays = self.reader.layout(demo).arrays  # checked at construction: shapes, dtypes, offsets
+            rest = []
             for field in fields:
+                info = arrays.get(field)
+                if info is None or info.dtype.kind not in "biufc":
+                    rest.append(field)
+                else:
+                    out[field] = self.reader.read_checked(demo, field, info)
+            gid = self._gid(demo) if rest else None
+            groups: dict[str, h5py.h5g.GroupID] = {}
+            for field in rest:
+                assert gid is not None
                 sub, _, name = field.rpartition("/")
                 parent = gid
                 if sub:
@@ -125,7 +137,7 @@ class DemoReads(ClosingContext):
                         groups[sub] = self._open_group(gid, sub, demo)
                     parent = groups[sub]
                 out[field] = self._read(parent, field, name, demo)
-        return out
+        return {f: out[f] for f in fields}
 
     def _open_group(self, gid: h5py.h5g.GroupID, sub: str, demo: str) -> h5py.h5g.GroupID:
         if sub not in ("obs", "next_obs"):  # the check covered only these subgroups
@@ -163,34 +175,10 @@ class DemoReads(ClosingContext):
         return out
 
     def attrs(self, demo: str, skip: frozenset[str] = frozenset()) -> dict[str, Any]:
-        """Every attribute of ``demo`` but ``skip``, as h5py's ``attrs[name]`` returns it.
-
-        Types are cached by name like datasets (h5py converts each attribute's type anew, about
-        a third of the cost); anything unusual (empty, array-typed) goes through h5py.
-        """
-        out: dict[str, Any] = {}
+        """Every attribute of ``demo`` but ``skip``, as h5py's ``attrs[name]`` returns it
+        (:class:`~dq_datasets.hdf5.attributes.AttributeReads`: types converted once per name)."""
         with guard_h5(self.path, demo):
-            gid = self._gid(demo)
-            for i in range(h5py.h5a.get_num_attrs(gid)):
-                aid = h5py.h5a.open(gid, index=i)
-                name = aid.name.decode("utf-8", "surrogateescape")
-                if name in skip:
-                    continue
-                tid, known = aid.get_type(), self._attr_types.get(name)
-                if known is None or not tid == known[0]:
-                    dtype = aid.dtype
-                    if aid.shape is None or dtype.subdtype is not None:
-                        out[name] = h5py.AttributeManager(h5py.Group(gid))[name]
-                        continue
-                    known = (tid, dtype, h5py.h5t.py_create(dtype), h5py.h5t.check_string_dtype(dtype))
-                    self._attr_types[name] = known
-                _, dtype, htype, string = known
-                arr = np.empty(aid.shape, dtype=dtype)
-                aid.read(arr, mtype=htype)
-                if string is not None and string.length is None:  # variable-length: bytes -> str, as h5py does
-                    arr = np.array([bytes(b).decode("utf-8", "surrogateescape") for b in arr.flat], dtype=dtype).reshape(arr.shape)
-                out[name] = arr[()] if arr.ndim == 0 else arr
-        return out
+            return self._attrs.all(self._gid(demo), skip)
 
     def data_attrs(self) -> dict[str, Any]:
         """Every ``/data`` attribute as h5py returns it (strings undecoded; the reader's

@@ -19,11 +19,13 @@ them, and ``RobomimicWriter(path, None, mode="a")`` deletes them.
 
 from __future__ import annotations
 
+import os
 from collections.abc import Iterable, Iterator
 from pathlib import Path
-from typing import Any
+from typing import Any, NamedTuple
 
 import h5py
+import h5py.h5o as h5o
 import numpy as np
 
 from dq_datasets.hdf5 import masks as _masks
@@ -31,7 +33,6 @@ from dq_datasets.hdf5.layout import (
     COMPLETE_ATTR,
     DQ_FORMAT_ATTR,
     MAX_ARRAY_BYTES,
-    STEP_FIELDS,
     ClosingContext,
     as_dataset,
     as_group,
@@ -58,15 +59,23 @@ from dq_datasets.schema import (
     MalformedDatasetError,
     MissingFieldError,
 )
+from dq_datasets.hdf5.structure import REFUSED, ArrayInfo, DemoLayout, Problem, TypeCache, demo_problems
 from dq_datasets.hdf5.watchdog import probe_data_attributes
 from dq_datasets.tasks import TaskDescriptor, task_descriptor
 
 __all__ = ["RobomimicReader"]
 
-_REFUSED = "; refused (pass allow_external=True)"
 H5_CLOSE_ERRORS = (OSError, RuntimeError, ValueError, KeyError)
 
-_Problem = tuple[str | None, str | None, str]  # (demo, field, message)
+
+class _Verdict(NamedTuple):
+    """A demo's check: its length (``None`` when unknown), problems, layout (when sound), and the
+    error when libhdf5 could not read its metadata at all."""
+
+    length: int | None
+    problems: list[Problem]
+    layout: DemoLayout | None
+    error: MalformedDatasetError | None
 
 
 class RobomimicReader(ClosingContext):
@@ -93,7 +102,10 @@ class RobomimicReader(ClosingContext):
         if not self.path.is_file():
             raise DatasetFileNotFoundError(f"{self.path}: no such dataset file")
         self._file = open_h5(self.path, "r")
-        self._checked: dict[str, int] = {}
+        self._data: h5py.h5g.GroupID | None = None
+        self._fd: int | None = None
+        self._verdicts: dict[str, _Verdict] = {}
+        self._types = TypeCache()
         self._env_args: dict[str, Any] | None = None
         self._env_args_read = False
         self._unreadable: set[str] = set()
@@ -119,7 +131,7 @@ class RobomimicReader(ClosingContext):
         for n in names:
             why = link_problem(data, n)
             if why is not None and not self.allow_external:
-                raise ForeignStorageError(str(self.path), why + _REFUSED, demo=n)
+                raise ForeignStorageError(str(self.path), why + REFUSED, demo=n)
             grp = open_group(data, n)
             if grp is None and not tracked:
                 raise MalformedDatasetError(str(self.path), "a demo must be a group (this one is not, or is unreadable)", demo=n)
@@ -216,81 +228,58 @@ class RobomimicReader(ClosingContext):
         with guard_h5(self.path, demo):
             return as_group(as_group(self._f["data"], self.path, field="data")[demo], self.path, demo)
 
-    def _foreign(self, parent: h5py.Group, name: str, demo: str, field: str) -> list[_Problem]:
-        if self.allow_external:
-            return []
-        why = link_problem(parent, name)
-        if why is None:
-            obj = parent.get(name)
-            why = foreign_storage(obj) if isinstance(obj, h5py.Dataset) else None
-        return [] if why is None else [(demo, field, why + _REFUSED)]
+    def _data_id(self) -> h5py.h5g.GroupID:
+        if self._data is None:
+            self._data = as_group(self._f["data"], self.path, field="data").id
+        return self._data
 
-    def _demo_problems(self, demo: str) -> tuple[int | None, list[_Problem]]:
-        try:
-            with guard_h5(self.path, demo):
-                return self._demo_problems_unguarded(demo)
-        except MalformedDatasetError as exc:
-            return None, [(demo, exc.field, exc.message)]
+    def _verdict(self, demo: str) -> _Verdict:
+        """Check ``demo`` once; the verdict is kept for this reader's (read-only) file."""
+        known = self._verdicts.get(demo)
+        if known is None:
+            try:
+                with guard_h5(self.path, demo):
+                    n, problems, layout = demo_problems(self._data_id(), demo, allow_external=self.allow_external,
+                                                        max_array_bytes=self.max_array_bytes, path=str(self.path),
+                                                        types=self._types)
+                known = _Verdict(n, problems, layout, None)
+            except MalformedDatasetError as exc:  # libhdf5 could not read the demo's metadata
+                known = _Verdict(None, [Problem(demo, exc.field, exc.message)], None, exc)
+            self._verdicts[demo] = known
+        return known
 
-    def _demo_problems_unguarded(self, demo: str) -> tuple[int | None, list[_Problem]]:
-        grp = as_group(as_group(self._f["data"], self.path, field="data")[demo], self.path, demo)
-        foreign = self._foreign(grp, "actions", demo, "actions") if "actions" in grp else []
-        if foreign:
-            return None, foreign
-        acts = grp.get("actions")
-        if not isinstance(acts, h5py.Dataset):
-            return None, [(demo, "actions", "missing (every robomimic demo needs actions)")]
-        if acts.ndim != 2:
-            return None, [(demo, "actions", f"shape {acts.shape}, expected 2-D (T, A)")]
-        n = int(acts.shape[0])
-        problems: list[_Problem] = []
-        fields: list[tuple[str, Any]] = []
-        for f in STEP_FIELDS[1:]:
-            if f in grp:
-                problems += self._foreign(grp, f, demo, f)
-                fields.append((f, grp.get(f)))
-        for sub in ("obs", "next_obs"):
-            if sub in grp:
-                problems += self._foreign(grp, sub, demo, sub)
-                g = grp.get(sub)
-                if not isinstance(g, h5py.Group):
-                    problems.append((demo, sub, "must be a group of per-key datasets"))
-                    continue
-                for k in g.keys():
-                    problems += self._foreign(g, k, demo, f"{sub}/{k}")
-                    fields.append((f"{sub}/{k}", g[k]))
-        if problems:
-            return n, problems
-        for name, ds in [("actions", acts), *fields]:
-            if isinstance(ds, h5py.Dataset):
-                nbytes = float(np.prod(ds.shape, dtype=np.float64)) * ds.dtype.itemsize
-                if nbytes > self.max_array_bytes:
-                    problems.append((demo, name, f"declares {ds.shape} {ds.dtype}, over the {self.max_array_bytes}-byte limit"))
-        if problems:
-            return n, problems
-        for name, ds in fields:
-            if not isinstance(ds, h5py.Dataset) or ds.ndim < 1:
-                problems.append((demo, name, "must be a per-step dataset (T, ...)"))
-            elif ds.shape[0] != n:
-                problems.append((demo, name, f"length {ds.shape[0]} != {n} (length of actions)"))
-        if "num_samples" in grp.attrs:
-            declared = int_attr(grp.attrs["num_samples"], str(self.path), demo, "@num_samples")
-            if declared != n:
-                problems.append((demo, "@num_samples", f"{declared} != {n} (length of actions)"))
-        return n, problems
+    def _demo_problems(self, demo: str) -> tuple[int | None, list[Problem]]:
+        v = self._verdict(demo)
+        return v.length, list(v.problems)
+
+    def _checked_verdict(self, demo: str) -> _Verdict:
+        """``demo``'s verdict, raising its problems (all of them, in one error)."""
+        if demo not in self._demos:
+            raise DemoNotFoundError(f"{self.path}: no demo {demo!r} ({len(self._demos)} demos, e.g. {self._demos[:3]})")
+        v = self._verdict(demo)
+        if v.problems:
+            field = v.problems[0].field
+            message = "; ".join(f"{p.field}: {p.message}" for p in v.problems)
+            if any(p.foreign for p in v.problems):
+                raise ForeignStorageError(str(self.path), message, demo, field)
+            raise self._malformed(message, demo, field)
+        return v
 
     def _checked_group(self, demo: str) -> tuple[h5py.Group, int]:
-        grp = self._group(demo)
-        if demo not in self._checked:
-            n, problems = self._demo_problems(demo)
-            if problems:
-                _, field, _ = problems[0]
-                message = "; ".join(f"{f}: {m}" for _, f, m in problems)
-                if any(m.endswith(_REFUSED) for _, _, m in problems):
-                    raise ForeignStorageError(str(self.path), message, demo, field)
-                raise self._malformed(message, demo, field)
-            self._checked[demo] = int(n or 0)  # no problems: n is the length of actions
-        return grp, self._checked[demo]
+        length = self._checked_verdict(demo).length
+        return self._group(demo), int(length or 0)  # no problems: the length of actions
+
+    def _sound_layout(self, demo: str) -> DemoLayout | None:
+        """The layout of a demo already checked and found sound; ``None`` otherwise."""
+        v = self._verdicts.get(demo)
+        return None if v is None else v.layout
+
+    def layout(self, demo: str) -> DemoLayout:
+        """``demo``'s checked :class:`~dq_datasets.hdf5.structure.DemoLayout` (shape, dtype and
+        file offset of every per-step dataset); raises as :meth:`check` does."""
+        layout = self._checked_verdict(demo).layout
+        assert layout is not None  # a demo without problems has one
+        return layout
 
     def num_samples(self, demo: str, *, check: bool = True) -> int:
         """Steps in ``demo`` (the length of ``actions``, checked against ``@num_samples``).
@@ -299,8 +288,9 @@ class RobomimicReader(ClosingContext):
         visited) and returns ``@num_samples``, or the length of ``actions`` without it; reading
         the demo's arrays later still checks it.
         """
-        if check or demo in self._checked:
-            return self._checked_group(demo)[1]
+        known = self._verdicts.get(demo)
+        if check or (known is not None and not known.problems):
+            return self.check(demo)
         grp = self._group(demo)
         with guard_h5(self.path, demo, "@num_samples"):
             if "num_samples" in grp.attrs:
@@ -315,7 +305,7 @@ class RobomimicReader(ClosingContext):
     def check(self, demo: str) -> int:
         """Check ``demo``'s structure now (lengths, links, storage); its length, or
         :class:`MalformedDatasetError` naming the problem."""
-        return self._checked_group(demo)[1]
+        return int(self._checked_verdict(demo).length or 0)
 
     def check_storage(self, demo: str) -> None:
         """Check only that libhdf5 can read ``demo``'s metadata and that it keeps its data in
@@ -323,12 +313,12 @@ class RobomimicReader(ClosingContext):
         must know before copying the file. Content problems (an array shorter than ``actions``)
         are left to :meth:`check`, so a filter key can still name a malformed demo (a quality
         gate's rejection list does)."""
-        with guard_h5(self.path, demo):
-            _, problems = self._demo_problems_unguarded(demo)
-        foreign = [(d, f, m) for d, f, m in problems if m.endswith(_REFUSED)]
+        v = self._verdict(demo)
+        if v.error is not None:
+            raise v.error
+        foreign = [p for p in v.problems if p.foreign]
         if foreign:
-            _, field, message = foreign[0]
-            raise ForeignStorageError(str(self.path), message, demo, field)
+            raise ForeignStorageError(str(self.path), foreign[0].message, demo, foreign[0].field)
 
     def model_file(self, demo: str) -> str | None:
         """``@model_file`` (MJCF XML) of ``demo``, or ``None`` when absent (checked UTF-8 text)."""
@@ -362,18 +352,27 @@ class RobomimicReader(ClosingContext):
     @guarded
     def obs_keys(self, demo: str, group: str = "obs") -> list[str]:
         """Keys under ``obs`` (or ``next_obs``) of ``demo``; empty when the group is absent."""
+        layout = self._sound_layout(demo)
+        if layout is not None and group in ("obs", "next_obs"):  # checked: every entry is a dataset
+            return sorted(k[len(group) + 1:] for k in layout.arrays if k.startswith(group + "/"))
         g = self._group(demo).get(group)
         return sorted(g.keys()) if isinstance(g, h5py.Group) else []
 
     @guarded
     def has(self, demo: str, field: str) -> bool:
         """Whether ``demo`` has dataset ``field`` (e.g. ``"states"``, ``"next_obs/object"``)."""
+        layout = self._sound_layout(demo)
+        if layout is not None and field in layout.arrays:
+            return True
         return isinstance(self._group(demo).get(field), h5py.Dataset)
 
     def dataset(self, demo: str, field: str) -> h5py.Dataset:
         """The h5py dataset ``field`` of ``demo`` (nothing read yet; slice it to read a window)."""
         grp, _ = self._checked_group(demo)
+        layout = self._sound_layout(demo)
         with guard_h5(self.path, demo, field):
+            if layout is not None and field in layout.arrays:  # its check covered links, storage and size
+                return as_dataset(grp[field], self.path, demo, field)
             ds = grp.get(field)
             if not isinstance(ds, h5py.Dataset):
                 raise MissingFieldError(str(self.path), demo, field, f"not in this demo; it has {self.fields(demo)}")
@@ -381,7 +380,7 @@ class RobomimicReader(ClosingContext):
                 why = link_problem(grp, field) if "/" not in field else None
                 why = why or foreign_storage(ds)
                 if why is not None:
-                    raise ForeignStorageError(str(self.path), why + _REFUSED, demo, field)
+                    raise ForeignStorageError(str(self.path), why + REFUSED, demo, field)
             nbytes = int(np.prod(ds.shape, dtype=np.float64) * ds.dtype.itemsize)
             if nbytes > self.max_array_bytes:
                 raise self._malformed(
@@ -391,9 +390,38 @@ class RobomimicReader(ClosingContext):
 
     def array(self, demo: str, field: str) -> np.ndarray:
         """Read dataset ``field`` of ``demo`` now, e.g. ``array("demo_0", "obs/robot0_eef_pos")``."""
+        info = self._checked_verdict(demo).layout.arrays.get(field)  # type: ignore[union-attr]
+        if info is not None and info.dtype.kind in "biufc":  # checked: read it without h5py's objects
+            with guard_h5(self.path, demo, field):
+                return self._read_checked(demo, field, info)
         ds = self.dataset(demo, field)
         with guard_h5(self.path, demo, field):
             return ds[()]
+
+    def read_checked(self, demo: str, field: str, info: ArrayInfo) -> np.ndarray:
+        """Read ``field`` of ``demo`` whole, as its check recorded it (``info``, from
+        :meth:`layout`): straight from the file offset when stored contiguously as it is held in
+        memory, else through libhdf5; the array :meth:`array` returns. Errors name file, demo, field."""
+        with guard_h5(self.path, demo, field):
+            return self._read_checked(demo, field, info)
+
+    def _read_checked(self, demo: str, field: str, info: ArrayInfo) -> np.ndarray:
+        out = np.empty(info.shape, dtype=info.dtype)
+        if not out.size:
+            return out
+        fd = self._raw_fd()
+        if fd is not None and info.offset is not None and os.preadv(fd, [out.data], info.offset) == out.nbytes:
+            return out  # the GIL is released while the bytes are read
+        h5o.open(self._data_id(), f"{demo}/{field}".encode()).read(h5py.h5s.ALL, h5py.h5s.ALL, out)
+        return out
+
+    def _raw_fd(self) -> int | None:
+        """A plain read-only descriptor of the file, for arrays read by file offset (``None``
+        unless libhdf5 uses the plain POSIX driver and the file has no user block)."""
+        if self._fd is None:
+            f = self._f
+            self._fd = os.open(f.filename, os.O_RDONLY) if f.driver == "sec2" and f.userblock_size == 0 else -1
+        return self._fd if self._fd >= 0 else None
 
     def _optional(self, demo: str, field: str) -> np.ndarray | None:
         return self.array(demo, field) if self.has(demo, field) else None
@@ -435,19 +463,19 @@ class RobomimicReader(ClosingContext):
 
     # -- whole-file check ---------------------------------------------------------------------
 
-    def _value_problems(self, demo: str) -> list[_Problem]:
-        out: list[_Problem] = []
+    def _value_problems(self, demo: str) -> list[Problem]:
+        out: list[Problem] = []
         try:
             targets = ["actions", "states"] + [f"obs/{k}" for k in self.obs_keys(demo)]
             targets += [f"next_obs/{k}" for k in self.obs_keys(demo, "next_obs")]
         except MalformedDatasetError as exc:
-            return [(demo, exc.field, exc.message)]
+            return [Problem(demo, exc.field, exc.message)]
         for name in targets:
             try:
                 if self.has(demo, name) and not is_finite(self.array(demo, name)):
-                    out.append((demo, name, "contains NaN or Inf"))
+                    out.append(Problem(demo, name, "contains NaN or Inf"))
             except MalformedDatasetError as exc:
-                out.append((demo, exc.field or name, exc.message))
+                out.append(Problem(demo, exc.field or name, exc.message))
         return out
 
     def validate(self, *, strict: bool = True, check_values: bool = True) -> list[str]:
@@ -458,11 +486,11 @@ class RobomimicReader(ClosingContext):
         key. With ``strict`` (default) a non-empty result raises :class:`MalformedDatasetError`
         whose ``problems`` holds them all.
         """
-        found: list[_Problem] = []
+        found: list[Problem] = []
         try:
             _ = self.env_args
         except MalformedDatasetError as exc:
-            found.append((None, exc.field, exc.message))
+            found.append(Problem(None, exc.field, exc.message))
         total = 0
         for demo in self._demos:
             n, problems = self._demo_problems(demo)
@@ -475,25 +503,25 @@ class RobomimicReader(ClosingContext):
                 why = "unreadable entry left by a writer killed mid-flush (HDF5 cannot unlink it); readers skip it"
             else:
                 why = "half-written by an interrupted write; reopen with RobomimicWriter(mode='a') to repair"
-            found.append((demo, "@" + COMPLETE_ATTR, why))
+            found.append(Problem(demo, "@" + COMPLETE_ATTR, why))
         try:
             if self.total is not None and self.total != total:
-                found.append((None, "@total", f"{self.total} != {total} (sum of demo lengths)"))
+                found.append(Problem(None, "@total", f"{self.total} != {total} (sum of demo lengths)"))
         except MalformedDatasetError as exc:
-            found.append((None, exc.field, exc.message))
+            found.append(Problem(None, exc.field, exc.message))
         try:
             keys = self.filter_keys()
         except MalformedDatasetError as exc:
-            found.append((None, exc.field, exc.message))
+            found.append(Problem(None, exc.field, exc.message))
             keys = []
         for key in keys:
             try:
                 self.mask(key)
             except MalformedDatasetError as exc:
-                found.append((None, exc.field, exc.message))
-        messages = [str(MalformedDatasetError(str(self.path), m, d, f)) for d, f, m in found]
+                found.append(Problem(None, exc.field, exc.message))
+        messages = [str(MalformedDatasetError(str(self.path), p.message, p.demo, p.field)) for p in found]
         if strict and messages:
-            demo, field, _ = found[0]
+            demo, field = found[0].demo, found[0].field
             raise MalformedDatasetError(
                 str(self.path), f"{len(messages)} problem(s): " + " | ".join(messages), demo, field, problems=messages
             )
@@ -508,6 +536,10 @@ class RobomimicReader(ClosingContext):
     def close(self) -> None:
         """Close the file; safe to call more than once."""
         f, self._file = self._file, None
+        self._data = None
+        fd, self._fd = getattr(self, "_fd", None), None
+        if fd is not None and fd >= 0:
+            os.close(fd)
         if f is not None:
             try:
                 if f.id.valid:
