@@ -7,7 +7,6 @@ import math
 from pathlib import Path
 
 import numpy as np
-import pandas as pd
 import typer
 from rich.console import Console
 from rich.table import Table
@@ -37,8 +36,10 @@ def _readable(view):
 
 
 def info(file: Path = typer.Argument(..., exists=True, dir_okay=False, help="robomimic HDF5 file"),
-         metrics: bool = typer.Option(True, help="also summarise per-episode quality metrics by tier")) -> None:
-    """Dataset summary like robomimic's get_dataset_info, plus quality metrics per tier."""
+         metrics: bool = typer.Option(False, help="also summarise per-episode quality metrics by tier "
+                                      "(reads every episode; `dq metrics` has them all)")) -> None:
+    """Dataset summary like robomimic's get_dataset_info: demos, lengths, keys, env, filter keys
+    (every demo's structure checked; an unreadable one is reported and skipped)."""
     from dq_datasets.hdf5 import RobomimicReader
 
     from dq_datasets.schema import MalformedDatasetError
@@ -79,6 +80,8 @@ def info(file: Path = typer.Argument(..., exists=True, dir_okay=False, help="rob
 
 
 def tier_summary(console: Console, t) -> None:
+    import pandas as pd
+
     tiers = t["tier"].fillna("all").astype(str) if "tier" in t.columns else pd.Series("all", index=t.index)
     metrics = [m for m in SUMMARY_METRICS if m in t.columns]
     means = t[metrics].apply(pd.to_numeric, errors="coerce").groupby(tiers).mean()

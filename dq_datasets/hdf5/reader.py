@@ -59,7 +59,7 @@ from dq_datasets.schema import (
     MalformedDatasetError,
     MissingFieldError,
 )
-from dq_datasets.hdf5.structure import REFUSED, ArrayInfo, DemoLayout, Problem, TypeCache, demo_problems
+from dq_datasets.hdf5.structure import REFUSED, ArrayInfo, DemoLayout, Problem, demo_problems, shared_verdicts
 from dq_datasets.hdf5.watchdog import probe_data_attributes
 from dq_datasets.tasks import TaskDescriptor, task_descriptor
 
@@ -104,8 +104,8 @@ class RobomimicReader(ClosingContext):
         self._file = open_h5(self.path, "r")
         self._data: h5py.h5g.GroupID | None = None
         self._fd: int | None = None
-        self._verdicts: dict[str, _Verdict] = {}
-        self._types = TypeCache()
+        # Checked once per file version in this process, whichever reader asks first.
+        self._verdicts, self._types = shared_verdicts(self._file, self.allow_external, self.max_array_bytes)
         self._env_args: dict[str, Any] | None = None
         self._env_args_read = False
         self._unreadable: set[str] = set()
@@ -244,7 +244,7 @@ class RobomimicReader(ClosingContext):
                                                         types=self._types)
                 known = _Verdict(n, problems, layout, None)
             except MalformedDatasetError as exc:  # libhdf5 could not read the demo's metadata
-                known = _Verdict(None, [Problem(demo, exc.field, exc.message)], None, exc)
+                known = _Verdict(None, [Problem(demo, exc.field, exc.message)], None, exc.with_traceback(None))
             self._verdicts[demo] = known
         return known
 
@@ -315,7 +315,7 @@ class RobomimicReader(ClosingContext):
         gate's rejection list does)."""
         v = self._verdict(demo)
         if v.error is not None:
-            raise v.error
+            raise v.error.with_traceback(None)
         foreign = [p for p in v.problems if p.foreign]
         if foreign:
             raise ForeignStorageError(str(self.path), foreign[0].message, demo, foreign[0].field)

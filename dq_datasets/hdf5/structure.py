@@ -17,6 +17,8 @@ times per dataset). Each object is opened once, and closed when its identifier i
 from __future__ import annotations
 
 import math
+import os
+from collections import OrderedDict
 from dataclasses import dataclass
 from types import SimpleNamespace
 from typing import Any, NamedTuple
@@ -32,7 +34,7 @@ from h5py._hl.compat import filename_decode
 
 from dq_datasets.hdf5.layout import STEP_FIELDS, int_attr
 
-__all__ = ["ArrayInfo", "DemoLayout", "Problem", "REFUSED", "TypeCache", "demo_problems", "kind_name", "open_object"]
+__all__ = ["ArrayInfo", "DemoLayout", "Problem", "REFUSED", "TypeCache", "demo_problems", "shared_verdicts", "kind_name", "open_object"]
 
 REFUSED = "; refused (pass allow_external=True)"
 
@@ -148,6 +150,33 @@ class TypeCache:
         raw = dtype.kind in "iuf" and tid == h5py.h5t.py_create(dtype)
         self._known[field] = (tid, dtype, raw)
         return dtype, raw
+
+
+# Verdicts of every reader of the same file version in this process (see :func:`shared_verdicts`).
+_SHARED: OrderedDict[tuple[Any, ...], tuple[dict[str, Any], TypeCache]] = OrderedDict()
+_SHARED_MAX = 16
+
+
+def shared_verdicts(f: h5py.File, *policy: Any) -> tuple[dict[str, Any], TypeCache]:
+    """The demo verdicts (and type cache) that readers of this file version share, for readers
+    with the same ``policy`` (the reader's refusal settings): a demo is checked once per process
+    however many readers open the file. The version is the open file's own identity and
+    timestamps (``fstat``: device, inode, size, modification and change times in nanoseconds),
+    so a file written since gets new verdicts; files not on the plain POSIX driver get their own."""
+    try:
+        if f.driver != "sec2":
+            raise OSError("not a plain file descriptor")
+        st = os.fstat(f.id.get_vfd_handle())
+    except (OSError, ValueError, TypeError, RuntimeError):
+        return {}, TypeCache()
+    key = (st.st_dev, st.st_ino, st.st_size, st.st_mtime_ns, st.st_ctime_ns, *policy)
+    if key in _SHARED:
+        _SHARED.move_to_end(key)
+        return _SHARED[key]
+    _SHARED[key] = shared = ({}, TypeCache())
+    while len(_SHARED) > _SHARED_MAX:
+        _SHARED.popitem(last=False)
+    return shared
 
 
 def _links(gid: h5g.GroupID) -> dict[bytes, int]:
