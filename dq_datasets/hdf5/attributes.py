@@ -17,7 +17,7 @@ from typing import Any
 import h5py
 import numpy as np
 
-__all__ = ["AttributeReads"]
+__all__ = ["AttributeReads", "AttributeView"]
 
 
 class AttributeReads:
@@ -35,11 +35,18 @@ class AttributeReads:
         name = aid.name.decode("utf-8", "surrogateescape")
         if name in skip:
             return None
+        return name, self._value(oid, aid, name)
+
+    def named(self, oid: Any, name: str) -> Any:
+        """The value of attribute ``name`` of ``oid`` (``KeyError`` when it has none)."""
+        return self._value(oid, h5py.h5a.open(oid, name=_encode(name)), name)
+
+    def _value(self, oid: Any, aid: Any, name: str) -> Any:
         tid, known = aid.get_type(), self._types.get(name)
         if known is None or not tid == known[0]:
             dtype = aid.dtype
             if aid.shape is None or dtype.subdtype is not None:
-                return name, h5py.AttributeManager(SimpleNamespace(id=oid))[name]
+                return h5py.AttributeManager(SimpleNamespace(id=oid))[name]
             known = (tid, dtype, h5py.h5t.py_create(dtype), h5py.h5t.check_string_dtype(dtype))
             self._types[name] = known
         _, dtype, htype, string = known
@@ -47,7 +54,7 @@ class AttributeReads:
         aid.read(arr, mtype=htype)
         if string is not None and string.length is None:  # variable-length: bytes -> str, as h5py does
             arr = np.array([bytes(b).decode("utf-8", "surrogateescape") for b in arr.flat], dtype=dtype).reshape(arr.shape)
-        return name, arr[()] if arr.ndim == 0 else arr
+        return arr[()] if arr.ndim == 0 else arr
 
     def all(self, oid: Any, skip: frozenset[str] = frozenset()) -> dict[str, Any]:
         """Every attribute of ``oid`` but ``skip``, by name."""
@@ -57,3 +64,35 @@ class AttributeReads:
             if got is not None:
                 out[got[0]] = got[1]
         return out
+
+
+def _encode(name: str | bytes) -> bytes:
+    return name if isinstance(name, bytes) else name.encode("utf-8", "surrogateescape")
+
+
+class AttributeView:
+    """A read-only ``obj.attrs`` (``keys()``, ``in``, ``[name]``, ``get``) of object identifier
+    ``oid`` whose reads go through :class:`AttributeReads`; names as h5py gives them (text, or
+    the bytes when they are not UTF-8)."""
+
+    def __init__(self, oid: Any, reads: AttributeReads) -> None:
+        self._oid, self._reads = oid, reads
+
+    def keys(self) -> list[str | bytes]:
+        out: list[str | bytes] = []
+        for i in range(h5py.h5a.get_num_attrs(self._oid)):
+            raw = h5py.h5a.open(self._oid, index=i).name
+            try:
+                out.append(raw.decode("utf-8"))
+            except UnicodeDecodeError:
+                out.append(raw)
+        return out
+
+    def __contains__(self, name: object) -> bool:
+        return isinstance(name, (str, bytes)) and bool(h5py.h5a.exists(self._oid, _encode(name)))
+
+    def __getitem__(self, name: str) -> Any:
+        return self._reads.named(self._oid, name)
+
+    def get(self, name: str, default: Any = None) -> Any:
+        return self[name] if name in self else default

@@ -21,6 +21,7 @@ from typing import Any
 import h5py
 import numpy as np
 
+from dq_datasets.hdf5.attributes import AttributeView
 from dq_datasets.schema import (
     DatasetFileNotFoundError,
     DatasetLockedError,
@@ -283,7 +284,7 @@ def _decode_value(value: Any) -> Any:
     return _scalar(value)
 
 
-def decode_attrs(attrs: h5py.AttributeManager, path: str, demo: str) -> dict[str, Any]:
+def decode_attrs(attrs: h5py.AttributeManager | AttributeView, path: str, demo: str) -> dict[str, Any]:
     """Per-episode metadata of a demo group: every attribute except the reserved ones.
 
     Attributes named in ``@dq_json_attrs`` are JSON-decoded; the rest become Python scalars

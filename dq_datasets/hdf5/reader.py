@@ -19,6 +19,7 @@ them, and ``RobomimicWriter(path, None, mode="a")`` deletes them.
 
 from __future__ import annotations
 
+import copy
 import os
 from collections.abc import Iterable, Iterator
 from pathlib import Path
@@ -59,7 +60,8 @@ from dq_datasets.schema import (
     MalformedDatasetError,
     MissingFieldError,
 )
-from dq_datasets.hdf5.structure import REFUSED, ArrayInfo, DemoLayout, Problem, demo_problems, shared_verdicts
+from dq_datasets.hdf5.attributes import AttributeView
+from dq_datasets.hdf5.structure import REFUSED, ArrayInfo, DemoLayout, Problem, demo_problems, kind_name, shared_checks
 from dq_datasets.hdf5.watchdog import probe_data_attributes
 from dq_datasets.tasks import TaskDescriptor, task_descriptor
 
@@ -105,7 +107,8 @@ class RobomimicReader(ClosingContext):
         self._data: h5py.h5g.GroupID | None = None
         self._fd: int | None = None
         # Checked once per file version in this process, whichever reader asks first.
-        self._verdicts, self._types = shared_verdicts(self._file, self.allow_external, self.max_array_bytes)
+        self._shared = shared_checks(self._file, self.allow_external, self.max_array_bytes)
+        self._verdicts: dict[str, _Verdict] = self._shared.verdicts
         self._env_args: dict[str, Any] | None = None
         self._env_args_read = False
         self._unreadable: set[str] = set()
@@ -223,10 +226,20 @@ class RobomimicReader(ClosingContext):
     # -- per demo -----------------------------------------------------------------------------
 
     def _group(self, demo: str) -> h5py.Group:
+        return h5py.Group(self._gid(demo))
+
+    def _gid(self, demo: str) -> h5py.h5g.GroupID:
+        """The demo's group identifier (malformed when the entry is not a group)."""
         if demo not in self._demos:
             raise DemoNotFoundError(f"{self.path}: no demo {demo!r} ({len(self._demos)} demos, e.g. {self._demos[:3]})")
         with guard_h5(self.path, demo):
-            return as_group(as_group(self._f["data"], self.path, field="data")[demo], self.path, demo)
+            oid = h5o.open(self._data_id(), demo.encode())
+            if not isinstance(oid, h5py.h5g.GroupID):
+                raise MalformedDatasetError(str(self.path), f"must be a group, found {kind_name(oid)}", demo)
+            return oid
+
+    def _attrs(self, demo: str) -> AttributeView:
+        return AttributeView(self._gid(demo), self._shared.attributes)
 
     def _data_id(self) -> h5py.h5g.GroupID:
         if self._data is None:
@@ -241,7 +254,7 @@ class RobomimicReader(ClosingContext):
                 with guard_h5(self.path, demo):
                     n, problems, layout = demo_problems(self._data_id(), demo, allow_external=self.allow_external,
                                                         max_array_bytes=self.max_array_bytes, path=str(self.path),
-                                                        types=self._types)
+                                                        types=self._shared.types)
                 known = _Verdict(n, problems, layout, None)
             except MalformedDatasetError as exc:  # libhdf5 could not read the demo's metadata
                 known = _Verdict(None, [Problem(demo, exc.field, exc.message)], None, exc.with_traceback(None))
@@ -322,25 +335,29 @@ class RobomimicReader(ClosingContext):
 
     def model_file(self, demo: str) -> str | None:
         """``@model_file`` (MJCF XML) of ``demo``, or ``None`` when absent (checked UTF-8 text)."""
-        grp = self._group(demo)
+        attrs = self._attrs(demo)
         with guard_h5(self.path, demo, "@model_file"):
-            raw = grp.attrs.get("model_file")
+            raw = attrs.get("model_file")
         return None if raw is None else text_value(raw, str(self.path), demo, "@model_file")
 
     def seed(self, demo: str) -> int | None:
         """``@seed`` of ``demo``, or ``None`` (checked: an integer)."""
-        grp = self._group(demo)
+        attrs = self._attrs(demo)
         with guard_h5(self.path, demo, "@seed"):
-            raw = grp.attrs.get("seed")
+            raw = attrs.get("seed")
         return None if raw is None else int_attr(raw, str(self.path), demo, "@seed")
 
     def metadata(self, demo: str) -> dict[str, Any]:
         """Per-episode metadata: demo attributes except ``num_samples``/``model_file``/``seed``/``dq_*``.
 
         JSON-encoded values (listed in ``@dq_json_attrs``) are decoded; see
-        :func:`~dq_datasets.hdf5.layout.encode_metadata`.
+        :func:`~dq_datasets.hdf5.layout.encode_metadata`. Decoded once per file version in this
+        process (each call returns its own copy).
         """
-        return decode_attrs(self._group(demo).attrs, str(self.path), demo)
+        known = self._shared.metadata.get(demo)
+        if known is None:
+            known = self._shared.metadata[demo] = decode_attrs(self._attrs(demo), str(self.path), demo)
+        return copy.deepcopy(known)
 
     @guarded
     def fields(self, demo: str) -> list[str]:

@@ -18,8 +18,10 @@ from __future__ import annotations
 
 import math
 import os
+import time
 from collections import OrderedDict
 from dataclasses import dataclass
+from dataclasses import field as dc_field
 from types import SimpleNamespace
 from typing import Any, NamedTuple
 
@@ -32,9 +34,10 @@ import h5py.h5l as h5l
 import h5py.h5o as h5o
 from h5py._hl.compat import filename_decode
 
+from dq_datasets.hdf5.attributes import AttributeReads
 from dq_datasets.hdf5.layout import STEP_FIELDS, int_attr
 
-__all__ = ["ArrayInfo", "DemoLayout", "Problem", "REFUSED", "TypeCache", "demo_problems", "shared_verdicts", "kind_name", "open_object"]
+__all__ = ["ArrayInfo", "DemoLayout", "Problem", "REFUSED", "FileChecks", "TypeCache", "demo_problems", "shared_checks", "kind_name", "open_object"]
 
 REFUSED = "; refused (pass allow_external=True)"
 
@@ -152,28 +155,44 @@ class TypeCache:
         return dtype, raw
 
 
-# Verdicts of every reader of the same file version in this process (see :func:`shared_verdicts`).
-_SHARED: OrderedDict[tuple[Any, ...], tuple[dict[str, Any], TypeCache]] = OrderedDict()
+@dataclass
+class FileChecks:
+    """What readers of one file version share in a process: demo ``verdicts`` (the reader's
+    check results), the dtype cache of its fields, the attribute type cache and decoded demo
+    ``metadata``."""
+
+    verdicts: dict[str, Any] = dc_field(default_factory=dict)
+    types: TypeCache = dc_field(default_factory=TypeCache)
+    attributes: AttributeReads = dc_field(default_factory=AttributeReads)
+    metadata: dict[str, dict[str, Any]] = dc_field(default_factory=dict)
+
+
+_SHARED: OrderedDict[tuple[Any, ...], FileChecks] = OrderedDict()
 _SHARED_MAX = 16
+_SETTLED_S = 2.0
 
 
-def shared_verdicts(f: h5py.File, *policy: Any) -> tuple[dict[str, Any], TypeCache]:
-    """The demo verdicts (and type cache) that readers of this file version share, for readers
-    with the same ``policy`` (the reader's refusal settings): a demo is checked once per process
-    however many readers open the file. The version is the open file's own identity and
-    timestamps (``fstat``: device, inode, size, modification and change times in nanoseconds),
-    so a file written since gets new verdicts; files not on the plain POSIX driver get their own."""
+def shared_checks(f: h5py.File, *policy: Any) -> FileChecks:
+    """The :class:`FileChecks` that readers of this file version with the same ``policy`` (the
+    reader's refusal settings) share: a demo is checked once per process however many readers
+    open the file. The version is the open file's own identity and timestamps (``fstat``:
+    device, inode, size, modification and change times in nanoseconds), so a file written since
+    gets new checks. File timestamps advance in coarse ticks (milliseconds), so two writes in one
+    tick can leave the same version: a file changed within the last ``_SETTLED_S`` seconds, or
+    not on the plain POSIX driver, gets checks of its own reader only."""
     try:
         if f.driver != "sec2":
             raise OSError("not a plain file descriptor")
         st = os.fstat(f.id.get_vfd_handle())
     except (OSError, ValueError, TypeError, RuntimeError):
-        return {}, TypeCache()
+        return FileChecks()
+    if time.time() - max(st.st_mtime, st.st_ctime) < _SETTLED_S:
+        return FileChecks()
     key = (st.st_dev, st.st_ino, st.st_size, st.st_mtime_ns, st.st_ctime_ns, *policy)
     if key in _SHARED:
         _SHARED.move_to_end(key)
         return _SHARED[key]
-    _SHARED[key] = shared = ({}, TypeCache())
+    _SHARED[key] = shared = FileChecks()
     while len(_SHARED) > _SHARED_MAX:
         _SHARED.popitem(last=False)
     return shared

@@ -1,0 +1,187 @@
+"""What the dataset layer's safety checks cost, against the reads they guard.
+
+On a robomimic file (``--file``, default: a synthesised Square-shaped file of ``--demos`` demos):
+
+* **checks alone**, in this process with no verdict kept from earlier rounds: the structural check
+  of every demo (``RobomimicReader.check``: links, storage, declared sizes, per-step lengths) and
+  the attribute watchdog's probe of every demo (the child process the LeRobot export starts);
+* **baseline**: every per-step array of every demo read whole with plain h5py (``f[path][()]``),
+  what a user without DQ runs;
+* **DQ**: the same arrays through ``RobomimicReader.array`` on a fresh reader (checks included);
+* **commands**, each a fresh process (import time included): ``dq info``, ``dq info --metrics``,
+  ``dq metrics --json`` and ``dq quality run --sim`` (on a copy: it writes filter keys).
+  ``--compare DIR`` times them for the checkout at ``DIR`` too (another revision), in the same run.
+
+Prints ratios (checks / baseline, DQ / baseline), the absolute figures, the machine and the load;
+``--out`` writes them as JSON with the command and the revision.
+
+    .venv/bin/python benchmarks/bench_checks.py --file datasets/square_mh.hdf5 --compare ../old-checkout
+    .venv/bin/python benchmarks/bench_checks.py --demos 100 --no-commands
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import shutil
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import h5py
+import numpy as np
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT))
+sys.path.insert(0, str(ROOT / "benchmarks"))
+
+from _common import h5_dataset, h5_group, machine  # noqa: E402
+
+from dq_datasets.hdf5 import RobomimicReader  # noqa: E402
+from dq_datasets.hdf5 import structure  # noqa: E402
+from dq_datasets.hdf5.watchdog import probe_attributes  # noqa: E402
+from dq_datasets.lerobot.testing import synth_square  # noqa: E402
+
+
+def _fields(path: Path) -> list[str]:
+    out: list[str] = []
+    with h5py.File(path, "r") as f:
+        h5_group(f, "data").visititems(lambda name, obj: out.append(name) if isinstance(obj, h5py.Dataset) and "/" in name else None)
+    return out
+
+
+def _bare_read(path: Path, fields: list[str]) -> int:
+    n = 0
+    with h5py.File(path, "r") as f:
+        data = h5_group(f, "data")
+        for name in fields:
+            n += h5_dataset(data, name)[()].nbytes
+    return n
+
+
+def _dq_read(path: Path, fields: list[str]) -> int:
+    structure._SHARED.clear()
+    n = 0
+    with RobomimicReader(path) as r:
+        for name in fields:
+            demo, _, field = name.partition("/")
+            n += r.array(demo, field).nbytes
+    return n
+
+
+def _checks(path: Path) -> int:
+    structure._SHARED.clear()
+    with RobomimicReader(path) as r:
+        for d in r.demos():
+            r.check(d)
+        return len(r.demos())
+
+
+def _probe(path: Path) -> int:
+    with RobomimicReader(path) as r:
+        demos = r.demos()
+    probe_attributes(path, demos, deep=False)
+    return len(demos)
+
+
+def _best(fn, rounds: int) -> tuple[float, float]:
+    times = []
+    for _ in range(rounds):
+        t = time.perf_counter()
+        fn()
+        times.append(time.perf_counter() - t)
+    return min(times), float(np.median(times))
+
+
+def _command(tree: Path, args: list[str], rounds: int, copy_of: Path | None = None, work: Path | None = None,
+             ok_codes: tuple[int, ...] = (0,)) -> float:
+    env = dict(os.environ, PYTHONPATH=str(tree))
+    times = []
+    for _ in range(rounds):
+        argv = list(args)
+        if copy_of is not None and work is not None:
+            target = work / f"copy_{copy_of.name}"
+            shutil.copyfile(copy_of, target)
+            argv = [str(target) if a == str(copy_of) else a for a in argv]
+        t = time.perf_counter()
+        # cwd=tree: ``python -m`` puts the working folder first on sys.path
+        res = subprocess.run([sys.executable, "-m", "dq_cli.main", *argv], env=env, cwd=tree, capture_output=True, text=True,
+                             check=False)
+        times.append(time.perf_counter() - t)
+        if res.returncode not in ok_codes:
+            raise SystemExit(f"{' '.join(argv)} failed in {tree}: {res.stderr[-500:]}")
+    return min(times)
+
+
+def _revision(tree: Path) -> str:
+    try:
+        return subprocess.run(["git", "-C", str(tree), "rev-parse", "--short", "HEAD"], capture_output=True, text=True,
+                              check=True).stdout.strip()
+    except (OSError, subprocess.CalledProcessError):
+        return "unknown"
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--file", type=Path, default=None, help="robomimic HDF5 file (default: synthesise one)")
+    ap.add_argument("--demos", type=int, default=300, help="demos of the synthesised file")
+    ap.add_argument("--rounds", type=int, default=5)
+    ap.add_argument("--command-rounds", type=int, default=2)
+    ap.add_argument("--no-commands", action="store_true", help="skip the CLI timings")
+    ap.add_argument("--compare", type=Path, default=None, help="another checkout whose CLI is timed the same way")
+    ap.add_argument("--out", type=Path, default=None, help="write the figures here as JSON")
+    args = ap.parse_args()
+    work = Path(tempfile.mkdtemp(prefix="bench_checks_"))
+    try:
+        src = args.file.resolve() if args.file else None
+        if src is None:
+            src = work / "square_synth.hdf5"  # absolute: the commands run in their checkout's folder
+            synth_square(src, args.demos, 250, jitter=0.2)
+        fields = _fields(src)
+        with RobomimicReader(src) as r:
+            demos = len(r.demos())
+        print(f"machine: {machine()}; load {os.getloadavg()[0]:.2f}")
+        print(f"file: {src.name}, {demos} demos, {len(fields)} per-step datasets, {src.stat().st_size / 1e6:.0f} MB")
+        _bare_read(src, fields)  # page cache warm for every candidate
+        result: dict = {"command": " ".join([Path(sys.argv[0]).name, *sys.argv[1:]]), "revision": _revision(ROOT),
+                        "machine": machine(), "load_start": os.getloadavg()[0], "demos": demos, "datasets": len(fields)}
+        for name, fn in (("checks", lambda: _checks(src)), ("probe", lambda: _probe(src)),
+                         ("bare_read", lambda: _bare_read(src, fields)), ("dq_read", lambda: _dq_read(src, fields))):
+            best, median = _best(fn, args.rounds)
+            result[f"{name}_s"], result[f"{name}_median_s"] = best, median
+            print(f"{name:10s} best {best * 1e3:8.1f} ms  median {median * 1e3:8.1f} ms")
+        result["checks_over_bare_read"] = result["checks_s"] / result["bare_read_s"]
+        result["dq_read_over_bare_read"] = result["dq_read_s"] / result["bare_read_s"]
+        print(f"checks / plain h5py read of every array: {result['checks_over_bare_read']:.2f}; "
+              f"probe {result['probe_s'] * 1e3:.0f} ms; DQ read (checks included) / plain read: {result['dq_read_over_bare_read']:.2f}")
+        if not args.no_commands:
+            commands = {"info": ["info", str(src)], "info --metrics": ["info", "--metrics", str(src)],
+                        "metrics --json": ["metrics", "--json", str(src)],
+                        "quality run --sim": ["quality", "run", str(src), "--sim", "--max-rejected", "1"]}
+            trees = {"this": ROOT, **({"compare": args.compare.resolve()} if args.compare else {})}
+            if args.compare:
+                result["compare_revision"] = _revision(args.compare)
+            for label, argv in commands.items():
+                row = {}
+                for tree_name, tree in trees.items():
+                    copy_of = src if label.startswith("quality") else None
+                    row[tree_name] = _command(tree, argv, args.command_rounds, copy_of, work)
+                result[f"cmd {label}"] = row
+                extra = f"  compare {row['compare']:.2f} s ({row['compare'] / row['this']:.1f}x)" if "compare" in row else ""
+                print(f"dq {label:18s} {row['this']:.2f} s{extra}")
+        result["load_end"] = os.getloadavg()[0]
+        print(json.dumps(result))
+        if args.out:
+            args.out.parent.mkdir(parents=True, exist_ok=True)
+            tmp = args.out.with_suffix(".tmp")
+            tmp.write_text(json.dumps(result, indent=2) + "\n")
+            os.replace(tmp, args.out)
+    finally:
+        shutil.rmtree(work, ignore_errors=True)
+
+
+if __name__ == "__main__":
+    main()
