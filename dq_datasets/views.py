@@ -280,8 +280,9 @@ class DatasetView:
         return out.drop(columns="_ref")
 
     def unreadable(self) -> dict[str, str]:
-        """``{name: error}`` for the episodes whose demo cannot be read (structure checked, so
-        about 3 ms per demo); empty for a sound file."""
+        """``{name: error}`` for the episodes whose demo cannot be read (structure and metadata
+        checked; the reader keeps the verdicts, so later reads do not check again); empty for a
+        sound file."""
         out: dict[str, str] = {}
         readers: dict[int, EpisodeReader] = {}
         try:

@@ -1,18 +1,14 @@
 """Whole-demo reads for bulk consumers (the LeRobot export): :class:`DemoReads`.
 
-``RobomimicReader.array`` costs about 30 us per dataset (h5py's high-level objects, a
-structure check, a guard); an export reads ten or more datasets per demo for hundreds of demos.
-:class:`DemoReads` reads the same arrays through h5py's low-level API with each (field) dtype
-looked up once, contiguous datasets straight from their file offset (``os.preadv``, the GIL
-released), about 3x less overhead per dataset than ``ds[()]``.
-
-It is safe on the files the reader accepts because construction does, for the whole selection,
-what the reader does lazily: every demo's attributes are read first in a watchdog child
-(:func:`~dq_datasets.hdf5.watchdog.probe_attributes`: corrupt attribute storage can make
-libhdf5 spin), and every demo is checked (:meth:`RobomimicReader.check`: per-step lengths,
-declared sizes under ``max_array_bytes``, no external links / external storage / virtual
-datasets unless the reader allows them). Reads are limited to the selection and to the
-per-step datasets that check covered.
+Construction does, for the whole selection, what the reader does lazily, before any array is
+read: every demo is checked (:meth:`RobomimicReader.check`: per-step lengths, declared sizes under
+``max_array_bytes``, no external links / external storage / virtual datasets unless the reader
+allows them) while a watchdog child reads every demo's attributes within a time limit
+(:func:`~dq_datasets.hdf5.watchdog.start_probe`: corrupt attribute storage can make libhdf5
+spin). Arrays are then read as their check recorded them (:meth:`RobomimicReader.read_checked`:
+contiguous ones straight from their file offset, nothing opened again), attributes with their
+types converted once per name. Reads are limited to the selection and to the per-step datasets
+that check covered.
 
 >>> import tempfile, os
 >>> from dq_datasets.hdf5 import RobomimicReader
@@ -28,7 +24,6 @@ per-step datasets that check covered.
 
 from __future__ import annotations
 
-import os
 from collections.abc import Iterable, Sequence
 from dataclasses import dataclass
 from typing import Any
@@ -61,14 +56,12 @@ class DemoMembers:
 class DemoReads(ClosingContext):
     """Fast whole-array reads of the demos ``demos`` of ``reader`` (see the module docstring).
 
-    Use as a context manager or ``close()`` it (it holds a file descriptor); the reader must
-    stay open meanwhile. Every error names the file and the demo: a corrupt file raises
+    Use as a context manager or ``close()`` it; the reader must stay open meanwhile. Every error names the file and the demo: a corrupt file raises
     :class:`MalformedDatasetError`, a missing dataset :class:`MissingFieldError`, a demo outside
     the selection :class:`DemoNotFoundError`.
     """
 
     def __init__(self, reader: RobomimicReader, demos: Sequence[str]) -> None:
-        self._fd: int | None = None
         self.reader = reader
         self.path = str(reader.path)
         selected = list(demos)
@@ -78,20 +71,15 @@ class DemoReads(ClosingContext):
             for demo in selected:
                 reader.check(demo)
         self._selected = frozenset(selected)
-        f = reader._f
         with guard_h5(self.path, field="data"):
-            self._data = f["data"].id
-            if f.driver == "sec2" and f.userblock_size == 0:
-                self._fd = os.open(f.filename, os.O_RDONLY)
+            self._data = reader._f["data"].id
         self._types: dict[str, tuple[h5py.h5t.TypeID, np.dtype, bytes]] = {}
         self._attrs = AttributeReads()
         self._last: tuple[str, h5py.h5g.GroupID] | None = None
 
     def close(self) -> None:
-        """Release the file descriptor; safe to call more than once."""
-        fd, self._fd = getattr(self, "_fd", None), None
-        if fd is not None:
-            os.close(fd)
+        """Forget the open demo group; safe to call more than once."""
+        self._last = None
 
     def _gid(self, demo: str) -> h5py.h5g.GroupID:
         if demo not in self._selected:
@@ -165,11 +153,6 @@ class DemoReads(ClosingContext):
             raise MalformedDatasetError(self.path, f"declares {shape} {dtype}, over the {self.reader.max_array_bytes}-byte limit",
                                         demo, key)
         out = np.empty(shape, dtype=dtype)
-        fd = self._fd
-        if fd is not None and out.size and dtype.kind in "biuf":
-            offset = ds.get_offset()
-            if offset is not None and os.preadv(fd, [out.data], offset) == out.nbytes:
-                return out  # contiguous: the raw bytes at that offset
         if out.size:
             ds.read(h5py.h5s.ALL, h5py.h5s.ALL, out)
         return out

@@ -8,9 +8,12 @@ script (``demo_1..``, no ``next_obs``, often no ``obs``/``rewards``/``dones``, n
 
 Opening checks only the structure of ``/data`` (a group whose entries are all ``demo_<int>``
 groups), so a 300-demo file opens fast. A demo is checked (``actions`` present, every per-step
-array as long as ``actions``, ``@num_samples`` agreeing) the first time it is used; a problem
-raises :class:`MalformedDatasetError` naming file, demo and field. :meth:`validate` checks
-everything, values included, and reports every problem at once.
+array as long as ``actions``, ``@num_samples`` agreeing, sizes and storage) the first time it is
+used, in one pass over its link table (:mod:`.structure`); a problem raises
+:class:`MalformedDatasetError` naming file, demo and field. The verdict and the demo's layout
+(shape, dtype and file offset of each per-step array) are kept for the file version and shared
+by every reader of it in the process, and reads use the layout instead of opening the arrays
+again. :meth:`validate` checks everything, values included, and reports every problem at once.
 
 In a file written by DQ (``/data@dq_format``), demo groups without ``@dq_complete`` are the
 remains of an interrupted write: :meth:`demos` leaves them out, :meth:`incomplete_demos` lists
@@ -297,9 +300,9 @@ class RobomimicReader(ClosingContext):
     def num_samples(self, demo: str, *, check: bool = True) -> int:
         """Steps in ``demo`` (the length of ``actions``, checked against ``@num_samples``).
 
-        ``check=False`` skips the structure check of the demo (about 3 ms: every array is
-        visited) and returns ``@num_samples``, or the length of ``actions`` without it; reading
-        the demo's arrays later still checks it.
+        ``check=False`` skips the structure check of the demo (every array is visited) unless it
+        was done already, and returns ``@num_samples``, or the length of ``actions`` without it;
+        reading the demo's arrays later still checks it.
         """
         known = self._verdicts.get(demo)
         if check or (known is not None and not known.problems):

@@ -1,0 +1,165 @@
+"""The reader's one-pass demo check, its shared verdicts, offset reads and the attribute watchdog."""
+
+from __future__ import annotations
+
+import os
+import time
+from pathlib import Path
+
+import h5py
+import numpy as np
+import pytest
+
+from dq_datasets.hdf5 import RobomimicReader, structure, watchdog
+from dq_datasets.hdf5.bulk import DemoReads
+from dq_datasets.schema import MalformedDatasetError
+from tests.dq_datasets.test_hdf5_reader import robomimic_file
+from tests.h5nodes import h5_dataset, h5_group
+
+
+def _mixed_storage(path: Path) -> Path:
+    """Per-step arrays stored in different ways: contiguous, chunked + gzip, big-endian, bool,
+    int8, float32, and one allocated nowhere (fill value only)."""
+    rng = np.random.default_rng(3)
+    with h5py.File(path, "w") as f:
+        g = f.create_group("data").create_group("demo_0")
+        T = 6
+        g.attrs["num_samples"] = T
+        g.create_dataset("actions", data=rng.uniform(-1, 1, (T, 7)))
+        g.create_dataset("states", data=rng.normal(size=(T, 45)), chunks=(2, 45), compression="gzip")
+        g.create_dataset("rewards", data=rng.normal(size=T).astype(">f4"))
+        g.create_dataset("dones", data=np.r_[np.zeros(T - 1, dtype=np.int8), 1])
+        g.create_dataset("successes", data=np.arange(T) % 2 == 0)
+        g.create_dataset("task_stages", shape=(T,), dtype="i8", fillvalue=3)
+        g.create_dataset("obs/object", data=rng.normal(size=(T, 14)))
+        g.create_dataset("obs/robot0_eef_pos", data=rng.normal(size=(T, 3)).astype(np.float32))
+    return path
+
+
+def test_arrays_read_by_offset_equal_h5py(tmp_path: Path) -> None:
+    src = _mixed_storage(tmp_path / "mixed.hdf5")
+    with RobomimicReader(src) as r, h5py.File(src, "r") as f:
+        layout = r.layout("demo_0")
+        assert set(layout.arrays) == {"actions", "states", "rewards", "dones", "successes", "task_stages", "obs/object",
+                                      "obs/robot0_eef_pos"}
+        assert layout.arrays["actions"].offset is not None  # contiguous, native: read by offset
+        assert layout.arrays["states"].offset is None and layout.arrays["task_stages"].offset is None
+        assert layout.arrays["rewards"].dtype == np.dtype(">f4")
+        for field, info in layout.arrays.items():
+            expected = np.asarray(h5_dataset(f, f"data/demo_0/{field}")[()])
+            got = r.array("demo_0", field)
+            assert got.dtype == expected.dtype and got.shape == expected.shape == info.shape, field
+            assert got.tobytes() == expected.tobytes(), field
+        with DemoReads(r, ["demo_0"]) as reads:
+            bulk = reads.arrays("demo_0", list(layout.arrays))
+        assert all(bulk[k].tobytes() == r.array("demo_0", k).tobytes() for k in layout.arrays)
+
+
+def test_layout_lists_entries_and_obs_counts(tmp_path: Path) -> None:
+    src = robomimic_file(tmp_path / "rm.hdf5")
+    with RobomimicReader(src) as r:
+        layout = r.layout("demo_1")
+        assert layout.length == 3 and layout.obs == 2 and layout.next_obs == 2
+        assert layout.entries == frozenset({"actions", "states", "rewards", "dones", "obs", "next_obs"})
+        assert r.obs_keys("demo_1") == ["object", "robot0_eef_pos"] and r.has("demo_1", "next_obs/object")
+
+
+def test_verdicts_are_shared_by_readers_of_a_settled_file_and_renewed_after_a_write(tmp_path: Path, monkeypatch) -> None:
+    src = robomimic_file(tmp_path / "rm.hdf5")
+    calls: list[str] = []
+    real = structure.demo_problems
+
+    def counting(data, demo, **kw):
+        calls.append(demo)
+        return real(data, demo, **kw)
+
+    monkeypatch.setattr("dq_datasets.hdf5.reader.demo_problems", counting)
+    with RobomimicReader(src) as r:  # just written: this reader's own checks only
+        r.check("demo_0")
+    with RobomimicReader(src) as r:
+        r.check("demo_0")
+    assert calls == ["demo_0", "demo_0"]
+    monkeypatch.setattr(structure, "_SETTLED_S", 0.0)
+    calls.clear()
+    for _ in range(3):
+        with RobomimicReader(src) as r:
+            assert r.check("demo_0") == 5 and r.metadata("demo_0") == {}
+    assert calls == ["demo_0"]
+    time.sleep(0.01)  # past the file system's timestamp tick
+    with h5py.File(src, "r+") as f:  # rewards one step short: a new version must be checked anew
+        g = h5_group(f, "data/demo_0")
+        del g["rewards"]
+        g["rewards"] = np.zeros(4)
+    with RobomimicReader(src) as r, pytest.raises(MalformedDatasetError, match="length 4 != 5"):
+        r.check("demo_0")
+    assert calls == ["demo_0", "demo_0"]
+
+
+def test_metadata_copies_are_independent(tmp_path: Path, monkeypatch) -> None:
+    src = robomimic_file(tmp_path / "rm.hdf5")
+    with h5py.File(src, "r+") as f:
+        f["data/demo_0"].attrs["tier"] = "better"
+    monkeypatch.setattr(structure, "_SETTLED_S", 0.0)
+    with RobomimicReader(src) as r:
+        m = r.metadata("demo_0")
+        m["tier"] = "changed"
+        assert r.metadata("demo_0") == {"tier": "better"}
+
+
+def test_watchdog_child_reads_every_attribute(tmp_path: Path) -> None:
+    src = robomimic_file(tmp_path / "rm.hdf5")
+    with RobomimicReader(src) as r:  # the file open in this process too, as during an export
+        probe = watchdog.start_probe(src, r.demos(), 30)
+        assert probe.wait() == 0  # 0: the child read them all (a child that fails is only ignored)
+
+
+def _record_children(monkeypatch) -> list[int]:
+    pids: list[int] = []
+    real = watchdog._fork
+
+    def recording(*args):
+        pids.append(real(*args))
+        return pids[-1]
+
+    monkeypatch.setattr(watchdog, "_fork", recording)
+    return pids
+
+
+def _assert_reaped(pids: list[int]) -> None:
+    assert len(pids) == 1
+    with pytest.raises(ChildProcessError):  # killed and collected: nothing left behind
+        os.waitpid(pids[0], os.WNOHANG)
+
+
+def test_watchdog_refuses_a_read_that_does_not_finish_and_kills_its_child(tmp_path: Path, monkeypatch) -> None:
+    src = robomimic_file(tmp_path / "rm.hdf5")
+
+    def spin(*_args, **_kwargs):  # what corrupt attribute storage does to libhdf5
+        time.sleep(60)
+
+    monkeypatch.setattr(watchdog, "_read_attributes", spin)
+    pids = _record_children(monkeypatch)
+    t = time.monotonic()
+    with pytest.raises(MalformedDatasetError, match="did not finish within 0.5 s") as exc:
+        watchdog.probe_attributes(src, ["demo_0"], 0.5)
+    assert time.monotonic() - t < 10 and exc.value.field == "attributes" and str(src) in str(exc.value)
+    _assert_reaped(pids)
+
+
+def test_a_failed_check_stops_the_probe_beside_it(tmp_path: Path, monkeypatch) -> None:
+    src = robomimic_file(tmp_path / "rm.hdf5")
+    with h5py.File(src, "r+") as f:
+        f["data/demo_2"].attrs["num_samples"] = 9
+    monkeypatch.setattr(watchdog, "_read_attributes", lambda *_a, **_k: time.sleep(60))
+    pids = _record_children(monkeypatch)
+    t = time.monotonic()
+    with RobomimicReader(src) as r, pytest.raises(MalformedDatasetError, match="9 != 4"):
+        DemoReads(r, r.demos())
+    assert time.monotonic() - t < 10
+    _assert_reaped(pids)
+
+
+def test_the_interpreter_probe_reads_the_same(tmp_path: Path, monkeypatch) -> None:
+    src = robomimic_file(tmp_path / "rm.hdf5")
+    monkeypatch.setattr(watchdog, "_FORK", False)  # what non-Linux systems use
+    assert watchdog.start_probe(src, ["demo_0", "demo_1"], 60).wait() == 0
