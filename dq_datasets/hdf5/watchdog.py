@@ -141,13 +141,13 @@ class Probe:
         self.path, self.limit = path, limit
         self.status: int | None = None
         self._version = _version(path)
-        self._pid = 0
+        self._pid, self._pipe = 0, -1
         self._child: subprocess.Popen[bytes] | None = None
         self._started = time.monotonic()
         if limit <= 0:
             self.status = 0
         elif _FORK:
-            self._pid = _fork(path, demos, deep)
+            self._pid, self._pipe = _fork(path, demos, deep)
         else:
             # Demo names go on the command line; pass at most a few thousand (the rest are read in-process).
             args = [sys.executable, "-c", _PROBE, "deep" if deep else "demos", path, *demos[:5000]]
@@ -167,8 +167,11 @@ class Probe:
         :class:`MalformedDatasetError` when it ran past the limit (it is then killed)."""
         if self.status is None:
             remaining = max(0.0, self._started + self.limit - time.monotonic())
-            self.status = _wait_pid(self._pid, remaining) if self._pid else _wait_child(self._child, remaining)
-            self._pid, self._child = 0, None
+            if self._pid:
+                self.status = _wait_fork(self._pid, self._pipe, remaining)
+            else:
+                self.status = _wait_child(self._child, remaining)
+            self._pid, self._pipe, self._child = 0, -1, None
         if self.status == _TIMED_OUT:
             raise MalformedDatasetError(
                 self.path, f"reading its attributes did not finish within {self.limit:g} s (corrupt attribute storage "
@@ -182,54 +185,51 @@ class Probe:
     def stop(self) -> None:
         """Stop the child without waiting for its verdict."""
         if self._pid:
+            os.close(self._pipe)
             _reap(self._pid)
         elif self._child is not None:
             self._child.kill()
             self._child.wait()
-        self._pid, self._child = 0, None
+        self._pid, self._pipe, self._child = 0, -1, None
 
 
 _TIMED_OUT = -1
 
 
-def _fork(path: str, demos: list[str], deep: bool) -> int:
+def _fork(path: str, demos: list[str], deep: bool) -> tuple[int, int]:
+    """Fork the child; its pid and the read end of a pipe on which it writes one byte when its
+    reads are done (end of file without it: the child failed)."""
+    read_end, write_end = os.pipe()
     with h5objects.phil:  # no other thread is inside libhdf5 while the process is copied
         pid = os.fork()
-        if pid == 0:  # the child: read, then leave at once whatever happened
+        if pid == 0:  # the child: read, report, then leave at once whatever happened
             code = 1
             try:
+                os.close(read_end)
                 _read_attributes(path, demos, deep)
+                os.write(write_end, b"\x01")
                 code = 0
             finally:
                 os._exit(code)
-    return pid
+    os.close(write_end)
+    return pid, read_end
 
 
-def _wait_pid(pid: int, limit: float) -> int:
-    """Exit status of forked child ``pid``, or ``_TIMED_OUT`` after ``limit`` seconds (then killed)."""
-    deadline = time.monotonic() + limit
+def _wait_fork(pid: int, pipe: int, limit: float) -> int:
+    """Exit status of forked child ``pid`` (0: it read everything), or ``_TIMED_OUT`` when it
+    did not finish within ``limit`` seconds (it is then killed)."""
     try:
-        fd = os.pidfd_open(pid)
-    except OSError:
-        fd = None
-    try:
-        if fd is not None:  # readable when the child has ended
-            select.select([fd], [], [], limit)
-        pause = 0.0005
-        while True:
-            done, status = os.waitpid(pid, os.WNOHANG)
-            if done == pid:
-                pid = 0
-                return 0 if status == 0 else 1  # a child that failed is ignored; only time counts
-            if time.monotonic() >= deadline:
-                return _TIMED_OUT
-            time.sleep(pause)
-            pause = min(2 * pause, 0.02)
+        ready, _, _ = select.select([pipe], [], [], limit)
+        if not ready:
+            return _TIMED_OUT
+        done = os.read(pipe, 1) == b"\x01"
+        _, status = os.waitpid(pid, 0)  # it is leaving now
+        pid = 0
     finally:
-        if fd is not None:
-            os.close(fd)
+        os.close(pipe)
         if pid:
             _reap(pid)
+    return 0 if done and status == 0 else 1  # a child that failed is ignored; only time counts
 
 
 def _reap(pid: int) -> None:

@@ -118,8 +118,9 @@ def _record_children(monkeypatch) -> list[int]:
     real = watchdog._fork
 
     def recording(*args):
-        pids.append(real(*args))
-        return pids[-1]
+        pid, pipe = real(*args)
+        pids.append(pid)
+        return pid, pipe
 
     monkeypatch.setattr(watchdog, "_fork", recording)
     return pids
