@@ -8,9 +8,15 @@ On a robomimic file (``--file``, default: a synthesised Square-shaped file of ``
 * **baseline**: every per-step array of every demo read whole with plain h5py (``f[path][()]``),
   what a user without DQ runs;
 * **DQ**: the same arrays through ``RobomimicReader.array`` on a fresh reader (checks included);
-* **commands**, each a fresh process (import time included): ``dq info``, ``dq info --metrics``,
-  ``dq metrics --json`` and ``dq quality run --sim`` (on a copy: it writes filter keys).
-  ``--compare DIR`` times them for the checkout at ``DIR`` too (another revision), in the same run.
+* **calls**, each the first of a fresh process (timed inside it, imports excluded): the checks of
+  every demo, ``open_dataset(f).table()``, ``.table(metrics=True)``, the study's
+  ``demo_digests`` and ``export_lerobot``;
+* **commands**, each a fresh process (import time included): ``dq info`` (the listing),
+  ``dq info --metrics``, ``dq metrics --json`` and ``dq quality run --sim`` (on a copy: it writes
+  filter keys).
+
+``--compare DIR`` times the calls and commands for the checkout at ``DIR`` too (another
+revision), in the same run.
 
 Prints ratios (checks / baseline, DQ / baseline), the absolute figures, the machine and the load;
 ``--out`` writes them as JSON with the command and the revision.
@@ -116,6 +122,32 @@ def _command(tree: Path, args: list[str], rounds: int, copy_of: Path | None = No
     return min(times)
 
 
+# Each call runs as the first thing a fresh process does (no verdict or table kept from before).
+_CALLS = {
+    "checks": "from dq_datasets.hdf5 import RobomimicReader\nwith RobomimicReader(F) as r:\n    t = T()\n"
+              "    for d in r.demos():\n        r.check(d)\n    t = T() - t",
+    "table()": "from dq_datasets import open_dataset\nt = T()\nopen_dataset(F).table()\nt = T() - t",
+    "table(metrics=True)": "from dq_datasets import open_dataset\nimport dq_datasets.metrics\nt = T()\n"
+                           "open_dataset(F).table(metrics=True)\nt = T() - t",
+    "demo_digests": "from dq_study.identity import demo_digests\nt = T()\ndemo_digests(F)\nt = T() - t",
+    "export_lerobot": "from dq_datasets.lerobot import export_lerobot\nimport pyarrow.parquet, pandas\nt = T()\n"
+                      "export_lerobot(F, OUT)\nt = T() - t",
+}
+
+
+def _call(tree: Path, name: str, src: Path, work: Path, rounds: int) -> float:
+    code = f"import sys, time\nT = time.perf_counter\nF = {str(src)!r}\nOUT = {str(work / 'call_out')!r}\n{_CALLS[name]}\nprint(t)"
+    env = dict(os.environ, PYTHONPATH=str(tree))
+    times = []
+    for _ in range(rounds):
+        shutil.rmtree(work / "call_out", ignore_errors=True)
+        res = subprocess.run([sys.executable, "-c", code], env=env, cwd=tree, capture_output=True, text=True, check=False)
+        if res.returncode != 0:
+            raise SystemExit(f"{name} failed in {tree}: {res.stderr[-500:]}")
+        times.append(float(res.stdout.strip().splitlines()[-1]))
+    return min(times)
+
+
 def _revision(tree: Path) -> str:
     try:
         return subprocess.run(["git", "-C", str(tree), "rev-parse", "--short", "HEAD"], capture_output=True, text=True,
@@ -130,7 +162,7 @@ def main() -> None:
     ap.add_argument("--demos", type=int, default=300, help="demos of the synthesised file")
     ap.add_argument("--rounds", type=int, default=5)
     ap.add_argument("--command-rounds", type=int, default=2)
-    ap.add_argument("--no-commands", action="store_true", help="skip the CLI timings")
+    ap.add_argument("--no-commands", action="store_true", help="skip the fresh-process calls and CLI timings")
     ap.add_argument("--compare", type=Path, default=None, help="another checkout whose CLI is timed the same way")
     ap.add_argument("--out", type=Path, default=None, help="write the figures here as JSON")
     args = ap.parse_args()
@@ -157,13 +189,18 @@ def main() -> None:
         result["dq_read_over_bare_read"] = result["dq_read_s"] / result["bare_read_s"]
         print(f"checks / plain h5py read of every array: {result['checks_over_bare_read']:.2f}; "
               f"probe {result['probe_s'] * 1e3:.0f} ms; DQ read (checks included) / plain read: {result['dq_read_over_bare_read']:.2f}")
+        trees = {"this": ROOT, **({"compare": args.compare.resolve()} if args.compare else {})}
+        if args.compare:
+            result["compare_revision"] = _revision(args.compare)
         if not args.no_commands:
-            commands = {"info": ["info", str(src)], "info --metrics": ["info", "--metrics", str(src)],
+            for name in _CALLS:
+                row = {tree_name: _call(tree, name, src, work, args.command_rounds) for tree_name, tree in trees.items()}
+                result[f"call {name}"] = row
+                extra = f"  compare {row['compare']:.2f} s ({row['compare'] / row['this']:.1f}x)" if "compare" in row else ""
+                print(f"{name:22s} {row['this']:.2f} s{extra}")
+            commands = {"info": ["info", "--no-metrics", str(src)], "info --metrics": ["info", "--metrics", str(src)],
                         "metrics --json": ["metrics", "--json", str(src)],
                         "quality run --sim": ["quality", "run", str(src), "--sim", "--max-rejected", "1"]}
-            trees = {"this": ROOT, **({"compare": args.compare.resolve()} if args.compare else {})}
-            if args.compare:
-                result["compare_revision"] = _revision(args.compare)
             for label, argv in commands.items():
                 row = {}
                 for tree_name, tree in trees.items():

@@ -65,11 +65,12 @@ class DemoReads(ClosingContext):
         self.reader = reader
         self.path = str(reader.path)
         selected = list(demos)
-        # The demos' attributes are read later: a child reads them first, within a time limit, while
-        # this process checks every demo (structure, sizes, external links/storage) before any raw read.
-        with start_probe(reader.path, selected, deep=False):
+        # A child reads every demo's attributes within a time limit and sends them back, while this
+        # process checks every demo (structure, sizes, external links/storage) before any raw read.
+        with start_probe(reader.path, selected, deep=False, keep=True) as probe:
             for demo in selected:
                 reader.check(demo)
+        self._attr_values = probe.values
         self._selected = frozenset(selected)
         with guard_h5(self.path, field="data"):
             self._data = reader._f["data"].id
@@ -158,8 +159,11 @@ class DemoReads(ClosingContext):
         return out
 
     def attrs(self, demo: str, skip: frozenset[str] = frozenset()) -> dict[str, Any]:
-        """Every attribute of ``demo`` but ``skip``, as h5py's ``attrs[name]`` returns it
-        (:class:`~dq_datasets.hdf5.attributes.AttributeReads`: types converted once per name)."""
+        """Every attribute of ``demo`` but ``skip``, as h5py's ``attrs[name]`` returns it: as the
+        watchdog child read them, else read now (:class:`~dq_datasets.hdf5.attributes.AttributeReads`)."""
+        known = self._attr_values.get(demo)
+        if known is not None and demo in self._selected:
+            return {k: v for k, v in known.items() if k not in skip}
         with guard_h5(self.path, demo):
             return self._attrs.all(self._gid(demo), skip)
 

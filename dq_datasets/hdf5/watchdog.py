@@ -18,6 +18,7 @@ more). ``DQ_HDF5_WATCHDOG_S`` sets the limit in seconds (default 60; ``0`` turns
 from __future__ import annotations
 
 import os
+import pickle
 import select
 import signal
 import subprocess
@@ -51,12 +52,18 @@ _read_attributes(sys.argv[2], sys.argv[3:], deep=sys.argv[1] == "deep")
 _FORK = sys.platform.startswith("linux")
 
 
-def _read_all(oid: Any, reads: AttributeReads) -> None:
+def _read_all(oid: Any, reads: AttributeReads) -> dict[str, Any] | None:
+    """Every attribute of ``oid`` by name, or ``None`` when one did not read (all are tried)."""
+    out: dict[str, Any] | None = {}
     for i in range(reads.count(oid)):
         try:
-            reads.read(oid, i)
+            got = reads.read(oid, i)
         except Exception:
-            pass  # unreadable: the caller's own read names it
+            out = None  # unreadable: the caller's own read names it
+            continue
+        if out is not None and got is not None:
+            out[got[0]] = got[1]
+    return out
 
 
 def _with_attributes(group: Any) -> list[bytes]:
@@ -66,9 +73,11 @@ def _with_attributes(group: Any) -> list[bytes]:
     return out
 
 
-def _read_attributes(path: str, demos: Sequence[str], deep: bool = True) -> None:
+def _read_attributes(path: str, demos: Sequence[str], deep: bool = True) -> dict[str, dict[str, Any] | None]:
     """Read every attribute of ``/data``, of ``demos`` and (``deep``) of every object under them
-    (what the child does; corrupt storage may make it spin)."""
+    (what the child does; corrupt storage may make it spin); return each demo's own attributes
+    as read (``None`` for a demo with one that did not read)."""
+    values: dict[str, dict[str, Any] | None] = {}
     try:  # default locking first: a file this process already holds open must be opened the same way
         f = h5py.File(path, "r")
     except OSError:  # held for writing by another process
@@ -81,11 +90,12 @@ def _read_attributes(path: str, demos: Sequence[str], deep: bool = True) -> None
                 g = h5o.open(data, d.encode("utf-8", "surrogateescape"))
             except KeyError:
                 continue
-            _read_all(g, reads)
+            values[d] = _read_all(g, reads)
             if not deep or not isinstance(g, h5py.h5g.GroupID):
                 continue
             for name in _with_attributes(g):
                 _read_all(h5o.open(g, name), reads)
+    return values
 
 
 def _timeout(timeout_s: float | None) -> float:
@@ -127,19 +137,26 @@ def probe_attributes(path: str | Path, demos: Sequence[str], timeout_s: float | 
         pass
 
 
-def start_probe(path: str | Path, demos: Sequence[str], timeout_s: float | None = None, *, deep: bool = True) -> Probe:
+def start_probe(path: str | Path, demos: Sequence[str], timeout_s: float | None = None, *, deep: bool = True,
+                keep: bool = False) -> Probe:
     """:func:`probe_attributes` started, not waited for: use as a context manager, whose exit
     waits for the child (raising as :func:`probe_attributes` does) or, when the block raised,
-    stops it. The caller may meanwhile do work that reads no attribute values."""
-    return Probe(str(path), list(demos), _timeout(timeout_s), deep)
+    stops it. The caller may meanwhile do work that reads no attribute values.
+
+    ``keep``: the child also sends back the attributes of each demo as it read them
+    (:attr:`Probe.values`, ``{demo: {name: value}}``; a demo with an attribute that did not read,
+    or every demo where the child is not a fork, is left out: the caller reads those itself).
+    """
+    return Probe(str(path), list(demos), _timeout(timeout_s), deep, keep)
 
 
 class Probe:
     """A running attribute probe (see :func:`start_probe`)."""
 
-    def __init__(self, path: str, demos: list[str], limit: float, deep: bool) -> None:
+    def __init__(self, path: str, demos: list[str], limit: float, deep: bool, keep: bool = False) -> None:
         self.path, self.limit = path, limit
         self.status: int | None = None
+        self.values: dict[str, dict[str, Any]] = {}
         self._version = _version(path)
         self._pid, self._pipe = 0, -1
         self._child: subprocess.Popen[bytes] | None = None
@@ -147,7 +164,7 @@ class Probe:
         if limit <= 0:
             self.status = 0
         elif _FORK:
-            self._pid, self._pipe = _fork(path, demos, deep)
+            self._pid, self._pipe = _fork(path, demos, deep, keep)
         else:
             # Demo names go on the command line; pass at most a few thousand (the rest are read in-process).
             args = [sys.executable, "-c", _PROBE, "deep" if deep else "demos", path, *demos[:5000]]
@@ -168,7 +185,8 @@ class Probe:
         if self.status is None:
             remaining = max(0.0, self._started + self.limit - time.monotonic())
             if self._pid:
-                self.status = _wait_fork(self._pid, self._pipe, remaining)
+                self.status, values = _wait_fork(self._pid, self._pipe, remaining)
+                self.values = {d: v for d, v in values.items() if v is not None}
             else:
                 self.status = _wait_child(self._child, remaining)
             self._pid, self._pipe, self._child = 0, -1, None
@@ -196,9 +214,9 @@ class Probe:
 _TIMED_OUT = -1
 
 
-def _fork(path: str, demos: list[str], deep: bool) -> tuple[int, int]:
-    """Fork the child; its pid and the read end of a pipe on which it writes one byte when its
-    reads are done (end of file without it: the child failed)."""
+def _fork(path: str, demos: list[str], deep: bool, keep: bool) -> tuple[int, int]:
+    """Fork the child; its pid and the read end of a pipe on which it writes, once its reads are
+    done, one byte and (``keep``) the demos' attribute values, pickled."""
     read_end, write_end = os.pipe()
     with h5objects.phil:  # no other thread is inside libhdf5 while the process is copied
         pid = os.fork()
@@ -206,8 +224,14 @@ def _fork(path: str, demos: list[str], deep: bool) -> tuple[int, int]:
             code = 1
             try:
                 os.close(read_end)
-                _read_attributes(path, demos, deep)
-                os.write(write_end, b"\x01")
+                values = _read_attributes(path, demos, deep)
+                payload = b""
+                if keep:
+                    try:
+                        payload = pickle.dumps(values, protocol=pickle.HIGHEST_PROTOCOL)
+                    except Exception:
+                        payload = b""  # the caller reads them itself
+                _write_all(write_end, b"\x01" + payload)
                 code = 0
             finally:
                 os._exit(code)
@@ -215,21 +239,39 @@ def _fork(path: str, demos: list[str], deep: bool) -> tuple[int, int]:
     return pid, read_end
 
 
-def _wait_fork(pid: int, pipe: int, limit: float) -> int:
-    """Exit status of forked child ``pid`` (0: it read everything), or ``_TIMED_OUT`` when it
-    did not finish within ``limit`` seconds (it is then killed)."""
+def _write_all(fd: int, data: bytes) -> None:
+    view = memoryview(data)
+    while view:
+        view = view[os.write(fd, view):]
+
+
+def _wait_fork(pid: int, pipe: int, limit: float) -> tuple[int, dict[str, Any]]:
+    """(exit status, attribute values sent) of forked child ``pid`` (status 0: it read
+    everything), or ``_TIMED_OUT`` when it sent nothing within ``limit`` seconds (it is then
+    killed). Its first byte marks the end of its reads: the rest is only being written."""
+    chunks: list[bytes] = []
     try:
         ready, _, _ = select.select([pipe], [], [], limit)
         if not ready:
-            return _TIMED_OUT
-        done = os.read(pipe, 1) == b"\x01"
+            return _TIMED_OUT, {}
+        while chunk := os.read(pipe, 1 << 20):
+            chunks.append(chunk)
         _, status = os.waitpid(pid, 0)  # it is leaving now
         pid = 0
     finally:
         os.close(pipe)
         if pid:
             _reap(pid)
-    return 0 if done and status == 0 else 1  # a child that failed is ignored; only time counts
+    data = b"".join(chunks)
+    if status != 0 or data[:1] != b"\x01":
+        return 1, {}  # a child that failed is ignored; only time counts
+    values: Any = {}
+    if len(data) > 1:
+        try:
+            values = pickle.loads(data[1:])
+        except Exception:
+            values = {}
+    return 0, values if isinstance(values, dict) else {}
 
 
 def _reap(pid: int) -> None:

@@ -164,3 +164,25 @@ def test_the_interpreter_probe_reads_the_same(tmp_path: Path, monkeypatch) -> No
     src = robomimic_file(tmp_path / "rm.hdf5")
     monkeypatch.setattr(watchdog, "_FORK", False)  # what non-Linux systems use
     assert watchdog.start_probe(src, ["demo_0", "demo_1"], 60).wait() == 0
+
+
+def test_attributes_sent_back_by_the_child_equal_those_read_here(tmp_path: Path) -> None:
+    src = robomimic_file(tmp_path / "rm.hdf5")
+    with h5py.File(src, "r+") as f:
+        a = f["data/demo_1"].attrs
+        a.update(tier="okay", sigma=0.05, ok=np.bool_(True), seeds=np.arange(3), code=np.bytes_(b"x7"), big=2**62)
+        a["nothing"] = h5py.Empty("f8")
+    from dq_datasets.hdf5.attributes import AttributeReads
+
+    probe = watchdog.start_probe(src, ["demo_0", "demo_1"], 30, deep=False, keep=True)
+    assert probe.wait() == 0 and set(probe.values) == {"demo_0", "demo_1"}
+    with h5py.File(src, "r") as f:
+        here = AttributeReads().all(h5_group(f, "data/demo_1").id)
+    sent = probe.values["demo_1"]
+    assert sent.keys() == here.keys() and {"tier", "nothing", "seeds", "model_file"} <= set(sent)
+    for k, v in here.items():
+        assert type(sent[k]) is type(v), k
+        if isinstance(v, np.ndarray):
+            assert sent[k].dtype == v.dtype and np.array_equal(sent[k], v), k
+        elif not isinstance(v, h5py.Empty):
+            assert sent[k] == v, k
