@@ -3,7 +3,8 @@
 Synthesises a Square-shaped robomimic file (RobomimicWriter, random data: the Square obs keys,
 states 45, actions 7, executed_actions 7, masks), then times on the same data:
 
-* DQ: ``export_lerobot(file, out)`` (warm process; best of ``--rounds``), and the import back;
+* DQ: ``export_lerobot(file, out)`` (warm process; best and median of the rounds; every round
+  checks the file anew, as the first export in a process does), and the import back;
 * LeRobot: ``LeRobotDataset.create`` + ``add_frame`` per frame + ``save_episode`` + ``finalize``
   in the isolated LeRobot environment (tools/lerobot_env.sh), by subprocess, same features.
 
@@ -30,6 +31,7 @@ sys.path.insert(0, str(ROOT / "tools"))
 
 from _common import machine  # noqa: E402
 
+from dq_datasets.hdf5 import structure  # noqa: E402
 from dq_datasets.lerobot import export_lerobot, import_lerobot  # noqa: E402
 from dq_datasets.lerobot.testing import synth_square  # noqa: E402
 
@@ -63,6 +65,7 @@ def main() -> None:
         times = []
         for _ in range(n):
             shutil.rmtree(out, ignore_errors=True)
+            structure._SHARED.clear()  # no demo verdicts kept from the round before
             t, c = time.perf_counter(), time.process_time()
             export_lerobot(src, out)
             times.append(time.perf_counter() - t)
