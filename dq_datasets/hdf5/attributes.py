@@ -53,17 +53,27 @@ class AttributeReads:
         arr = np.empty(aid.shape, dtype=dtype)
         aid.read(arr, mtype=htype)
         if string is not None and string.length is None:  # variable-length: bytes -> str, as h5py does
+            if arr.ndim == 0:
+                return bytes(arr[()]).decode("utf-8", "surrogateescape")
             arr = np.array([bytes(b).decode("utf-8", "surrogateescape") for b in arr.flat], dtype=dtype).reshape(arr.shape)
         return arr[()] if arr.ndim == 0 else arr
 
     def all(self, oid: Any, skip: frozenset[str] = frozenset()) -> dict[str, Any]:
         """Every attribute of ``oid`` but ``skip``, by name."""
         out: dict[str, Any] = {}
-        for i in range(self.count(oid)):
-            got = self.read(oid, i, skip)
-            if got is not None:
-                out[got[0]] = got[1]
+        for raw in names(oid):
+            name = raw.decode("utf-8", "surrogateescape")
+            if name not in skip:
+                out[name] = self._value(oid, h5py.h5a.open(oid, name=raw), name)
         return out
+
+
+def names(oid: Any) -> list[bytes]:
+    """The attribute names of ``oid`` in one iteration (opening each by index costs more: a
+    group with many attributes keeps them in a B-tree)."""
+    out: list[bytes] = []
+    h5py.h5a.iterate(oid, lambda name, *_: out.append(name))
+    return out
 
 
 def _encode(name: str | bytes) -> bytes:
@@ -80,8 +90,7 @@ class AttributeView:
 
     def keys(self) -> list[str | bytes]:
         out: list[str | bytes] = []
-        for i in range(h5py.h5a.get_num_attrs(self._oid)):
-            raw = h5py.h5a.open(self._oid, index=i).name
+        for raw in names(self._oid):
             try:
                 out.append(raw.decode("utf-8"))
             except UnicodeDecodeError:
