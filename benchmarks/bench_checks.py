@@ -178,7 +178,9 @@ def main() -> None:
         print(f"machine: {machine()}; load {os.getloadavg()[0]:.2f}")
         print(f"file: {src.name}, {demos} demos, {len(fields)} per-step datasets, {src.stat().st_size / 1e6:.0f} MB")
         _bare_read(src, fields)  # page cache warm for every candidate
-        result: dict = {"command": " ".join([Path(sys.argv[0]).name, *sys.argv[1:]]), "revision": _revision(ROOT),
+        # Paths appear by their last part only: the figures travel, the machine's folders do not.
+        argv = [Path(a).name if os.path.isabs(a) else a for a in sys.argv]
+        result: dict = {"command": " ".join(["benchmarks/" + argv[0], *argv[1:]]), "revision": _revision(ROOT),
                         "machine": machine(), "load_start": os.getloadavg()[0], "demos": demos, "datasets": len(fields)}
         for name, fn in (("checks", lambda: _checks(src)), ("probe", lambda: _probe(src)),
                          ("bare_read", lambda: _bare_read(src, fields)), ("dq_read", lambda: _dq_read(src, fields))):

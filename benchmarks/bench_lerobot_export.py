@@ -79,7 +79,7 @@ def main() -> None:
 
         t = time.perf_counter()
         python = drv.lerobot_python()
-        print(f"LeRobot env ready in {time.perf_counter() - t:.1f} s ({python.parent.parent})")
+        print(f"LeRobot env ready in {time.perf_counter() - t:.1f} s ({python.parent.parent.name})")
         npz = work / "lerobot_input.npz"
         drv.write_input(src, npz)
         shutil.rmtree(work / "lerobot_out", ignore_errors=True)
