@@ -24,7 +24,6 @@ slice(0, 3, None)
 
 from __future__ import annotations
 
-import math
 import re
 from dataclasses import dataclass, replace
 from typing import Any
@@ -36,6 +35,9 @@ __all__ = ["TaskDescriptor", "KNOWN_TASKS", "UnknownTaskError", "task_descriptor
 
 # robosuite's default control frequency (the suite and robomimic's datasets use it).
 DEFAULT_CONTROL_FREQ = 20.0
+# The control rates a file may declare (Hz): beyond them the metrics' time steps under- or overflow
+# (jerk divides by dt**3) and no robot runs there.
+MIN_CONTROL_FREQ, MAX_CONTROL_FREQ = 1e-3, 1e5
 
 
 class UnknownTaskError(DatasetError, NotFound):
@@ -145,6 +147,7 @@ def task_descriptor(env_args: dict[str, Any] | None, *, source: str = "dataset")
     freq = kwargs.get("control_freq") if isinstance(kwargs, dict) else None
     if freq is None:
         return desc
-    if isinstance(freq, bool) or not isinstance(freq, (int, float)) or not math.isfinite(freq) or freq <= 0:
-        raise MalformedDatasetError(source, f"control_freq {freq!r} is not a positive number of Hz", field="@env_args")
+    if isinstance(freq, bool) or not isinstance(freq, (int, float)) or not MIN_CONTROL_FREQ <= freq <= MAX_CONTROL_FREQ:
+        raise MalformedDatasetError(source, f"control_freq {freq!r} is not a number of Hz in [{MIN_CONTROL_FREQ:g}, "
+                                    f"{MAX_CONTROL_FREQ:g}] (a robot's control rate)", field="@env_args")
     return replace(desc, control_freq=float(freq))

@@ -60,6 +60,10 @@ def _none(errors: dict[str, str], name: str, why: str) -> None:
     return None
 
 
+# Per-step arrays pooled over episodes (their steps concatenated): every episode must match the first's width.
+_POOLED = ("states", "eef", "actions")
+
+
 def dataset_metrics(
     episodes: Iterable[tuple[str, EpisodeRecord]],
     *,
@@ -107,7 +111,11 @@ def dataset_metrics(
         n += 1
         for key, get in getters.items():
             try:
-                parts[key].append(get(ep))
+                got = get(ep)
+                if key in _POOLED and parts[key] and got.shape[1:] != parts[key][0].shape[1:]:
+                    raise MetricInputError(f"{key}: {got.shape[1:]} per step, the first usable episode has "
+                                           f"{parts[key][0].shape[1:]}; they cannot be pooled")
+                parts[key].append(got)
             except MetricInputError as exc:
                 skipped[key][str(name)] = str(exc)
     errors: dict[str, str] = {}
@@ -116,7 +124,7 @@ def dataset_metrics(
         if not parts[key]:
             errors[key] = "no usable episode"
             return None
-        return np.concatenate(parts[key]) if key in ("states", "eef", "actions") else np.asarray(parts[key])
+        return np.concatenate(parts[key]) if key in _POOLED else np.asarray(parts[key])
 
     def run(key: str, name: str, fn: Callable[..., Any], *args: Any) -> Any:
         data = stacked(key)

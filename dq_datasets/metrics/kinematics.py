@@ -10,6 +10,7 @@ import numpy as np
 from scipy.stats import variation
 
 from dq_datasets.metrics._checks import MetricInputError, finite_array
+from dq_datasets.tasks import MAX_CONTROL_FREQ, MIN_CONTROL_FREQ
 from dq_errors import InvalidArgument
 
 __all__ = [
@@ -36,8 +37,9 @@ JOINT_SPEED_REJECT = 0.8  # reject above this fraction of the rated limit (seed 
 
 
 def _dt(control_freq: float) -> float:
-    if not np.isfinite(control_freq) or control_freq <= 0:
-        raise InvalidArgument(f"control_freq must be a positive number of Hz, got {control_freq!r}")
+    if not MIN_CONTROL_FREQ <= control_freq <= MAX_CONTROL_FREQ:  # NaN fails too
+        raise InvalidArgument(f"control_freq must be a number of Hz in [{MIN_CONTROL_FREQ:g}, {MAX_CONTROL_FREQ:g}], "
+                              f"got {control_freq!r}")
     return 1.0 / float(control_freq)
 
 

@@ -143,3 +143,27 @@ def test_dataset_metrics_pool_usable_episodes(eps):
     assert dm.errors == {}
     none = dataset_metrics([])
     assert none.state_coverage is None and "states" in none.errors
+
+
+def test_an_episode_of_another_width_is_left_out_of_the_pooled_metrics_by_name(eps):
+    rng = np.random.default_rng(6)
+    wide = synthetic_episode(rng, 60)
+    wide.actions = np.hstack([wide.actions, np.zeros((wide.actions.shape[0], 1))])  # 8 action columns
+    dm = dataset_metrics([*eps, ("wide", wide)], n_samples=100, n_trials=1)
+    assert "wide" in dm.skipped["actions"] and "(8,) per step" in dm.skipped["actions"]["wide"]
+    assert dm.action_entropy is not None and dm.errors == {}
+
+
+@pytest.mark.parametrize("freq", [1e-300, 1e300, float("nan"), 0.0, -20.0])
+def test_a_control_rate_no_robot_has_is_refused(freq):
+    from dq_datasets.schema import MalformedDatasetError
+    from dq_datasets.tasks import task_descriptor
+    from dq_errors import InvalidArgument
+
+    env_args = {"env_name": "NutAssemblySquare", "env_version": "1.5.2", "type": 1, "env_kwargs": {"control_freq": freq}}
+    with pytest.raises(MalformedDatasetError, match="control_freq") as exc:
+        task_descriptor(env_args, source="f.hdf5")
+    assert exc.value.field == "@env_args" and "f.hdf5" in str(exc.value)
+    with pytest.raises(InvalidArgument, match="control_freq"):
+        rms_jerk(np.zeros((10, 3)), control_freq=freq)
+    assert task_descriptor({**env_args, "env_kwargs": {"control_freq": 1e-3}}, source="f.hdf5").control_freq == 1e-3
