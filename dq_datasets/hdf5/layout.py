@@ -19,7 +19,11 @@ from pathlib import Path
 from typing import Any
 
 import h5py
+import h5py.h5d
+import h5py.h5g
+import h5py.h5l
 import numpy as np
+from h5py._hl.compat import filename_decode
 
 from dq_datasets.hdf5.attributes import AttributeView
 from dq_datasets.schema import (
@@ -49,6 +53,10 @@ __all__ = [
     "guarded",
     "foreign_storage",
     "link_problem",
+    "link_name",
+    "link_resolves",
+    "external_link",
+    "stored_outside",
     "int_attr",
     "text_value",
     "parse_json",
@@ -122,22 +130,49 @@ def as_dataset(obj: object, path: str | Path, demo: str | None = None, field: st
     return obj
 
 
-def link_problem(parent: h5py.Group, name: str) -> str | None:
-    """Why entry ``name`` of ``parent`` must not be followed (an external link), or ``None``."""
-    link = parent.get(name, getlink=True)
-    if isinstance(link, h5py.ExternalLink):
-        return f"is an external link to {link.filename}:{link.path}"
+def link_name(name: bytes) -> str | bytes:
+    """A link name as h5py's ``Group.keys()`` gives it: UTF-8 text, else the bytes."""
+    try:
+        return name.decode("utf-8")
+    except UnicodeDecodeError:
+        return name
+
+
+def link_resolves(parent: h5py.h5g.GroupID, name: bytes) -> bool:
+    """``name in group``: the link exists and resolves (a dangling soft or external link does not)."""
+    return bool(h5py.h5g._path_valid(parent, name, None))
+
+
+def external_link(parent: h5py.h5g.GroupID, name: bytes) -> str | None:
+    """Why entry ``name`` of group ``parent`` must not be followed (an external link to a file
+    that resolves), or ``None``."""
+    if not link_resolves(parent, name) or parent.links.get_info(name).type != h5py.h5l.TYPE_EXTERNAL:
+        return None
+    filename, target = parent.links.get_val(name)
+    return f"is an external link to {filename_decode(filename)}:{link_name(target)!s}"
+
+
+def stored_outside(ds: h5py.h5d.DatasetID) -> str | None:
+    """Why dataset ``ds`` reads bytes outside its file (external raw storage, a virtual
+    dataset), or ``None``."""
+    dcpl = ds.get_create_plist()
+    count = dcpl.get_external_count()
+    if count > 0:
+        names = [filename_decode(dcpl.get_external(i)[0]) for i in range(count)]
+        return f"stores its data in external file(s) {names[:3]}"
+    if dcpl.get_layout() == h5py.h5d.VIRTUAL:
+        return "is a virtual dataset (its data lives in other files)"
     return None
+
+
+def link_problem(parent: h5py.Group, name: str) -> str | None:
+    """:func:`external_link` of a high-level group and a text name."""
+    return external_link(parent.id, name.encode("utf-8"))
 
 
 def foreign_storage(ds: h5py.Dataset) -> str | None:
-    """Why dataset ``ds`` reads bytes outside its file (external raw storage, a virtual
-    dataset), or ``None``."""
-    if ds.external:
-        return f"stores its data in external file(s) {[e[0] for e in ds.external][:3]}"
-    if ds.is_virtual:
-        return "is a virtual dataset (its data lives in other files)"
-    return None
+    """:func:`stored_outside` of a high-level dataset."""
+    return stored_outside(ds.id)
 
 
 def int_attr(value: Any, path: str, demo: str | None, field: str) -> int:

@@ -250,7 +250,8 @@ class RobomimicReader(ClosingContext):
         return self._data
 
     def _verdict(self, demo: str) -> _Verdict:
-        """Check ``demo`` once; the verdict is kept for this reader's (read-only) file."""
+        """Check ``demo`` once: the verdict is kept in the checks shared by the readers of this
+        file version (see :func:`~dq_datasets.hdf5.structure.shared_checks`)."""
         known = self._verdicts.get(demo)
         if known is None:
             try:
@@ -263,10 +264,6 @@ class RobomimicReader(ClosingContext):
                 known = _Verdict(None, [Problem(demo, exc.field, exc.message)], None, exc.with_traceback(None))
             self._verdicts[demo] = known
         return known
-
-    def _demo_problems(self, demo: str) -> tuple[int | None, list[Problem]]:
-        v = self._verdict(demo)
-        return v.length, list(v.problems)
 
     def _checked_verdict(self, demo: str) -> _Verdict:
         """``demo``'s verdict, raising its problems (all of them, in one error)."""
@@ -410,10 +407,9 @@ class RobomimicReader(ClosingContext):
 
     def array(self, demo: str, field: str) -> np.ndarray:
         """Read dataset ``field`` of ``demo`` now, e.g. ``array("demo_0", "obs/robot0_eef_pos")``."""
-        info = self._checked_verdict(demo).layout.arrays.get(field)  # type: ignore[union-attr]
+        info = self.layout(demo).arrays.get(field)
         if info is not None and info.dtype.kind in "biufc":  # checked: read it without h5py's objects
-            with guard_h5(self.path, demo, field):
-                return self._read_checked(demo, field, info)
+            return self.read_checked(demo, field, info)
         ds = self.dataset(demo, field)
         with guard_h5(self.path, demo, field):
             return ds[()]
@@ -422,17 +418,14 @@ class RobomimicReader(ClosingContext):
         """Read ``field`` of ``demo`` whole, as its check recorded it (``info``, from
         :meth:`layout`): straight from the file offset when stored contiguously as it is held in
         memory, else through libhdf5; the array :meth:`array` returns. Errors name file, demo, field."""
-        with guard_h5(self.path, demo, field):
-            return self._read_checked(demo, field, info)
-
-    def _read_checked(self, demo: str, field: str, info: ArrayInfo) -> np.ndarray:
         out = np.empty(info.shape, dtype=info.dtype)
         if not out.size:
             return out
-        fd = self._raw_fd()
-        if fd is not None and info.offset is not None and os.preadv(fd, [out.data], info.offset) == out.nbytes:
-            return out  # the GIL is released while the bytes are read
-        h5o.open(self._data_id(), f"{demo}/{field}".encode()).read(h5py.h5s.ALL, h5py.h5s.ALL, out)
+        with guard_h5(self.path, demo, field):
+            fd = self._raw_fd()
+            if fd is not None and info.offset is not None and os.preadv(fd, [out.data], info.offset) == out.nbytes:
+                return out  # the GIL is released while the bytes are read
+            h5o.open(self._data_id(), f"{demo}/{field}".encode()).read(h5py.h5s.ALL, h5py.h5s.ALL, out)
         return out
 
     def _raw_fd(self) -> int | None:
@@ -513,10 +506,10 @@ class RobomimicReader(ClosingContext):
             found.append(Problem(None, exc.field, exc.message))
         total = 0
         for demo in self._demos:
-            n, problems = self._demo_problems(demo)
-            found += problems
-            total += n or 0
-            if check_values and n is not None and not problems:
+            v = self._verdict(demo)
+            found += v.problems
+            total += v.length or 0
+            if check_values and v.length is not None and not v.problems:
                 found += self._value_problems(demo)
         for demo in self._incomplete:
             if demo in self._unreadable:

@@ -11,7 +11,7 @@ creation property calls) rather than ``Group``/``Dataset`` objects: it makes the
 that ``name in group``, ``group.get(name, getlink=True)``, ``group.get(name)``, ``ds.external`` and
 ``ds.is_virtual`` make, so a file gives the same verdicts, without the high-level objects' Python
 cost (a file back-reference, a property-list cache and a registry entry for each object, several
-times per dataset). Each object is opened once, and closed when its identifier is dropped.
+times per dataset). Each object is opened once and closed when the check of its demo ends.
 """
 
 from __future__ import annotations
@@ -32,12 +32,11 @@ import h5py.h5g as h5g
 import h5py.h5i as h5i
 import h5py.h5l as h5l
 import h5py.h5o as h5o
-from h5py._hl.compat import filename_decode
 
 from dq_datasets.hdf5.attributes import AttributeReads
-from dq_datasets.hdf5.layout import STEP_FIELDS, int_attr
+from dq_datasets.hdf5.layout import STEP_FIELDS, external_link, int_attr, link_name, link_resolves, stored_outside
 
-__all__ = ["ArrayInfo", "DemoLayout", "Problem", "REFUSED", "FileChecks", "TypeCache", "demo_problems", "shared_checks", "kind_name", "open_object"]
+__all__ = ["ArrayInfo", "DemoLayout", "Problem", "REFUSED", "FileChecks", "TypeCache", "demo_problems", "shared_checks", "kind_name"]
 
 REFUSED = "; refused (pass allow_external=True)"
 
@@ -59,20 +58,7 @@ def _encode(name: str | bytes) -> bytes:
     return name if isinstance(name, bytes) else name.encode("utf-8")
 
 
-def _decode(name: bytes) -> str | bytes:
-    """A link name as h5py's ``Group.keys()`` gives it: UTF-8 text, else the bytes."""
-    try:
-        return name.decode("utf-8")
-    except UnicodeDecodeError:
-        return name
-
-
-def _exists(parent: h5g.GroupID, name: bytes) -> bool:
-    """``name in group``: the link exists and resolves (a dangling soft or external link does not)."""
-    return bool(h5g._path_valid(parent, name, None))
-
-
-def open_object(parent: h5g.GroupID, name: bytes) -> Any:
+def _open(parent: h5g.GroupID, name: bytes) -> Any:
     """``group.get(name)``: the object's identifier, or ``None`` where the link does not resolve."""
     try:
         return h5o.open(parent, name)
@@ -89,24 +75,11 @@ def kind_name(oid: Any) -> str:
     return kind
 
 
-def _external_link(parent: h5g.GroupID, name: bytes) -> str | None:
-    """Why entry ``name`` must not be followed (an external link), or ``None``."""
-    if not _exists(parent, name) or parent.links.get_info(name).type != h5l.TYPE_EXTERNAL:
-        return None
-    filename, target = parent.links.get_val(name)
-    return f"is an external link to {filename_decode(filename)}:{_decode(target)!s}"
-
-
-def _foreign_storage(ds: h5d.DatasetID) -> str | None:
-    """Why dataset ``ds`` reads bytes outside its file, or ``None``."""
-    dcpl = ds.get_create_plist()
-    count = dcpl.get_external_count()
-    if count > 0:
-        names = [filename_decode(dcpl.get_external(i)[0]) for i in range(count)]
-        return f"stores its data in external file(s) {names[:3]}"
-    if dcpl.get_layout() == h5d.VIRTUAL:
-        return "is a virtual dataset (its data lives in other files)"
-    return None
+def _resolves(parent: h5g.GroupID, name: bytes, kind: int | None) -> bool:
+    """``name in group`` for an entry whose link type the link iteration gave (``None``: absent)."""
+    if kind is None:
+        return False
+    return kind == h5l.TYPE_HARD or link_resolves(parent, name)
 
 
 @dataclass(frozen=True)
@@ -219,18 +192,12 @@ class _Demo:
         self.opened: list[Any] = []
         self.offsets: dict[str, int | None] = {}
 
-    def resolves(self, parent: h5g.GroupID, name: bytes, kind: int | None) -> bool:
-        """``name in group`` for an entry whose link type the iteration gave (``None``: absent)."""
-        if kind is None:
-            return False
-        return kind == h5l.TYPE_HARD or _exists(parent, name)
-
     def entry(self, parent: h5g.GroupID, name: bytes, kind: int, field: str) -> Any:
         """Open entry ``name`` (``None`` if it does not resolve), noting foreign storage."""
         why = None
-        if not self.allow_external and kind == h5l.TYPE_EXTERNAL and _exists(parent, name):
-            why = _external_link(parent, name)
-        oid: Any = open_object(parent, name)
+        if not self.allow_external and kind == h5l.TYPE_EXTERNAL:
+            why = external_link(parent, name)
+        oid: Any = _open(parent, name)
         if oid is not None:
             self.opened.append(oid)
         if isinstance(oid, h5d.DatasetID):
@@ -238,7 +205,7 @@ class _Demo:
             # external raw storage, virtual, chunked or compact datasets (their property list says which).
             offset = self.offsets[field] = _offset(oid)
             if why is None and offset is None and not self.allow_external:
-                why = _foreign_storage(oid)
+                why = stored_outside(oid)
         if why is not None:
             self.problems.append(Problem(self.demo, field, why + REFUSED, True))
         return oid
@@ -286,7 +253,7 @@ def _check(grp: h5g.GroupID, check: _Demo, max_array_bytes: int, path: str,
     demo = check.demo
     links = _links(grp)
     kind = links.get(b"actions")
-    acts = check.entry(grp, b"actions", kind, "actions") if kind is not None and check.resolves(grp, b"actions", kind) else None
+    acts = check.entry(grp, b"actions", kind, "actions") if kind is not None and _resolves(grp, b"actions", kind) else None
     if check.problems:
         return None, check.problems, None
     if not isinstance(acts, h5d.DatasetID):
@@ -299,12 +266,12 @@ def _check(grp: h5g.GroupID, check: _Demo, max_array_bytes: int, path: str,
     fields: list[tuple[str, Any]] = [("actions", acts)]
     for f in STEP_FIELDS[1:]:
         fb, kind = f.encode(), links.get(f.encode())
-        if kind is not None and check.resolves(grp, fb, kind):
+        if kind is not None and _resolves(grp, fb, kind):
             fields.append((f, check.entry(grp, fb, kind, f)))
     counts: dict[str, int] = {}
     for sub in ("obs", "next_obs"):
         sb, kind = sub.encode(), links.get(sub.encode())
-        if kind is None or not check.resolves(grp, sb, kind):
+        if kind is None or not _resolves(grp, sb, kind):
             continue
         g = check.entry(grp, sb, kind, sub)
         if not isinstance(g, h5g.GroupID):
@@ -313,7 +280,7 @@ def _check(grp: h5g.GroupID, check: _Demo, max_array_bytes: int, path: str,
         keys = _links(g)
         counts[sub] = len(keys)
         for kb, kkind in keys.items():
-            field = f"{sub}/{_decode(kb)!s}"
+            field = f"{sub}/{link_name(kb)!s}"
             oid = check.entry(g, kb, kkind, field)
             if oid is None:  # listed but does not resolve: ``group[k]`` raises, as h5py does
                 oid = h5o.open(g, kb)
@@ -325,7 +292,8 @@ def _check(grp: h5g.GroupID, check: _Demo, max_array_bytes: int, path: str,
     dtypes: dict[str, tuple[np.dtype, bool]] = {}
     for name, ds in fields:
         if isinstance(ds, h5d.DatasetID):
-            dtype, raw = dtypes[name] = types.dtype(name, ds)
+            dtypes[name] = types.dtype(name, ds)
+            dtype = dtypes[name][0]
             nbytes = math.prod(space[name] or ()) * dtype.itemsize
             if nbytes > max_array_bytes:
                 problems.append(Problem(demo, name, f"declares {space[name]} {dtype}, over the {max_array_bytes}-byte limit"))
@@ -346,5 +314,5 @@ def _check(grp: h5g.GroupID, check: _Demo, max_array_bytes: int, path: str,
         return n, problems, None
     arrays = {name: ArrayInfo(space[name] or (), dtypes[name][0], check.offsets[name] if dtypes[name][1] else None)
               for name, _ in fields}
-    entries = frozenset(name.decode("utf-8", "surrogateescape") for name, kind in links.items() if check.resolves(grp, name, kind))
+    entries = frozenset(name.decode("utf-8", "surrogateescape") for name, kind in links.items() if _resolves(grp, name, kind))
     return n, problems, DemoLayout(n, arrays, entries, counts.get("obs", 0), counts.get("next_obs", 0))
