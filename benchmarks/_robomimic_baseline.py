@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import tempfile
 import time
 
 import torch
@@ -26,7 +27,7 @@ def make_config(data: str, hidden: int, batch: int):
     c = config_factory("bc")
     with c.unlocked():
         c.train.data = data
-        c.train.output_dir = "/tmp/robomimic_bench"
+        c.train.output_dir = tempfile.mkdtemp(prefix="robomimic_bench_")
         c.train.batch_size = batch
         c.train.seq_length = 10
         c.train.frame_stack = 1

@@ -1,7 +1,7 @@
 """Noisy-rollout augmentation measured: scripted-expert rollout success vs sigma, and the state
 coverage (seed 001 eq. 2-3: D_pair, Var) of each augmented set and of its union with an MH set.
 
-    .venv/bin/python benchmarks/bench_augment.py [--episodes 20] [--mh /work/data/square_mh.hdf5]
+    .venv/bin/python benchmarks/bench_augment.py [--episodes 20] [--mh datasets/square_mh.hdf5]
         [--policy scripted:expert] [--workers 2] [--out datasets/bench_augment.hdf5]
 
 One ``dq augment`` sweep (one file, one filter key per sigma); the success rate per sigma is
@@ -33,7 +33,7 @@ def main() -> None:
     p = argparse.ArgumentParser(description=(__doc__ or "").splitlines()[0])
     p.add_argument("--episodes", type=int, default=20, help="successful rollouts per sigma")
     p.add_argument("--policy", default="scripted:expert")
-    p.add_argument("--mh", type=Path, default=Path("/work/data/square_mh.hdf5"))
+    p.add_argument("--mh", type=Path, default=Path("datasets/square_mh.hdf5"))
     p.add_argument("--workers", type=int, default=2)
     p.add_argument("--out", type=Path, default=Path("datasets/bench_augment.hdf5"))
     args = p.parse_args()

@@ -1,7 +1,7 @@
 """Learning curves of background training runs: success and mean rubric stage against training
 time, for the snapshots (``epoch_NNNN.safetensors``) of one or more run folders.
 
-    .venv/bin/python benchmarks/bench_learning.py /work/runs/bc_rnn_cpu_ph_seed0 --epochs 50 100 150 --episodes 10
+    .venv/bin/python benchmarks/bench_learning.py runs/bc_rnn_cpu_ph_seed0 --epochs 50 100 150 --episodes 10
 
 Evaluation is the project's one rollout engine (``dq_rollouts.evaluate``, what ``dq evaluate``
 runs): ``--workers N`` local processes, episodes a pure function of ``--seed``.

@@ -1,7 +1,7 @@
 """Quality pipeline + report on the 300-demo MH-like set, defect recall, false rejections on the
 PH-like set, and the success classifier on held-out episodes including real failed attempts.
 
-    .venv/bin/python benchmarks/bench_quality.py [--mh /work/data/square_mh.hdf5] [--ph /work/data/square_ph.hdf5]
+    .venv/bin/python benchmarks/bench_quality.py [--mh datasets/square_mh.hdf5] [--ph datasets/square_ph.hdf5]
 
 Sources are copied into a scratch folder first (filter keys are written only into the copies).
 Speed is printed against the baseline a user would otherwise run: the metrics table plus the
@@ -163,8 +163,8 @@ def classifier(mh: Path, ph: Path, work: Path, n_failures: int) -> None:
 
 def main() -> None:
     p = argparse.ArgumentParser(description=(__doc__ or "").splitlines()[0])
-    p.add_argument("--mh", type=Path, default=Path("/work/data/square_mh.hdf5"))
-    p.add_argument("--ph", type=Path, default=Path("/work/data/square_ph.hdf5"))
+    p.add_argument("--mh", type=Path, default=Path("datasets/square_mh.hdf5"))
+    p.add_argument("--ph", type=Path, default=Path("datasets/square_ph.hdf5"))
     p.add_argument("--failures", type=int, default=60, help="failed attempts to record for the classifier")
     p.add_argument("--only", choices=["speed", "defects", "false", "classifier"], default=None)
     args = p.parse_args()

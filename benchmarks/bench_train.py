@@ -1,6 +1,6 @@
 """BC-RNN training speed and data loading against robomimic 0.3.0 itself, same file, same run.
 
-    .venv/bin/python benchmarks/bench_train.py --file /work/data/square_mh.hdf5
+    .venv/bin/python benchmarks/bench_train.py --file datasets/square_mh.hdf5 --robomimic-python V/bin/python
 
 (a) gradient steps/s of our BC-RNN-GMM trainer loop (``dq_policies.train``: whole-batch window
 gathers on tensors, the model's loss, Adam) against robomimic's own trainer (``algo_factory`` +
@@ -9,8 +9,8 @@ gathers on tensors, the model's loss, Adam) against robomimic's own trainer (``a
 count. (b) training samples/s: robomimic's ``SequenceDataset(hdf5_cache_mode="all")`` +
 DataLoader against ``view.torch_dataset`` + DataLoader and our trainer's ``WindowTensors.gather``.
 
-robomimic runs as a subprocess in its own environment (``--robomimic-python``, default
-``/work/venvs/robomimic/bin/python``; ``python3.11 -m venv V && V/bin/pip install torch==2.14.1
+robomimic runs as a subprocess in its own environment (``--robomimic-python``, or the
+``ROBOMIMIC_PYTHON`` environment variable; ``python3.11 -m venv V && V/bin/pip install torch==2.14.1
 torchvision==0.29.1 robomimic==0.3.0 six``). Ours runs before and after it (the machine is shared:
 the mean of the two brackets drift). Threads: 1 by default, because on a busy 2-core machine
 torch's two OpenMP threads wait on each other (``--threads 2`` to compare).
@@ -88,13 +88,16 @@ def ours_loading(view, batches: int) -> dict[str, float]:
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    ap.add_argument("--file", default="/work/data/square_mh.hdf5")
+    ap.add_argument("--file", default="datasets/square_mh.hdf5")
     ap.add_argument("--hidden", type=int, nargs="+", default=[100, 400])
     ap.add_argument("--steps", type=int, default=20)
     ap.add_argument("--batches", type=int, default=300)
     ap.add_argument("--threads", type=int, default=1)
-    ap.add_argument("--robomimic-python", default="/work/venvs/robomimic/bin/python")
+    ap.add_argument("--robomimic-python", default=os.environ.get("ROBOMIMIC_PYTHON"),
+                    help="python of an environment with robomimic 0.3.0 (or set ROBOMIMIC_PYTHON)")
     a = ap.parse_args()
+    if not a.robomimic_python:
+        ap.error("--robomimic-python (or ROBOMIMIC_PYTHON) must name robomimic's environment's python")
     torch.set_num_threads(a.threads)
     from dq_datasets import open_dataset
 

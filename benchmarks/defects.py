@@ -3,7 +3,7 @@ each (used by ``bench_quality.py`` and ``tests/dq_quality``).
 
 This edits HDF5 arrays in place with h5py on purpose: the dataset layer's writer refuses NaN,
 mismatched lengths and the other defects, so corrupt files can only be made below it. Never
-point it at a source file; :func:`inject` refuses to write into ``/work/data``.
+point it at a source file; :func:`inject` refuses to write into the project's ``datasets/``.
 """
 
 from __future__ import annotations
@@ -15,6 +15,8 @@ import h5py
 import numpy as np
 
 from benchmarks._common import h5_dataset, h5_group
+
+_DATASETS = Path(__file__).resolve().parents[1] / "datasets"  # the collected sources
 
 __all__ = ["DEFECTS", "Defect", "inject"]
 
@@ -61,7 +63,7 @@ def _shorten(f: h5py.File, demo: str, steps: int) -> None:
 def inject(path: str | Path, demo: str, defect: str, *, step: int = 40) -> Defect:
     """Put ``defect`` into ``demo`` of the file at ``path`` (a copy), around step ``step``."""
     p = Path(path).resolve()
-    if str(p).startswith("/work/data/"):
+    if p.is_relative_to(_DATASETS):
         raise ValueError(f"{p}: refusing to corrupt a shared source file; copy it first")
     d = DEFECTS[defect]
     with h5py.File(p, "r+") as f:

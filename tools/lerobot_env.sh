@@ -1,7 +1,7 @@
 #!/usr/bin/env bash
 # Build (once) and print the path of the isolated LeRobot 0.4.4 environment.
 #
-#   tools/lerobot_env.sh            -> prints e.g. /root/.cache/dq/lerobot-venv/3f2a9c1b7e40
+#   tools/lerobot_env.sh            -> prints e.g. ~/.cache/dq/lerobot-venv/3f2a9c1b7e40
 #
 # The venv lives outside the clone, in $DQ_LEROBOT_CACHE (default ~/.cache/dq/lerobot-venv),
 # in a folder named by the hash of tools/lerobot_requirements.txt and the Python version, so
