@@ -1,11 +1,11 @@
 """Noisy-rollout augmentation measured: scripted-expert rollout success vs sigma, and the state
-coverage (seed 001 eq. 2-3: D_pair, Var) of each augmented set and of its union with an MH set.
+coverage (the curation study eq. 2-3: D_pair, Var) of each augmented set and of its union with an MH set.
 
     .venv/bin/python benchmarks/bench_augment.py [--episodes 20] [--mh datasets/square_mh.hdf5]
         [--policy scripted:expert] [--workers 2] [--out datasets/bench_augment.hdf5]
 
 One ``dq augment`` sweep (one file, one filter key per sigma); the success rate per sigma is
-kept / attempted. The study (seed 001, tables 4-8) saw about 79 % at 0.02 falling to 54 % at 0.10
+kept / attempted. The study (the curation study, tables 4-8) saw about 79 % at 0.02 falling to 54 % at 0.10
 for its trained policies.
 """
 

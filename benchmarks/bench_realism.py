@@ -1,10 +1,10 @@
 """How closely an MH-like file behaves like robomimic's real Square MH under the study's filters.
 
 Prints, for each file: the tier composition (worse, okay, better) of the eight 100-demo filters of
-seed 001 table 9 next to table 9, the L1 distance per filter and summed (targets: each <= 40,
+the curation study's table 9 next to table 9, the L1 distance per filter and summed (targets: each <= 40,
 sum <= 200), the mean length per tier (target better < okay < worse), every operator's attempt
 success rate (kept / attempts, from the collection summary; target all in [0.6, 1.0], worse tier
-lowest, population std > 0.15 = seed 000's inter-operator agreement flag) and the within- vs
+lowest, population std > 0.15 = the quality-metrics article's inter-operator agreement flag) and the within- vs
 between-operator DTW distance of length-normalised joint trajectories (target within < between
 for >= 5 of 6 operators).
 
@@ -34,7 +34,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 from _common import machine
 
 TIERS = ("worse", "okay", "better")
-# seed 001, appendix A, table 9: (worse, okay, better) of 100 demos out of the 300 of real Square MH.
+# the curation study, appendix A, table 9: (worse, okay, better) of 100 demos out of the 300 of real Square MH.
 TABLE9: dict[str, tuple[int, int, int]] = {
     "shortest": (6, 21, 73),
     "longest": (69, 26, 5),
@@ -81,7 +81,7 @@ class Realism:
 
     @property
     def success_sigma(self) -> float:
-        return float(np.std(self.success["rate"].to_numpy()))  # population std (seed 000)
+        return float(np.std(self.success["rate"].to_numpy()))  # population std (the quality-metrics article)
 
     @property
     def dtw_operators_ok(self) -> int:

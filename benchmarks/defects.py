@@ -1,4 +1,4 @@
-"""Inject seed-000-style defects into a copy of a robomimic file, to measure which gate catches
+"""Inject defects of the kinds the quality-metrics article names into a copy of a robomimic file, to measure which gate catches
 each (used by ``bench_quality.py`` and ``tests/dq_quality``).
 
 This edits HDF5 arrays in place with h5py on purpose: the dataset layer's writer refuses NaN,

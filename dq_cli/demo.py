@@ -31,7 +31,7 @@ def demo(
     console.rule("1. collect (scripted operators of graded skill)")
     collect(preset="square-mh", out=out, workers=workers, seed=seed, episodes_per_operator=episodes_per_operator,
             keep_failures=False, ray=None)
-    console.rule("2. report (seed 000 / 001 metrics, mean per tier)")
+    console.rule("2. report (the quality-metrics article / the curation study metrics, mean per tier)")
     view = open_dataset(out)
     tier_summary(console, view.table(metrics=True))
     console.rule("3. curate (study filter -> robomimic filter key)")
@@ -47,7 +47,7 @@ def demo(
     target = out.with_name(out.stem + "_lerobot")
     export_lerobot(out, target, overwrite=True)
     console.print(f"LeRobot v3.0 dataset: {target}")
-    console.rule("5. quality report (seed 000 gates, sim-scale thresholds)")
+    console.rule("5. quality report (the quality-metrics article gates, sim-scale thresholds)")
     from dq_cli.report import make_report
 
     _, (_, html) = make_report(out, out.with_name(out.stem + "_report"), sim=True)

@@ -99,7 +99,7 @@ def metrics(file: list[Path] = typer.Argument(..., exists=True, dir_okay=False,
     """Per-episode metrics and dataset-wide metrics (coverage, diversity, consistency).
 
     With several files the view is their union (no copy): the dataset metrics are of the whole,
-    and the state coverage of seed 001 eq. 2-3 (D_pair, Var) is reported per part and for the
+    and the state coverage of the curation study eq. 2-3 (D_pair, Var) is reported per part and for the
     whole, as the study's tables 5 and 7 do.
     """
     from dq_datasets.metrics import dataset_metrics, episode_dtw_matrix, operator_dtw_summary

@@ -23,9 +23,9 @@ from rich.progress import (
 )
 from rich.table import Table
 
-quality_app = typer.Typer(no_args_is_help=True, help="Seed 000's four-gate quality pipeline.")
+quality_app = typer.Typer(no_args_is_help=True, help="The quality-metrics article's four-gate quality pipeline.")
 
-PRESET_HELP = "target algorithm: bc, act, diffusion, ibc, gail (seed 000's table)"
+PRESET_HELP = "target algorithm: bc, act, diffusion, ibc, gail (the quality-metrics article's table)"
 SIM_HELP = "the preset's shipped sim-scale form (calibrated on the PH-like Square set)"
 
 

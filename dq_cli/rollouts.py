@@ -66,7 +66,7 @@ def augment(
     horizon: int = typer.Option(None, min=1, help="steps per rollout (default: the policy's, else 400)"),
     max_attempts_factor: int = typer.Option(20, min=1, help="give up on a policy after this many attempts per wanted episode"),
 ) -> None:
-    """Noisy-rollout augmentation (seed 001 sec. 3.3): noisy execution, clean labels, successes kept."""
+    """Noisy-rollout augmentation (the curation study sec. 3.3): noisy execution, clean labels, successes kept."""
     from dq_rollouts.augment import AugmentOptions, parse_sigmas
     from dq_rollouts.augment import augment as run_augment
 

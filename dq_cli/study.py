@@ -1,4 +1,4 @@
-"""``dq study CONFIG.toml``: run a curation study's grid (seed 001) and write its results."""
+"""``dq study CONFIG.toml``: run the curation study's experiment grid on any dataset and write its results."""
 
 from __future__ import annotations
 

@@ -1,4 +1,4 @@
-"""The study's heuristic filters (seed 001, section 3.1 and table 2) and threshold filters.
+"""The study's heuristic filters (the curation study, section 3.1 and table 2) and threshold filters.
 
 Each returns a new view. Ranking filters select ``n`` episodes (the study uses 100 of the 300
 MH demos) by a per-episode metric of :mod:`dq_datasets.metrics.table`; lower smoothness values
@@ -73,7 +73,7 @@ def operator(view: DatasetView, *operators: str) -> DatasetView:
 def threshold(view: DatasetView, metric: str, *, min: float | None = None, max: float | None = None) -> DatasetView:
     """Episodes with ``min <= metric <= max`` (either bound optional); NaN never passes.
 
-    E.g. seed 000's marks: ``threshold(v, "rms_jerk", max=5.0)``,
+    E.g. the quality-metrics article's marks: ``threshold(v, "rms_jerk", max=5.0)``,
     ``threshold(v, "joint_speed_frac_max", max=0.8)``, ``threshold(v, "rubric", min=3)``.
     """
     if min is None and max is None:

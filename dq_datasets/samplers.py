@@ -1,7 +1,7 @@
 """Coverage samplers: choose ``n`` episodes of a view; each returns a new view (seeded, deterministic).
 
 * :func:`k_center` - greedy k-center (farthest-point) selection maximising state coverage: each
-  episode is described by its state trajectory (end-effector position + object state, seed 001
+  episode is described by its state trajectory (end-effector position + object state, the curation study
   section 3.4) resampled to a fixed number of points; the next pick is the episode farthest from
   everything picked so far (Gonzalez's 2-approximation of the k-center problem).
 * :func:`stratified_start` - stratified over the object start-position grid: round-robin over

@@ -1,4 +1,4 @@
-"""The 0-4 partial-credit rubric (seed 000, "Task Success Rate": 0 complete failure, 1 task
+"""The 0-4 partial-credit rubric (the quality-metrics article, "Task Success Rate": 0 complete failure, 1 task
 started, 2 key intermediate achieved, 3 near-complete, 4 full success), computed from the
 current simulator state of a robosuite env.
 

@@ -1,7 +1,7 @@
-"""Seed 000's quality pipeline: four sequential gates (:mod:`.gates`), thresholds per target
+"""The quality-metrics article's quality pipeline: four sequential gates (:mod:`.gates`), thresholds per target
 algorithm with sim-scale calibration (:mod:`.presets`), gate 4's success classifier
 (:mod:`.classifier`), the pipeline over a file (:mod:`.pipeline`), the human review queue
-(:mod:`.review`) and seed 001's architecture-aware advice (:mod:`.advice`).
+(:mod:`.review`) and the curation study's architecture-aware advice (:mod:`.advice`).
 
 >>> from dq_quality import PipelineOptions, load_preset, run_pipeline            # doctest: +SKIP
 >>> result = run_pipeline("datasets/square_mh.hdf5", PipelineOptions(load_preset("bc")))  # doctest: +SKIP

@@ -1,6 +1,6 @@
-"""Architecture-aware advice on proposed cuts of a dataset (seed 001's findings).
+"""Architecture-aware advice on proposed cuts of a dataset (the curation study's findings).
 
-Seed 001 finds that curation must fit the architecture: Diffusion Policy needs broad state
+The curation study finds that curation must fit the architecture: Diffusion Policy needs broad state
 coverage and is hurt by cuts that reduce it; BC-RNN needs consistent, clean action labels.
 :func:`subset_coverage` measures each proposed cut's state coverage (eq. 2-3) against the whole
 set; :func:`advise` turns that and the consistency figures into advice items, each naming the
@@ -25,27 +25,27 @@ __all__ = ["FINDINGS", "Advice", "SubsetCoverage", "advise", "subset_coverage"]
 
 # The seed findings the advice cites (section, what was measured).
 FINDINGS = {
-    "coverage_corr": "seed 001 sec. 6: average pairwise state distance correlates with Diffusion Policy success "
+    "coverage_corr": "the curation study sec. 6: average pairwise state distance correlates with Diffusion Policy success "
                      "across augmentation conditions (r = 0.76, p = 0.05), not with BC-RNN (r = -0.59, p = 0.12)",
-    "coverage_drop": "seed 001 sec. 5.4, Table 5: MH + single-policy rollouts lowered D_pair 1.637 -> 1.571 and "
+    "coverage_drop": "the curation study sec. 5.4, Table 5: MH + single-policy rollouts lowered D_pair 1.637 -> 1.571 and "
                      "Diffusion Policy success 0.753 -> 0.647",
-    "filters_hurt_diffusion": "seed 001 sec. 5.2, Table 2: every heuristic 100-demo filter underperformed the full MH "
+    "filters_hurt_diffusion": "the curation study sec. 5.2, Table 2: every heuristic 100-demo filter underperformed the full MH "
                               "set for Diffusion Policy (best 0.687 vs 0.753); better-only 0.547, random-100 0.607",
-    "bc_consistency": "seed 001 sec. 5.1 and 6: BC-RNN does best on one consistent operator (PH 0.707 vs full MH "
+    "bc_consistency": "the curation study sec. 5.1 and 6: BC-RNN does best on one consistent operator (PH 0.707 vs full MH "
                       "0.433) and depends on action-label consistency",
-    "bc_mixed_sources": "seed 001 sec. 5.5.3, Table 8: mixing rollout sources (MH + PH policies) dropped BC-RNN to "
+    "bc_mixed_sources": "the curation study sec. 5.5.3, Table 8: mixing rollout sources (MH + PH policies) dropped BC-RNN to "
                         "0.533 while Diffusion Policy kept 0.760",
-    "bc_filters": "seed 001 sec. 5.2: for BC-RNN the best filters (most gripper changes 0.467, smoothest 0.460) only "
+    "bc_filters": "the curation study sec. 5.2: for BC-RNN the best filters (most gripper changes 0.467, smoothest 0.460) only "
                   "match the full set (0.433) within training variance",
-    "selection_variance": "seed 001 sec. 5.3, Table 3: selection variance (spread 0.12) and training variance (0.08) "
+    "selection_variance": "the curation study sec. 5.3, Table 3: selection variance (spread 0.12) and training variance (0.08) "
                           "are as large as most differences between filters",
-    "noise_sensitivity": "seed 000 'Quality Thresholds by Algorithm': sensitivity to noise per algorithm",
+    "noise_sensitivity": "the quality-metrics article 'Quality Thresholds by Algorithm': sensitivity to noise per algorithm",
 }
 
 
 @dataclass(frozen=True)
 class SubsetCoverage:
-    """State coverage (seed 001 eq. 2-3) of a subset vs the whole set (relative changes)."""
+    """State coverage (the curation study eq. 2-3) of a subset vs the whole set (relative changes)."""
 
     name: str
     n: int
@@ -83,7 +83,7 @@ def _states(episodes: Sequence[tuple[str, EpisodeRecord]]) -> dict[str, np.ndarr
 
 def subset_coverage(episodes: Sequence[tuple[str, EpisodeRecord]], subsets: Mapping[str, Sequence[str]],
                     *, n_samples: int = 1000, n_trials: int = 5, seed: int = 0) -> list[SubsetCoverage]:
-    """Eq. 2-3 on fixed-size samples (seed 001 sec. 3.4) of the whole set and of each subset.
+    """Eq. 2-3 on fixed-size samples (the curation study sec. 3.4) of the whole set and of each subset.
 
     The first entry is the whole set (``"all"``); subsets with fewer than 2 usable states are
     left out.

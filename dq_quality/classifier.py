@@ -1,4 +1,4 @@
-"""Gate 4's success classifier (seed 000, "Automated success classifiers"): trained on a labelled
+"""Gate 4's success classifier (the quality-metrics article, "Automated success classifiers"): trained on a labelled
 seed set, validated on a held-out labelled set, applied where no simulator label exists.
 
 :class:`SuccessClassifier` is the interface the pipeline drives: ``episode_features`` runs once
@@ -119,7 +119,7 @@ def _matrix(features: Sequence[Mapping[str, object]], goal: np.ndarray) -> np.nd
 
 @dataclass(frozen=True)
 class ClassifierReport:
-    """Held-out validation of a classifier (seed 000: always validate on a fresh labelled set)."""
+    """Held-out validation of a classifier (the quality-metrics article: always validate on a fresh labelled set)."""
 
     n_train: int
     n_test: int

@@ -1,4 +1,4 @@
-"""The rules of seed 000's four sequential gates ("Automated Quality Pipeline Architecture").
+"""The rules of the quality-metrics article's four sequential gates ("Automated Quality Pipeline Architecture").
 
 * Gate 1, ``schema``: layout and dtypes, per-step arrays as long as ``actions``, no NaN/Inf,
   commands and proprioception in physical range (Panda joint limits), no frozen proprio sensor,

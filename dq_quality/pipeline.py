@@ -1,4 +1,4 @@
-"""The four-gate pipeline over one robomimic HDF5 file (seed 000, "Automated Quality Pipeline").
+"""The four-gate pipeline over one robomimic HDF5 file (the quality-metrics article, "Automated Quality Pipeline").
 
 One pass reads each episode once: gate 1 checks it as read, :func:`~dq_datasets.metrics.metrics_table`
 computes its metrics (gates 2-3 read them), the success classifier (when given) extracts its
@@ -336,7 +336,7 @@ def _success_findings(row: dict[str, Any], t: Thresholds, in_failed: bool, p: fl
     if p >= hi:
         return []
     why = "doubtful classifier call (near the boundary)" if p > lo else "the classifier predicts failure"
-    # seed 000: every episode the classifier flags goes to the review queue, never deleted
+    # the quality-metrics article: every episode the classifier flags goes to the review queue, never deleted
     return [Finding("success", "classifier", p, f"p >= {hi:.2f}", t.source, why, "review")]
 
 

@@ -1,4 +1,4 @@
-"""Thresholds of the four-gate pipeline per target algorithm (seed 000, "Quality Thresholds by
+"""Thresholds of the four-gate pipeline per target algorithm (the quality-metrics article, "Quality Thresholds by
 Algorithm") and their sim-scale calibration from a reference set.
 
 The shipped presets (``bc``, ``act``, ``diffusion``, ``ibc``, ``gail``) are TOML files beside this
@@ -14,7 +14,7 @@ reference already meets.
 
 >>> bc = load_preset("bc")
 >>> bc.min_success_rate, bc.max_rms_jerk, bc.source
-(0.85, 3.0, 'seed 000 table (bc)')
+(0.85, 3.0, 'the quality-metrics article's table (bc)')
 """
 
 from __future__ import annotations
@@ -44,14 +44,14 @@ class Thresholds:
     """Every threshold the gates use, with the preset it came from (``source``)."""
 
     algorithm: str
-    min_success_rate: float  # dataset level: share of genuine successes (seed 000 table)
-    max_rms_jerk: float  # m/s^3, gate 3 (seed 000 table)
-    min_demos: int  # dataset level (seed 000 table)
+    min_success_rate: float  # dataset level: share of genuine successes (the quality-metrics article's table)
+    max_rms_jerk: float  # m/s^3, gate 3 (the quality-metrics article's table)
+    min_demos: int  # dataset level (the quality-metrics article's table)
     typical_max_demos: int
-    noise_sensitivity: str  # seed 000 table: high / medium / low
+    noise_sensitivity: str  # the quality-metrics article's table: high / medium / low
     noise_sensitivity_note: str = ""
-    max_speed_cv: float = SPEED_CV_TARGET  # gate 3, seed 000 "Velocity variance"
-    max_joint_speed_frac: float = 0.8  # gate 2, seed 000 "Joint velocity limits"
+    max_speed_cv: float = SPEED_CV_TARGET  # gate 3, the quality-metrics article "Velocity variance"
+    max_joint_speed_frac: float = 0.8  # gate 2, the quality-metrics article "Joint velocity limits"
     min_duration_s: float = 2.0  # gate 2 duration bounds
     max_duration_s: float = 25.0
     control_freq: float = 20.0  # Hz: dt of every time derivative
@@ -63,7 +63,7 @@ class Thresholds:
     classifier_margin: float = 0.2  # gate 4: |p - 0.5| below this = doubtful, to review
     coverage_drop_warn: float = 0.02  # advice: relative D_pair / Var drop that earns a warning
     required_obs: tuple[str, ...] = ("robot0_eef_pos", "robot0_joint_pos", "robot0_joint_vel")
-    source: str = "seed 000 table"
+    source: str = "the quality-metrics article's table"
 
     def replace(self, **changes: Any) -> Thresholds:
         return dataclasses.replace(self, **changes)
@@ -133,7 +133,7 @@ def load_preset(name: str) -> Thresholds:
         raise NotFound(f"no preset {name!r}; presets: {list(ALGORITHMS)}")
     path = PRESET_DIR / f"{name}.toml"
     t = _from_mapping(_read_toml(path), str(path), None)
-    return t.replace(source=f"seed 000 table ({name})")
+    return t.replace(source=f"the quality-metrics article's table ({name})")
 
 
 def load_sim_preset(name: str) -> Thresholds:
@@ -169,7 +169,7 @@ def _quantile(table: pd.DataFrame, column: str, q: float) -> float:
 def calibrate(preset: Thresholds, reference: pd.DataFrame, *, quantile: float = 0.99, name: str = "reference") -> Thresholds:
     """Sim-scale thresholds from a reference set of good demos (its metrics table).
 
-    Seed 000 describes good demos by two marks: RMS jerk below 2 m/s^3 and speed CV below 0.6.
+    The quality-metrics article describes good demos by two marks: RMS jerk below 2 m/s^3 and speed CV below 0.6.
     Each mark is mapped onto the reference's ``quantile`` of that metric; when the reference
     exceeds the mark, the preset's limit is scaled by ``reference quantile / mark`` (so ``bc``'s
     3 becomes ``1.5 x`` the reference quantile, ``diffusion``'s 5 ``2.5 x``);
@@ -201,7 +201,7 @@ def calibrate(preset: Thresholds, reference: pd.DataFrame, *, quantile: float = 
         max_speed_cv=preset.max_speed_cv * cv_scale,
         min_duration_s=min(preset.min_duration_s, lo),
         max_duration_s=max(preset.max_duration_s, hi),
-        source=(f"{preset.algorithm}: seed 000 table calibrated on {name} (n={len(reference)}, q={quantile}: "
+        source=(f"{preset.algorithm}: the quality-metrics article's table calibrated on {name} (n={len(reference)}, q={quantile}: "
                 f"jerk x{jerk_scale:.2f}, speed CV x{cv_scale:.2f})"),
     )
 

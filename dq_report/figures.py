@@ -150,7 +150,7 @@ def grasp_orientations(quats_xyzw: np.ndarray) -> bytes:
 
 
 def subset_coverage(rows: Sequence[Mapping[str, Any]]) -> bytes:
-    """State coverage (seed 001 eq. 2-3) of each proposed subset relative to the whole set."""
+    """State coverage (the curation study eq. 2-3) of each proposed subset relative to the whole set."""
     subs = [r for r in rows if r["name"] != "all"]
     fig, ax = plt.subplots(layout="constrained", figsize=(7, 0.45 * max(3, len(subs)) + 1))
     y = np.arange(len(subs))[::-1]

@@ -24,13 +24,13 @@ img{max-width:100%;border:1px solid #eee;margin:.4em 0}.kpi span{display:inline-
 """
 
 _CAPTIONS = {
-    "gate_funnel": "Gate funnel (seed 000's four sequential gates)",
-    "length_histogram": "Trajectory-length distribution (seed 000: unimodal, CV < 0.4)",
-    "start_heatmap": "Object start-position coverage (seed 000)",
-    "workspace": "End-effector workspace coverage (seed 000: convex hull vs the task workspace)",
-    "dtw_matrix": "DTW distance matrix on joint trajectories (seed 000: per-operator diversity)",
-    "grasp_orientations": "Grasp-orientation distribution (seed 000: grasp pose diversity)",
-    "subset_coverage": "State coverage of proposed subsets vs the whole set (seed 001 eq. 2-3)",
+    "gate_funnel": "Gate funnel (the quality-metrics article's four sequential gates)",
+    "length_histogram": "Trajectory-length distribution (the quality-metrics article: unimodal, CV < 0.4)",
+    "start_heatmap": "Object start-position coverage (the quality-metrics article)",
+    "workspace": "End-effector workspace coverage (the quality-metrics article: convex hull vs the task workspace)",
+    "dtw_matrix": "DTW distance matrix on joint trajectories (the quality-metrics article: per-operator diversity)",
+    "grasp_orientations": "Grasp-orientation distribution (the quality-metrics article: grasp pose diversity)",
+    "subset_coverage": "State coverage of proposed subsets vs the whole set (the curation study eq. 2-3)",
 }
 
 
@@ -67,7 +67,7 @@ def render_html(report: Report) -> str:
              '<p class="kpi">' + "".join(f"<span><b>{d['counts'][k]}</b> {k}</span>" for k in ("accepted", "review", "rejected"))
              + f"<span><b>{d['episodes']}</b> episodes</span></p>",
              (f"<p>Thresholds: <b>{escape(t['source'])}</b> "
-             f"({'sim-scale, calibrated' if d['calibrated'] else 'seed 000 real-robot marks, uncalibrated'}): "
+             f"({'sim-scale, calibrated' if d['calibrated'] else 'the quality-metrics article real-robot marks, uncalibrated'}): "
              f"max RMS jerk {t['max_rms_jerk']:.3g} m/s&sup3;, max speed CV {t['max_speed_cv']:.3g}, joint speed "
              f"&le; {t['max_joint_speed_frac']:.0%} of rated, duration {t['min_duration_s']:.3g}-{t['max_duration_s']:.3g} s.</p>"),
              (f"<p>Dataset marks for <b>{escape(t['algorithm'])}</b>: success rate "

@@ -1,4 +1,4 @@
-"""Noisy-rollout augmentation (seed 001, sections 3.3, 5.4-5.5): roll policies out with Gaussian
+"""Noisy-rollout augmentation (the curation study, sections 3.3, 5.4-5.5): roll policies out with Gaussian
 noise on the executed action (dims 0-5, gripper untouched), record the clean action as the label,
 keep successful rollouts until the requested number is kept, split evenly across the policies.
 

@@ -1,4 +1,4 @@
-"""The study harness: seed 001's experiment grid as a file and one command.
+"""The study harness: the curation study's experiment grid as a file and one command.
 
 A study config (TOML, :mod:`dq_study.config`) declares datasets, conditions built from views,
 architectures with training configs, training seeds and evaluation episodes. Every

@@ -1,4 +1,4 @@
-"""A study's results in seed 001's forms.
+"""A study's results in the curation study's forms.
 
 * :func:`success_table` - success mean +- std over training seeds per condition and
   architecture (table 2's shape; std is the population std, ``ddof=0``, which is what the

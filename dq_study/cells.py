@@ -26,7 +26,7 @@ __all__ = ["CellResult", "CellRunner", "CellSpec", "CellTask", "execute"]
 @dataclass(frozen=True, order=True)
 class CellSpec:
     """What a cell is, by name: ``selection_seed`` picks the demos of seeded conditions and
-    ``repeat`` tells identical runs apart (seed 001 sec. 5.3's "identical repeats")."""
+    ``repeat`` tells identical runs apart (the curation study sec. 5.3's "identical repeats")."""
 
     condition: str
     architecture: str

@@ -2,7 +2,7 @@
 
 The file declares datasets, conditions (views built from them), architectures with their
 training configs, training seeds, evaluation episodes, coverage sampling and, optionally, the
-variance study of seed 001 section 5.3. :func:`load_config` checks everything that needs no
+variance study of the curation study's section 5.3. :func:`load_config` checks everything that needs no
 data (names, types, references between conditions, training-config files);
 :func:`dq_study.conditions.resolve` then opens the datasets and checks masks and sizes. Both
 run before any training, and both raise :class:`StudyConfigError` naming ``file:line`` and the
@@ -139,7 +139,7 @@ class ArchitectureSpec:
 
 @dataclass(frozen=True)
 class EvaluationSpec:
-    episodes: int = 50  # rollouts per evaluation (seed 001 sec. 4.3)
+    episodes: int = 50  # rollouts per evaluation (the curation study sec. 4.3)
     seed: int = 0  # first env seed of the evaluation episodes
     final_episodes: int = 0  # >0: re-evaluate the best checkpoint on fresh seeds and report that
     horizon: int | None = None  # None: the policies' default for the training set
@@ -148,14 +148,14 @@ class EvaluationSpec:
 
 @dataclass(frozen=True)
 class CoverageSpec:
-    n_samples: int = 1000  # seed 001 sec. 3.4
+    n_samples: int = 1000  # the curation study sec. 3.4
     n_trials: int = 5
     seed: int = 0
 
 
 @dataclass(frozen=True)
 class VarianceSpec:
-    """Seed 001 sec. 5.3: one condition and architecture, three ways of repeating it."""
+    """The curation study sec. 5.3: one condition and architecture, three ways of repeating it."""
 
     condition: str
     architecture: str

@@ -1,7 +1,7 @@
 """The experiment grid: cells planned from a config, keyed by content, run once, resumable.
 
 :func:`plan` expands a config into cells: every condition (at its own selection seed) x every
-architecture it runs on x every training seed, plus the variance study's cells (seed 001
+architecture it runs on x every training seed, plus the variance study's cells (the curation study
 sec. 5.3: fixed selection with varied training seeds, fixed training seed with varied
 selections, identical repeats). Each cell's key (:func:`dq_study.identity.cell_key`) names its
 folder ``OUT/cells/<key>/``; ``cell.json`` there records the result. A cell with a ``done``

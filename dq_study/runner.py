@@ -15,7 +15,7 @@ marked ``# --- dq_policies / dq_rollouts calls``, so reconciling with their APIs
 * ``dq_rollouts.evaluate(checkpoint_path, dq_rollouts.EvalOptions(episodes, seed, horizon,
   workers)).to_dict()`` (only for ``evaluation.final_episodes > 0``).
 
-Reported success (seed 001 sec. 4.3): the best checkpoint's rollout success, the checkpoint
+Reported success (the curation study sec. 4.3): the best checkpoint's rollout success, the checkpoint
 chosen by rollout success during training. With ``final_episodes > 0`` the best checkpoint is
 also rolled out on fresh seeds (``seed + FINAL_SEED_OFFSET`` on) and that unbiased number is
 reported instead; the in-training best stays in ``details["best_during_training"]``.

@@ -158,7 +158,7 @@ def _sections(plan_: StudyPlan, res: StudyResults) -> list[Section]:
                 table2, figs["success"]),
         Section("Conditions: size, timesteps, tier composition, coverage (tables 5, 7, 9)",
                 f"D_pair and Var over {plan_.config.coverage.n_samples} sampled states, mean of "
-                f"{plan_.config.coverage.n_trials} trials (seed 001 eq. 2-3); tier entropy in bits.", res.conditions),
+                f"{plan_.config.coverage.n_trials} trials (the curation study eq. 2-3); tier entropy in bits.", res.conditions),
         Section("Correlations of success with coverage, tier entropy, timesteps (figures 1, 2, 4)",
                 "Pearson r and p over conditions, per architecture: all conditions and within each group.",
                 res.correlations, figs["scatter"]),

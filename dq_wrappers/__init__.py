@@ -1,6 +1,6 @@
 """Gymnasium wrappers that compose in user scripts.
 
-* :class:`ActionNoise` - Gaussian noise on the executed action (seed 001, eq. 1).
+* :class:`ActionNoise` - Gaussian noise on the executed action (the curation study, eq. 1).
 * :class:`RecordEpisodes` - records episodes with the clean action as the label; outermost.
 * :class:`SuccessOnly` - a sink filter that keeps successful episodes and counts the rest.
 

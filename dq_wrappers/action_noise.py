@@ -1,4 +1,4 @@
-"""Gaussian action-noise injection (seed 001, section 3.3, eq. 1).
+"""Gaussian action-noise injection (the curation study, section 3.3, eq. 1).
 
 ``a_exec = clip(a + eps, -1, 1)``, ``eps ~ N(0, sigma^2 I)`` on the chosen action dimensions
 (default the 6 continuous OSC deltas; the binary gripper dimension is left untouched).

@@ -1,4 +1,4 @@
-"""Clean-label episode recording (seed 001, section 3.3: "a_t^clean is saved as the training label").
+"""Clean-label episode recording (the curation study, section 3.3: "a_t^clean is saved as the training label").
 
 Composition order: ``RecordEpisodes`` goes **outermost**. With
 ``RecordEpisodes(ActionNoise(env))`` the recorder sees the action the agent passed in (the clean

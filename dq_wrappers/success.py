@@ -1,4 +1,4 @@
-"""Success-only keeping as a sink filter (seed 001, section 3.3: "only successful rollouts are
+"""Success-only keeping as a sink filter (the curation study, section 3.3: "only successful rollouts are
 retained"), with the counts a collection report needs."""
 
 from __future__ import annotations

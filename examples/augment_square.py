@@ -1,4 +1,4 @@
-"""Augment an MH-like Square set with noisy rollouts of three policies (seed 001, sec. 3.3):
+"""Augment an MH-like Square set with noisy rollouts of three policies (the curation study, sec. 3.3):
 collect -> augment at sigma 0.05 -> union (a view, no copy) -> coverage per part -> LeRobot export.
 
     .venv/bin/python examples/augment_square.py --out-dir datasets/augment_example --per-operator 2 --episodes 6

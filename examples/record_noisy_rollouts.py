@@ -1,5 +1,5 @@
 """Record noisy rollouts of a policy, clean actions as labels, keeping only successes
-(seed 001, section 3.3), into a robomimic HDF5 file.
+(the curation study, section 3.3), into a robomimic HDF5 file.
 
     .venv/bin/python examples/record_noisy_rollouts.py --out datasets/noisy.hdf5 --episodes 3
 

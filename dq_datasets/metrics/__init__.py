@@ -1,12 +1,12 @@
 """Demonstration-quality metrics from the seeds (``shared/seeds/``), one module per family:
 
-* :mod:`.smoothness` - trajectory length, action smoothness eq. 4-8 (seed 001, App. B);
-* :mod:`.kinematics` - RMS jerk, speed CV, joint-speed fraction, duration (seed 000);
-* :mod:`.success` - binary success and the 0-4 rubric (seed 000);
-* :mod:`.coverage` - state coverage eq. 2-3 (seed 001, sec. 3.4), convex-hull and start-position
-  coverage, trajectory-length distribution (seed 000);
-* :mod:`.diversity` - action entropy, DTW with operator summaries, grasp-pose spread (seed 000);
-* :mod:`.consistency` - inter-operator agreement, gold-standard similarity (seed 000);
+* :mod:`.smoothness` - trajectory length, action smoothness eq. 4-8 (the curation study, App. B);
+* :mod:`.kinematics` - RMS jerk, speed CV, joint-speed fraction, duration (the quality-metrics article);
+* :mod:`.success` - binary success and the 0-4 rubric (the quality-metrics article);
+* :mod:`.coverage` - state coverage eq. 2-3 (the curation study, sec. 3.4), convex-hull and start-position
+  coverage, trajectory-length distribution (the quality-metrics article);
+* :mod:`.diversity` - action entropy, DTW with operator summaries, grasp-pose spread (the quality-metrics article);
+* :mod:`.consistency` - inter-operator agreement, gold-standard similarity (the quality-metrics article);
 * :mod:`.table` - :func:`episode_metrics` and :func:`metrics_table` (one row per episode);
 * :mod:`.dataset` - :func:`dataset_metrics` (all dataset-level metrics but DTW, one pass).
 

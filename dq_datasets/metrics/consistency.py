@@ -1,4 +1,4 @@
-"""Human consistency (seed 000, "Human Consistency Score"): inter-operator agreement and
+"""Human consistency (the quality-metrics article, "Human Consistency Score"): inter-operator agreement and
 gold-standard similarity.
 """
 
@@ -23,8 +23,8 @@ __all__ = [
     "GOLD_RATIO_FLAG",
 ]
 
-AGREEMENT_SIGMA_FLAG = 0.15  # sigma of per-operator success rates above this: ambiguous task (seed 000)
-GOLD_RATIO_FLAG = 2.0  # operator mean DTW above 2x the gold-standard median: retrain (seed 000)
+AGREEMENT_SIGMA_FLAG = 0.15  # sigma of per-operator success rates above this: ambiguous task (the quality-metrics article)
+GOLD_RATIO_FLAG = 2.0  # operator mean DTW above 2x the gold-standard median: retrain (the quality-metrics article)
 
 
 def success_rates(success: Sequence[float], operators: Sequence[str]) -> pd.Series:
@@ -54,7 +54,7 @@ class OperatorAgreement:
 
 
 def inter_operator_agreement(rates: pd.Series | dict[str, float]) -> OperatorAgreement:
-    """Inter-operator agreement (seed 000): ``sigma`` of the per-operator success rates.
+    """Inter-operator agreement (the quality-metrics article): ``sigma`` of the per-operator success rates.
 
     The seed names the variance ``sigma^2`` and flags ``sigma > 0.15`` (task instructions
     ambiguous or operators need retraining). ``sigma`` is the population std over operators.
@@ -83,7 +83,7 @@ class GoldSimilarity:
 def gold_standard_similarity(
     distances: np.ndarray | pd.DataFrame, operators: Sequence[str], gold: Sequence[bool] | np.ndarray
 ) -> GoldSimilarity:
-    """Gold-standard similarity (seed 000, "Gold standard similarity").
+    """Gold-standard similarity (the quality-metrics article, "Gold standard similarity").
 
     ``distances`` is the DTW matrix on joint trajectories over all demos (gold ones included,
     e.g. from :func:`~dq_datasets.metrics.diversity.episode_dtw_matrix`), ``gold`` marks the

@@ -1,8 +1,8 @@
 """State-space and workspace coverage of a dataset.
 
-* Average pairwise state distance and state variance (seed 001, section 3.4, eq. 2-3).
+* Average pairwise state distance and state variance (the curation study, section 3.4, eq. 2-3).
 * End-effector convex-hull volume vs the task workspace, object start-position coverage and
-  the trajectory-length distribution (seed 000, "Workspace Coverage").
+  the trajectory-length distribution (the quality-metrics article, "Workspace Coverage").
 
 These are dataset-level: they take arrays pooled over the episodes (see :func:`coverage_states`).
 """
@@ -54,16 +54,16 @@ SQUARE_WORKSPACE = np.array([[-0.21, 0.32], [-0.05, 0.32], [0.82, 1.10]])
 SQUARE_NUT_X_RANGE = (-0.115, -0.11)
 SQUARE_NUT_Y_RANGE = (0.11, 0.225)
 
-HULL_COVERAGE_TARGET = 0.6  # >60 % for tasks with high initial-condition variance (seed 000)
-LENGTH_CV_TARGET = 0.4  # trajectory-length CV below this (seed 000)
+HULL_COVERAGE_TARGET = 0.6  # >60 % for tasks with high initial-condition variance (the quality-metrics article)
+LENGTH_CV_TARGET = 0.4  # trajectory-length CV below this (the quality-metrics article)
 BIMODALITY_THRESHOLD = 5.0 / 9.0  # Sarle's bimodality coefficient of a uniform distribution
 
 
-# -- seed 001, section 3.4: eq. 2-3 -------------------------------------------------------------
+# -- the curation study, section 3.4: eq. 2-3 -------------------------------------------------------------
 
 
 def coverage_states(ep: EpisodeRecord) -> np.ndarray:
-    """Per-step state vectors of seed 001 section 3.4: end-effector position + object state.
+    """Per-step state vectors of the curation study's section 3.4: end-effector position + object state.
 
     ``[obs["robot0_eef_pos"] (3), obs["object"] (14)]`` -> ``(T, 17)``, not normalised.
     """
@@ -88,7 +88,7 @@ class StateCoverage:
 
 
 def state_coverage(states: np.ndarray, n_samples: int = 1000, n_trials: int = 5, seed: int = 0) -> StateCoverage:
-    """Average pairwise state distance (eq. 2) and state variance (eq. 3), seed 001 section 3.4.
+    """Average pairwise state distance (eq. 2) and state variance (eq. 3), the curation study's section 3.4.
 
     Each trial draws ``n_samples`` states uniformly without replacement from the pooled
     ``(N, D)`` states (all of them when ``N < n_samples``) and computes
@@ -123,7 +123,7 @@ def state_coverage(states: np.ndarray, n_samples: int = 1000, n_trials: int = 5,
     )
 
 
-# -- seed 000, "Workspace Coverage" -------------------------------------------------------------
+# -- the quality-metrics article, "Workspace Coverage" -------------------------------------------------------------
 
 
 @dataclass(frozen=True)
@@ -166,7 +166,7 @@ def _intersection_volume(hull: ConvexHull, box: np.ndarray) -> float:
 
 
 def hull_coverage(points: np.ndarray, workspace: np.ndarray = SQUARE_WORKSPACE) -> HullCoverage:
-    """3-D convex hull of all end-effector positions vs the task workspace (seed 000).
+    """3-D convex hull of all end-effector positions vs the task workspace (the quality-metrics article).
 
     ``coverage = vol(hull ∩ box) / vol(box)``; intersecting first keeps motion outside the box
     from counting. Target above :data:`HULL_COVERAGE_TARGET` (60 %) for tasks with high
@@ -234,7 +234,7 @@ def start_position_coverage(
     bins: tuple[int, int] = (5, 10),
     tol: float = 1e-3,
 ) -> StartCoverage:
-    """Coverage heatmap of object start positions and a uniformity score (seed 000).
+    """Coverage heatmap of object start positions and a uniformity score (the quality-metrics article).
 
     ``xy`` is ``(N, 2)`` start positions; starts within ``tol`` (m) outside the range are
     clipped to its edge (the nut can shift slightly while it settles), farther ones are
@@ -278,7 +278,7 @@ def plot_start_heatmap(cov: StartCoverage, ax: Any = None) -> Any:
 
 @dataclass(frozen=True)
 class LengthDistribution:
-    """Trajectory-length distribution summary (seed 000, "Trajectory length distribution")."""
+    """Trajectory-length distribution summary (the quality-metrics article, "Trajectory length distribution")."""
 
     n: int
     mean: float

@@ -37,12 +37,12 @@ class DatasetMetrics:
     """Each field is ``None`` when no episode could give it (the reason is in ``errors``)."""
 
     n_episodes: int
-    state_coverage: StateCoverage | None  # seed 001 eq. 2-3
-    hull: HullCoverage | None  # seed 000 end-effector convex hull
-    starts: StartCoverage | None  # seed 000 object start-position coverage
-    lengths: LengthDistribution | None  # seed 000 trajectory-length distribution
-    action_entropy: ActionEntropy | None  # seed 000 action entropy
-    grasp_spread: GraspSpread | None  # seed 000 grasp-pose diversity
+    state_coverage: StateCoverage | None  # the curation study eq. 2-3
+    hull: HullCoverage | None  # the quality-metrics article end-effector convex hull
+    starts: StartCoverage | None  # the quality-metrics article object start-position coverage
+    lengths: LengthDistribution | None  # the quality-metrics article trajectory-length distribution
+    action_entropy: ActionEntropy | None  # the quality-metrics article action entropy
+    grasp_spread: GraspSpread | None  # the quality-metrics article grasp-pose diversity
     skipped: dict[str, dict[str, str]] = field(default_factory=dict)  # metric -> {demo: reason}
     errors: dict[str, str] = field(default_factory=dict)  # metric -> why it is None
 
@@ -78,7 +78,7 @@ def dataset_metrics(
     """All dataset-level metrics except DTW, reading each episode once.
 
     States for eq. 2-3 are pooled over every step of every usable episode, then sampled
-    (``n_samples`` per trial, ``n_trials`` trials, ``seed``) as in seed 001 section 3.4.
+    (``n_samples`` per trial, ``n_trials`` trials, ``seed``) as in the curation study's section 3.4.
     ``task`` (the file's :class:`~dq_datasets.tasks.TaskDescriptor`, e.g. ``view.task()``)
     gives the object layout, placement range and workspace box; without it, Square under
     robosuite 1.5 is assumed. ``workspace`` overrides the task's box.

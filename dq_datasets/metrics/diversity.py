@@ -1,4 +1,4 @@
-"""Action diversity (seed 000, "Action Diversity"): action entropy, DTW between trajectories with
+"""Action diversity (the quality-metrics article, "Action Diversity"): action entropy, DTW between trajectories with
 within- vs between-operator summaries, and grasp-pose diversity on SO(3).
 """
 
@@ -50,7 +50,7 @@ class ActionEntropy:
 
 
 def action_entropy(actions: np.ndarray, bins: int = 5, low: float = -1.0, high: float = 1.0) -> ActionEntropy:
-    """Entropy of the discretised action marginal (seed 000, "Action entropy").
+    """Entropy of the discretised action marginal (the quality-metrics article, "Action entropy").
 
     ``actions`` is ``(N, 7)``, typically every step of a dataset stacked. Dimensions 0-5 are
     cut into ``bins`` equal cells over ``[low, high]`` (values outside are clipped into the edge
@@ -111,7 +111,7 @@ def dtw_distance_matrix(
 def episode_dtw_matrix(
     episodes: Iterable[tuple[str, EpisodeRecord]], key: str = "robot0_joint_pos", **kwargs: object
 ) -> tuple[pd.DataFrame, dict[str, str]]:
-    """DTW matrix over ``obs[key]`` (default joint positions, seed 000 "Gold standard similarity").
+    """DTW matrix over ``obs[key]`` (default joint positions, the quality-metrics article "Gold standard similarity").
 
     Returns a DataFrame indexed and labelled by demo name and ``{demo: reason}`` for the
     episodes that could not be used (missing key, empty, NaN/Inf): their rows and columns are
@@ -143,7 +143,7 @@ class OperatorDTW:
 
 
 def operator_dtw_summary(distances: np.ndarray | pd.DataFrame, operators: Sequence[str]) -> OperatorDTW:
-    """Within- vs between-operator summaries of a DTW matrix (seed 000, "Per-operator diversity").
+    """Within- vs between-operator summaries of a DTW matrix (the quality-metrics article, "Per-operator diversity").
 
     Within: mean over pairs ``i != j`` of the same operator; between: over pairs of different
     operators. NaN entries (unusable episodes) are ignored. Low between-operator distance means
@@ -186,7 +186,7 @@ def operator_dtw_summary(distances: np.ndarray | pd.DataFrame, operators: Sequen
 def grasp_step(
     actions: np.ndarray, gripper_qpos: np.ndarray | None, task_stages: np.ndarray | None = None
 ) -> int:
-    """The step of grasp contact: the gripper has closed on the object (seed 000, "Grasp pose diversity").
+    """The step of grasp contact: the gripper has closed on the object (the quality-metrics article, "Grasp pose diversity").
 
     A contact is the first step after a close command starts (``action[6]`` switches to ``> 0``)
     at which the finger gap has stopped shrinking (the next step shrinks it by less than
@@ -255,7 +255,7 @@ class GraspSpread:
 
 
 def grasp_pose_spread(quats_xyzw: np.ndarray) -> GraspSpread:
-    """Grasp-pose diversity (seed 000): geodesic distances to the chordal L2 mean rotation.
+    """Grasp-pose diversity (the quality-metrics article): geodesic distances to the chordal L2 mean rotation.
 
     ``scipy.spatial.transform.Rotation.mean`` gives the chordal L2 mean ``M``; each grasp's
     distance is the angle of ``M^{-1} R_i``. A single canonical grasp has spread 0.

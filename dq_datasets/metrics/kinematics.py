@@ -1,4 +1,4 @@
-"""Kinematic quality metrics (seed 000, "Trajectory Smoothness" and "Gate 2 - Kinematic filters").
+"""Kinematic quality metrics (the quality-metrics article, "Trajectory Smoothness" and "Gate 2 - Kinematic filters").
 
 Derivatives are finite differences at the control rate (20 Hz for the robomimic tasks, so
 ``dt = 0.05 s``): one observation per control step.
@@ -30,10 +30,10 @@ __all__ = [
 # 2.6100 for joints 5-7).
 PANDA_JOINT_VEL_LIMITS = np.array([2.175, 2.175, 2.175, 2.175, 2.61, 2.61, 2.61])
 
-JERK_GOOD = 2.0  # m/s^3: good operator demos are below this (seed 000, "Jerk metric")
-JERK_REVIEW = 5.0  # m/s^3: flag for human review above this (seed 000, "Jerk metric")
-SPEED_CV_TARGET = 0.6  # production-quality demos are below this (seed 000, "Velocity variance")
-JOINT_SPEED_REJECT = 0.8  # reject above this fraction of the rated limit (seed 000, "Joint velocity limits")
+JERK_GOOD = 2.0  # m/s^3: good operator demos are below this (the quality-metrics article, "Jerk metric")
+JERK_REVIEW = 5.0  # m/s^3: flag for human review above this (the quality-metrics article, "Jerk metric")
+SPEED_CV_TARGET = 0.6  # production-quality demos are below this (the quality-metrics article, "Velocity variance")
+JOINT_SPEED_REJECT = 0.8  # reject above this fraction of the rated limit (the quality-metrics article, "Joint velocity limits")
 
 
 def _dt(control_freq: float) -> float:
@@ -44,7 +44,7 @@ def _dt(control_freq: float) -> float:
 
 
 def rms_jerk(eef_pos: np.ndarray | None, control_freq: float = 20.0) -> float:
-    """RMS jerk of the end-effector position in m/s^3 (seed 000, "Jerk metric").
+    """RMS jerk of the end-effector position in m/s^3 (the quality-metrics article, "Jerk metric").
 
     Jerk is the third derivative of position, here the third finite difference divided by
     ``dt**3`` (exact for cubic motion); the RMS is ``sqrt(mean_t ||j_t||^2)`` over the
@@ -64,7 +64,7 @@ def rms_jerk(eef_pos: np.ndarray | None, control_freq: float = 20.0) -> float:
 
 
 def speed_cv(eef_pos: np.ndarray | None, control_freq: float = 20.0) -> float:
-    """Coefficient of variation of the end-effector speed ``|p'|`` (seed 000, "Velocity variance").
+    """Coefficient of variation of the end-effector speed ``|p'|`` (the quality-metrics article, "Velocity variance").
 
     ``|p'_t| = ||p_{t+1} - p_t|| / dt``; CV = population std / mean over the ``T - 1`` speeds
     (needs ``T >= 3``; the rate cancels out). Target below :data:`SPEED_CV_TARGET` (0.6).
@@ -86,7 +86,7 @@ def speed_cv(eef_pos: np.ndarray | None, control_freq: float = 20.0) -> float:
 def max_joint_speed_fraction(
     joint_vel: np.ndarray | None, limits: np.ndarray = PANDA_JOINT_VEL_LIMITS
 ) -> float:
-    """Largest ``|qdot_j(t)| / qdot_max_j`` over the episode (seed 000, "Joint velocity limits").
+    """Largest ``|qdot_j(t)| / qdot_max_j`` over the episode (the quality-metrics article, "Joint velocity limits").
 
     ``limits`` defaults to :data:`PANDA_JOINT_VEL_LIMITS`. Reject an episode above
     :data:`JOINT_SPEED_REJECT` (0.8).
@@ -104,7 +104,7 @@ def max_joint_speed_fraction(
 def duration(num_steps: int, control_freq: float = 20.0) -> float:
     """Episode duration in seconds: ``T / control_freq`` (each action is held for ``dt``).
 
-    Seed 000, "Gate 2" ("duration bounds"). A zero-length episode has no duration.
+    The quality-metrics article, "Gate 2" ("duration bounds"). A zero-length episode has no duration.
 
     >>> duration(250)
     12.5

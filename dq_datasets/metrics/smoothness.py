@@ -1,4 +1,4 @@
-"""Trajectory length and action smoothness (seed 001, section 3.1 and Appendix B, eq. 4-8).
+"""Trajectory length and action smoothness (the curation study, section 3.1 and Appendix B, eq. 4-8).
 
 The robomimic action is 7-D: end-effector position deltas (0-2), orientation deltas as
 axis-angle rotation vectors (3-5) and a binary gripper command (6, -1 open, +1 close). All
@@ -29,7 +29,7 @@ _POS, _ROT, _GRIP = slice(0, 3), slice(3, 6), 6
 
 
 def trajectory_length(actions: np.ndarray) -> int:
-    """Total trajectory length in timesteps (seed 001, section 3.1, "length-based filtering").
+    """Total trajectory length in timesteps (the curation study, section 3.1, "length-based filtering").
 
     A zero-length episode raises :class:`MetricInputError` (reported as NaN, so "shortest"
     filters never pick empty episodes).
@@ -51,7 +51,7 @@ def _mean_step_norm(x: np.ndarray) -> float:
 
 
 def action_smoothness(actions: np.ndarray) -> float:
-    """Naive smoothness, seed 001 Appendix B eq. 4: mean ``||a_{t+1} - a_t||_2`` over all 7 dims.
+    """Naive smoothness, the curation study's Appendix B eq. 4: mean ``||a_{t+1} - a_t||_2`` over all 7 dims.
 
     ``smoothness(a) = 1/(T-1) * sum_{t=1}^{T-1} ||a_{t+1} - a_t||_2``; needs ``T >= 2``.
 
@@ -62,7 +62,7 @@ def action_smoothness(actions: np.ndarray) -> float:
 
 
 def position_smoothness(actions: np.ndarray) -> float:
-    """Position smoothness, seed 001 Appendix B eq. 5: eq. 4 on the position deltas ``a[:, 0:3]``.
+    """Position smoothness, the curation study's Appendix B eq. 5: eq. 4 on the position deltas ``a[:, 0:3]``.
 
     >>> position_smoothness(np.array([[0.0] * 7, [0.3, 0.4, 0, 0.9, 0, 0, 1]]))
     0.5
@@ -71,7 +71,7 @@ def position_smoothness(actions: np.ndarray) -> float:
 
 
 def orientation_smoothness(actions: np.ndarray, rot_scale: float = 1.0) -> float:
-    """Orientation smoothness, seed 001 Appendix B eq. 6, in radians.
+    """Orientation smoothness, the curation study's Appendix B eq. 6, in radians.
 
     Each ``a[t, 3:6] * rot_scale`` is an axis-angle vector, turned into a rotation matrix
     ``R_t``; the distance between consecutive rotations is the geodesic distance
@@ -97,7 +97,7 @@ def orientation_smoothness(actions: np.ndarray, rot_scale: float = 1.0) -> float
 
 
 def gripper_transitions(actions: np.ndarray) -> int:
-    """Gripper state transitions, seed 001 Appendix B eq. 7: ``sum_t 1[g_{t+1} != g_t]``.
+    """Gripper state transitions, the curation study's Appendix B eq. 7: ``sum_t 1[g_{t+1} != g_t]``.
 
     The command is binary in the seed; only its sign counts in robosuite (``> 0`` closes), so
     ``g_t = +1`` where ``a[t, 6] > 0`` and ``-1`` otherwise. A one-step episode has 0.
@@ -110,7 +110,7 @@ def gripper_transitions(actions: np.ndarray) -> int:
 
 
 def ranked_combination(pos: np.ndarray, ori: np.ndarray, grip: np.ndarray) -> np.ndarray:
-    """Ranked combination, seed 001 Appendix B eq. 8: ``s_ranked = r_pos + r_ori + r_grip``.
+    """Ranked combination, the curation study's Appendix B eq. 8: ``s_ranked = r_pos + r_ori + r_grip``.
 
     Each component is ranked independently across the episodes (rank 1 = smoothest; ties get
     the average rank, as ``scipy.stats.rankdata``'s default). An episode with a NaN component

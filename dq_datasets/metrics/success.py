@@ -1,4 +1,4 @@
-"""Task success and the 0-4 partial-credit rubric (seed 000, "Task Success Rate").
+"""Task success and the 0-4 partial-credit rubric (the quality-metrics article, "Task Success Rate").
 
 Rubric: 0 complete failure, 1 task started, 2 key intermediate achieved, 3 near-complete,
 4 full success; the per-step stages come from :mod:`dq_envs.stages` (recorded as
@@ -15,11 +15,11 @@ from dq_datasets.metrics._checks import MetricInputError, finite_array
 
 __all__ = ["episode_success", "rubric_score", "RUBRIC_KEEP"]
 
-RUBRIC_KEEP = 3  # include only demos scoring 3-4 in the training set (seed 000)
+RUBRIC_KEEP = 3  # include only demos scoring 3-4 in the training set (the quality-metrics article)
 
 
 def episode_success(successes: np.ndarray | None, metadata: Mapping[str, Any] | None = None) -> float:
-    """1.0 if any step reported success, else 0.0 (seed 000, "Binary success").
+    """1.0 if any step reported success, else 0.0 (the quality-metrics article, "Binary success").
 
     Without a ``successes`` array, ``metadata["success"]`` is used; with neither the answer is
     unknown (:class:`MetricInputError`), not a failure.
@@ -42,7 +42,7 @@ def episode_success(successes: np.ndarray | None, metadata: Mapping[str, Any] | 
 
 
 def rubric_score(task_stages: np.ndarray | None) -> float:
-    """The episode's 0-4 rubric score: ``max_t task_stages[t]`` (seed 000, "Partial credit rubrics").
+    """The episode's 0-4 rubric score: ``max_t task_stages[t]`` (the quality-metrics article, "Partial credit rubrics").
 
     >>> rubric_score(np.array([0, 1, 2, 2, 1]))
     2.0

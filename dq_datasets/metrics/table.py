@@ -36,25 +36,25 @@ class Column:
 
 
 COLUMNS: dict[str, Column] = {
-    "length": Column("steps", "trajectory length T", "seed 001 sec. 3.1"),
-    "duration_s": Column("s", "T / control_freq", "seed 000 Gate 2"),
-    "success": Column("0/1", "any step succeeded", "seed 000 Task Success Rate"),
-    "rubric": Column("0-4", "max of per-step task_stages", "seed 000 partial-credit rubric"),
-    "smooth_action": Column("action units", "mean ||a_{t+1} - a_t|| over 7 dims", "seed 001 eq. 4"),
-    "smooth_pos": Column("action units", "eq. 4 on a[:, 0:3]", "seed 001 eq. 5"),
-    "smooth_ori_rad": Column("rad", "mean geodesic distance of consecutive a[:, 3:6] rotations", "seed 001 eq. 6"),
-    "gripper_transitions": Column("count", "sign changes of a[:, 6]", "seed 001 eq. 7"),
-    "smooth_ranked": Column("rank sum", "r_pos + r_ori + r_grip across the table", "seed 001 eq. 8"),
-    "rms_jerk": Column("m/s^3", "RMS third derivative of robot0_eef_pos", "seed 000 Jerk metric"),
-    "eef_speed_cv": Column("-", "std / mean of end-effector speed", "seed 000 Velocity variance"),
-    "joint_speed_frac_max": Column("-", "max |qdot| / Panda rated limit", "seed 000 Joint velocity limits"),
-    "nut_x0": Column("m", "object start x, obs['object'][0, object_pos.start]", "seed 000 Object position coverage"),
-    "nut_y0": Column("m", "object start y, obs['object'][0, object_pos.start + 1]", "seed 000 Object position coverage"),
-    "grasp_step": Column("step", "first grasp contact", "seed 000 Grasp pose diversity"),
-    "grasp_qx": Column("-", "robot0_eef_quat at grasp (xyzw)", "seed 000 Grasp pose diversity"),
-    "grasp_qy": Column("-", "", "seed 000 Grasp pose diversity"),
-    "grasp_qz": Column("-", "", "seed 000 Grasp pose diversity"),
-    "grasp_qw": Column("-", "", "seed 000 Grasp pose diversity"),
+    "length": Column("steps", "trajectory length T", "the curation study sec. 3.1"),
+    "duration_s": Column("s", "T / control_freq", "the quality-metrics article Gate 2"),
+    "success": Column("0/1", "any step succeeded", "the quality-metrics article Task Success Rate"),
+    "rubric": Column("0-4", "max of per-step task_stages", "the quality-metrics article partial-credit rubric"),
+    "smooth_action": Column("action units", "mean ||a_{t+1} - a_t|| over 7 dims", "the curation study eq. 4"),
+    "smooth_pos": Column("action units", "eq. 4 on a[:, 0:3]", "the curation study eq. 5"),
+    "smooth_ori_rad": Column("rad", "mean geodesic distance of consecutive a[:, 3:6] rotations", "the curation study eq. 6"),
+    "gripper_transitions": Column("count", "sign changes of a[:, 6]", "the curation study eq. 7"),
+    "smooth_ranked": Column("rank sum", "r_pos + r_ori + r_grip across the table", "the curation study eq. 8"),
+    "rms_jerk": Column("m/s^3", "RMS third derivative of robot0_eef_pos", "the quality-metrics article Jerk metric"),
+    "eef_speed_cv": Column("-", "std / mean of end-effector speed", "the quality-metrics article Velocity variance"),
+    "joint_speed_frac_max": Column("-", "max |qdot| / Panda rated limit", "the quality-metrics article Joint velocity limits"),
+    "nut_x0": Column("m", "object start x, obs['object'][0, object_pos.start]", "the quality-metrics article Object position coverage"),
+    "nut_y0": Column("m", "object start y, obs['object'][0, object_pos.start + 1]", "the quality-metrics article Object position coverage"),
+    "grasp_step": Column("step", "first grasp contact", "the quality-metrics article Grasp pose diversity"),
+    "grasp_qx": Column("-", "robot0_eef_quat at grasp (xyzw)", "the quality-metrics article Grasp pose diversity"),
+    "grasp_qy": Column("-", "", "the quality-metrics article Grasp pose diversity"),
+    "grasp_qz": Column("-", "", "the quality-metrics article Grasp pose diversity"),
+    "grasp_qw": Column("-", "", "the quality-metrics article Grasp pose diversity"),
 }
 _GRASP = ("grasp_step", "grasp_qx", "grasp_qy", "grasp_qz", "grasp_qw")
 _PER_EPISODE = [c for c in COLUMNS if c != "smooth_ranked"]
@@ -154,7 +154,7 @@ def metrics_table(
     ``metadata_keys`` copied from each episode's metadata (e.g. ``("operator", "tier")``) and a
     ``reasons`` column (``"metric: reason; ..."``, empty when all were computed).
 
-    ``smooth_ranked`` (seed 001 eq. 8) ranks the episodes of this table against each other
+    ``smooth_ranked`` (the curation study eq. 8) ranks the episodes of this table against each other
     (:func:`add_smooth_ranked` recomputes it for another set of rows). ``task`` (a
     :class:`~dq_datasets.tasks.TaskDescriptor`) gives the control frequency and the object
     layout; without it ``control_freq`` and ``object_pos_index`` (robosuite 1.5's Square layout
@@ -193,7 +193,7 @@ _RANK_REASON = "smooth_ranked: a component (smooth_pos, smooth_ori_rad, gripper_
 
 
 def add_smooth_ranked(table: pd.DataFrame) -> pd.DataFrame:
-    """``smooth_ranked`` (seed 001 eq. 8) of ``table``'s rows ranked against each other.
+    """``smooth_ranked`` (the curation study eq. 8) of ``table``'s rows ranked against each other.
 
     A cross-episode rank is a function of the set it ranks: a view recomputes it over its own
     episodes (so a sub-view ranks within itself). Returns a new table; ``reasons`` is updated.
@@ -230,7 +230,7 @@ def split_reasons(text: str) -> dict[str, str]:
 
 
 def quality_flags(table: pd.DataFrame) -> pd.DataFrame:
-    """The seed-000 marks on a :func:`metrics_table` as nullable booleans (``<NA>`` where the
+    """The quality-metrics article's marks on a :func:`metrics_table` as nullable booleans (``<NA>`` where the
     metric is NaN): ``jerk_good`` (< 2 m/s^3), ``jerk_review`` (> 5 m/s^3), ``speed_cv_ok``
     (< 0.6), ``joint_speed_reject`` (> 80 % of the rated limit), ``rubric_keep`` (>= 3).
     """

@@ -171,7 +171,7 @@ EXPERT: Final[OperatorProfile] = OperatorProfile()
 
 # Skill: per-operator ranges that depend on the tier, one row per OperatorProfile field (plus
 # helpers): (low, high) for (proficient, better, okay, worse), drawn uniformly per operator;
-# integer fields inclusive. The model of human teleoperation behind them (seed 001, table 9
+# integer fields inclusive. The model of human teleoperation behind them (the curation study, table 9
 # reading): better operators are fast and decisive (high caps and gains, little smoothing, few
 # pauses) and, by the speed-accuracy trade-off, commit to a grasp with a looser tolerance, so
 # they now and then regrasp, quickly; okay operators are slower and careful; worse operators are
@@ -181,11 +181,11 @@ EXPERT: Final[OperatorProfile] = OperatorProfile()
 # steady part of their action changes; a better operator's action changes come from moving fast.
 # ``noise_gain`` is practice: it scales the hand's motor-noise habit (``_NOISE_BANDS``), so a worse
 # operator's shaky hand is shakier than a better one's at the same speed.
-# What each group does to seed 001's filters (measured with benchmarks/bench_realism.py, model 2
+# What each group does to the curation study's filters (measured with benchmarks/bench_realism.py, model 2
 # -> 3): speed caps, gains, hesitations and tempo set the length rows; the hand bands with speed
 # and noise_gain set the smoothness rows (steady better and worse hands smoothest, okay jiggle in
 # the middle, fast shaky better hands roughest); fidget / premature-close / early-lift set the
-# gripper rows; give_up and max_grasps set attempt success (and so seed 000's agreement check).
+# gripper rows; give_up and max_grasps set attempt success (and so the quality-metrics article's agreement check).
 # How each model since 3 changed these ranges, and what was measured: HISTORY.md (this folder).
 _P, _B, _O, _W = 0, 1, 2, 3
 _RANGES: Final[dict[str, tuple[tuple[float, float], ...]]] = {
@@ -233,7 +233,7 @@ _STYLE: Final[dict[str, tuple[float, float]]] = {
 # The hand's steadiness habit: speed-proportional motor noise (``noise_prop``) comes in two
 # bands, a steady hand and a shaky one, whatever the skill; with it, how much an operator's
 # actions change from step to step follows speed (a fast shaky hand changes most), so action
-# smoothness says little about skill, as on robomimic's MH (seed 001 table 9).
+# smoothness says little about skill, as on robomimic's MH (the curation study's table 9).
 _NOISE_BANDS: Final[tuple[tuple[float, float], tuple[float, float]]] = ((0.05, 0.075), (0.24, 0.28))
 _PROFICIENT_STYLE: Final[dict[str, float]] = {
     "noise_prop": 0.06, "noise_corr": 0.0, "approach_height": 0.065, "carry_height": 1.01,

@@ -48,13 +48,13 @@ def test_action_smoothness_is_not_a_skill_signal(small_mh):
     # Real MH: the least smooth demos are mostly better ones (fast, large changing deltas); the
     # slow, cautious worse operators move smoothly. So better is rougher than worse here.
     _, t, _ = small_mh
-    change = t.groupby("tier")["smooth_action"].mean()  # seed 001 eq. 4
+    change = t.groupby("tier")["smooth_action"].mean()  # the curation study eq. 4
     assert change["better"] > change["worse"], change.to_dict()
 
 
 def test_gripper_changes_mark_the_worse_tier(small_mh):
     _, t, _ = small_mh
-    grip = t.groupby("tier")["gripper_transitions"].mean()  # seed 001 eq. 7
+    grip = t.groupby("tier")["gripper_transitions"].mean()  # the curation study eq. 7
     assert grip["worse"] > grip["okay"] and grip["worse"] > grip["better"], grip.to_dict()
     minimal = t["gripper_transitions"] == t["gripper_transitions"].min()
     assert (t.loc[minimal, "tier"] == "worse").mean() < 0.2, t.loc[minimal, "tier"].tolist()

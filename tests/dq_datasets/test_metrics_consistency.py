@@ -1,4 +1,4 @@
-"""Seed 000 human-consistency metrics: inter-operator agreement and gold-standard similarity."""
+"""The quality-metrics article human-consistency metrics: inter-operator agreement and gold-standard similarity."""
 
 from __future__ import annotations
 

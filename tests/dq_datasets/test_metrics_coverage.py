@@ -1,4 +1,4 @@
-"""Seed 001 eq. 2-3 and the seed 000 workspace-coverage metrics, on point sets with known answers."""
+"""The curation study eq. 2-3 and the quality-metrics article workspace-coverage metrics, on point sets with known answers."""
 
 from __future__ import annotations
 

@@ -1,4 +1,4 @@
-"""Seed 000 action-diversity metrics: action entropy, DTW + operator summaries, grasp-pose spread."""
+"""The quality-metrics article action-diversity metrics: action entropy, DTW + operator summaries, grasp-pose spread."""
 
 from __future__ import annotations
 

@@ -1,4 +1,4 @@
-"""Seed 000 kinematic metrics and the rubric/success, on hand-made trajectories with known answers."""
+"""The quality-metrics article kinematic metrics and the rubric/success, on hand-made trajectories with known answers."""
 
 from __future__ import annotations
 

@@ -1,4 +1,4 @@
-"""Seed 001 Appendix B eq. 4-8 and trajectory length, on hand-made action sequences."""
+"""The curation study's Appendix B eq. 4-8 and trajectory length, on hand-made action sequences."""
 
 from __future__ import annotations
 

@@ -1,4 +1,4 @@
-"""Seed 001's architecture-aware advice on real recorded episodes."""
+"""The curation study's architecture-aware advice on real recorded episodes."""
 
 from __future__ import annotations
 
@@ -41,4 +41,4 @@ def test_diffusion_warns_on_coverage_cuts_and_bc_reports_consistency(scanned):
     bc = advise(load_preset("bc"), cov, scanned.table, None, names[:4])
     subjects = {a.subject for a in bc}
     assert {"action smoothness", "operators", "DTW consistency"} <= subjects
-    assert all(a.finding.startswith(("seed 001", "seed 000")) for a in diff + bc)
+    assert all(a.finding.startswith(("the curation study", "the quality-metrics article")) for a in diff + bc)

@@ -51,7 +51,7 @@ def test_clean_recorded_set_passes_gate_1_and_failures_fail_gate_4(clean_result)
     # each finding names gate, rule, measured value, threshold and preset
     for v in clean_result.verdicts:
         for f in v.findings:
-            assert f.gate in GATES and f.rule and f.preset.startswith("seed 000 table (bc) + overrides")
+            assert f.gate in GATES and f.rule and f.preset.startswith("the quality-metrics article's table (bc) + overrides")
             assert f.threshold is not None
 
 

@@ -1,4 +1,4 @@
-"""Presets: the seed 000 table, TOML overrides (refused before any work when wrong), calibration."""
+"""Presets: the quality-metrics article's table, TOML overrides (refused before any work when wrong), calibration."""
 
 from __future__ import annotations
 
@@ -10,7 +10,7 @@ import pytest
 from dq_errors import InvalidArgument, NotFound
 from dq_quality import ALGORITHMS, calibrate, load_preset, load_thresholds, scan
 
-# seed 000, "Quality Thresholds by Algorithm": (min success rate, max RMS jerk, min demos, sensitivity)
+# the quality-metrics article, "Quality Thresholds by Algorithm": (min success rate, max RMS jerk, min demos, sensitivity)
 SEED_TABLE = {"bc": (0.85, 3.0, 500, "high"), "act": (0.80, 4.0, 200, "medium"), "diffusion": (0.70, 5.0, 300, "low"),
               "ibc": (0.80, 4.0, 1000, "medium"), "gail": (0.75, 5.0, 500, "low")}
 

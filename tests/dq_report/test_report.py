@@ -50,7 +50,7 @@ def test_report_json_has_every_part(built, recorded_set):
     assert dm["state_coverage"]["pairwise_distance"] > 0 and dm["lengths"]["cv"] > 0 and dm["starts"] is not None
     assert rep["dtw"]["within_mean"] > 0 and rep["operators"][0]["dtw_within"] is not None
     assert rep["subset_coverage"][0]["name"] == "all"
-    assert any("seed 001" in a["finding"] for a in rep["advice"])
+    assert any("the curation study" in a["finding"] for a in rep["advice"])
     assert {"gate_funnel", "length_histogram", "start_heatmap", "workspace", "dtw_matrix", "grasp_orientations",
             "subset_coverage"} <= set(rep["figures"])
     assert str(out / "report.html") in proc.stdout

@@ -56,7 +56,7 @@ def test_variance_decomposition_reproduces_table_3_arithmetic(data):
     ])
     v = analysis.variance_decomposition(cells, cfg)
     assert v["runs"].tolist() == [[0.20, 0.28, 0.28], [0.20, 0.28, 0.32], [0.20, 0.20, 0.20]]
-    # seed 001 table 3: 0.253 +- 0.038, 0.267 +- 0.049, 0.200 +- 0.000
+    # the curation study's table 3: 0.253 +- 0.038, 0.267 +- 0.049, 0.200 +- 0.000
     assert np.round(v["mean"], 3).tolist() == [0.253, 0.267, 0.2]
     assert np.round(v["std"], 3).tolist() == [0.038, 0.050, 0.0]  # 0.0499: the seed rounds to 0.049
     assert np.round(v["spread"], 3).tolist() == [0.08, 0.12, 0.0]
