@@ -118,7 +118,7 @@ def false_rejections(ph: Path, work: Path) -> None:
     from dq_quality.presets import load_sim_preset
 
     print(f"\n== false rejections on clean {ph.name} ==")
-    for name, t in (("bc seed marks (uncalibrated)", load_preset("bc")), ("bc sim-scale", load_sim_preset("bc")),
+    for name, t in (("bc article marks (uncalibrated)", load_preset("bc")), ("bc sim-scale", load_sim_preset("bc")),
                     ("diffusion sim-scale", load_sim_preset("diffusion"))):
         copy = work / "ph.hdf5"
         shutil.copy(ph, copy)

@@ -114,7 +114,7 @@ def run(file: Path = typer.Argument(..., help="robomimic HDF5 file (filter keys 
 @quality_app.command("calibrate")
 def calibrate_cmd(reference: Path = typer.Argument(..., help="reference set of good demos (e.g. the PH-like set)"),
                   preset: str = typer.Option("bc", help=PRESET_HELP),
-                  quantile: float = typer.Option(0.99, help="reference quantile a seed mark maps onto"),
+                  quantile: float = typer.Option(0.99, help="reference quantile a quality-metrics article mark maps onto"),
                   out: Path = typer.Option(..., help="thresholds TOML to write")) -> None:
     """Derive sim-scale thresholds from a reference set and write them as a thresholds TOML."""
     from dq_quality.presets import to_toml

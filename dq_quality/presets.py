@@ -6,15 +6,15 @@ module, one per algorithm, with the seed table's values. Any key can be overridd
 of the same shape (``extends = "bc"`` plus the keys to change); an unknown key or a value of the
 wrong type is refused (:class:`~dq_errors.InvalidArgument`) before any work starts.
 
-The seed's marks are for real robots. On this simulator RMS jerk of good demonstrations is an
-order of magnitude above the seed's 2 m/s^3, so :func:`calibrate` maps each seed mark that
+The article's marks are for real robots. On this simulator RMS jerk of good demonstrations is an
+order of magnitude above the article's 2 m/s^3, so :func:`calibrate` maps each article mark that
 describes *good* demos onto a high quantile of a reference set of good demos (e.g. the PH-like
-set) and scales the preset's limits by the same ratio; it never tightens a seed mark the
+set) and scales the preset's limits by the same ratio; it never tightens an article mark the
 reference already meets.
 
 >>> bc = load_preset("bc")
 >>> bc.min_success_rate, bc.max_rms_jerk, bc.source
-(0.85, 3.0, 'the quality-metrics article's table (bc)')
+(0.85, 3.0, "the quality-metrics article's table (bc)")
 """
 
 from __future__ import annotations

@@ -6,7 +6,7 @@ files that are missing or unreadable, filter keys that are not in the file, metr
 names, and conditions that end up with fewer demos than their ``n`` asks for. All problems are
 collected and raised once as :class:`~dq_study.config.StudyConfigError`, with lines.
 
-The seed's proposed control (duplicating or resampling existing demos up to the augmented
+The curation study's proposed control (duplicating or resampling existing demos up to the augmented
 size) is a view whose index repeats episode references: views allow repeated refs, and the
 window index every trainer reads (:class:`dq_datasets.sequences.WindowIndex`) reads once per
 reference, so a demo listed twice is trained on twice. Nothing is materialised. (Such a view

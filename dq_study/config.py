@@ -12,7 +12,7 @@ A condition is a base (``dataset``, ``from`` another condition, or a ``union`` o
 optionally narrowed by a robomimic filter key (``mask``), then at most one selection:
 ``filter`` (a :data:`dq_datasets.filters.FILTERS` name, ``random`` or ``threshold``),
 ``sampler`` (a :mod:`dq_datasets.samplers` function), ``tier`` or ``operator`` (cuts), or
-``resample`` (the seed's proposed control: repeat existing demos up to ``n``). ``n`` is the
+``resample`` (the curation study's proposed control: repeat existing demos up to ``n``). ``n`` is the
 number of demos asked for; a condition that ends up with fewer is refused. ``run = false``
 makes a condition a building block of others (its statistics are reported, nothing trains on it).
 

@@ -66,6 +66,6 @@ def test_calibrate_on_a_real_reference_set(recorded_set):
         assert t.max_rms_jerk == pytest.approx(SEED_TABLE[name][1] * q / 2.0)  # seed: good demos < 2 m/s^3
         assert "calibrated on recorded" in t.source
         assert t.max_joint_speed_frac == 0.8  # rated limit: physical, never calibrated
-    # a reference that already meets a seed mark keeps it
+    # a reference that already meets an article mark keeps it
     smooth = good.assign(eef_speed_cv=0.3)
     assert calibrate(load_preset("bc"), smooth).max_speed_cv == 0.6
