@@ -15,12 +15,15 @@ Guarantees (tested in ``tests/dq_envs``):
   in any process: the placement generator (robosuite's ``env.rng``) is reseeded in place from the
   Gymnasium generator on every reset;
 * the executed dynamics are robosuite's own: the same actions on a raw robosuite env built from
-  :meth:`RobosuiteEnv.env_metadata` give the same states.
+  :meth:`RobosuiteEnv.env_metadata` give the same states, bit for bit, whether the env steps
+  through robosuite or through the fast path (:mod:`dq_envs.fast`, on by default wherever the
+  configuration is the one it supports).
 """
 
 from __future__ import annotations
 
 import copy
+import warnings
 from typing import Any, Sequence, cast
 
 import gymnasium as gym
@@ -35,6 +38,8 @@ __all__ = ["RobosuiteEnv", "robosuite_kwargs"]
 
 # Observation bounds are not known a priori (poses, velocities); robomimic leaves them open too.
 _UNBOUNDED = np.inf
+# Fallback reasons already reported in this process (each is said once).
+_REPORTED: set[str] = set()
 
 
 def robosuite_kwargs(task: TaskConfig) -> dict[str, Any]:
@@ -86,6 +91,12 @@ class RobosuiteEnv(gym.Env[dict[str, np.ndarray], np.ndarray]):
         env_kwargs: ``robosuite.make`` kwargs to use instead of the task's defaults, e.g. the
             ``env_kwargs`` of a dataset's ``env_args`` (see :meth:`from_env_args`). Rendering and
             camera observations are switched off whatever they say.
+        fast: the stepping path. ``None`` (default): the fast path of :mod:`dq_envs.fast` when the
+            robot/controller configuration is the one it supports, else robosuite's own ``step``
+            (said once per reason, as a ``RuntimeWarning``). ``True``: the fast path or an
+            :class:`~dq_errors.InvalidArgument` saying why not. ``False``: robosuite's ``step``.
+            Both give the same states, observations, rewards and infos; :attr:`fast` tells which
+            one runs.
 
     ``info`` on reset and on every step holds ``is_success`` (robosuite ``_check_success``),
     ``task_stage`` (the 0-4 rubric of :mod:`dq_envs.stages`) and ``state`` (the flattened MuJoCo
@@ -109,6 +120,7 @@ class RobosuiteEnv(gym.Env[dict[str, np.ndarray], np.ndarray]):
         terminate_on_success: bool = False,
         render_mode: str | None = None,
         env_kwargs: dict[str, Any] | None = None,
+        fast: bool | None = None,
     ) -> None:
         if task not in TASKS:
             raise InvalidArgument(f"unknown task {task!r}; choose one of {sorted(TASKS)}")
@@ -139,6 +151,10 @@ class RobosuiteEnv(gym.Env[dict[str, np.ndarray], np.ndarray]):
         self._kwargs.update(has_renderer=False, has_offscreen_renderer=False, use_camera_obs=False)
         self.robosuite_env = robosuite.make(**copy.deepcopy(self._kwargs))
         self.robosuite_env.reset()
+        self._stepper: Any = None
+        self._fast_obs: Any = None
+        if fast is None or fast:
+            self._start_fast(required=bool(fast))
 
         first = self._observe()
         # gymnasium declares spaces.Dict a Space[dict[str, Space]] though its elements are dicts of
@@ -164,7 +180,29 @@ class RobosuiteEnv(gym.Env[dict[str, np.ndarray], np.ndarray]):
         env_kwargs.setdefault("env_name", name)
         return cls(task=tasks[0], env_kwargs=env_kwargs, **kwargs)
 
+    def _start_fast(self, required: bool) -> None:
+        from dq_envs.fast import observations, stepper
+
+        rs = self.robosuite_env
+        reason = stepper.unsupported_reason(rs) or observations.unsupported_reason(rs)
+        if reason is None:
+            self._stepper = stepper.FastStepper(rs)
+            keys = ["object-state" if k == "object" else k for k in self.obs_keys]
+            self._fast_obs = observations.FastObservations(rs, keys)
+            return
+        if required:
+            raise InvalidArgument(f"fast=True, but the fast stepping path does not support this env: {reason}")
+        if reason not in _REPORTED:
+            _REPORTED.add(reason)
+            warnings.warn(f"DQ/{self.task.name}-v0 steps through robosuite (no fast path): {reason}",
+                          RuntimeWarning, stacklevel=4)
+
     # ------------------------------------------------------------------ properties
+    @property
+    def fast(self) -> bool:
+        """Whether steps run through the fast path (:mod:`dq_envs.fast`) rather than robosuite's ``step``."""
+        return self._stepper is not None
+
     @property
     def sim(self) -> Any:
         """robosuite's ``MjSim`` (``.model``, ``.data``)."""
@@ -193,7 +231,13 @@ class RobosuiteEnv(gym.Env[dict[str, np.ndarray], np.ndarray]):
             raise InvalidArgument(f"action shape {action.shape} != {self.action_space.shape}")
         if not np.all(np.isfinite(action)):
             raise InvalidArgument(f"action has NaN/Inf: {action}")
-        _, reward, _, _ = self.robosuite_env.step(np.clip(action, -1.0, 1.0))
+        action = np.clip(action, -1.0, 1.0)
+        rs = self.robosuite_env
+        if self._stepper is not None:
+            self._stepper.step(action)
+            reward = rs.reward(action)  # robosuite's _post_action (ignore_done: never done)
+        else:
+            _, reward, _, _ = rs.step(action)
         obs = self._observe()
         info = self._info()
         terminated = self.terminate_on_success and info["is_success"]
@@ -262,10 +306,13 @@ class RobosuiteEnv(gym.Env[dict[str, np.ndarray], np.ndarray]):
     def _observe(self) -> dict[str, np.ndarray]:
         rs = self.robosuite_env
         self.sim.forward()
-        # Twice: see the module docstring (object-state reads a cached eef pose).
-        rs._update_observables(force=True)
-        rs._update_observables(force=True)
-        raw = rs._get_observations()
+        if self._fast_obs is not None:
+            raw = self._fast_obs.observe()
+        else:
+            # Twice: see the module docstring (object-state reads a cached eef pose).
+            rs._update_observables(force=True)
+            rs._update_observables(force=True)
+            raw = rs._get_observations()
         return {
             k: np.array(raw["object-state" if k == "object" else k], dtype=np.float64)
             for k in self.obs_keys
@@ -273,8 +320,9 @@ class RobosuiteEnv(gym.Env[dict[str, np.ndarray], np.ndarray]):
 
     def _info(self) -> dict[str, Any]:
         rs = self.robosuite_env
+        success = bool(rs._check_success())
         return {
-            "is_success": bool(rs._check_success()),
-            "task_stage": int(task_stage(rs)),
+            "is_success": success,
+            "task_stage": int(task_stage(rs, success=success)),
             "state": self.get_state(),
         }

@@ -1,0 +1,78 @@
+"""The fast stepping path against robosuite's own step, on the real simulator, bit for bit."""
+
+from __future__ import annotations
+
+import warnings
+
+import gymnasium as gym
+import numpy as np
+import pytest
+
+import dq_envs
+from dq_envs.fast.equality import compare, random_actions
+from dq_envs.operators.profiles import sample_operator
+from dq_envs.operators.square_expert import SquareExpert
+from dq_envs.robosuite_env import RobosuiteEnv
+from dq_errors import InvalidArgument
+
+
+@pytest.mark.parametrize("task", sorted(dq_envs.TASKS))
+def test_random_actions_match_robosuite_bit_for_bit(task):
+    result = compare(task, seeds=(0, 1), steps=120, source=random_actions)
+    assert result.equal, result.first_difference
+    assert result.steps == 240 and set(result.worst) >= {"state", "reward", "is_success", "task_stage"}
+    assert all(v == 0.0 for v in result.worst.values())
+
+
+def test_scripted_operator_episode_matches_robosuite():
+    # A whole attempt of an okay-tier operator: grasp, carry, place; the expert drives the
+    # robosuite-path env and both envs get its actions.
+    def operator(seed):
+        state = {}
+
+        def act(env, obs, t):
+            if t == 0:
+                state["expert"] = SquareExpert(env.robosuite_env, sample_operator("okay", seed), np.random.default_rng(seed))
+                state["expert"].reset()
+            return state["expert"].act()
+
+        return act
+
+    result = compare("Square", seeds=(3,), steps=260, source=operator)
+    assert result.equal, result.first_difference
+    assert result.worst["task_stage"] == 0.0
+
+
+def _fast(env) -> bool:
+    raw = env.unwrapped
+    assert isinstance(raw, RobosuiteEnv)
+    return raw.fast
+
+
+def test_default_is_fast_and_fast_false_forces_robosuite():
+    env = gym.make("DQ/Lift-v0")
+    assert _fast(env)
+    env.close()
+    env = gym.make("DQ/Lift-v0", fast=False)
+    assert not _fast(env)
+    env.close()
+
+
+def test_unsupported_controller_falls_back_once_and_fast_true_refuses():
+    from dq_envs.robosuite_env import robosuite_kwargs
+
+    kwargs = robosuite_kwargs(dq_envs.TASKS["Lift"])
+    kwargs["controller_configs"]["body_parts"]["right"]["interpolation"] = "linear"
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        env = gym.make("DQ/Lift-v0", env_kwargs=kwargs)
+        again = gym.make("DQ/Lift-v0", env_kwargs=kwargs)
+    said = [w for w in caught if issubclass(w.category, RuntimeWarning) and "no fast path" in str(w.message)]
+    assert len(said) == 1 and "interpolation" in str(said[0].message)
+    assert not _fast(env) and not _fast(again)
+    obs, info = env.reset(seed=0)
+    env.step(np.zeros(7))
+    env.close()
+    again.close()
+    with pytest.raises(InvalidArgument, match="interpolation"):
+        gym.make("DQ/Lift-v0", env_kwargs=kwargs, fast=True)
