@@ -307,12 +307,14 @@ class RobosuiteEnv(gym.Env[dict[str, np.ndarray], np.ndarray]):
         rs = self.robosuite_env
         self.sim.forward()
         if self._fast_obs is not None:
+            # Fresh arrays (the cache keeps them, never writes into them): no copy needed.
             raw = self._fast_obs.observe()
-        else:
-            # Twice: see the module docstring (object-state reads a cached eef pose).
-            rs._update_observables(force=True)
-            rs._update_observables(force=True)
-            raw = rs._get_observations()
+            return {k: np.asarray(raw["object-state" if k == "object" else k], dtype=np.float64)
+                    for k in self.obs_keys}
+        # Twice: see the module docstring (object-state reads a cached eef pose).
+        rs._update_observables(force=True)
+        rs._update_observables(force=True)
+        raw = rs._get_observations()
         return {
             k: np.array(raw["object-state" if k == "object" else k], dtype=np.float64)
             for k in self.obs_keys

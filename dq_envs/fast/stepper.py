@@ -21,6 +21,9 @@ import importlib
 from typing import Any
 
 import numpy as np
+from robosuite.utils.transform_utils import axisangle2quat, quat2mat
+
+from dq_envs.fast import kernels
 
 __all__ = ["FastStepper", "unsupported_reason", "SUPPORTED_ROBOSUITE"]
 
@@ -152,10 +155,6 @@ class FastStepper:
 
     def step(self, action: np.ndarray) -> None:
         """One control step of ``action`` (robosuite's action layout: 6 arm deltas, 1 gripper)."""
-        from robosuite.utils.transform_utils import axisangle2quat, quat2mat
-
-        from dq_envs.fast import kernels
-
         rs = self._rs
         if rs.sim is not self._sim:
             self._bind()

@@ -76,3 +76,27 @@ def test_unsupported_controller_falls_back_once_and_fast_true_refuses():
     again.close()
     with pytest.raises(InvalidArgument, match="interpolation"):
         gym.make("DQ/Lift-v0", env_kwargs=kwargs, fast=True)
+
+
+def test_new_model_from_xml_rebinds_the_fast_path():
+    # reset_to(model_xml=...) builds a new MuJoCo model and data: the fast path follows it.
+    from dq_envs.robosuite_env import robosuite_kwargs
+
+    kwargs = dict(robosuite_kwargs(dq_envs.TASKS["Square"]), seed=0)
+    slow, fast = RobosuiteEnv(env_kwargs=kwargs, fast=False), RobosuiteEnv(env_kwargs=kwargs)
+    slow.reset(seed=5)
+    fast.reset(seed=5)
+    for a in np.random.default_rng(0).uniform(-1, 1, (10, 7)):
+        slow.step(a)
+        fast.step(a)
+    state, xml = slow.get_state(), slow.get_model_xml()
+    obs_s, _ = slow.reset_to(state, model_xml=xml)
+    obs_f, _ = fast.reset_to(state, model_xml=xml)
+    assert fast.fast and all(np.array_equal(obs_s[k], obs_f[k]) for k in obs_s)
+    for a in np.random.default_rng(1).uniform(-1, 1, (30, 7)):
+        obs_s, r_s, _, _, info_s = slow.step(a)
+        obs_f, r_f, _, _, info_f = fast.step(a)
+        assert np.array_equal(info_s["state"], info_f["state"]) and r_s == r_f
+        assert all(np.array_equal(obs_s[k], obs_f[k]) for k in obs_s)
+    slow.close()
+    fast.close()
