@@ -28,7 +28,7 @@ __all__ = ["reference", "scale", "goal", "torques", "write_ctrl", "substep"]
 
 
 @numba.njit(cache=True)
-def reference(qpos, qvel, full_m, site_xpos, site_xmat, jacp, jacr, ref_id, qpos_idx, qvel_idx):  # pragma: no cover
+def reference(qpos, qvel, full_m, site_xpos, site_xmat, jacp, jacr, ref_id, qpos_idx, qvel_idx):
     """``Controller.update``: the reference site's pose, velocity, arm jacobians, joint state, mass matrix."""
     n = qvel_idx.shape[0]
     ref_pos = site_xpos[ref_id].copy()
@@ -56,7 +56,7 @@ def reference(qpos, qvel, full_m, site_xpos, site_xmat, jacp, jacr, ref_id, qpos
 
 
 @numba.njit(cache=True)
-def _pose(pos, rot):  # pragma: no cover
+def _pose(pos, rot):
     pose = np.zeros((4, 4))
     pose[:3, :3] = rot
     pose[:3, 3] = pos
@@ -65,7 +65,7 @@ def _pose(pos, rot):  # pragma: no cover
 
 
 @numba.njit(cache=True)
-def _pose_inv(pose):  # pragma: no cover
+def _pose_inv(pose):
     inv = np.zeros((4, 4))
     inv[:3, :3] = pose[:3, :3].T
     inv[:3, 3] = -np.dot(np.ascontiguousarray(inv[:3, :3]), np.ascontiguousarray(pose[:3, 3]))
@@ -74,13 +74,13 @@ def _pose_inv(pose):  # pragma: no cover
 
 
 @numba.njit(cache=True)
-def scale(delta, in_min, in_max, factor, in_mid, out_mid):  # pragma: no cover
+def scale(delta, in_min, in_max, factor, in_mid, out_mid):
     """``Controller.scale_action``: clip to the input range, map onto the output range."""
     return (np.minimum(np.maximum(delta, in_min), in_max) - in_mid) * factor + out_mid
 
 
 @numba.njit(cache=True)
-def goal(delta_pos, rot_err, ref_pos, ref_ori, origin_pos, origin_ori):  # pragma: no cover
+def goal(delta_pos, rot_err, ref_pos, ref_ori, origin_pos, origin_ori):
     """``set_goal`` for delta input, base frame, "achieved" mode: the goal position and orientation.
 
     ``rot_err`` is robosuite's ``quat2mat(axisangle2quat(delta_rot))``, computed by the caller with
@@ -98,7 +98,7 @@ def goal(delta_pos, rot_err, ref_pos, ref_ori, origin_pos, origin_ori):  # pragm
 
 @numba.njit(cache=True)
 def torques(qvel, qfrc_bias, qvel_idx, ref, jacp_base, jacr_base, origin_pos, origin_ori, goal_pos, goal_ori,
-            kp, kd, initial_joint):  # pragma: no cover
+            kp, kd, initial_joint):
     """``run_controller``: the arm torques (before clipping) from reference data and goal."""
     ref_pos, ref_ori, ref_pos_vel, ref_ori_vel, j_pos, j_ori, j_full, joint_pos, joint_vel, mass = ref
     desired_pos = origin_pos + np.dot(origin_ori, goal_pos)
@@ -119,7 +119,7 @@ def torques(qvel, qfrc_bias, qvel_idx, ref, jacp_base, jacr_base, origin_pos, or
 
 
 @numba.njit(cache=True)
-def write_ctrl(ctrl, arm_torques, arm_act, arm_lo, arm_hi, grip_act, grip_ctrl):  # pragma: no cover
+def write_ctrl(ctrl, arm_torques, arm_act, arm_lo, arm_hi, grip_act, grip_ctrl):
     """``np.clip`` of the arm torques to the actuator range, then the gripper command, into ``data.ctrl``."""
     for j in range(arm_act.shape[0]):
         ctrl[arm_act[j]] = min(max(arm_torques[j], arm_lo[j]), arm_hi[j])
@@ -129,7 +129,7 @@ def write_ctrl(ctrl, arm_torques, arm_act, arm_lo, arm_hi, grip_act, grip_ctrl):
 
 @numba.njit(cache=True)
 def substep(qpos, qvel, full_m, qfrc_bias, site_xpos, site_xmat, ctrl, jac, ids, qpos_idx, qvel_idx,
-            arm_act, arm_lo, arm_hi, grip_act, grip_ctrl, goal_pos, goal_ori, kp, kd, initial_joint):  # pragma: no cover
+            arm_act, arm_lo, arm_hi, grip_act, grip_ctrl, goal_pos, goal_ori, kp, kd, initial_joint):
     """One non-policy substep: fresh reference data, torques, ``data.ctrl``.
 
     ``jac`` holds the reference site's and the controller base site's jacobians (rows 0-2: jacp,
