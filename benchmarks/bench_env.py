@@ -71,33 +71,29 @@ def bench_task(task: str, actions: np.ndarray, rounds: int, record: bool) -> dic
         raise SystemExit(f"DQ/{task}-v0 does not run on the fast path here")
     raw = robosuite.make(**fast_raw.env_metadata()["env_kwargs"])
 
-    # The ctrl sequence the controller produces for these actions (states are bit-equal on both
-    # paths, so this is robosuite's too), for the bare-physics replay.
+    # The ctrl sequence the controller produces for these actions, recorded on robosuite's path
+    # (states are bit-equal on both paths), for the bare-physics replay.
     m, d = fast_raw.sim.model._model, fast_raw.sim.data._data
-    ctrls: list[np.ndarray] = []
-    mj_step2 = mujoco.mj_step2  # pyright: ignore[reportAttributeAccessIssue]
+    slow_raw = slow_env.unwrapped
+    assert isinstance(slow_raw, RobosuiteEnv)
+    slow_raw.reset(seed=0)
     fast_raw.reset(seed=0)
     start = fast_raw.get_state()
+    sim = slow_raw.sim
     n_sub = int(round(fast_raw.robosuite_env.control_timestep / fast_raw.robosuite_env.model_timestep))
-    import dq_envs.fast.stepper as stepper_mod
+    ctrls: list[np.ndarray] = []
+    step2 = sim.step2
 
-    real_functions = stepper_mod._mj
+    def recording_step2() -> None:
+        ctrls.append(np.array(sim.data.ctrl))
+        step2()
 
-    class _Recorder:
-        def __getattr__(self, name: str) -> Any:
-            return getattr(real_functions, name)
-
-        @staticmethod
-        def mj_step2(model: Any, data: Any) -> None:
-            ctrls.append(np.array(data.ctrl))
-            mj_step2(model, data)
-
-    stepper_mod._mj = _Recorder()
+    sim.step2 = recording_step2
     try:
         for a in actions:
-            fast_raw.step(a)
+            slow_raw.step(a)
     finally:
-        stepper_mod._mj = real_functions
+        del sim.step2
     ctrl_seq = np.array(ctrls)
     assert len(ctrl_seq) == len(actions) * n_sub
 

@@ -1,8 +1,10 @@
-"""Compiled pieces of robosuite's OSC_POSE control law, one call per MuJoCo substep.
+"""robosuite's OSC_POSE control law, compiled: one call runs a whole control step.
 
 Numba compiles them (robosuite already depends on it and compiles its own control kernels with it):
 the Python layers robosuite runs every substep cost about three times the physics, while the
-arithmetic itself is small. Each kernel performs robosuite 1.5's operations in robosuite's order:
+arithmetic itself is small. :func:`control_step` calls MuJoCo's C functions (``mj_step1``,
+``mj_jacSite``, ``mj_fullM``, ``mj_step2``) through ctypes function pointers passed in, in the
+order robosuite's step calls them. Each kernel performs robosuite 1.5's operations in robosuite's order:
 
 * the reference data of ``Controller.update`` (site pose, site velocity as ``jacobian @ qvel``,
   the arm columns of the jacobians, the arm block of the mass matrix with robosuite's memory
@@ -24,7 +26,7 @@ import numba
 import numpy as np
 from robosuite.utils.control_utils import nullspace_torques, opspace_matrices, orientation_error
 
-__all__ = ["reference", "scale", "goal", "torques", "write_ctrl", "substep"]
+__all__ = ["reference", "scale", "goal", "torques", "write_ctrl", "control_step"]
 
 
 @numba.njit(cache=True)
@@ -128,18 +130,39 @@ def write_ctrl(ctrl, arm_torques, arm_act, arm_lo, arm_hi, grip_act, grip_ctrl):
 
 
 @numba.njit(cache=True)
-def substep(qpos, qvel, full_m, qfrc_bias, site_xpos, site_xmat, ctrl, jac, ids, qpos_idx, qvel_idx,
-            arm_act, arm_lo, arm_hi, grip_act, grip_ctrl, goal_pos, goal_ori, kp, kd, initial_joint):
-    """One non-policy substep: fresh reference data, torques, ``data.ctrl``.
+def control_step(mj_step1, mj_step2, mj_jac_site, mj_full_m, m_ptr, d_ptr, n_sub, fresh, stale, qpos, qvel, qm,
+                 qfrc_bias, site_xpos, site_xmat, ctrl, jacs, full_m, ids, qpos_idx, qvel_idx, arm_act, arm_lo,
+                 arm_hi, grip_act, grip_ctrl, delta_pos, rot_err, kp, kd, initial_joint):
+    """One control step: ``n_sub`` substeps of ``mj_step1``, controller, ``data.ctrl``, ``mj_step2``.
 
-    ``jac`` holds the reference site's and the controller base site's jacobians (rows 0-2: jacp,
-    3-5: jacr of the reference site; 6-8, 9-11: of the base site), filled by ``mj_jacSite``.
+    ``mj_*`` are MuJoCo's C functions (ctypes), ``m_ptr`` / ``d_ptr`` the ``mjModel*`` / ``mjData*``.
+    The goal is set on the first substep from the state after its ``mj_step1`` (``delta_pos``:
+    the scaled position delta, ``rot_err``: the rotation of the scaled axis-angle delta). The
+    reference data of the first substep is ``stale`` unless ``fresh`` (robosuite's controller
+    recomputes it only when an update is due). ``jacs`` holds four (3, nv) arrays: the reference
+    site's jacp, jacr, the base site's jacp, jacr. Returns the goal and the controller origin.
     """
     ref_id = ids[0]
     base_id = ids[1]
-    origin_pos = site_xpos[base_id].copy()
-    origin_ori = site_xmat[base_id].reshape((3, 3)).copy()
-    ref = reference(qpos, qvel, full_m, site_xpos, site_xmat, jac[0:3], jac[3:6], ref_id, qpos_idx, qvel_idx)
-    out = torques(qvel, qfrc_bias, qvel_idx, ref, jac[6:9], jac[9:12], origin_pos, origin_ori, goal_pos, goal_ori,
-                  kp, kd, initial_joint)
-    write_ctrl(ctrl, out, arm_act, arm_lo, arm_hi, grip_act, grip_ctrl)
+    jacp, jacr, jacp_base, jacr_base = jacs
+    goal_pos = np.zeros(3)
+    goal_ori = np.zeros((3, 3))
+    origin_pos = np.zeros(3)
+    origin_ori = np.zeros((3, 3))
+    for i in range(n_sub):
+        mj_step1(m_ptr, d_ptr)
+        origin_pos = site_xpos[base_id].copy()
+        origin_ori = site_xmat[base_id].reshape((3, 3)).copy()
+        ref = stale
+        if i > 0 or fresh:
+            mj_jac_site(m_ptr, d_ptr, jacp.ctypes.data, jacr.ctypes.data, ref_id)
+            mj_full_m(m_ptr, full_m.ctypes.data, qm.ctypes.data)
+            ref = reference(qpos, qvel, full_m, site_xpos, site_xmat, jacp, jacr, ref_id, qpos_idx, qvel_idx)
+        if i == 0:
+            goal_pos, goal_ori = goal(delta_pos, rot_err, ref[0], ref[1], origin_pos, origin_ori)
+        mj_jac_site(m_ptr, d_ptr, jacp_base.ctypes.data, jacr_base.ctypes.data, base_id)
+        out = torques(qvel, qfrc_bias, qvel_idx, ref, jacp_base, jacr_base, origin_pos, origin_ori, goal_pos,
+                      goal_ori, kp, kd, initial_joint)
+        write_ctrl(ctrl, out, arm_act, arm_lo, arm_hi, grip_act, grip_ctrl)
+        mj_step2(m_ptr, d_ptr)
+    return goal_pos, goal_ori, origin_pos, origin_ori

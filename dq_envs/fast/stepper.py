@@ -5,6 +5,10 @@ per substep ``mj_step1``, the controller (robosuite's composite ``BASIC`` contro
 OSC_POSE and the gripper's ``GRIP``), the clipped torques into ``data.ctrl``, ``mj_step2``; then
 ``timestep`` and ``cur_time``. The MuJoCo calls are the same, in the same order, and the controller
 arithmetic is robosuite's (:mod:`dq_envs.fast.kernels`), so states are bit-equal to robosuite's.
+The substeps run in compiled code; the gripper command and the rotation of the action's
+axis-angle delta are computed before them with robosuite's own functions. When the simulation
+has used more than :data:`ARENA_MARGIN` of MuJoCo's arena, steps go through robosuite's own
+``step`` instead (MuJoCo's out-of-memory error must reach Python as an exception).
 
 What it leaves out, because nothing the suite computes reads it: robosuite's per-substep
 observable sampling (the env computes fresh observations itself after the step), and the robot's
@@ -17,7 +21,8 @@ command and ``new_update`` are written back, so robosuite's own ``step`` may fol
 
 from __future__ import annotations
 
-import importlib
+import ctypes
+from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -25,10 +30,40 @@ from robosuite.utils.transform_utils import axisangle2quat, quat2mat
 
 from dq_envs.fast import kernels
 
-__all__ = ["FastStepper", "unsupported_reason", "SUPPORTED_ROBOSUITE"]
+__all__ = ["FastStepper", "unsupported_reason", "SUPPORTED_ROBOSUITE", "ARENA_MARGIN"]
 
-# MuJoCo's C functions (the module ``mujoco`` re-exports them; its type stubs do not declare them).
-_mj: Any = importlib.import_module("mujoco._functions")
+# Above this share of the mjData arena in use, steps go through robosuite's own step: MuJoCo's
+# out-of-memory error (mju_error) raises a Python exception there, and would end the process
+# when the step runs in compiled code.
+ARENA_MARGIN = 0.8
+
+
+def _mujoco_c_functions() -> dict[str, Any] | None:
+    """MuJoCo's C functions the control step calls (ctypes), from the library the bindings load.
+
+    Compiled code calls them directly: through the Python bindings each of the ~100 calls per
+    control step costs more than the C function itself.
+    """
+    import mujoco
+
+    folder = Path(mujoco.__file__).parent
+    libs = sorted(folder.glob("libmujoco.so*")) + sorted(folder.glob("libmujoco*.dylib")) + sorted(folder.glob("mujoco.dll"))
+    if not libs:
+        return None
+    lib = ctypes.CDLL(str(libs[0]))
+    ptr = ctypes.c_void_p
+    step = ctypes.CFUNCTYPE(None, ptr, ptr)
+    jac = ctypes.CFUNCTYPE(None, ptr, ptr, ptr, ptr, ctypes.c_int)
+    full = ctypes.CFUNCTYPE(None, ptr, ptr, ptr)
+    return {
+        "mj_step1": step(("mj_step1", lib)),
+        "mj_step2": step(("mj_step2", lib)),
+        "mj_jacSite": jac(("mj_jacSite", lib)),
+        "mj_fullM": full(("mj_fullM", lib)),
+    }
+
+
+_C_FUNCTIONS: dict[str, Any] | None = None
 
 # The robosuite releases whose step, controllers and observables the fast path was checked against.
 SUPPORTED_ROBOSUITE: tuple[str, ...] = ("1.5.2",)
@@ -46,6 +81,11 @@ def unsupported_reason(rs: Any) -> str | None:
     from robosuite.models.grippers.panda_gripper import PandaGripper
     from robosuite.robots.fixed_base_robot import FixedBaseRobot
 
+    global _C_FUNCTIONS
+    if _C_FUNCTIONS is None:
+        _C_FUNCTIONS = _mujoco_c_functions()
+    if _C_FUNCTIONS is None:
+        return "MuJoCo's C library was not found beside the mujoco package"
     if robosuite.__version__ not in SUPPORTED_ROBOSUITE:
         return f"robosuite {robosuite.__version__} (checked: {', '.join(SUPPORTED_ROBOSUITE)})"
     if not macros.ENABLE_NUMBA:
@@ -135,9 +175,9 @@ class FastStepper:
         self._ids = np.array([self._ref_site, self._base_site], dtype=np.int64)
         self._qpos_idx = np.asarray(osc.qpos_index, dtype=np.int64)
         self._qvel_idx = np.asarray(osc.qvel_index, dtype=np.int64)
-        self._views = (d.qpos, d.qvel, d.qfrc_bias, d.site_xpos, d.site_xmat, d.ctrl)
-        self._qM = d.qM
-        self._jac = np.zeros((12, m.nv))
+        self._ptrs = (m._address, d._address)
+        self._views = (d.qpos, d.qvel, d.qM, d.qfrc_bias, d.site_xpos, d.site_xmat, d.ctrl)
+        self._jacs = tuple(np.zeros((3, m.nv)) for _ in range(4))
         self._full_m = np.zeros((m.nv, m.nv))
         acts = robot._ref_actuators_indexes_dict
         ctrl_range = sim.model.actuator_ctrlrange
@@ -158,57 +198,35 @@ class FastStepper:
         rs = self._rs
         if rs.sim is not self._sim:
             self._bind()
+        m, d = self._m, self._d
+        if d.maxuse_arena > ARENA_MARGIN * m.narena:
+            rs.step(action)
+            return
         if rs.done:
             raise ValueError("executing action in terminated episode")
         rs.timestep += 1
-        m, d = self._m, self._d
-        qpos, qvel, qfrc_bias, site_xpos, site_xmat, ctrl = self._views
-        jac, full_m, ids = self._jac, self._full_m, self._ids
-        arm_act, arm_lo, arm_hi = self._arm
         robot = rs.robots[0]
         comp = robot.composite_controller  # robosuite builds new controllers on every reset
         osc, grip = comp.part_controllers["right"], comp.part_controllers["right_gripper"]
-        step1, step2, jac_site, full = _mj.mj_step1, _mj.mj_step2, _mj.mj_jacSite, _mj.mj_fullM
-
-        # Policy substep: the goal is set from the state after mj_step1, as robosuite sets it.
-        step1(m, d)
-        origin_pos = np.array(site_xpos[self._base_site])
-        origin_ori = np.array(site_xmat[self._base_site].reshape([3, 3]))
-        if osc.new_update:
-            jac_site(m, d, jac[0:3], jac[3:6], self._ref_site)
-            full(m, full_m, self._qM)
-            ref = kernels.reference(qpos, qvel, full_m, site_xpos, site_xmat, jac[0:3], jac[3:6], self._ref_site,
-                                    self._qpos_idx, self._qvel_idx)
-        else:
-            # Right after a reset robosuite's controller still holds the reference data of the
-            # reset state (update() waits for new_update); so does this step.
-            ref = (osc.ref_pos, osc.ref_ori_mat, osc.ref_pos_vel, osc.ref_ori_vel, osc.J_pos, osc.J_ori,
-                   osc.J_full, osc.joint_pos, osc.joint_vel, osc.mass_matrix)
+        # The gripper's command depends on the action only (its controller's update() reads the
+        # state into attributes nothing uses), so it is set before the substeps.
+        grip.set_goal(robot.gripper["right"].format_action(action[6:7]))
+        grip_ctrl = np.clip(grip.run_controller(), *self._grip_range)
         delta = kernels.scale(np.ascontiguousarray(action[0:6]), *self._scaling)
         rot_err = quat2mat(axisangle2quat(delta[3:6]))
-        goal_pos, goal_ori = kernels.goal(np.ascontiguousarray(delta[0:3]), rot_err, ref[0], ref[1], origin_pos,
-                                          origin_ori)
-        gripper = robot.gripper["right"]
-        grip.set_goal(gripper.format_action(action[6:7]))
-        grip_ctrl = np.clip(grip.run_controller(), *self._grip_range)
-        kp, kd, initial = osc.kp, osc.kd, osc.initial_joint
-        jac_site(m, d, jac[6:9], jac[9:12], self._base_site)
-        out = kernels.torques(qvel, qfrc_bias, self._qvel_idx, ref, jac[6:9], jac[9:12], origin_pos, origin_ori,
-                              goal_pos, goal_ori, kp, kd, initial)
-        kernels.write_ctrl(ctrl, out, arm_act, arm_lo, arm_hi, self._grip_act, grip_ctrl)
-        step2(m, d)
-
-        qpos_idx, qvel_idx, grip_act, substep = self._qpos_idx, self._qvel_idx, self._grip_act, kernels.substep
-        ref_site, base_site, qm = self._ref_site, self._base_site, self._qM
-        for _ in range(self._n_sub - 1):
-            step1(m, d)
-            jac_site(m, d, jac[0:3], jac[3:6], ref_site)
-            jac_site(m, d, jac[6:9], jac[9:12], base_site)
-            full(m, full_m, qm)
-            substep(qpos, qvel, full_m, qfrc_bias, site_xpos, site_xmat, ctrl, jac, ids, qpos_idx, qvel_idx,
-                    arm_act, arm_lo, arm_hi, grip_act, grip_ctrl, goal_pos, goal_ori, kp, kd, initial)
-            step2(m, d)
-
+        # Right after a reset robosuite's controller still holds the reference data of the reset
+        # state for the first substep (update() waits for new_update); so does this step.
+        stale = (osc.ref_pos, osc.ref_ori_mat, osc.ref_pos_vel, osc.ref_ori_vel, osc.J_pos, osc.J_ori,
+                 osc.J_full, osc.joint_pos, osc.joint_vel, osc.mass_matrix)
+        fns = _C_FUNCTIONS
+        assert fns is not None
+        qpos, qvel, qm, qfrc_bias, site_xpos, site_xmat, ctrl = self._views
+        arm_act, arm_lo, arm_hi = self._arm
+        goal_pos, goal_ori, origin_pos, origin_ori = kernels.control_step(
+            fns["mj_step1"], fns["mj_step2"], fns["mj_jacSite"], fns["mj_fullM"], *self._ptrs, self._n_sub,
+            bool(osc.new_update), stale, qpos, qvel, qm, qfrc_bias, site_xpos, site_xmat, ctrl, self._jacs,
+            self._full_m, self._ids, self._qpos_idx, self._qvel_idx, arm_act, arm_lo, arm_hi, self._grip_act,
+            grip_ctrl, np.ascontiguousarray(delta[0:3]), rot_err, osc.kp, osc.kd, osc.initial_joint)
         # Leave robosuite's controller as its own step would: the goal set, an update due.
         osc.goal_pos, osc.goal_ori = goal_pos, goal_ori
         osc.origin_pos, osc.origin_ori = origin_pos, origin_ori

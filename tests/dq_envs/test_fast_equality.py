@@ -100,3 +100,12 @@ def test_new_model_from_xml_rebinds_the_fast_path():
         assert all(np.array_equal(obs_s[k], obs_f[k]) for k in obs_s)
     slow.close()
     fast.close()
+
+
+def test_near_full_arena_steps_through_robosuite(monkeypatch):
+    # Above the arena margin the stepper hands each step to robosuite's own step: same states.
+    import dq_envs.fast.stepper as stepper
+
+    monkeypatch.setattr(stepper, "ARENA_MARGIN", 0.0)
+    result = compare("Lift", seeds=(2,), steps=40, source=random_actions)
+    assert result.equal, result.first_difference
