@@ -51,6 +51,9 @@ def _mujoco_c_functions() -> dict[str, Any] | None:
     if not libs:
         return None
     lib = ctypes.CDLL(str(libs[0]))
+    version = ctypes.CFUNCTYPE(ctypes.c_char_p)(("mj_versionString", lib))
+    if version().decode() != mujoco.mj_versionString():  # pyright: ignore[reportAttributeAccessIssue]
+        return None  # not the library the bindings were built with
     ptr = ctypes.c_void_p
     step = ctypes.CFUNCTYPE(None, ptr, ptr)
     jac = ctypes.CFUNCTYPE(None, ptr, ptr, ptr, ptr, ctypes.c_int)
@@ -85,7 +88,7 @@ def unsupported_reason(rs: Any) -> str | None:
     if _C_FUNCTIONS is None:
         _C_FUNCTIONS = _mujoco_c_functions()
     if _C_FUNCTIONS is None:
-        return "MuJoCo's C library was not found beside the mujoco package"
+        return "MuJoCo's C library of the mujoco bindings was not found beside the package"
     if robosuite.__version__ not in SUPPORTED_ROBOSUITE:
         return f"robosuite {robosuite.__version__} (checked: {', '.join(SUPPORTED_ROBOSUITE)})"
     if not macros.ENABLE_NUMBA:
