@@ -4,7 +4,7 @@
 episode record the recorder produces, the sink protocol storage backends implement, and the
 typed errors every reader and writer raises.
 
-Conventions (robomimic's, see ``../shared/FORMATS.md``): for an episode of ``T`` steps,
+Conventions (robomimic's HDF5 datasets): for an episode of ``T`` steps,
 ``obs[k][t]`` is the observation the agent saw before choosing ``actions[t]``; ``next_obs[k][t]``
 is the observation after executing it; ``states[t]`` is the flattened MuJoCo state
 ``[time, qpos, qvel]`` at ``obs[t]``; ``rewards[t]`` and ``dones[t]`` belong to the transition
@@ -86,7 +86,7 @@ class DatasetLockedError(DatasetError):
 
 
 class DemoNotFoundError(DatasetError, NotFound, KeyError):
-    """A demo name that is not a finished demo of the file (also a ``KeyError``, as it was)."""
+    """A demo name that is not a finished demo of the file (also a ``KeyError``, for callers that catch that)."""
 
     def __str__(self) -> str:  # KeyError would quote the message
         return str(self.args[0]) if self.args else ""
@@ -100,7 +100,7 @@ class FilterKeyNotFoundError(DatasetError, NotFound, KeyError):
 
 
 class DatasetFileNotFoundError(DatasetError, UnreadableInput, FileNotFoundError):
-    """The dataset file or folder does not exist (also a ``FileNotFoundError``, as it was)."""
+    """The dataset file or folder does not exist (also a ``FileNotFoundError``, for callers that catch that)."""
 
 
 class DatasetClosedError(DatasetError, ValueError):
@@ -120,7 +120,7 @@ class UnsupportedValueError(DatasetError, TypeError):
 
 
 class ArgumentTypeError(DatasetError, InvalidArgument, TypeError):
-    """An argument of the wrong type (also a ``TypeError``, as it was, and a ``ValueError``)."""
+    """An argument of the wrong type (also a ``TypeError`` and a ``ValueError``, for callers that catch those)."""
 
 
 class ForeignStorageError(MalformedDatasetError):

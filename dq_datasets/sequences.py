@@ -1,6 +1,6 @@
 """robomimic ``SequenceDataset`` windows over a view, as numpy (shared by the torch adapter).
 
-Semantics (robomimic ``SequenceDataset``, see ``shared/FORMATS.md``): a sample at step ``t`` of
+Semantics (robomimic's ``SequenceDataset``): a sample at step ``t`` of
 a demo of ``N`` steps covers steps ``t - (frame_stack - 1) ... t + seq_length - 1``; steps outside
 ``[0, N)`` repeat the edge frame, and ``pad_mask`` is False there. With ``pad_frame_stack``
 False, ``t`` starts at ``frame_stack - 1``; with ``pad_seq_length`` False, ``t`` stops at

@@ -6,7 +6,7 @@ from dataclasses import dataclass
 
 __all__ = ["TaskConfig", "TASKS", "DEFAULT_OBS_KEYS", "POLICY_OBS_KEYS", "OPTIONAL_OBS_KEYS"]
 
-# The low-dim keys robomimic datasets store for these tasks (../shared/FORMATS.md), in that order.
+# The low-dim keys robomimic datasets store for these tasks, in that order.
 # ``object`` is robosuite's ``object-state`` (Square: nut-to-eef pos 3, quat 4, nut pos 3, quat 4).
 DEFAULT_OBS_KEYS: tuple[str, ...] = (
     "robot0_eef_pos",

@@ -9,7 +9,7 @@ Guarantees (tested in ``tests/dq_envs``):
 * observations are a pure function of the simulator state: after every ``step``/``reset`` the
   env runs ``sim.forward()`` and refreshes robosuite's observables twice (the nut-to-eef terms of
   ``object`` read the end-effector pose from robosuite's observation cache, so one refresh still
-  mixes in the previous pose; see ``../shared/DESIGN.md``). Hence ``reset_to(get_state())``
+  mixes in the previous pose). Hence ``reset_to(get_state())``
   reproduces the observation exactly, as robomimic's ``dataset_states_to_obs`` assumes;
 * ``reset(seed=s)`` gives the same nut placement and, for the same actions, the same trajectory,
   in any process: the placement generator (robosuite's ``env.rng``) is reseeded in place from the

@@ -21,7 +21,7 @@ from dq_errors import DQError
 
 
 class ResetNeededError(DQError, RuntimeError):
-    """``step()`` before ``reset()`` (also a ``RuntimeError``, as it was)."""
+    """``step()`` before ``reset()`` (also a ``RuntimeError``, for callers that catch that)."""
 
 
 __all__ = ["RecordEpisodes"]

@@ -1,6 +1,6 @@
 """robomimic HDF5 storage: :class:`RobomimicWriter` (an ``EpisodeSink``), :class:`RobomimicReader`
 ``mask/`` filter keys, and :class:`DemoReads` (fast whole-demo reads for bulk consumers). Every
-h5py use of the project lives in this package. Layout and dtypes: ``shared/FORMATS.md``; DQ's additions (completion
+h5py use of the project lives in this package. Layout and dtypes: robomimic's; DQ's additions (completion
 marker, metadata encoding): :mod:`dq_datasets.hdf5.layout`.
 """
 

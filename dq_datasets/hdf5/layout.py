@@ -1,6 +1,6 @@
 """Shared pieces of the robomimic HDF5 layout: names, demo ordering, attribute codec, opening.
 
-Layout facts are those of ``shared/FORMATS.md``. This module adds what DQ needs on top:
+The layout is robomimic's HDF5 dataset layout. This module adds what DQ needs on top:
 
 * ``/data@dq_format`` (int64) marks a file this package has written to. In such a file every
   finished demo carries ``@dq_complete = True``, written as the demo's *last* attribute; a demo

@@ -1,6 +1,6 @@
 """Write episodes into a robomimic HDF5 file (``RobomimicWriter``, an ``EpisodeSink``).
 
-Layout and dtypes follow ``shared/FORMATS.md``: ``/data@total`` int64, ``/data@env_args``
+Layout and dtypes follow robomimic's datasets: ``/data@total`` int64, ``/data@env_args``
 ``json.dumps(env_args, indent=4)``; per demo ``@num_samples`` int64, ``@model_file`` str,
 ``actions``/``states``/``rewards`` float64, ``dones`` int64, float ``obs/<key>`` and
 ``next_obs/<key>`` as float64 (uint8 images and other integer/bool observations as given).
@@ -23,8 +23,7 @@ microseconds) can leave ``@total`` stale or a ``demo_<N>`` entry that is missing
 ``@dq_complete`` or does not open at all: readers skip such entries
 (:meth:`RobomimicReader.incomplete_demos`) and reopening with ``mode="a"`` repairs the file
 (deletes them where HDF5 can, recomputes ``@total`` from the finished demos, numbering continues
-past them). In a killed-writer stress test (600 kills at random points) every reported episode
-was readable; without step 1's flush about 1 in 100 kills left a dangling entry.
+past them). Step 1's flush is what keeps a kill between the steps from leaving a dangling entry.
 Files are written with HDF5's default (earliest) format: ``libver="latest"`` would mark the
 file "open for write" in its superblock and make it unopenable after a crash.
 

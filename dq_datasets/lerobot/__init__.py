@@ -1,7 +1,7 @@
 """LeRobot v3.0 datasets: :func:`export_lerobot` (robomimic HDF5 -> LeRobot folder) and
 :func:`import_lerobot` (back), written and read with pyarrow (LeRobot itself is not needed).
 
-Format facts: ``shared/FORMATS.md``. What LeRobot has no field for travels in a sidecar under
+Format facts: LeRobot v3.0's dataset layout (checked against LeRobot 0.4.4). What LeRobot has no field for travels in a sidecar under
 ``meta/dq/`` (:mod:`.sidecar`), so HDF5 -> LeRobot -> HDF5 is exact for files DQ writes.
 ``tools/lerobot_check.sh`` checks exports with LeRobot 0.4.4's own reader.
 """

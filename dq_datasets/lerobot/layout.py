@@ -1,6 +1,6 @@
 """LeRobot v3.0 layout: paths, default features, typed errors and Arrow column helpers.
 
-Facts from ``shared/FORMATS.md`` (checked against LeRobot 0.4.4): a dataset folder holds
+LeRobot v3.0's layout (checked against LeRobot 0.4.4): a dataset folder holds
 ``meta/info.json``, ``meta/stats.json``, ``meta/tasks.parquet``,
 ``meta/episodes/chunk-XXX/file-YYY.parquet`` and ``data/chunk-XXX/file-YYY.parquet``; a
 shape-``[1]`` feature is a plain scalar column, a 1-D one a ``fixed_size_list``; image

@@ -1,4 +1,4 @@
-"""Demonstration-quality metrics from the seeds (``shared/seeds/``), one module per family:
+"""Demonstration-quality metrics of the quality-metrics article and the curation study, one module per family:
 
 * :mod:`.smoothness` - trajectory length, action smoothness eq. 4-8 (the curation study, App. B);
 * :mod:`.kinematics` - RMS jerk, speed CV, joint-speed fraction, duration (the quality-metrics article);

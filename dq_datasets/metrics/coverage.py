@@ -44,7 +44,7 @@ __all__ = [
 
 # The Square task workspace as an axis-aligned box in the world frame, metres, rows x, y, z:
 # [low, high]. It bounds where the grip site must go to solve the task (robosuite 1.5.2
-# NutAssemblySquare, see shared/DESIGN.md "Square task facts"): the start pose
+# NutAssemblySquare, measured on the suite's env): the start pose
 # (-0.09, -0.01, 1.02); the nut placement range x [-0.115, -0.11], y [0.11, 0.225] widened by
 # the grasp radius along the handle (0.0615, any yaw) plus 3 cm approach margin; the square
 # peg at (0.23, 0.10) widened the same way; z from the table top (0.82) to above the carry

@@ -2,7 +2,7 @@
 
 Not physics: a smoothed random-walk operator that reaches the nut, closes the gripper (the
 fingers stop on the handle), carries the nut to the peg and releases it, with the observation
-keys, shapes and conventions of robosuite 1.5.2 Square (``shared/FORMATS.md``). Worse tiers are
+keys, shapes and conventions of robosuite 1.5.2 Square as robomimic stores them. Worse tiers are
 noisier, slower and toggle the gripper more.
 """
 

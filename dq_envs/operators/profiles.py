@@ -181,12 +181,13 @@ EXPERT: Final[OperatorProfile] = OperatorProfile()
 # steady part of their action changes; a better operator's action changes come from moving fast.
 # ``noise_gain`` is practice: it scales the hand's motor-noise habit (``_NOISE_BANDS``), so a worse
 # operator's shaky hand is shakier than a better one's at the same speed.
-# What each group does to the curation study's filters (measured with benchmarks/bench_realism.py, model 2
-# -> 3): speed caps, gains, hesitations and tempo set the length rows; the hand bands with speed
+# What each group does to the curation study's filters (benchmarks/bench_realism.py measures it):
+# speed caps, gains, hesitations and tempo set the length rows; the hand bands with speed
 # and noise_gain set the smoothness rows (steady better and worse hands smoothest, okay jiggle in
 # the middle, fast shaky better hands roughest); fidget / premature-close / early-lift set the
 # gripper rows; give_up and max_grasps set attempt success (and so the quality-metrics article's agreement check).
-# How each model since 3 changed these ranges, and what was measured: HISTORY.md (this folder).
+# How each model version changed these ranges, and what was measured:
+# benchmarks/results/operator_model_history.md.
 _P, _B, _O, _W = 0, 1, 2, 3
 _RANGES: Final[dict[str, tuple[tuple[float, float], ...]]] = {
     #                        proficient      better          okay            worse

@@ -48,7 +48,7 @@ from dq_errors import InvalidArgument
 
 
 class InvalidArgumentType(InvalidArgument, TypeError):
-    """An argument of the wrong type (also a ``TypeError``, as it was)."""
+    """An argument of the wrong type (also a ``TypeError``, for callers that catch that)."""
 
 
 __all__ = ["Phase", "SquareExpert"]

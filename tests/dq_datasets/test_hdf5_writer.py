@@ -1,4 +1,4 @@
-"""RobomimicWriter: layout and dtypes (shared/FORMATS.md), round trip, numbering, masks, validation."""
+"""RobomimicWriter: layout and dtypes (robomimic's), round trip, numbering, masks, validation."""
 
 from __future__ import annotations
 
