@@ -71,9 +71,17 @@ def _read_mask(f: h5py.File, name: str, path: str, field: str, check: bool) -> l
     return names
 
 
-def _check_name(name: str) -> None:
+def mask_name_problem(name: object) -> str | None:
+    """What is wrong with ``name`` as a filter key name (``None`` if nothing)."""
     if not isinstance(name, str) or not name or "/" in name or name in (".", ".."):
-        raise InvalidArgument(f"filter key name {name!r} must be a non-empty string without '/' (e.g. 'train')")
+        return f"filter key name {name!r} must be a non-empty string without '/' (e.g. 'train')"
+    return None
+
+
+def _check_name(name: str) -> None:
+    problem = mask_name_problem(name)
+    if problem is not None:
+        raise InvalidArgument(problem)
 
 
 def write_mask(f: h5py.File, name: str, demo_names: Iterable[str], *, overwrite: bool = False) -> None:

@@ -226,6 +226,10 @@ class _Exact:
                              metadata=entry.get("metadata") or {}, **rec)
 
     def masks(self, names: list[str]) -> dict[str, list[str]]:
+        for key, idx in self.car.masks.items():
+            if any(i >= len(names) for i in idx):
+                raise MalformedDatasetError(str(self.src.root), f"filter key {key!r} names an episode past the last "
+                                            f"({len(names)} episodes)", field=f"{sc.SIDECAR_JSON}:masks")
         return {k: [names[i] for i in idx] for k, idx in self.car.masks.items()}
 
 

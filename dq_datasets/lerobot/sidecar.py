@@ -41,6 +41,7 @@ import pyarrow.parquet as pq
 from dq_datasets.schema import MalformedDatasetError
 from dq_datasets.schema import UnsupportedValueError
 from dq_datasets.hdf5.layout import MAX_JSON_BYTES
+from dq_datasets.hdf5.masks import mask_name_problem
 from dq_datasets.lerobot.layout import inside
 
 __all__ = [
@@ -102,9 +103,29 @@ class Sidecar:
             )
         known = set(cls.__dataclass_fields__)
         try:
-            return cls(**{k: v for k, v in raw.items() if k in known})
+            car = cls(**{k: v for k, v in raw.items() if k in known})
         except TypeError as exc:
             raise MalformedDatasetError(where, f"bad sidecar ({exc})", field=SIDECAR_JSON) from exc
+        _check_masks(car, where)
+        return car
+
+
+def _check_masks(car: Sidecar, where: str) -> None:
+    # The filter keys come from the file: a bad name or index is the file's fault, said as such.
+    field_name = f"{SIDECAR_JSON}:masks"
+    if not isinstance(car.masks, dict) or not isinstance(car.episodes, list):
+        raise MalformedDatasetError(where, "masks must map filter key names to episode indices", field=field_name)
+    for name, indices in car.masks.items():
+        problem = mask_name_problem(name)
+        if problem is not None:
+            raise MalformedDatasetError(where, problem, field=field_name)
+        if not isinstance(indices, list) or not all(
+            isinstance(i, int) and not isinstance(i, bool) and i >= 0 for i in indices
+        ):
+            raise MalformedDatasetError(where, f"filter key {name!r}: indices must be episode indices (ints >= 0)",
+                                        field=field_name)
+        if len(set(indices)) != len(indices):
+            raise MalformedDatasetError(where, f"filter key {name!r} lists an episode twice", field=field_name)
 
 
 def encode_attr(value: Any) -> dict[str, Any]:

@@ -269,3 +269,17 @@ def test_cli_export_and_import(src: Path, tmp_path: Path) -> None:
     assert res.exit_code == 1 and "exists" in res.output
     res = runner.invoke(app, ["export", "lerobot", str(src), str(tmp_path / "x"), "--state-key", "nope"])
     assert res.exit_code == 1 and "nope" in res.output
+
+
+@pytest.mark.parametrize("masks, says", [({"a/b": [0]}, "filter key name 'a/b'"), ({"train": ["0"]}, "indices"),
+                                          ({"train": [10_000]}, "past the last"), ({"train": [0, 0]}, "twice")])
+def test_filter_keys_of_a_folder_are_the_folders_fault(exported: Path, tmp_path: Path, masks: dict, says: str) -> None:
+    """A bad filter key in the sidecar is a malformed dataset (file and field named), not a caller error."""
+    bad = _copy(exported, tmp_path)
+    car = json.loads((bad / "meta/dq/sidecar.json").read_text())
+    car["masks"] = masks
+    (bad / "meta/dq/sidecar.json").write_text(json.dumps(car))
+    with pytest.raises(MalformedDatasetError, match=says) as info:
+        import_lerobot(bad, tmp_path / "out.hdf5")
+    assert str(bad) in str(info.value) and "sidecar.json:masks" in str(info.value)
+    assert not (tmp_path / "out.hdf5").exists()
