@@ -10,7 +10,9 @@ points are strings, robosuite loads on ``gym.make``)::
     env = gym.make("DQ/Square-v0", max_episode_steps=500)  # MH-style collection horizon
 
 Registered ids: ``DQ/Square-v0`` (robosuite ``NutAssemblySquare``), ``DQ/Lift-v0`` (``Lift``),
-``DQ/Can-v0`` (``PickPlaceCan``). All share :class:`dq_envs.robosuite_env.RobosuiteEnv`.
+``DQ/Can-v0`` (``PickPlaceCan``). All share :class:`dq_envs.robosuite_env.RobosuiteEnv`, which
+steps through the fast path of :mod:`dq_envs.fast` (robosuite's dynamics, bit for bit) wherever
+the configuration is the supported one, and through robosuite's own ``step`` otherwise.
 """
 
 from __future__ import annotations

@@ -1,7 +1,7 @@
 """robosuite's OSC_POSE control law, compiled: one call runs a whole control step.
 
 Numba compiles them (robosuite already depends on it and compiles its own control kernels with it):
-the Python layers robosuite runs every substep cost about three times the physics, while the
+the Python layers robosuite runs every substep cost more than the physics, while the
 arithmetic itself is small. :func:`control_step` calls MuJoCo's C functions (``mj_step1``,
 ``mj_jacSite``, ``mj_fullM``, ``mj_step2``) through ctypes function pointers passed in, in the
 order robosuite's step calls them. Each kernel performs robosuite 1.5's operations in robosuite's order:

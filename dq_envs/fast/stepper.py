@@ -41,7 +41,7 @@ ARENA_MARGIN = 0.8
 def _mujoco_c_functions() -> dict[str, Any] | None:
     """MuJoCo's C functions the control step calls (ctypes), from the library the bindings load.
 
-    Compiled code calls them directly: through the Python bindings each of the ~100 calls per
+    Compiled code calls them directly: through the Python bindings each of the many calls per
     control step costs more than the C function itself.
     """
     import mujoco
