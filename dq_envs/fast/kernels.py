@@ -26,7 +26,7 @@ import numba
 import numpy as np
 from robosuite.utils.control_utils import nullspace_torques, opspace_matrices, orientation_error
 
-__all__ = ["reference", "scale", "goal", "torques", "write_ctrl", "control_step"]
+__all__ = ["reference", "scale", "goal", "torques", "write_ctrl", "control_step", "blas_agrees"]
 
 
 @numba.njit(cache=True)
@@ -166,3 +166,30 @@ def control_step(mj_step1, mj_step2, mj_jac_site, mj_full_m, m_ptr, d_ptr, n_sub
         write_ctrl(ctrl, out, arm_act, arm_lo, arm_hi, grip_act, grip_ctrl)
         mj_step2(m_ptr, d_ptr)
     return goal_pos, goal_ori, origin_pos, origin_ori
+
+
+@numba.njit(cache=True)
+def dot_probe(a33, b3, b33, a44, b44, a3n, bn, j6n, w6):
+    """The kernels' ``np.dot`` shapes and layouts, for comparison with numpy's (see ``blas_agrees``)."""
+    return (np.dot(a33, b3), np.dot(a33, b33), np.dot(a44, b44), np.dot(a3n, bn), np.dot(j6n.T, w6))
+
+
+def blas_agrees(nv: int, trials: int = 200) -> bool:
+    """Whether numba's ``np.dot`` gives numpy's bits on this machine for every shape the kernels use.
+
+    robosuite computes these products in numpy; the kernels compute them in numba, which calls
+    scipy's BLAS where numpy calls its own. Both builds pick their kernels by CPU, so the check runs
+    on the machine itself, on random inputs of several magnitudes.
+    """
+    rng = np.random.default_rng(0)
+    for _ in range(trials):
+        scale = 10.0 ** rng.integers(-3, 4)
+        a33, b3, b33 = (rng.standard_normal(s) * scale for s in ((3, 3), (3,), (3, 3)))
+        a44, b44 = rng.standard_normal((4, 4)) * scale, rng.standard_normal((4, 4))
+        a3n, bn = rng.standard_normal((3, nv)) * scale, rng.standard_normal(nv)
+        j6n, w6 = rng.standard_normal((6, 7)), rng.standard_normal(6) * scale
+        got = dot_probe(a33, b3, b33, a44, b44, a3n, bn, j6n, w6)
+        want = (np.dot(a33, b3), np.dot(a33, b33), np.dot(a44, b44), np.dot(a3n, bn), np.dot(j6n.T, w6))
+        if not all(np.array_equal(g, w) for g, w in zip(got, want)):
+            return False
+    return True

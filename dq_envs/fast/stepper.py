@@ -67,6 +67,7 @@ def _mujoco_c_functions() -> dict[str, Any] | None:
 
 
 _C_FUNCTIONS: dict[str, Any] | None = None
+_BLAS_AGREES: dict[int, bool] = {}  # kernels.blas_agrees per model size, checked once per process
 
 # The robosuite releases whose step, controllers and observables the fast path was checked against.
 SUPPORTED_ROBOSUITE: tuple[str, ...] = ("1.5.2",)
@@ -89,6 +90,11 @@ def unsupported_reason(rs: Any) -> str | None:
         _C_FUNCTIONS = _mujoco_c_functions()
     if _C_FUNCTIONS is None:
         return "MuJoCo's C library of the mujoco bindings was not found beside the package"
+    nv = int(rs.sim.model.nv)
+    if nv not in _BLAS_AGREES:
+        _BLAS_AGREES[nv] = kernels.blas_agrees(nv)
+    if not _BLAS_AGREES[nv]:
+        return "numba's and numpy's BLAS give different bits on this machine"
     if robosuite.__version__ not in SUPPORTED_ROBOSUITE:
         return f"robosuite {robosuite.__version__} (checked: {', '.join(SUPPORTED_ROBOSUITE)})"
     if not macros.ENABLE_NUMBA:

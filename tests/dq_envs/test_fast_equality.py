@@ -109,3 +109,15 @@ def test_near_full_arena_steps_through_robosuite(monkeypatch):
     monkeypatch.setattr(stepper, "ARENA_MARGIN", 0.0)
     result = compare("Lift", seeds=(2,), steps=40, source=random_actions)
     assert result.equal, result.first_difference
+
+
+def test_blas_disagreement_turns_the_fast_path_off(monkeypatch):
+    # The kernels' products must match numpy's bits on the machine itself; if not, robosuite steps.
+    import dq_envs.fast.stepper as stepper
+    from dq_envs.fast import kernels
+
+    assert kernels.blas_agrees(21, trials=20)
+    monkeypatch.setattr(stepper, "_BLAS_AGREES", {})
+    monkeypatch.setattr(kernels, "blas_agrees", lambda nv, trials=200: False)
+    with pytest.raises(InvalidArgument, match="BLAS"):
+        gym.make("DQ/Lift-v0", fast=True)
