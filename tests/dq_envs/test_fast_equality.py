@@ -14,6 +14,14 @@ from dq_envs.operators.profiles import sample_operator
 from dq_envs.operators.square_expert import SquareExpert
 from dq_envs.robosuite_env import RobosuiteEnv
 from dq_errors import InvalidArgument
+from dq_envs.fast import kernels
+
+# The fast path needs numba's BLAS to give numpy's bits (checked per machine, see
+# kernels.blas_agrees); where they disagree it is off by design and these tests do not apply.
+pytestmark = pytest.mark.skipif(
+    not all(kernels.blas_agrees(nv, trials=50) for nv in range(9, 41)),
+    reason="numba's and numpy's BLAS differ in the last bit on this machine: the fast path is off here",
+)
 
 
 @pytest.mark.parametrize("task", sorted(dq_envs.TASKS))
