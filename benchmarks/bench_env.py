@@ -77,7 +77,7 @@ def bench_task(task: str, actions: np.ndarray, rounds: int, record: bool) -> dic
     slow_raw = slow_env.unwrapped
     assert isinstance(slow_raw, RobosuiteEnv)
     slow_raw.reset(seed=0)
-    fast_raw.reset(seed=0)
+    placement_seed = fast_raw.reset(seed=0)[1]["placement_seed"]
     start = fast_raw.get_state()
     sim = slow_raw.sim
     n_sub = int(round(fast_raw.robosuite_env.control_timestep / fast_raw.robosuite_env.model_timestep))
@@ -110,6 +110,8 @@ def bench_task(task: str, actions: np.ndarray, rounds: int, record: bool) -> dic
         return len(actions)
 
     def run_raw() -> int:
+        # The placement DQ's reset(seed=0) gives (robosuite draws it from env.rng): the same episode.
+        raw.rng.bit_generator.state = np.random.default_rng(placement_seed).bit_generator.state
         raw.reset()
         for a in actions:
             raw.step(a)

@@ -42,6 +42,11 @@ _UNBOUNDED = np.inf
 _REPORTED: set[str] = set()
 
 
+def _robosuite_key(key: str) -> str:
+    """robosuite's observable name of an observation key (``object`` is ``object-state``)."""
+    return "object-state" if key == "object" else key
+
+
 def robosuite_kwargs(task: TaskConfig) -> dict[str, Any]:
     """The ``robosuite.make`` keyword arguments of a task, as robomimic stores them in ``env_kwargs``.
 
@@ -187,8 +192,7 @@ class RobosuiteEnv(gym.Env[dict[str, np.ndarray], np.ndarray]):
         reason = stepper.unsupported_reason(rs) or observations.unsupported_reason(rs)
         if reason is None:
             self._stepper = stepper.FastStepper(rs)
-            keys = ["object-state" if k == "object" else k for k in self.obs_keys]
-            self._fast_obs = observations.FastObservations(rs, keys)
+            self._fast_obs = observations.FastObservations(rs, [_robosuite_key(k) for k in self.obs_keys])
             return
         if required:
             raise InvalidArgument(f"fast=True, but the fast stepping path does not support this env: {reason}")
@@ -309,14 +313,13 @@ class RobosuiteEnv(gym.Env[dict[str, np.ndarray], np.ndarray]):
         if self._fast_obs is not None:
             # Fresh arrays (the cache keeps them, never writes into them): no copy needed.
             raw = self._fast_obs.observe()
-            return {k: np.asarray(raw["object-state" if k == "object" else k], dtype=np.float64)
-                    for k in self.obs_keys}
+            return {k: np.asarray(raw[_robosuite_key(k)], dtype=np.float64) for k in self.obs_keys}
         # Twice: see the module docstring (object-state reads a cached eef pose).
         rs._update_observables(force=True)
         rs._update_observables(force=True)
         raw = rs._get_observations()
         return {
-            k: np.array(raw["object-state" if k == "object" else k], dtype=np.float64)
+            k: np.array(raw[_robosuite_key(k)], dtype=np.float64)
             for k in self.obs_keys
         }
 

@@ -61,8 +61,8 @@ def _grasped(env: Any, geoms: Any, distance: float) -> bool:
     return bool(env._check_grasp(gripper=env.robots[0].gripper, object_geoms=geoms))
 
 
-def square_stage(env: Any, success: bool | None = None) -> int:
-    if env._check_success() if success is None else success:
+def square_stage(env: Any, success: bool) -> int:
+    if success:
         return 4
     nut = env.nuts[env.nut_id]
     nut_pos = env.sim.data.body_xpos[env.obj_body_id[nut.name]]
@@ -79,8 +79,8 @@ def square_stage(env: Any, success: bool | None = None) -> int:
     return 0
 
 
-def lift_stage(env: Any, success: bool | None = None) -> int:
-    if env._check_success() if success is None else success:
+def lift_stage(env: Any, success: bool) -> int:
+    if success:
         return 4
     cube_pos = env.sim.data.body_xpos[env.cube_body_id]
     to_cube = float(np.linalg.norm(_grip_site(env) - cube_pos))
@@ -94,8 +94,8 @@ def lift_stage(env: Any, success: bool | None = None) -> int:
     return 0
 
 
-def can_stage(env: Any, success: bool | None = None) -> int:
-    if env._check_success() if success is None else success:
+def can_stage(env: Any, success: bool) -> int:
+    if success:
         return 4
     obj = env.objects[env.object_id]
     can_pos = env.sim.data.body_xpos[env.obj_body_id[obj.name]]
@@ -121,7 +121,7 @@ def _bin_quarter(env: Any, bin_id: int) -> tuple[np.ndarray, np.ndarray]:
     return low, low + np.asarray(env.bin_size[:2]) / 2
 
 
-STAGE_FUNCTIONS: dict[str, Callable[..., int]] = {
+STAGE_FUNCTIONS: dict[str, Callable[[Any, bool], int]] = {
     "NutAssemblySquare": square_stage,
     "Lift": lift_stage,
     "PickPlaceCan": can_stage,
@@ -133,4 +133,5 @@ def task_stage(env: Any, success: bool | None = None) -> int:
 
     ``success``: ``env._check_success()`` when the caller already has it (it is stage 4).
     """
-    return STAGE_FUNCTIONS[type(env).__name__](env, success)
+    stage = STAGE_FUNCTIONS[type(env).__name__]
+    return stage(env, bool(env._check_success()) if success is None else success)

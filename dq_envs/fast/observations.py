@@ -1,12 +1,13 @@
-"""Observations of the current simulator state, computed only for the keys asked for.
+"""Observations of the current simulator state, without robosuite's observable machinery.
 
 robosuite refreshes every observable through its ``Observable`` objects (sampling timers, corrupters,
 filters, delayers, caches) and the suite's env refreshed them twice per step, because the
 object-to-eef terms of ``object-state`` read other observables from robosuite's cache. Here:
 
 * the robot's proprioceptive keys are read straight from ``mjData`` with the sensors' own
-  formulas (index copies, ``np.cos``/``np.sin``, robosuite's ``mat2quat``);
-* ``object`` (robosuite's ``object-state``) runs the task's own object sensors - the enabled
+  formulas (index copies, ``np.cos``/``np.sin``, robosuite's ``mat2quat``); all of them, since
+  the object sensors read some of them from the cache;
+* ``object`` (robosuite's ``object-state``), only when asked for, runs the task's own object sensors - the enabled
   observables of modality ``object``, in robosuite's order - twice over a cache that already holds
   the fresh robot keys, as robosuite's two forced refreshes do, and concatenates the active ones.
 
