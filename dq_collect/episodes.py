@@ -15,17 +15,14 @@ from typing import Any
 
 import numpy as np
 
-from dq_collect.recipe import OperatorSlot, Recipe
+from dq_collect.recipe import Recipe
+from dq_envs.operators.roster import OperatorSlot, operator_seed
+from dq_policies.registry import scripted_spec
 from dq_rollouts.jobs import EnvSpec, EpisodeJob, Record
 
-__all__ = ["attempt_jobs", "attempt_seed", "operator_policy", "operator_seed"]
+__all__ = ["attempt_jobs", "attempt_seed", "operator_policy"]
 
-_OPERATOR_STREAM = 1
 _ATTEMPT_STREAM = 2
-
-
-def operator_seed(dataset_seed: int, position: int) -> int:
-    return int(np.random.SeedSequence([dataset_seed, _OPERATOR_STREAM, position]).generate_state(1)[0])
 
 
 def attempt_seed(dataset_seed: int, position: int, attempt: int) -> int:
@@ -35,8 +32,6 @@ def attempt_seed(dataset_seed: int, position: int, attempt: int) -> int:
 
 def operator_policy(slot: OperatorSlot, dataset_seed: int) -> str:
     """The policy spec of a recipe's operator (:func:`dq_policies.registry.scripted_spec`)."""
-    from dq_policies.registry import scripted_spec
-
     return scripted_spec(slot.tier, operator_seed(dataset_seed, slot.position), slot.index)
 
 

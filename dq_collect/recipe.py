@@ -1,9 +1,10 @@
-"""Dataset recipes: TOML presets packaged with DQ (``dq_collect/presets/``, read through
-``importlib.resources``, so a non-editable install has them; ``datasets/*.toml`` is the
-user-facing copy, kept identical by a test), or any recipe path. Parsed with ``tomllib``.
+"""Dataset recipes: the presets packaged with the operators (:mod:`dq_envs.operators.roster`;
+``datasets/*.toml`` is the user-facing copy, kept identical by a test), or any recipe path.
+Parsed with ``tomllib``; the ``[[operators]]`` tables become the roster's
+:class:`~dq_envs.operators.roster.OperatorSlot` s.
 
 A recipe's ``env_id`` must be a DQ env whose task has scripted operators
-(:data:`dq_policies.adapters.SCRIPTED_TASKS`); others are refused when the recipe loads.
+(:data:`dq_envs.operators.roster.SCRIPTED_TASKS`); others are refused when the recipe loads.
 """
 
 from __future__ import annotations
@@ -13,15 +14,19 @@ import hashlib
 import json
 import tomllib
 from dataclasses import dataclass
-from importlib import resources
 from pathlib import Path
 
-from dq_envs.operators import TIERS
-from dq_errors import InvalidArgument, NotFound, UnreadableInput
+from dq_envs.operators.roster import (
+    SCRIPTED_TASKS,
+    OperatorSlot,
+    RecipeNotFound,
+    parse_operators,
+    preset_names,
+    preset_text,
+)
+from dq_errors import InvalidArgument, UnreadableInput
 
 __all__ = ["OperatorSlot", "Recipe", "RecipeError", "RecipeNotFound", "RecipeUnreadable", "load_recipe", "preset_names", "preset_text"]
-
-_PRESETS = resources.files("dq_collect") / "presets"
 
 
 class RecipeError(InvalidArgument):
@@ -30,23 +35,6 @@ class RecipeError(InvalidArgument):
 
 class RecipeUnreadable(RecipeError, UnreadableInput):
     """A recipe file that is not valid TOML (UTF-8): unreadable input, like a corrupt dataset."""
-
-
-class RecipeNotFound(NotFound, FileNotFoundError):
-    """No preset of that name and no recipe file at that path."""
-
-
-@dataclass(frozen=True)
-class OperatorSlot:
-    """One operator of a recipe: robomimic names it ``<tier>_operator_<index>`` (index from 1)."""
-
-    tier: str
-    index: int
-    position: int  # 0-based position in the recipe: part of the operator's seed
-
-    @property
-    def name(self) -> str:
-        return f"{self.tier}_operator_{self.index}"
 
 
 @dataclass(frozen=True)
@@ -80,25 +68,11 @@ class Recipe:
         return hashlib.sha256(json.dumps(d, sort_keys=True).encode()).hexdigest()[:16]
 
 
-def preset_names() -> list[str]:
-    """Names of the packaged presets (``square-mh``, ``square-ph``)."""
-    return sorted(p.name[: -len(".toml")] for p in _PRESETS.iterdir() if p.name.endswith(".toml"))
-
-
-def preset_text(name: str) -> str:
-    """The TOML text of packaged preset ``name``."""
-    res = _PRESETS / f"{name}.toml"
-    if not res.is_file():
-        raise RecipeNotFound(f"recipe {name!r} not found (presets: {preset_names()})")
-    return res.read_text()
-
-
 def _env_problem(env_id: str) -> str | None:
     """Why ``env_id`` cannot be collected from (not a DQ env, or a task without operators)."""
     import gymnasium as gym
 
     import dq_envs
-    from dq_policies.adapters import SCRIPTED_TASKS
 
     try:
         spec = gym.spec(env_id)
@@ -133,17 +107,8 @@ def load_recipe(name_or_path: str | Path) -> Recipe:
     for key in ("name", "env_id", "max_episode_steps", "episodes_per_operator", "operators"):
         if key not in raw:
             problems.append(f"missing {key!r}")
-    slots: list[OperatorSlot] = []
-    for i, op in enumerate(raw.get("operators", [])):
-        tier, count = op.get("tier"), op.get("count", 1)
-        if tier not in TIERS:
-            problems.append(f"operators[{i}].tier {tier!r} not one of {list(TIERS)}")
-            continue
-        if not isinstance(count, int) or count < 1:
-            problems.append(f"operators[{i}].count must be a positive integer, got {count!r}")
-            continue
-        done = sum(s.tier == tier for s in slots)
-        slots.extend(OperatorSlot(tier, done + k + 1, len(slots) + k) for k in range(count))
+    slots, slot_problems = parse_operators(raw.get("operators", []))
+    problems += slot_problems
     vf = raw.get("valid_fraction", 0.1)
     if not (isinstance(vf, (int, float)) and 0 <= vf < 1):
         problems.append(f"valid_fraction must be in [0, 1), got {vf!r}")

@@ -26,18 +26,12 @@ import numpy as np
 from dq_policies.protocol import Policy, PolicyError
 
 __all__ = [
-    "SCRIPTED_TASKS",
     "CallablePolicy",
     "RandomPolicy",
     "SB3Policy",
     "ScriptedOperatorPolicy",
     "batch_by_row",
 ]
-
-#: Tasks that have scripted operators (``dq_envs.operators``); collection recipes for other tasks
-#: are refused.
-SCRIPTED_TASKS: tuple[str, ...] = ("Square",)
-
 
 def batch_by_row(policy: Policy, obs: Mapping[str, np.ndarray]) -> np.ndarray:
     """``act_batch`` for policies without a batched form: ``act`` on each row, stacked."""
@@ -121,6 +115,7 @@ class ScriptedOperatorPolicy:
 
     def reset(self, *, seed: int | None = None, env: Any | None = None, n: int = 1) -> None:
         from dq_envs.operators import SquareExpert
+        from dq_envs.operators.roster import SCRIPTED_TASKS
 
         if n != 1:
             raise PolicyError(f"{self.policy_id}: a scripted operator drives one simulator (n=1), got n={n}")

@@ -7,7 +7,8 @@ Spec forms (strings, so a spec travels to worker processes and into file metadat
 * ``scripted:<tier>-<operator seed>`` - one operator personality
   (:func:`dq_envs.operators.sample_operator`), e.g. ``scripted:okay-17``;
 * ``scripted:[<preset>/]<tier>_operator_<k>[@<dataset seed>]`` - the operator of that name in a
-  collection recipe (default preset ``square-mh``, or ``square-ph`` for ``proficient_operator_1``;
+  packaged collection preset (:mod:`dq_envs.operators.roster`; default: the first preset with an
+  operator of that tier, ``square-mh`` for better/okay/worse, ``square-ph`` for proficient;
   default dataset seed 0), i.e. the same person as in ``dq collect --preset <preset> --seed <s>``;
 * ``sb3:[<ALGO>:]PATH.zip`` - a Stable-Baselines3 model;
 * any other existing path - a DQ checkpoint (``dq_policies.checkpoint.load_checkpoint_policy``).
@@ -91,21 +92,16 @@ def _scripted(spec: str) -> ScriptedOperatorPolicy:
         return ScriptedOperatorPolicy(sample_operator(m["tier"], int(m["seed"]), index), spec)  # type: ignore[arg-type]
     m = _OPERATOR.match(body)
     if m and m["tier"] in TIERS:
-        from dq_collect.episodes import operator_seed
-        from dq_collect.recipe import load_recipe
+        from dq_envs.operators.roster import RecipeNotFound, default_preset, preset_roster, slot_profile
 
-        preset = m["preset"] or ("square-ph" if m["tier"] == "proficient" else "square-mh")
         try:
-            recipe = load_recipe(preset)
-        except Exception as exc:
-            raise PolicyError(f"{spec}: recipe {preset!r}: {exc}") from exc
-        slots = {s.name: s for s in recipe.operators}
+            preset = m["preset"] or default_preset(m["tier"])
+            slots = {s.name: s for s in preset_roster(preset)}
+        except RecipeNotFound as exc:
+            raise PolicyError(f"{spec}: {exc}") from exc
         if m["name"] not in slots:
             raise PolicyError(f"{spec}: recipe {preset!r} has no {m['name']} (has {sorted(slots)})")
-        slot = slots[m["name"]]
-        seed = int(m["seed"] or 0)
-        profile = sample_operator(slot.tier, operator_seed(seed, slot.position), slot.index)  # type: ignore[arg-type]
-        return ScriptedOperatorPolicy(profile, spec)
+        return ScriptedOperatorPolicy(slot_profile(slots[m["name"]], int(m["seed"] or 0)), spec)
     raise _unknown(spec)
 
 
