@@ -20,6 +20,8 @@ def evaluate(
     episodes: int = typer.Option(50, min=1, help="evaluation episodes"),
     seed: int = typer.Option(0, help="evaluation seed: episode i's reset and policy seeds derive from it"),
     workers: int = typer.Option(1, min=1, help="local worker processes"),
+    envs_per_worker: int = typer.Option(1, min=1, help="episodes each worker steps in lock step, one batched policy "
+                                        "call per step (learned policies; scripted operators run one at a time)"),
     ray: str = typer.Option(None, "--ray", help="run episodes as Ray tasks: 'auto' or a cluster address"),
     env: str = typer.Option(None, "--env", help="env id (default: from the checkpoint's env_args, else DQ/Square-v0)"),
     horizon: int = typer.Option(None, min=1, help="steps per episode (default: the checkpoint's, else 400)"),
@@ -33,7 +35,7 @@ def evaluate(
 
     console = Console()
     opts = EvalOptions(episodes=episodes, seed=seed, workers=workers, env_id=env, horizon=horizon,
-                       record=record, sigma=sigma, ray=ray)
+                       record=record, sigma=sigma, ray=ray, envs_per_worker=envs_per_worker)
     with Progress(*_COLUMNS, console=console) as bar:
         task = bar.add_task("episodes", total=episodes, note="")
         result = run_evaluate(policy, opts, progress=lambda done, total: bar.update(task, completed=done))

@@ -23,7 +23,7 @@ from typing import Any
 
 import numpy as np
 
-from dq_policies.protocol import Policy, PolicyError
+from dq_policies.protocol import Policy, PolicyError, Seeds, row_seeds
 
 __all__ = [
     "CallablePolicy",
@@ -39,12 +39,15 @@ def batch_by_row(policy: Policy, obs: Mapping[str, np.ndarray]) -> np.ndarray:
     return np.stack([policy.act({k: np.asarray(v)[i] for k, v in obs.items()}) for i in range(n)])
 
 
-class CallablePolicy:
+class CallablePolicy(Policy):
     """A function as a policy: ``fn(obs) -> action``, or ``fn(obs, rng) -> action``.
 
     When ``fn`` takes two arguments it receives a ``numpy.random.Generator`` seeded from the
-    episode's policy seed at every ``reset(seed=...)``.
+    episode's policy seed at every ``reset(seed=...)``. The engine runs it one episode at a time
+    (``max_batch = 1``): ``act_batch`` calls ``fn`` row by row with one generator.
     """
+
+    max_batch = 1
 
     def __init__(self, fn: Callable[..., Any], policy_id: str = "callable") -> None:
         if not callable(fn):
@@ -58,8 +61,8 @@ class CallablePolicy:
         self._with_rng = n_params >= 2
         self._rng = np.random.default_rng()
 
-    def reset(self, *, seed: int | None = None, env: Any | None = None, n: int = 1) -> None:
-        self._rng = np.random.default_rng(seed)
+    def reset(self, *, seed: Seeds = None, env: Any | None = None, n: int = 1) -> None:
+        self._rng = np.random.default_rng(row_seeds(seed, n, self.policy_id)[0])
 
     def act(self, obs: dict[str, np.ndarray]) -> np.ndarray:
         out = self.fn(obs, self._rng) if self._with_rng else self.fn(obs)
@@ -69,29 +72,32 @@ class CallablePolicy:
         return batch_by_row(self, obs)
 
 
-class RandomPolicy:
-    """Uniform actions in ``[-1, 1]^action_dim``, a pure function of the episode's policy seed."""
+class RandomPolicy(Policy):
+    """Uniform actions in ``[-1, 1]^action_dim``, a pure function of the episode's policy seed
+    (of each env's seed when ``reset`` gets one per env)."""
 
     def __init__(self, action_dim: int = 7, policy_id: str = "random") -> None:
         if int(action_dim) != action_dim or action_dim < 1:
             raise PolicyError(f"action_dim must be a positive integer, got {action_dim!r}")
         self.action_dim = int(action_dim)
         self.policy_id = policy_id
-        self._rng = np.random.default_rng()
+        self._rngs = [np.random.default_rng()]
         self._n = 1
 
-    def reset(self, *, seed: int | None = None, env: Any | None = None, n: int = 1) -> None:
-        self._rng = np.random.default_rng(seed)
+    def reset(self, *, seed: Seeds = None, env: Any | None = None, n: int = 1) -> None:
+        self._rngs = [np.random.default_rng(s) for s in row_seeds(seed, n, self.policy_id)]
         self._n = n
 
     def act(self, obs: dict[str, np.ndarray]) -> np.ndarray:
-        return self._rng.uniform(-1.0, 1.0, self.action_dim)
+        return self._rngs[0].uniform(-1.0, 1.0, self.action_dim)
 
     def act_batch(self, obs: dict[str, np.ndarray]) -> np.ndarray:
-        return self._rng.uniform(-1.0, 1.0, (self._n, self.action_dim))
+        if len(self._rngs) == 1:
+            return self._rngs[0].uniform(-1.0, 1.0, (self._n, self.action_dim))
+        return np.stack([g.uniform(-1.0, 1.0, self.action_dim) for g in self._rngs])
 
 
-class ScriptedOperatorPolicy:
+class ScriptedOperatorPolicy(Policy):
     """A scripted Square operator (:class:`dq_envs.operators.SquareExpert`) as a policy.
 
     ``reset(seed=s, env=u)`` needs the unwrapped DQ env ``u`` (the operator reads its simulator)
@@ -99,10 +105,12 @@ class ScriptedOperatorPolicy:
     ``numpy.random.default_rng([s, 7])`` (what ``dq collect`` has always used). The observation
     passed to :meth:`act` is not used: the operator observes the simulator directly.
 
-    Attributes beyond the protocol, which the rollout engine uses:
-        done: the operator has released the nut and retreated (the episode may end).
-        episode_info(): per-episode facts for the episode's metadata (``grasp_attempts``).
+    ``done`` is true once the operator has released the nut and retreated (the episode may end);
+    ``episode_info()`` gives ``grasp_attempts`` for the episode's metadata. One simulator per
+    operator: ``max_batch = 1``.
     """
+
+    max_batch = 1
 
     def __init__(self, profile: Any, policy_id: str) -> None:
         from dq_envs.operators import OperatorProfile
@@ -113,7 +121,7 @@ class ScriptedOperatorPolicy:
         self.policy_id = policy_id
         self._expert: Any = None
 
-    def reset(self, *, seed: int | None = None, env: Any | None = None, n: int = 1) -> None:
+    def reset(self, *, seed: Seeds = None, env: Any | None = None, n: int = 1) -> None:
         from dq_envs.operators import SquareExpert
         from dq_envs.operators.roster import SCRIPTED_TASKS
 
@@ -124,7 +132,8 @@ class ScriptedOperatorPolicy:
             raise PolicyError(f"{self.policy_id}: reset(env=...) needs the unwrapped DQ env (env.unwrapped)")
         if task not in SCRIPTED_TASKS:
             raise PolicyError(f"{self.policy_id}: no scripted operator for task {task!r} (have {list(SCRIPTED_TASKS)})")
-        rng = np.random.default_rng([int(seed), 7]) if seed is not None else np.random.default_rng()
+        first = row_seeds(seed, n, self.policy_id)[0]
+        rng = np.random.default_rng([first, 7]) if first is not None else np.random.default_rng()
         self._expert = SquareExpert(env.robosuite_env, self.profile, rng)
 
     def _require(self) -> Any:
@@ -149,7 +158,7 @@ class ScriptedOperatorPolicy:
 _SB3_ALGOS = ("PPO", "SAC", "TD3", "A2C", "DDPG", "DQN")
 
 
-class SB3Policy:
+class SB3Policy(Policy):
     """A Stable-Baselines3 model as a policy: ``model.predict(obs, deterministic=True)``.
 
     Models trained on the env's ``Dict`` observations (``MultiInputPolicy``) get the dict,
@@ -186,7 +195,7 @@ class SB3Policy:
                 errors.append(f"{name}: {type(exc).__name__}: {exc}"[:200])
         raise PolicyError(f"sb3:{path}: could not load as {', '.join(names)}: " + " | ".join(errors))
 
-    def reset(self, *, seed: int | None = None, env: Any | None = None, n: int = 1) -> None:
+    def reset(self, *, seed: Seeds = None, env: Any | None = None, n: int = 1) -> None:
         if env is not None:
             self._env_space = env.observation_space
 

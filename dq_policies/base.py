@@ -16,7 +16,7 @@ import numpy as np
 import torch
 from torch import nn
 
-__all__ = ["Actor", "BatchWindows", "NormStats", "PolicyModel"]
+__all__ = ["Actor", "BatchWindows", "NormStats", "PolicyModel", "rows_rand", "rows_randn"]
 
 STD_EPS = 1e-3  # robomimic's epsilon added to the std when normalising observations
 
@@ -54,10 +54,28 @@ class NormStats:
         return {k: np.asarray(getattr(self, k), dtype=float).tolist() for k in self.__dataclass_fields__}
 
 
-class Actor:
-    """Rollout state of one model for ``n`` parallel episodes (hidden state, action queue)."""
+def rows_randn(shape: tuple[int, ...], generators: list[torch.Generator], device: torch.device | str) -> torch.Tensor:
+    """Standard normal draws of ``shape``: with one generator, one draw of the whole shape; with
+    one per row (``len(generators) == shape[0]``), row ``i`` from ``generators[i]`` alone."""
+    if len(generators) == 1:
+        return torch.randn(shape, generator=generators[0], device=device)
+    return torch.cat([torch.randn((1, *shape[1:]), generator=g, device=device) for g in generators])
 
-    def reset(self, n: int, generator: torch.Generator) -> None:
+
+def rows_rand(shape: tuple[int, ...], generators: list[torch.Generator], device: torch.device | str) -> torch.Tensor:
+    """Uniform ``[0, 1)`` draws, by the same rule as :func:`rows_randn`."""
+    if len(generators) == 1:
+        return torch.rand(shape, generator=generators[0], device=device)
+    return torch.cat([torch.rand((1, *shape[1:]), generator=g, device=device) for g in generators])
+
+
+class Actor:
+    """Rollout state of one model for ``n`` parallel episodes (hidden state, action queue).
+
+    ``generators`` holds one generator shared by all rows, or one per row (see
+    :func:`rows_randn`)."""
+
+    def reset(self, n: int, generators: list[torch.Generator]) -> None:
         raise NotImplementedError
 
     def act(self, obs: torch.Tensor) -> torch.Tensor:

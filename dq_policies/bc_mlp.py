@@ -38,7 +38,7 @@ class _MLPActor(Actor):
     def __init__(self, model: BCMLP) -> None:
         self.model = model
 
-    def reset(self, n: int, generator: torch.Generator) -> None:
+    def reset(self, n: int, generators: list[torch.Generator]) -> None:
         pass
 
     @torch.no_grad()

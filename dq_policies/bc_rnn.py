@@ -17,7 +17,7 @@ import torch.nn.functional as F
 from torch import nn
 from torch.distributions import Categorical, Independent, MixtureSameFamily, Normal
 
-from dq_policies.base import Actor, BatchWindows, NormStats, PolicyModel, mlp
+from dq_policies.base import Actor, BatchWindows, NormStats, PolicyModel, mlp, rows_rand, rows_randn
 from dq_policies.config import BCRNNModel
 
 __all__ = ["BCRNN"]
@@ -63,11 +63,12 @@ class BCRNN(PolicyModel):
         return _RNNActor(self)
 
 
-def _sample(dist: MixtureSameFamily, generator: torch.Generator) -> torch.Tensor:
-    """A sample drawn with ``generator`` (torch.distributions' ``sample`` takes none): a mode by
-    inverse-CDF on the mixture weights, then that component's Gaussian."""
+def _sample(dist: MixtureSameFamily, generators: list[torch.Generator]) -> torch.Tensor:
+    """A sample drawn with ``generators`` (torch.distributions' ``sample`` takes none; see
+    :func:`~dq_policies.base.rows_randn`): a mode by inverse-CDF on the mixture weights, then that
+    component's Gaussian."""
     probs = dist.mixture_distribution.probs                       # (n, K)
-    u = torch.rand(probs.shape[:-1] + (1,), generator=generator, device=probs.device)
+    u = rows_rand((*probs.shape[:-1], 1), generators, probs.device)
     mode = torch.searchsorted(probs.cumsum(-1), u).clamp(max=probs.shape[-1] - 1)  # (n, 1)
     comp = dist.component_distribution
     normal = comp.base_dist if isinstance(comp, Independent) else comp
@@ -76,7 +77,7 @@ def _sample(dist: MixtureSameFamily, generator: torch.Generator) -> torch.Tensor
     idx = mode[..., None].expand(*mode.shape, normal.loc.shape[-1])
     loc = normal.loc.gather(-2, idx).squeeze(-2)
     scale = normal.scale.gather(-2, idx).squeeze(-2)
-    eps = torch.randn(loc.shape, generator=generator, device=loc.device)
+    eps = rows_randn(tuple(loc.shape), generators, loc.device)
     return loc + scale * eps
 
 
@@ -85,18 +86,18 @@ class _RNNActor(Actor):
         self.model = model
         self.hidden: tuple[torch.Tensor, torch.Tensor] | None = None
         self.count = 0
-        self.generator: torch.Generator | None = None
+        self.generators: list[torch.Generator] | None = None
 
-    def reset(self, n: int, generator: torch.Generator) -> None:
-        self.hidden, self.count, self.generator = None, 0, generator
+    def reset(self, n: int, generators: list[torch.Generator]) -> None:
+        self.hidden, self.count, self.generators = None, 0, generators
 
     @torch.no_grad()
     def act(self, obs: torch.Tensor) -> torch.Tensor:
-        if self.generator is None:
+        if self.generators is None:
             raise RuntimeError("reset() the actor before act()")
         if self.count % self.model.cfg.seq_length == 0:
             self.hidden = None                                     # robomimic: reset every rnn_horizon steps
         self.count += 1
         h, self.hidden = self.model(obs[:, None, :], self.hidden)
         dist = self.model.distribution(h[:, 0], low_noise=self.model.cfg.low_noise_eval)
-        return _sample(dist, self.generator)
+        return _sample(dist, self.generators)

@@ -33,7 +33,7 @@ from safetensors.torch import load_file, save_file
 from dq_errors import UnreadableInput
 from dq_policies.base import NormStats, PolicyModel
 from dq_policies.config import ConfigError, PolicyConfig, config_from_dict
-from dq_policies.protocol import PolicyError
+from dq_policies.protocol import Policy, PolicyError, Seeds, row_seeds
 
 __all__ = [
     "FORMAT", "FORMAT_VERSION", "CheckpointError", "CheckpointMismatch", "CheckpointPolicy",
@@ -181,7 +181,7 @@ def read_checkpoint(path: str | Path, device: str | torch.device = "cpu") -> tup
 
 
 # ---------------------------------------------------------------------------- as a policy
-class CheckpointPolicy:
+class CheckpointPolicy(Policy):
     """A checkpoint as a :class:`~dq_policies.protocol.Policy` (BC-RNN resets its hidden state
     every ``seq_length`` steps; Diffusion keeps an observation history and an action queue)."""
 
@@ -210,13 +210,16 @@ class CheckpointPolicy:
     def __repr__(self) -> str:
         return f"CheckpointPolicy({self.metadata.get('algo')}, epoch {self.metadata.get('epoch')}, {self.path})"
 
-    def reset(self, *, seed: int | None = None, env: Any | None = None, n: int = 1) -> None:
-        g = torch.Generator(device=self.device)
-        if seed is None:
-            g.seed()
-        else:
-            g.manual_seed(int(seed))
-        self._actor.reset(n, g)
+    def reset(self, *, seed: Seeds = None, env: Any | None = None, n: int = 1) -> None:
+        gens = []
+        for s in row_seeds(seed, n, self.policy_id):
+            g = torch.Generator(device=self.device)
+            if s is None:
+                g.seed()
+            else:
+                g.manual_seed(s)
+            gens.append(g)
+        self._actor.reset(n, gens)
         self._n = n
 
     def _flat(self, obs: Mapping[str, Any], n: int) -> torch.Tensor:

@@ -1,13 +1,14 @@
 """Where episode jobs run. A backend is a small adapter with four members:
 
-* ``capacity`` - how many jobs the engine keeps in flight;
-* ``submit(job)`` - start a job (returns at once);
-* ``wait()`` - block until at least one job has finished and return the finished results
+* ``capacity`` - how many groups of jobs the engine keeps in flight;
+* ``submit(jobs)`` - start a group of jobs (returns at once);
+* ``wait()`` - block until at least one group has finished and return the finished results
   (empty only when nothing is in flight);
 * ``close()`` - release workers.
 
-Every backend runs :func:`dq_rollouts.worker.run_episode`; ordering, keeping and writing are the
-engine's (:mod:`dq_rollouts.engine`), so results do not depend on the backend.
+Every backend runs :func:`dq_rollouts.worker.run_group` on each group; grouping, ordering,
+keeping and writing are the engine's (:mod:`dq_rollouts.engine`), so results do not depend on
+the backend.
 :class:`InProcessBackend` runs jobs here (and can drive in-memory policy objects);
 :class:`ProcessBackend` runs them in ``workers`` spawned local processes;
 :class:`dq_rollouts.ray_backend.RayBackend` runs them as Ray tasks on a cluster.
@@ -18,7 +19,7 @@ from __future__ import annotations
 import os
 import sys
 from collections import deque
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
 from concurrent.futures import FIRST_COMPLETED, Future, ProcessPoolExecutor, wait
 from multiprocessing import get_context
 from typing import Protocol, Self, runtime_checkable
@@ -26,7 +27,7 @@ from typing import Protocol, Self, runtime_checkable
 from dq_errors import InvalidArgument
 from dq_policies.protocol import Policy
 from dq_rollouts.jobs import EpisodeJob, EpisodeResult, check_positive
-from dq_rollouts.worker import run_episode
+from dq_rollouts.worker import run_group
 
 __all__ = ["Backend", "InProcessBackend", "ProcessBackend", "make_backend"]
 
@@ -35,7 +36,7 @@ __all__ = ["Backend", "InProcessBackend", "ProcessBackend", "make_backend"]
 class Backend(Protocol):
     capacity: int
 
-    def submit(self, job: EpisodeJob) -> None: ...
+    def submit(self, jobs: Sequence[EpisodeJob]) -> None: ...
 
     def wait(self) -> list[EpisodeResult]: ...
 
@@ -43,23 +44,23 @@ class Backend(Protocol):
 
 
 class InProcessBackend:
-    """Run jobs one at a time in this process. ``policies`` maps specs to in-memory policy
+    """Run groups one at a time in this process. ``policies`` maps specs to in-memory policy
     objects (a trainer's current model); other specs load with :func:`dq_policies.load_policy`."""
 
     capacity = 1
 
     def __init__(self, policies: Mapping[str, Policy] | None = None) -> None:
         self.policies = dict(policies or {})
-        self._queue: deque[EpisodeJob] = deque()
+        self._queue: deque[list[EpisodeJob]] = deque()
 
-    def submit(self, job: EpisodeJob) -> None:
-        self._queue.append(job)
+    def submit(self, jobs: Sequence[EpisodeJob]) -> None:
+        self._queue.append(list(jobs))
 
     def wait(self) -> list[EpisodeResult]:
         if not self._queue:
             return []
-        job = self._queue.popleft()
-        return [run_episode(job, self.policies.get(job.policy))]
+        jobs = self._queue.popleft()
+        return run_group(jobs, self.policies.get(jobs[0].policy))
 
     def close(self) -> None:
         self._queue.clear()
@@ -92,17 +93,17 @@ class ProcessBackend:
         self.capacity = 2 * int(workers)
         self._pool = ProcessPoolExecutor(max_workers=int(workers), mp_context=get_context("spawn"),
                                          initializer=_one_thread_per_worker)
-        self._running: set[Future[EpisodeResult]] = set()
+        self._running: set[Future[list[EpisodeResult]]] = set()
 
-    def submit(self, job: EpisodeJob) -> None:
-        self._running.add(self._pool.submit(run_episode, job))
+    def submit(self, jobs: Sequence[EpisodeJob]) -> None:
+        self._running.add(self._pool.submit(run_group, list(jobs)))
 
     def wait(self) -> list[EpisodeResult]:
         if not self._running:
             return []
         done, _ = wait(self._running, return_when=FIRST_COMPLETED)
         self._running -= done
-        return [f.result() for f in done]
+        return [res for f in done for res in f.result()]
 
     def close(self) -> None:
         for f in self._running:

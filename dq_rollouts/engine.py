@@ -12,6 +12,13 @@ killed run leaves a prefix of that order, from which ``Stream.start``/``already`
 Jobs of later streams run ahead while earlier ones finish (buffered until their turn); the
 number of attempts submitted for a ``successes`` stream follows its observed success rate, and
 attempts beyond the one that completes a stream are discarded unseen.
+
+An ``attempts`` stream with ``batch = k`` submits its attempts in groups of ``k`` consecutive
+indices (``start, start+k, ...``; the last group holds what remains of the target), which a
+worker steps in lock step with one batched policy call per step
+(:func:`dq_rollouts.worker.run_group`). The groups are a function of the stream alone, so results
+stay the same for any backend and worker count; an episode's result may differ between batch
+sizes by the last bits of the policy's arithmetic.
 """
 
 from __future__ import annotations
@@ -39,10 +46,16 @@ class Stream:
     start: int = 0
     already: int = 0
     max_attempts: int | None = None
+    batch: int = 1
 
     def __post_init__(self) -> None:
         if self.count not in ("attempts", "successes"):
             raise InvalidArgument(f"stream {self.name}: count must be 'attempts' or 'successes', got {self.count!r}")
+        if isinstance(self.batch, bool) or not isinstance(self.batch, int) or self.batch < 1:
+            raise InvalidArgument(f"stream {self.name}: batch must be a positive integer, got {self.batch!r}")
+        if self.batch > 1 and self.count != "attempts":
+            raise InvalidArgument(f"stream {self.name}: batch > 1 needs count='attempts' (a 'successes' stream's "
+                                  "attempts depend on timing, so its groups would too)")
         if self.target < 0 or self.start < 0 or self.already < 0:
             raise InvalidArgument(f"stream {self.name}: target/start/already must be >= 0")
 
@@ -97,17 +110,18 @@ def run_streams(streams: Sequence[Stream], backend: Backend, on_result: OnResult
     order_pos = 0  # first stream not yet complete in delivery order
 
     def submit_more() -> None:
-        in_flight = sum(len(st.in_flight) for st in states)
+        in_flight = sum(_groups_in_flight(st) for st in states)
         while in_flight < backend.capacity:
             target = next((st for st in states if st.wanted()), None)
             if target is None:
                 return
-            i = target.next_index
-            target.next_index += 1
-            target.in_flight.append(i)
-            job = target.stream.make_job(i)
-            job = _tagged(job, states.index(target), i)
-            backend.submit(job)
+            k, jobs = target.stream.batch, []
+            while not jobs or (target.wanted() and (target.next_index - target.stream.start) % k):
+                i = target.next_index
+                target.next_index += 1
+                target.in_flight.append(i)
+                jobs.append(_tagged(target.stream.make_job(i), states.index(target), i))
+            backend.submit(jobs)
             in_flight += 1
 
     def consume() -> None:
@@ -152,6 +166,13 @@ def run_streams(streams: Sequence[Stream], backend: Backend, on_result: OnResult
         if on_progress is not None:
             on_progress(states)
     return states
+
+
+def _groups_in_flight(st: StreamState) -> int:
+    """Groups of ``st`` whose results have not all arrived (attempt ``i`` is in group
+    ``(i - start) // batch``)."""
+    k, start = st.stream.batch, st.stream.start
+    return len({(i - start) // k for i in st.in_flight if i not in st.finished})
 
 
 def _tagged(job: EpisodeJob, stream: int, index: int) -> EpisodeJob:

@@ -68,7 +68,9 @@ def wilson_interval(successes: int, n: int, confidence: float = 0.95) -> tuple[f
 class EvalOptions:
     """How to evaluate. ``env_id``/``horizon`` ``None``: from the policy's metadata, else the
     defaults; ``record``: write every rollout to this new HDF5 file (``RecordEpisodes``, with
-    ``ActionNoise`` when ``sigma > 0``); ``ray``: ``"auto"`` or a cluster address."""
+    ``ActionNoise`` when ``sigma > 0``); ``ray``: ``"auto"`` or a cluster address;
+    ``envs_per_worker``: episodes a worker steps in lock step with one batched policy call per
+    step (policies whose ``max_batch`` is 1 run one at a time; see :mod:`dq_rollouts.engine`)."""
 
     episodes: int = 50
     seed: int = 0
@@ -79,10 +81,12 @@ class EvalOptions:
     sigma: float = 0.0
     ray: str | None = None
     env_args: dict[str, Any] | None = None  # robomimic env_args, when the policy carries none
+    envs_per_worker: int = 1
 
     def __post_init__(self) -> None:
         check_positive("episodes", self.episodes)
         check_positive("workers", self.workers)
+        check_positive("envs_per_worker", self.envs_per_worker)
         check_positive("horizon", self.horizon, optional=True)
         check_sigma(self.sigma)
 
@@ -193,7 +197,8 @@ def evaluate(policy: str | Policy, options: EvalOptions = EvalOptions(),
         spec, obj = str(getattr(policy, "policy_id", "policy")), policy
         local = {spec: policy}
     env = _env_spec(obj, options)
-    stream = Stream("evaluate", eval_jobs(spec, env, options), options.episodes, "attempts")
+    stream = Stream("evaluate", eval_jobs(spec, env, options), options.episodes, "attempts",
+                    batch=options.envs_per_worker)
     results: list[EpisodeResult] = []
     writer = None
     if options.record is not None:

@@ -7,20 +7,21 @@ Before any work it checks that the cluster answers (a TCP probe of ``HOST:PORT``
 ``ray.init``) and that every policy spec loads on every alive node (a preflight task pinned to
 each node); either failure raises :class:`RayBackendError` naming the address, node and spec.
 
-Each job is one task of :func:`dq_rollouts.worker.run_episode` (``num_cpus=1``); a task whose
-worker process dies is retried by Ray (``max_retries``), and since a job is a pure function of
-itself the retry gives the same result. The driver consumes each job's result once, so a retried
+Each group of jobs is one task of :func:`dq_rollouts.worker.run_group` (``num_cpus=1``); a task
+whose worker process dies is retried by Ray (``max_retries``), and since a group is a pure
+function of its jobs the retry gives the same results. The driver consumes each job's result once, so a retried
 episode is never duplicated, and nothing is written before a result has arrived whole.
 """
 
 from __future__ import annotations
 
 import socket
+from collections.abc import Sequence
 from typing import Any
 
 from dq_errors import DQError
 from dq_rollouts.jobs import EpisodeJob, EpisodeResult
-from dq_rollouts.worker import check_policies, run_episode
+from dq_rollouts.worker import check_policies, run_group
 
 __all__ = ["DEFAULT_RETRIES", "RayBackend", "RayBackendError"]
 
@@ -69,8 +70,8 @@ class RayBackend:
         self.address = address
         cpus = int(ray.cluster_resources().get("CPU", 1))
         self.capacity = max(1, 2 * cpus)
-        self._run = ray.remote(num_cpus=1, max_retries=int(max_retries), retry_exceptions=False)(run_episode)
-        self._running: dict[Any, EpisodeJob] = {}
+        self._run = ray.remote(num_cpus=1, max_retries=int(max_retries), retry_exceptions=False)(run_group)
+        self._running: dict[Any, list[EpisodeJob]] = {}
         self.preflight(list(specs or []))
 
     def preflight(self, specs: list[str]) -> None:
@@ -90,8 +91,8 @@ class RayBackend:
                     raise RayBackendError(f"policy {spec!r} cannot load on Ray node {node}: {error} "
                                           "(checkpoint files must exist at the same path on every node)")
 
-    def submit(self, job: EpisodeJob) -> None:
-        self._running[self._run.remote(job)] = job
+    def submit(self, jobs: Sequence[EpisodeJob]) -> None:
+        self._running[self._run.remote(list(jobs))] = list(jobs)
 
     def wait(self) -> list[EpisodeResult]:
         if not self._running:
@@ -101,7 +102,7 @@ class RayBackend:
         out = []
         for ref in {*done, *more}:
             self._running.pop(ref)
-            out.append(self._ray.get(ref))
+            out.extend(self._ray.get(ref))
         return out
 
     def close(self) -> None:

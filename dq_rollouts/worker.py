@@ -1,10 +1,18 @@
-"""The worker side of every backend: :func:`run_episode` runs one :class:`EpisodeJob`.
+"""The worker side of every backend: :func:`run_group` runs a group of :class:`EpisodeJob` s.
+
+A group of one job is :func:`run_episode`. A larger group (jobs of one stream with the same env,
+policy, noise and recording) runs in lock step: one env per job, one ``policy.act_batch`` call
+per step for all of them, when the policy's ``max_batch`` allows it (else one job after the
+other). Row ``i`` draws its randomness from its own policy seed only, and a finished episode's
+row keeps being fed its last observation until the group ends, so an episode's result depends
+on its job and on the size of its group, never on the other episodes' values.
 
 A worker process keeps a few envs (creating one costs about a second) and the policies it has
 loaded, keyed by spec, across jobs; both are reset per job, so what ran before in the process
 does not change a result. The wrapper stack per job is ``RecordEpisodes(ActionNoise(env))``
 (``RecordEpisodes`` outermost, so the clean action is the label), without the parts a job does
-not ask for.
+not ask for. Policies run with one torch thread (:func:`one_torch_thread`): a worker is one of
+several sharing the cores, and an in-process run shares them with the driver.
 
 A policy that raises, returns NaN/Inf or an action of the wrong shape fails that episode with
 the reason in :attr:`EpisodeResult.error`; nothing is recorded for it.
@@ -13,27 +21,48 @@ the reason in :attr:`EpisodeResult.error`; nothing is recorded for it.
 from __future__ import annotations
 
 import json
+import sys
 import time
 from collections import OrderedDict
+from collections.abc import Iterator, Sequence
+from contextlib import contextmanager
+from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
 
-from dq_policies.protocol import Policy
+from dq_policies.protocol import Policy, PolicyError
 from dq_rollouts.jobs import EnvSpec, EpisodeJob, EpisodeResult
 
-__all__ = ["MAX_ENVS", "cached_policy", "check_policies", "make_env", "run_episode"]
+__all__ = ["MAX_ENVS", "cached_policy", "check_policies", "make_env", "one_torch_thread", "run_episode", "run_group"]
 
-MAX_ENVS = 2  # envs kept per process (each holds a MuJoCo model, tens of MB)
-_ENVS: OrderedDict[EnvSpec, Any] = OrderedDict()
+MAX_ENVS = 2  # envs kept per process beyond those of the largest group (each holds a MuJoCo model, tens of MB)
+_ENVS: OrderedDict[tuple[EnvSpec, int], Any] = OrderedDict()
 _POLICIES: dict[str, Policy] = {}
 
 
-def make_env(spec: EnvSpec) -> Any:
-    """The process's env for ``spec`` (built on first use; least recently used closed past MAX_ENVS)."""
-    if spec in _ENVS:
-        _ENVS.move_to_end(spec)
-        return _ENVS[spec]
+@contextmanager
+def one_torch_thread() -> Iterator[None]:
+    """Run the block with one torch intra-op thread (restored after), if torch is loaded."""
+    torch = sys.modules.get("torch")
+    if torch is None:
+        yield
+        return
+    before = torch.get_num_threads()
+    torch.set_num_threads(1)
+    try:
+        yield
+    finally:
+        torch.set_num_threads(before)
+
+
+def make_env(spec: EnvSpec, slot: int = 0) -> Any:
+    """The process's env number ``slot`` for ``spec`` (a group of ``k`` jobs uses slots
+    ``0 .. k-1``); built on first use, least recently used closed past ``MAX_ENVS`` + ``slot``."""
+    key = (spec, int(slot))
+    if key in _ENVS:
+        _ENVS.move_to_end(key)
+        return _ENVS[key]
     import gymnasium as gym
 
     import dq_envs  # noqa: F401  (registers DQ/*)
@@ -42,18 +71,27 @@ def make_env(spec: EnvSpec) -> Any:
     if spec.env_kwargs_json is not None:
         kwargs["env_kwargs"] = json.loads(spec.env_kwargs_json)
     env = gym.make(spec.env_id, **kwargs)
-    _ENVS[spec] = env
-    while len(_ENVS) > MAX_ENVS:
+    _ENVS[key] = env
+    while len(_ENVS) > MAX_ENVS + int(slot):
         _, old = _ENVS.popitem(last=False)
         old.close()
     return env
+
+
+def _checked_protocol(policy: Any, spec: str) -> Policy:
+    if not isinstance(policy, Policy):
+        missing = [m for m in ("policy_id", "max_batch", "reset", "act", "act_batch", "done", "episode_info")
+                   if not hasattr(policy, m)]
+        raise PolicyError(f"policy {spec!r} ({type(policy).__name__}) lacks {missing} of the policy protocol: "
+                          "subclass dq_policies.Policy, which gives max_batch, done and episode_info defaults")
+    return policy
 
 
 def cached_policy(spec: str) -> Policy:
     if spec not in _POLICIES:
         from dq_policies.registry import load_policy
 
-        _POLICIES[spec] = load_policy(spec)
+        _POLICIES[spec] = _checked_protocol(load_policy(spec), spec)
     return _POLICIES[spec]
 
 
@@ -69,59 +107,141 @@ def check_policies(specs: list[str]) -> dict[str, str | None]:
     return out
 
 
-def _checked_action(policy: Policy, obs: Any, shape: tuple[int, ...]) -> tuple[np.ndarray | None, str | None]:
+def _checked_action(policy: Policy, obs: Any, shape: tuple[int, ...],
+                    batched: bool = False) -> tuple[np.ndarray | None, str | None]:
+    """The policy's action(s), or ``None`` and why (raised, wrong shape; non-finite when single)."""
     try:
-        action = np.asarray(policy.act(obs), dtype=np.float64)
+        action = np.asarray(policy.act_batch(obs) if batched else policy.act(obs), dtype=np.float64)
     except Exception as exc:  # noqa: BLE001 - a failing policy fails its episode, not the run
         return None, f"policy raised {type(exc).__name__}: {exc}"
     if action.shape != shape:
         return None, f"policy returned an action of shape {action.shape}, expected {shape}"
-    if not np.all(np.isfinite(action)):
+    if not batched and not np.all(np.isfinite(action)):
         return None, f"policy returned a non-finite action {action.tolist()}"
     return action, None
 
 
 def run_episode(job: EpisodeJob, policy: Policy | None = None) -> EpisodeResult:
     """Run ``job`` (with ``policy`` instead of loading ``job.policy`` when given)."""
+    with one_torch_thread():
+        return _run_one(job, _checked_protocol(policy, job.policy) if policy is not None else cached_policy(job.policy))
+
+
+def run_group(jobs: Sequence[EpisodeJob], policy: Policy | None = None) -> list[EpisodeResult]:
+    """Run ``jobs`` (one stream's, sharing env, policy, noise and recording) in lock step when the
+    policy's ``max_batch`` allows, else one after the other; results in the jobs' order."""
+    if not jobs:
+        return []
+    with one_torch_thread():
+        pol = _checked_protocol(policy, jobs[0].policy) if policy is not None else cached_policy(jobs[0].policy)
+        limit = pol.max_batch
+        if len(jobs) == 1 or (limit is not None and limit < len(jobs)):
+            return [_run_one(job, pol) for job in jobs]
+        return _run_lock_step(list(jobs), pol)
+
+
+@dataclass
+class _Episode:
+    """One row of a lock-step group: its wrappers, last observation and running result."""
+
+    job: EpisodeJob
+    base: Any
+    outer: Any
+    rec: Any
+    obs: Any = None
+    steps: int = 0
+    success: bool = False
+    max_stage: int = 0
+    error: str | None = None
+    done: bool = False
+    record: Any = None
+    info: dict[str, Any] = field(default_factory=dict)
+
+
+def _wrapped(job: EpisodeJob, slot: int) -> _Episode:
     from dq_wrappers import ActionNoise, RecordEpisodes
 
-    t0, c0 = time.perf_counter(), time.process_time()
-    base = make_env(job.env)
+    base = make_env(job.env, slot)
     env = ActionNoise(base, sigma=job.sigma) if job.sigma > 0 else base
     rec = RecordEpisodes(env, metadata=dict(job.metadata)) if job.record != "none" else None
-    outer = rec if rec is not None else env
-    policy = policy if policy is not None else cached_policy(job.policy)
-    obs, info = outer.reset(seed=job.reset_seed)
-    max_stage = int(info.get("task_stage", 0))
+    return _Episode(job, base, rec if rec is not None else env, rec)
+
+
+def _finish(ep: _Episode) -> None:
+    """End ``ep``'s recording: keep the record if the job asks for it and the episode qualifies."""
+    if ep.rec is None:
+        return
+    ep.rec.end_episode()  # a no-op if the horizon already ended it
+    record = ep.rec.episodes.pop() if ep.rec.episodes else None
+    ep.rec.episodes.clear()
+    if ep.error is not None or (ep.job.record == "success" and not ep.success):
+        record = None
+    ep.record = record
+
+
+def _step(ep: _Episode, action: np.ndarray) -> None:
+    ep.obs, _, terminated, truncated, info = ep.outer.step(action)
+    ep.steps += 1
+    ep.success = bool(info.get("is_success", False))
+    ep.max_stage = max(ep.max_stage, int(info.get("task_stage", 0)))
+    ep.done = terminated or truncated or (ep.job.end_on_success and ep.success)
+
+
+def _result(ep: _Episode, wall_s: float, cpu_s: float) -> EpisodeResult:
+    return EpisodeResult(ep.job, ep.success and ep.error is None, ep.steps, ep.max_stage, ep.error, ep.record,
+                         wall_s, ep.info, cpu_s)
+
+
+def _run_one(job: EpisodeJob, policy: Policy) -> EpisodeResult:
+    t0, c0 = time.perf_counter(), time.process_time()
+    ep = _wrapped(job, 0)
+    ep.obs, info = ep.outer.reset(seed=job.reset_seed)
+    ep.max_stage = int(info.get("task_stage", 0))
     try:
-        policy.reset(seed=job.policy_seed, env=base.unwrapped, n=1)
-        error = None
+        policy.reset(seed=job.policy_seed, env=ep.base.unwrapped, n=1)
     except Exception as exc:  # noqa: BLE001
-        error = f"policy reset raised {type(exc).__name__}: {exc}"
-    shape = tuple(base.action_space.shape)
-    steps, success, done = 0, False, error is not None
-    while not done:
-        action, error = _checked_action(policy, obs, shape)
+        ep.error = f"policy reset raised {type(exc).__name__}: {exc}"
+    shape = tuple(ep.base.action_space.shape)
+    while ep.error is None and not ep.done:
+        action, ep.error = _checked_action(policy, ep.obs, shape)
         if action is None:
             break
-        obs, _, terminated, truncated, info = outer.step(action)
-        steps += 1
-        success = bool(info.get("is_success", False))
-        max_stage = max(max_stage, int(info.get("task_stage", 0)))
-        done = terminated or truncated or bool(getattr(policy, "done", False)) or (job.end_on_success and success)
-    record = None
-    if rec is not None:
-        rec.end_episode()  # a no-op if the horizon already ended it
-        record = rec.episodes.pop() if rec.episodes else None
-        rec.episodes.clear()
-        if error is not None or (job.record == "success" and not success):
-            record = None
-    extra: dict[str, Any] = {}
-    episode_info = getattr(policy, "episode_info", None)
-    if callable(episode_info) and error is None:
-        info_out: Any = episode_info()
-        extra = dict(info_out)
-        if record is not None and success:
-            record.metadata.update(extra)
-    return EpisodeResult(job, success and error is None, steps, max_stage, error, record,
-                         time.perf_counter() - t0, extra, time.process_time() - c0)
+        _step(ep, action)
+        ep.done = ep.done or bool(policy.done)
+    _finish(ep)
+    if ep.error is None:
+        ep.info = dict(policy.episode_info())
+        if ep.record is not None and ep.success:
+            ep.record.metadata.update(ep.info)
+    return _result(ep, time.perf_counter() - t0, time.process_time() - c0)
+
+
+def _run_lock_step(jobs: list[EpisodeJob], policy: Policy) -> list[EpisodeResult]:
+    t0, c0 = time.perf_counter(), time.process_time()
+    eps = [_wrapped(job, slot) for slot, job in enumerate(jobs)]
+    for ep in eps:
+        ep.obs, info = ep.outer.reset(seed=ep.job.reset_seed)
+        ep.max_stage = int(info.get("task_stage", 0))
+    n = len(eps)
+    try:
+        policy.reset(seed=[ep.job.policy_seed for ep in eps], env=eps[0].base.unwrapped, n=n)
+    except Exception as exc:  # noqa: BLE001
+        for ep in eps:
+            ep.error = f"policy reset raised {type(exc).__name__}: {exc}"
+    shape = (n, *eps[0].base.action_space.shape)
+    while any(ep.error is None and not ep.done for ep in eps):
+        obs = {k: np.stack([np.asarray(ep.obs[k]) for ep in eps]) for k in eps[0].obs}
+        actions, error = _checked_action(policy, obs, shape, batched=True)
+        for i, ep in enumerate(eps):
+            if ep.error is not None or ep.done:
+                continue
+            if actions is None:
+                ep.error = error
+            elif not np.all(np.isfinite(actions[i])):
+                ep.error = f"policy returned a non-finite action {actions[i].tolist()}"
+            else:
+                _step(ep, actions[i])
+    for ep in eps:
+        _finish(ep)
+    wall, cpu = (time.perf_counter() - t0) / n, (time.process_time() - c0) / n
+    return [_result(ep, wall, cpu) for ep in eps]

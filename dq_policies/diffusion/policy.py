@@ -8,8 +8,8 @@ epsilon prediction, clipped samples; the schedulers are ``diffusers``'). Actions
 
 At rollout the actor keeps the last ``obs_horizon`` observations (the first one repeated at the
 start of an episode) and a queue of ``action_horizon`` (8) actions: when the queue is empty it
-denoises a new 16-step sequence (DDPM, or DDIM with fewer steps) and queues steps
-``obs_horizon - 1 ... obs_horizon - 2 + action_horizon`` of it.
+denoises a new 16-step sequence (DDPM, or DDIM with fewer steps; the actor builds its inference
+scheduler once) and queues steps ``obs_horizon - 1 ... obs_horizon - 2 + action_horizon`` of it.
 """
 
 from __future__ import annotations
@@ -21,7 +21,7 @@ import torch.nn.functional as F
 from diffusers.schedulers.scheduling_ddim import DDIMScheduler
 from diffusers.schedulers.scheduling_ddpm import DDPMScheduler
 
-from dq_policies.base import Actor, BatchWindows, NormStats, PolicyModel
+from dq_policies.base import Actor, BatchWindows, NormStats, PolicyModel, rows_randn
 from dq_policies.config import DiffusionModel
 from dq_policies.diffusion.unet import ConditionalUnet1D
 
@@ -75,18 +75,27 @@ class DiffusionPolicy(PolicyModel):
         noisy = self.noise_scheduler.add_noise(x0, noise, t)  # type: ignore[arg-type]
         return F.mse_loss(self.unet(noisy, t, cond), noise)
 
+    def inference_scheduler(self) -> DDPMScheduler | DDIMScheduler:
+        """The configured sampler (DDPM or DDIM) with its inference timesteps set."""
+        sched = make_scheduler(self.cfg, self.cfg.inference)
+        sched.set_timesteps(self.cfg.inference_steps)
+        return sched
+
     @torch.no_grad()
-    def sample(self, obs: torch.Tensor, generator: torch.Generator) -> torch.Tensor:
-        """Denoise an action sequence ``(n, prediction_horizon, A)`` in env units."""
+    def sample(self, obs: torch.Tensor, generators: list[torch.Generator],
+               sched: DDPMScheduler | DDIMScheduler | None = None) -> torch.Tensor:
+        """Denoise an action sequence ``(n, prediction_horizon, A)`` in env units; ``generators``
+        one shared or one per row (:func:`~dq_policies.base.rows_randn`); ``sched`` an
+        :meth:`inference_scheduler` to reuse (built here when ``None``)."""
         cfg = self.cfg
-        sched = make_scheduler(cfg, cfg.inference)
-        sched.set_timesteps(cfg.inference_steps)
+        sched = sched if sched is not None else self.inference_scheduler()
         cond = self.condition(obs)
-        x = torch.randn((obs.shape[0], cfg.prediction_horizon, self.action_dim), generator=generator,
-                        device=obs.device)
+        x = rows_randn((obs.shape[0], cfg.prediction_horizon, self.action_dim), generators, obs.device)
+        # diffusers draws a batch's step noise from a list of generators row by row, like rows_randn.
+        gen: torch.Generator | list[torch.Generator] = generators[0] if len(generators) == 1 else generators
         for t in sched.timesteps:
             eps = self.unet(x, t.expand(x.shape[0]).to(x.device), cond)
-            x = sched.step(eps, t, x, generator=generator).prev_sample  # type: ignore[union-attr]
+            x = sched.step(eps, t, x, generator=gen).prev_sample  # type: ignore[union-attr, arg-type]
         return self.unscale_actions(x)
 
     def actor(self) -> Actor:
@@ -103,22 +112,23 @@ class _DiffusionActor(Actor):
         self.model = model
         self.history: deque[torch.Tensor] = deque(maxlen=model.cfg.obs_horizon)
         self.queue: deque[torch.Tensor] = deque()
-        self.generator: torch.Generator | None = None
+        self.generators: list[torch.Generator] | None = None
+        self.scheduler = model.inference_scheduler()
 
-    def reset(self, n: int, generator: torch.Generator) -> None:
+    def reset(self, n: int, generators: list[torch.Generator]) -> None:
         self.history.clear()
         self.queue.clear()
-        self.generator = generator
+        self.generators = generators
 
     def act(self, obs: torch.Tensor) -> torch.Tensor:
-        if self.generator is None:
+        if self.generators is None:
             raise RuntimeError("reset() the actor before act()")
         cfg = self.model.cfg
         while len(self.history) < cfg.obs_horizon:
             self.history.append(obs)          # episode start: repeat the first observation
         self.history.append(obs)
         if not self.queue:
-            seq = self.model.sample(torch.stack(list(self.history), dim=1), self.generator)
+            seq = self.model.sample(torch.stack(list(self.history), dim=1), self.generators, self.scheduler)
             start = cfg.obs_horizon - 1
             self.queue.extend(seq[:, start + i] for i in range(cfg.action_horizon))
         return self.queue.popleft()

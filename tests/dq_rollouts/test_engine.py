@@ -13,25 +13,28 @@ ENV = EnvSpec("DQ/Square-v0", 10)
 
 
 class ShuffledBackend:
-    """Finishes jobs in a seeded random order; success is a fixed function of (stream, index)."""
+    """Finishes groups in a seeded random order; success is a fixed function of (stream, index)."""
 
     def __init__(self, capacity: int, seed: int) -> None:
         self.capacity = capacity
         self.rng = np.random.default_rng(seed)
-        self.running: list[EpisodeJob] = []
+        self.running: list[list[EpisodeJob]] = []
         self.submitted: list[tuple[int, int]] = []
+        self.groups: list[list[tuple[int, int]]] = []
 
-    def submit(self, job: EpisodeJob) -> None:
-        self.running.append(job)
-        self.submitted.append((job.stream, job.index))
+    def submit(self, jobs: list[EpisodeJob]) -> None:
+        assert 0 < len(jobs) and len(self.running) < self.capacity
+        self.running.append(list(jobs))
+        self.submitted += [(j.stream, j.index) for j in jobs]
+        self.groups.append([(j.stream, j.index) for j in jobs])
 
     def wait(self) -> list[EpisodeResult]:
         if not self.running:
             return []
         k = int(self.rng.integers(1, len(self.running) + 1))
         idx = self.rng.permutation(len(self.running))[:k]
-        done = [self.running[i] for i in idx]
-        self.running = [j for i, j in enumerate(self.running) if i not in set(idx.tolist())]
+        done = [j for i in idx for j in self.running[i]]
+        self.running = [g for i, g in enumerate(self.running) if i not in set(idx.tolist())]
         return [EpisodeResult(j, success=(j.index * 7 + j.stream) % 3 == 0, steps=j.index, max_stage=1) for j in done]
 
     def close(self) -> None:
@@ -45,6 +48,22 @@ def _job(i: int) -> EpisodeJob:
 def _plan(start: int = 0, already: int = 0):
     return [Stream("a", _job, 4, "successes", start=start, already=already), Stream("b", _job, 5, "attempts"),
             Stream("c", _job, 3, "successes", max_attempts=6)]
+
+
+@pytest.mark.parametrize("capacity,seed", [(1, 0), (2, 1), (5, 2)])
+def test_attempt_groups_are_a_function_of_the_stream(capacity, seed):
+    backend = ShuffledBackend(capacity, seed)
+    got: list[int] = []
+    run_streams([Stream("e", _job, 8, "attempts", start=1, batch=3)], backend, lambda s, r: got.append(r.job.index))
+    assert got == list(range(1, 9))
+    assert [[i for _, i in g] for g in backend.groups] == [[1, 2, 3], [4, 5, 6], [7, 8]]
+
+
+def test_batches_need_an_attempts_stream():
+    with pytest.raises(InvalidArgument, match="batch > 1 needs count='attempts'"):
+        Stream("s", _job, 3, "successes", batch=2)
+    with pytest.raises(InvalidArgument, match="batch must be a positive integer"):
+        Stream("s", _job, 3, "attempts", batch=0)
 
 
 @pytest.mark.parametrize("capacity,seed", [(1, 0), (3, 1), (8, 2), (8, 3)])

@@ -12,7 +12,7 @@ from typer.testing import CliRunner
 from dq_cli.main import app
 from dq_datasets.hdf5 import RobomimicReader
 from dq_errors import InvalidArgument
-from dq_policies import PolicyError
+from dq_policies import Policy, PolicyError
 from dq_rollouts import EvalOptions, evaluate, make_evaluator, wilson_interval
 
 runner = CliRunner()
@@ -46,7 +46,7 @@ def test_same_episodes_for_one_and_two_workers(tmp_path):
             assert a.metadata(d)["sigma"] == 0.1 and a.metadata(d)["policy_id"] == "scripted:okay-3"
 
 
-class Faulty:
+class Faulty(Policy):
     """Raises in episode 0, returns a wrong shape in episode 1, NaN in episode 2, zeros after."""
 
     policy_id = "faulty"

@@ -55,7 +55,7 @@ def _kill_a_rollout_worker() -> int | None:
             cmd = (entry / "cmdline").read_bytes().split(b"\0")[0].decode()
         except OSError:
             continue
-        if cmd.startswith("ray::run_episode") and me in _ancestors(int(entry.name)):
+        if cmd.startswith("ray::run_group") and me in _ancestors(int(entry.name)):
             os.kill(int(entry.name), signal.SIGKILL)
             return int(entry.name)
     return None
