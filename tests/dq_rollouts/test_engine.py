@@ -3,6 +3,8 @@ unit here; the real backends run in test_evaluate / test_collect)."""
 
 from __future__ import annotations
 
+from collections.abc import Sequence
+
 import numpy as np
 import pytest
 
@@ -22,7 +24,7 @@ class ShuffledBackend:
         self.submitted: list[tuple[int, int]] = []
         self.groups: list[list[tuple[int, int]]] = []
 
-    def submit(self, jobs: list[EpisodeJob]) -> None:
+    def submit(self, jobs: Sequence[EpisodeJob]) -> None:
         assert 0 < len(jobs) and len(self.running) < self.capacity
         self.running.append(list(jobs))
         self.submitted += [(j.stream, j.index) for j in jobs]
