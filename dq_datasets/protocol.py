@@ -3,7 +3,8 @@
 Two backends implement it: :class:`~dq_datasets.hdf5.RobomimicReader` (robomimic HDF5, lazy)
 and :class:`~dq_datasets.lerobot.reader.LeRobotReader` (a LeRobot v3.0 folder, rebuilt exactly
 from DQ's sidecar when it has one). :func:`open_reader` picks the backend from the path: a
-folder is LeRobot, a file robomimic HDF5. Both raise the dataset layer's typed errors: a missing
+folder is LeRobot, a file robomimic HDF5; :func:`dataset_identity` gives the version
+:meth:`EpisodeReader.identity` gives without opening the dataset. Both raise the dataset layer's typed errors: a missing
 demo :class:`~dq_datasets.schema.DemoNotFoundError`, an unknown filter key
 :class:`~dq_datasets.schema.FilterKeyNotFoundError`, a bad input
 :class:`~dq_datasets.schema.MalformedDatasetError`.
@@ -20,7 +21,7 @@ import numpy as np
 from dq_datasets.schema import DatasetFileNotFoundError, EpisodeRecord
 from dq_datasets.tasks import TaskDescriptor
 
-__all__ = ["EpisodeReader", "open_reader"]
+__all__ = ["EpisodeReader", "dataset_identity", "open_reader"]
 
 
 @runtime_checkable
@@ -28,6 +29,12 @@ class EpisodeReader(Protocol):
     """Read-only access to the demos of one stored dataset (use as a context manager)."""
 
     path: Path
+
+    def identity(self) -> str:
+        """The stored data's version: a string that changes when the data does (for a robomimic
+        file its size and mtime, for a LeRobot folder a digest of its files' sizes and mtimes);
+        the same in every process."""
+        ...
 
     def demos(self) -> list[str]:
         """Finished demo names, in the dataset's order."""
@@ -57,13 +64,20 @@ class EpisodeReader(Protocol):
 
     def has(self, demo: str, field: str) -> bool: ...
 
+    def shape(self, demo: str, field: str) -> tuple[int, ...]:
+        """The shape of one array by field, without reading it where the backend can."""
+        ...
+
     def array(self, demo: str, field: str) -> np.ndarray:
         """One array by field, e.g. ``array("demo_0", "obs/object")``."""
         ...
 
     def episode(self, demo: str, keys: Iterable[str] | None = None) -> EpisodeRecord: ...
 
-    def filter_keys(self) -> list[str]: ...
+    def filter_keys(self) -> list[str]:
+        """Names of the filter keys (named demo subsets), sorted: for a LeRobot folder those of
+        DQ's sidecar and those DQ wrote beside it (:mod:`dq_datasets.filter_keys`)."""
+        ...
 
     def mask(self, name: str) -> list[str]: ...
 
@@ -92,3 +106,15 @@ def open_reader(path: str | Path) -> EpisodeReader:
     from dq_datasets.hdf5.reader import RobomimicReader
 
     return RobomimicReader(p)
+
+
+def dataset_identity(path: str | Path) -> str:
+    """:meth:`EpisodeReader.identity` of the dataset at ``path``, without opening it."""
+    p = Path(path)
+    if p.is_dir():
+        from dq_datasets.lerobot.reader import folder_identity
+
+        return folder_identity(p)
+    from dq_datasets.hdf5.reader import file_identity
+
+    return file_identity(p)

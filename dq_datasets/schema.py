@@ -33,6 +33,7 @@ __all__ = [
     "DatasetFileNotFoundError",
     "DatasetClosedError",
     "ForeignStorageError",
+    "LengthMismatchError",
     "OutputExistsError",
     "InvalidIndexError",
     "UnsupportedValueError",
@@ -126,6 +127,11 @@ class ArgumentTypeError(DatasetError, InvalidArgument, TypeError):
 class ForeignStorageError(MalformedDatasetError):
     """The file points outside itself (external link, external raw storage, virtual dataset, a
     symlink out of a LeRobot folder) and the caller did not allow it."""
+
+
+class LengthMismatchError(MalformedDatasetError):
+    """A demo's lengths disagree: a per-step array not as long as ``actions``, or
+    ``@num_samples`` not its length (or negative)."""
 
 
 class MissingFieldError(DatasetError, NotFound):

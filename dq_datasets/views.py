@@ -1,11 +1,12 @@
-"""Dataset views: an immutable selection of episodes over one or more robomimic HDF5 files.
+"""Dataset views: an immutable selection of episodes over one or more datasets (robomimic HDF5
+files or LeRobot v3.0 folders, read through :func:`~dq_datasets.protocol.open_reader`).
 
 A view is the sources plus an index (Minari's ``filter_episodes`` habit): every operation
 returns a new view and never reads, copies or modifies episode data. Writing a view out is an
 explicit step (:meth:`DatasetView.to_mask`, :meth:`DatasetView.to_hdf5`, :meth:`DatasetView.torch_dataset`).
 
 The per-episode table (length, operator, tier, success, source, and the quality metrics of
-:mod:`dq_datasets.metrics`) is computed lazily, once per source file version, and cached.
+:mod:`dq_datasets.metrics`) is computed lazily, once per source version (the reader's identity), and cached.
 
 Example:
     >>> from dq_datasets import open_dataset                       # doctest: +SKIP
@@ -17,7 +18,6 @@ Example:
 from __future__ import annotations
 
 import hashlib
-import os
 from collections import OrderedDict
 from dataclasses import dataclass
 from pathlib import Path
@@ -26,7 +26,7 @@ from typing import Any, Callable, Iterable, Iterator, Sequence
 import numpy as np
 import pandas as pd
 
-from dq_datasets.protocol import EpisodeReader, open_reader
+from dq_datasets.protocol import EpisodeReader, dataset_identity, open_reader
 from dq_datasets.schema import (
     DatasetFileNotFoundError,
     DemoNotFoundError,
@@ -52,25 +52,17 @@ class EpisodeRef:
 
 
 # ---------------------------------------------------------------------------- per-source cache
-# Tables per (file, mtime, size), least recently used first; bounded so a long session over
-# many files does not keep every table (no envs or file handles are cached here).
-_CACHE: OrderedDict[tuple[str, int, int], dict[Any, Any]] = OrderedDict()
+# Tables per (source, version: :func:`~dq_datasets.protocol.dataset_identity`), least recently
+# used first; bounded so a long session over many files does not keep every table (no envs or
+# file handles are cached here).
+_CACHE: OrderedDict[tuple[str, str], dict[Any, Any]] = OrderedDict()
 CACHE_SIZE = 16
 # Column of the base table holding why a demo could not be read (absent when every demo reads).
 UNREADABLE = "unreadable"
 
 
-def _file_key(path: Path) -> tuple[str, int, int]:
-    try:
-        if path.is_dir():  # a LeRobot folder: changes when any of its files does
-            from dq_datasets.lerobot.reader import folder_key
-
-            files = folder_key(path)
-            return (str(path), hash(files), sum(f[2] for f in files))
-        st = os.stat(path)
-    except FileNotFoundError as exc:
-        raise DatasetFileNotFoundError(f"{path}: no such dataset file") from exc
-    return (str(path), st.st_mtime_ns, st.st_size)
+def _file_key(path: Path) -> tuple[str, str]:
+    return (str(path), dataset_identity(path))
 
 
 def _source_cache(path: Path) -> dict[Any, Any]:

@@ -60,6 +60,7 @@ from dq_datasets.schema import (
     DemoNotFoundError,
     EpisodeRecord,
     ForeignStorageError,
+    LengthMismatchError,
     MalformedDatasetError,
     MissingFieldError,
 )
@@ -68,9 +69,19 @@ from dq_datasets.hdf5.structure import REFUSED, ArrayInfo, DemoLayout, Problem, 
 from dq_datasets.hdf5.watchdog import probe_data_attributes
 from dq_datasets.tasks import TaskDescriptor, task_descriptor
 
-__all__ = ["RobomimicReader"]
+__all__ = ["RobomimicReader", "file_identity"]
 
 H5_CLOSE_ERRORS = (OSError, RuntimeError, ValueError, KeyError)
+
+
+def file_identity(path: str | Path) -> str:
+    """The version of a robomimic file: ``<size>|<mtime_ns>`` (every write DQ makes replaces the
+    file or appends to it, so either changes)."""
+    try:
+        st = os.stat(path)
+    except FileNotFoundError as exc:
+        raise DatasetFileNotFoundError(f"{path}: no such dataset file") from exc
+    return f"{st.st_size}|{st.st_mtime_ns}"
 
 
 class _Verdict(NamedTuple):
@@ -194,6 +205,10 @@ class RobomimicReader(ClosingContext):
         raw = self._f["data"].attrs.get("total")
         return None if raw is None else int_attr(raw, str(self.path), None, "@total")
 
+    def identity(self) -> str:
+        """The file's version (:func:`file_identity`): changes when the file does."""
+        return file_identity(self.path)
+
     def demos(self) -> list[str]:
         """Finished demo names in robomimic's order (``int(name[5:])``)."""
         return list(self._demos)
@@ -275,6 +290,8 @@ class RobomimicReader(ClosingContext):
             message = "; ".join(f"{p.field}: {p.message}" for p in v.problems)
             if any(p.foreign for p in v.problems):
                 raise ForeignStorageError(str(self.path), message, demo, field)
+            if any(p.length for p in v.problems):
+                raise LengthMismatchError(str(self.path), message, demo, field)
             raise self._malformed(message, demo, field)
         return v
 
@@ -309,7 +326,7 @@ class RobomimicReader(ClosingContext):
             if "num_samples" in grp.attrs:
                 n = int_attr(grp.attrs["num_samples"], str(self.path), demo, "@num_samples")
                 if n < 0:
-                    raise self._malformed(f"negative length {n}", demo, "@num_samples")
+                    raise LengthMismatchError(str(self.path), f"negative length {n}", demo, "@num_samples")
                 return n
             if "actions" not in grp:
                 raise self._malformed("no 'actions' dataset", demo, "actions")
@@ -404,6 +421,13 @@ class RobomimicReader(ClosingContext):
                     f"declares {ds.shape} {ds.dtype} ({nbytes} bytes), over the {self.max_array_bytes}-byte limit "
                     "(pass max_array_bytes= to read it)", demo, field)
         return ds
+
+    def shape(self, demo: str, field: str) -> tuple[int, ...]:
+        """The shape of ``field`` of ``demo``, without reading it."""
+        info = self.layout(demo).arrays.get(field)
+        if info is not None:
+            return tuple(info.shape)
+        return tuple(self.dataset(demo, field).shape)
 
     def array(self, demo: str, field: str) -> np.ndarray:
         """Read dataset ``field`` of ``demo`` now, e.g. ``array("demo_0", "obs/robot0_eef_pos")``."""

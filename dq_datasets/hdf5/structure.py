@@ -23,7 +23,7 @@ from collections import OrderedDict
 from dataclasses import dataclass
 from dataclasses import field as dc_field
 from types import SimpleNamespace
-from typing import Any, NamedTuple
+from typing import Any, Literal, NamedTuple
 
 import h5py
 import numpy as np
@@ -42,13 +42,22 @@ REFUSED = "; refused (pass allow_external=True)"
 
 
 class Problem(NamedTuple):
-    """One problem of a demo: ``field`` (``None`` for the demo as a whole) and ``message``;
-    ``foreign`` when it is data kept outside the file (a :class:`ForeignStorageError`)."""
+    """One problem of a demo: ``field`` (``None`` for the demo as a whole), ``message`` and its
+    ``kind``: ``"foreign"`` for data kept outside the file (a :class:`ForeignStorageError`),
+    ``"length"`` for lengths that disagree (a :class:`LengthMismatchError`), ``"other"``."""
 
     demo: str | None
     field: str | None
     message: str
-    foreign: bool = False
+    kind: Literal["other", "foreign", "length"] = "other"
+
+    @property
+    def foreign(self) -> bool:
+        return self.kind == "foreign"
+
+    @property
+    def length(self) -> bool:
+        return self.kind == "length"
 
 
 _KIND_NAMES = {h5i.GROUP: "Group", h5i.DATASET: "Dataset", h5i.DATATYPE: "Datatype"}
@@ -207,7 +216,7 @@ class _Demo:
             if why is None and offset is None and not self.allow_external:
                 why = stored_outside(oid)
         if why is not None:
-            self.problems.append(Problem(self.demo, field, why + REFUSED, True))
+            self.problems.append(Problem(self.demo, field, why + REFUSED, "foreign"))
         return oid
 
     def close(self) -> None:
@@ -305,11 +314,11 @@ def _check(grp: h5g.GroupID, check: _Demo, max_array_bytes: int, path: str,
         if dims is None or len(dims) < 1:
             problems.append(Problem(demo, name, "must be a per-step dataset (T, ...)"))
         elif dims[0] != n:
-            problems.append(Problem(demo, name, f"length {dims[0]} != {n} (length of actions)"))
+            problems.append(Problem(demo, name, f"length {dims[0]} != {n} (length of actions)", "length"))
     if h5py.h5a.exists(grp, b"num_samples"):
         declared = int_attr(h5py.AttributeManager(SimpleNamespace(id=grp))["num_samples"], path, demo, "@num_samples")
         if declared != n:
-            problems.append(Problem(demo, "@num_samples", f"{declared} != {n} (length of actions)"))
+            problems.append(Problem(demo, "@num_samples", f"{declared} != {n} (length of actions)", "length"))
     if problems:
         return n, problems, None
     arrays = {name: ArrayInfo(space[name] or (), dtypes[name][0], check.offsets[name] if dtypes[name][1] else None)

@@ -3,11 +3,15 @@
 The episodes are rebuilt as the importer rebuilds them (exactly, from DQ's sidecar, for DQ's
 own exports; from LeRobot's features otherwise) and held in memory, so a view over the folder
 gives the same table and metrics as one over the HDF5 file it was exported from. Loaded folders
-are cached (a few, keyed by their files' sizes and times).
+are cached (a few, keyed by their files' sizes and times: :func:`folder_identity`).
+
+Filter keys are those the export carried in DQ's sidecar plus those DQ wrote beside the folder
+(:mod:`dq_datasets.lerobot.lists`), read afresh by each reader.
 """
 
 from __future__ import annotations
 
+import hashlib
 import os
 from collections import OrderedDict
 from collections.abc import Iterable, Iterator
@@ -20,6 +24,7 @@ import pyarrow as pa
 
 from dq_datasets.hdf5.layout import ClosingContext, guard_h5, sort_demos
 from dq_datasets.lerobot.import_ import ImportReport, converter, iter_records
+from dq_datasets.lerobot.lists import read_lists
 from dq_datasets.lerobot.read import LeRobotSource
 from dq_datasets.schema import (
     DatasetClosedError,
@@ -30,7 +35,7 @@ from dq_datasets.schema import (
 )
 from dq_datasets.tasks import TaskDescriptor, task_descriptor
 
-__all__ = ["LeRobotReader", "CACHE_SIZE"]
+__all__ = ["LeRobotReader", "CACHE_SIZE", "folder_identity", "folder_key"]
 
 CACHE_SIZE = 4
 
@@ -42,6 +47,7 @@ class _Loaded:
     masks: dict[str, list[str]]
     env_args: dict[str, Any] | None
     exact: bool
+    index: dict[str, int]  # demo name -> LeRobot episode index
 
 
 _CACHE: OrderedDict[tuple[str, tuple[tuple[str, int, int], ...], bool], _Loaded] = OrderedDict()
@@ -57,6 +63,18 @@ def folder_key(root: Path) -> tuple[tuple[str, int, int], ...]:
     return tuple(out)
 
 
+def folder_identity(root: str | Path) -> str:
+    """The version of a LeRobot folder: a digest of every file's relative path, size and mtime
+    (:func:`folder_key`), the same in every process."""
+    from dq_datasets.schema import DatasetFileNotFoundError
+
+    root = Path(root)
+    if not root.is_dir():
+        raise DatasetFileNotFoundError(f"{root}: no such dataset folder")
+    text = "\n".join(f"{rel}|{size}|{mtime}" for rel, mtime, size in folder_key(root))
+    return hashlib.sha256(text.encode()).hexdigest()[:32]
+
+
 def _load(root: Path, use_sidecar: bool) -> _Loaded:
     key = (str(root.resolve()), folder_key(root), use_sidecar)
     if key in _CACHE:
@@ -68,7 +86,7 @@ def _load(root: Path, use_sidecar: bool) -> _Loaded:
         conv, car, names = converter(src, use_sidecar, report)
         episodes = dict(zip(names, iter_records(src, conv)))
         loaded = _Loaded(episodes, sort_demos(names) if all(n.startswith("demo_") and n[5:].isdigit() for n in names) else names,
-                         conv.masks(names), conv.env_args(), car is not None)
+                         conv.masks(names), conv.env_args(), car is not None, {n: i for i, n in enumerate(names)})
     _CACHE[key] = loaded
     while len(_CACHE) > CACHE_SIZE:
         _CACHE.popitem(last=False)
@@ -82,6 +100,7 @@ class LeRobotReader(ClosingContext):
     def __init__(self, root: str | Path, *, use_sidecar: bool = True) -> None:
         self.path = Path(root)
         self._data: _Loaded | None = _load(self.path, use_sidecar)
+        self._masks = {**self._data.masks, **read_lists(self.path, self._data.order)}
 
     @property
     def _d(self) -> _Loaded:
@@ -101,6 +120,15 @@ class LeRobotReader(ClosingContext):
             raise DemoNotFoundError(f"{self.path}: no demo {demo!r} ({len(self._d.order)} demos)") from None
 
     # -- file level
+    def identity(self) -> str:
+        """The folder's version (:func:`folder_identity`): changes when any of its files does."""
+        return folder_identity(self.path)
+
+    def episode_index(self, demo: str) -> int:
+        """The LeRobot episode index of ``demo``."""
+        self._ep(demo)
+        return self._d.index[demo]
+
     def demos(self) -> list[str]:
         return list(self._d.order)
 
@@ -125,12 +153,15 @@ class LeRobotReader(ClosingContext):
         return task_descriptor(self.env_args, source=str(self.path))
 
     def filter_keys(self) -> list[str]:
-        return sorted(self._d.masks)
+        """The sidecar's filter keys and those kept beside the folder (sorted)."""
+        _ = self._d  # raises once closed
+        return sorted(self._masks)
 
     def mask(self, name: str) -> list[str]:
-        if name not in self._d.masks:
+        _ = self._d  # raises once closed
+        if name not in self._masks:
             raise FilterKeyNotFoundError(f"{self.path}: no filter key {name!r}; filter keys: {self.filter_keys()}")
-        return list(self._d.masks[name])
+        return list(self._masks[name])
 
     # -- per demo
     def num_samples(self, demo: str, *, check: bool = True) -> int:
@@ -168,6 +199,12 @@ class LeRobotReader(ClosingContext):
 
     def has(self, demo: str, field: str) -> bool:
         return field in self._arrays(demo)
+
+    def shape(self, demo: str, field: str) -> tuple[int, ...]:
+        arrays = self._arrays(demo)
+        if field not in arrays:
+            raise MissingFieldError(str(self.path), demo, field, f"not in this demo; it has {sorted(arrays)}")
+        return tuple(np.shape(arrays[field]))
 
     def array(self, demo: str, field: str) -> np.ndarray:
         arrays = self._arrays(demo)

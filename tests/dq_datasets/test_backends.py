@@ -96,3 +96,60 @@ def test_collected_file_same_table_through_lerobot(collected_mh, tmp_path: Path)
     v, ref = open_dataset(tmp_path / "lr"), open_dataset(path)
     assert apply_filter(v, "fewest_gripper_changes", 8).names == apply_filter(ref, "fewest_gripper_changes", 8).names
     assert samplers.stratified_start(v, 6).names == samplers.stratified_start(ref, 6).names
+
+
+def test_identity_and_shape(backend: Path, files: dict[str, Path], tmp_path: Path) -> None:
+    """The reader's identity is the version the view cache and the study's digests key on: the
+    same from the path alone, stable across readers, and new when the stored data changes."""
+    import shutil
+
+    from dq_datasets.protocol import dataset_identity
+
+    with open_reader(backend) as r, open_reader(files["hdf5"]) as ref:
+        assert r.identity() == dataset_identity(backend) and isinstance(r.identity(), str)
+        d = ref.demos()[0]
+        assert r.shape(d, "obs/object") == ref.shape(d, "obs/object") == ref.array(d, "obs/object").shape
+    copy = tmp_path / backend.name
+    (shutil.copytree if backend.is_dir() else shutil.copy2)(backend, copy)
+    before = dataset_identity(copy)
+    victim = copy if copy.is_file() else sorted(p for p in copy.rglob("*.parquet"))[0]
+    with open(victim, "ab") as f:
+        f.write(b"\0")
+    assert dataset_identity(copy) != before
+
+
+def test_filter_keys_of_a_lerobot_folder_go_beside_it(files: dict[str, Path], tmp_path: Path) -> None:
+    import json
+    import shutil
+
+    from dq_datasets.filter_keys import add_filter_keys
+    from dq_datasets.hdf5.masks import FilterKeyExistsError
+    from dq_datasets.lerobot.lists import lists_path
+    from dq_datasets.lerobot.reader import folder_identity
+    from dq_datasets.schema import MalformedDatasetError
+    from dq_errors import InvalidArgument
+
+    lr = tmp_path / "lr"
+    shutil.copytree(files["lerobot"], lr)
+    before = folder_identity(lr)
+    with open_reader(lr) as r:
+        demos = r.demos()
+    assert add_filter_keys(lr, {"short": demos[2:4], "one": demos[:1]}) == lists_path(lr)
+    assert folder_identity(lr) == before  # the folder is not touched
+    with open_reader(lr) as r:
+        assert r.mask("short") == demos[2:4] and {"short", "one", "train", "better"} <= set(r.filter_keys())
+    assert open_dataset(lr).mask("short").names == demos[2:4]
+    saved = json.loads(lists_path(lr).read_text())["filter_keys"]["short"]
+    assert saved == {"episodes": [2, 3], "demos": demos[2:4]}
+    with pytest.raises(FilterKeyExistsError, match="short"):
+        add_filter_keys(lr, {"short": demos[:1]})
+    with pytest.raises(FilterKeyExistsError, match="train"):  # a key the export carried
+        add_filter_keys(lr, {"train": demos[:1]})
+    with pytest.raises(InvalidArgument, match="demo_99"):
+        add_filter_keys(lr, {"x": ["demo_99"]})
+    add_filter_keys(lr, {"train": demos[:1]}, overwrite=True)
+    with open_reader(lr) as r:
+        assert r.mask("train") == demos[:1] and r.mask("short") == demos[2:4]
+    lists_path(lr).write_text("{not json")
+    with pytest.raises(MalformedDatasetError, match="dq_filter_keys.json"):
+        open_reader(lr)

@@ -138,3 +138,8 @@ def test_many_demos_open_lazily(tmp_path: Path) -> None:
         assert r.num_samples("demo_3") == 2
         [problem] = r.validate(strict=False)
         assert "demo_299" in problem and "rewards" in problem and "length 5 != 2" in problem
+        from dq_datasets.schema import LengthMismatchError
+
+        with pytest.raises(LengthMismatchError) as err:  # typed: callers need not read the message
+            r.array("demo_299", "actions")
+        assert err.value.demo == "demo_299" and err.value.field == "rewards"
