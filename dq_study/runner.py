@@ -36,16 +36,27 @@ from dq_errors import InvalidArgument
 from dq_study.cells import CellResult, CellTask
 from dq_study.config import ArchitectureSpec, Problem, StudyConfig
 
-__all__ = ["FINAL_SEED_OFFSET", "PolicyRunner", "apply_overrides"]
+__all__ = ["FINAL_SEED_OFFSET", "OverrideError", "PolicyRunner", "apply_overrides"]
 
 FINAL_SEED_OFFSET = 1_000_000  # final evaluation seeds never meet the in-training ones
+
+
+class OverrideError(InvalidArgument):
+    """An override that does not fit the config; ``key`` is its dotted name (``optim.lr``)."""
+
+    def __init__(self, key: str, message: str) -> None:
+        self.key, self.message = key, message
+        super().__init__(f"override {key!r}: {message}")
+
+    def __reduce__(self) -> tuple[Any, ...]:  # pickles (grid workers) with both arguments
+        return (type(self), (self.key, self.message))
 
 
 def apply_overrides(obj: Any, overrides: tuple[tuple[str, Any], ...] | dict[str, Any]) -> Any:
     """``obj`` with dotted fields replaced, through nested frozen dataclasses and dicts.
 
     A list replaces a tuple as a tuple; an int may replace a float. An unknown field, or a
-    value of another type, raises :class:`~dq_errors.InvalidArgument` naming the field.
+    value of another type, raises :class:`OverrideError` (an :class:`~dq_errors.InvalidArgument`) naming the field.
 
     >>> from dataclasses import dataclass
     >>> @dataclass(frozen=True)
@@ -66,15 +77,15 @@ def _replace(obj: Any, parts: list[str], value: Any, dotted: str) -> Any:
     if dataclasses.is_dataclass(obj) and not isinstance(obj, type):
         names = [f.name for f in dataclasses.fields(obj)]
         if head not in names:
-            raise InvalidArgument(f"override {dotted!r}: {type(obj).__name__} has no field {head!r}; fields: {', '.join(names)}")
+            raise OverrideError(dotted, f"{type(obj).__name__} has no field {head!r}; fields: {', '.join(names)}")
         current = getattr(obj, head)
         new = _replace(current, rest, value, dotted) if rest else _coerce(current, value, dotted)
         return dataclasses.replace(obj, **{head: new})
     if isinstance(obj, dict):
         if head not in obj:
-            raise InvalidArgument(f"override {dotted!r}: no key {head!r}; keys: {', '.join(map(str, obj))}")
+            raise OverrideError(dotted, f"no key {head!r}; keys: {', '.join(map(str, obj))}")
         return {**obj, head: _replace(obj[head], rest, value, dotted) if rest else _coerce(obj[head], value, dotted)}
-    raise InvalidArgument(f"override {dotted!r}: {head!r} is inside a {type(obj).__name__}, not a config table")
+    raise OverrideError(dotted, f"{head!r} is inside a {type(obj).__name__}, not a config table")
 
 
 def _coerce(current: Any, value: Any, dotted: str) -> Any:
@@ -84,7 +95,7 @@ def _coerce(current: Any, value: Any, dotted: str) -> Any:
         return value
     if isinstance(current, float) and isinstance(value, int) and not isinstance(value, bool):
         return value
-    raise InvalidArgument(f"override {dotted!r}: expected {type(current).__name__} like {current!r}, got {value!r}")
+    raise OverrideError(dotted, f"expected {type(current).__name__} like {current!r}, got {value!r}")
 
 
 def _import(ref: str) -> Callable[..., Any]:
@@ -131,7 +142,7 @@ class PolicyRunner:
             try:
                 self.load(arch)
             except InvalidArgument as exc:
-                field = str(exc).split("'")[1] if str(exc).startswith("override '") else ""
+                field = exc.key if isinstance(exc, OverrideError) else ""
                 path = ("architectures", name, "overrides", *field.split(".")) if field else ("architectures", name, "config")
                 problems.append(config.problem(path, str(exc)))
             except Exception as exc:  # noqa: BLE001 - the loader's own errors (missing package, bad TOML)

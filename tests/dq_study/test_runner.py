@@ -43,3 +43,19 @@ def test_override_type_mismatch_refused():
         apply_overrides({"train": {"epochs": 2}}, {"train.epochs": "many"})
     with pytest.raises(InvalidArgument, match="not a config table"):
         apply_overrides({"train": {"epochs": 2}}, {"train.epochs.x": 1})
+
+
+def test_override_errors_name_their_key_by_type() -> None:
+    from dataclasses import dataclass
+
+    from dq_errors import InvalidArgument
+    from dq_study.runner import OverrideError, apply_overrides
+
+    @dataclass(frozen=True)
+    class Cfg:
+        epochs: int = 1
+
+    with pytest.raises(OverrideError) as err:
+        apply_overrides(Cfg(), {"optim.lr": 1.0})
+    assert err.value.key == "optim.lr" and isinstance(err.value, InvalidArgument)
+    assert str(err.value).startswith("override 'optim.lr': Cfg has no field 'optim'")
