@@ -1,4 +1,5 @@
-"""``dq info``, ``dq metrics`` and ``dq filter``: look at a robomimic HDF5 file, write filter keys."""
+"""``dq info``, ``dq metrics`` and ``dq filter``: look at a dataset (a robomimic HDF5 file or a
+LeRobot v3.0 folder), write filter keys (into an HDF5 file)."""
 
 from __future__ import annotations
 
@@ -35,17 +36,16 @@ def _readable(view):
     return view.take([n for n in view.names if n not in bad]) if bad else view
 
 
-def info(file: Path = typer.Argument(..., exists=True, dir_okay=False, help="robomimic HDF5 file"),
+def info(file: Path = typer.Argument(..., exists=True, help="robomimic HDF5 file or LeRobot v3.0 folder"),
          metrics: bool = typer.Option(False, help="also summarise per-episode quality metrics by tier "
                                       "(reads every episode; `dq metrics` has them all)")) -> None:
     """Dataset summary like robomimic's get_dataset_info: demos, lengths, keys, env, filter keys
     (every demo's structure checked; an unreadable one is reported and skipped)."""
-    from dq_datasets.hdf5 import RobomimicReader
-
+    from dq_datasets.protocol import open_reader
     from dq_datasets.schema import MalformedDatasetError
 
     console = Console()
-    with RobomimicReader(file) as r:
+    with open_reader(file) as r:
         bad: dict[str, str] = {}
         demos = []
         for d in r.demos():
@@ -62,7 +62,7 @@ def info(file: Path = typer.Argument(..., exists=True, dir_okay=False, help="rob
             console.print(f"trajectory length: mean {lengths.mean():.1f}, std {lengths.std():.1f}, "
                           f"min {lengths.min()}, max {lengths.max()}")
             d0 = demos[0]
-            obs = ", ".join(f"{k}{tuple(r.dataset(d0, 'obs/' + k).shape[1:])}" for k in r.obs_keys(d0))
+            obs = ", ".join(f"{k}{tuple(r.shape(d0, 'obs/' + k)[1:])}" for k in r.obs_keys(d0))
             console.print(f"obs keys: {obs}")
             acts = r.array(d0, "actions")
             other = [f for f in r.fields(d0) if not f.startswith(("obs/", "next_obs/"))]
@@ -91,8 +91,9 @@ def tier_summary(console: Console, t) -> None:
     console.print(table)
 
 
-def metrics(file: list[Path] = typer.Argument(..., exists=True, dir_okay=False,
-                                               help="one file, or several: their union, with D_pair / Var per part"),
+def metrics(file: list[Path] = typer.Argument(..., exists=True,
+                                               help="one dataset (HDF5 file or LeRobot folder), or several: "
+                                               "their union, with D_pair / Var per part"),
             mask: str = typer.Option(None, help="only the demos of this filter key"),
             as_json: bool = typer.Option(False, "--json", help="machine-readable output"),
             dtw: bool = typer.Option(False, help="also the DTW matrix summaries (slower)")) -> None:

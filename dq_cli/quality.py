@@ -91,7 +91,8 @@ def print_result(console: Console, result) -> None:
 
 
 @quality_app.command("run")
-def run(file: Path = typer.Argument(..., help="robomimic HDF5 file (filter keys are added, nothing else changes)"),
+def run(file: Path = typer.Argument(..., help="robomimic HDF5 file (filter keys are added, nothing else changes) or "
+                                   "LeRobot v3.0 folder (left as it is: the keys go into <folder>.dq_filter_keys.json)"),
         preset: str = typer.Option("bc", help=PRESET_HELP),
         sim: bool = typer.Option(False, help=SIM_HELP),
         thresholds: Path = typer.Option(None, help="TOML overriding preset keys (extends = \"bc\" ...)"),

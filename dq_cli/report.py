@@ -37,7 +37,7 @@ def make_report(file: Path, out: Path, *, preset: str = "bc", thresholds: Path |
     return rep, write_report(rep, out)
 
 
-def report(file: Path = typer.Argument(..., help="robomimic HDF5 file (read only)"),
+def report(file: Path = typer.Argument(..., help="robomimic HDF5 file or LeRobot v3.0 folder (read only)"),
            out: Path = typer.Option(..., help="output folder for report.json and report.html"),
            mask: str = typer.Option(None, help="only the demos of this filter key"),
            preset: str = typer.Option("bc", help=PRESET_HELP),

@@ -29,7 +29,8 @@ from pathlib import Path
 from dq_collect.episodes import attempt_jobs
 from dq_collect.masks import collection_masks
 from dq_collect.recipe import Recipe
-from dq_datasets.hdf5 import RobomimicReader, RobomimicWriter
+from dq_datasets.hdf5 import RobomimicWriter
+from dq_datasets.protocol import open_reader
 from dq_errors import InvalidArgument
 from dq_rollouts.backends import make_backend
 from dq_rollouts.engine import Stream, run_streams
@@ -101,7 +102,7 @@ def _resume_state(path: Path, recipe: Recipe, seed: int) -> _FileState:
     state = _FileState({s.name: OperatorStats(s.name, s.tier) for s in recipe.operators}, defaultdict(list), [])
     if not path.exists():
         return state
-    with RobomimicReader(path) as r:
+    with open_reader(path) as r:
         for demo in r.demos():
             m = r.metadata(demo)
             if m.get("preset_fingerprint") != recipe.fingerprint() or m.get("dataset_seed") != seed:

@@ -1,4 +1,4 @@
-"""The four-gate pipeline over one robomimic HDF5 file (the quality-metrics article, "Automated Quality Pipeline").
+"""The four-gate pipeline over one dataset (the quality-metrics article, "Automated Quality Pipeline").
 
 One pass reads each episode once: gate 1 checks it as read, :func:`~dq_datasets.metrics.metrics_table`
 computes its metrics (gates 2-3 read them), the success classifier (when given) extracts its
@@ -7,8 +7,11 @@ enter the next (the funnel). Every finding records gate, rule, measured value, t
 preset. Episodes with doubtful calls go to the review queue. People's review decisions
 (:mod:`.review`) override the gates on every run.
 
-Outputs: filter keys ``dq_accepted``, ``dq_review`` and ``dq_rejected`` (each written atomically
-through the masks API; nothing else in the file changes) and a JSON results file beside the
+The dataset is a robomimic HDF5 file or a LeRobot v3.0 folder (read through
+:func:`~dq_datasets.protocol.open_reader`). Outputs: filter keys ``dq_accepted``, ``dq_review``
+and ``dq_rejected``, written together by :func:`~dq_datasets.filter_keys.add_filter_keys` (into
+an HDF5 file, where nothing else in the file changes; for a LeRobot folder, which is never
+modified, into ``<folder>.dq_filter_keys.json`` beside it), and a JSON results file beside the
 dataset (:func:`~dq_quality.review.results_path`). A corrupt episode is reported by name with its
 reason (gate 1, rule ``readable``) and the rest of the file is processed.
 """
@@ -26,9 +29,10 @@ import numpy as np
 import pandas as pd
 
 from dq_datasets import open_dataset
-from dq_datasets.hdf5 import RobomimicReader, add_masks
+from dq_datasets.filter_keys import add_filter_keys
 from dq_datasets.metrics import metrics_table
-from dq_datasets.schema import DatasetError, EpisodeRecord
+from dq_datasets.protocol import EpisodeReader, open_reader
+from dq_datasets.schema import DatasetError, EpisodeRecord, LengthMismatchError
 from dq_datasets.tasks import TaskDescriptor, UnknownTaskError
 from dq_errors import UnreadableInput
 from dq_quality.classifier import SuccessClassifier
@@ -160,7 +164,7 @@ def success_labels(table: pd.DataFrame) -> np.ndarray:
 _OPTIONAL = ("states", "executed_actions", "successes", "task_stages")
 
 
-def _read(r: RobomimicReader, demo: str) -> EpisodeRecord:
+def _read(r: EpisodeReader, demo: str) -> EpisodeRecord:
     """One episode without ``next_obs``: the reader checks its structure (every array as long as
     ``actions``) but its values, ``obs`` shifted by one step, are not read again (a third of
     the reading time on square-mh)."""
@@ -173,10 +177,11 @@ def _read(r: RobomimicReader, demo: str) -> EpisodeRecord:
 
 
 def _stream(path: Path, names: list[str], t: Thresholds, features: Features | None,
-            corrupt: dict[str, str], side: dict[str, dict[str, Any]],
+            corrupt: dict[str, str], rules: dict[str, str], side: dict[str, dict[str, Any]],
             progress: Callable[[str], None] | None) -> Iterator[tuple[str, EpisodeRecord]]:
-    """Read each episode once; run what needs the arrays (gate 1, joint room, classifier features)."""
-    with RobomimicReader(path) as r:
+    """Read each episode once; run what needs the arrays (gate 1, joint room, classifier features).
+    An unreadable episode goes into ``corrupt`` (its error) and ``rules`` (gate 1's rule for it)."""
+    with open_reader(path) as r:
         try:
             task: TaskDescriptor | None = r.task if features is not None else None
         except UnknownTaskError:
@@ -188,6 +193,7 @@ def _stream(path: Path, names: list[str], t: Thresholds, features: Features | No
                 ep = _read(r, name)
             except (DatasetError, OSError, KeyError) as exc:
                 corrupt[name] = str(exc)
+                rules[name] = "lengths" if isinstance(exc, LengthMismatchError) else "readable"
                 continue
             side[name] = {"schema": schema_gate(ep, t), "room": joint_limit_room(ep),
                           "features": features(ep, task) if features is not None else None, "light": _light(ep)}
@@ -197,13 +203,15 @@ def _stream(path: Path, names: list[str], t: Thresholds, features: Features | No
 @dataclass
 class Scan:
     """One pass over a file: the metrics table of the readable episodes (plus the columns the
-    gates add), what gate 1 found in each, classifier features, and the unreadable episodes."""
+    gates add), what gate 1 found in each, classifier features, and the unreadable episodes
+    (``corrupt``: the error; ``rules``: gate 1's rule, ``lengths`` or ``readable``)."""
 
     names: list[str]
     table: pd.DataFrame
     side: dict[str, dict[str, Any]]
     corrupt: dict[str, str]
     failed: set[str]
+    rules: dict[str, str] = field(default_factory=dict)
 
     def episodes(self, names: list[str] | None = None) -> list[tuple[str, EpisodeRecord]]:
         """Readable episodes (light: low-dim obs of :data:`LIGHT_OBS`, actions, labels), in order."""
@@ -232,21 +240,22 @@ def scan(path: str | Path, thresholds: Thresholds, *, mask: str | None = None,
         if mask:
             view = view.mask(mask)
         base = view.table()
-        with RobomimicReader(p) as r:
+        with open_reader(p) as r:
             failed = set(r.mask(FAILED_KEY)) if FAILED_KEY in r.filter_keys() else set()
     except (DatasetError, OSError) as exc:
         raise UnreadableInput(f"{p}: cannot be read as a robomimic dataset ({exc})") from None
     names = list(view.names)
     corrupt: dict[str, str] = {}
+    rules: dict[str, str] = {}
     side: dict[str, dict[str, Any]] = {}
-    table = metrics_table(_stream(p, names, thresholds, features, corrupt, side, progress),
+    table = metrics_table(_stream(p, names, thresholds, features, corrupt, rules, side, progress),
                           control_freq=thresholds.control_freq)
     table["joint_limit_room_rad"] = [side[d]["room"] for d in table.index]
     for col in ("operator", "tier"):
         if col in base.columns:
             table[col] = base.loc[table.index, col].to_numpy()
     table["failed_key"] = [d in failed for d in table.index]
-    return Scan(names, table, side, corrupt, failed)
+    return Scan(names, table, side, corrupt, failed, rules)
 
 
 def run_pipeline(path: str | Path, options: PipelineOptions,
@@ -265,7 +274,7 @@ def run_pipeline(path: str | Path, options: PipelineOptions,
     verdicts = []
     for name in names:
         if name in corrupt:
-            rule = "lengths" if "length" in corrupt[name] else "readable"
+            rule = s.rules.get(name, "readable")
             v = EpisodeVerdict(name, "rejected", "schema",
                                [Finding("schema", rule, "unreadable", "readable", t.source, corrupt[name])])
         else:
@@ -277,7 +286,7 @@ def run_pipeline(path: str | Path, options: PipelineOptions,
     table["dq_status"] = [status[d] for d in table.index]
     result = PipelineResult(p, t, verdicts, table, corrupt, s)
     if options.write_masks:
-        add_masks(p, {key: result.names(st) for key, st in
+        add_filter_keys(p, {key: result.names(st) for key, st in
                       ((PASS_KEY, "accepted"), (QUEUE_KEY, "review"), (REJECT_KEY, "rejected"))}, overwrite=True)
     out = options.results_file or results_path(p)
     tmp = out.with_name(f".{out.name}.{os.getpid()}.tmp")

@@ -1,7 +1,8 @@
 """The human review queue: list what the pipeline queued and record people's decisions.
 
-Decisions live in the dataset as robomimic filter keys (``dq_review_accepted``,
-``dq_review_rejected``), so they travel with the file and every later pipeline run respects
+Decisions live with the dataset as filter keys (``dq_review_accepted``, ``dq_review_rejected``;
+in a robomimic file, or beside a LeRobot folder in ``<folder>.dq_filter_keys.json``: see
+:mod:`dq_datasets.filter_keys`), so they travel with it and every later pipeline run respects
 them; each decision is also appended to an audit log (JSON lines: who, when, what, why) beside
 the dataset, ``<stem>.dq_review.jsonl``, which is only ever appended to.
 """
@@ -17,7 +18,8 @@ from datetime import UTC, datetime
 from pathlib import Path
 from typing import Literal, TypedDict
 
-from dq_datasets.hdf5 import RobomimicReader, add_masks
+from dq_datasets.filter_keys import add_filter_keys
+from dq_datasets.protocol import open_reader
 from dq_errors import InvalidArgument, NotFound, UnreadableInput
 
 __all__ = [
@@ -66,7 +68,7 @@ class Decision:
 
 
 def _keys(path: Path) -> dict[str, list[str]]:
-    with RobomimicReader(path) as r:
+    with open_reader(path) as r:
         have = set(r.filter_keys())
         return {k: r.mask(k) for k in (PASS_KEY, QUEUE_KEY, ACCEPTED_KEY, REJECTED_KEY) if k in have} | {
             "_demos": r.demos()}
@@ -108,7 +110,7 @@ def decide(path: str | Path, *, accept: Iterable[str] = (), reject: Iterable[str
         order = {d: i for i, d in enumerate(keys["_demos"])}
         passed = (set(keys[PASS_KEY]) | set(acc)) - set(rej)
         updates[PASS_KEY] = sorted(passed, key=order.__getitem__)
-    add_masks(p, updates, overwrite=True)  # one atomic step: the keys never disagree
+    add_filter_keys(p, updates, overwrite=True)  # one atomic step: the keys never disagree
     user = who or os.environ.get("DQ_REVIEWER") or getpass.getuser()
     when = datetime.now(UTC).isoformat(timespec="seconds")
     entries = [{"time": when, "who": user, "demo": d, "decision": kind, "note": note, "dataset": p.name}

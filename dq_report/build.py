@@ -19,7 +19,7 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
-from dq_datasets.hdf5 import RobomimicReader
+from dq_datasets.protocol import open_reader
 from dq_datasets.metrics import (
     COLUMNS,
     dataset_metrics,
@@ -91,7 +91,7 @@ def jsonable(x: Any) -> Any:
 def _subsets(path: Path, view_names: list[str], accepted: list[str]) -> dict[str, list[str]]:
     inside = set(view_names)
     out = {PASS_KEY: accepted}
-    with RobomimicReader(path) as r:
+    with open_reader(path) as r:
         for k in r.filter_keys():
             if not _NOT_SUBSETS.match(k):
                 members = [d for d in r.mask(k) if d in inside]

@@ -155,11 +155,11 @@ def _fingerprint(ids: list[dict[str, Any]], env: EnvSpec, seed: int) -> str:
 
 def _resume(path: Path, fingerprint: str, parts: dict[tuple[int, float], AugmentPart]) -> None:
     """Count kept demos and attempts per (policy, sigma) in an existing file; refuse other recipes."""
-    from dq_datasets.hdf5 import RobomimicReader
+    from dq_datasets.protocol import open_reader
 
     if not path.exists():
         return
-    with RobomimicReader(path) as r:
+    with open_reader(path) as r:
         for demo in r.demos():
             m = r.metadata(demo)
             if m.get("augment_fingerprint") != fingerprint:
@@ -243,16 +243,17 @@ def augment(out: str | Path, options: AugmentOptions,
 def _write_keys(out: Path) -> None:
     """Filter keys per policy and per sigma and, with several sigmas in the file, per both,
     from the demos' metadata (so keys of earlier runs into the same file stay complete)."""
-    from dq_datasets.hdf5 import RobomimicReader, add_masks
+    from dq_datasets.filter_keys import add_filter_keys
+    from dq_datasets.protocol import open_reader
 
     keys: dict[str, list[str]] = {}
     sigmas: set[float] = set()
-    with RobomimicReader(out) as r:
+    with open_reader(out) as r:
         for demo in r.demos():
             m = r.metadata(demo)
             p, s = int(m["policy_index"]), float(m["sigma"])
             sigmas.add(s)
             for key in (f"policy_{p + 1}", sigma_key(s), f"policy_{p + 1}_{sigma_key(s)}"):
                 keys.setdefault(key, []).append(demo)
-    add_masks(out, {key: names for key, names in keys.items() if "_sigma_" not in key or len(sigmas) > 1},
+    add_filter_keys(out, {key: names for key, names in keys.items() if "_sigma_" not in key or len(sigmas) > 1},
               overwrite=True)

@@ -67,8 +67,8 @@ class _Resolver:
         from dq_datasets import open_dataset
 
         spec, view = self.config.datasets[name], None
-        if not spec.path.is_file():
-            self.fail(("datasets", name, "path"), f"no such file: {spec.path}")
+        if not spec.path.exists():
+            self.fail(("datasets", name, "path"), f"no such file or folder: {spec.path}")
         else:
             try:
                 view = open_dataset(spec.path)
@@ -84,11 +84,11 @@ class _Resolver:
         try:
             return view.mask(key)
         except KeyError:
-            from dq_datasets.hdf5 import RobomimicReader
+            from dq_datasets.protocol import open_reader
 
             have: set[str] = set()
             for src in view.sources:
-                with RobomimicReader(src) as reader:
+                with open_reader(src) as reader:
                     have.update(reader.filter_keys())
             self.fail(path, f"no filter key {key!r} in {', '.join(s.name for s in view.sources)}; "
                       f"keys there: {', '.join(sorted(have)) or 'none'}")

@@ -6,9 +6,10 @@ repeat index and the evaluation settings. Paths and modification times are not p
 a study moved to another machine (or a dataset copied elsewhere) keeps its cache, and adding a
 filter key to a dataset file (which rewrites bytes in the file but no demo) keeps it too.
 
-A demo's digest hashes every array of the demo group (name, dtype, shape, bytes), read through
-:class:`~dq_datasets.hdf5.RobomimicReader`. Digests of a file are computed once per file
-version (path, size, mtime) and kept in a small JSON cache.
+A demo's digest hashes every array of the demo (field, dtype, shape, bytes), read through the
+reader protocol (:func:`~dq_datasets.protocol.open_reader`: a robomimic file or a LeRobot
+folder). Digests of a dataset are computed once per version (its path and the reader's
+:meth:`~dq_datasets.protocol.EpisodeReader.identity`) and kept in a small JSON cache.
 
 >>> cell_key({"seed": 0, "data": ["ab"]}) == cell_key({"data": ["ab"], "seed": 0})
 True
@@ -43,17 +44,16 @@ def file_digest(path: Path) -> str:
 
 
 def demo_digests(path: Path, cache_dir: Path | None = None) -> dict[str, str]:
-    """``{demo: sha256}`` over every array of each demo of a robomimic file."""
-    from dq_datasets.hdf5 import RobomimicReader
+    """``{demo: sha256}`` over every array of each demo of a dataset (file or folder)."""
+    from dq_datasets.protocol import dataset_identity, open_reader
 
     path = Path(path).resolve()
-    st = path.stat()
-    stamp = _sha(f"{path}|{st.st_size}|{st.st_mtime_ns}".encode())[:32]
+    stamp = _sha(f"{path}|{dataset_identity(path)}".encode())[:32]
     cached = cache_dir / f"{stamp}.json" if cache_dir else None
     if cached and cached.is_file():
         return json.loads(cached.read_text())
     out: dict[str, str] = {}
-    with RobomimicReader(path) as r:
+    with open_reader(path) as r:
         for demo in r.demos():
             h = hashlib.sha256()
             for field in r.fields(demo):
