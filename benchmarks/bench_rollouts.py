@@ -1,15 +1,25 @@
 """Rollout throughput of the engine (dq_rollouts) vs raw robosuite stepping, same run.
 
-Candidates: raw ``robosuite.make(...)`` stepping in this process (the baseline a user would
-write by hand), the engine in process (1 worker), with 2 local worker processes, and on a local
-2-CPU Ray cluster. The engine runs ``random``-policy episodes of a fixed horizon (a learned
-policy's forward pass would add the same cost to the raw loop); each backend is warmed up
-(processes spawned, envs built, numba compiled) before its timed plan.
+Part 1, the engine: raw ``robosuite.make(...)`` stepping in this process (the baseline a user
+would write by hand), the engine in process (1 worker), with 2 local worker processes, and on a
+local 2-CPU Ray cluster, all with ``random``-policy episodes of a fixed horizon; each backend is
+warmed up (processes spawned, envs built, numba compiled) before its timed plan.
+
+Part 2, trained policies: ``dq evaluate`` (:func:`dq_rollouts.evaluate`, one worker) of a BC-RNN
+and a Diffusion Policy checkpoint (``--checkpoint bc_rnn=PATH --checkpoint diffusion=PATH``; without
+them the script trains each packaged ``*_cpu`` config for ``--train-epochs`` epochs on a small
+collected set, enough for the cost of a forward pass, which does not depend on how well the
+weights learned), with one env per worker and with ``--envs-per-worker`` envs stepped in lock step
+(one batched policy call per step), against raw robosuite stepping measured in the same run. The
+episodes end at the horizon or at success, as an evaluation does; the figure is env steps per
+second of wall time (the JSON's ``env_steps / wall_s``).
 
     .venv/bin/python benchmarks/bench_rollouts.py [--episodes 8] [--horizon 200] [--no-ray]
+        [--no-engine] [--no-policies] [--checkpoint NAME=PATH ...] [--envs-per-worker 4]
 
-Targets (issues 10 and 12): engine >= 0.8x raw per worker; 2 workers >= 1.7x of 1; Ray >= 0.85x
-of local processes at the same CPU count.
+Targets: engine >= 0.8x raw per worker; 2 workers >= 1.7x of 1; Ray >= 0.85x of local processes
+at the same CPU count; evaluation of a trained BC-RNN and Diffusion checkpoint >= 0.8x raw env
+steps/s per worker.
 """
 
 from __future__ import annotations
@@ -17,7 +27,9 @@ from __future__ import annotations
 import argparse
 import os
 import sys
+import tempfile
 import time
+from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -74,12 +86,75 @@ def raw_rate(episodes: int, horizon: int) -> tuple[float, float]:
     return n / (time.perf_counter() - t0), n / (time.process_time() - c0)
 
 
+def trained_checkpoints(root: Path, epochs: int) -> dict[str, Path]:
+    """A BC-RNN and a Diffusion checkpoint of the packaged cpu configs, trained ``epochs`` epochs
+    on a small collected PH-like set (one torch thread)."""
+    import torch
+
+    from dq_collect import collect, load_recipe
+    from dq_datasets import open_dataset
+    from dq_policies.config import load_config
+    from dq_policies.train import train
+
+    data = root / "ph.hdf5"
+    collect(load_recipe("square-ph").scaled(6), data, seed=0, workers=1)
+    torch.set_num_threads(1)
+    out = {}
+    for name, config in (("bc_rnn", "bc_rnn_cpu"), ("diffusion", "diffusion_cpu")):
+        cfg = load_config(config).with_epochs(epochs)
+        out[name] = train(open_dataset(data), cfg, seed=0, out_dir=root / name, progress=False).last_checkpoint
+    return out
+
+
+def policy_rates(checkpoints: dict[str, Path], episodes: int, horizon: int, batch: int) -> dict[str, float]:
+    """Env steps per wall second of ``evaluate`` for each checkpoint, one env and ``batch`` envs
+    per worker, after a warm-up evaluation of each."""
+    from dq_rollouts import EvalOptions, evaluate
+
+    rates = {}
+    for name, path in checkpoints.items():
+        evaluate(str(path), EvalOptions(episodes=1, horizon=20, seed=99))  # warm-up: load, build, compile
+        for k in (1, batch):
+            res = evaluate(str(path), EvalOptions(episodes=episodes, horizon=horizon, seed=5, envs_per_worker=k))
+            rates[f"evaluate {name}, {k} env(s)/worker"] = res.env_steps / res.wall_s
+    return rates
+
+
 def main() -> None:
     p = argparse.ArgumentParser(description=(__doc__ or "").splitlines()[0])
     p.add_argument("--episodes", type=int, default=8)
     p.add_argument("--horizon", type=int, default=200)
     p.add_argument("--no-ray", action="store_true")
+    p.add_argument("--no-engine", action="store_true", help="skip part 1 (random policy on every backend)")
+    p.add_argument("--no-policies", action="store_true", help="skip part 2 (trained checkpoints)")
+    p.add_argument("--checkpoint", action="append", default=[], metavar="NAME=PATH",
+                   help="a checkpoint for part 2 (default: train bc_rnn_cpu and diffusion_cpu briefly)")
+    p.add_argument("--train-epochs", type=int, default=1)
+    p.add_argument("--envs-per-worker", type=int, default=4)
     args = p.parse_args()
+    load0 = os.getloadavg()[0]
+    print(f"machine: {machine()}; load average {load0:.2f} at start")
+    if not args.no_engine:
+        engine_part(args)
+    if not args.no_policies:
+        checkpoints = dict(c.split("=", 1) for c in args.checkpoint)
+        with tempfile.TemporaryDirectory() as tmp:
+            if not checkpoints:
+                checkpoints = trained_checkpoints(Path(tmp), args.train_epochs)
+            raw0 = raw_rate(args.episodes, args.horizon)[0]
+            rates = policy_rates({k: Path(v) for k, v in checkpoints.items()}, args.episodes, args.horizon,
+                                 args.envs_per_worker)
+            raw1 = raw_rate(args.episodes, args.horizon)[0]
+        raw = (raw0 + raw1) / 2
+        print(f"trained policies: {args.episodes} episodes x <= {args.horizon} steps per evaluation, 1 worker "
+              f"({', '.join(f'{k}={v}' for k, v in checkpoints.items())})")
+        print(f"{'raw robosuite (before, after)':>40}: {raw0:8.1f} {raw1:8.1f} steps/s")
+        for name, rate in rates.items():
+            print(f"{name:>40}: {rate:8.1f} steps/s = {rate / raw:.3f}x raw (target >= 0.8)")
+    print(f"load average {os.getloadavg()[0]:.2f} at end")
+
+
+def engine_part(args: argparse.Namespace) -> None:
     from dq_rollouts import InProcessBackend, ProcessBackend
 
     load0 = os.getloadavg()[0]
@@ -101,7 +176,7 @@ def main() -> None:
         b.close()
         ray.shutdown()
     raw = [(a + b) / 2 for a, b in zip(rates["raw robosuite (1 process)"], rates["raw robosuite again"])]
-    print(f"machine: {machine()}; load average {load0:.2f} at start, {os.getloadavg()[0]:.2f} at end")
+    print(f"engine: load average {load0:.2f} at start, {os.getloadavg()[0]:.2f} at end")
     print(f"{args.episodes} episodes x {args.horizon} steps per timed plan (random policy, DQ/Square-v0)")
     print(f"{'':>36}  {'steps/s':>8}  {'steps/CPU-s':>11} (CPU: per worker process, robust to other tenants)")
     for name, (wall, cpu) in rates.items():
