@@ -32,8 +32,17 @@ def train(
                                                       help="override the config's rollouts per evaluation")] = None,
     eval_seed: Annotated[int, typer.Option("--eval-seed", help="seed of the training-time evaluation episodes; keep it "
                                                                "apart from the final `dq evaluate --seed`")] = 1000,
+    final_episodes: Annotated[int, typer.Option("--final-episodes", min=0,
+                                                help="after training, roll the checkpoint chosen during training out on "
+                                                     "this many fresh episodes and write selection.json (0: skip)")] = 50,
+    final_seed: Annotated[int, typer.Option("--final-seed", help="seed of the final episodes (never --eval-seed)")] = 0,
+    workers: Annotated[int, typer.Option("--workers", min=1, help="worker processes of the final evaluation")] = 1,
 ) -> None:
-    """Train BC-RNN, Diffusion Policy or BC-MLP on a view; writes checkpoints and log.jsonl."""
+    """Train BC-RNN, Diffusion Policy or BC-MLP on a view; writes checkpoints and log.jsonl.
+
+    With evaluation on, the checkpoint is chosen by rollout success every eval_every epochs on the
+    --eval-seed episodes, then reported on --final-episodes fresh ones (the curation study's protocol):
+    the chosen epoch and both figures go to selection.json in the run folder."""
     from dq_datasets import open_dataset
     from dq_policies.config import load_config
     from dq_policies.train import train as run_training
@@ -71,3 +80,15 @@ def train(
                   f"train loss {result.train_loss:.4f}{valid}")
     console.print(f"checkpoint: {result.last_checkpoint}" + (f", best: {result.best_checkpoint}"
                                                              if result.best_checkpoint else ""))
+    if evaluator is not None and final_episodes > 0 and result.best is not None:
+        from dq_rollouts import EvalOptions
+        from dq_rollouts.selection import SELECTION_FILE, final_evaluation
+
+        console.print(f"final evaluation of the chosen checkpoint (epoch {result.best['epoch']}) on {final_episodes} "
+                      f"fresh episodes, seed {final_seed}")
+        doc = final_evaluation(out, result.best, selection_seed=eval_seed,
+                               options=EvalOptions(episodes=final_episodes, seed=final_seed, workers=workers))
+        sel, fin = doc["selection"], doc["final"]
+        console.print(f"chosen at epoch {doc['chosen_epoch']}: selection {sel['success_rate']:.0%} on {sel['episodes']} "
+                      f"episodes, final {fin['success_rate']:.0%} on {fin['episodes']} "
+                      f"(95 % Wilson {fin['success_ci95'][0]:.0%}-{fin['success_ci95'][1]:.0%}) -> {out / SELECTION_FILE}")

@@ -127,13 +127,15 @@ class PolicyRunner:
         ev = task.evaluation
         return dq_rollouts.make_evaluator(ev.episodes, seed=ev.seed, horizon=ev.horizon)
 
-    def _final_evaluation(self, task: CellTask, checkpoint: Path) -> dict[str, Any]:
+    def _final_evaluation(self, task: CellTask, run_dir: Path, best: dict[str, Any] | None) -> dict[str, Any]:
+        """The chosen checkpoint on fresh episodes (``selection.json`` in the training folder)."""
         import dq_rollouts
+        from dq_rollouts.selection import final_evaluation
 
         ev = task.evaluation
         opts = dq_rollouts.EvalOptions(episodes=ev.final_episodes, seed=ev.seed + FINAL_SEED_OFFSET,
                                        horizon=ev.horizon, workers=ev.workers)
-        return dq_rollouts.evaluate(str(checkpoint), opts).to_dict()
+        return final_evaluation(run_dir, best, selection_seed=ev.seed, options=opts)["final"]
     # -----------------------------------------------------------------------------------------
 
     def check(self, config: StudyConfig) -> list[Problem]:
@@ -173,7 +175,7 @@ class PolicyRunner:
         if ev.final_episodes > 0 and checkpoint is not None:
             details["best_during_training"] = _plain(best)
             t1 = time.perf_counter()
-            best = self._final_evaluation(task, Path(checkpoint))
+            best = self._final_evaluation(task, Path(checkpoint).parent, best)
             eval_s = time.perf_counter() - t1
         if best is None:
             return CellResult.failed("training made no rollout evaluation (set train.eval_every in the "

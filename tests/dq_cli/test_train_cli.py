@@ -29,9 +29,10 @@ def test_dq_train_on_a_mask(tmp_path, assert_cli_error):
     assert_cli_error(CliRunner().invoke(app, ["train", "no_such_config", str(data)]), 1, "no_such_config")
 
 
-def test_dq_train_evaluates_with_the_rollout_engine(tmp_path):
+def test_dq_train_evaluates_with_the_rollout_engine(tmp_path, assert_cli_error):
     """``--eval-every`` rolls out snapshots in the env rebuilt from the file's env_args (the one
-    rollout engine) and keeps the best; ``--no-eval`` trains without rollouts."""
+    rollout engine) and keeps the best, which is then reported on fresh episodes (selection.json);
+    ``--no-eval`` trains without rollouts."""
     import gymnasium as gym
 
     import dq_envs  # noqa: F401
@@ -45,8 +46,17 @@ def test_dq_train_evaluates_with_the_rollout_engine(tmp_path):
                    'validate = false\n[model]\nhidden = [8]\n')
     out = tmp_path / "run"
     r = CliRunner().invoke(app, ["train", str(cfg), str(data), "--out", str(out), "--threads", "1",
-                                 "--eval-every", "2", "--eval-episodes", "1", "--eval-seed", "5"])
+                                 "--eval-every", "2", "--eval-episodes", "1", "--eval-seed", "5",
+                                 "--final-episodes", "2", "--final-seed", "6"])
     assert r.exit_code == 0, r.output
+    sel = json.loads((out / "selection.json").read_text())
+    assert sel["chosen_epoch"] == 2 and sel["chosen_checkpoint"] == "epoch_0002.safetensors"
+    assert (sel["selection"]["seed"], sel["selection"]["episodes"]) == (5, 1)
+    assert (sel["final"]["seed"], sel["final"]["episodes"]) == (6, 2) and 0 <= sel["final"]["success_rate"] <= 1
+    same = CliRunner().invoke(app, ["train", str(cfg), str(data), "--out", str(out), "--threads", "1",
+                                    "--eval-every", "2", "--eval-episodes", "1", "--eval-seed", "5",
+                                    "--final-episodes", "2", "--final-seed", "5"])
+    assert_cli_error(same, 1, "repeats episodes of the selection seed 5")
     evals = [json.loads(x) for x in (out / "log.jsonl").read_text().splitlines()]
     evals = [x for x in evals if x["event"] == "eval"]
     assert [x["epoch"] for x in evals] == [2]
