@@ -32,6 +32,7 @@ DEFECTS = {d.name: d for d in (
     Defect("nan", "schema", "finite"),
     Defect("action_spike", "schema", "action_range"),
     Defect("frozen_state", "schema", "frozen_sensor"),
+    Defect("gripper_out_of_range", "schema", "proprio_range"),
     Defect("truncated_array", "schema", "lengths"),
     Defect("blank_frame", "schema", "blank_frames"),
     Defect("too_short", "kinematic", "duration_min"),
@@ -78,6 +79,8 @@ def inject(path: str | Path, demo: str, defect: str, *, step: int = 40) -> Defec
                 a = h5_dataset(obs, k)[()]
                 a[step:step + 15] = a[step]
                 h5_dataset(obs, k)[...] = a
+        elif defect == "gripper_out_of_range":
+            h5_dataset(obs, "robot0_gripper_qpos")[step:step + 5, 0] = 5.0  # 5 m: no finger opens that far
         elif defect == "truncated_array":
             _replace(obs, "object", h5_dataset(obs, "object")[:-10])
         elif defect == "blank_frame":

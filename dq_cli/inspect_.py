@@ -104,6 +104,7 @@ def metrics(file: list[Path] = typer.Argument(..., exists=True, dir_okay=False,
     """
     from dq_datasets.metrics import dataset_metrics, episode_dtw_matrix, operator_dtw_summary
 
+    from dq_datasets.robots import JOINT_POS
     from dq_datasets.tasks import UnknownTaskError
 
     files = list(file)
@@ -122,7 +123,7 @@ def metrics(file: list[Path] = typer.Argument(..., exists=True, dir_okay=False,
         out["parts"] = [_coverage_row(str(f), _readable(_view(f, mask)), dataset_metrics, task) for f in files]
         out["parts"].append({"part": "union", "episodes": len(view), **_coverage(ds)})
     if dtw:
-        mat, _ = episode_dtw_matrix(view.episodes(keys=["robot0_joint_pos"]))
+        mat, _ = episode_dtw_matrix(view.episodes(keys=[JOINT_POS]))
         ops = t["operator"].fillna("unknown").tolist() if "operator" in t.columns else ["unknown"] * len(t)
         out["dtw"] = _plain(operator_dtw_summary(mat.to_numpy(), ops))
     if as_json:

@@ -26,7 +26,9 @@ from rich.table import Table
 quality_app = typer.Typer(no_args_is_help=True, help="The quality-metrics article's four-gate quality pipeline.")
 
 PRESET_HELP = "target algorithm: bc, act, diffusion, ibc, gail (the quality-metrics article's table)"
-SIM_HELP = "the preset's shipped sim-scale form (calibrated on the PH-like Square set)"
+SIM_HELP = "the preset's shipped sim-scale form (calibrated on the suite's PH-like set); same as --marks sim"
+MARKS_HELP = ("which marks: sim (the shipped sim-scale presets), real (the quality-metrics article's real-robot "
+              "marks) or auto (sim when the file's env_args name a simulator, else real)")
 
 
 @contextlib.contextmanager
@@ -49,6 +51,19 @@ def _count(file: Path, mask: str | None) -> int:
     return len(view.mask(mask) if mask else view)
 
 
+def resolve_marks(file: Path, sim: bool, marks: str):
+    """The :class:`~dq_quality.presets.Marks` for ``file``: ``--sim`` or ``--marks`` as named,
+    ``auto`` from the file's env_args (refuses ``--sim`` with ``--marks real``)."""
+    from dq_datasets import open_dataset
+    from dq_errors import InvalidArgument
+    from dq_quality.presets import choose_marks
+
+    if sim and marks == "real":
+        raise InvalidArgument("--sim and --marks real contradict each other; give one")
+    requested = "sim" if sim else marks
+    return choose_marks(requested, open_dataset(file).env_args() if requested == "auto" else None)
+
+
 def resolve_thresholds(preset: str, thresholds: Path | None, calibrate_on: Path | None, quantile: float,
                        sim: bool = False):
     """Preset (or its shipped sim-scale form) -> TOML overrides -> optional calibration on a
@@ -67,15 +82,16 @@ def resolve_thresholds(preset: str, thresholds: Path | None, calibrate_on: Path 
 
 
 def run_quality(file: Path, preset: str, thresholds: Path | None, calibrate_on: Path | None, quantile: float,
-                mask: str | None, classifier: Path | None, sim: bool = False):
-    """Resolve thresholds and classifier (refusing bad ones before reading the data), then run."""
+                mask: str | None, classifier: Path | None, sim: bool = False, marks: str = "auto"):
+    """Resolve marks, thresholds and classifier (refusing bad ones before reading the episodes), then run."""
     from dq_quality.classifier import LowDimSuccessClassifier
     from dq_quality.pipeline import PipelineOptions, run_pipeline
 
-    t = resolve_thresholds(preset, thresholds, calibrate_on, quantile, sim)
+    m = resolve_marks(file, sim, marks)
+    t = resolve_thresholds(preset, thresholds, calibrate_on, quantile, m.scale == "sim")
     clf = LowDimSuccessClassifier.load(classifier) if classifier else None
     with progress_bar(_count(file, mask), "quality gates") as tick:
-        return run_pipeline(file, PipelineOptions(t, mask=mask, classifier=clf), progress=tick)
+        return run_pipeline(file, PipelineOptions(t, mask=mask, classifier=clf, marks=m), progress=tick)
 
 
 def print_result(console: Console, result) -> None:
@@ -83,6 +99,8 @@ def print_result(console: Console, result) -> None:
     for g, c in result.gate_counts().items():
         table.add_row(g, str(c["entered"]), str(c["rejected"]), f"{c['rejection_rate']:.1%}", str(c["review"]))
     console.print(table)
+    if result.marks is not None:
+        console.print(f"marks: {result.marks.scale} ({result.marks.why})")
     counts = {s: len(result.names(s)) for s in ("accepted", "review", "rejected")}
     console.print(f"accepted {counts['accepted']} (filter key dq_accepted), review {counts['review']} (dq_review), "
                   f"rejected {counts['rejected']} (dq_rejected)")
@@ -94,6 +112,7 @@ def print_result(console: Console, result) -> None:
 def run(file: Path = typer.Argument(..., help="robomimic HDF5 file (filter keys are added, nothing else changes)"),
         preset: str = typer.Option("bc", help=PRESET_HELP),
         sim: bool = typer.Option(False, help=SIM_HELP),
+        marks: str = typer.Option("auto", help=MARKS_HELP),
         thresholds: Path = typer.Option(None, help="TOML overriding preset keys (extends = \"bc\" ...)"),
         calibrate_on: Path = typer.Option(None, help="reference set of good demos: derive sim-scale thresholds"),
         quantile: float = typer.Option(0.99, help="reference quantile a seed 'good demo' mark maps onto"),
@@ -102,7 +121,7 @@ def run(file: Path = typer.Argument(..., help="robomimic HDF5 file (filter keys 
         max_rejected: float = typer.Option(0.25, help="exit 1 when a larger share is rejected"),
         as_json: bool = typer.Option(False, "--json", help="print the results JSON")) -> None:
     """Run the four gates; write dq_accepted / dq_review / dq_rejected and <stem>.dq_quality.json."""
-    result = run_quality(file, preset, thresholds, calibrate_on, quantile, mask, classifier, sim)
+    result = run_quality(file, preset, thresholds, calibrate_on, quantile, mask, classifier, sim, marks)
     if as_json:
         typer.echo(json.dumps(result.to_json(), default=str))
     else:

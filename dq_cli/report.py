@@ -13,26 +13,29 @@ import typer
 from rich.console import Console
 
 from dq_cli.quality import (
+    MARKS_HELP,
     PRESET_HELP,
     SIM_HELP,
     _count,
     progress_bar,
+    resolve_marks,
     resolve_thresholds,
 )
 
 
 def make_report(file: Path, out: Path, *, preset: str = "bc", thresholds: Path | None = None,
                 calibrate_on: Path | None = None, quantile: float = 0.99, mask: str | None = None,
-                dtw: bool = False, classifier: Path | None = None, sim: bool = False):
-    """Thresholds and classifier first (bad ones refused before reading the data), then the report."""
+                dtw: bool = False, classifier: Path | None = None, sim: bool = False, marks: str = "auto"):
+    """Marks, thresholds and classifier first (bad ones refused before reading the episodes), then the report."""
     from dq_quality.classifier import LowDimSuccessClassifier
     from dq_report import ReportOptions, build_report, write_report
 
-    t = resolve_thresholds(preset, thresholds, calibrate_on, quantile, sim)
+    m = resolve_marks(file, sim, marks)
+    t = resolve_thresholds(preset, thresholds, calibrate_on, quantile, m.scale == "sim")
     clf = LowDimSuccessClassifier.load(classifier) if classifier else None
     err = Console(stderr=True)
     with progress_bar(_count(file, mask), "quality gates") as tick:
-        rep = build_report(file, ReportOptions(t, mask=mask, dtw=dtw, classifier=clf), out, progress=tick,
+        rep = build_report(file, ReportOptions(t, mask=mask, dtw=dtw, classifier=clf, marks=m), out, progress=tick,
                            step=lambda s: err.print(f"[dim]{s}...[/]"))
     return rep, write_report(rep, out)
 
@@ -42,6 +45,7 @@ def report(file: Path = typer.Argument(..., help="robomimic HDF5 file (read only
            mask: str = typer.Option(None, help="only the demos of this filter key"),
            preset: str = typer.Option("bc", help=PRESET_HELP),
            sim: bool = typer.Option(False, help=SIM_HELP),
+           marks: str = typer.Option("auto", help=MARKS_HELP),
            thresholds: Path = typer.Option(None, help="TOML overriding preset keys"),
            calibrate_on: Path = typer.Option(None, help="reference set of good demos: sim-scale thresholds"),
            quantile: float = typer.Option(0.99, help="reference quantile a seed 'good demo' mark maps onto"),
@@ -50,10 +54,12 @@ def report(file: Path = typer.Argument(..., help="robomimic HDF5 file (read only
            max_rejected: float = typer.Option(0.25, help="exit 1 when a larger share is rejected")) -> None:
     """Gate funnel, per-operator table, coverage and diversity figures, advice and the review queue."""
     rep, (j, h) = make_report(file, out, preset=preset, thresholds=thresholds, calibrate_on=calibrate_on,
-                              quantile=quantile, mask=mask, dtw=dtw, classifier=classifier, sim=sim)
+                              quantile=quantile, mask=mask, dtw=dtw, classifier=classifier, sim=sim, marks=marks)
     c = rep.data["counts"]
+    mk = rep.data.get("marks") or {}
     typer.echo(f"accepted {c['accepted']}, review {c['review']}, rejected {c['rejected']} "
-               f"({rep.data['rejected_fraction']:.1%}; {rep.data['thresholds']['source']})")
+               f"({rep.data['rejected_fraction']:.1%}; {rep.data['thresholds']['source']}; "
+               f"marks {mk.get('scale')}: {mk.get('why')})")
     typer.echo(f"report: {h}\njson: {j}")
     if rep.data["rejected_fraction"] > max_rejected:
         raise typer.Exit(1)

@@ -18,6 +18,7 @@ from typing import Any, Protocol, runtime_checkable
 import numpy as np
 
 from dq_datasets.schema import DatasetFileNotFoundError, EpisodeRecord
+from dq_datasets.robots import RobotDescriptor
 from dq_datasets.tasks import TaskDescriptor
 
 __all__ = ["EpisodeReader", "open_reader"]
@@ -72,6 +73,9 @@ class EpisodeReader(Protocol):
 
     @property
     def task(self) -> TaskDescriptor: ...
+
+    @property
+    def robot(self) -> RobotDescriptor: ...
 
     def close(self) -> None: ...
 

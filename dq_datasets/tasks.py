@@ -31,7 +31,7 @@ from typing import Any
 from dq_datasets.schema import DatasetError, MalformedDatasetError
 from dq_errors import NotFound
 
-__all__ = ["TaskDescriptor", "KNOWN_TASKS", "UnknownTaskError", "task_descriptor", "DEFAULT_CONTROL_FREQ"]
+__all__ = ["Box", "TaskDescriptor", "KNOWN_TASKS", "UnknownTaskError", "task_descriptor", "DEFAULT_CONTROL_FREQ"]
 
 # robosuite's default control frequency (the suite and robomimic's datasets use it).
 DEFAULT_CONTROL_FREQ = 20.0
@@ -64,6 +64,10 @@ class TaskDescriptor:
         workspace: ``((xlo, xhi), (ylo, yhi), (zlo, zhi))`` box the task's motion spans, or
             ``None`` where DQ has not measured one.
         control_freq: Hz (``env_kwargs["control_freq"]`` when the file gives it).
+        robot: the robosuite robot the task is recorded with when ``env_kwargs`` names none
+            (see :func:`dq_datasets.robots.robot_descriptor`).
+        robot_base: world position of robot 0's base (m), or ``None`` where unknown.
+        default_horizon: steps of a rollout of this task (robomimic's PH rollout horizon).
     """
 
     env_name: str
@@ -73,6 +77,9 @@ class TaskDescriptor:
     placement_y: tuple[float, float] | None
     workspace: Box | None
     control_freq: float = DEFAULT_CONTROL_FREQ
+    robot: str = "Panda"
+    robot_base: tuple[float, float, float] | None = None
+    default_horizon: int = 400
 
     def object_slice(self, field: str) -> slice:
         """Columns of ``obs["object"]`` holding ``field`` (e.g. ``"object_pos"``)."""
@@ -100,8 +107,17 @@ _NEW = (("object_to_eef_pos", 0, 3), ("object_to_eef_quat", 3, 7), ("object_pos"
 _OLD = (("object_pos", 0, 3), ("object_quat", 3, 7), ("object_to_eef_pos", 7, 10), ("object_to_eef_quat", 10, 14))
 _LIFT = (("object_pos", 0, 3), ("object_quat", 3, 7), ("gripper_to_object_pos", 7, 10))
 
-# The Square workspace (see dq_datasets.metrics.coverage.SQUARE_WORKSPACE for its derivation).
+# The Square workspace as an axis-aligned box in the world frame, metres, rows x, y, z:
+# [low, high]. It bounds where the grip site must go to solve the task (robosuite 1.5.2
+# NutAssemblySquare, measured on the suite's env): the start pose (-0.09, -0.01, 1.02); the nut
+# placement range widened by the grasp radius along the handle (0.0615, any yaw) plus 3 cm
+# approach margin; the square peg at (0.23, 0.10) widened the same way; z from the table top
+# (0.82) to above the carry height (about 1.0, the nut clears the peg top at 0.95) plus margin.
 _SQUARE_BOX: Box = ((-0.21, 0.32), (-0.05, 0.32), (0.82, 1.10))
+
+# robot0's base in robosuite 1.5.2's arenas: the table arena (Lift, NutAssembly) and the bins arena.
+_TABLE_BASE = (-0.56, 0.0, 0.912)
+_BINS_BASE = (-0.5, -0.1, 0.912)
 
 # (env_name, robosuite >= 1.5) -> descriptor. Placement ranges from robosuite 1.5.2's samplers:
 # NutAssembly square nut x [-0.115, -0.11], y [0.11, 0.225]; Lift cube x, y [-0.03, 0.03];
@@ -109,12 +125,15 @@ _SQUARE_BOX: Box = ((-0.21, 0.32), (-0.05, 0.32), (0.82, 1.10))
 KNOWN_TASKS: dict[tuple[str, bool], TaskDescriptor] = {}
 for _new in (True, False):
     KNOWN_TASKS[("NutAssemblySquare", _new)] = TaskDescriptor(
-        "NutAssemblySquare", _NEW if _new else _OLD, 14, (-0.115, -0.11), (0.11, 0.225), _SQUARE_BOX
+        "NutAssemblySquare", _NEW if _new else _OLD, 14, (-0.115, -0.11), (0.11, 0.225), _SQUARE_BOX,
+        robot_base=_TABLE_BASE,
     )
     KNOWN_TASKS[("PickPlaceCan", _new)] = TaskDescriptor(
-        "PickPlaceCan", _NEW if _new else _OLD, 14, (-0.045, 0.245), (-0.445, -0.055), None
+        "PickPlaceCan", _NEW if _new else _OLD, 14, (-0.045, 0.245), (-0.445, -0.055), None, robot_base=_BINS_BASE
     )
-    KNOWN_TASKS[("Lift", _new)] = TaskDescriptor("Lift", _LIFT, 10, (-0.03, 0.03), (-0.03, 0.03), None)
+    KNOWN_TASKS[("Lift", _new)] = TaskDescriptor(
+        "Lift", _LIFT, 10, (-0.03, 0.03), (-0.03, 0.03), None, robot_base=_TABLE_BASE
+    )
 
 _VERSION = re.compile(r"^(\d+)\.(\d+)")
 

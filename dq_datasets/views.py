@@ -35,6 +35,7 @@ from dq_datasets.schema import (
     InvalidArgument,
     MalformedDatasetError,
 )
+from dq_datasets.robots import RobotDescriptor, UnknownRobotError
 from dq_datasets.tasks import TaskDescriptor, UnknownTaskError
 
 __all__ = ["DatasetView", "EpisodeRef", "open_dataset"]
@@ -126,6 +127,23 @@ def _source_task(path: Path) -> TaskDescriptor:
     return cache["task"]
 
 
+def _source_robot_or_error(path: Path) -> RobotDescriptor | UnknownRobotError:
+    cache = _source_cache(path)
+    if "robot" not in cache:
+        with open_reader(path) as r:
+            try:
+                cache["robot"] = r.robot
+            except UnknownRobotError as exc:
+                cache["robot"] = exc
+    return cache["robot"]
+
+
+def _source_robot(path: Path) -> RobotDescriptor | None:
+    """The source's robot descriptor, or ``None`` where DQ cannot know it (joint speeds NaN)."""
+    found = _source_robot_or_error(path)
+    return None if isinstance(found, UnknownRobotError) else found
+
+
 def _metrics_table(path: Path, task: TaskDescriptor | None, control_freq: float) -> pd.DataFrame:
     cache = _source_cache(path)
     key = ("metrics", task, control_freq)
@@ -144,7 +162,7 @@ def _metrics_table(path: Path, task: TaskDescriptor | None, control_freq: float)
                 yield d, ep
 
         with open_reader(path) as r:
-            t = metrics_table(episodes(r), control_freq=control_freq, task=task, object_pos_index=None)
+            t = metrics_table(episodes(r), control_freq=control_freq, task=task, robot=_source_robot(path))
             order = r.demos()
         if bad:
             rows = pd.DataFrame(np.nan, index=pd.Index(list(bad), name="demo"), columns=t.columns).astype(t.dtypes)
@@ -229,6 +247,23 @@ class DatasetView:
                 "compute per source or pass task="
             )
         return tasks[0]
+
+    def robot(self) -> RobotDescriptor:
+        """The sources' :class:`~dq_datasets.robots.RobotDescriptor`, read from their ``env_args``.
+
+        Raises :class:`~dq_datasets.robots.UnknownRobotError` where a source's robot cannot be
+        known and when sources disagree.
+        """
+        found = [_source_robot_or_error(p) for p in self._sources]
+        robots = []
+        for r in found:
+            if isinstance(r, UnknownRobotError):
+                raise r
+            robots.append(r)
+        if len({r.name for r in robots}) != 1:
+            raise UnknownRobotError(f"sources record different robots ({sorted({r.name for r in robots})}); "
+                                    "compute per source")
+        return robots[0]
 
     def _task_for(self, path: Path, task: TaskDescriptor | None, control_freq: float | None) -> tuple[TaskDescriptor | None, float]:
         if task is not None:

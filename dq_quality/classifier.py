@@ -32,6 +32,7 @@ from sklearn.metrics import (
 from sklearn.model_selection import train_test_split
 from sklearn.preprocessing import StandardScaler
 
+from dq_datasets.robots import GRIPPER_QPOS
 from dq_datasets.schema import EpisodeRecord
 from dq_datasets.tasks import TaskDescriptor, UnknownTaskError
 from dq_errors import InvalidArgument, UnreadableInput
@@ -85,8 +86,8 @@ def lowdim_features(ep: EpisodeRecord, task: TaskDescriptor | None = None) -> di
     the goal distances); missing or non-finite inputs give NaN.
     """
     obs = ep.obs or {}
-    obj = np.asarray(obs.get("object", np.zeros((0, 14))), dtype=np.float64)
-    grip = np.asarray(obs.get("robot0_gripper_qpos", np.zeros((0, 2))), dtype=np.float64)
+    obj = np.asarray(obs.get("object", np.zeros((0, task.object_dim if task is not None else 0))), dtype=np.float64)
+    grip = np.asarray(obs.get(GRIPPER_QPOS, np.zeros((0, 2))), dtype=np.float64)
     n = int(np.asarray(ep.actions).shape[0])
     nan = float("nan")
     out: dict[str, object] = {k: nan for k in RAW_FEATURES}

@@ -1,8 +1,10 @@
 """The rules of the quality-metrics article's four sequential gates ("Automated Quality Pipeline Architecture").
 
-* Gate 1, ``schema``: layout and dtypes, per-step arrays as long as ``actions``, no NaN/Inf,
-  commands and proprioception in physical range (Panda joint limits), no frozen proprio sensor,
-  non-blank camera frames where image observations exist.
+* Gate 1, ``schema``: layout and dtypes (the robot's action width), per-step arrays as long as
+  ``actions``, no NaN/Inf, commands and every proprioceptive key the robot descriptor knows in
+  physical range (joint limits, gripper finger range, end effector within reach of the task's
+  robot base, unit quaternions), no frozen proprio sensor, non-blank camera frames where image
+  observations exist.
 * Gate 2, ``kinematic``: joint position limits, joint speed above 80 % of the rated limit,
   duration bounds.
 * Gate 3, ``smoothness``: RMS jerk and velocity CV.
@@ -11,7 +13,9 @@
 
 Each rule returns :class:`Finding` objects naming gate, rule, measured value, threshold and the
 preset the threshold came from. Gates 2-3 read the per-episode metrics of
-:func:`dq_datasets.metrics.episode_metrics` (never re-derived here).
+:func:`dq_datasets.metrics.episode_metrics` (never re-derived here). Robot facts come from the
+file's :class:`~dq_datasets.robots.RobotDescriptor`; where the robot is unknown, gate 1 says so
+(a ``robot_unknown`` finding for review) and the joint-limit room is NaN.
 """
 
 from __future__ import annotations
@@ -22,12 +26,13 @@ from typing import Any, Literal
 
 import numpy as np
 
+from dq_datasets.robots import JOINT_POS, RobotDescriptor
 from dq_datasets.schema import EpisodeRecord
+from dq_datasets.tasks import TaskDescriptor
 from dq_quality.presets import Thresholds
 
 __all__ = [
     "GATES",
-    "PANDA_JOINT_LIMITS",
     "Finding",
     "image_keys",
     "joint_limit_room",
@@ -38,13 +43,6 @@ __all__ = [
 
 GATES = ("schema", "kinematic", "smoothness", "success")
 
-# Franka Emika Panda joint position limits, rad, joints 1-7 (Franka datasheet; the same ranges
-# as robosuite 1.5.2's models/assets/robots/panda/robot.xml).
-PANDA_JOINT_LIMITS = np.array([
-    [-2.8973, 2.8973], [-1.7628, 1.7628], [-2.8973, 2.8973], [-3.0718, -0.0698],
-    [-2.8973, 2.8973], [-0.0175, 3.7525], [-2.8973, 2.8973],
-])
-_PROPRIO = ("robot0_joint_pos", "robot0_eef_pos")  # sensors whose exact repeats mean a freeze
 
 
 @dataclass(frozen=True)
@@ -93,20 +91,58 @@ def _longest_repeat(x: np.ndarray) -> int:
     return best + 1
 
 
-def schema_gate(ep: EpisodeRecord, t: Thresholds) -> list[Finding]:
-    """Gate 1 on one episode as read from the file."""
+def _range_findings(obs: Mapping[str, np.ndarray], robot: RobotDescriptor, task: TaskDescriptor | None,
+                    t: Thresholds) -> list[tuple[str, float, float, str]]:
+    """``(key, excess, tolerance, detail)`` of each proprio key beyond its physical range."""
+    out = []
+    base = task.robot_base if task is not None else None
+    for key, (lo, hi) in robot.proprio_ranges(base).items():
+        v = obs.get(key)
+        if v is None or np.ndim(v) != 2 or np.shape(v)[1] != len(lo) or not len(v) or not np.isfinite(v).all():
+            continue
+        excess = float(np.max(np.maximum(lo - v, v - hi)))
+        joint = key == JOINT_POS
+        tol, unit = (t.joint_range_tolerance_rad, "rad") if joint else (t.position_range_tolerance_m, "m")
+        if excess > tol:
+            step = int(np.argmax(np.max(np.maximum(lo - v, v - hi), axis=1)))
+            what = "a joint limit" if joint else "its physical range"
+            out.append((key, excess, tol, f"obs[{key!r}] {excess:.3g} {unit} beyond {what} of the "
+                                          f"{robot.name} at step {step}: not a physical reading"))
+    for key in robot.unit_quat_obs:
+        v = obs.get(key)
+        if v is None or np.ndim(v) != 2 or not len(v) or not np.isfinite(v).all():
+            continue
+        off = float(np.max(np.abs(np.linalg.norm(v, axis=1) - 1.0)))
+        if off > t.quat_norm_tolerance:
+            out.append((key, off, t.quat_norm_tolerance, f"obs[{key!r}] norm off 1 by {off:.3g}: not a rotation"))
+    return out
+
+
+def schema_gate(ep: EpisodeRecord, t: Thresholds, robot: RobotDescriptor | None,
+                task: TaskDescriptor | None = None, robot_error: str = "") -> list[Finding]:
+    """Gate 1 on one episode as read from the file, against its ``robot`` (and ``task``, for the
+    robot's base); ``robot`` ``None``: the robot-dependent checks are skipped and one
+    ``robot_unknown`` finding (for review) says why (``robot_error``)."""
     f: list[Finding] = []
 
     def add(rule: str, measured: float | str, threshold: float | str, detail: str) -> None:
         f.append(Finding("schema", rule, measured, threshold, t.source, detail))
 
     acts = np.asarray(ep.actions)
-    if acts.ndim != 2 or acts.shape[1] != 7:
-        add("layout", str(acts.shape), "(T, 7)", "actions must be (T, 7) OSC_POSE deltas + gripper")
+    width = robot.action_dim if robot is not None else (acts.shape[1] if acts.ndim == 2 else -1)
+    if acts.ndim != 2 or acts.shape[1] != width:
+        want = f"(T, {robot.action_dim})" if robot is not None else "(T, D)"
+        add("layout", str(acts.shape), want, f"actions must be {want}: {robot.name if robot else 'the robot'}'s "
+            f"{', '.join(n for n, _, _ in robot.action_layout) if robot else 'command'}")
         return f
+    if robot is None:
+        f.append(Finding("schema", "robot_unknown", float("nan"), "a known robot", t.source,
+                         f"{robot_error or 'the robot is unknown'}: action width, proprio ranges and joint "
+                         "limits not checked", "review"))
     n = acts.shape[0]
     obs = ep.obs or {}
-    missing = [k for k in t.required_obs if k not in obs]
+    required = (*(robot.required_obs if robot is not None else ()), *t.required_obs)
+    missing = [k for k in dict.fromkeys(required) if k not in obs]
     if missing:
         add("layout", ", ".join(missing), "present", f"required observation keys missing: {missing}")
     arrays = _arrays(ep)
@@ -132,13 +168,9 @@ def schema_gate(ep: EpisodeRecord, t: Thresholds) -> list[Finding]:
         if peak > t.action_limit + 1e-9:
             step = int(np.unravel_index(np.argmax(np.abs(acts)), acts.shape)[0])
             add("action_range", peak, t.action_limit, f"|action| {peak:.3g} at step {step} beyond the command range")
-    q = obs.get("robot0_joint_pos")
-    if q is not None and np.ndim(q) == 2 and np.shape(q)[1] == 7 and np.isfinite(q).all() and len(q):
-        excess = float(np.max(np.maximum(PANDA_JOINT_LIMITS[:, 0] - q, q - PANDA_JOINT_LIMITS[:, 1])))
-        if excess > t.joint_range_tolerance_rad:
-            add("proprio_range", excess, t.joint_range_tolerance_rad,
-                f"joint position {excess:.3g} rad beyond a Panda limit: not a physical reading")
-    for k in _PROPRIO:
+    for _key, excess, tol, detail in (_range_findings(obs, robot, task, t) if robot is not None else ()):
+        add("proprio_range", excess, tol, detail)
+    for k in robot.frozen_obs if robot is not None else ():
         v = obs.get(k)
         if v is not None and np.ndim(v) == 2 and len(v) == n:
             run = _longest_repeat(np.asarray(v))
@@ -170,13 +202,16 @@ def _missing(gate: str, rule: str, name: str, row: Mapping[str, Any], t: Thresho
                    f"{name} could not be computed ({why or 'unknown reason'})", "review")
 
 
-def joint_limit_room(ep: EpisodeRecord) -> float:
-    """Smallest distance (rad) of any joint to its Panda limit over the episode (negative:
-    beyond it); NaN without usable ``robot0_joint_pos``."""
-    q = (ep.obs or {}).get("robot0_joint_pos")
-    if q is None or np.ndim(q) != 2 or np.shape(q)[1] != 7 or not len(q) or not np.isfinite(q).all():
+def joint_limit_room(ep: EpisodeRecord, robot: RobotDescriptor | None) -> float:
+    """Smallest distance (rad) of any joint to its limit (``robot``'s) over the episode
+    (negative: beyond it); NaN without a robot or usable joint positions."""
+    q = (ep.obs or {}).get(JOINT_POS)
+    if robot is None:
         return float("nan")
-    return float(np.minimum(q - PANDA_JOINT_LIMITS[:, 0], PANDA_JOINT_LIMITS[:, 1] - q).min())
+    lim = robot.joint_limits
+    if q is None or np.ndim(q) != 2 or np.shape(q)[1] != robot.n_joints or not len(q) or not np.isfinite(q).all():
+        return float("nan")
+    return float(np.minimum(q - lim[:, 0], lim[:, 1] - q).min())
 
 
 def kinematic_gate(row: Mapping[str, Any], t: Thresholds) -> list[Finding]:
@@ -186,7 +221,7 @@ def kinematic_gate(row: Mapping[str, Any], t: Thresholds) -> list[Finding]:
     room = _metric(row, "joint_limit_room_rad")
     if np.isfinite(room) and room <= t.joint_limit_margin_rad:
         f.append(Finding("kinematic", "joint_limits", room, t.joint_limit_margin_rad, t.source,
-                         f"a joint at its Panda limit ({room:.3g} rad of room)"))
+                         f"a joint at its limit ({room:.3g} rad of room)"))
     speed = _metric(row, "joint_speed_frac_max")
     if not np.isfinite(speed):
         f.append(_missing("kinematic", "joint_speed", "joint_speed_frac_max", row, t))

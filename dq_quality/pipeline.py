@@ -28,8 +28,10 @@ import pandas as pd
 from dq_datasets import open_dataset
 from dq_datasets.hdf5 import RobomimicReader, add_masks
 from dq_datasets.metrics import metrics_table
+from dq_datasets.robots import EEF_POS, EEF_QUAT, GRIPPER_QPOS, JOINT_POS, RobotDescriptor, UnknownRobotError
 from dq_datasets.schema import DatasetError, EpisodeRecord
 from dq_datasets.tasks import TaskDescriptor, UnknownTaskError
+from dq_datasets.views import DatasetView
 from dq_errors import UnreadableInput
 from dq_quality.classifier import SuccessClassifier
 from dq_quality.gates import (
@@ -40,7 +42,7 @@ from dq_quality.gates import (
     schema_gate,
     smoothness_gate,
 )
-from dq_quality.presets import Thresholds, numeric
+from dq_quality.presets import Marks, Thresholds, numeric
 from dq_quality.review import PASS_KEY, QUEUE_KEY, decisions, results_path
 
 Features = Callable[[EpisodeRecord, TaskDescriptor | None], Any]
@@ -52,6 +54,7 @@ __all__ = [
     "REJECT_KEY",
     "RESULTS_SCHEMA",
     "EpisodeVerdict",
+    "Layout",
     "PipelineOptions",
     "PipelineResult",
     "Scan",
@@ -75,6 +78,7 @@ class PipelineOptions:
     classifier: SuccessClassifier | None = None
     write_masks: bool = True
     results_file: Path | None = None  # default: beside the dataset (review.results_path)
+    marks: Marks | None = None  # which scale of marks the thresholds are (recorded in the results)
 
 
 @dataclass
@@ -101,6 +105,7 @@ class PipelineResult:
     table: pd.DataFrame  # metrics of every readable episode (index demo) + operator/tier/gate columns
     corrupt: dict[str, str]
     scan: Scan | None = None  # the pass behind it (light episodes for dataset-level metrics)
+    marks: Marks | None = None
 
     def names(self, status: str) -> list[str]:
         return [v.demo for v in self.verdicts if v.status == status]
@@ -142,7 +147,9 @@ class PipelineResult:
                 "accepted": n_acc, "min_demos": t.min_demos, "meets_min_demos": n_acc >= t.min_demos}
 
     def to_json(self) -> dict[str, Any]:
+        layout = self.scan.layout() if self.scan is not None else None
         return {"schema": RESULTS_SCHEMA, "dataset": str(self.path), "thresholds": self.thresholds.as_dict(),
+                "marks": self.marks.as_dict() if self.marks else None, "layout": layout,
                 "counts": {s: len(self.names(s)) for s in ("accepted", "review", "rejected")},
                 "gates": self.gate_counts(), "rules": self.rule_counts(), "dataset_checks": self.dataset_checks(),
                 "corrupt": self.corrupt, "episodes": [v.as_dict() for v in self.verdicts]}
@@ -172,15 +179,41 @@ def _read(r: RobomimicReader, demo: str) -> EpisodeRecord:
                          task_stages=opt["task_stages"])
 
 
-def _stream(path: Path, names: list[str], t: Thresholds, features: Features | None,
+@dataclass(frozen=True)
+class Layout:
+    """The file's task and robot descriptors (``None`` where DQ cannot know them, with why)."""
+
+    task: TaskDescriptor | None
+    robot: RobotDescriptor | None
+    task_error: str = ""
+    robot_error: str = ""
+
+    @classmethod
+    def of(cls, view: DatasetView) -> Layout:
+        task = robot = None
+        task_error = robot_error = ""
+        try:
+            task = view.task()
+        except UnknownTaskError as exc:
+            task_error = str(exc)
+        try:
+            robot = view.robot()
+        except UnknownRobotError as exc:
+            robot_error = str(exc)
+        return cls(task, robot, task_error, robot_error)
+
+    def as_dict(self) -> dict[str, Any]:
+        return {"task": self.task.env_name if self.task else None, "task_error": self.task_error or None,
+                "robot": self.robot.name if self.robot else None, "robot_error": self.robot_error or None,
+                "control_freq": self.task.control_freq if self.task else None}
+
+
+def _stream(path: Path, names: list[str], t: Thresholds, features: Features | None, layout: Layout,
             corrupt: dict[str, str], side: dict[str, dict[str, Any]],
             progress: Callable[[str], None] | None) -> Iterator[tuple[str, EpisodeRecord]]:
     """Read each episode once; run what needs the arrays (gate 1, joint room, classifier features)."""
+    task, robot = layout.task, layout.robot  # unknown: features needing them come out NaN, not guessed
     with RobomimicReader(path) as r:
-        try:
-            task: TaskDescriptor | None = r.task if features is not None else None
-        except UnknownTaskError:
-            task = None  # features that need the object layout come out NaN, not guessed
         for name in names:
             if progress:
                 progress(name)
@@ -189,7 +222,7 @@ def _stream(path: Path, names: list[str], t: Thresholds, features: Features | No
             except (DatasetError, OSError, KeyError) as exc:
                 corrupt[name] = str(exc)
                 continue
-            side[name] = {"schema": schema_gate(ep, t), "room": joint_limit_room(ep),
+            side[name] = {"schema": schema_gate(ep, t, robot, task, layout.robot_error), "room": joint_limit_room(ep, robot),
                           "features": features(ep, task) if features is not None else None, "light": _light(ep)}
             yield name, ep
 
@@ -204,6 +237,13 @@ class Scan:
     side: dict[str, dict[str, Any]]
     corrupt: dict[str, str]
     failed: set[str]
+    task: TaskDescriptor | None = None
+    robot: RobotDescriptor | None = None
+    layout_info: Layout | None = None
+
+    def layout(self) -> dict[str, Any] | None:
+        """The file's task and robot as the results JSON records them."""
+        return self.layout_info.as_dict() if self.layout_info else None
 
     def episodes(self, names: list[str] | None = None) -> list[tuple[str, EpisodeRecord]]:
         """Readable episodes (light: low-dim obs of :data:`LIGHT_OBS`, actions, labels), in order."""
@@ -211,7 +251,7 @@ class Scan:
 
 
 # Observation keys the dataset-level metrics, DTW and the report need after the pass.
-LIGHT_OBS = ("robot0_eef_pos", "robot0_eef_quat", "robot0_gripper_qpos", "robot0_joint_pos", "object")
+LIGHT_OBS = (EEF_POS, EEF_QUAT, GRIPPER_QPOS, JOINT_POS, "object")
 
 
 def _light(ep: EpisodeRecord) -> EpisodeRecord:
@@ -232,6 +272,7 @@ def scan(path: str | Path, thresholds: Thresholds, *, mask: str | None = None,
         if mask:
             view = view.mask(mask)
         base = view.table()
+        layout = Layout.of(view)
         with RobomimicReader(p) as r:
             failed = set(r.mask(FAILED_KEY)) if FAILED_KEY in r.filter_keys() else set()
     except (DatasetError, OSError) as exc:
@@ -239,14 +280,14 @@ def scan(path: str | Path, thresholds: Thresholds, *, mask: str | None = None,
     names = list(view.names)
     corrupt: dict[str, str] = {}
     side: dict[str, dict[str, Any]] = {}
-    table = metrics_table(_stream(p, names, thresholds, features, corrupt, side, progress),
-                          control_freq=thresholds.control_freq)
+    table = metrics_table(_stream(p, names, thresholds, features, layout, corrupt, side, progress),
+                          task=layout.task, robot=layout.robot)
     table["joint_limit_room_rad"] = [side[d]["room"] for d in table.index]
     for col in ("operator", "tier"):
         if col in base.columns:
             table[col] = base.loc[table.index, col].to_numpy()
     table["failed_key"] = [d in failed for d in table.index]
-    return Scan(names, table, side, corrupt, failed)
+    return Scan(names, table, side, corrupt, failed, layout.task, layout.robot, layout)
 
 
 def run_pipeline(path: str | Path, options: PipelineOptions,
@@ -275,7 +316,7 @@ def run_pipeline(path: str | Path, options: PipelineOptions,
         verdicts.append(v)
     status = {v.demo: v.status for v in verdicts}
     table["dq_status"] = [status[d] for d in table.index]
-    result = PipelineResult(p, t, verdicts, table, corrupt, s)
+    result = PipelineResult(p, t, verdicts, table, corrupt, s, options.marks)
     if options.write_masks:
         add_masks(p, {key: result.names(st) for key, st in
                       ((PASS_KEY, "accepted"), (QUEUE_KEY, "review"), (REJECT_KEY, "rejected"))}, overwrite=True)

@@ -33,7 +33,10 @@ import pandas as pd
 from dq_datasets.metrics.kinematics import JERK_GOOD, SPEED_CV_TARGET
 from dq_errors import InvalidArgument, NotFound, UnreadableInput
 
-__all__ = ["ALGORITHMS", "PRESET_DIR", "Thresholds", "calibrate", "load_preset", "load_sim_preset", "load_thresholds", "to_toml"]
+__all__ = [
+    "ALGORITHMS", "MARKS", "PRESET_DIR", "Marks", "Thresholds", "calibrate", "choose_marks", "load_preset",
+    "load_sim_preset", "load_thresholds", "to_toml",
+]
 
 PRESET_DIR = Path(__file__).with_name("presets")
 ALGORITHMS = ("bc", "act", "diffusion", "ibc", "gail")
@@ -54,15 +57,16 @@ class Thresholds:
     max_joint_speed_frac: float = 0.8  # gate 2, the quality-metrics article "Joint velocity limits"
     min_duration_s: float = 2.0  # gate 2 duration bounds
     max_duration_s: float = 25.0
-    control_freq: float = 20.0  # Hz: dt of every time derivative
     action_limit: float = 1.0  # gate 1: |a| of robosuite's normalised OSC command
-    joint_range_tolerance_rad: float = 0.05  # gate 1: beyond the Panda limits by more = impossible reading
-    joint_limit_margin_rad: float = 0.0  # gate 2: closer than this to a Panda limit = at the limit
+    joint_range_tolerance_rad: float = 0.05  # gate 1: beyond the robot's joint limits by more = impossible reading
+    position_range_tolerance_m: float = 0.01  # gate 1: gripper fingers / end effector beyond their range by more
+    quat_norm_tolerance: float = 0.01  # gate 1: an orientation quaternion's norm further from 1 = not a rotation
+    joint_limit_margin_rad: float = 0.0  # gate 2: closer than this to a joint limit = at the limit
     frozen_steps: int = 5  # gate 1: identical proprio readings for this many steps = frozen sensor
     blank_frame_std: float = 2.0  # gate 1: a camera frame with pixel std below this is blank
     classifier_margin: float = 0.2  # gate 4: |p - 0.5| below this = doubtful, to review
     coverage_drop_warn: float = 0.02  # advice: relative D_pair / Var drop that earns a warning
-    required_obs: tuple[str, ...] = ("robot0_eef_pos", "robot0_joint_pos", "robot0_joint_vel")
+    required_obs: tuple[str, ...] = ()  # gate 1: keys required besides the robot descriptor's proprio keys
     source: str = "the quality-metrics article's table"
 
     def replace(self, **changes: Any) -> Thresholds:
@@ -80,6 +84,8 @@ def numeric(table: pd.DataFrame, column: str) -> np.ndarray:
 
 _HINTS = typing.get_type_hints(Thresholds)
 _FIELDS = {f.name for f in dataclasses.fields(Thresholds)}
+# Keys that are facts of the file, not thresholds: refused with where they come from.
+_FILE_FACTS = {"control_freq": "the control rate is the file's (its env_args' task descriptor)"}
 
 
 def _check_value(key: str, value: Any, where: str) -> Any:
@@ -104,6 +110,9 @@ def _check_value(key: str, value: Any, where: str) -> Any:
 
 
 def _from_mapping(data: Mapping[str, Any], where: str, base: Thresholds | None) -> Thresholds:
+    facts = sorted(set(data) & set(_FILE_FACTS))
+    if facts:
+        raise InvalidArgument(f"{where}: {facts[0]} is not a threshold: {_FILE_FACTS[facts[0]]}; remove it")
     unknown = sorted(set(data) - _FIELDS - {"extends"})
     if unknown:
         raise InvalidArgument(f"{where}: unknown key(s) {unknown}; valid keys: {sorted(_FIELDS)}")
@@ -141,6 +150,47 @@ def load_sim_preset(name: str) -> Thresholds:
     Square set (``presets/calibrated/square_ph_<name>.toml``)."""
     load_preset(name)  # refuses unknown names
     return load_thresholds(PRESET_DIR / "calibrated" / f"square_ph_{name}.toml")
+
+
+MARKS = ("auto", "sim", "real")
+# robomimic's EnvType: the simulators its env_args["type"] names (1 robosuite, 2 gym, 3 iGibson).
+_SIM_ENV_TYPES = {1: "robosuite", 2: "gym", 3: "iGibson"}
+
+
+@dataclass(frozen=True)
+class Marks:
+    """Which scale of marks applies: ``sim`` (the shipped sim-scale presets) or ``real`` (the
+    quality-metrics article's real-robot marks), and why (``requested`` or what the file says)."""
+
+    scale: str
+    why: str
+
+    def as_dict(self) -> dict[str, str]:
+        return {"scale": self.scale, "why": self.why}
+
+
+def choose_marks(requested: str, env_args: Mapping[str, Any] | None) -> Marks:
+    """The marks for a file: ``requested`` ``sim`` or ``real`` as named; ``auto`` from the file's
+    ``env_args``: a simulator env type (robomimic's ``type`` 1-3; every file DQ writes) gives the
+    sim marks, anything else (no ``env_args``, a real-robot env) the article's real-robot marks.
+
+    >>> choose_marks("auto", {"env_name": "Lift", "type": 1}).scale
+    'sim'
+    >>> choose_marks("auto", None)
+    Marks(scale='real', why='auto: the file has no env_args naming a simulator')
+    """
+    if requested not in MARKS:
+        raise InvalidArgument(f"marks {requested!r}: one of {list(MARKS)}")
+    if requested != "auto":
+        return Marks(requested, f"{requested}: requested")
+    env_type = env_args.get("type") if isinstance(env_args, Mapping) else None
+    sim = _SIM_ENV_TYPES.get(env_type) if isinstance(env_type, int) and not isinstance(env_type, bool) else None
+    if sim is not None:
+        name = env_args.get("env_name") if isinstance(env_args, Mapping) else None
+        return Marks("sim", f"auto: env_args name a simulator ({sim} env {name!r})")
+    if env_args is None:
+        return Marks("real", "auto: the file has no env_args naming a simulator")
+    return Marks("real", f"auto: env_args type {env_type!r} is not a simulator's")
 
 
 def load_thresholds(path: str | Path, preset: str | None = None, base: Thresholds | None = None) -> Thresholds:

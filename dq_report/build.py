@@ -35,7 +35,8 @@ from dq_quality.pipeline import (
     run_pipeline,
     success_labels,
 )
-from dq_quality.presets import Thresholds, numeric
+from dq_datasets.robots import EEF_POS
+from dq_quality.presets import Marks, Thresholds, numeric
 from dq_quality.review import PASS_KEY
 from dq_report import figures
 
@@ -52,6 +53,7 @@ class ReportOptions:
     mask: str | None = None
     dtw: bool = False
     classifier: SuccessClassifier | None = None
+    marks: Marks | None = None  # which scale of marks the thresholds are (shown in the report)
 
 
 @dataclass
@@ -131,14 +133,15 @@ def build_report(path: str | Path, options: ReportOptions, out: Path,
     t = options.thresholds
     out.mkdir(parents=True, exist_ok=True)
     result = run_pipeline(p, PipelineOptions(t, mask=options.mask, classifier=options.classifier, write_masks=False,
-                                             results_file=out / "quality_results.json"), progress=progress)
+                                             results_file=out / "quality_results.json", marks=options.marks),
+                          progress=progress)
     scan = result.scan
     if scan is None:  # run_pipeline always keeps its scan
         raise RuntimeError("pipeline result without its scan")
     eps = scan.episodes()
     table = result.table
     say("dataset metrics")
-    dm = dataset_metrics(eps)
+    dm = dataset_metrics(eps, task=scan.task, robot=scan.robot)
     dtw_mat, dtw = None, None
     if options.dtw and len(eps) > 1:
         say(f"DTW matrix ({len(eps)} x {len(eps)})")
@@ -155,6 +158,7 @@ def build_report(path: str | Path, options: ReportOptions, out: Path,
         "generated": datetime.now(UTC).isoformat(timespec="seconds"),
         "dataset": str(p), "mask": options.mask, "episodes": len(scan.names),
         "thresholds": t.as_dict(), "calibrated": "calibrated" in t.source,
+        "marks": options.marks.as_dict() if options.marks else None, "layout": scan.layout(),
         "counts": {s: len(result.names(s)) for s in ("accepted", "review", "rejected")},
         "rejected_fraction": result.rejected_fraction,
         "gates": result.gate_counts(), "rules": result.rule_counts(), "dataset_checks": result.dataset_checks(),
@@ -171,21 +175,23 @@ def build_report(path: str | Path, options: ReportOptions, out: Path,
     }
     data = jsonable(data)
     say("figures")
-    figs = _figures(result, dm, dtw_mat, eps, data)
+    box = scan.task.workspace if scan.task is not None else None
+    figs = _figures(result, dm, dtw_mat, eps, data, None if box is None else np.asarray(box, dtype=float))
     data["figures"] = sorted(figs)
     return Report(data, figs, result)
 
 
-def _figures(result: PipelineResult, dm: Any, dtw_mat: pd.DataFrame | None, eps: list, data: dict[str, Any]) -> dict[str, bytes]:
+def _figures(result: PipelineResult, dm: Any, dtw_mat: pd.DataFrame | None, eps: list, data: dict[str, Any],
+             box: np.ndarray | None) -> dict[str, bytes]:
     table = result.table
     figs = {"gate_funnel": figures.gate_funnel(result.gate_counts()),
             "length_histogram": figures.length_histogram(numeric(table, "length"), dm.lengths,
                                                          table["dq_status"].tolist())}
     if dm.starts is not None:
         figs["start_heatmap"] = figures.start_heatmap(dm.starts)
-    eef = [ep.obs["robot0_eef_pos"][::5] for _, ep in eps if "robot0_eef_pos" in ep.obs]
+    eef = [ep.obs[EEF_POS][::5] for _, ep in eps if EEF_POS in ep.obs]
     if eef:
-        figs["workspace"] = figures.workspace(np.concatenate(eef), dm.hull.coverage if dm.hull else None)
+        figs["workspace"] = figures.workspace(np.concatenate(eef), dm.hull.coverage if dm.hull else None, box)
     if dtw_mat is not None:
         figs["dtw_matrix"] = figures.dtw_heatmap(dtw_mat, table.loc[dtw_mat.index, "operator"].fillna("unknown").tolist())
     quats = table[["grasp_qx", "grasp_qy", "grasp_qz", "grasp_qw"]].to_numpy(dtype=float)

@@ -19,7 +19,7 @@ import pandas as pd
 from matplotlib.patches import Rectangle
 from scipy.spatial.transform import Rotation
 
-from dq_datasets.metrics import SQUARE_WORKSPACE, plot_start_heatmap
+from dq_datasets.metrics import plot_start_heatmap
 from dq_datasets.metrics.coverage import LengthDistribution, StartCoverage
 
 __all__ = [
@@ -91,17 +91,21 @@ def start_heatmap(cov: StartCoverage) -> bytes:
     return png(fig)
 
 
-def workspace(eef: np.ndarray, coverage: float | None, box: np.ndarray = SQUARE_WORKSPACE) -> bytes:
-    """End-effector positions (top and side views) against the task workspace box."""
+def workspace(eef: np.ndarray, coverage: float | None, box: np.ndarray | None) -> bytes:
+    """End-effector positions (top and side views) against the task workspace box (``None``: the
+    task has none; the positions alone)."""
     p = np.asarray(eef, dtype=float).reshape(-1, 3)
+    b = None if box is None else np.asarray(box, dtype=float)
     fig, axes = plt.subplots(1, 2, figsize=(8, 3.4))
     for ax, (i, j, li, lj) in zip(axes, ((0, 1, "x", "y"), (0, 2, "x", "z"))):
         ax.hexbin(p[:, i], p[:, j], gridsize=40, bins="log", cmap="Blues", mincnt=1)
-        ax.add_patch(Rectangle((box[i, 0], box[j, 0]), box[i, 1] - box[i, 0], box[j, 1] - box[j, 0],
-                               fill=False, ec="#e76f51", lw=1.5, label="task workspace"))
+        if b is not None:
+            ax.add_patch(Rectangle((b[i, 0], b[j, 0]), b[i, 1] - b[i, 0], b[j, 1] - b[j, 0],
+                                   fill=False, ec="#e76f51", lw=1.5, label="task workspace"))
         ax.set(xlabel=f"{li} (m)", ylabel=f"{lj} (m)")
         ax.set_aspect("equal", adjustable="datalim")
-    axes[0].legend(fontsize=8, loc="upper right")
+    if b is not None:
+        axes[0].legend(fontsize=8, loc="upper right")
     cov = f"{coverage:.1%} of the workspace box (convex hull)" if coverage is not None else "hull not computed"
     fig.suptitle(f"end-effector workspace coverage: {cov}", fontsize=10)
     return png(fig)

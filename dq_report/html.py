@@ -69,7 +69,9 @@ def render_html(report: Report) -> str:
              (f"<p>Thresholds: <b>{escape(t['source'])}</b> "
              f"({'sim-scale, calibrated' if d['calibrated'] else 'the quality-metrics article real-robot marks, uncalibrated'}): "
              f"max RMS jerk {t['max_rms_jerk']:.3g} m/s&sup3;, max speed CV {t['max_speed_cv']:.3g}, joint speed "
-             f"&le; {t['max_joint_speed_frac']:.0%} of rated, duration {t['min_duration_s']:.3g}-{t['max_duration_s']:.3g} s.</p>"),
+             f"&le; {t['max_joint_speed_frac']:.0%} of rated, duration {t['min_duration_s']:.3g}-{t['max_duration_s']:.3g} s."
+             + (f" Marks: <b>{escape(d['marks']['scale'])}</b> ({escape(d['marks']['why'])})." if d.get("marks") else "")
+             + "</p>"),
              (f"<p>Dataset marks for <b>{escape(t['algorithm'])}</b>: success rate "
              f"{_fmt(checks['success_rate'])} of {checks['labelled']} labelled (needs &gt; {checks['min_success_rate']:.0%}); "
              f"{checks['accepted']} accepted demos (typical minimum {checks['min_demos']}).</p>"),

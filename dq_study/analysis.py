@@ -66,6 +66,7 @@ class ConditionStats:
 def condition_stats(view: DatasetView, coverage: CoverageSpec) -> ConditionStats:
     """Size, composition and coverage of one condition's view."""
     from dq_datasets.metrics import MetricInputError, coverage_states, state_coverage
+    from dq_datasets.robots import EEF_POS
 
     table = view.table()
     tiers = table["tier"].astype(object).where(table["tier"].notna(), "none").astype(str)
@@ -73,7 +74,7 @@ def condition_stats(view: DatasetView, coverage: CoverageSpec) -> ConditionStats
     shares = np.array(list(counts.values()), dtype=float)
     entropy = float(stats.entropy(shares, base=2)) if shares.sum() else 0.0
     states = []
-    for _, ep in view.episodes(keys=["robot0_eef_pos", "object"]):
+    for _, ep in view.episodes(keys=[EEF_POS, "object"]):
         try:
             states.append(coverage_states(ep))
         except MetricInputError:
@@ -81,7 +82,7 @@ def condition_stats(view: DatasetView, coverage: CoverageSpec) -> ConditionStats
     cov, err = None, None
     try:
         if not states:
-            raise MetricInputError("no episode has robot0_eef_pos and object observations")
+            raise MetricInputError(f"no episode has {EEF_POS} and object observations")
         cov = state_coverage(np.concatenate(states), coverage.n_samples, coverage.n_trials, coverage.seed)
     except MetricInputError as exc:
         err = str(exc)

@@ -66,6 +66,7 @@ from dq_datasets.schema import (
 from dq_datasets.hdf5.attributes import AttributeView
 from dq_datasets.hdf5.structure import REFUSED, ArrayInfo, DemoLayout, Problem, demo_problems, kind_name, shared_checks
 from dq_datasets.hdf5.watchdog import probe_data_attributes
+from dq_datasets.robots import RobotDescriptor, robot_descriptor
 from dq_datasets.tasks import TaskDescriptor, task_descriptor
 
 __all__ = ["RobomimicReader"]
@@ -179,6 +180,13 @@ class RobomimicReader(ClosingContext):
         workspace, control frequency) from ``@env_args``; :class:`UnknownTaskError` where DQ
         cannot know it."""
         return task_descriptor(self.env_args, source=str(self.path))
+
+    @property
+    def robot(self) -> RobotDescriptor:
+        """The file's :class:`~dq_datasets.robots.RobotDescriptor` (joint limits, rated speeds,
+        proprio ranges, action layout) from ``@env_args``; :class:`UnknownRobotError` where DQ
+        cannot know it."""
+        return robot_descriptor(self.env_args, source=str(self.path))
 
     @property
     @guarded

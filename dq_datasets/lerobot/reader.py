@@ -28,6 +28,7 @@ from dq_datasets.schema import (
     FilterKeyNotFoundError,
     MissingFieldError,
 )
+from dq_datasets.robots import RobotDescriptor, robot_descriptor
 from dq_datasets.tasks import TaskDescriptor, task_descriptor
 
 __all__ = ["LeRobotReader", "CACHE_SIZE"]
@@ -123,6 +124,10 @@ class LeRobotReader(ClosingContext):
     @property
     def task(self) -> TaskDescriptor:
         return task_descriptor(self.env_args, source=str(self.path))
+
+    @property
+    def robot(self) -> RobotDescriptor:
+        return robot_descriptor(self.env_args, source=str(self.path))
 
     def filter_keys(self) -> list[str]:
         return sorted(self._d.masks)

@@ -17,9 +17,6 @@ and dataset layers turn that into NaN (or a skipped episode) with the reason.
 from dq_datasets.metrics._checks import MetricInputError
 from dq_datasets.metrics.consistency import gold_standard_similarity, inter_operator_agreement, success_rates
 from dq_datasets.metrics.coverage import (
-    SQUARE_NUT_X_RANGE,
-    SQUARE_NUT_Y_RANGE,
-    SQUARE_WORKSPACE,
     coverage_states,
     hull_coverage,
     length_distribution,
@@ -38,7 +35,6 @@ from dq_datasets.metrics.diversity import (
     operator_dtw_summary,
 )
 from dq_datasets.metrics.kinematics import (
-    PANDA_JOINT_VEL_LIMITS,
     duration,
     max_joint_speed_fraction,
     rms_jerk,
@@ -74,7 +70,6 @@ __all__ = [
     "speed_cv",
     "max_joint_speed_fraction",
     "duration",
-    "PANDA_JOINT_VEL_LIMITS",
     "episode_success",
     "rubric_score",
     "coverage_states",
@@ -83,9 +78,6 @@ __all__ = [
     "start_position_coverage",
     "plot_start_heatmap",
     "length_distribution",
-    "SQUARE_WORKSPACE",
-    "SQUARE_NUT_X_RANGE",
-    "SQUARE_NUT_Y_RANGE",
     "action_entropy",
     "dtw_distance_matrix",
     "episode_dtw_matrix",

@@ -19,6 +19,7 @@ from scipy.spatial import ConvexHull, HalfspaceIntersection, QhullError
 from scipy.spatial.distance import pdist
 
 from dq_datasets.metrics._checks import MetricInputError, obs_array
+from dq_datasets.robots import EEF_POS
 from dq_datasets.schema import EpisodeRecord
 from dq_errors import InvalidArgument
 
@@ -26,9 +27,6 @@ __all__ = [
     "coverage_states",
     "state_coverage",
     "StateCoverage",
-    "SQUARE_WORKSPACE",
-    "SQUARE_NUT_X_RANGE",
-    "SQUARE_NUT_Y_RANGE",
     "nut_start_xy",
     "hull_coverage",
     "HullCoverage",
@@ -42,18 +40,6 @@ __all__ = [
     "BIMODALITY_THRESHOLD",
 ]
 
-# The Square task workspace as an axis-aligned box in the world frame, metres, rows x, y, z:
-# [low, high]. It bounds where the grip site must go to solve the task (robosuite 1.5.2
-# NutAssemblySquare, measured on the suite's env): the start pose
-# (-0.09, -0.01, 1.02); the nut placement range x [-0.115, -0.11], y [0.11, 0.225] widened by
-# the grasp radius along the handle (0.0615, any yaw) plus 3 cm approach margin; the square
-# peg at (0.23, 0.10) widened the same way; z from the table top (0.82) to above the carry
-# height (about 1.0, the nut clears the peg top at 0.95) plus margin.
-SQUARE_WORKSPACE = np.array([[-0.21, 0.32], [-0.05, 0.32], [0.82, 1.10]])
-# Square nut placement range (robosuite's UniformRandomSampler for the square nut, DESIGN.md).
-SQUARE_NUT_X_RANGE = (-0.115, -0.11)
-SQUARE_NUT_Y_RANGE = (0.11, 0.225)
-
 HULL_COVERAGE_TARGET = 0.6  # >60 % for tasks with high initial-condition variance (the quality-metrics article)
 LENGTH_CV_TARGET = 0.4  # trajectory-length CV below this (the quality-metrics article)
 BIMODALITY_THRESHOLD = 5.0 / 9.0  # Sarle's bimodality coefficient of a uniform distribution
@@ -62,16 +48,20 @@ BIMODALITY_THRESHOLD = 5.0 / 9.0  # Sarle's bimodality coefficient of a uniform 
 # -- the curation study, section 3.4: eq. 2-3 -------------------------------------------------------------
 
 
-def coverage_states(ep: EpisodeRecord) -> np.ndarray:
+def coverage_states(ep: EpisodeRecord, object_dim: int | None = None) -> np.ndarray:
     """Per-step state vectors of the curation study's section 3.4: end-effector position + object state.
 
-    ``[obs["robot0_eef_pos"] (3), obs["object"] (14)]`` -> ``(T, 17)``, not normalised.
+    ``[obs[EEF_POS] (3), obs["object"] (object_dim)]`` -> ``(T, 3 + object_dim)``, not
+    normalised. ``object_dim`` is the task's ``object`` width (a task descriptor's
+    ``object_dim``); ``None`` takes every column the episode stores.
     """
-    eef = obs_array(ep.obs, "robot0_eef_pos", width=3)
-    obj = obs_array(ep.obs, "object", width=14)
+    eef = obs_array(ep.obs, EEF_POS, width=3)
+    obj = obs_array(ep.obs, "object", width=object_dim)
+    if obj.ndim != 2:
+        raise MetricInputError(f"obs['object']: expected shape (T, D), got {obj.shape}")
     if eef.shape[0] != obj.shape[0]:
-        raise MetricInputError(f"obs: robot0_eef_pos has {eef.shape[0]} steps, object {obj.shape[0]}")
-    return np.hstack([eef[:, :3], obj[:, :14]])
+        raise MetricInputError(f"obs: {EEF_POS} has {eef.shape[0]} steps, object {obj.shape[0]}")
+    return np.hstack([eef[:, :3], obj[:, : obj.shape[1] if object_dim is None else object_dim]])
 
 
 @dataclass(frozen=True)
@@ -165,7 +155,7 @@ def _intersection_volume(hull: ConvexHull, box: np.ndarray) -> float:
         return 0.0
 
 
-def hull_coverage(points: np.ndarray, workspace: np.ndarray = SQUARE_WORKSPACE) -> HullCoverage:
+def hull_coverage(points: np.ndarray, workspace: np.ndarray) -> HullCoverage:
     """3-D convex hull of all end-effector positions vs the task workspace (the quality-metrics article).
 
     ``coverage = vol(hull ∩ box) / vol(box)``; intersecting first keeps motion outside the box
@@ -195,12 +185,13 @@ def hull_coverage(points: np.ndarray, workspace: np.ndarray = SQUARE_WORKSPACE) 
     return HullCoverage(float(hull.volume), inside, box_vol, inside / box_vol)
 
 
-def nut_start_xy(obj: np.ndarray, pos_index: int = 7) -> tuple[float, float]:
-    """The Square nut's start position ``(x, y)``: ``obs["object"][0, 7:9]`` (placement, m).
+def nut_start_xy(obj: np.ndarray, pos_index: int) -> tuple[float, float]:
+    """The manipulated object's start position ``(x, y)``: ``obs["object"][0, pos_index:pos_index + 2]``
+    (placement, m).
 
-    The nut drops from z 0.89 to the table in the first steps; its xy at step 0 is the sampled
-    placement. ``pos_index`` 7 is robosuite 1.5's ``object`` layout; files from robosuite <= 1.4
-    (robomimic's downloads) put ``SquareNut_pos`` first: use ``pos_index=0`` for those.
+    The object drops onto the table in the first steps; its xy at step 0 is the sampled
+    placement. ``pos_index`` is the task descriptor's ``object_slice("object_pos").start`` (the
+    layout differs between tasks and robosuite versions).
     """
     o = np.asarray(obj, dtype=np.float64)
     if o.ndim != 2 or o.shape[0] == 0 or o.shape[1] < pos_index + 3:
@@ -229,19 +220,19 @@ class StartCoverage:
 
 def start_position_coverage(
     xy: np.ndarray,
-    x_range: tuple[float, float] = SQUARE_NUT_X_RANGE,
-    y_range: tuple[float, float] = SQUARE_NUT_Y_RANGE,
+    x_range: tuple[float, float],
+    y_range: tuple[float, float],
     bins: tuple[int, int] = (5, 10),
     tol: float = 1e-3,
 ) -> StartCoverage:
     """Coverage heatmap of object start positions and a uniformity score (the quality-metrics article).
 
     ``xy`` is ``(N, 2)`` start positions; starts within ``tol`` (m) outside the range are
-    clipped to its edge (the nut can shift slightly while it settles), farther ones are
+    clipped to its edge (the object can shift slightly while it settles), farther ones are
     counted in ``n_outside`` and left out. ``uniformity = H(p) / log(K)`` over the ``K`` cells.
 
     >>> g = np.stack(np.meshgrid(np.linspace(-0.1145, -0.1105, 5), np.linspace(0.1158, 0.2193, 10)), -1)
-    >>> c = start_position_coverage(g.reshape(-1, 2))
+    >>> c = start_position_coverage(g.reshape(-1, 2), x_range=(-0.115, -0.11), y_range=(0.11, 0.225))
     >>> c.occupied, round(c.uniformity, 9), int(c.counts.sum())
     (1.0, 1.0, 50)
     """

@@ -13,7 +13,6 @@ import numpy as np
 
 from dq_datasets.metrics._checks import MetricInputError, finite_array, obs_array
 from dq_datasets.metrics.coverage import (
-    SQUARE_WORKSPACE,
     HullCoverage,
     LengthDistribution,
     StartCoverage,
@@ -26,6 +25,7 @@ from dq_datasets.metrics.coverage import (
     state_coverage,
 )
 from dq_datasets.metrics.diversity import ActionEntropy, GraspSpread, action_entropy, grasp_orientation, grasp_pose_spread
+from dq_datasets.robots import EEF_POS, RobotDescriptor
 from dq_datasets.schema import EpisodeRecord
 from dq_datasets.tasks import TaskDescriptor, UnknownTaskError
 
@@ -60,6 +60,12 @@ def _none(errors: dict[str, str], name: str, why: str) -> None:
     return None
 
 
+def _start(ep: EpisodeRecord, pos_index: int | None) -> tuple[float, float]:
+    if pos_index is None:
+        raise MetricInputError("obs['object']: the task's object layout is unknown (no task descriptor)")
+    return nut_start_xy(obs_array(ep.obs, "object", width=pos_index + 3), pos_index)
+
+
 # Per-step arrays pooled over episodes (their steps concatenated): every episode must match the first's width.
 _POOLED = ("states", "eef", "actions")
 
@@ -74,42 +80,54 @@ def dataset_metrics(
     start_bins: tuple[int, int] = (5, 10),
     entropy_bins: int = 5,
     task: TaskDescriptor | None = None,
+    robot: RobotDescriptor | None = None,
 ) -> DatasetMetrics:
     """All dataset-level metrics except DTW, reading each episode once.
 
     States for eq. 2-3 are pooled over every step of every usable episode, then sampled
     (``n_samples`` per trial, ``n_trials`` trials, ``seed``) as in the curation study's section 3.4.
     ``task`` (the file's :class:`~dq_datasets.tasks.TaskDescriptor`, e.g. ``view.task()``)
-    gives the object layout, placement range and workspace box; without it, Square under
-    robosuite 1.5 is assumed. ``workspace`` overrides the task's box.
+    gives the object layout and width, placement range and workspace box, ``robot`` (its
+    :class:`~dq_datasets.robots.RobotDescriptor`) the action width; ``workspace`` overrides the
+    task's box. Without them the metrics that need them are ``None`` with the reason in
+    ``errors`` (state coverage then pools the object columns as stored, actions of any width).
     """
-    pos_index = 7 if task is None else task.object_slice("object_pos").start
+    no_task = "the task is unknown (no task descriptor)"
+    pos_index = None if task is None else task.object_slice("object_pos").start
+    object_dim = None if task is None else task.object_dim
+    action_dim = None if robot is None else robot.action_dim
     placement: dict[str, Any] = {}
-    box_error = None
+    box_error = start_error = None
     if workspace is None:
         try:
-            workspace = SQUARE_WORKSPACE if task is None else np.asarray(task.workspace_box(), dtype=float)
+            if task is None:
+                raise UnknownTaskError(f"{no_task}: no workspace box; pass workspace=")
+            workspace = np.asarray(task.workspace_box(), dtype=float)
         except UnknownTaskError as exc:
             box_error = str(exc)
-    if task is not None:
-        try:
-            placement = dict(zip(("x_range", "y_range"), task.placement()))
-        except UnknownTaskError:
-            placement = {}
+    try:
+        if task is None:
+            raise UnknownTaskError(f"{no_task}: no object layout or placement range")
+        placement = dict(zip(("x_range", "y_range"), task.placement()))
+    except UnknownTaskError as exc:
+        start_error = str(exc)
     parts: dict[str, list] = {k: [] for k in ("states", "eef", "starts", "lengths", "actions", "grasps")}
     skipped: dict[str, dict[str, str]] = {k: {} for k in parts}
     getters = {
-        "states": coverage_states,
-        "eef": lambda ep: obs_array(ep.obs, "robot0_eef_pos", width=3, cols=slice(0, 3)),
-        "starts": lambda ep: nut_start_xy(obs_array(ep.obs, "object", width=pos_index + 3), pos_index),
-        "lengths": lambda ep: finite_array(ep.actions, "actions", width=7).shape[0],
-        "actions": lambda ep: finite_array(ep.actions, "actions", width=7),
+        "states": lambda ep: coverage_states(ep, object_dim),
+        "eef": lambda ep: obs_array(ep.obs, EEF_POS, width=3, cols=slice(0, 3)),
+        "starts": lambda ep: _start(ep, pos_index),
+        "lengths": lambda ep: finite_array(ep.actions, "actions", width=action_dim).shape[0],
+        "actions": lambda ep: finite_array(ep.actions, "actions", width=action_dim),
         "grasps": lambda ep: grasp_orientation(ep)[1],
     }
     n = 0
+    skip = {"starts"} if start_error is not None else set()
     for name, ep in episodes:
         n += 1
         for key, get in getters.items():
+            if key in skip:
+                continue
             try:
                 got = get(ep)
                 if key in _POOLED and parts[key] and got.shape[1:] != parts[key][0].shape[1:]:
@@ -134,7 +152,8 @@ def dataset_metrics(
         n_episodes=n,
         state_coverage=run("states", "state_coverage", state_coverage, n_samples, n_trials, seed),
         hull=run("eef", "hull", hull_coverage, workspace) if box_error is None else _none(errors, "hull", box_error),
-        starts=run("starts", "starts", lambda xy: start_position_coverage(xy, bins=start_bins, **placement)),
+        starts=(run("starts", "starts", lambda xy: start_position_coverage(xy, bins=start_bins, **placement))
+                if start_error is None else _none(errors, "starts", start_error)),
         lengths=run("lengths", "lengths", length_distribution),
         action_entropy=run("actions", "action_entropy", action_entropy, entropy_bins),
         grasp_spread=run("grasps", "grasp_spread", grasp_pose_spread),

@@ -1,7 +1,9 @@
 """Kinematic quality metrics (the quality-metrics article, "Trajectory Smoothness" and "Gate 2 - Kinematic filters").
 
-Derivatives are finite differences at the control rate (20 Hz for the robomimic tasks, so
-``dt = 0.05 s``): one observation per control step.
+Derivatives are finite differences at the control rate (the file's task descriptor's; robosuite's
+default :data:`~dq_datasets.tasks.DEFAULT_CONTROL_FREQ` when none is given): one observation per
+control step. Joint speeds are measured against the robot's rated limits
+(:attr:`dq_datasets.robots.RobotDescriptor.joint_vel_limits`).
 """
 
 from __future__ import annotations
@@ -10,7 +12,7 @@ import numpy as np
 from scipy.stats import variation
 
 from dq_datasets.metrics._checks import MetricInputError, finite_array
-from dq_datasets.tasks import MAX_CONTROL_FREQ, MIN_CONTROL_FREQ
+from dq_datasets.tasks import DEFAULT_CONTROL_FREQ, MAX_CONTROL_FREQ, MIN_CONTROL_FREQ
 from dq_errors import InvalidArgument
 
 __all__ = [
@@ -18,17 +20,11 @@ __all__ = [
     "speed_cv",
     "max_joint_speed_fraction",
     "duration",
-    "PANDA_JOINT_VEL_LIMITS",
     "JERK_GOOD",
     "JERK_REVIEW",
     "SPEED_CV_TARGET",
     "JOINT_SPEED_REJECT",
 ]
-
-# Franka Emika Panda rated joint velocity limits, rad/s, joints 1-7 (Franka Emika, "Panda
-# datasheet" / FCI "Robot and interface specifications": qdot_max = 2.1750 for joints 1-4 and
-# 2.6100 for joints 5-7).
-PANDA_JOINT_VEL_LIMITS = np.array([2.175, 2.175, 2.175, 2.175, 2.61, 2.61, 2.61])
 
 JERK_GOOD = 2.0  # m/s^3: good operator demos are below this (the quality-metrics article, "Jerk metric")
 JERK_REVIEW = 5.0  # m/s^3: flag for human review above this (the quality-metrics article, "Jerk metric")
@@ -43,7 +39,7 @@ def _dt(control_freq: float) -> float:
     return 1.0 / float(control_freq)
 
 
-def rms_jerk(eef_pos: np.ndarray | None, control_freq: float = 20.0) -> float:
+def rms_jerk(eef_pos: np.ndarray | None, control_freq: float = DEFAULT_CONTROL_FREQ) -> float:
     """RMS jerk of the end-effector position in m/s^3 (the quality-metrics article, "Jerk metric").
 
     Jerk is the third derivative of position, here the third finite difference divided by
@@ -63,7 +59,7 @@ def rms_jerk(eef_pos: np.ndarray | None, control_freq: float = 20.0) -> float:
     return float(np.sqrt(np.mean(np.einsum("ij,ij->i", jerk, jerk))))
 
 
-def speed_cv(eef_pos: np.ndarray | None, control_freq: float = 20.0) -> float:
+def speed_cv(eef_pos: np.ndarray | None, control_freq: float = DEFAULT_CONTROL_FREQ) -> float:
     """Coefficient of variation of the end-effector speed ``|p'|`` (the quality-metrics article, "Velocity variance").
 
     ``|p'_t| = ||p_{t+1} - p_t|| / dt``; CV = population std / mean over the ``T - 1`` speeds
@@ -83,15 +79,13 @@ def speed_cv(eef_pos: np.ndarray | None, control_freq: float = 20.0) -> float:
     return float(variation(speed))  # scipy: std (ddof=0) / mean
 
 
-def max_joint_speed_fraction(
-    joint_vel: np.ndarray | None, limits: np.ndarray = PANDA_JOINT_VEL_LIMITS
-) -> float:
+def max_joint_speed_fraction(joint_vel: np.ndarray | None, limits: np.ndarray) -> float:
     """Largest ``|qdot_j(t)| / qdot_max_j`` over the episode (the quality-metrics article, "Joint velocity limits").
 
-    ``limits`` defaults to :data:`PANDA_JOINT_VEL_LIMITS`. Reject an episode above
+    ``limits`` are the robot's rated joint speeds (rad/s, one per joint). Reject an episode above
     :data:`JOINT_SPEED_REJECT` (0.8).
 
-    >>> max_joint_speed_fraction(np.array([[0.0, 0, 0, 0, 0, 0, 1.305], [1.0875, 0, 0, 0, 0, 0, 0]]))
+    >>> max_joint_speed_fraction(np.array([[0.0, 1.305], [1.0875, 0]]), limits=np.array([2.175, 2.61]))
     0.5
     """
     lim = np.asarray(limits, dtype=np.float64).ravel()
@@ -101,7 +95,7 @@ def max_joint_speed_fraction(
     return float((np.abs(q) / lim).max())
 
 
-def duration(num_steps: int, control_freq: float = 20.0) -> float:
+def duration(num_steps: int, control_freq: float = DEFAULT_CONTROL_FREQ) -> float:
     """Episode duration in seconds: ``T / control_freq`` (each action is held for ``dt``).
 
     The quality-metrics article, "Gate 2" ("duration bounds"). A zero-length episode has no duration.

@@ -12,10 +12,15 @@ import numpy as np
 from scipy.ndimage import uniform_filter1d
 from scipy.spatial.transform import Rotation
 
-from dq_datasets.metrics.coverage import SQUARE_NUT_X_RANGE, SQUARE_NUT_Y_RANGE
+from dq_datasets.robots import KNOWN_ROBOTS, RobotDescriptor
 from dq_datasets.schema import EpisodeRecord
+from dq_datasets.tasks import KNOWN_TASKS, TaskDescriptor
 
-__all__ = ["synthetic_episode", "synthetic_dataset"]
+__all__ = ["SYNTHETIC_ROBOT", "SYNTHETIC_TASK", "synthetic_episode", "synthetic_dataset"]
+
+# The task and robot the synthetic episodes imitate (robosuite >= 1.5's object layout).
+SYNTHETIC_TASK: TaskDescriptor = KNOWN_TASKS[("NutAssemblySquare", True)]
+SYNTHETIC_ROBOT: RobotDescriptor = KNOWN_ROBOTS[SYNTHETIC_TASK.robot]
 
 _START = np.array([-0.092, -0.009, 1.016])
 _PEG = np.array([0.23, 0.10, 0.95])
@@ -29,7 +34,8 @@ def synthetic_episode(
     """One Square-like episode of ``length`` steps (``>= 40``)."""
     noise, toggles = _TIERS[tier]
     T = int(length)
-    nut = np.array([rng.uniform(*SQUARE_NUT_X_RANGE), rng.uniform(*SQUARE_NUT_Y_RANGE), 0.83])
+    x_range, y_range = SYNTHETIC_TASK.placement()
+    nut = np.array([rng.uniform(*x_range), rng.uniform(*y_range), 0.83])
     yaw = rng.uniform(-np.pi, np.pi)
     handle = nut + 0.0615 * np.array([np.cos(yaw), np.sin(yaw), 0.0])
     t_grasp, t_release = int(0.4 * T), int(0.85 * T)

@@ -20,8 +20,9 @@ from dq_datasets.metrics._checks import MetricInputError
 from dq_datasets.metrics.coverage import nut_start_xy
 from dq_datasets.metrics.diversity import grasp_orientation
 from dq_datasets.metrics.success import RUBRIC_KEEP, episode_success, rubric_score
+from dq_datasets.robots import EEF_POS, JOINT_VEL, RobotDescriptor
 from dq_datasets.schema import EpisodeRecord
-from dq_datasets.tasks import TaskDescriptor
+from dq_datasets.tasks import DEFAULT_CONTROL_FREQ, TaskDescriptor
 
 __all__ = [
     "COLUMNS", "Column", "episode_metrics", "metrics_table", "add_smooth_ranked", "split_reasons", "quality_flags",
@@ -45,13 +46,13 @@ COLUMNS: dict[str, Column] = {
     "smooth_ori_rad": Column("rad", "mean geodesic distance of consecutive a[:, 3:6] rotations", "the curation study eq. 6"),
     "gripper_transitions": Column("count", "sign changes of a[:, 6]", "the curation study eq. 7"),
     "smooth_ranked": Column("rank sum", "r_pos + r_ori + r_grip across the table", "the curation study eq. 8"),
-    "rms_jerk": Column("m/s^3", "RMS third derivative of robot0_eef_pos", "the quality-metrics article Jerk metric"),
+    "rms_jerk": Column("m/s^3", f"RMS third derivative of {EEF_POS}", "the quality-metrics article Jerk metric"),
     "eef_speed_cv": Column("-", "std / mean of end-effector speed", "the quality-metrics article Velocity variance"),
-    "joint_speed_frac_max": Column("-", "max |qdot| / Panda rated limit", "the quality-metrics article Joint velocity limits"),
+    "joint_speed_frac_max": Column("-", "max |qdot| / the robot's rated joint speed", "the quality-metrics article Joint velocity limits"),
     "nut_x0": Column("m", "object start x, obs['object'][0, object_pos.start]", "the quality-metrics article Object position coverage"),
     "nut_y0": Column("m", "object start y, obs['object'][0, object_pos.start + 1]", "the quality-metrics article Object position coverage"),
     "grasp_step": Column("step", "first grasp contact", "the quality-metrics article Grasp pose diversity"),
-    "grasp_qx": Column("-", "robot0_eef_quat at grasp (xyzw)", "the quality-metrics article Grasp pose diversity"),
+    "grasp_qx": Column("-", "end-effector quaternion at grasp (xyzw)", "the quality-metrics article Grasp pose diversity"),
     "grasp_qy": Column("-", "", "the quality-metrics article Grasp pose diversity"),
     "grasp_qz": Column("-", "", "the quality-metrics article Grasp pose diversity"),
     "grasp_qw": Column("-", "", "the quality-metrics article Grasp pose diversity"),
@@ -65,8 +66,7 @@ def _grasp(ep: EpisodeRecord) -> tuple[float, ...]:
     return (float(step), *map(float, q))
 
 
-# robosuite >= 1.5's Square/Can layout; a view passes its file's task descriptor instead.
-_DEFAULT_POS_INDEX = 7
+_NO_ROBOT = "the robot is unknown (no robot descriptor), so are its rated joint speeds"
 
 
 def _nut(ep: EpisodeRecord, pos_index: int | None) -> tuple[float, ...]:
@@ -81,21 +81,32 @@ def _pos_index(task: TaskDescriptor | None, default: int | None) -> int | None:
     return default if task is None else task.object_slice("object_pos").start
 
 
+def _joint_speed(joint_vel: Any, robot: RobotDescriptor | None) -> float:
+    if robot is None:
+        raise MetricInputError(_NO_ROBOT)
+    return kin.max_joint_speed_fraction(joint_vel, robot.joint_vel_limits)
+
+
 def episode_metrics(
     ep: EpisodeRecord,
-    control_freq: float = 20.0,
+    control_freq: float | None = None,
     rot_scale: float = 1.0,
     *,
-    object_pos_index: int | None = _DEFAULT_POS_INDEX,
+    task: TaskDescriptor | None = None,
+    robot: RobotDescriptor | None = None,
+    object_pos_index: int | None = None,
 ) -> tuple[dict[str, float], dict[str, str]]:
     """Every per-episode metric of :data:`COLUMNS` except ``smooth_ranked`` (a cross-episode rank).
 
     Returns ``(values, reasons)``: ``values[name]`` is a float (NaN where it could not be
     computed) and ``reasons[name]`` says why, only for the NaN ones. ``control_freq`` (Hz) sets
-    ``dt`` for duration, jerk and speed; ``rot_scale`` goes to
-    :func:`~dq_datasets.metrics.smoothness.orientation_smoothness`; ``object_pos_index`` is the
-    first column of the object position in ``obs["object"]`` (a task descriptor's
-    ``object_slice("object_pos").start``; ``None``: unknown, ``nut_x0``/``nut_y0`` are NaN).
+    ``dt`` for duration, jerk and speed (default: ``task``'s, else robosuite's default
+    :data:`~dq_datasets.tasks.DEFAULT_CONTROL_FREQ`); ``rot_scale`` goes to
+    :func:`~dq_datasets.metrics.smoothness.orientation_smoothness`. ``task`` (the file's
+    :class:`~dq_datasets.tasks.TaskDescriptor`) gives the object layout, or ``object_pos_index``
+    the first column of the object position in ``obs["object"]``; with neither, ``nut_x0`` /
+    ``nut_y0`` are NaN. ``robot`` (a :class:`~dq_datasets.robots.RobotDescriptor`) gives the
+    rated joint speeds; without it ``joint_speed_frac_max`` is NaN.
 
     >>> T = 30; t = np.arange(T) / 20.0
     >>> ep = EpisodeRecord(obs={"robot0_eef_pos": np.column_stack([0.1 * t, 0 * t, 0 * t])},
@@ -104,8 +115,11 @@ def episode_metrics(
     >>> values["length"], round(values["rms_jerk"], 9), values["smooth_action"]
     (30.0, 0.0, 0.0)
     >>> reasons["joint_speed_frac_max"]
-    "obs['robot0_joint_vel']: missing"
+    'the robot is unknown (no robot descriptor), so are its rated joint speeds'
     """
+    if control_freq is None:
+        control_freq = task.control_freq if task is not None else DEFAULT_CONTROL_FREQ
+    pos_index = _pos_index(task, object_pos_index)
     obs = ep.obs if ep.obs is not None else {}
     act = ep.actions
     single: dict[str, Callable[[], float]] = {
@@ -117,9 +131,9 @@ def episode_metrics(
         "smooth_pos": lambda: sm.position_smoothness(act),
         "smooth_ori_rad": lambda: sm.orientation_smoothness(act, rot_scale),
         "gripper_transitions": lambda: sm.gripper_transitions(act),
-        "rms_jerk": lambda: kin.rms_jerk(obs.get("robot0_eef_pos"), control_freq),
-        "eef_speed_cv": lambda: kin.speed_cv(obs.get("robot0_eef_pos"), control_freq),
-        "joint_speed_frac_max": lambda: kin.max_joint_speed_fraction(obs.get("robot0_joint_vel")),
+        "rms_jerk": lambda: kin.rms_jerk(obs.get(EEF_POS), control_freq),
+        "eef_speed_cv": lambda: kin.speed_cv(obs.get(EEF_POS), control_freq),
+        "joint_speed_frac_max": lambda: _joint_speed(obs.get(JOINT_VEL), robot),
     }
     values: dict[str, float] = {}
     reasons: dict[str, str] = {}
@@ -129,7 +143,7 @@ def episode_metrics(
         except MetricInputError as exc:
             values[name], reasons[name] = float("nan"), str(exc)
     parts: tuple[tuple[tuple[str, ...], Callable[[], tuple[float, ...]]], ...] = (
-        (("nut_x0", "nut_y0"), lambda: _nut(ep, object_pos_index)),
+        (("nut_x0", "nut_y0"), lambda: _nut(ep, pos_index)),
         (_GRASP, lambda: _grasp(ep)),
     )
     for names, fn in parts:
@@ -143,22 +157,22 @@ def episode_metrics(
 
 def metrics_table(
     episodes: Iterable[tuple[str, EpisodeRecord]],
-    control_freq: float = 20.0,
+    control_freq: float | None = None,
     rot_scale: float = 1.0,
     metadata_keys: Sequence[str] = (),
     *,
     task: TaskDescriptor | None = None,
-    object_pos_index: int | None = _DEFAULT_POS_INDEX,
+    robot: RobotDescriptor | None = None,
+    object_pos_index: int | None = None,
 ) -> pd.DataFrame:
     """One row per episode (index ``demo``), one column per :data:`COLUMNS` entry, plus
     ``metadata_keys`` copied from each episode's metadata (e.g. ``("operator", "tier")``) and a
     ``reasons`` column (``"metric: reason; ..."``, empty when all were computed).
 
     ``smooth_ranked`` (the curation study eq. 8) ranks the episodes of this table against each other
-    (:func:`add_smooth_ranked` recomputes it for another set of rows). ``task`` (a
-    :class:`~dq_datasets.tasks.TaskDescriptor`) gives the control frequency and the object
-    layout; without it ``control_freq`` and ``object_pos_index`` (robosuite 1.5's Square layout
-    by default; ``None``: unknown, start position NaN) are used.
+    (:func:`add_smooth_ranked` recomputes it for another set of rows). ``task``, ``robot``,
+    ``control_freq`` and ``object_pos_index`` are :func:`episode_metrics`' (with a ``task``, its
+    control frequency is used).
 
     >>> T = 10; eps = []
     >>> for i, g in enumerate(([-1] * T, [-1, 1] * 5, [1] * T)):
@@ -170,10 +184,10 @@ def metrics_table(
     """
     if task is not None:
         control_freq = task.control_freq
-    pos_index = _pos_index(task, object_pos_index)
     rows, index, reason_col = [], [], []
     for name, ep in episodes:
-        values, reasons = episode_metrics(ep, control_freq, rot_scale, object_pos_index=pos_index)
+        values, reasons = episode_metrics(ep, control_freq, rot_scale, task=task, robot=robot,
+                                          object_pos_index=object_pos_index)
         meta = ep.metadata or {}
         for key in metadata_keys:
             values[key] = meta.get(key)  # type: ignore[assignment]

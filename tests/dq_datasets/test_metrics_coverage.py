@@ -8,7 +8,6 @@ import numpy as np
 import pytest
 
 from dq_datasets.metrics import (
-    SQUARE_WORKSPACE,
     MetricInputError,
     hull_coverage,
     length_distribution,
@@ -17,7 +16,10 @@ from dq_datasets.metrics import (
     state_coverage,
 )
 from dq_datasets.metrics.coverage import coverage_states
-from dq_datasets.metrics.synthetic import synthetic_episode
+from dq_datasets.metrics.synthetic import SYNTHETIC_TASK, synthetic_episode
+
+SQUARE_WORKSPACE = np.asarray(SYNTHETIC_TASK.workspace_box())
+SQUARE_RANGES = dict(zip(("x_range", "y_range"), SYNTHETIC_TASK.placement()))
 
 CUBE = np.array([[0.0, 1.0], [0.0, 1.0], [0.0, 1.0]])
 
@@ -91,11 +93,11 @@ def test_square_workspace_box():
 def test_start_coverage_uniform_vs_clumped():
     rng = np.random.default_rng(0)
     xy = np.column_stack([rng.uniform(-0.115, -0.11, 4000), rng.uniform(0.11, 0.225, 4000)])
-    u = start_position_coverage(xy)
+    u = start_position_coverage(xy, **SQUARE_RANGES)
     assert u.counts.shape == (5, 10) and u.counts.sum() == 4000 and u.occupied == 1.0
     assert u.uniformity > 0.99 and u.chi2_pvalue > 0.001 and u.ks_pvalue_y > 0.001
     clumped = np.tile([[-0.1125, 0.12]], (100, 1))
-    c = start_position_coverage(np.vstack([clumped, [[0.3, 0.3]], [[-0.1095, 0.2]]]))
+    c = start_position_coverage(np.vstack([clumped, [[0.3, 0.3]], [[-0.1095, 0.2]]]), **SQUARE_RANGES)
     assert c.occupied == pytest.approx(2 / 50)  # the clump and the clipped edge start
     assert c.uniformity < 0.1 and c.chi2_pvalue < 1e-6
     assert c.n_outside == 1 and c.n_inside == 101  # -0.1095 is within the 1 mm tolerance
@@ -105,7 +107,7 @@ def test_start_heatmap_plots():
     import matplotlib
 
     matplotlib.use("Agg")
-    cov = start_position_coverage(np.array([[-0.112, 0.15], [-0.111, 0.2]]))
+    cov = start_position_coverage(np.array([[-0.112, 0.15], [-0.111, 0.2]]), **SQUARE_RANGES)
     ax = plot_start_heatmap(cov)
     assert ax.get_xlabel().startswith("object start x")
     import matplotlib.pyplot as plt

@@ -6,7 +6,6 @@ import numpy as np
 import pytest
 
 from dq_datasets.metrics import (
-    PANDA_JOINT_VEL_LIMITS,
     MetricInputError,
     duration,
     episode_success,
@@ -15,6 +14,9 @@ from dq_datasets.metrics import (
     rubric_score,
     speed_cv,
 )
+from dq_datasets.robots import KNOWN_ROBOTS
+
+PANDA_JOINT_VEL_LIMITS = KNOWN_ROBOTS["Panda"].joint_vel_limits
 
 
 def _path(fx, T: int = 40, f: float = 20.0) -> np.ndarray:
@@ -63,10 +65,10 @@ def test_joint_speed_fraction_against_the_panda_limits():
     qd = np.zeros((3, 7))
     qd[1, 4] = -0.8 * 2.61  # exactly at the reject mark, sign ignored
     qd[2, 0] = 0.5 * 2.175
-    assert max_joint_speed_fraction(qd) == pytest.approx(0.8)
+    assert max_joint_speed_fraction(qd, PANDA_JOINT_VEL_LIMITS) == pytest.approx(0.8)
     assert max_joint_speed_fraction(qd, limits=np.full(7, 1.0)) == pytest.approx(2.088)
     with pytest.raises(MetricInputError, match=r"\(T, 7\)"):
-        max_joint_speed_fraction(np.zeros((3, 6)))
+        max_joint_speed_fraction(np.zeros((3, 6)), PANDA_JOINT_VEL_LIMITS)
 
 
 def test_duration():

@@ -16,7 +16,7 @@ from dq_datasets.metrics import (
     rms_jerk,
     split_reasons,
 )
-from dq_datasets.metrics.synthetic import synthetic_dataset, synthetic_episode
+from dq_datasets.metrics.synthetic import SYNTHETIC_ROBOT, SYNTHETIC_TASK, synthetic_dataset, synthetic_episode
 from dq_datasets.schema import EpisodeRecord
 
 
@@ -26,7 +26,7 @@ def eps() -> list[tuple[str, EpisodeRecord]]:
 
 
 def test_good_episode_has_every_metric(eps):
-    values, reasons = episode_metrics(eps[0][1])
+    values, reasons = episode_metrics(eps[0][1], task=SYNTHETIC_TASK, robot=SYNTHETIC_ROBOT)
     assert reasons == {}
     assert set(values) == set(COLUMNS) - {"smooth_ranked"}
     assert all(np.isfinite(v) for v in values.values())
@@ -63,7 +63,7 @@ def _bad_set(eps):
 
 
 def test_table_bad_episodes_report_nan_with_reason_for_that_metric_only(eps):
-    tab = metrics_table(_bad_set(eps), metadata_keys=("operator", "tier"))
+    tab = metrics_table(_bad_set(eps), metadata_keys=("operator", "tier"), task=SYNTHETIC_TASK, robot=SYNTHETIC_ROBOT)
     metric_cols = list(COLUMNS)
     assert list(tab.columns) == metric_cols + ["operator", "tier", "reasons"]
     assert tab.index.name == "demo" and len(tab) == len(eps) + 5
@@ -130,7 +130,7 @@ def test_quality_flags():
 
 
 def test_dataset_metrics_pool_usable_episodes(eps):
-    dm = dataset_metrics(_bad_set(eps), n_samples=200, n_trials=2)
+    dm = dataset_metrics(_bad_set(eps), n_samples=200, n_trials=2, task=SYNTHETIC_TASK, robot=SYNTHETIC_ROBOT)
     assert dm.n_episodes == len(eps) + 5
     assert dm.state_coverage is not None and dm.hull is not None and dm.starts is not None
     assert dm.lengths is not None and dm.action_entropy is not None and dm.grasp_spread is not None
@@ -149,9 +149,21 @@ def test_an_episode_of_another_width_is_left_out_of_the_pooled_metrics_by_name(e
     rng = np.random.default_rng(6)
     wide = synthetic_episode(rng, 60)
     wide.actions = np.hstack([wide.actions, np.zeros((wide.actions.shape[0], 1))])  # 8 action columns
-    dm = dataset_metrics([*eps, ("wide", wide)], n_samples=100, n_trials=1)
+    dm = dataset_metrics([*eps, ("wide", wide)], n_samples=100, n_trials=1, task=SYNTHETIC_TASK, robot=SYNTHETIC_ROBOT)
     assert "wide" in dm.skipped["actions"] and "(8,) per step" in dm.skipped["actions"]["wide"]
     assert dm.action_entropy is not None and dm.errors == {}
+
+
+def test_without_task_or_robot_the_layout_metrics_are_nan_with_the_reason_never_a_guess(eps):
+    tab = metrics_table(eps)
+    assert bool(tab[["nut_x0", "nut_y0", "joint_speed_frac_max"]].isna().to_numpy().all())
+    r = split_reasons(tab["reasons"].iloc[0])
+    assert "object layout is unknown" in r["nut_x0"] and "robot is unknown" in r["joint_speed_frac_max"]
+    assert bool(tab[["rms_jerk", "smooth_action", "duration_s"]].notna().to_numpy().all())
+    dm = dataset_metrics(eps, n_samples=100, n_trials=1)
+    assert dm.hull is None and dm.starts is None
+    assert "task is unknown" in dm.errors["hull"] and "task is unknown" in dm.errors["starts"]
+    assert dm.state_coverage is not None and dm.action_entropy is not None
 
 
 @pytest.mark.parametrize("freq", [1e-300, 1e300, float("nan"), 0.0, -20.0])

@@ -12,6 +12,7 @@ from dq_datasets import open_dataset, samplers
 from dq_datasets.hdf5 import RobomimicWriter
 from dq_datasets.metrics.synthetic import synthetic_dataset
 from dq_datasets.metrics.table import metrics_table
+from dq_datasets.robots import KNOWN_ROBOTS, UnknownRobotError, robot_descriptor
 from dq_datasets.tasks import KNOWN_TASKS, UnknownTaskError, task_descriptor
 from dq_envs.robosuite_env import RobosuiteEnv
 
@@ -42,7 +43,54 @@ def test_descriptors_agree_with_dq_envs_config():
         for new in (True, False):
             desc = KNOWN_TASKS[(cfg.robosuite_env, new)]
             assert desc.control_freq == cfg.control_freq
+            assert desc.robot == cfg.robot and desc.default_horizon == cfg.default_horizon
     assert {k[0] for k in KNOWN_TASKS} == {c.robosuite_env for c in TASKS.values()}
+    assert {c.robot for c in TASKS.values()} <= set(KNOWN_ROBOTS)
+
+
+@pytest.mark.parametrize("task", ["Square", "Lift", "Can"])
+def test_robot_facts_agree_with_the_simulators_robot_model(task):
+    import gymnasium as gym
+
+    import dq_envs  # noqa: F401 - registers the suite
+
+    env = gym.make(f"DQ/{task}-v0")
+    try:
+        obs, _ = env.reset(seed=1)
+        u = env.unwrapped
+        assert isinstance(u, RobosuiteEnv)
+        meta = u.env_metadata()
+        robot, desc = robot_descriptor(meta), task_descriptor(meta)
+        rs = u.robosuite_env
+        model = rs.sim.model
+        arm = rs.robots[0]
+        assert arm.name == robot.name == desc.robot
+        joints = [model.joint_name2id(n) for n in arm.robot_model.joints]
+        np.testing.assert_allclose(model.jnt_range[joints], robot.joint_limits, atol=1e-9)
+        grip = arm.gripper["right"] if isinstance(arm.gripper, dict) else arm.gripper
+        fingers = [model.joint_name2id(n) for n in grip.joints]
+        np.testing.assert_allclose(model.jnt_range[fingers], robot.gripper_qpos_range, atol=1e-9)
+        assert desc.robot_base is not None
+        np.testing.assert_allclose(rs.sim.data.get_body_xpos(arm.robot_model.root_body), np.asarray(desc.robot_base), atol=1e-9)
+        assert env.action_space.shape == (robot.action_dim,) and robot.action_layout[-1][2] == robot.action_dim
+        # every proprio reading at reset lies in the descriptor's ranges
+        for key, (lo, hi) in robot.proprio_ranges(desc.robot_base).items():
+            assert np.all((lo <= obs[key]) & (obs[key] <= hi)), key
+        for key in robot.unit_quat_obs:
+            assert np.linalg.norm(obs[key]) == pytest.approx(1.0, abs=1e-6)
+    finally:
+        env.close()
+
+
+def test_robot_comes_from_env_kwargs_else_the_task_and_unknown_ones_are_refused():
+    assert robot_descriptor({"env_name": "Lift", "env_kwargs": {"robots": "Panda"}}).name == "Panda"
+    assert robot_descriptor(NEW).name == "Panda"  # no robots key: the task's robot
+    with pytest.raises(UnknownRobotError, match="Sawyer"):
+        robot_descriptor(dict(NEW, env_kwargs={"robots": ["Sawyer"]}), source="f.hdf5")
+    with pytest.raises(UnknownRobotError, match="single-robot"):
+        robot_descriptor(dict(NEW, env_kwargs={"robots": ["Panda", "Panda"]}))
+    with pytest.raises(UnknownRobotError, match="no robot"):
+        robot_descriptor({"env_name": "Stack", "env_kwargs": {}})
 
 
 @pytest.mark.parametrize("task", ["Square", "Lift", "Can"])

@@ -96,6 +96,40 @@ def test_each_defect_is_caught_by_its_gate(defect, fresh_copy, clean_result, sim
     assert {k: u.status for k, u in by.items() if k != victim} == {k: s for k, s in clean.items() if k != victim}
 
 
+def test_a_gripper_reading_of_5_m_is_rejected_by_gate_1(fresh_copy, clean_result, sim_thresholds):
+    victim = clean_result.names("accepted")[0]
+    with RobomimicReader(fresh_copy) as r, RobomimicWriter(fresh_copy.with_name("grip.hdf5"), r.env_args) as w:
+        for d in r.demos():
+            ep = r.episode(d)
+            if d == victim:
+                ep.obs["robot0_gripper_qpos"][40:45, 0] = 5.0
+            w.add_episode(ep)
+    result = run_pipeline(fresh_copy.with_name("grip.hdf5"), PipelineOptions(sim_thresholds))
+    v = {u.demo: u for u in result.verdicts}[victim]
+    assert v.status == "rejected" and v.stopped_at == "schema", v
+    f = next(f for f in v.findings if f.rule == "proprio_range")
+    assert "robot0_gripper_qpos" in f.detail and "step 40" in f.detail and f.measured == pytest.approx(5.0 - 0.04)
+    assert {u.demo: u.status for u in result.verdicts if u.demo != victim} == {
+        u.demo: u.status for u in clean_result.verdicts if u.demo != victim}
+
+
+def test_an_unknown_robot_is_said_never_checked_against_another_robots_limits(tmp_path, sim_thresholds):
+    rng = np.random.default_rng(3)
+    env_args = {"env_name": "NutAssemblySquare", "env_version": "1.5.2", "type": 1, "env_kwargs": {"robots": ["Sawyer"]}}
+    with RobomimicWriter(tmp_path / "sawyer.hdf5", env_args) as w:
+        for _ in range(2):
+            ep = synthetic_episode(rng, 60)
+            ep.obs["robot0_joint_pos"][:, 3] = 0.5  # beyond a Panda limit; Sawyer's are other
+            w.add_episode(ep)
+    result = run_pipeline(tmp_path / "sawyer.hdf5", PipelineOptions(sim_thresholds))
+    for v in result.verdicts:
+        rules = {f.rule: f for f in v.findings}
+        assert "proprio_range" not in rules and "joint_limits" not in rules
+        assert rules["robot_unknown"].action == "review" and "Sawyer" in rules["robot_unknown"].detail
+    assert bool(result.table[["joint_speed_frac_max", "joint_limit_room_rad"]].isna().to_numpy().all())
+    assert result.to_json()["layout"]["robot"] is None and "Sawyer" in result.to_json()["layout"]["robot_error"]
+
+
 def test_corrupt_episode_is_reported_by_name_and_the_rest_processed(fresh_copy, sim_thresholds):
     inject(fresh_copy, "demo_2", "truncated_array")
     result = run_pipeline(fresh_copy, PipelineOptions(sim_thresholds))
