@@ -14,6 +14,8 @@ import typer
 from rich.console import Console
 from rich.table import Table
 
+from dq_envs.config import DEFAULT_ENV_ID
+
 
 def demo(
     out: Path = typer.Option(Path("datasets/demo_square_mh.hdf5"), help="where the demo set goes"),
@@ -55,7 +57,7 @@ def demo(
 
 
 def rollout(
-    env_id: str = typer.Option("DQ/Square-v0", help="environment id"),
+    env_id: str = typer.Option(DEFAULT_ENV_ID, help="environment id"),
     episodes: int = typer.Option(2, min=1, help="episodes to roll out"),
     steps: int = typer.Option(60, min=1, help="steps per episode"),
     seed: int = typer.Option(0, help="reset seed of the first episode"),

@@ -11,6 +11,7 @@ from rich.progress import Progress
 from rich.table import Table
 
 from dq_cli.progress import progress_columns
+from dq_envs.config import DEFAULT_ENV_ID
 
 _COLUMNS = progress_columns("{task.fields[note]}")
 
@@ -21,8 +22,8 @@ def evaluate(
     seed: int = typer.Option(0, help="evaluation seed: episode i's reset and policy seeds derive from it"),
     workers: int = typer.Option(1, min=1, help="local worker processes"),
     ray: str = typer.Option(None, "--ray", help="run episodes as Ray tasks: 'auto' or a cluster address"),
-    env: str = typer.Option(None, "--env", help="env id (default: from the checkpoint's env_args, else DQ/Square-v0)"),
-    horizon: int = typer.Option(None, min=1, help="steps per episode (default: the checkpoint's, else 400)"),
+    env: str = typer.Option(None, "--env", help=f"env id (default: from the checkpoint's env_args, else {DEFAULT_ENV_ID})"),
+    horizon: int = typer.Option(None, min=1, help="steps per episode (default: the checkpoint's, else the env's registered horizon)"),
     sigma: float = typer.Option(0.0, help="action noise on dims 0-5 while evaluating (0: none)"),
     record: Path = typer.Option(None, "--record", help="also write every rollout to this new HDF5 file"),
     json_out: Path = typer.Option(None, "--json", help="write the results (per episode too) as JSON here"),
@@ -62,8 +63,8 @@ def augment(
     seed: int = typer.Option(0, help="augmentation seed"),
     workers: int = typer.Option(1, min=1, help="local worker processes"),
     ray: str = typer.Option(None, "--ray", help="run rollouts as Ray tasks: 'auto' or a cluster address"),
-    env: str = typer.Option(None, "--env", help="env id (default: the policy's env_args, else DQ/Square-v0)"),
-    horizon: int = typer.Option(None, min=1, help="steps per rollout (default: the policy's, else 400)"),
+    env: str = typer.Option(None, "--env", help=f"env id (default: the policy's env_args, else {DEFAULT_ENV_ID})"),
+    horizon: int = typer.Option(None, min=1, help="steps per rollout (default: the policy's, else the env's registered horizon)"),
     max_attempts_factor: int = typer.Option(20, min=1, help="give up on a policy after this many attempts per wanted episode"),
 ) -> None:
     """Noisy-rollout augmentation (the curation study sec. 3.3): noisy execution, clean labels, successes kept."""

@@ -19,20 +19,19 @@ from __future__ import annotations
 
 import gymnasium as gym
 
-from dq_envs.config import TASKS
+from dq_envs.config import TASKS, env_id
 
 __all__ = ["TASKS", "ENV_IDS"]
 
-ENV_IDS: tuple[str, ...] = tuple(f"DQ/{name}-v0" for name in TASKS)
+ENV_IDS: tuple[str, ...] = tuple(env_id(name) for name in TASKS)
 
 
 def _register() -> None:
     for name, task in TASKS.items():
-        env_id = f"DQ/{name}-v0"
-        if env_id in gym.registry:
+        if env_id(name) in gym.registry:
             continue
         gym.register(
-            id=env_id,
+            id=env_id(name),
             entry_point="dq_envs.robosuite_env:RobosuiteEnv",
             kwargs={"task": name},
             max_episode_steps=task.default_horizon,

@@ -4,7 +4,10 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-__all__ = ["TaskConfig", "TASKS", "DEFAULT_OBS_KEYS", "POLICY_OBS_KEYS", "OPTIONAL_OBS_KEYS"]
+__all__ = [
+    "TaskConfig", "TASKS", "DEFAULT_OBS_KEYS", "POLICY_OBS_KEYS", "OPTIONAL_OBS_KEYS",
+    "DEFAULT_TASK", "DEFAULT_ENV_ID", "env_id", "default_horizon",
+]
 
 # The low-dim keys robomimic datasets store for these tasks, in that order.
 # ``object`` is robosuite's ``object-state`` (Square: nut-to-eef pos 3, quat 4, nut pos 3, quat 4).
@@ -50,3 +53,23 @@ TASKS: dict[str, TaskConfig] = {
     "Lift": TaskConfig(name="Lift", robosuite_env="Lift"),
     "Can": TaskConfig(name="Can", robosuite_env="PickPlaceCan"),
 }
+
+# The task the CLI and the rollout engine use when nothing names one.
+DEFAULT_TASK = "Square"
+
+
+def env_id(task: str) -> str:
+    """The Gymnasium id of suite task ``task`` (``DQ/<name>-v0``)."""
+    return f"DQ/{task}-v0"
+
+
+DEFAULT_ENV_ID = env_id(DEFAULT_TASK)
+
+
+def default_horizon(env: str) -> int:
+    """The registered ``max_episode_steps`` of suite env id ``env`` (the default task's for an id
+    outside the suite)."""
+    for name, cfg in TASKS.items():
+        if env_id(name) == env:
+            return cfg.default_horizon
+    return TASKS[DEFAULT_TASK].default_horizon

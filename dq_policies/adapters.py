@@ -75,13 +75,26 @@ class CallablePolicy:
         return batch_by_row(self, obs)
 
 
-class RandomPolicy:
-    """Uniform actions in ``[-1, 1]^action_dim``, a pure function of the episode's policy seed."""
+def _default_action_dim() -> int:
+    """The action width of the suite's default task's robot."""
+    from dq_datasets.robots import KNOWN_ROBOTS
+    from dq_envs.config import DEFAULT_TASK, TASKS
 
-    def __init__(self, action_dim: int = 7, policy_id: str = "random") -> None:
-        if int(action_dim) != action_dim or action_dim < 1:
+    return KNOWN_ROBOTS[TASKS[DEFAULT_TASK].robot].action_dim
+
+
+class RandomPolicy:
+    """Uniform actions in ``[-1, 1]^action_dim``, a pure function of the episode's policy seed.
+
+    ``action_dim`` defaults to the width of the env's action space at ``reset(env=...)``, and to
+    the suite's default task's robot before any env is seen.
+    """
+
+    def __init__(self, action_dim: int | None = None, policy_id: str = "random") -> None:
+        if action_dim is not None and (int(action_dim) != action_dim or action_dim < 1):
             raise PolicyError(f"action_dim must be a positive integer, got {action_dim!r}")
-        self.action_dim = int(action_dim)
+        self._fixed = action_dim is not None
+        self.action_dim = int(action_dim) if action_dim is not None else _default_action_dim()
         self.policy_id = policy_id
         self._rng = np.random.default_rng()
         self._n = 1
@@ -89,6 +102,9 @@ class RandomPolicy:
     def reset(self, *, seed: int | None = None, env: Any | None = None, n: int = 1) -> None:
         self._rng = np.random.default_rng(seed)
         self._n = n
+        shape = getattr(getattr(env, "action_space", None), "shape", None)
+        if not self._fixed and shape:
+            self.action_dim = int(shape[-1])
 
     def act(self, obs: dict[str, np.ndarray]) -> np.ndarray:
         return self._rng.uniform(-1.0, 1.0, self.action_dim)

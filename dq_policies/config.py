@@ -20,6 +20,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Literal
 
+from dq_envs.config import POLICY_OBS_KEYS
 from dq_errors import UnreadableInput
 from dq_policies.protocol import PolicyError
 
@@ -29,7 +30,6 @@ __all__ = [
 ]
 
 CONFIG_DIR = Path(__file__).parent / "configs"
-POLICY_OBS_KEYS = ("robot0_eef_pos", "robot0_eef_quat", "robot0_gripper_qpos", "object")
 Algo = Literal["bc_rnn", "bc_mlp", "diffusion"]
 
 

@@ -135,16 +135,13 @@ def _identities(specs: tuple[str, ...]) -> list[dict[str, Any]]:
 
 
 def _env_for(policies: list[Any], opts: AugmentOptions) -> EnvSpec:
-    from dq_rollouts.evaluate import DEFAULT_ENV_ID, DEFAULT_HORIZON, policy_env
+    from dq_rollouts.evaluate import env_spec, policy_env
 
     found = {json.dumps(policy_env(p), sort_keys=True, default=str) for p in policies}
     if len(found) > 1:
         raise InvalidArgument(f"the policies were made for different envs/horizons ({sorted(found)}); augment one env at a time")
     env_args, horizon = policy_env(policies[0])
-    horizon = horizon or opts.horizon or DEFAULT_HORIZON
-    if env_args is not None and opts.env_id is None:
-        return EnvSpec.from_env_args(env_args, horizon)
-    return EnvSpec(opts.env_id or DEFAULT_ENV_ID, int(horizon))
+    return env_spec(env_args, horizon or opts.horizon, opts.env_id)
 
 
 def _fingerprint(ids: list[dict[str, Any]], env: EnvSpec, seed: int) -> str:

@@ -8,7 +8,7 @@ success (robomimic's rollouts) or at the horizon.
 
 The env is rebuilt from the policy's ``env_args`` when it carries them (DQ checkpoints), with
 the horizon the policy states (``rollout_horizon``; 400 for PH-style, 500 for MH-style training
-sets) or ``EvalOptions.horizon`` / 400.
+sets) or ``EvalOptions.horizon`` / the env's registered horizon (:func:`dq_envs.config.default_horizon`).
 
 >>> from dq_rollouts.evaluate import wilson_interval
 >>> [round(x, 3) for x in wilson_interval(10, 10)]
@@ -27,6 +27,7 @@ from typing import Any
 
 import numpy as np
 
+from dq_envs.config import DEFAULT_ENV_ID, default_horizon
 from dq_policies.protocol import Policy
 from dq_rollouts.jobs import (
     EnvSpec,
@@ -44,12 +45,12 @@ __all__ = [
     "EvalResult",
     "evaluate",
     "make_evaluator",
+    "env_spec",
     "policy_env",
     "wilson_interval",
 ]
 
-DEFAULT_ENV_ID = "DQ/Square-v0"
-DEFAULT_HORIZON = 400  # robomimic's PH rollout horizon
+DEFAULT_HORIZON = default_horizon(DEFAULT_ENV_ID)  # the default env's registered horizon
 _RESET_STREAM = 0xE7A1
 _POLICY_STREAM = 0xE7A2
 
@@ -160,10 +161,16 @@ def policy_env(policy: Any) -> tuple[dict[str, Any] | None, int | None]:
 def _env_spec(policy: Any, opts: EvalOptions) -> EnvSpec:
     env_args, horizon = policy_env(policy)
     env_args = env_args or opts.env_args
-    horizon = horizon or opts.horizon or DEFAULT_HORIZON
-    if env_args is not None and opts.env_id is None:
+    return env_spec(env_args, horizon or opts.horizon, opts.env_id)
+
+
+def env_spec(env_args: dict[str, Any] | None, horizon: int | None, env_id: str | None) -> EnvSpec:
+    """The env of an evaluation or augmentation: ``env_args`` (when given and no ``env_id``), else
+    ``env_id`` or the suite's default env; ``horizon`` or that env's registered horizon."""
+    if env_args is not None and env_id is None:
         return EnvSpec.from_env_args(env_args, horizon)
-    return EnvSpec(opts.env_id or DEFAULT_ENV_ID, int(horizon))
+    env = env_id or DEFAULT_ENV_ID
+    return EnvSpec(env, int(horizon or default_horizon(env)))
 
 
 def eval_jobs(spec: str, env: EnvSpec, opts: EvalOptions) -> Callable[[int], EpisodeJob]:

@@ -65,16 +65,18 @@ class EnvSpec:
         check_positive("horizon", self.horizon)
 
     @classmethod
-    def from_env_args(cls, env_args: dict[str, Any], horizon: int) -> EnvSpec:
-        """The env that robomimic ``env_args`` describe (a DQ task), with ``horizon`` steps."""
-        from dq_envs.config import TASKS
+    def from_env_args(cls, env_args: dict[str, Any], horizon: int | None) -> EnvSpec:
+        """The env that robomimic ``env_args`` describe (a DQ task), with ``horizon`` steps (None:
+        the task's registered horizon)."""
+        from dq_envs.config import TASKS, env_id
 
         name = env_args.get("env_name")
         tasks = [t for t, cfg in TASKS.items() if cfg.robosuite_env == name]
         if not tasks:
             raise InvalidArgument(f"env_args env_name {name!r} is not a task of the DQ suite ({sorted(TASKS)})")
         kwargs = env_args.get("env_kwargs")
-        return cls(f"DQ/{tasks[0]}-v0", int(horizon), None if kwargs is None else json.dumps(kwargs, sort_keys=True))
+        steps = TASKS[tasks[0]].default_horizon if horizon is None else int(horizon)
+        return cls(env_id(tasks[0]), steps, None if kwargs is None else json.dumps(kwargs, sort_keys=True))
 
 
 @dataclass(frozen=True)

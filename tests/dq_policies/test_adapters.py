@@ -88,3 +88,17 @@ def test_scripted_operator_needs_the_env_and_a_square_task(lift):
         p.reset(seed=0, env=lift.unwrapped)
     with pytest.raises(PolicyError, match="reset"):
         p.act({})
+
+
+def test_random_policy_takes_the_width_of_the_envs_action_space():
+    from gymnasium.spaces import Box
+
+    class Wide:
+        action_space = Box(-1.0, 1.0, (9,))
+
+    r = RandomPolicy()
+    r.reset(seed=0, env=Wide())
+    assert r.act({}).shape == (9,)
+    fixed = RandomPolicy(action_dim=3)
+    fixed.reset(seed=0, env=Wide())  # a width given explicitly stays
+    assert fixed.act({}).shape == (3,)

@@ -109,3 +109,17 @@ def test_env_and_horizon_come_from_the_policy_metadata():
     assert policy_env(policy) == (policy.env_args, 17)  # type: ignore[attr-defined]
     res = evaluate(policy, EvalOptions(episodes=1, horizon=300))
     assert res.env_id == "DQ/Square-v0" and res.horizon == 17 and res.episodes[0]["steps"] == 17
+
+
+def test_default_env_and_horizon_come_from_the_suites_registry():
+    import gymnasium as gym
+
+    import dq_envs  # noqa: F401
+    from dq_envs.config import DEFAULT_ENV_ID
+    from dq_rollouts.evaluate import env_spec
+
+    spec = env_spec(None, None, None)
+    assert spec.env_id == DEFAULT_ENV_ID and spec.horizon == gym.spec(DEFAULT_ENV_ID).max_episode_steps
+    lift = env_spec({"env_name": "Lift", "env_kwargs": {}}, None, None)
+    assert lift.env_id == "DQ/Lift-v0" and lift.horizon == gym.spec("DQ/Lift-v0").max_episode_steps
+    assert env_spec(None, 123, "DQ/Can-v0").horizon == 123
