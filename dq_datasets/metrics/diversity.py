@@ -14,6 +14,7 @@ from scipy import stats
 from scipy.spatial.transform import Rotation
 
 from dq_datasets.metrics._checks import MetricInputError, finite_array, obs_array
+from dq_datasets.robots import EEF_QUAT, GRIPPER_QPOS, JOINT_POS
 from dq_datasets.schema import EpisodeRecord
 from dq_errors import InvalidArgument
 
@@ -109,7 +110,7 @@ def dtw_distance_matrix(
 
 
 def episode_dtw_matrix(
-    episodes: Iterable[tuple[str, EpisodeRecord]], key: str = "robot0_joint_pos", **kwargs: object
+    episodes: Iterable[tuple[str, EpisodeRecord]], key: str = JOINT_POS, **kwargs: object
 ) -> tuple[pd.DataFrame, dict[str, str]]:
     """DTW matrix over ``obs[key]`` (default joint positions, the quality-metrics article "Gold standard similarity").
 
@@ -202,9 +203,9 @@ def grasp_step(
     5
     """
     g = finite_array(actions, "actions[:, 6]", width=7, cols=6) > 0
-    q = finite_array(gripper_qpos, "obs['robot0_gripper_qpos']", width=2, cols=slice(0, 2))
+    q = finite_array(gripper_qpos, f"obs[{GRIPPER_QPOS!r}]", width=2, cols=slice(0, 2))
     if q.shape[0] != g.shape[0]:
-        raise MetricInputError(f"obs['robot0_gripper_qpos']: {q.shape[0]} steps, actions {g.shape[0]}")
+        raise MetricInputError(f"obs[{GRIPPER_QPOS!r}]: {q.shape[0]} steps, actions {g.shape[0]}")
     gap = np.abs(q[:, 0]) + np.abs(q[:, 1])
     # A hand-written scan: no library detects gripper contact; the runs are short and few.
     contacts = []
@@ -229,17 +230,17 @@ def grasp_step(
 
 
 def grasp_orientation(ep: EpisodeRecord) -> tuple[int, np.ndarray]:
-    """``(step, quat_xyzw)``: the end-effector orientation ``obs["robot0_eef_quat"]`` at :func:`grasp_step`.
+    """``(step, quat_xyzw)``: the end-effector orientation ``obs[EEF_QUAT]`` at :func:`grasp_step`.
 
-    ``robot0_eef_quat`` is the hand body, a fixed rotation from the grip site; geodesic spreads
+    ``EEF_QUAT`` (robosuite's ``eef_quat``) is the hand body, a fixed rotation from the grip site; geodesic spreads
     are invariant to that constant offset, so it does not matter which one is used.
     """
-    step = grasp_step(ep.actions, (ep.obs or {}).get("robot0_gripper_qpos"), ep.task_stages)
-    quat = obs_array(ep.obs, "robot0_eef_quat", width=4, cols=slice(0, 4))
+    step = grasp_step(ep.actions, (ep.obs or {}).get(GRIPPER_QPOS), ep.task_stages)
+    quat = obs_array(ep.obs, EEF_QUAT, width=4, cols=slice(0, 4))
     if step >= quat.shape[0]:
-        raise MetricInputError(f"obs['robot0_eef_quat']: {quat.shape[0]} steps, grasp at {step}")
+        raise MetricInputError(f"obs[{EEF_QUAT!r}]: {quat.shape[0]} steps, grasp at {step}")
     if not np.linalg.norm(quat[step]) > 0:
-        raise MetricInputError(f"obs['robot0_eef_quat']: zero quaternion at step {step}")
+        raise MetricInputError(f"obs[{EEF_QUAT!r}]: zero quaternion at step {step}")
     return step, quat[step]
 
 

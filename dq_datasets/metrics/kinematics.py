@@ -12,6 +12,7 @@ import numpy as np
 from scipy.stats import variation
 
 from dq_datasets.metrics._checks import MetricInputError, finite_array
+from dq_datasets.robots import EEF_POS, JOINT_VEL
 from dq_datasets.tasks import DEFAULT_CONTROL_FREQ, MAX_CONTROL_FREQ, MIN_CONTROL_FREQ
 from dq_errors import InvalidArgument
 
@@ -54,7 +55,7 @@ def rms_jerk(eef_pos: np.ndarray | None, control_freq: float = DEFAULT_CONTROL_F
     6.0
     """
     dt = _dt(control_freq)
-    p = finite_array(eef_pos, "obs['robot0_eef_pos']", width=3, cols=slice(0, 3), min_len=4)
+    p = finite_array(eef_pos, f"obs[{EEF_POS!r}]", width=3, cols=slice(0, 3), min_len=4)
     jerk = np.diff(p, n=3, axis=0) / dt**3
     return float(np.sqrt(np.mean(np.einsum("ij,ij->i", jerk, jerk))))
 
@@ -72,10 +73,10 @@ def speed_cv(eef_pos: np.ndarray | None, control_freq: float = DEFAULT_CONTROL_F
     1.0
     """
     dt = _dt(control_freq)
-    p = finite_array(eef_pos, "obs['robot0_eef_pos']", width=3, cols=slice(0, 3), min_len=3)
+    p = finite_array(eef_pos, f"obs[{EEF_POS!r}]", width=3, cols=slice(0, 3), min_len=3)
     speed = np.linalg.norm(np.diff(p, axis=0), axis=1) / dt
     if not speed.mean() > 0:
-        raise MetricInputError("obs['robot0_eef_pos']: the end effector never moves (mean speed 0)")
+        raise MetricInputError(f"obs[{EEF_POS!r}]: the end effector never moves (mean speed 0)")
     return float(variation(speed))  # scipy: std (ddof=0) / mean
 
 
@@ -91,7 +92,7 @@ def max_joint_speed_fraction(joint_vel: np.ndarray | None, limits: np.ndarray) -
     lim = np.asarray(limits, dtype=np.float64).ravel()
     if lim.size == 0 or not np.all(lim > 0):
         raise InvalidArgument(f"limits must be positive, got {lim.tolist()}")
-    q = finite_array(joint_vel, "obs['robot0_joint_vel']", width=lim.size, cols=slice(0, lim.size))
+    q = finite_array(joint_vel, f"obs[{JOINT_VEL!r}]", width=lim.size, cols=slice(0, lim.size))
     return float((np.abs(q) / lim).max())
 
 
