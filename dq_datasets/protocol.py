@@ -19,6 +19,7 @@ from typing import Any, Protocol, runtime_checkable
 import numpy as np
 
 from dq_datasets.schema import DatasetFileNotFoundError, EpisodeRecord
+from dq_datasets.robots import RobotDescriptor
 from dq_datasets.tasks import TaskDescriptor
 
 __all__ = ["EpisodeReader", "dataset_identity", "open_reader"]
@@ -86,6 +87,9 @@ class EpisodeReader(Protocol):
 
     @property
     def task(self) -> TaskDescriptor: ...
+
+    @property
+    def robot(self) -> RobotDescriptor: ...
 
     def close(self) -> None: ...
 

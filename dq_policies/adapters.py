@@ -72,14 +72,27 @@ class CallablePolicy(Policy):
         return batch_by_row(self, obs)
 
 
+def _default_action_dim() -> int:
+    """The action width of the suite's default task's robot."""
+    from dq_datasets.robots import KNOWN_ROBOTS
+    from dq_envs.config import DEFAULT_TASK, TASKS
+
+    return KNOWN_ROBOTS[TASKS[DEFAULT_TASK].robot].action_dim
+
+
 class RandomPolicy(Policy):
     """Uniform actions in ``[-1, 1]^action_dim``, a pure function of the episode's policy seed
-    (of each env's seed when ``reset`` gets one per env)."""
+    (of each env's seed when ``reset`` gets one per env).
 
-    def __init__(self, action_dim: int = 7, policy_id: str = "random") -> None:
-        if int(action_dim) != action_dim or action_dim < 1:
+    ``action_dim`` defaults to the width of the env's action space at ``reset(env=...)``, and to
+    the suite's default task's robot before any env is seen.
+    """
+
+    def __init__(self, action_dim: int | None = None, policy_id: str = "random") -> None:
+        if action_dim is not None and (int(action_dim) != action_dim or action_dim < 1):
             raise PolicyError(f"action_dim must be a positive integer, got {action_dim!r}")
-        self.action_dim = int(action_dim)
+        self._fixed = action_dim is not None
+        self.action_dim = int(action_dim) if action_dim is not None else _default_action_dim()
         self.policy_id = policy_id
         self._rngs = [np.random.default_rng()]
         self._n = 1
@@ -87,6 +100,9 @@ class RandomPolicy(Policy):
     def reset(self, *, seed: Seeds = None, env: Any | None = None, n: int = 1) -> None:
         self._rngs = [np.random.default_rng(s) for s in row_seeds(seed, n, self.policy_id)]
         self._n = n
+        shape = getattr(getattr(env, "action_space", None), "shape", None)
+        if not self._fixed and shape:
+            self.action_dim = int(shape[-1])
 
     def act(self, obs: dict[str, np.ndarray]) -> np.ndarray:
         return self._rngs[0].uniform(-1.0, 1.0, self.action_dim)

@@ -32,8 +32,10 @@ from dq_datasets import open_dataset
 from dq_datasets.filter_keys import add_filter_keys
 from dq_datasets.metrics import metrics_table
 from dq_datasets.protocol import EpisodeReader, open_reader
+from dq_datasets.robots import EEF_POS, EEF_QUAT, GRIPPER_QPOS, JOINT_POS, RobotDescriptor, UnknownRobotError
 from dq_datasets.schema import DatasetError, EpisodeRecord, LengthMismatchError
 from dq_datasets.tasks import TaskDescriptor, UnknownTaskError
+from dq_datasets.views import DatasetView
 from dq_errors import UnreadableInput
 from dq_quality.classifier import SuccessClassifier
 from dq_quality.gates import (
@@ -44,7 +46,7 @@ from dq_quality.gates import (
     schema_gate,
     smoothness_gate,
 )
-from dq_quality.presets import Thresholds, numeric
+from dq_quality.presets import Marks, Thresholds, numeric
 from dq_quality.review import PASS_KEY, QUEUE_KEY, decisions, results_path
 
 Features = Callable[[EpisodeRecord, TaskDescriptor | None], Any]
@@ -56,6 +58,7 @@ __all__ = [
     "REJECT_KEY",
     "RESULTS_SCHEMA",
     "EpisodeVerdict",
+    "Layout",
     "PipelineOptions",
     "PipelineResult",
     "Scan",
@@ -79,6 +82,7 @@ class PipelineOptions:
     classifier: SuccessClassifier | None = None
     write_masks: bool = True
     results_file: Path | None = None  # default: beside the dataset (review.results_path)
+    marks: Marks | None = None  # which scale of marks the thresholds are (recorded in the results)
 
 
 @dataclass
@@ -105,6 +109,7 @@ class PipelineResult:
     table: pd.DataFrame  # metrics of every readable episode (index demo) + operator/tier/gate columns
     corrupt: dict[str, str]
     scan: Scan | None = None  # the pass behind it (light episodes for dataset-level metrics)
+    marks: Marks | None = None
 
     def names(self, status: str) -> list[str]:
         return [v.demo for v in self.verdicts if v.status == status]
@@ -146,7 +151,9 @@ class PipelineResult:
                 "accepted": n_acc, "min_demos": t.min_demos, "meets_min_demos": n_acc >= t.min_demos}
 
     def to_json(self) -> dict[str, Any]:
+        layout = self.scan.layout() if self.scan is not None else None
         return {"schema": RESULTS_SCHEMA, "dataset": str(self.path), "thresholds": self.thresholds.as_dict(),
+                "marks": self.marks.as_dict() if self.marks else None, "layout": layout,
                 "counts": {s: len(self.names(s)) for s in ("accepted", "review", "rejected")},
                 "gates": self.gate_counts(), "rules": self.rule_counts(), "dataset_checks": self.dataset_checks(),
                 "corrupt": self.corrupt, "episodes": [v.as_dict() for v in self.verdicts]}
@@ -176,16 +183,42 @@ def _read(r: EpisodeReader, demo: str) -> EpisodeRecord:
                          task_stages=opt["task_stages"])
 
 
-def _stream(path: Path, names: list[str], t: Thresholds, features: Features | None,
+@dataclass(frozen=True)
+class Layout:
+    """The file's task and robot descriptors (``None`` where DQ cannot know them, with why)."""
+
+    task: TaskDescriptor | None
+    robot: RobotDescriptor | None
+    task_error: str = ""
+    robot_error: str = ""
+
+    @classmethod
+    def of(cls, view: DatasetView) -> Layout:
+        task = robot = None
+        task_error = robot_error = ""
+        try:
+            task = view.task()
+        except UnknownTaskError as exc:
+            task_error = str(exc)
+        try:
+            robot = view.robot()
+        except UnknownRobotError as exc:
+            robot_error = str(exc)
+        return cls(task, robot, task_error, robot_error)
+
+    def as_dict(self) -> dict[str, Any]:
+        return {"task": self.task.env_name if self.task else None, "task_error": self.task_error or None,
+                "robot": self.robot.name if self.robot else None, "robot_error": self.robot_error or None,
+                "control_freq": self.task.control_freq if self.task else None}
+
+
+def _stream(path: Path, names: list[str], t: Thresholds, features: Features | None, layout: Layout,
             corrupt: dict[str, str], rules: dict[str, str], side: dict[str, dict[str, Any]],
             progress: Callable[[str], None] | None) -> Iterator[tuple[str, EpisodeRecord]]:
     """Read each episode once; run what needs the arrays (gate 1, joint room, classifier features).
     An unreadable episode goes into ``corrupt`` (its error) and ``rules`` (gate 1's rule for it)."""
+    task, robot = layout.task, layout.robot  # unknown: features needing them come out NaN, not guessed
     with open_reader(path) as r:
-        try:
-            task: TaskDescriptor | None = r.task if features is not None else None
-        except UnknownTaskError:
-            task = None  # features that need the object layout come out NaN, not guessed
         for name in names:
             if progress:
                 progress(name)
@@ -195,7 +228,7 @@ def _stream(path: Path, names: list[str], t: Thresholds, features: Features | No
                 corrupt[name] = str(exc)
                 rules[name] = "lengths" if isinstance(exc, LengthMismatchError) else "readable"
                 continue
-            side[name] = {"schema": schema_gate(ep, t), "room": joint_limit_room(ep),
+            side[name] = {"schema": schema_gate(ep, t, robot, task, layout.robot_error), "room": joint_limit_room(ep, robot),
                           "features": features(ep, task) if features is not None else None, "light": _light(ep)}
             yield name, ep
 
@@ -212,6 +245,13 @@ class Scan:
     corrupt: dict[str, str]
     failed: set[str]
     rules: dict[str, str] = field(default_factory=dict)
+    task: TaskDescriptor | None = None
+    robot: RobotDescriptor | None = None
+    layout_info: Layout | None = None
+
+    def layout(self) -> dict[str, Any] | None:
+        """The file's task and robot as the results JSON records them."""
+        return self.layout_info.as_dict() if self.layout_info else None
 
     def episodes(self, names: list[str] | None = None) -> list[tuple[str, EpisodeRecord]]:
         """Readable episodes (light: low-dim obs of :data:`LIGHT_OBS`, actions, labels), in order."""
@@ -219,7 +259,7 @@ class Scan:
 
 
 # Observation keys the dataset-level metrics, DTW and the report need after the pass.
-LIGHT_OBS = ("robot0_eef_pos", "robot0_eef_quat", "robot0_gripper_qpos", "robot0_joint_pos", "object")
+LIGHT_OBS = (EEF_POS, EEF_QUAT, GRIPPER_QPOS, JOINT_POS, "object")
 
 
 def _light(ep: EpisodeRecord) -> EpisodeRecord:
@@ -240,6 +280,7 @@ def scan(path: str | Path, thresholds: Thresholds, *, mask: str | None = None,
         if mask:
             view = view.mask(mask)
         base = view.table()
+        layout = Layout.of(view)
         with open_reader(p) as r:
             failed = set(r.mask(FAILED_KEY)) if FAILED_KEY in r.filter_keys() else set()
     except (DatasetError, OSError) as exc:
@@ -248,14 +289,14 @@ def scan(path: str | Path, thresholds: Thresholds, *, mask: str | None = None,
     corrupt: dict[str, str] = {}
     rules: dict[str, str] = {}
     side: dict[str, dict[str, Any]] = {}
-    table = metrics_table(_stream(p, names, thresholds, features, corrupt, rules, side, progress),
-                          control_freq=thresholds.control_freq)
+    table = metrics_table(_stream(p, names, thresholds, features, layout, corrupt, rules, side, progress),
+                          task=layout.task, robot=layout.robot)
     table["joint_limit_room_rad"] = [side[d]["room"] for d in table.index]
     for col in ("operator", "tier"):
         if col in base.columns:
             table[col] = base.loc[table.index, col].to_numpy()
     table["failed_key"] = [d in failed for d in table.index]
-    return Scan(names, table, side, corrupt, failed, rules)
+    return Scan(names, table, side, corrupt, failed, rules, layout.task, layout.robot, layout)
 
 
 def run_pipeline(path: str | Path, options: PipelineOptions,
@@ -284,7 +325,7 @@ def run_pipeline(path: str | Path, options: PipelineOptions,
         verdicts.append(v)
     status = {v.demo: v.status for v in verdicts}
     table["dq_status"] = [status[d] for d in table.index]
-    result = PipelineResult(p, t, verdicts, table, corrupt, s)
+    result = PipelineResult(p, t, verdicts, table, corrupt, s, options.marks)
     if options.write_masks:
         add_filter_keys(p, {key: result.names(st) for key, st in
                       ((PASS_KEY, "accepted"), (QUEUE_KEY, "review"), (REJECT_KEY, "rejected"))}, overwrite=True)
