@@ -6,7 +6,7 @@ PH-like set, and the success classifier on held-out episodes including real fail
 Sources are copied into a scratch folder first (filter keys are written only into the copies).
 Speed is printed against the baseline a user would otherwise run: the metrics table plus the
 dataset-level metrics (what ``dq metrics`` computes), measured in the same run.
-Targets (issue 13): pipeline + report < 15 s without DTW, < 45 s with it, on 2 cores.
+Targets: pipeline + report < 15 s without DTW, < 45 s with it, on 2 cores.
 """
 
 from __future__ import annotations

@@ -1,4 +1,4 @@
-"""The MH-like operators behave like robomimic's real Square MH operators (issue 11), in the
+"""The MH-like operators behave like robomimic's real Square MH operators, in the
 directions a small collection can show (a 4-per-operator square-mh, real simulator, ~1 min).
 
 The full-size figures (table-9 L1 distances, per-operator success, DTW) are measured by
