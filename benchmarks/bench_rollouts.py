@@ -39,7 +39,8 @@ from _common import machine
 
 
 def _plan(episodes: int, horizon: int, seed: int):
-    from dq_rollouts import EnvSpec, EpisodeJob, Stream
+    from dq_rollouts.engine import Stream
+    from dq_rollouts.jobs import EnvSpec, EpisodeJob
 
     env = EnvSpec("DQ/Square-v0", horizon)
     return [Stream("bench", lambda i: EpisodeJob(env, "random", seed * 1000 + i, i), episodes, "attempts")]
@@ -48,7 +49,7 @@ def _plan(episodes: int, horizon: int, seed: int):
 def engine_rate(backend, episodes: int, horizon: int) -> tuple[float, float]:
     """(steps per wall second, steps per worker CPU second) of a timed plan on ``backend``,
     after a warm-up plan."""
-    from dq_rollouts import run_streams
+    from dq_rollouts.engine import run_streams
 
     steps: list[int] = []
     cpu: list[float] = []
@@ -94,7 +95,7 @@ def trained_checkpoints(root: Path, epochs: int) -> dict[str, Path]:
     from dq_collect import collect, load_recipe
     from dq_datasets import open_dataset
     from dq_policies.config import load_config
-    from dq_policies.train import train
+    from dq_policies.trainer import train
 
     data = root / "ph.hdf5"
     collect(load_recipe("square-ph").scaled(6), data, seed=0, workers=1)
@@ -155,7 +156,7 @@ def main() -> None:
 
 
 def engine_part(args: argparse.Namespace) -> None:
-    from dq_rollouts import InProcessBackend, ProcessBackend
+    from dq_rollouts.backends import InProcessBackend, ProcessBackend
 
     load0 = os.getloadavg()[0]
     rates: dict[str, tuple[float, float]] = {}  # (per wall second, per CPU second)

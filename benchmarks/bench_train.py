@@ -2,7 +2,7 @@
 
     .venv/bin/python benchmarks/bench_train.py --file datasets/square_mh.hdf5 --robomimic-python V/bin/python
 
-(a) gradient steps/s of our BC-RNN-GMM trainer loop (``dq_policies.train``: whole-batch window
+(a) gradient steps/s of our BC-RNN-GMM trainer loop (``dq_policies.trainer``: whole-batch window
 gathers on tensors, the model's loss, Adam) against robomimic's own trainer (``algo_factory`` +
 ``TrainUtils.run_epoch`` over a DataLoader on its ``SequenceDataset``), same architecture
 (LSTM 2 x H, GMM 5 modes, no actor MLP), batch 100, seq 10, lr 1e-4, same data, same thread
@@ -39,7 +39,7 @@ HERE = Path(__file__).resolve().parent
 def ours_train(view, hidden: int, steps: int) -> float:
     """Steps/s of the real training loop (``_Run.run_epoch``), after a warm-up epoch."""
     from dq_policies.config import load_config
-    from dq_policies.train import _Run
+    from dq_policies.trainer import _Run
 
     cfg = load_config("bc_rnn_full")
     cfg = cfg.__class__(**{**cfg.__dict__, "model": cfg.model.__class__(**{**cfg.model.__dict__, "rnn_hidden": hidden}),

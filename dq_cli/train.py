@@ -45,7 +45,7 @@ def train(
     the chosen epoch and both figures go to selection.json in the run folder."""
     from dq_datasets import open_dataset
     from dq_policies.config import load_config
-    from dq_policies.train import train as run_training
+    from dq_policies.trainer import train as run_training
 
     console = Console()
     cfg = load_config(config)

@@ -6,7 +6,7 @@ marked ``# --- dq_policies / dq_rollouts calls``, so reconciling with their APIs
 
 * ``dq_policies.config.load_config(path) -> PolicyConfig`` (nested frozen dataclasses; the
   loader is configurable: ``PolicyRunner(config_loader="module:function")``);
-* ``dq_policies.train.train(view, config, *, seed, out_dir, device, evaluator, resume, progress)
+* ``dq_policies.trainer.train(view, config, *, seed, out_dir, device, evaluator, resume, progress)
   -> TrainResult`` with ``TrainResult.best`` (the evaluator's dict at the best checkpoint plus
   ``epoch``, or None), ``.best_checkpoint`` (path or None), ``.log`` (the JSON-lines log),
   ``.train_loss`` (last epoch's; NaN fails the cell) and ``.epochs``;
@@ -116,7 +116,7 @@ class PolicyRunner:
         return apply_overrides(_import(self.config_loader)(arch.config_path), arch.overrides)
 
     def _train(self, task: CellTask, config: Any, evaluator: Callable[..., dict]) -> Any:
-        from dq_policies.train import train
+        from dq_policies.trainer import train
 
         return train(task.view, config, seed=task.spec.seed, out_dir=task.workdir / "train",
                      device=self.device, evaluator=evaluator, resume=True, progress=False)

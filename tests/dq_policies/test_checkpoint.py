@@ -18,7 +18,7 @@ from dq_policies.checkpoint import (
     load_checkpoint_policy,
     read_metadata,
 )
-from dq_policies.train import train
+from dq_policies.trainer import train
 from tests.dq_policies.policy_data import DIMS, tiny_config
 
 

@@ -16,7 +16,7 @@ from dq_policies.base import BatchWindows, NormStats
 from dq_policies.checkpoint import load_checkpoint_policy
 from dq_policies.data import InsufficientData
 from dq_policies.protocol import Policy
-from dq_policies.train import train
+from dq_policies.trainer import train
 from tests.dq_policies.policy_data import ACTION_DIM, OBS_DIM, make_file, tiny_config
 
 ALGOS = ["bc_rnn", "bc_mlp", "diffusion"]

@@ -9,7 +9,8 @@ import numpy as np
 import pytest
 
 from dq_errors import InvalidArgument
-from dq_rollouts import EnvSpec, EpisodeJob, EpisodeResult, Stream, run_streams
+from dq_rollouts.engine import Stream, run_streams
+from dq_rollouts.jobs import EnvSpec, EpisodeJob, EpisodeResult
 
 ENV = EnvSpec("DQ/Square-v0", 10)
 

@@ -14,7 +14,7 @@ from dq_datasets import open_dataset
 from dq_datasets.hdf5 import RobomimicReader
 from dq_policies import Policy, PolicyError, RandomPolicy
 from dq_policies.checkpoint import load_checkpoint_policy
-from dq_policies.train import train
+from dq_policies.trainer import train
 from dq_rollouts import EvalOptions, evaluate
 from dq_rollouts.worker import run_group
 from tests.dq_policies.policy_data import DIMS, make_file, tiny_config
