@@ -9,10 +9,10 @@ no half file at the target.
 
 from __future__ import annotations
 
-import os
 from pathlib import Path
 from typing import TYPE_CHECKING
 
+from dq_datasets.atomic import atomic_file
 from dq_datasets.hdf5 import RobomimicReader, add_mask
 from dq_datasets.hdf5.copy import copy_demos
 from dq_datasets.schema import InvalidArgument, OutputExistsError
@@ -58,13 +58,8 @@ def write_hdf5(view: DatasetView, path: Path, *, overwrite: bool = False) -> Pat
     if folders:
         raise InvalidArgument(f"to_hdf5 copies from robomimic HDF5 files; import these LeRobot folders first: {folders}")
     env_args = _common_env_args(view)
-    tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
-    try:
+    with atomic_file(path) as tmp:
         _write(view, tmp, env_args)
-        os.replace(tmp, path)
-    finally:
-        if tmp.exists():
-            tmp.unlink()
     return path
 
 

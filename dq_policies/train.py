@@ -25,7 +25,6 @@ logged as they are. The best checkpoint is the highest ``(success_rate, mean_sta
 from __future__ import annotations
 
 import json
-import os
 import shutil
 import time
 from collections.abc import Callable
@@ -44,6 +43,7 @@ from rich.progress import (
     TimeRemainingColumn,
 )
 
+from dq_datasets.atomic import atomic_file, atomic_write_text
 from dq_datasets.views import DatasetView
 from dq_errors import InvalidArgument
 from dq_policies.algos import build_model, make_optimizer
@@ -205,8 +205,8 @@ class _Run:
                          self.ema.module if self.ema is not None else None, self.optimizer, self.scheduler, info)
         if snapshot:
             snap = self.out / f"epoch_{self.epoch:04d}.safetensors"
-            shutil.copyfile(last, snap.with_suffix(".tmp"))
-            os.replace(snap.with_suffix(".tmp"), snap)
+            with atomic_file(snap) as tmp:
+                shutil.copyfile(last, tmp)
             return snap
         return last
 
@@ -239,9 +239,7 @@ def _trim_log(log: Path, epoch: int) -> list[dict[str, Any]]:
         return []
     keep = [r for r in (json.loads(line) for line in log.read_text().splitlines() if line.strip())
             if r.get("epoch", 0) <= epoch]
-    tmp = log.with_suffix(".tmp")
-    tmp.write_text("".join(json.dumps(r, sort_keys=True) + "\n" for r in keep))
-    os.replace(tmp, log)
+    atomic_write_text(log, "".join(json.dumps(r, sort_keys=True) + "\n" for r in keep))
     return keep
 
 
@@ -292,8 +290,8 @@ def train(view: DatasetView, config: PolicyConfig, *, seed: int, out_dir: str | 
                 ev = {"event": "eval", "epoch": epoch, "checkpoint": ckpt.name, "wall_s": run.elapsed, **result}
                 if run.best is None or _score(result) > _score(run.best):
                     run.best = {**result, "epoch": epoch, "checkpoint": ckpt.name}
-                    shutil.copyfile(ckpt, out / "best.tmp")
-                    os.replace(out / "best.tmp", out / "best.safetensors")
+                    with atomic_file(out / "best.safetensors") as tmp:
+                        shutil.copyfile(ckpt, tmp)
                 run.save(snapshot=False)  # the best so far travels with the resumable state
                 _append(log, ev)
                 history.append(ev)

@@ -15,7 +15,6 @@ The seed reports 85-92 % accuracy for ResNet/CLIP classifiers on real tasks; cal
 from __future__ import annotations
 
 import json
-import os
 from collections.abc import Iterable, Mapping, Sequence
 from dataclasses import asdict, dataclass
 from pathlib import Path
@@ -32,6 +31,7 @@ from sklearn.metrics import (
 from sklearn.model_selection import train_test_split
 from sklearn.preprocessing import StandardScaler
 
+from dq_datasets.atomic import atomic_write_text
 from dq_datasets.schema import EpisodeRecord
 from dq_datasets.tasks import TaskDescriptor, UnknownTaskError
 from dq_errors import InvalidArgument, UnreadableInput
@@ -183,9 +183,7 @@ class LowDimSuccessClassifier:
 
     def save(self, path: str | Path) -> Path:
         p = Path(path)
-        tmp = p.with_name(f".{p.name}.{os.getpid()}.tmp")
-        tmp.write_text(self.to_json())
-        os.replace(tmp, p)
+        atomic_write_text(p, self.to_json())
         return p
 
     @classmethod

@@ -19,7 +19,6 @@ reason (gate 1, rule ``readable``) and the rest of the file is processed.
 from __future__ import annotations
 
 import json
-import os
 from collections.abc import Callable, Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -29,6 +28,7 @@ import numpy as np
 import pandas as pd
 
 from dq_datasets import open_dataset
+from dq_datasets.atomic import atomic_write_text
 from dq_datasets.filter_keys import add_filter_keys
 from dq_datasets.metrics import metrics_table
 from dq_datasets.protocol import EpisodeReader, open_reader
@@ -289,9 +289,7 @@ def run_pipeline(path: str | Path, options: PipelineOptions,
         add_filter_keys(p, {key: result.names(st) for key, st in
                       ((PASS_KEY, "accepted"), (QUEUE_KEY, "review"), (REJECT_KEY, "rejected"))}, overwrite=True)
     out = options.results_file or results_path(p)
-    tmp = out.with_name(f".{out.name}.{os.getpid()}.tmp")
-    tmp.write_text(json.dumps(result.to_json(), indent=1, default=_json_default))
-    os.replace(tmp, out)
+    atomic_write_text(out, json.dumps(result.to_json(), indent=1, default=_json_default))
     return result
 
 

@@ -6,7 +6,6 @@ and :mod:`dq_quality`) and draws one figure; none computes a metric of its own.
 
 from __future__ import annotations
 
-import io
 from collections.abc import Mapping, Sequence
 from typing import Any
 
@@ -21,6 +20,7 @@ from scipy.spatial.transform import Rotation
 
 from dq_datasets.metrics import SQUARE_WORKSPACE, plot_start_heatmap
 from dq_datasets.metrics.coverage import LengthDistribution, StartCoverage
+from dq_pages import figure_png
 
 __all__ = [
     "dtw_heatmap",
@@ -38,10 +38,7 @@ _COLORS = {"accepted": "#2a9d8f", "review": "#e9c46a", "rejected": "#e76f51"}
 
 def png(fig: Any) -> bytes:
     """The figure as PNG bytes (and closed)."""
-    buf = io.BytesIO()
-    fig.savefig(buf, format="png", dpi=80)
-    plt.close(fig)
-    return buf.getvalue()
+    return figure_png(fig)
 
 
 def gate_funnel(gates: Mapping[str, Mapping[str, Any]]) -> bytes:

@@ -3,24 +3,22 @@ base64 PNG, inline CSS, no scripts, no network) and write ``report.json`` + ``re
 
 from __future__ import annotations
 
-import base64
 import json
-import os
 from collections.abc import Sequence
-from html import escape
 from pathlib import Path
 from typing import Any
 
+from dq_datasets.atomic import atomic_write_text
+from dq_pages import document, escape, img, write_html
 from dq_report.build import Report
 
 __all__ = ["render_html", "write_report"]
 
-_CSS = """
-body{font-family:system-ui,-apple-system,Segoe UI,sans-serif;margin:24px auto;max-width:1100px;color:#222}
+_CSS = """body{margin:24px auto;max-width:1100px;color:#222}
 h1{font-size:1.5em}h2{font-size:1.15em;margin-top:1.8em;border-bottom:1px solid #ddd}
-table{border-collapse:collapse;font-size:.85em;margin:.5em 0}td,th{border:1px solid #ddd;padding:3px 7px;text-align:left}
-th{background:#f4f4f4}.warn{color:#b5461f;font-weight:600}.info{color:#2a6f66}.muted{color:#777;font-size:.85em}
-img{max-width:100%;border:1px solid #eee;margin:.4em 0}.kpi span{display:inline-block;margin-right:2em}
+table{font-size:.85em;margin:.5em 0}td,th{padding:3px 7px;text-align:left}
+.warn{color:#b5461f;font-weight:600}.info{color:#2a6f66}.muted{color:#777;font-size:.85em}
+img{border:1px solid #eee;margin:.4em 0}.kpi span{display:inline-block;margin-right:2em}
 """
 
 _CAPTIONS = {
@@ -51,9 +49,8 @@ def _table(rows: Sequence[dict[str, Any]], columns: Sequence[str]) -> str:
 
 
 def _img(name: str, data: bytes) -> str:
-    b64 = base64.b64encode(data).decode("ascii")
-    cap = escape(_CAPTIONS.get(name, name))
-    return f'<figure id="fig-{name}"><img alt="{cap}" src="data:image/png;base64,{b64}"><figcaption class="muted">{cap}</figcaption></figure>'
+    cap = _CAPTIONS.get(name, name)
+    return f'<figure id="fig-{name}">{img(data, cap)}<figcaption class="muted">{escape(cap)}</figcaption></figure>'
 
 
 def render_html(report: Report) -> str:
@@ -94,20 +91,13 @@ def render_html(report: Report) -> str:
               "why": f["detail"]} for q in d["review_queue"] for f in q["findings"] if f["action"] == "review"]
     parts += [f"<h2>Review queue ({len(d['review_queue'])})</h2>", _table(queue, ["demo", "gate", "rule", "measured", "threshold", "why"]),
               '<p class="muted">Decide with <code>dq review FILE --accept demo_N --reject demo_M --note ...</code></p>']
-    return ("<!DOCTYPE html><html lang=\"en\"><head><meta charset=\"utf-8\"><title>DQ report: "
-            f"{escape(Path(d['dataset']).name)}</title><style>{_CSS}</style></head><body>" + "\n".join(parts) + "</body></html>")
-
-
-def _atomic_write(path: Path, text: str) -> None:
-    tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
-    tmp.write_text(text, encoding="utf-8")
-    os.replace(tmp, path)
+    return document(f"DQ report: {Path(d['dataset']).name}", "\n".join(parts), _CSS)
 
 
 def write_report(report: Report, out: Path) -> tuple[Path, Path]:
     """Write ``report.json`` and ``report.html`` into ``out`` (each atomically)."""
     out.mkdir(parents=True, exist_ok=True)
     j, h = out / "report.json", out / "report.html"
-    _atomic_write(j, json.dumps(report.data, indent=1))
-    _atomic_write(h, render_html(report))
+    atomic_write_text(j, json.dumps(report.data, indent=1))
+    write_html(h, render_html(report))
     return j, h

@@ -20,7 +20,6 @@ from __future__ import annotations
 
 import dataclasses
 import json
-import os
 import socket
 import time
 from collections.abc import Callable, Iterable
@@ -30,6 +29,7 @@ from multiprocessing import get_context
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
+from dq_datasets.atomic import atomic_write_text
 from dq_errors import DQError
 from dq_study.cells import CellResult, CellRunner, CellSpec, CellTask, execute
 from dq_study.config import StudyConfig
@@ -93,9 +93,7 @@ class CellRecord:
 
 
 def _write_json(path: Path, data: Any) -> None:
-    tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
-    tmp.write_text(json.dumps(data, indent=1, default=str))
-    os.replace(tmp, path)
+    atomic_write_text(path, json.dumps(data, indent=1, default=str))
 
 
 def _connect_ray(ray: Any, address: str, workers: int) -> None:

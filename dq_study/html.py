@@ -1,15 +1,14 @@
 """The study's ``index.html``: tables and matplotlib figures embedded as base64 PNG.
 
 Self-contained on purpose (one file, no network, no template engine): a page is a list of
-sections, each a heading, an optional note, a table (pandas ``to_html``) and/or figures. Kept
-small so it can later share machinery with the dataset report (``dq_report``).
+sections, each a heading, an optional note, a table (pandas ``to_html``) and/or figures. The
+skeleton, escaping, embedded figures and the atomic write are :mod:`dq_pages`, shared with the
+dataset report (``dq_report``).
 """
 
 from __future__ import annotations
 
 import base64
-import html
-import io
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -17,11 +16,13 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
+from dq_pages import document, escape, img, write_html
+from dq_pages import figure_png as figure_bytes
+
 __all__ = ["Section", "figure_png", "page", "study_figures", "write_page"]
 
-_STYLE = """body{font-family:system-ui,sans-serif;margin:2em;max-width:1200px}
-table{border-collapse:collapse;margin:.5em 0 1.5em}td,th{border:1px solid #ccc;padding:2px 6px;text-align:right}
-th{background:#f3f3f3}img{max-width:100%;margin:.5em 0}.note{color:#555}"""
+_STYLE = """body{margin:2em;max-width:1200px}
+table{margin:.5em 0 1.5em}td,th{padding:2px 6px;text-align:right}img{margin:.5em 0}.note{color:#555}"""
 
 
 @dataclass
@@ -34,30 +35,22 @@ class Section:
 
 def figure_png(fig: Any) -> str:
     """A matplotlib figure as base64 PNG (the figure is closed)."""
-    import matplotlib.pyplot as plt
-
-    buf = io.BytesIO()
     fig.tight_layout()
-    fig.savefig(buf, format="png", dpi=80)
-    plt.close(fig)
-    return base64.b64encode(buf.getvalue()).decode()
+    return base64.b64encode(figure_bytes(fig)).decode()
 
 
 def page(title: str, sections: list[Section], intro: str = "") -> str:
-    head = (f"<!doctype html><html><head><meta charset='utf-8'><title>{html.escape(title)}</title>"
-            f"<style>{_STYLE}</style></head><body><h1>{html.escape(title)}</h1>")
-    parts = [head]
+    parts = [f"<h1>{escape(title)}</h1>"]
     if intro:
-        parts.append(f"<p class='note'>{html.escape(intro)}</p>")
+        parts.append(f"<p class='note'>{escape(intro)}</p>")
     for s in sections:
-        parts.append(f"<h2>{html.escape(s.title)}</h2>")
+        parts.append(f"<h2>{escape(s.title)}</h2>")
         if s.note:
-            parts.append(f"<p class='note'>{html.escape(s.note)}</p>")
+            parts.append(f"<p class='note'>{escape(s.note)}</p>")
         if s.table is not None and len(s.table):
             parts.append(s.table.to_html(index=False, float_format=lambda v: f"{v:.3f}", na_rep="-", escape=True))
-        parts.extend(f"<img alt='{html.escape(s.title)}' src='data:image/png;base64,{b}'>" for b in s.figures)
-    parts.append("</body></html>")
-    return "\n".join(parts)
+        parts.extend(img(b, s.title) for b in s.figures)
+    return document(title, "\n".join(parts), _STYLE)
 
 
 def _plt():
@@ -143,12 +136,7 @@ def variance_figure(variance: pd.DataFrame) -> str | None:
 
 
 def write_page(path: Path, title: str, sections: list[Section], intro: str = "") -> Path:
-    import os
-
-    tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
-    tmp.write_text(page(title, sections, intro))
-    os.replace(tmp, path)
-    return path
+    return write_html(path, page(title, sections, intro))
 
 
 def study_figures(success: pd.DataFrame, conds: pd.DataFrame, corr: pd.DataFrame, curves: pd.DataFrame,

@@ -19,11 +19,12 @@ from __future__ import annotations
 
 import hashlib
 import json
-import os
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
+
+from dq_datasets.atomic import atomic_write_text
 
 if TYPE_CHECKING:
     from dq_datasets.views import DatasetView
@@ -63,9 +64,7 @@ def demo_digests(path: Path, cache_dir: Path | None = None) -> dict[str, str]:
             out[demo] = h.hexdigest()
     if cached:
         cached.parent.mkdir(parents=True, exist_ok=True)
-        tmp = cached.with_name(f".{cached.name}.{os.getpid()}.tmp")
-        tmp.write_text(json.dumps(out))
-        os.replace(tmp, cached)
+        atomic_write_text(cached, json.dumps(out))
     return out
 
 

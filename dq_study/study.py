@@ -18,7 +18,6 @@ from __future__ import annotations
 
 import json
 import math
-import os
 import time
 from collections.abc import Callable
 from dataclasses import asdict, dataclass
@@ -27,6 +26,7 @@ from typing import TYPE_CHECKING, Any
 
 import pandas as pd
 
+from dq_datasets.atomic import atomic_file, atomic_write_text
 from dq_study import analysis
 from dq_study.cells import CellRunner
 from dq_study.conditions import resolve
@@ -94,9 +94,7 @@ def _stats(plan_: StudyPlan) -> dict[str, analysis.ConditionStats]:
             out[cond.name] = analysis.ConditionStats(**json.loads(f.read_text()))
             continue
         s = analysis.condition_stats(grid.views[sel], cfg.coverage)
-        tmp = f.with_name(f".{f.name}.{os.getpid()}.tmp")
-        tmp.write_text(json.dumps(asdict(s)))
-        os.replace(tmp, f)
+        atomic_write_text(f, json.dumps(asdict(s)))
         out[cond.name] = s
     return out
 
@@ -126,16 +124,13 @@ def write_results(plan_: StudyPlan, results: StudyResults | None = None, wall_s:
     tables = {"cells": res.cells, "success": res.success, "conditions": res.conditions,
               "correlations": res.correlations, "variance": res.variance, "curves": res.curves}
     for name, df in tables.items():
-        tmp = out / f".{name}.csv.tmp"
-        df.to_csv(tmp, index=False)
-        os.replace(tmp, out / f"{name}.csv")
+        with atomic_file(out / f"{name}.csv") as tmp:
+            df.to_csv(tmp, index=False)
     cfg = plan_.config
     doc = {"study": cfg.name, "config_file": str(cfg.file), "config_text": cfg.text, "generated": time.time(),
            "wall_s": wall_s, "n_cells": len(plan_.grid.tasks),
            **{name: _records(df) for name, df in tables.items()}}
-    tmp = out / ".results.json.tmp"
-    tmp.write_text(json.dumps(doc, indent=1))
-    os.replace(tmp, out / "results.json")
+    atomic_write_text(out / "results.json", json.dumps(doc, indent=1))
     return write_page(out / "index.html", f"Study {cfg.name}", _sections(plan_, res),
                       intro=f"{len(res.cells)} of {len(plan_.grid.tasks)} cells recorded; config {cfg.file}.")
 

@@ -7,7 +7,6 @@ may overlap. Reading accepts variable-length strings too.
 
 from __future__ import annotations
 
-import os
 import shutil
 from collections import Counter
 from collections.abc import Iterable, Mapping
@@ -16,6 +15,7 @@ from pathlib import Path
 import h5py
 import numpy as np
 
+from dq_datasets.atomic import atomic_file
 from dq_datasets.hdf5.layout import COMPLETE_ATTR, DQ_FORMAT_ATTR, demo_index, guard_h5, open_h5, text_value
 from dq_datasets.schema import (
     DatasetFileNotFoundError,
@@ -185,8 +185,7 @@ def add_masks(path: str | Path, masks: Mapping[str, Iterable[str]], *, overwrite
             r.mask(key)
         for name, names in todo.items():
             check_mask(r._f, name, names, overwrite=overwrite)  # noqa: SLF001 - same package
-    tmp = p.with_name(f".{p.name}.{os.getpid()}.mask.tmp")
-    try:
+    with atomic_file(p) as tmp:
         shutil.copyfile(p, tmp)
         shutil.copymode(p, tmp)
         f = open_h5(tmp, "r+")
@@ -201,7 +200,3 @@ def add_masks(path: str | Path, masks: Mapping[str, Iterable[str]], *, overwrite
                 if back.mask(name) != names:
                     raise MalformedDatasetError(str(p), "filter key did not read back as written; source left unchanged",
                                                 field=f"mask/{name}")
-        os.replace(tmp, p)
-    finally:
-        if tmp.exists():
-            tmp.unlink()

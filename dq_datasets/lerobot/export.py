@@ -10,7 +10,7 @@ reader returns float32 tensors either way).
 
 What LeRobot has no field for goes to the sidecar (:mod:`.sidecar`), so
 :func:`~dq_datasets.lerobot.import_.import_lerobot` rebuilds the file exactly. The output
-appears at ``out_dir`` only when complete (:func:`.atomic.atomic_path`).
+appears at ``out_dir`` only when complete (:func:`dq_datasets.atomic.atomic_path`).
 
 Example (a real file round trip lives in the tests):
 
@@ -44,7 +44,7 @@ from dq_datasets.hdf5 import RobomimicReader
 from dq_datasets.hdf5.bulk import DemoReads
 from dq_datasets.hdf5.layout import decode_attrs, guard_h5, int_attr, text_value
 from dq_datasets.lerobot import sidecar as sc
-from dq_datasets.lerobot.atomic import atomic_path
+from dq_datasets.atomic import atomic_path
 from dq_datasets.lerobot.episode import EpisodeArrays, frame_columns, read_episode, sidecar_steps
 from dq_datasets.lerobot.layout import CODEBASE_VERSION, DATA_PATH, DEFAULT_VIDEO_FILE_MB, INFO_PATH, STATS_PATH, column
 from dq_datasets.lerobot.plan import DEFAULT_STATE_KEYS, ExportOptions, Plan, make_plan

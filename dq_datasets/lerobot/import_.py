@@ -30,7 +30,7 @@ from dq_datasets.hdf5 import RobomimicWriter
 from dq_datasets.hdf5.layout import guard_h5
 from dq_datasets.hdf5.finish import finish_file
 from dq_datasets.lerobot import sidecar as sc
-from dq_datasets.lerobot.atomic import atomic_path
+from dq_datasets.atomic import atomic_path
 from dq_datasets.lerobot.layout import DEFAULT_FEATURES, column_to_numpy, format_path
 from dq_datasets.lerobot.read import EpisodeSpan, LeRobotSource, read_parquet
 from dq_datasets.schema import EpisodeRecord, MalformedDatasetError

@@ -17,12 +17,12 @@ same name there.
 from __future__ import annotations
 
 import json
-import os
 from collections import Counter
 from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
 
+from dq_datasets.atomic import atomic_write_text
 from dq_datasets.hdf5.masks import FilterKeyExistsError, mask_name_problem
 from dq_datasets.schema import InvalidArgument, MalformedDatasetError
 
@@ -94,8 +94,6 @@ def write_lists(root: str | Path, masks: Mapping[str, list[str]], index: Mapping
     keys = _load(root)
     keys.update({name: {"episodes": [index[n] for n in names], "demos": list(names)} for name, names in masks.items()})
     out = lists_path(root)
-    tmp = out.with_name(f".{out.name}.{os.getpid()}.tmp")
-    tmp.write_text(json.dumps({"schema": LISTS_SCHEMA, "dataset": root.name, "filter_keys": dict(sorted(keys.items()))},
-                              indent=1), encoding="utf-8")
-    os.replace(tmp, out)
+    atomic_write_text(out, json.dumps({"schema": LISTS_SCHEMA, "dataset": root.name,
+                                       "filter_keys": dict(sorted(keys.items()))}, indent=1))
     return out
