@@ -1,7 +1,7 @@
 """Dataset recipes: the presets packaged with the operators (:mod:`dq_envs.operators.roster`;
 ``datasets/*.toml`` is the user-facing copy, kept identical by a test), or any recipe path.
-Parsed with ``tomllib``; the ``[[operators]]`` tables become the roster's
-:class:`~dq_envs.operators.roster.OperatorSlot` s.
+Read and checked with :mod:`dq_config` (every problem at once, as ``file:line: key: message``);
+the ``[[operators]]`` tables become the roster's :class:`~dq_envs.operators.roster.OperatorSlot` s.
 
 A recipe's ``env_id`` must be a DQ env whose task has scripted operators
 (:data:`dq_envs.operators.roster.SCRIPTED_TASKS`); others are refused when the recipe loads.
@@ -12,9 +12,10 @@ from __future__ import annotations
 import dataclasses
 import hashlib
 import json
-import tomllib
 from dataclasses import dataclass
 from pathlib import Path
+
+from dq_config import Checker, ConfigProblems, ConfigUnreadable, Problem, parse_toml, read_toml
 
 from dq_envs.operators.roster import (
     SCRIPTED_TASKS,
@@ -24,17 +25,19 @@ from dq_envs.operators.roster import (
     preset_names,
     preset_text,
 )
-from dq_errors import InvalidArgument, UnreadableInput
+from dq_errors import InvalidArgument
 
 __all__ = ["OperatorSlot", "Recipe", "RecipeError", "RecipeNotFound", "RecipeUnreadable", "load_recipe", "preset_names", "preset_text"]
 
 
-class RecipeError(InvalidArgument):
+class RecipeError(ConfigProblems):
     """A recipe file that cannot be used (the message names the file and every problem)."""
 
+    what = "recipe"
 
-class RecipeUnreadable(RecipeError, UnreadableInput):
-    """A recipe file that is not valid TOML (UTF-8): unreadable input, like a corrupt dataset."""
+
+class RecipeUnreadable(RecipeError, ConfigUnreadable):
+    """A recipe file that cannot be read or is not valid TOML (UTF-8): unreadable input, like a corrupt dataset."""
 
 
 @dataclass(frozen=True)
@@ -89,38 +92,38 @@ def load_recipe(name_or_path: str | Path) -> Recipe:
     path = Path(name_or_path)
     if not path.suffix and not path.is_file():
         where, text = f"preset {name_or_path}", preset_text(str(name_or_path))
+        raw = parse_toml(text, where, error=RecipeUnreadable)
     elif not path.is_file():
         raise RecipeNotFound(f"recipe {name_or_path!r} not found (presets: {preset_names()})")
     else:
         where = str(path)
-        try:
-            text = path.read_text()
-        except (OSError, UnicodeDecodeError) as exc:
-            raise RecipeUnreadable(f"{where}: cannot read the recipe: {exc}") from None
-    try:
-        raw = tomllib.loads(text)
-    except tomllib.TOMLDecodeError as exc:
-        raise RecipeUnreadable(f"{where}: invalid TOML: {exc}") from exc
-    problems = []
-    if "env_id" in raw and (why := _env_problem(str(raw["env_id"]))):
-        problems.append(why)
-    for key in ("name", "env_id", "max_episode_steps", "episodes_per_operator", "operators"):
-        if key not in raw:
-            problems.append(f"missing {key!r}")
-    slots, slot_problems = parse_operators(raw.get("operators", []))
-    problems += slot_problems
-    vf = raw.get("valid_fraction", 0.1)
-    if not (isinstance(vf, (int, float)) and 0 <= vf < 1):
-        problems.append(f"valid_fraction must be in [0, 1), got {vf!r}")
-    if problems:
-        raise RecipeError(f"{where}: " + "; ".join(problems))
+        text, raw = read_toml(path, error=RecipeUnreadable)
+    c = Checker(text)
+    env_id = c.take(raw, (), "env_id", str)
+    if env_id is not None and (why := _env_problem(env_id)):
+        c.add(("env_id",), why)
+    name = c.take(raw, (), "name", str)
+    steps = c.positive(raw, (), "max_episode_steps")
+    per_operator = c.positive(raw, (), "episodes_per_operator")
+    tables = c.take(raw, (), "operators", list)
+    slots, slot_problems = parse_operators(tables or [])
+    c.problems += [Problem(("operators",), why, c.line(("operators",))) for why in slot_problems]
+    vf = c.take(raw, (), "valid_fraction", (int, float), 0.1)
+    if not 0 <= vf < 1:
+        c.add(("valid_fraction",), f"must be in [0, 1), got {vf!r}")
+    sizes = c.take(raw, (), "size_percents", list, [20, 50])
+    if not all(isinstance(v, int) and not isinstance(v, bool) for v in sizes):
+        c.add(("size_percents",), f"expected a list of integers, got {sizes!r}")
+    version = c.take(raw, (), "version", int, 1)
+    if c.problems:
+        raise RecipeError(where, c.problems)
     return Recipe(
-        name=str(raw["name"]),
-        env_id=str(raw["env_id"]),
-        max_episode_steps=int(raw["max_episode_steps"]),
-        episodes_per_operator=int(raw["episodes_per_operator"]),
+        name=name,
+        env_id=env_id,  # type: ignore[arg-type] - checked above
+        max_episode_steps=steps,
+        episodes_per_operator=per_operator,
         operators=tuple(slots),
         valid_fraction=float(vf),
-        size_percents=tuple(int(p) for p in raw.get("size_percents", (20, 50))),
-        version=int(raw.get("version", 1)),
+        size_percents=tuple(sizes),
+        version=version,
     )

@@ -2,9 +2,10 @@
 
 A config file has a top level (``algo``, ``obs_keys``), a ``[train]`` table (schedule, optimiser,
 evaluation) and a ``[model]`` table whose fields depend on ``algo`` (:class:`BCRNNModel`,
-:class:`BCMLPModel`, :class:`DiffusionModel`). Unknown keys and values of the wrong type are
-refused with a :class:`ConfigError` naming the file and the key. The packaged configs live in
-``dq_policies/configs/`` and load by name:
+:class:`BCMLPModel`, :class:`DiffusionModel`). Unknown keys, values of the wrong type and
+impossible combinations are all refused at once with a :class:`ConfigError` naming
+``file:line`` and the key of each (:mod:`dq_config`). The packaged configs ship in
+``dq_policies/configs/`` (read with ``importlib.resources``) and load by name:
 
 >>> cfg = load_config("bc_rnn_cpu")
 >>> cfg.algo, cfg.model.seq_length
@@ -14,31 +15,41 @@ refused with a :class:`ConfigError` naming the file and the key. The packaged co
 from __future__ import annotations
 
 import dataclasses
-import tomllib
 import typing
 from dataclasses import dataclass, field
+from importlib import resources
 from pathlib import Path
 from typing import Any, Literal
 
-from dq_errors import UnreadableInput
+from dq_config import Checker, ConfigProblems, Problem, read_toml
+from dq_config import ConfigUnreadable as TomlUnreadable
 from dq_policies.protocol import PolicyError
 
 __all__ = [
-    "BCMLPModel", "BCRNNModel", "ConfigError", "ConfigUnreadable", "DiffusionModel", "PolicyConfig", "TrainOptions",
+    "ALGORITHMS", "BCMLPModel", "BCRNNModel", "ConfigError", "ConfigUnreadable", "DiffusionModel", "PolicyConfig", "TrainOptions",
     "config_from_dict", "config_names", "load_config",
 ]
 
-CONFIG_DIR = Path(__file__).parent / "configs"
+CONFIG_DIR = resources.files("dq_policies") / "configs"
 POLICY_OBS_KEYS = ("robot0_eef_pos", "robot0_eef_quat", "robot0_gripper_qpos", "object")
 Algo = Literal["bc_rnn", "bc_mlp", "diffusion"]
+#: The algorithms a training config may name.
+ALGORITHMS: tuple[str, ...] = typing.get_args(Algo)
 
 
-class ConfigError(PolicyError, ValueError):
-    """A training config is malformed (unknown key, wrong type, impossible value)."""
+class ConfigError(ConfigProblems, PolicyError):
+    """A training config is malformed (unknown key, wrong type, impossible value); ``problems``
+    lists every one. Keys are written as in the file: ``[train].epochs``, ``algo``."""
+
+    what = "training config"
+
+    @staticmethod
+    def render_key(path: tuple[str, ...]) -> str:
+        return f"[{path[0]}]" + "".join(f".{k}" for k in path[1:]) if len(path) > 1 else ".".join(path)
 
 
-class ConfigUnreadable(ConfigError, UnreadableInput):
-    """A training config file that is not valid TOML (UTF-8): unreadable input (CLI exit 2)."""
+class ConfigUnreadable(ConfigError, TomlUnreadable):
+    """A training config file that cannot be read or is not valid TOML (UTF-8): unreadable input (CLI exit 2)."""
 
 
 @dataclass(frozen=True)
@@ -126,89 +137,63 @@ class PolicyConfig:
 
 
 # ---------------------------------------------------------------------------- parsing
-def _check_value(value: Any, tp: Any, where: str) -> Any:
-    origin = typing.get_origin(tp)
-    if origin is Literal:
-        if value not in typing.get_args(tp):
-            raise ConfigError(f"{where}: must be one of {list(typing.get_args(tp))}, got {value!r}")
-        return value
-    if origin is tuple:
-        if not isinstance(value, (list, tuple)):
-            raise ConfigError(f"{where}: must be a list, got {type(value).__name__} {value!r}")
-        (item,) = [a for a in typing.get_args(tp) if a is not Ellipsis]
-        return tuple(_check_value(v, item, f"{where}[{i}]") for i, v in enumerate(value))
-    if tp is float:
-        if isinstance(value, bool) or not isinstance(value, (int, float)):
-            raise ConfigError(f"{where}: must be a number, got {type(value).__name__} {value!r}")
-        return float(value)
-    if tp in (int, str, bool):
-        if not isinstance(value, tp) or (tp is int and isinstance(value, bool)):
-            raise ConfigError(f"{where}: must be {tp.__name__}, got {type(value).__name__} {value!r}")
-        if isinstance(value, int) and not isinstance(value, bool) and value < 0:
-            raise ConfigError(f"{where}: must be >= 0, got {value}")
-        return value
-    raise ConfigError(f"{where}: unsupported type {tp}")  # pragma: no cover - a bug in this module
+_TOP = ("algo", "model", "train", "obs_keys", "name")
 
 
-def _build(cls: type, table: Any, where: str) -> Any:
-    if not isinstance(table, dict):
-        raise ConfigError(f"{where}: must be a table, got {type(table).__name__}")
-    hints = typing.get_type_hints(cls)
-    names = {f.name for f in dataclasses.fields(cls)}
-    unknown = sorted(set(table) - names)
-    if unknown:
-        raise ConfigError(f"{where}: unknown key(s) {unknown}; known: {sorted(names)}")
-    return cls(**{k: _check_value(v, hints[k], f"{where}.{k}") for k, v in table.items()})
-
-
-def config_from_dict(data: dict[str, Any], *, source: str = "<config>") -> PolicyConfig:
-    """A :class:`PolicyConfig` from a parsed TOML (or checkpoint JSON) dict; strict."""
+def config_from_dict(data: dict[str, Any], *, source: str = "<config>", text: str | None = None) -> PolicyConfig:
+    """A :class:`PolicyConfig` from a parsed TOML (or checkpoint JSON) dict; strict. ``text``: the
+    TOML text, for line numbers. Every problem is reported at once in one :class:`ConfigError`."""
     if not isinstance(data, dict):
-        raise ConfigError(f"{source}: a config must be a table")
-    allowed = {"algo", "model", "train", "obs_keys", "name"}
-    unknown = sorted(set(data) - allowed)
-    if unknown:
-        raise ConfigError(f"{source}: unknown key(s) {unknown}; known: {sorted(allowed)}")
+        raise ConfigError(source, [Problem((), "a config must be a table")])
+    c = Checker(text)
+    c.unknown(data, (), _TOP)
+    algo = None
     if "algo" not in data:
-        raise ConfigError(f"{source}: missing key 'algo' (one of {sorted(MODEL_CLASSES)})")
-    algo = _check_value(data["algo"], Algo, f"{source}: algo")
-    model = _build(MODEL_CLASSES[algo], data.get("model", {}), f"{source}: [model]")
-    train = _build(TrainOptions, data.get("train", {}), f"{source}: [train]")
-    obs_keys = _check_value(data.get("obs_keys", list(POLICY_OBS_KEYS)), tuple[str, ...], f"{source}: obs_keys")
-    name = _check_value(data.get("name", ""), str, f"{source}: name")
-    cfg = PolicyConfig(algo=algo, model=model, train=train, obs_keys=obs_keys, name=name)
-    _validate(cfg, source)
+        c.add(("algo",), f"missing key (one of {', '.join(ALGORITHMS)})")
+    else:
+        _, algo = c.value(data["algo"], Algo, ("algo",))
+    model = c.build(MODEL_CLASSES[algo], data.get("model", {}), ("model",), int_minimum=0) if algo else None
+    train = c.build(TrainOptions, data.get("train", {}), ("train",), int_minimum=0)
+    _, obs_keys = c.value(data.get("obs_keys", list(POLICY_OBS_KEYS)), tuple[str, ...], ("obs_keys",))
+    _, name = c.value(data.get("name", ""), str, ("name",))
+    if c.problems:
+        raise ConfigError(source, c.problems)
+    cfg = PolicyConfig(algo=algo, model=model, train=train, obs_keys=obs_keys, name=name)  # type: ignore[arg-type]
+    _validate(c, cfg)
+    if c.problems:
+        raise ConfigError(source, c.problems)
     return cfg
 
 
-def _validate(cfg: PolicyConfig, source: str) -> None:
+def _validate(c: Checker, cfg: PolicyConfig) -> None:
+    """The checks across fields (a well-typed config can still be impossible)."""
     t = cfg.train
     for key in ("epochs", "steps_per_epoch", "batch_size"):
         if getattr(t, key) < 1:
-            raise ConfigError(f"{source}: [train].{key} must be >= 1, got {getattr(t, key)}")
+            c.add(("train", key), f"must be >= 1, got {getattr(t, key)}")
     if not 0.0 < t.valid_fraction < 1.0:
-        raise ConfigError(f"{source}: [train].valid_fraction must be in (0, 1), got {t.valid_fraction}")
+        c.add(("train", "valid_fraction"), f"must be in (0, 1), got {t.valid_fraction}")
     if not cfg.obs_keys:
-        raise ConfigError(f"{source}: obs_keys must name at least one observation key")
+        c.add(("obs_keys",), "must name at least one observation key")
     m = cfg.model
     if isinstance(m, DiffusionModel):
         if not 1 <= m.obs_horizon <= m.prediction_horizon or m.obs_horizon - 1 + m.action_horizon > m.prediction_horizon:
-            raise ConfigError(f"{source}: [model] needs obs_horizon - 1 + action_horizon <= prediction_horizon, "
-                              f"got {m.obs_horizon}, {m.action_horizon}, {m.prediction_horizon}")
+            c.add(("model",), "needs obs_horizon - 1 + action_horizon <= prediction_horizon, "
+                  f"got {m.obs_horizon}, {m.action_horizon}, {m.prediction_horizon}")
         if m.prediction_horizon % (2 ** (len(m.down_dims) - 1)):
-            raise ConfigError(f"{source}: [model].prediction_horizon {m.prediction_horizon} must be divisible by "
-                              f"2**(len(down_dims) - 1) = {2 ** (len(m.down_dims) - 1)}")
+            c.add(("model", "prediction_horizon"), f"{m.prediction_horizon} must be divisible by "
+                  f"2**(len(down_dims) - 1) = {2 ** (len(m.down_dims) - 1)}")
         if any(d % m.n_groups for d in m.down_dims):
-            raise ConfigError(f"{source}: [model].down_dims {m.down_dims} must be multiples of n_groups {m.n_groups}")
+            c.add(("model", "down_dims"), f"{m.down_dims} must be multiples of n_groups {m.n_groups}")
         if not 1 <= m.inference_steps <= m.train_steps:
-            raise ConfigError(f"{source}: [model].inference_steps must be in [1, train_steps], got {m.inference_steps}")
+            c.add(("model", "inference_steps"), f"must be in [1, train_steps], got {m.inference_steps}")
     if isinstance(m, BCRNNModel) and (m.seq_length < 1 or m.gmm_modes < 1 or m.rnn_layers < 1):
-        raise ConfigError(f"{source}: [model] seq_length, gmm_modes and rnn_layers must be >= 1")
+        c.add(("model",), "seq_length, gmm_modes and rnn_layers must be >= 1")
 
 
 def config_names() -> list[str]:
     """Names of the packaged configs (``bc_rnn_cpu``, ...)."""
-    return sorted(p.stem for p in CONFIG_DIR.glob("*.toml"))
+    return sorted(p.name.removesuffix(".toml") for p in CONFIG_DIR.iterdir() if p.name.endswith(".toml"))
 
 
 def load_config(name_or_path: str | Path) -> PolicyConfig:
@@ -217,14 +202,8 @@ def load_config(name_or_path: str | Path) -> PolicyConfig:
     if not path.is_file():
         packaged = CONFIG_DIR / f"{name_or_path}.toml"
         if not packaged.is_file():
-            raise ConfigError(f"{name_or_path}: neither a file nor a packaged config ({', '.join(config_names())})")
-        path = packaged
-    try:
-        data = tomllib.loads(path.read_text())
-    except OSError as e:
-        raise ConfigUnreadable(f"{path}: cannot read the config: {e}") from e
-    except (tomllib.TOMLDecodeError, UnicodeDecodeError) as e:
-        raise ConfigUnreadable(f"{path}: not valid TOML: {e}") from e
+            raise ConfigError(name_or_path, [Problem((), f"neither a file nor a packaged config ({', '.join(config_names())})")])
+        path = Path(str(packaged))
+    text, data = read_toml(path, error=ConfigUnreadable)
     data.setdefault("name", path.stem)
-    return config_from_dict(data, source=str(path))
-
+    return config_from_dict(data, source=str(path), text=text)

@@ -26,15 +26,14 @@ Example (see ``examples/study_small.toml`` for a whole one)::
 
 from __future__ import annotations
 
-import importlib.util
 import inspect
-import tomllib
 from dataclasses import dataclass
+from importlib import resources
 from pathlib import Path
 from typing import Any, Literal
 
-from dq_errors import InvalidArgument, UnreadableInput
-from dq_study.tomlpos import find_line
+from dq_config import Checker, ConfigProblems, ConfigUnreadable, Problem, find_line, parse_toml, read_toml
+from dq_policies.config import ALGORITHMS
 
 __all__ = [
     "KNOWN_ALGORITHMS",
@@ -55,37 +54,20 @@ __all__ = [
     "parse_config",
 ]
 
-KNOWN_ALGORITHMS = ("bc_rnn", "diffusion", "bc_mlp")
+KNOWN_ALGORITHMS = ALGORITHMS  # the training configs' algorithms (dq_policies.config)
 RESAMPLE_MODES = ("duplicate", "replacement")
 SAMPLERS = ("k_center", "stratified_start", "operator_balanced")
 SELECT_KEYS = ("filter", "sampler", "tier", "operator", "resample")
 
 
-@dataclass(frozen=True)
-class Problem:
-    """One thing wrong in a config: the key path, what is wrong, and its line (when found)."""
-
-    path: tuple[str, ...]
-    message: str
-    line: int | None = None
-
-    def render(self, file: str | Path) -> str:
-        where = f"{file}:{self.line}" if self.line else str(file)
-        return f"{where}: {'.'.join(self.path) or '(top level)'}: {self.message}"
-
-
-class StudyConfigError(InvalidArgument):
+class StudyConfigError(ConfigProblems):
     """A study config that cannot run; ``problems`` lists every problem found."""
 
-    def __init__(self, file: str | Path, problems: list[Problem]) -> None:
-        self.file = Path(file)
-        self.problems = sorted(problems, key=lambda p: (p.line or 0, p.path))
-        lines = "\n  ".join(p.render(file) for p in self.problems)
-        super().__init__(f"{len(problems)} problem(s) in study config {file}:\n  {lines}")
+    what = "study config"
 
 
-class StudyConfigUnreadable(StudyConfigError, UnreadableInput):
-    """A study config file that is not valid TOML: unreadable input (the CLI exits 2 on it)."""
+class StudyConfigUnreadable(StudyConfigError, ConfigUnreadable):
+    """A study config file that cannot be read or is not valid TOML: unreadable input (the CLI exits 2 on it)."""
 
 
 @dataclass(frozen=True)
@@ -182,69 +164,6 @@ class StudyConfig:
 
 
 # ---------------------------------------------------------------------------- parsing helpers
-_MISSING = object()
-
-
-class _Checker:
-    """Collects problems while reading the parsed TOML; ``take`` reads one typed key."""
-
-    def __init__(self, text: str) -> None:
-        self.text = text
-        self.problems: list[Problem] = []
-
-    def add(self, path: tuple[str, ...], message: str) -> None:
-        self.problems.append(Problem(path, message, find_line(self.text, path)))
-
-    def table(self, parent: dict[str, Any], path: tuple[str, ...], key: str, required: bool = False) -> dict[str, Any]:
-        value = parent.get(key, _MISSING)
-        if value is _MISSING:
-            if required:
-                self.add(path + (key,), "missing table")
-            return {}
-        if not isinstance(value, dict):
-            self.add(path + (key,), f"expected a table, got {type(value).__name__}")
-            return {}
-        return value
-
-    def take(self, table: dict[str, Any], path: tuple[str, ...], key: str, kind: type | tuple[type, ...],
-             default: Any = _MISSING) -> Any:
-        value = table.get(key, _MISSING)
-        if value is _MISSING:
-            if default is _MISSING:
-                self.add(path + (key,), "missing key")
-                return None
-            return default
-        kinds = kind if isinstance(kind, tuple) else (kind,)
-        # bool is an int in Python; a TOML boolean is never a count
-        if isinstance(value, bool) and bool not in kinds or not isinstance(value, kinds):
-            self.add(path + (key,), f"expected {' or '.join(k.__name__ for k in kinds)}, got {value!r}")
-            return None if default is _MISSING else default
-        return value
-
-    def ints(self, table: dict[str, Any], path: tuple[str, ...], key: str, default: Any = _MISSING) -> tuple[int, ...] | None:
-        value = self.take(table, path, key, list, default)
-        if value is None or value is default:
-            return value
-        if not value or not all(isinstance(v, int) and not isinstance(v, bool) for v in value):
-            self.add(path + (key,), f"expected a non-empty list of integers, got {value!r}")
-            return None
-        if len(set(value)) != len(value):
-            self.add(path + (key,), f"repeated values in {value!r}")
-        return tuple(value)
-
-    def positive(self, table: dict[str, Any], path: tuple[str, ...], key: str, default: Any = _MISSING,
-                 minimum: int = 1) -> Any:
-        value = self.take(table, path, key, int, default)
-        if isinstance(value, int) and value < minimum:
-            self.add(path + (key,), f"must be >= {minimum}, got {value}")
-        return value
-
-    def unknown(self, table: dict[str, Any], path: tuple[str, ...], allowed: tuple[str, ...]) -> None:
-        for key in table:
-            if key not in allowed:
-                self.add(path + (key,), f"unknown key; allowed here: {', '.join(allowed)}")
-
-
 def _flatten(d: dict[str, Any], prefix: str = "") -> dict[str, Any]:
     out: dict[str, Any] = {}
     for k, v in d.items():
@@ -256,11 +175,8 @@ def _flatten(d: dict[str, Any], prefix: str = "") -> dict[str, Any]:
 
 
 def policies_config_dir() -> Path | None:
-    """``dq_policies/configs`` of the installed (or path-first) project, without importing it."""
-    spec = importlib.util.find_spec("dq_policies")
-    if spec is None or not spec.submodule_search_locations:
-        return None
-    return Path(next(iter(spec.submodule_search_locations))) / "configs"
+    """The folder of the packaged training configs (``dq_policies/configs``)."""
+    return Path(str(resources.files("dq_policies") / "configs"))
 
 
 def _config_path(value: str, base: Path) -> Path:
@@ -272,7 +188,7 @@ def _config_path(value: str, base: Path) -> Path:
 
 
 # ---------------------------------------------------------------------------- sections
-def _datasets(c: _Checker, raw: dict[str, Any], base: Path) -> dict[str, DatasetSpec]:
+def _datasets(c: Checker, raw: dict[str, Any], base: Path) -> dict[str, DatasetSpec]:
     out = {}
     for name, t in c.table(raw, (), "datasets", required=True).items():
         path = ("datasets", name)
@@ -296,7 +212,7 @@ _CONDITION_KEYS = ("label", "group", "dataset", "from", "union", "mask", "n", "s
                    "architectures", "args", "run") + SELECT_KEYS
 
 
-def _select(c: _Checker, t: dict[str, Any], path: tuple[str, ...]) -> SelectSpec | None:
+def _select(c: Checker, t: dict[str, Any], path: tuple[str, ...]) -> SelectSpec | None:
     from dq_datasets import filters, samplers
 
     chosen = [k for k in SELECT_KEYS if k in t]
@@ -344,7 +260,7 @@ def _select(c: _Checker, t: dict[str, Any], path: tuple[str, ...]) -> SelectSpec
     return SelectSpec(family, name, tuple(sorted(args_raw.items())))
 
 
-def _conditions(c: _Checker, raw: dict[str, Any], datasets: dict[str, DatasetSpec]) -> dict[str, ConditionSpec]:
+def _conditions(c: Checker, raw: dict[str, Any], datasets: dict[str, DatasetSpec]) -> dict[str, ConditionSpec]:
     out = {}
     tables = c.table(raw, (), "conditions", required=True)
     for name, t in tables.items():
@@ -399,7 +315,7 @@ def _group(select: SelectSpec | None) -> str:
         select.family, "baseline" if select.method == "random" else "filter")
 
 
-def _cycles(c: _Checker, conditions: dict[str, ConditionSpec]) -> None:
+def _cycles(c: Checker, conditions: dict[str, ConditionSpec]) -> None:
     def deps(cond: ConditionSpec) -> tuple[str, ...]:
         return ((cond.parent,) if cond.parent else ()) + cond.union
 
@@ -417,7 +333,7 @@ def _cycles(c: _Checker, conditions: dict[str, ConditionSpec]) -> None:
                     stack.append((d, trail + (d,)))
 
 
-def _architectures(c: _Checker, raw: dict[str, Any], base: Path) -> dict[str, ArchitectureSpec]:
+def _architectures(c: Checker, raw: dict[str, Any], base: Path) -> dict[str, ArchitectureSpec]:
     out = {}
     for name, t in c.table(raw, (), "architectures", required=True).items():
         path = ("architectures", name)
@@ -444,7 +360,7 @@ def _architectures(c: _Checker, raw: dict[str, Any], base: Path) -> dict[str, Ar
     return out
 
 
-def _evaluation(c: _Checker, raw: dict[str, Any]) -> EvaluationSpec:
+def _evaluation(c: Checker, raw: dict[str, Any]) -> EvaluationSpec:
     t, path = c.table(raw, (), "evaluation"), ("evaluation",)
     c.unknown(t, path, ("episodes", "seed", "final_episodes", "horizon", "workers"))
     d = EvaluationSpec()
@@ -455,7 +371,7 @@ def _evaluation(c: _Checker, raw: dict[str, Any]) -> EvaluationSpec:
     )
 
 
-def _coverage(c: _Checker, raw: dict[str, Any]) -> CoverageSpec:
+def _coverage(c: Checker, raw: dict[str, Any]) -> CoverageSpec:
     t, path = c.table(raw, (), "coverage"), ("coverage",)
     c.unknown(t, path, ("n_samples", "n_trials", "seed"))
     d = CoverageSpec()
@@ -463,7 +379,7 @@ def _coverage(c: _Checker, raw: dict[str, Any]) -> CoverageSpec:
                         c.positive(t, path, "n_trials", d.n_trials), c.take(t, path, "seed", int, d.seed))
 
 
-def _variance(c: _Checker, raw: dict[str, Any], conditions: dict[str, ConditionSpec],
+def _variance(c: Checker, raw: dict[str, Any], conditions: dict[str, ConditionSpec],
               archs: dict[str, ArchitectureSpec]) -> VarianceSpec | None:
     if "variance" not in raw:
         return None
@@ -492,11 +408,8 @@ def parse_config(text: str, file: str | Path = "<study>", base: Path | None = No
     """Parse and check a study config given as text (``base``: where relative paths start)."""
     file = Path(file)
     base = base or file.resolve().parent
-    try:
-        raw = tomllib.loads(text)
-    except tomllib.TOMLDecodeError as exc:
-        raise StudyConfigUnreadable(file, [Problem((), f"not valid TOML: {exc}")]) from None
-    c = _Checker(text)
+    raw = parse_toml(text, file, error=StudyConfigUnreadable)
+    c = Checker(text)
     c.unknown(raw, (), ("study", "datasets", "conditions", "architectures", "evaluation", "coverage", "variance"))
     study = c.table(raw, (), "study", required=True)
     c.unknown(study, ("study",), ("name", "seeds"))
@@ -521,11 +434,5 @@ def parse_config(text: str, file: str | Path = "<study>", base: Path | None = No
 
 def load_config(path: str | Path) -> StudyConfig:
     """Read and check a study config file (no dataset is opened; see :func:`dq_study.conditions.resolve`)."""
-    path = Path(path)
-    try:
-        text = path.read_text()
-    except OSError as exc:
-        raise StudyConfigUnreadable(path, [Problem((), f"cannot read: {exc.strerror or exc}")]) from None
-    except UnicodeDecodeError as exc:
-        raise StudyConfigUnreadable(path, [Problem((), f"not UTF-8 text: {exc}")]) from None
+    text, _ = read_toml(path, error=StudyConfigUnreadable)
     return parse_config(text, path)

@@ -8,7 +8,7 @@ import pytest
 
 from dq_study.conditions import resolve
 from dq_study.config import StudyConfigError, load_config
-from dq_study.tomlpos import find_line
+from dq_config import find_line
 
 from .conftest import STUDY, write_study
 

@@ -1,6 +1,6 @@
 """Line numbers of keys in a TOML text (``tomllib`` parses values but keeps no positions).
 
-A small scan is enough for the study's configs: it follows table headers (``[a.b]``,
+A small scan is enough for DQ's config files (recipes, training configs, study configs): it follows table headers (``[a.b]``,
 ``[[a]]``) and ``key = value`` lines, quoted or bare, dotted or not. An error about
 ``("conditions", "short", "filter")`` then points at the line of ``filter = ...`` inside
 ``[conditions.short]``; when the key itself is absent (a missing required key) it points at the
