@@ -28,12 +28,11 @@ from __future__ import annotations
 
 import inspect
 from dataclasses import dataclass
-from importlib import resources
 from pathlib import Path
 from typing import Any, Literal
 
 from dq_config import Checker, ConfigProblems, ConfigUnreadable, Problem, find_line, parse_toml, read_toml
-from dq_policies.config import ALGORITHMS
+from dq_policies.config import ALGORITHMS, CONFIG_DIR
 
 __all__ = [
     "KNOWN_ALGORITHMS",
@@ -176,7 +175,7 @@ def _flatten(d: dict[str, Any], prefix: str = "") -> dict[str, Any]:
 
 def policies_config_dir() -> Path | None:
     """The folder of the packaged training configs (``dq_policies/configs``)."""
-    return Path(str(resources.files("dq_policies") / "configs"))
+    return Path(str(CONFIG_DIR))
 
 
 def _config_path(value: str, base: Path) -> Path:
