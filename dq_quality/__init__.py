@@ -15,6 +15,7 @@ from dq_quality.presets import (
            Thresholds,
            calibrate,
            load_preset,
+           load_sim_preset,
            load_thresholds,
 )
 
@@ -27,6 +28,7 @@ __all__ = [
            "Thresholds",
            "calibrate",
            "load_preset",
+           "load_sim_preset",
            "load_thresholds",
            "run_pipeline",
            "scan",
