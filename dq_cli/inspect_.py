@@ -68,8 +68,10 @@ def info(file: Path = typer.Argument(..., exists=True, help="robomimic HDF5 file
             other = [f for f in r.fields(d0) if not f.startswith(("obs/", "next_obs/"))]
             console.print(f"action dim {acts.shape[1]}; other fields: {', '.join(other)}")
         env = r.env_args
-        console.print(f"env: {env['env_name']} (robosuite {env.get('env_version')}, type {env.get('type')})"
-                      if env else "env: no @env_args")
+        if env and env.get("env_name") is not None:
+            console.print(f"env: {env['env_name']} (robosuite {env.get('env_version')}, type {env.get('type')})")
+        else:
+            console.print("env: unknown (no env_name in @env_args)" if env else "env: no @env_args")
         keys = Table("filter key", "demos")
         for k in r.filter_keys():
             keys.add_row(k, str(len(r.mask(k))))

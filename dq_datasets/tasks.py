@@ -31,7 +31,7 @@ from typing import Any
 from dq_datasets.schema import DatasetError, MalformedDatasetError
 from dq_errors import NotFound
 
-__all__ = ["Box", "TaskDescriptor", "KNOWN_TASKS", "UnknownTaskError", "task_descriptor", "DEFAULT_CONTROL_FREQ"]
+__all__ = ["Box", "TaskDescriptor", "KNOWN_TASKS", "UnknownTaskError", "task_descriptor", "declared_control_freq", "DEFAULT_CONTROL_FREQ"]
 
 # robosuite's default control frequency (the suite and robomimic's datasets use it).
 DEFAULT_CONTROL_FREQ = 20.0
@@ -162,11 +162,23 @@ def task_descriptor(env_args: dict[str, Any] | None, *, source: str = "dataset")
         known = sorted({k[0] for k in KNOWN_TASKS})
         raise UnknownTaskError(f"{source}: task {name!r} is not one DQ knows ({known}); pass task=")
     desc = KNOWN_TASKS[(name, _is_new_layout(env_args.get("env_version"), source))]
-    kwargs = env_args.get("env_kwargs")
+    freq = declared_control_freq(env_args, source=source)
+    return desc if freq is None else replace(desc, control_freq=freq)
+
+
+def declared_control_freq(env_args: dict[str, Any] | None, *, source: str = "dataset") -> float | None:
+    """``env_kwargs["control_freq"]`` of ``env_args`` (Hz), whether or not DQ knows the task;
+    ``None`` where it gives none. A value that is not a control rate raises
+    :class:`MalformedDatasetError`.
+
+    >>> declared_control_freq({"env_name": None, "env_kwargs": {"control_freq": 10}})
+    10.0
+    """
+    kwargs = env_args.get("env_kwargs") if isinstance(env_args, dict) else None
     freq = kwargs.get("control_freq") if isinstance(kwargs, dict) else None
     if freq is None:
-        return desc
+        return None
     if isinstance(freq, bool) or not isinstance(freq, (int, float)) or not MIN_CONTROL_FREQ <= freq <= MAX_CONTROL_FREQ:
         raise MalformedDatasetError(source, f"control_freq {freq!r} is not a number of Hz in [{MIN_CONTROL_FREQ:g}, "
                                     f"{MAX_CONTROL_FREQ:g}] (a robot's control rate)", field="@env_args")
-    return replace(desc, control_freq=float(freq))
+    return float(freq)

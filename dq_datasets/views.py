@@ -36,7 +36,7 @@ from dq_datasets.schema import (
     MalformedDatasetError,
 )
 from dq_datasets.robots import RobotDescriptor, UnknownRobotError
-from dq_datasets.tasks import TaskDescriptor, UnknownTaskError
+from dq_datasets.tasks import TaskDescriptor, UnknownTaskError, declared_control_freq
 
 __all__ = ["DatasetView", "EpisodeRef", "open_dataset"]
 
@@ -117,6 +117,15 @@ def _source_task(path: Path) -> TaskDescriptor:
     if isinstance(cache["task"], UnknownTaskError):
         raise cache["task"]
     return cache["task"]
+
+
+def _source_control_freq(path: Path) -> float | None:
+    """The control rate the source's ``env_args`` declare (``None`` where they declare none)."""
+    cache = _source_cache(path)
+    if "control_freq" not in cache:
+        with open_reader(path) as r:
+            cache["control_freq"] = declared_control_freq(r.env_args, source=str(path))
+    return cache["control_freq"]
 
 
 def _source_robot_or_error(path: Path) -> RobotDescriptor | UnknownRobotError:
@@ -264,6 +273,8 @@ class DatasetView:
             found = _source_task(path)
         except UnknownTaskError:
             if control_freq is None:
+                control_freq = _source_control_freq(path)  # the rate the file declares, task or not
+            if control_freq is None:
                 raise
             return None, float(control_freq)  # layout unknown: nut_x0/nut_y0 NaN with the reason
         return found, float(control_freq if control_freq is not None else found.control_freq)
@@ -276,8 +287,9 @@ class DatasetView:
 
         Metrics use each source's task descriptor (:meth:`task`): its control frequency for
         duration, jerk and speed, its object layout for the start position. ``task`` or
-        ``control_freq`` override them; a file whose task is unknown needs one of them (with only
-        ``control_freq``, ``nut_x0``/``nut_y0`` are NaN). ``smooth_ranked`` (a cross-episode
+        ``control_freq`` override them; a file whose task is unknown takes the control rate its
+        ``env_args`` declare (a LeRobot folder's ``fps``), else needs one of them (without a task,
+        ``nut_x0``/``nut_y0`` are NaN). ``smooth_ranked`` (a cross-episode
         rank) is ranked among this view's episodes. A demo that cannot be read has NaN metrics
         and its error in the ``unreadable`` column (present only then).
         """

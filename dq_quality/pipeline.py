@@ -34,7 +34,7 @@ from dq_datasets.metrics import metrics_table
 from dq_datasets.protocol import EpisodeReader, open_reader
 from dq_datasets.robots import EEF_POS, EEF_QUAT, GRIPPER_QPOS, JOINT_POS, RobotDescriptor, UnknownRobotError
 from dq_datasets.schema import DatasetError, EpisodeRecord, LengthMismatchError
-from dq_datasets.tasks import TaskDescriptor, UnknownTaskError
+from dq_datasets.tasks import TaskDescriptor, UnknownTaskError, declared_control_freq
 from dq_datasets.views import DatasetView
 from dq_errors import UnreadableInput
 from dq_quality.classifier import SuccessClassifier
@@ -185,12 +185,15 @@ def _read(r: EpisodeReader, demo: str) -> EpisodeRecord:
 
 @dataclass(frozen=True)
 class Layout:
-    """The file's task and robot descriptors (``None`` where DQ cannot know them, with why)."""
+    """The file's task and robot descriptors (``None`` where DQ cannot know them, with why) and
+    its control rate (the task's; without a task the one its ``env_args`` declare, a LeRobot
+    folder's ``fps``; ``None`` where neither says)."""
 
     task: TaskDescriptor | None
     robot: RobotDescriptor | None
     task_error: str = ""
     robot_error: str = ""
+    control_freq: float | None = None
 
     @classmethod
     def of(cls, view: DatasetView) -> Layout:
@@ -204,12 +207,13 @@ class Layout:
             robot = view.robot()
         except UnknownRobotError as exc:
             robot_error = str(exc)
-        return cls(task, robot, task_error, robot_error)
+        freq = task.control_freq if task is not None else declared_control_freq(view.env_args(), source=str(view.sources[0]))
+        return cls(task, robot, task_error, robot_error, freq)
 
     def as_dict(self) -> dict[str, Any]:
         return {"task": self.task.env_name if self.task else None, "task_error": self.task_error or None,
                 "robot": self.robot.name if self.robot else None, "robot_error": self.robot_error or None,
-                "control_freq": self.task.control_freq if self.task else None}
+                "control_freq": self.control_freq}
 
 
 def _stream(path: Path, names: list[str], t: Thresholds, features: Features | None, layout: Layout,
@@ -290,7 +294,7 @@ def scan(path: str | Path, thresholds: Thresholds, *, mask: str | None = None,
     rules: dict[str, str] = {}
     side: dict[str, dict[str, Any]] = {}
     table = metrics_table(_stream(p, names, thresholds, features, layout, corrupt, rules, side, progress),
-                          task=layout.task, robot=layout.robot)
+                          control_freq=layout.control_freq, task=layout.task, robot=layout.robot)
     table["joint_limit_room_rad"] = [side[d]["room"] for d in table.index]
     for col in ("operator", "tier"):
         if col in base.columns:

@@ -188,7 +188,7 @@ def choose_marks(requested: str, env_args: Mapping[str, Any] | None) -> Marks:
     if sim is not None:
         name = env_args.get("env_name") if isinstance(env_args, Mapping) else None
         return Marks("sim", f"auto: env_args name a simulator ({sim} env {name!r})")
-    if env_args is None:
+    if env_args is None or (env_type is None and env_args.get("env_name") is None):  # none, or ones naming no env
         return Marks("real", "auto: the file has no env_args naming a simulator")
     return Marks("real", f"auto: env_args type {env_type!r} is not a simulator's")
 

@@ -8,7 +8,9 @@ the project's side (tools/lerobot_driver.py) prepares inputs as .npz/.json and c
       frame counts, episode boundaries, feature shapes, values (float32 tolerance), the task,
       and meta/stats.json against LeRobot's own stats code; run quantile normalisation.
   python tools/lerobot_check.py write --root DIR --input IN.npz [--dtype float32]
-      Write IN.npz's episodes with LeRobot's own create/add_frame/save_episode/finalize.
+      Write IN.npz's episodes with LeRobot's own create/add_frame/save_episode/finalize
+      (optional arrays: per-column names of state/env/action, robot_type, per-frame success as
+      next.success, robomimic env_args JSON kept in meta/info.json by LeRobot's own write_info).
 
 Both print one JSON line (the last line of stdout) and exit non-zero on a failed check.
 """
@@ -181,21 +183,29 @@ def write(root: str, input_path: str, dtype: str) -> dict:
     features = {}
     for name, key in vec.items():
         if key in data:
-            features[name] = {"dtype": dtype, "shape": (int(data[key].shape[1]),), "names": None}
+            names = [str(n) for n in data[f"{key}_names"]] if f"{key}_names" in data else None
+            features[name] = {"dtype": dtype, "shape": (int(data[key].shape[1]),), "names": names}
     features["next.reward"] = {"dtype": dtype, "shape": (1,), "names": None}
     features["next.done"] = {"dtype": "bool", "shape": (1,), "names": None}
+    if "success" in data:
+        features["next.success"] = {"dtype": "bool", "shape": (1,), "names": None}
+    robot_type = str(data["robot_type"]) if "robot_type" in data else None
     cams = [k for k in data if k.startswith("image_")]
     for k in cams:
         features[f"observation.images.{k[6:]}"] = {"dtype": "image", "shape": tuple(data[k].shape[1:]), "names": ["height", "width", "channels"]}
     t0, c0 = time.perf_counter(), time.process_time()
-    ds = LeRobotDataset.create(REPO_ID, fps=fps, features=features, root=root, use_videos=False,
+    ds = LeRobotDataset.create(REPO_ID, fps=fps, features=features, root=root, robot_type=robot_type, use_videos=False,
                                image_writer_threads=4 if cams else 0)
+    if "env_args" in data:  # a converter's extra info.json key: LeRobot's write_info keeps it
+        ds.meta.info["env_args"] = json.loads(str(data["env_args"]))
     start = 0
     for n in lengths:
         for t in range(start, start + n):
             frame = {name: data[key][t].astype(dtype) for name, key in vec.items() if key in data}
             frame["next.reward"] = np.array([data["reward"][t]], dtype=dtype)
             frame["next.done"] = np.array([bool(data["done"][t])])
+            if "success" in data:
+                frame["next.success"] = np.array([bool(data["success"][t])])
             for k in cams:
                 frame[f"observation.images.{k[6:]}"] = data[k][t]
             frame["task"] = task
@@ -204,6 +214,10 @@ def write(root: str, input_path: str, dtype: str) -> dict:
         start += n
     ds.finalize()
     seconds, cpu = time.perf_counter() - t0, time.process_time() - c0
+    back = LeRobotDataset(REPO_ID, root=root)  # LeRobot loads what it wrote
+    _require(len(back) == int(lengths.sum()), f"LeRobot reads {len(back)} frames back, wrote {int(lengths.sum())}")
+    if "env_args" in data:
+        _require(back.meta.info.get("env_args") == json.loads(str(data["env_args"])), "env_args not kept in meta/info.json")
     return {"frames": int(lengths.sum()), "episodes": len(lengths), "seconds": seconds, "cpu_seconds": cpu,
             "frames_per_s": int(lengths.sum()) / seconds}
 

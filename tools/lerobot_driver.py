@@ -23,6 +23,7 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
 from dq_datasets.hdf5 import RobomimicReader  # noqa: E402
+from dq_datasets.lerobot.layout import ACTION_NAMES_7, element_names  # noqa: E402
 from dq_datasets.lerobot.plan import DEFAULT_STATE_KEYS, ENV_STATE_KEY, TASK_TEXT, image_feature_name  # noqa: E402
 
 ENV_SCRIPT = ROOT / "tools" / "lerobot_env.sh"
@@ -111,15 +112,37 @@ def check_export(python: Path, root: str | Path, expected: str | Path, episodes:
     return _run(python, args, timeout_s)
 
 
-def write_input(hdf5: str | Path, out_npz: str | Path, demos: Sequence[str] | None = None, *, images: bool = True) -> int:
-    """Arrays of ``hdf5`` for ``lerobot_check.py write`` (state = the default state keys); returns frames."""
+def write_input(hdf5: str | Path, out_npz: str | Path, demos: Sequence[str] | None = None, *, images: bool = True,
+                state_keys: Sequence[str] = DEFAULT_STATE_KEYS, names: bool = False, robot_type: str | None = None,
+                env_args: bool = False, success: bool = False) -> int:
+    """Arrays of ``hdf5`` for ``lerobot_check.py write``; returns frames.
+
+    ``observation.state`` concatenates ``state_keys``; ``names`` gives state, environment state
+    and action the per-column names DQ's export writes; ``robot_type`` is LeRobot's;
+    ``env_args`` carries the file's robomimic env_args into ``meta/info.json``; ``success`` writes
+    the file's per-step ``successes`` as ``next.success``.
+    """
     expected = Path(str(out_npz) + ".exp.npz")
-    write_expected(hdf5, expected, demos)
+    write_expected(hdf5, expected, demos, state_keys=state_keys)
     exp = dict(np.load(expected))
     out = {"lengths": exp["lengths"], "fps": exp["fps"], "task": exp["task"], "state": exp["observation.state"],
            "action": exp["action"], "reward": exp["next.reward"], "done": exp["next.done"]}
     if "observation.environment_state" in exp:
         out["env"] = exp["observation.environment_state"]
+    with RobomimicReader(hdf5) as r:
+        picked = list(demos) if demos is not None else r.demos()
+        if names:
+            width = {k: int(np.prod(r.shape(picked[0], f"obs/{k}")[1:])) for k in state_keys}
+            out["state_names"] = np.array([n for k in state_keys for n in element_names(k, width[k])])
+            if "env" in out:
+                out["env_names"] = np.array(element_names(ENV_STATE_KEY, out["env"].shape[1]))
+            out["action_names"] = np.array(ACTION_NAMES_7 if out["action"].shape[1] == 7 else [f"a{i}" for i in range(out["action"].shape[1])])
+        if env_args:
+            out["env_args"] = np.array(json.dumps(r.env_args))
+        if success:
+            out["success"] = np.concatenate([r.array(d, "successes").astype(bool) for d in picked])
+    if robot_type is not None:
+        out["robot_type"] = np.array(robot_type)
     if images:
         out.update({"image_" + k[len("observation.images."):]: v for k, v in exp.items() if k.startswith("observation.images.")})
     np.savez(out_npz, **out)

@@ -5,9 +5,13 @@ result is the source file again: same demo names, arrays bit-equal, same filter 
 ``env_args`` and ``/data`` attributes. Without one (a dataset LeRobot wrote) it keeps what
 LeRobot has and :attr:`ImportReport.lacks` says what robomimic would want and LeRobot never
 stored: ``observation.*`` features become ``obs/<name>`` (``observation.state`` ->
-``obs/state``, ``observation.images.top`` -> ``obs/top_image``), ``action`` -> ``actions``,
+``obs/state``, ``observation.images.top`` -> ``obs/top_image``), or, where a vector feature's
+``names`` say which columns are which obs key, those keys (``robot0_eef_pos.x, ...`` ->
+``obs/robot0_eef_pos``: :mod:`dq_datasets.lerobot.native`), ``action`` -> ``actions``,
 ``next.reward``/``next.done`` -> ``rewards``/``dones``, ``next.success`` -> ``successes``,
-``splits`` -> filter keys, tasks -> each demo's ``task`` metadata.
+``splits`` -> filter keys, tasks -> each demo's ``task`` metadata (and ``success``: any step's
+``next.success``); ``env_args`` are those
+``meta/info.json`` carries, else the env is unknown (``fps`` and ``robot_type`` kept).
 
 The folder is checked first (:class:`~dq_datasets.lerobot.read.LeRobotSource`); the HDF5 file
 appears at ``out_path`` only when complete.
@@ -32,6 +36,7 @@ from dq_datasets.hdf5.finish import finish_file
 from dq_datasets.lerobot import sidecar as sc
 from dq_datasets.lerobot.atomic import atomic_path
 from dq_datasets.lerobot.layout import DEFAULT_FEATURES, column_to_numpy, format_path
+from dq_datasets.lerobot.native import named_columns, native_env_args
 from dq_datasets.lerobot.read import EpisodeSpan, LeRobotSource, read_parquet
 from dq_datasets.schema import EpisodeRecord, MalformedDatasetError
 
@@ -104,10 +109,27 @@ class _Native:
         feats = src.features
         if "action" not in feats:
             raise MalformedDatasetError(str(src.root), "no 'action' feature; robomimic demos need actions", field="meta/info.json:features")
-        self.obs = {n: _obs_name(n) for n, f in feats.items() if n.startswith("observation.") and f["dtype"] not in ("video", "string")}
-        lacks = ["states (MuJoCo states)", "model_file (MJCF XML)", "env_args (robomimic cannot rebuild the env: env_name/type unknown)",
+        self._env_args = native_env_args(src.info, src.root)
+        # feature -> [(obs key, columns or None for the whole feature)]
+        self.obs: dict[str, list[tuple[str, tuple[int, int] | None]]] = {}
+        taken: set[str] = set()
+        for n, f in feats.items():
+            if not n.startswith("observation.") or f["dtype"] in ("video", "string"):
+                continue
+            split = named_columns(n, f) if f["dtype"] not in ("image", "bool") and not n.startswith("observation.images.") else None
+            parts: list[tuple[str, tuple[int, int] | None]] = [(_obs_name(n), None)] if split is None else list(split.items())
+            self.obs[n] = [(k, cols) for k, cols in parts if k not in taken]
+            twice = [k for k, _ in parts if k in taken]
+            if twice:
+                report.notes.append(f"{n}: obs keys {twice} also named by an earlier feature; that feature's columns are kept")
+            taken |= {k for k, _ in parts}
+            if split is not None:
+                report.notes.append(f"{n}: columns split into obs keys {list(split)} by the feature's names")
+        lacks = ["states (MuJoCo states)", "model_file (MJCF XML)",
                  "next_obs (the observation after each episode's last step is not stored)", "demo names (named demo_<episode_index>)",
                  "filter keys other than LeRobot's splits", "executed (noisy) actions"]
+        if self._env_args.get("env_name") is None:
+            lacks.append("env_args (robomimic cannot rebuild the env: env_name/type unknown)")
         for n, f in feats.items():
             if f["dtype"] == "video":
                 lacks.append(f"{n}: video feature not imported (decoding video is not implemented)")
@@ -120,13 +142,15 @@ class _Native:
         report.lacks += lacks
 
     def env_args(self) -> dict[str, Any]:
-        info = self.src.info
-        return {"env_name": None, "env_version": None, "type": None, "env_kwargs": {"control_freq": self.src.fps},
-                "lerobot": {"robot_type": info.get("robot_type"), "codebase_version": info["codebase_version"], "source": str(self.src.root)}}
+        return json.loads(json.dumps(self._env_args))  # a copy: callers may edit theirs
 
     def record(self, ep: EpisodeSpan, table: pa.Table, steps: pa.Table | None) -> EpisodeRecord:
         feats, n = self.src.features, ep.length
-        obs = {key: _feature(table, name, feats[name]) for name, key in self.obs.items()}
+        obs: dict[str, np.ndarray] = {}
+        for name, parts in self.obs.items():
+            values = _feature(table, name, feats[name]) if parts else None
+            for key, cols in parts:
+                obs[key] = values if cols is None else np.ascontiguousarray(values[:, cols[0]:cols[1]])  # type: ignore[index]
         actions = _feature(table, "action", feats["action"]).reshape(n, -1)
         rewards = _feature(table, "next.reward", feats["next.reward"]).reshape(n) if "next.reward" in feats else np.zeros(n)
         dones = _cast(_feature(table, "next.done", feats["next.done"]).reshape(n) if "next.done" in feats
@@ -136,6 +160,8 @@ class _Native:
         tasks = [self.src.tasks.get(i, str(i)) for i in task_idx]
         meta: dict[str, Any] = {"lerobot_episode_index": ep.index}
         meta.update({"task": tasks[0]} if len(tasks) == 1 else {"tasks": tasks})
+        if succ is not None:
+            meta["success"] = bool(np.any(succ))  # the episode succeeded if any step did
         return EpisodeRecord(obs=obs, actions=actions, rewards=rewards, dones=dones, successes=succ, metadata=meta)
 
     def masks(self, names: list[str]) -> dict[str, list[str]]:

@@ -1,7 +1,8 @@
 """Read a LeRobot v3.0 folder through the reader protocol (:mod:`dq_datasets.protocol`).
 
 The episodes are rebuilt as the importer rebuilds them (exactly, from DQ's sidecar, for DQ's
-own exports; from LeRobot's features otherwise) and held in memory, so a view over the folder
+own exports; from LeRobot's features otherwise, with obs keys, env, robot and control rate as
+far as the folder says them: :mod:`dq_datasets.lerobot.native`) and held in memory, so a view over the folder
 gives the same table and metrics as one over the HDF5 file it was exported from. Loaded folders
 are cached (a few, keyed by their files' sizes and times: :func:`folder_identity`).
 
@@ -25,6 +26,7 @@ import pyarrow as pa
 from dq_datasets.hdf5.layout import ClosingContext, guard_h5, sort_demos
 from dq_datasets.lerobot.import_ import ImportReport, converter, iter_records
 from dq_datasets.lerobot.lists import read_lists
+from dq_datasets.lerobot.native import native_robot, native_task
 from dq_datasets.lerobot.read import LeRobotSource
 from dq_datasets.schema import (
     DatasetClosedError,
@@ -151,11 +153,21 @@ class LeRobotReader(ClosingContext):
 
     @property
     def task(self) -> TaskDescriptor:
-        return task_descriptor(self.env_args, source=str(self.path))
+        """From the sidecar's ``env_args``; for a folder without one from those ``meta/info.json``
+        carries, else :class:`~dq_datasets.tasks.UnknownTaskError` (:mod:`dq_datasets.lerobot.native`)."""
+        env = self.env_args
+        if not self._d.exact and env is not None:
+            return native_task(env, self.path)
+        return task_descriptor(env, source=str(self.path))
 
     @property
     def robot(self) -> RobotDescriptor:
-        return robot_descriptor(self.env_args, source=str(self.path))
+        """From the sidecar's ``env_args``; for a folder without one from those ``meta/info.json``
+        carries or its ``robot_type``, else :class:`~dq_datasets.robots.UnknownRobotError`."""
+        env = self.env_args
+        if not self._d.exact and env is not None:
+            return native_robot(env, self.path)
+        return robot_descriptor(env, source=str(self.path))
 
     def filter_keys(self) -> list[str]:
         """The sidecar's filter keys and those kept beside the folder (sorted)."""
