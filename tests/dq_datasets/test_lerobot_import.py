@@ -113,7 +113,10 @@ def test_lerobot_only_dataset(exported: Path, src: Path, tmp_path: Path) -> None
     assert any("observation.images.wrist: video" in x for x in report.lacks)
     with RobomimicReader(tmp_path / "native.hdf5") as b, RobomimicReader(src) as a:
         assert b.demos() == [f"demo_{i}" for i in range(6)]
-        assert b.obs_keys("demo_0") == ["agentview_image", "environment_state", "state"]
+        # the state and environment-state columns are named per obs key: split back into those keys
+        assert b.obs_keys("demo_0") == ["agentview_image", "object", "robot0_eef_pos", "robot0_eef_quat", "robot0_gripper_qpos"]
+        for k in ("object", "robot0_eef_pos", "robot0_gripper_qpos"):
+            assert np.array_equal(b.array("demo_2", f"obs/{k}"), a.array("demo_2", f"obs/{k}"))
         assert b.filter_keys() == ["train"] and b.mask("train") == b.demos()  # info.json's split "train": "0:6"
         assert np.array_equal(b.array("demo_2", "actions"), a.array("demo_2", "actions"))
         assert np.array_equal(b.array("demo_2", "obs/agentview_image"), a.array("demo_2", "obs/agentview_image"))
@@ -121,6 +124,27 @@ def test_lerobot_only_dataset(exported: Path, src: Path, tmp_path: Path) -> None
         assert not b.has("demo_0", "states") and b.obs_keys("demo_0", "next_obs") == []
     ignored = import_lerobot(exported, tmp_path / "nosidecar.hdf5", use_sidecar=False)
     assert not ignored.exact
+
+
+def test_env_args_carried_in_info_json(exported: Path, src: Path, tmp_path: Path) -> None:
+    """A folder without the sidecar takes robomimic env_args from meta/info.json; bad ones are refused."""
+    from dq_datasets.lerobot.reader import LeRobotReader
+
+    plain = tmp_path / "plain"
+    shutil.copytree(exported, plain)
+    shutil.rmtree(plain / "meta/dq")
+    info = json.loads((plain / "meta/info.json").read_text())
+    with RobomimicReader(src) as a:
+        env_args = a.env_args
+    for value in (env_args, json.dumps(env_args)):  # an object or robomimic's JSON text
+        (plain / "meta/info.json").write_text(json.dumps({**info, "env_args": value}))
+        with LeRobotReader(plain) as r:
+            assert r.env_args == env_args and r.task.env_name == "NutAssemblySquare" and not r.exact
+    for bad in ("{not json", ["NutAssemblySquare"]):
+        (plain / "meta/info.json").write_text(json.dumps({**info, "env_args": bad}))
+        with pytest.raises(MalformedDatasetError, match="env_args") as err:
+            LeRobotReader(plain)
+        assert err.value.field == "meta/info.json:env_args" and str(plain) in str(err.value)
 
 
 def _copy(exported: Path, tmp: Path) -> Path:
