@@ -41,7 +41,7 @@ def test_the_examples_run(collected_mh: tuple[Path, object], tmp_path: Path, mon
     try:
         for i, block in enumerate(_blocks()):
             test = parser.get_doctest(block, globs, f"README.md python block {i + 1}", "README.md", 0)
-            runner.run(test)
+            runner.run(test, clear_globs=False)
             globs = test.globs
     finally:
         torch.set_num_threads(threads)
