@@ -1,6 +1,6 @@
 """Write filter keys (named demo subsets) for any dataset the reader protocol opens.
 
-A robomimic HDF5 file takes them inside, as ``mask/<name>`` (:func:`~dq_datasets.hdf5.add_masks`:
+A robomimic HDF5 file takes them inside, as ``mask/<name>`` (:func:`~dq_datasets.hdf5.mask_files.add_masks`:
 checked, written into a copy, read back, renamed over the file). A LeRobot folder is never
 modified: its keys go into ``<folder>.dq_filter_keys.json`` beside it (:mod:`dq_datasets.lerobot.lists`),
 with each key's LeRobot episode indices, and :func:`~dq_datasets.protocol.open_reader` lists
@@ -34,7 +34,7 @@ def add_filter_keys(path: str | Path, masks: Mapping[str, Iterable[str]], *, ove
             index = {d: r.episode_index(d) for d in r.demos()}
             existing = set(r.filter_keys())
         return write_lists(p, todo, index, existing, overwrite=overwrite)
-    from dq_datasets.hdf5.masks import add_masks
+    from dq_datasets.hdf5.mask_files import add_masks
 
     add_masks(p, todo, overwrite=overwrite)
     return p

@@ -2,7 +2,7 @@
 
 Sources are never modified except by :func:`write_filter_key`, which adds one ``mask/`` key
 (checked read-only first, written into a copy of the file, read back, then renamed over the
-source: see :func:`~dq_datasets.hdf5.masks.add_mask`). :func:`write_hdf5` builds the new file
+source: see :func:`~dq_datasets.hdf5.mask_files.add_mask`). :func:`write_hdf5` builds the new file
 under a temporary name beside the target and renames it into place, so an interruption leaves
 no half file at the target.
 """

@@ -5,8 +5,9 @@ marker, metadata encoding): :mod:`dq_datasets.hdf5.layout`.
 """
 
 from dq_datasets.hdf5.bulk import DemoMembers, DemoReads
-from dq_datasets.hdf5.masks import add_mask, add_masks, filter_keys, read_mask, write_mask
+from dq_datasets.hdf5.masks import filter_keys, read_mask, write_mask
 from dq_datasets.hdf5.reader import RobomimicReader
+from dq_datasets.hdf5.mask_files import add_mask, add_masks  # isort: skip  (after the reader it uses)
 from dq_datasets.hdf5.writer import RobomimicWriter, prepare_episode
 
 __all__ = [
