@@ -106,17 +106,23 @@ def _base_table(path: Path) -> pd.DataFrame:
     return cache["base"]
 
 
-def _source_task(path: Path) -> TaskDescriptor:
+def _source_descriptor(path: Path, name: str) -> Any:
+    """The source's ``task`` or ``robot`` descriptor, or the Unknown... error saying why (cached)."""
     cache = _source_cache(path)
-    if "task" not in cache:
+    if name not in cache:
         with open_reader(path) as r:
             try:
-                cache["task"] = r.task
-            except UnknownTaskError as exc:
-                cache["task"] = exc
-    if isinstance(cache["task"], UnknownTaskError):
-        raise cache["task"]
-    return cache["task"]
+                cache[name] = getattr(r, name)
+            except (UnknownTaskError, UnknownRobotError) as exc:
+                cache[name] = exc
+    return cache[name]
+
+
+def _source_task(path: Path) -> TaskDescriptor:
+    found = _source_descriptor(path, "task")
+    if isinstance(found, UnknownTaskError):
+        raise found
+    return found
 
 
 def _source_control_freq(path: Path) -> float | None:
@@ -129,14 +135,7 @@ def _source_control_freq(path: Path) -> float | None:
 
 
 def _source_robot_or_error(path: Path) -> RobotDescriptor | UnknownRobotError:
-    cache = _source_cache(path)
-    if "robot" not in cache:
-        with open_reader(path) as r:
-            try:
-                cache["robot"] = r.robot
-            except UnknownRobotError as exc:
-                cache["robot"] = exc
-    return cache["robot"]
+    return _source_descriptor(path, "robot")
 
 
 def _source_robot(path: Path) -> RobotDescriptor | None:

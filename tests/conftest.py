@@ -23,6 +23,18 @@ def project_root() -> Path:
 
 
 @pytest.fixture(scope="session")
+def lerobot_driver():
+    """``tools/lerobot_driver.py`` as a module (the project side of the LeRobot 0.4.4 checks)."""
+    import importlib.util
+
+    spec = importlib.util.spec_from_file_location("lerobot_driver", ROOT / "tools" / "lerobot_driver.py")
+    assert spec is not None and spec.loader is not None
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
+
+
+@pytest.fixture(scope="session")
 def python_exe() -> str:
     return sys.executable
 

@@ -16,7 +16,6 @@ NaN or review with the reason. Marked ``lerobot``: it needs the LeRobot environm
 
 from __future__ import annotations
 
-import importlib.util
 import io
 import json
 import math
@@ -36,27 +35,18 @@ from dq_datasets.lerobot.reader import folder_identity
 from dq_datasets.protocol import open_reader
 
 pytestmark = [pytest.mark.lerobot, pytest.mark.timeout(2400)]
-ROOT = Path(__file__).resolve().parents[2]
 runner = CliRunner()
 
 ACTION_METRICS = ("length", "duration_s", "smooth_action", "gripper_transitions", "success")
 OBS_METRICS = ("smooth_pos", "smooth_ori_rad", "rms_jerk", "eef_speed_cv", "joint_speed_frac_max")
 
 
-def _driver() -> ModuleType:
-    spec = importlib.util.spec_from_file_location("lerobot_driver", ROOT / "tools" / "lerobot_driver.py")
-    assert spec is not None and spec.loader is not None
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
-    return module
-
-
 @pytest.fixture(scope="module")
-def written(collected_mh, tmp_path_factory: pytest.TempPathFactory) -> dict[str, Path]:
+def written(collected_mh, lerobot_driver: ModuleType, tmp_path_factory: pytest.TempPathFactory) -> dict[str, Path]:
     """The collected file (a writable copy) and the three folders LeRobot wrote from it."""
     if os.environ.get("DQ_SKIP_LEROBOT") == "1":
         pytest.skip("DQ_SKIP_LEROBOT=1: LeRobot checks skipped")
-    drv = _driver()
+    drv = lerobot_driver
     try:
         python = drv.lerobot_python()
     except drv.LeRobotEnvError as exc:

@@ -6,7 +6,6 @@ to skip them instead. DQ_LEROBOT_CHECK_FILE=<file.hdf5> also checks the export o
 
 from __future__ import annotations
 
-import importlib.util
 import os
 from pathlib import Path
 from types import ModuleType
@@ -20,20 +19,11 @@ from dq_datasets.lerobot.testing import synth_square
 
 # The first test may build the environment (minutes; 157 s and 8.1 GB here): allow for it.
 pytestmark = [pytest.mark.lerobot, pytest.mark.timeout(2400)]
-ROOT = Path(__file__).resolve().parents[2]
-
-
-def _driver() -> ModuleType:
-    spec = importlib.util.spec_from_file_location("lerobot_driver", ROOT / "tools" / "lerobot_driver.py")
-    assert spec is not None and spec.loader is not None
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
-    return module
 
 
 @pytest.fixture(scope="module")
-def drv() -> ModuleType:
-    return _driver()
+def drv(lerobot_driver: ModuleType) -> ModuleType:
+    return lerobot_driver
 
 
 @pytest.fixture(scope="module")
