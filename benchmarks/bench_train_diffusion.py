@@ -228,8 +228,10 @@ def main() -> None:
         f"same parameter tensor shapes: {'yes' if same_shapes else 'NO'}")
     say(f"optimizer: DQ AdamW + cosine + EMA, no clip; LeRobot {info['optimizer']} + cosine, clip "
         f"{info['grad_clip_norm']}, EMA: {'yes' if info['ema'] else 'no'}")
-    say(f"{a.rounds} interleaved rounds x {a.steps} steps after a warm-up round; final losses DQ "
-        f"{run.train_loss:.4f}, LeRobot {side.rounds[-1]['loss']:.4f}")
+    lr_done = a.steps * (1 + len(side.rounds))
+    say(f"{a.rounds} interleaved rounds x {a.steps} steps after a warm-up round; last losses (in warm-up of the "
+        f"lr schedule, {tc.warmup_steps} steps) DQ {run.train_loss:.4f} after {run.step} steps (dq and dq_no_ema "
+        f"rounds train the same model), LeRobot {side.rounds[-1]['loss']:.4f} after {lr_done}")
     say("")
     say(f"{'':12s} {'steps/s':>8s} {'ms/step':>8s} {'CPU ms/step':>12s}  per round steps/s")
     for name in ("dq", "dq_no_ema"):
