@@ -24,14 +24,16 @@ slice(0, 3, None)
 
 from __future__ import annotations
 
+import numbers
 import re
 from dataclasses import dataclass, replace
 from typing import Any
 
 from dq_datasets.schema import DatasetError, MalformedDatasetError
-from dq_errors import NotFound
+from dq_errors import InvalidArgument, NotFound
 
-__all__ = ["Box", "TaskDescriptor", "KNOWN_TASKS", "UnknownTaskError", "task_descriptor", "declared_control_freq", "DEFAULT_CONTROL_FREQ"]
+__all__ = ["Box", "TaskDescriptor", "KNOWN_TASKS", "UnknownTaskError", "task_descriptor", "declared_control_freq", "checked_control_freq",
+           "DEFAULT_CONTROL_FREQ", "MIN_CONTROL_FREQ", "MAX_CONTROL_FREQ"]
 
 # robosuite's default control frequency (the suite and robomimic's datasets use it).
 DEFAULT_CONTROL_FREQ = 20.0
@@ -166,6 +168,23 @@ def task_descriptor(env_args: dict[str, Any] | None, *, source: str = "dataset")
     return desc if freq is None else replace(desc, control_freq=freq)
 
 
+def is_control_freq(value: Any) -> bool:
+    """Whether ``value`` is a number of Hz in [:data:`MIN_CONTROL_FREQ`, :data:`MAX_CONTROL_FREQ`] (NaN is not)."""
+    return not isinstance(value, bool) and isinstance(value, numbers.Real) and MIN_CONTROL_FREQ <= float(value) <= MAX_CONTROL_FREQ
+
+
+def checked_control_freq(value: Any, what: str = "control_freq") -> float:
+    """``value`` as a control rate in Hz; :class:`~dq_errors.InvalidArgument` naming ``what`` if it is not one
+    (a caller's argument: a file's declared rate is :func:`declared_control_freq`'s).
+
+    >>> checked_control_freq(20)
+    20.0
+    """
+    if not is_control_freq(value):
+        raise InvalidArgument(f"{what} must be a number of Hz in [{MIN_CONTROL_FREQ:g}, {MAX_CONTROL_FREQ:g}], got {value!r}")
+    return float(value)
+
+
 def declared_control_freq(env_args: dict[str, Any] | None, *, source: str = "dataset") -> float | None:
     """``env_kwargs["control_freq"]`` of ``env_args`` (Hz), whether or not DQ knows the task;
     ``None`` where it gives none. A value that is not a control rate raises
@@ -178,7 +197,7 @@ def declared_control_freq(env_args: dict[str, Any] | None, *, source: str = "dat
     freq = kwargs.get("control_freq") if isinstance(kwargs, dict) else None
     if freq is None:
         return None
-    if isinstance(freq, bool) or not isinstance(freq, (int, float)) or not MIN_CONTROL_FREQ <= freq <= MAX_CONTROL_FREQ:
+    if not is_control_freq(freq):
         raise MalformedDatasetError(source, f"control_freq {freq!r} is not a number of Hz in [{MIN_CONTROL_FREQ:g}, "
                                     f"{MAX_CONTROL_FREQ:g}] (a robot's control rate)", field="@env_args")
     return float(freq)

@@ -19,7 +19,7 @@ from __future__ import annotations
 
 import hashlib
 from collections import OrderedDict
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Any, Callable, Iterable, Iterator, Sequence
 
@@ -36,7 +36,7 @@ from dq_datasets.schema import (
     MalformedDatasetError,
 )
 from dq_datasets.robots import RobotDescriptor, UnknownRobotError
-from dq_datasets.tasks import TaskDescriptor, UnknownTaskError, declared_control_freq
+from dq_datasets.tasks import TaskDescriptor, UnknownTaskError, checked_control_freq, declared_control_freq
 
 __all__ = ["DatasetView", "EpisodeRef", "open_dataset"]
 
@@ -267,17 +267,28 @@ class DatasetView:
         return robots[0]
 
     def _task_for(self, path: Path, task: TaskDescriptor | None, control_freq: float | None) -> tuple[TaskDescriptor | None, float]:
+        """The task and control rate ``path``'s metrics use; an explicit ``control_freq`` replaces the task's."""
+        if control_freq is not None:
+            control_freq = checked_control_freq(control_freq)
+            task = task or self._known_task(path)
+            return (None if task is None else replace(task, control_freq=control_freq)), control_freq
         if task is not None:
-            return task, float(control_freq if control_freq is not None else task.control_freq)
+            return task, float(task.control_freq)
         try:
             found = _source_task(path)
         except UnknownTaskError:
-            if control_freq is None:
-                control_freq = _source_control_freq(path)  # the rate the file declares, task or not
+            control_freq = _source_control_freq(path)  # the rate the file declares, task or not
             if control_freq is None:
                 raise
             return None, float(control_freq)  # layout unknown: nut_x0/nut_y0 NaN with the reason
-        return found, float(control_freq if control_freq is not None else found.control_freq)
+        return found, float(found.control_freq)
+
+    @staticmethod
+    def _known_task(path: Path) -> TaskDescriptor | None:
+        try:
+            return _source_task(path)
+        except UnknownTaskError:
+            return None  # layout unknown: nut_x0/nut_y0 NaN with the reason
 
     # ------------------------------------------------------------------ the table
     def table(

@@ -61,6 +61,7 @@ __all__ = [
     "text_value",
     "parse_json",
     "MAX_ARRAY_BYTES",
+    "never_written",
     "MAX_JSON_BYTES",
     "as_group",
     "as_dataset",
@@ -162,6 +163,32 @@ def stored_outside(ds: h5py.h5d.DatasetID) -> str | None:
         return f"stores its data in external file(s) {names[:3]}"
     if dcpl.get_layout() == h5py.h5d.VIRTUAL:
         return "is a virtual dataset (its data lives in other files)"
+    return None
+
+
+def never_written(ds: h5py.h5d.DatasetID) -> str | None:
+    """Why dataset ``ds`` declares data its file does not hold (chunks, or contiguous storage,
+    never written: they read as the fill value, so a tiny file can declare gigabytes), or
+    ``None``. Compact datasets and external or virtual storage (see :func:`stored_outside`)
+    are not judged here."""
+    space = ds.get_space()
+    try:
+        shape = space.shape or ()
+    finally:
+        space.close()
+    if not shape or 0 in shape:
+        return None
+    dcpl = ds.get_create_plist()
+    layout = dcpl.get_layout()
+    if layout == h5py.h5d.CHUNKED:
+        chunk = dcpl.get_chunk()
+        needed = int(np.prod([-(-s // c) for s, c in zip(shape, chunk)], dtype=object))
+        stored = ds.get_num_chunks()
+        if stored < needed:
+            return (f"declares {shape} in {needed} chunks of {chunk} but the file stores {stored} of them: "
+                    "the rest were never written")
+    elif layout == h5py.h5d.CONTIGUOUS and dcpl.get_external_count() == 0 and ds.get_storage_size() == 0:
+        return f"declares {shape} but the file stores none of it: never written"
     return None
 
 

@@ -37,7 +37,8 @@ class EpisodeArrays:
 
 def read_episode(reads: DemoReads, plan: Plan, demo: str) -> EpisodeArrays:
     """Read ``demo`` whole and check it against ``plan`` (keys, lengths, dtypes, shapes, 0/1 dones,
-    no NaN/Inf); :class:`MalformedDatasetError` lists every problem, naming file and demo."""
+    no NaN/Inf); :class:`MalformedDatasetError` lists every problem, naming file, demo and the
+    first problem's field."""
     path = reads.path
     members = reads.members(demo)
     names = [*_REQUIRED, *(f for f in plan.steps if not f.startswith("obs/") and f not in _REQUIRED and f in members.names)]
@@ -54,29 +55,31 @@ def read_episode(reads: DemoReads, plan: Plan, demo: str) -> EpisodeArrays:
     ep = EpisodeArrays(demo, int(fields["actions"].shape[0]), {k: arrays["obs/" + k] for k in plan.obs},
                        {k: arrays["next_obs/" + k] for k in plan.obs} if next_names else {}, fields)
     problems = _problems(plan, ep)
-    if problems:
-        raise MalformedDatasetError(path, "; ".join(problems), demo)
+    if problems:  # the error's field is the first problem's; the message lists them all
+        raise MalformedDatasetError(path, "; ".join(m for _, m in problems), demo, problems[0][0])
     return ep
 
 
-def _problems(plan: Plan, ep: EpisodeArrays) -> list[str]:
+def _problems(plan: Plan, ep: EpisodeArrays) -> list[tuple[str | None, str]]:
+    """``(field, message)`` for every way ``ep`` differs from ``plan`` or would be rejected by import."""
     n, fields, obs, nxt = ep.n, ep.fields, ep.obs, ep.next_obs
-    problems = [f"{name}: {a.shape[0]} steps, actions has {n}" for name, a in [*fields.items(), *obs.items(), *nxt.items()] if a.shape[0] != n]
-    problems += [f"obs/{k}: {v.dtype}{list(v.shape[1:])} differs from the first demo's {plan.obs[k]}"
+    arrays = [*fields.items(), *(("obs/" + k, v) for k, v in obs.items()), *(("next_obs/" + k, v) for k, v in nxt.items())]
+    problems: list[tuple[str | None, str]] = [(name, f"{name}: {a.shape[0]} steps, actions has {n}") for name, a in arrays
+                                              if a.shape[0] != n]
+    problems += [(f"obs/{k}", f"obs/{k}: {v.dtype}{list(v.shape[1:])} differs from the first demo's {plan.obs[k]}")
                  for k, v in obs.items() if not plan.obs[k].matches(v)]
-    problems += [f"{f}: dtype {fields[f].dtype} differs from the first demo's {spec.dtype.str}"
+    problems += [(f, f"{f}: dtype {fields[f].dtype} differs from the first demo's {spec.dtype.str}")
                  for f, spec in plan.fields.items() if fields[f].dtype.str != spec.dtype.str]
     width = plan.features["action"]["shape"][0]
     if fields["actions"].ndim != 2 or fields["actions"].shape[1] != width:
-        problems.append(f"actions: shape {fields['actions'].shape}, the first demo's are (T, {width})")
-    problems += [f"{f}: shape {fields[f].shape}, expected ({n},)" for f in ("rewards", "dones") if fields[f].ndim != 1]
+        problems.append(("actions", f"actions: shape {fields['actions'].shape}, the first demo's are (T, {width})"))
+    problems += [(f, f"{f}: shape {fields[f].shape}, expected ({n},)") for f in ("rewards", "dones") if fields[f].ndim != 1]
     if not ((fields["dones"] == 0) | (fields["dones"] == 1)).all():
-        problems.append("dones: values must be 0/1 to become LeRobot's next.done")
+        problems.append(("dones", "dones: values must be 0/1 to become LeRobot's next.done"))
     if n == 0:
-        problems.append("empty demo (0 steps)")
+        problems.append((None, "empty demo (0 steps)"))
     # What import (the HDF5 writer) rejects must not be exported: NaN/Inf in float arrays.
-    problems += [f"{name}: contains NaN or Inf" for name, a in [*fields.items(), *(("obs/" + k, v) for k, v in obs.items()),
-                 *(("next_obs/" + k, v) for k, v in nxt.items())] if not is_finite(a)]
+    problems += [(name, f"{name}: contains NaN or Inf") for name, a in arrays if not is_finite(a)]
     return problems
 
 

@@ -29,6 +29,7 @@ from dq_datasets.lerobot.layout import (
 from dq_datasets.hdf5.layout import MAX_JSON_BYTES, guard_h5
 from dq_datasets.schema import MalformedDatasetError
 from dq_datasets.schema import DatasetFileNotFoundError
+from dq_datasets.tasks import MAX_CONTROL_FREQ, MIN_CONTROL_FREQ, is_control_freq
 
 __all__ = ["LeRobotSource", "read_parquet", "EpisodeSpan"]
 
@@ -117,8 +118,8 @@ class LeRobotSource:
             raise UnsupportedVersionError(str(self.root), f"codebase_version {version!r}, expected {CODEBASE_VERSION!r}; {hint}", field=f"{INFO_PATH}:codebase_version")
         problems = []
         fps = info.get("fps")
-        if isinstance(fps, bool) or not isinstance(fps, (int, float)) or fps <= 0:
-            problems.append(f"fps {fps!r} must be a positive number")
+        if not is_control_freq(fps):  # the folder's control rate: metrics' time step (jerk divides by dt**3)
+            problems.append(f"fps {fps!r} must be a number of frames per second in [{MIN_CONTROL_FREQ:g}, {MAX_CONTROL_FREQ:g}]")
         for key in ("total_episodes", "total_frames"):
             if isinstance(info.get(key), bool) or not isinstance(info.get(key), int) or info[key] < 0:
                 problems.append(f"{key} {info.get(key)!r} must be a non-negative int")

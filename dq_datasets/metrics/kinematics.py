@@ -13,7 +13,7 @@ from scipy.stats import variation
 
 from dq_datasets.metrics._checks import MetricInputError, finite_array
 from dq_datasets.robots import EEF_POS, JOINT_VEL
-from dq_datasets.tasks import DEFAULT_CONTROL_FREQ, MAX_CONTROL_FREQ, MIN_CONTROL_FREQ
+from dq_datasets.tasks import DEFAULT_CONTROL_FREQ, checked_control_freq
 from dq_errors import InvalidArgument
 
 __all__ = [
@@ -34,10 +34,7 @@ JOINT_SPEED_REJECT = 0.8  # reject above this fraction of the rated limit (the q
 
 
 def _dt(control_freq: float) -> float:
-    if not MIN_CONTROL_FREQ <= control_freq <= MAX_CONTROL_FREQ:  # NaN fails too
-        raise InvalidArgument(f"control_freq must be a number of Hz in [{MIN_CONTROL_FREQ:g}, {MAX_CONTROL_FREQ:g}], "
-                              f"got {control_freq!r}")
-    return 1.0 / float(control_freq)
+    return 1.0 / checked_control_freq(control_freq)
 
 
 def rms_jerk(eef_pos: np.ndarray | None, control_freq: float = DEFAULT_CONTROL_FREQ) -> float:

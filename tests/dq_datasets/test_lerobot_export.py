@@ -5,6 +5,7 @@ from __future__ import annotations
 import json
 import os
 from pathlib import Path
+from typing import Any
 
 import h5py
 import numpy as np
@@ -239,3 +240,63 @@ def test_stale_temp_dirs_are_removed(src: Path, tmp_path: Path) -> None:
     stale.mkdir()
     export_lerobot(src, tmp_path / "out")
     assert os.listdir(tmp_path) == ["out"]
+
+
+# ------------------------------------------------------------------ arrays declared and never written
+
+
+def _declare_unwritten(path: Path, demo: str, steps: int, image: tuple[int, int], *, all_fields: bool) -> None:
+    """Give ``demo`` an ``obs/agentview_image`` of ``steps`` frames that is declared, chunked and never
+    written (the file stays tiny); with ``all_fields`` every per-step array becomes such a declaration.
+    Every demo loses ``next_obs`` (the image is an obs key only) and the others get a written image."""
+    with h5py.File(path, "r+") as h5:
+        f: Any = h5  # raw h5py on purpose (a corrupt fixture); its item types are not declared
+        for other in f["data"]:
+            del f[f"data/{other}/next_obs"]
+        g = f[f"data/{demo}"]
+        if all_fields:
+            for name in [n for n in g if n not in ("obs", "next_obs")] + [f"obs/{k}" for k in g["obs"]]:
+                width, dtype = g[name].shape[1:], g[name].dtype
+                del g[name]
+                g.create_dataset(name, shape=(steps, *width), dtype=dtype, chunks=(1024, *width))
+            g.attrs["num_samples"] = steps
+        g["obs"].create_dataset("agentview_image", shape=(steps, *image, 3), dtype="u1", chunks=(1, *image, 3))
+        for other in f["data"]:
+            if other != demo:
+                n = f[f"data/{other}/actions"].shape[0]
+                f[f"data/{other}/obs"]["agentview_image"] = np.zeros((n, *image, 3), np.uint8)
+
+
+@pytest.mark.parametrize("image", [(84, 84), (16, 16)])  # over / under the reader's per-array byte limit
+def test_a_million_step_demo_the_file_does_not_hold_is_refused_up_front(tmp_path: Path, image: tuple[int, int]) -> None:
+    import time
+
+    path = tmp_path / "huge.hdf5"
+    synth_square(path, demos=3, steps=12)
+    _declare_unwritten(path, "demo_1", 1_000_000, image, all_fields=True)
+    assert path.stat().st_size < 1_000_000
+    t0 = time.perf_counter()
+    with pytest.raises(MalformedDatasetError) as exc:
+        export_lerobot(path, tmp_path / "out")
+    assert time.perf_counter() - t0 < 10
+    assert exc.value.demo == "demo_1" and str(path) in str(exc.value) and not (tmp_path / "out").exists()
+    if image == (84, 84):
+        assert exc.value.field == "obs/agentview_image" and "byte limit" in str(exc.value)
+    else:
+        assert exc.value.field == "actions" and "never written" in str(exc.value)
+
+
+def test_an_image_array_written_in_part_is_refused_naming_it(tmp_path: Path) -> None:
+    path = tmp_path / "part.hdf5"
+    synth_square(path, demos=3, steps=12)
+    _declare_unwritten(path, "demo_2", 12, (8, 8), all_fields=False)
+    with h5py.File(path, "r+") as h5:
+        f: Any = h5
+        f["data/demo_2/obs/agentview_image"][:5] = 7  # 5 of its 12 one-frame chunks
+    with pytest.raises(MalformedDatasetError, match="stores 5 of them") as exc:
+        export_lerobot(path, tmp_path / "out")
+    assert (exc.value.demo, exc.value.field) == ("demo_2", "obs/agentview_image")
+    with h5py.File(path, "r+") as h5:
+        f: Any = h5
+        f["data/demo_2/obs/agentview_image"][5:] = 7  # written whole (chunked, compressed or not): exported
+    assert export_lerobot(path, tmp_path / "out").frames == 36

@@ -179,3 +179,59 @@ def test_rank_ties_do_not_depend_on_file_order(tmp_path):
     k = 3
     ranked = a.bottom("gripper_transitions", k, tie_seed=7).table(metrics=True)["gripper_transitions"]
     assert ranked.max() <= sorted(t)[k - 1]
+
+
+# ------------------------------------------------------------------ a control rate no robot runs at, on every path to rms_jerk
+
+
+def _tiny(path, env_args):
+    return _write(path, env_args, [ep for _, ep in synthetic_dataset(3, seed=4, mean_length=40)])
+
+
+@pytest.mark.parametrize("env_name", ["NutAssemblySquare", "Stack"])  # a task DQ knows, one it does not
+def test_a_file_declaring_an_absurd_control_rate_is_refused_naming_it(tmp_path, env_name):
+    from dq_datasets.metrics import dataset_metrics
+    from dq_datasets.schema import MalformedDatasetError
+
+    path = _tiny(tmp_path / "f.hdf5", dict(NEW, env_name=env_name, env_kwargs={"control_freq": 1e-300}))
+    v = open_dataset(path)
+    with pytest.raises(MalformedDatasetError, match="control_freq 1e-300") as exc:
+        v.table(metrics=True)
+    assert exc.value.field == "@env_args" and str(path) in str(exc.value)
+    if env_name == "NutAssemblySquare":
+        with pytest.raises(MalformedDatasetError, match="control_freq"):
+            dataset_metrics(v.episodes(), task=v.task())
+
+
+@pytest.mark.parametrize("env_name", ["NutAssemblySquare", "Stack"])
+def test_an_absurd_control_rate_argument_is_refused_and_a_sound_one_is_used(tmp_path, env_name):
+    from dq_errors import InvalidArgument
+
+    v = open_dataset(_tiny(tmp_path / "f.hdf5", dict(NEW, env_name=env_name, env_kwargs={"control_freq": 20})))
+    for bad in (1e-300, 1e300, float("nan"), "fast", True):
+        with pytest.raises(InvalidArgument, match="control_freq"):
+            v.table(metrics=True, control_freq=bad)  # type: ignore[arg-type]
+    # the argument replaces the file's rate, whether or not the task is known: jerk scales with rate**3
+    at20, at10 = v.table(metrics=True, control_freq=20), v.table(metrics=True, control_freq=np.float32(10))  # type: ignore[arg-type]
+    np.testing.assert_allclose(at10["rms_jerk"], at20["rms_jerk"] / 8)
+    np.testing.assert_allclose(at10["duration_s"], at20["duration_s"] * 2)
+    if env_name == "NutAssemblySquare":
+        np.testing.assert_allclose(v.table(metrics=True)["rms_jerk"], at20["rms_jerk"])
+
+
+def test_a_lerobot_folder_with_an_absurd_fps_is_refused_naming_info_json(tmp_path):
+    import json
+    import shutil
+
+    from dq_datasets.lerobot import export_lerobot
+    from dq_datasets.schema import MalformedDatasetError
+
+    export_lerobot(_tiny(tmp_path / "f.hdf5", dict(NEW, env_kwargs={"control_freq": 20})), tmp_path / "lr")
+    shutil.rmtree(tmp_path / "lr/meta/dq")  # no sidecar: the control rate is the folder's fps
+    info_path = tmp_path / "lr/meta/info.json"
+    info = json.loads(info_path.read_text())
+    assert bool(open_dataset(tmp_path / "lr").table(metrics=True)["rms_jerk"].notna().all())
+    info_path.write_text(json.dumps({**info, "fps": 1e-300}))
+    with pytest.raises(MalformedDatasetError, match="fps 1e-300") as exc:
+        open_dataset(tmp_path / "lr").table(metrics=True)
+    assert exc.value.field == "meta/info.json" and str(tmp_path / "lr") in str(exc.value)

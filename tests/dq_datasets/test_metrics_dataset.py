@@ -1,0 +1,44 @@
+"""Dataset-level metrics on a real file whose demos disagree in action width: the odd demo is left
+out of the pooled metrics by name, and the export refuses it naming file, demo and field."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from dq_datasets import open_dataset
+from dq_datasets.hdf5 import RobomimicWriter
+from dq_datasets.lerobot import export_lerobot
+from dq_datasets.metrics import dataset_metrics
+from dq_datasets.metrics.synthetic import synthetic_episode
+from dq_datasets.schema import MalformedDatasetError
+
+ENV_ARGS = {"env_name": "NutAssemblySquare", "env_version": "1.5.2", "type": 1, "env_kwargs": {"control_freq": 20}}
+
+
+@pytest.fixture()
+def wide_file(tmp_path):
+    path = tmp_path / "wide.hdf5"
+    rng = np.random.default_rng(3)
+    with RobomimicWriter(path, ENV_ARGS) as w:
+        for i in range(4):
+            ep = synthetic_episode(rng, length=40, tier="okay", operator="okay_operator_1")
+            if i == 2:
+                ep.actions = np.hstack([ep.actions, np.zeros((40, 2))])  # (T, 9) where the others are (T, 7)
+            w.add_episode(ep)
+    return path
+
+
+@pytest.mark.parametrize("with_task", [True, False])
+def test_a_wider_demo_is_left_out_of_the_pooled_actions_by_name(wide_file, with_task):
+    v = open_dataset(wide_file)
+    dm = dataset_metrics(v.episodes(), n_samples=50, n_trials=1, task=v.task() if with_task else None)
+    assert list(dm.skipped["actions"]) == ["demo_2"] and "(9,) per step" in dm.skipped["actions"]["demo_2"]
+    assert dm.action_entropy is not None and "actions" not in dm.errors and dm.n_episodes == 4
+
+
+def test_the_export_refuses_a_wider_demo_naming_file_demo_and_field(wide_file, tmp_path):
+    with pytest.raises(MalformedDatasetError, match=r"actions: shape \(40, 9\)") as exc:
+        export_lerobot(wide_file, tmp_path / "out")
+    assert (exc.value.demo, exc.value.field) == ("demo_2", "actions") and str(wide_file) in str(exc.value)
+    assert not (tmp_path / "out").exists()
