@@ -3,8 +3,8 @@
 Construction does, for the whole selection, what the reader does lazily, before any array is
 read: every demo is checked (:meth:`RobomimicReader.check`: per-step lengths, declared sizes under
 ``max_array_bytes``, no external links / external storage / virtual datasets unless the reader
-allows them; every per-step array's data actually stored in the file, not chunks or storage
-declared and never written, which a tiny file can use to declare a million-step demo) while a watchdog child reads every demo's attributes within a time limit
+allows them; no per-step array declaring more than ``max_unwritten_bytes`` its file never wrote, which a
+tiny file can use to declare a million-step demo) while a watchdog child reads every demo's attributes within a time limit
 (:func:`~dq_datasets.hdf5.watchdog.start_probe`: corrupt attribute storage can make libhdf5
 spin) and sends them back. Arrays are then read as their check recorded them
 (:meth:`RobomimicReader.array`: contiguous ones straight from their file offset, nothing opened
@@ -32,7 +32,7 @@ import h5py.h5o
 import numpy as np
 
 from dq_datasets.hdf5.attributes import AttributeReads
-from dq_datasets.hdf5.layout import ClosingContext, guard_h5, never_written
+from dq_datasets.hdf5.layout import MAX_UNWRITTEN_BYTES, ClosingContext, guard_h5, never_written
 from dq_datasets.hdf5.reader import RobomimicReader
 from dq_datasets.hdf5.watchdog import probe_data_attributes, start_probe
 from dq_datasets.schema import DemoNotFoundError, MalformedDatasetError
@@ -53,20 +53,19 @@ class DemoMembers:
     next_obs: int
 
 
-def _check_written(reader: RobomimicReader, demo: str) -> None:
-    """Refuse ``demo`` if one of its checked per-step arrays was declared and never written
-    (:func:`~dq_datasets.hdf5.layout.never_written`), naming the first such field."""
+def _check_written(reader: RobomimicReader, demo: str, limit: int) -> None:
+    """Refuse ``demo`` if one of its checked per-step arrays declares more than ``limit`` bytes
+    never written (:func:`~dq_datasets.hdf5.layout.never_written`), naming the first such field."""
     gid = reader._gid(demo)
     for field in reader.layout(demo).arrays:
         with guard_h5(reader.path, demo, field):
             ds = h5py.h5o.open(gid, field.encode("utf-8", "surrogateescape"))
             try:
-                why = never_written(ds)
+                why = never_written(ds, limit)
             finally:
                 ds.close()
         if why is not None:
-            raise MalformedDatasetError(str(reader.path), f"{why} (they would read as the fill value, not recorded data)",
-                                        demo, field)
+            raise MalformedDatasetError(str(reader.path), why, demo, field)
 
 
 class DemoReads(ClosingContext):
@@ -77,7 +76,7 @@ class DemoReads(ClosingContext):
     dataset :class:`MissingFieldError`, a demo outside the selection :class:`DemoNotFoundError`.
     """
 
-    def __init__(self, reader: RobomimicReader, demos: Sequence[str]) -> None:
+    def __init__(self, reader: RobomimicReader, demos: Sequence[str], *, max_unwritten_bytes: int = MAX_UNWRITTEN_BYTES) -> None:
         self.reader = reader
         self.path = str(reader.path)
         selected = list(demos)
@@ -86,7 +85,7 @@ class DemoReads(ClosingContext):
         with start_probe(reader.path, selected, deep=False, keep=True) as probe:
             for demo in selected:
                 reader.check(demo)
-                _check_written(reader, demo)
+                _check_written(reader, demo, max_unwritten_bytes)
         self._attr_values = probe.values
         self._selected = frozenset(selected)
         self._attrs = AttributeReads()

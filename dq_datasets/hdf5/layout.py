@@ -61,6 +61,7 @@ __all__ = [
     "text_value",
     "parse_json",
     "MAX_ARRAY_BYTES",
+    "MAX_UNWRITTEN_BYTES",
     "never_written",
     "MAX_JSON_BYTES",
     "as_group",
@@ -78,6 +79,9 @@ H5_ERRORS: tuple[type[BaseException], ...] = (
 # A declared array larger than this is refused before it is read (a 4 KB file can declare
 # 10^8 rows); override per reader with ``RobomimicReader(path, max_array_bytes=...)``.
 MAX_ARRAY_BYTES = 1 << 31
+# Data a dataset declares but its file never wrote (read as the fill value), in bytes, beyond which a
+# whole-demo read refuses it; override with ``max_unwritten_bytes=`` (the LeRobot export's option).
+MAX_UNWRITTEN_BYTES = 64 << 20
 # JSON attributes (``@env_args``, metadata) longer than this are refused before parsing.
 MAX_JSON_BYTES = 64 << 20
 
@@ -166,11 +170,12 @@ def stored_outside(ds: h5py.h5d.DatasetID) -> str | None:
     return None
 
 
-def never_written(ds: h5py.h5d.DatasetID) -> str | None:
-    """Why dataset ``ds`` declares data its file does not hold (chunks, or contiguous storage,
-    never written: they read as the fill value, so a tiny file can declare gigabytes), or
-    ``None``. Compact datasets and external or virtual storage (see :func:`stored_outside`)
-    are not judged here."""
+def never_written(ds: h5py.h5d.DatasetID, limit: int) -> str | None:
+    """Why dataset ``ds`` is refused for declaring more than ``limit`` bytes its file does not
+    hold (chunks, or contiguous storage, never written: they read as the fill value, so a tiny
+    file can declare a million-step demo), or ``None``. Small unwritten arrays pass (a fill value
+    is a legitimate constant array); compact datasets and external or virtual storage (see
+    :func:`stored_outside`) are not judged here."""
     space = ds.get_space()
     try:
         shape = space.shape or ()
@@ -178,18 +183,23 @@ def never_written(ds: h5py.h5d.DatasetID) -> str | None:
         space.close()
     if not shape or 0 in shape:
         return None
+    itemsize = ds.dtype.itemsize
     dcpl = ds.get_create_plist()
     layout = dcpl.get_layout()
     if layout == h5py.h5d.CHUNKED:
         chunk = dcpl.get_chunk()
         needed = int(np.prod([-(-s // c) for s, c in zip(shape, chunk)], dtype=object))
         stored = ds.get_num_chunks()
-        if stored < needed:
-            return (f"declares {shape} in {needed} chunks of {chunk} but the file stores {stored} of them: "
-                    "the rest were never written")
+        unwritten = min((needed - stored) * int(np.prod(chunk, dtype=object)), int(np.prod(shape, dtype=object))) * itemsize
+        what = f"in {needed} chunks of {chunk}, the file stores {stored} of them"
     elif layout == h5py.h5d.CONTIGUOUS and dcpl.get_external_count() == 0 and ds.get_storage_size() == 0:
-        return f"declares {shape} but the file stores none of it: never written"
-    return None
+        unwritten, what = int(np.prod(shape, dtype=object)) * itemsize, "and the file stores none of it"
+    else:
+        return None
+    if unwritten <= limit:
+        return None
+    return (f"declares {shape} {ds.dtype} {what}: {unwritten} bytes never written (they would read as the fill value), "
+            f"over the {limit}-byte limit for unwritten data (pass max_unwritten_bytes= to read them as written)")
 
 
 def link_problem(parent: h5py.Group, name: str) -> str | None:

@@ -298,7 +298,7 @@ def export_lerobot(
 def _export(source_path: str | Path, out: Path, demos: Sequence[str] | None, opts: ExportOptions, t0: float) -> ExportResult:
     with RobomimicReader(source_path) as reader:
         selected = _select(reader, demos, opts.mask)
-        with DemoReads(reader, selected) as reads:  # probes attributes and checks every demo before any read
+        with DemoReads(reader, selected, max_unwritten_bytes=opts.max_unwritten_bytes) as reads:  # probes attributes and checks every demo before any read
             plan = make_plan(reader, reads, selected, opts)
             position = {d: i for i, d in enumerate(selected)}
             masks = {k: [position[d] for d in reader.mask(k) if d in position] for k in reader.filter_keys()}

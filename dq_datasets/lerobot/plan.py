@@ -15,6 +15,7 @@ import numpy as np
 
 from dq_datasets.hdf5 import RobomimicReader
 from dq_datasets.hdf5.bulk import DemoReads
+from dq_datasets.hdf5.layout import MAX_UNWRITTEN_BYTES
 from dq_datasets.lerobot.layout import ACTION_NAMES_7, DEFAULT_CHUNKS_SIZE, DEFAULT_DATA_FILE_MB, DEFAULT_FEATURES, element_names
 from dq_datasets.schema import MalformedDatasetError, MissingFieldError
 from dq_errors import InvalidArgument
@@ -113,7 +114,9 @@ class ExportOptions:
     ``state_keys`` (per-element ``names``); ``observation.environment_state`` is
     ``env_state_key`` when the file has it; uint8 ``(H, W, 3)`` observations become PNG image
     features unless ``images=False`` (video is not implemented). ``fps`` defaults to
-    ``env_kwargs.control_freq``; ``task`` to a sentence for the env. (Defined here, beside
+    ``env_kwargs.control_freq``; ``task`` to a sentence for the env. A demo array declaring more
+    than ``max_unwritten_bytes`` its file never wrote (fill value only) is refused before any
+    read. (Defined here, beside
     :func:`make_plan` that decides with most of it; :mod:`.export` re-exports it.)
     """
 
@@ -128,6 +131,7 @@ class ExportOptions:
     overwrite: bool = False
     data_files_size_in_mb: float = DEFAULT_DATA_FILE_MB
     chunks_size: int = DEFAULT_CHUNKS_SIZE
+    max_unwritten_bytes: int = MAX_UNWRITTEN_BYTES
 
 
 def _fps(env_args: dict[str, Any] | None, fps: int | None, path: str) -> int:

@@ -283,7 +283,8 @@ def test_a_million_step_demo_the_file_does_not_hold_is_refused_up_front(tmp_path
     if image == (84, 84):
         assert exc.value.field == "obs/agentview_image" and "byte limit" in str(exc.value)
     else:
-        assert exc.value.field == "actions" and "never written" in str(exc.value)
+        assert exc.value.field == "states" and "never written" in str(exc.value)  # the first array over the limit
+        assert "max_unwritten_bytes" in str(exc.value)
 
 
 def test_an_image_array_written_in_part_is_refused_naming_it(tmp_path: Path) -> None:
@@ -293,10 +294,11 @@ def test_an_image_array_written_in_part_is_refused_naming_it(tmp_path: Path) -> 
     with h5py.File(path, "r+") as h5:
         f: Any = h5
         f["data/demo_2/obs/agentview_image"][:5] = 7  # 5 of its 12 one-frame chunks
-    with pytest.raises(MalformedDatasetError, match="stores 5 of them") as exc:
-        export_lerobot(path, tmp_path / "out")
-    assert (exc.value.demo, exc.value.field) == ("demo_2", "obs/agentview_image")
+    with pytest.raises(MalformedDatasetError, match="stores 5 of them: 1344 bytes never written") as exc:
+        export_lerobot(path, tmp_path / "out", max_unwritten_bytes=1000)
+    assert (exc.value.demo, exc.value.field) == ("demo_2", "obs/agentview_image") and "max_unwritten_bytes" in str(exc.value)
+    assert export_lerobot(path, tmp_path / "out").frames == 36  # a few fill-value frames: under the default limit
     with h5py.File(path, "r+") as h5:
         f: Any = h5
-        f["data/demo_2/obs/agentview_image"][5:] = 7  # written whole (chunked, compressed or not): exported
-    assert export_lerobot(path, tmp_path / "out").frames == 36
+        f["data/demo_2/obs/agentview_image"][5:] = 7  # written whole: exported under any limit
+    assert export_lerobot(path, tmp_path / "out2", max_unwritten_bytes=0).frames == 36
