@@ -287,7 +287,7 @@ def train(view: DatasetView, config: PolicyConfig, *, seed: int, out_dir: str | 
                 result = dict(evaluator(load_checkpoint_policy(ckpt, dev), epoch))  # type: ignore[misc]
                 if "success_rate" not in result:
                     raise InvalidArgument(f"the evaluator returned {sorted(result)}; it must return 'success_rate'")
-                ev = {"event": "eval", "epoch": epoch, "checkpoint": ckpt.name, "wall_s": run.elapsed, **result}
+                ev = {"event": "eval", "epoch": epoch, "checkpoint": ckpt.name, **result, "train_wall_s": run.elapsed}
                 if run.best is None or _score(result) > _score(run.best):
                     run.best = {**result, "epoch": epoch, "checkpoint": ckpt.name}
                     with atomic_file(out / "best.safetensors") as tmp:
