@@ -16,10 +16,23 @@ dataclasses built from a table by their type hints (:meth:`Checker.build`).
 True
 >>> for p in c.problems: print(p.render("t.toml"))
 t.toml:4: train.hiden: unknown key; allowed here: epochs, lr, schedule, hidden
-t.toml:2: train.epochs: expected int, got 'ten'
+t.toml:2: train.epochs: wrong type: expected int, got 'ten'
 t.toml:3: train.schedule: expected one of 'constant', 'cosine', got 'step'
 >>> Checker().build(Train, {"lr": 1, "hidden": [8, 8]}, ("train",))
 Train(epochs=10, lr=1.0, schedule='constant', hidden=(8, 8))
+
+Given a ``base`` instance, absent keys keep its values; a key without a default is required
+unless a ``base`` gives it:
+
+>>> @dataclass(frozen=True)
+... class Limits:
+...     name: str
+...     top: float = 1.0
+>>> Checker().build(Limits, {"top": 2}, (), base=Limits("a", 3.0))
+Limits(name='a', top=2.0)
+>>> c = Checker()
+>>> c.build(Limits, {"top": 2}, ()) is None, [p.render("l.toml") for p in c.problems]
+(True, ['l.toml: name: missing key'])
 """
 
 from __future__ import annotations
@@ -80,7 +93,7 @@ class Checker:
         kinds = kind if isinstance(kind, tuple) else (kind,)
         # bool is an int in Python; a TOML boolean is never a count
         if isinstance(value, bool) and bool not in kinds or not isinstance(value, kinds):
-            self.add(path + (key,), f"expected {_kind_name(kinds)}, got {value!r}")
+            self.add(path + (key,), f"wrong type: expected {_kind_name(kinds)}, got {value!r}")
             return None if default is MISSING else default
         return value
 
@@ -127,19 +140,19 @@ class Checker:
             return (True, None) if value is None else self.value(value, arms[0], path, int_minimum=int_minimum)
         if origin is tuple:
             if not isinstance(value, (list, tuple)):
-                self.add(path, f"expected a list, got {value!r}")
+                self.add(path, f"wrong type: expected a list, got {value!r}")
                 return False, None
             (item,) = [a for a in typing.get_args(tp) if a is not Ellipsis]
             checked = [self.value(v, item, path, int_minimum=int_minimum) for v in value]
             return all(ok for ok, _ in checked), tuple(v for _, v in checked)
         if tp is float:
             if isinstance(value, bool) or not isinstance(value, (int, float)):
-                self.add(path, f"expected a number, got {value!r}")
+                self.add(path, f"wrong type: expected a number, got {value!r}")
                 return False, None
             return True, float(value)
         if tp in (int, str, bool):
             if not isinstance(value, tp) or (tp is int and isinstance(value, bool)):
-                self.add(path, f"expected {tp.__name__}, got {value!r}")
+                self.add(path, f"wrong type: expected {tp.__name__}, got {value!r}")
                 return False, None
             if tp is int and int_minimum is not None and int(value) < int_minimum:
                 self.add(path, f"must be >= {int_minimum}, got {value}")
@@ -147,20 +160,31 @@ class Checker:
             return True, value
         raise TypeError(f"Checker.value: unsupported type {tp}")  # a bug in the caller's dataclass
 
-    def build(self, cls: type, table: Any, path: tuple[str, ...], *, int_minimum: int | None = None) -> Any:
-        """An instance of dataclass ``cls`` from ``table`` (absent keys take the defaults), or
-        ``None`` with a problem for every unknown key and every value of the wrong type."""
+    def build(self, cls: type, table: Any, path: tuple[str, ...], *, int_minimum: int | None = None,
+              base: Any = None) -> Any:
+        """An instance of dataclass ``cls`` from ``table``, or ``None`` with a problem for every
+        unknown key, every value of the wrong type and (without ``base``) every absent key that
+        has no default. Absent keys take ``base``'s values when a ``base`` instance is given, else
+        the defaults."""
         if not isinstance(table, dict):
             self.add(path, f"expected a table, got {type(table).__name__}")
             return None
         hints = typing.get_type_hints(cls)
-        names = tuple(f.name for f in dataclasses.fields(cls))
+        fields = [f for f in dataclasses.fields(cls) if f.init]
+        names = tuple(f.name for f in fields)
         before = len(self.problems)
         self.unknown(table, path, names)
+        if base is None:
+            for f in fields:
+                required = f.default is dataclasses.MISSING and f.default_factory is dataclasses.MISSING
+                if required and f.name not in table:
+                    self.add(path + (f.name,), "missing key")
         values = {}
         for key, raw in table.items():
             if key in names:
                 ok, v = self.value(raw, hints[key], path + (key,), int_minimum=int_minimum)
                 if ok:
                     values[key] = v
-        return cls(**values) if len(self.problems) == before else None
+        if len(self.problems) != before:
+            return None
+        return cls(**values) if base is None else dataclasses.replace(base, **values)

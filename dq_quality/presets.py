@@ -1,10 +1,13 @@
 """Thresholds of the four-gate pipeline per target algorithm (the quality-metrics article, "Quality Thresholds by
 Algorithm") and their sim-scale calibration from a reference set.
 
-The shipped presets (``bc``, ``act``, ``diffusion``, ``ibc``, ``gail``) are TOML files beside this
-module, one per algorithm, with the seed table's values. Any key can be overridden in a TOML file
-of the same shape (``extends = "bc"`` plus the keys to change); an unknown key or a value of the
-wrong type is refused (:class:`~dq_errors.InvalidArgument`) before any work starts.
+The shipped presets (``bc``, ``act``, ``diffusion``, ``ibc``, ``gail``) are TOML files packaged in
+``dq_quality/presets/`` (read with ``importlib.resources``), one per algorithm, with the seed
+table's values. Any key can be overridden in a TOML file of the same shape (``extends = "bc"``
+plus the keys to change). Files are read and checked with :mod:`dq_config`: unknown keys, values
+of the wrong type and missing keys are all refused at once, before any work starts, with a
+:class:`ThresholdsError` (an :class:`~dq_errors.InvalidArgument`) naming ``file:line: key`` of
+each; a file that cannot be read or is not TOML raises :class:`ThresholdsUnreadable`.
 
 The article's marks are for real robots. On this simulator RMS jerk of good demonstrations is an
 order of magnitude above the article's 2 m/s^3, so :func:`calibrate` maps each article mark that
@@ -20,26 +23,39 @@ reference already meets.
 from __future__ import annotations
 
 import dataclasses
-import tomllib
-import typing
 from collections.abc import Mapping
 from dataclasses import dataclass
+from importlib import resources
+from importlib.resources.abc import Traversable
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 import pandas as pd
 
+from dq_config import Checker, ConfigProblems, ConfigUnreadable, read_toml
 from dq_datasets.metrics.kinematics import JERK_GOOD, SPEED_CV_TARGET
-from dq_errors import InvalidArgument, NotFound, UnreadableInput
+from dq_errors import InvalidArgument, NotFound
 
 __all__ = [
-    "ALGORITHMS", "MARKS", "PRESET_DIR", "Marks", "Thresholds", "calibrate", "choose_marks", "load_preset",
-    "load_sim_preset", "load_thresholds", "to_toml",
+    "ALGORITHMS", "MARKS", "PRESET_DIR", "Marks", "Thresholds", "ThresholdsError", "ThresholdsUnreadable", "calibrate",
+    "choose_marks", "load_preset", "load_sim_preset", "load_thresholds", "to_toml",
 ]
 
-PRESET_DIR = Path(__file__).with_name("presets")
+PRESET_DIR: Traversable = resources.files("dq_quality") / "presets"
 ALGORITHMS = ("bc", "act", "diffusion", "ibc", "gail")
+
+
+class ThresholdsError(ConfigProblems):
+    """A thresholds file whose content cannot be used (unknown key, wrong type, missing key, a
+    fact of the data file set as a threshold); ``problems`` lists every one. An
+    :class:`~dq_errors.InvalidArgument` (CLI exit 1)."""
+
+    what = "thresholds file"
+
+
+class ThresholdsUnreadable(ThresholdsError, ConfigUnreadable):
+    """A thresholds file that cannot be read or is not valid TOML (UTF-8): unreadable input (CLI exit 2)."""
 
 
 @dataclass(frozen=True)
@@ -82,74 +98,48 @@ def numeric(table: pd.DataFrame, column: str) -> np.ndarray:
     return np.asarray(pd.to_numeric(table[column], errors="coerce"), dtype=np.float64)
 
 
-_HINTS = typing.get_type_hints(Thresholds)
-_FIELDS = {f.name for f in dataclasses.fields(Thresholds)}
+_REQUIRED = tuple(f.name for f in dataclasses.fields(Thresholds) if f.default is dataclasses.MISSING)
 # Keys that are facts of the file, not thresholds: refused with where they come from.
 _FILE_FACTS = {"control_freq": "the control rate is the file's (its env_args' task descriptor)"}
 
 
-def _check_value(key: str, value: Any, where: str) -> Any:
-    hint = _HINTS[key]
-    bad = InvalidArgument(f"{where}: {key} = {value!r} has the wrong type; expected {getattr(hint, '__name__', hint)}")
-    if hint is float:
-        if isinstance(value, bool) or not isinstance(value, (int, float)):
-            raise bad
-        return float(value)
-    if hint is int:
-        if isinstance(value, bool) or not isinstance(value, int):
-            raise bad
-        return value
-    if hint is str:
-        if not isinstance(value, str):
-            raise bad
-        return value
-    # tuple[str, ...]
-    if not isinstance(value, list) or not all(isinstance(v, str) for v in value):
-        raise bad
-    return tuple(value)
+def _thresholds(path: Path, preset: str | None, base: Thresholds | None) -> tuple[Thresholds, dict[str, Any]]:
+    """The thresholds of file ``path`` over their base (``extends``, else ``base``, else ``preset``)
+    and the file's table; every problem in the file at once as a :class:`ThresholdsError`."""
+    text, data = read_toml(path, error=ThresholdsUnreadable)
+    c = Checker(text)
+    if "extends" in data or base is None:
+        base_name = c.take(data, (), "extends", str, default=preset)
+        base = load_preset(base_name) if base_name else None
+    table = {k: v for k, v in data.items() if k != "extends"}
+    for key in sorted(set(table) & set(_FILE_FACTS)):
+        c.add((key,), f"not a threshold: {_FILE_FACTS[key]}; remove it")
+        del table[key]
+    t = c.build(Thresholds, table, (), base=base)
+    if base is None and "extends" not in data and any(name not in table for name in _REQUIRED):
+        c.add(("extends",), 'no base preset: set extends = "bc" (or another preset) or give every key')
+    if c.problems:
+        raise ThresholdsError(path, c.problems)
+    return t, data
 
 
-def _from_mapping(data: Mapping[str, Any], where: str, base: Thresholds | None) -> Thresholds:
-    facts = sorted(set(data) & set(_FILE_FACTS))
-    if facts:
-        raise InvalidArgument(f"{where}: {facts[0]} is not a threshold: {_FILE_FACTS[facts[0]]}; remove it")
-    unknown = sorted(set(data) - _FIELDS - {"extends"})
-    if unknown:
-        raise InvalidArgument(f"{where}: unknown key(s) {unknown}; valid keys: {sorted(_FIELDS)}")
-    values = {k: _check_value(k, v, where) for k, v in data.items() if k != "extends"}
-    if base is not None:
-        return base.replace(**values)
-    missing = [f.name for f in dataclasses.fields(Thresholds)
-               if f.default is dataclasses.MISSING and f.name not in values]
-    if missing:
-        raise InvalidArgument(f"{where}: missing key(s) {missing} (or set extends = \"bc\" etc.)")
-    return Thresholds(**values)
-
-
-def _read_toml(path: Path) -> dict[str, Any]:
-    try:
-        with open(path, "rb") as f:
-            return tomllib.load(f)
-    except FileNotFoundError:
-        raise UnreadableInput(f"{path}: no such thresholds file") from None
-    except (OSError, tomllib.TOMLDecodeError, UnicodeDecodeError) as exc:
-        raise UnreadableInput(f"{path}: not a readable TOML file ({exc})") from None
+def _packaged(resource: Traversable, preset: str | None = None) -> Thresholds:
+    with resources.as_file(resource) as path:
+        return _thresholds(path, preset, None)[0]
 
 
 def load_preset(name: str) -> Thresholds:
     """The shipped preset of algorithm ``name`` (one of :data:`ALGORITHMS`)."""
     if name not in ALGORITHMS:
         raise NotFound(f"no preset {name!r}; presets: {list(ALGORITHMS)}")
-    path = PRESET_DIR / f"{name}.toml"
-    t = _from_mapping(_read_toml(path), str(path), None)
-    return t.replace(source=f"the quality-metrics article's table ({name})")
+    return _packaged(PRESET_DIR / f"{name}.toml").replace(source=f"the quality-metrics article's table ({name})")
 
 
 def load_sim_preset(name: str) -> Thresholds:
     """The shipped sim-scale form of preset ``name``: :func:`calibrate` on the 200-demo PH-like
     Square set (``presets/calibrated/square_ph_<name>.toml``)."""
     load_preset(name)  # refuses unknown names
-    return load_thresholds(PRESET_DIR / "calibrated" / f"square_ph_{name}.toml")
+    return _packaged(PRESET_DIR / "calibrated" / f"square_ph_{name}.toml")
 
 
 MARKS = ("auto", "sim", "real")
@@ -194,17 +184,12 @@ def choose_marks(requested: str, env_args: Mapping[str, Any] | None) -> Marks:
 
 
 def load_thresholds(path: str | Path, preset: str | None = None, base: Thresholds | None = None) -> Thresholds:
-    """Thresholds from a TOML file: ``extends`` (or ``preset``, or ``base``) is the base, the
-    other keys override it. Unknown keys and wrongly typed values raise :class:`InvalidArgument`.
+    """Thresholds from a TOML file: ``extends`` (or ``base``, or ``preset``) is the base, the
+    other keys override it. Unknown keys, wrongly typed values and (without a base) missing keys
+    raise :class:`ThresholdsError`, an unreadable file :class:`ThresholdsUnreadable`.
     """
     p = Path(path)
-    data = _read_toml(p)
-    base_name = data.get("extends", preset)
-    if base_name is not None and not isinstance(base_name, str):
-        raise InvalidArgument(f"{p}: extends = {base_name!r} must be a preset name")
-    if "extends" in data or base is None:
-        base = load_preset(base_name) if base_name else None
-    t = _from_mapping(data, str(p), base)
+    t, data = _thresholds(p, preset, base)
     return t if "source" in data else t.replace(source=f"{t.source} + overrides from {p.name}")
 
 

@@ -17,6 +17,7 @@ from pathlib import Path
 
 import numpy as np
 
+from dq_config import read_toml
 from dq_study.cells import CellResult, CellTask
 from dq_study.config import Problem, StudyConfig
 
@@ -56,7 +57,6 @@ class FakeRunner:
 
 
 def load_toml_dict(path: Path) -> dict:
-    """A stand-in training-config loader (``PolicyRunner(config_loader=...)``): the TOML as a dict."""
-    import tomllib
-
-    return tomllib.loads(Path(path).read_text())
+    """A stand-in training-config loader (``PolicyRunner(config_loader=...)``): the TOML as a dict
+    (:func:`dq_config.read_toml`: an unreadable file raises :class:`~dq_config.ConfigUnreadable`)."""
+    return read_toml(path)[1]

@@ -17,7 +17,6 @@ person in every process. The rest of a preset (env, horizon, sizes) is the colle
 
 from __future__ import annotations
 
-import tomllib
 from collections.abc import Sequence
 from dataclasses import dataclass
 from importlib import resources
@@ -25,6 +24,7 @@ from typing import Any
 
 import numpy as np
 
+from dq_config import parse_toml
 from dq_envs.operators.profiles import TIERS, OperatorProfile, sample_operator
 from dq_errors import NotFound, UnreadableInput
 
@@ -110,7 +110,8 @@ def preset_text(name: str) -> str:
 
 def preset_roster(name: str) -> tuple[OperatorSlot, ...]:
     """The operators of packaged preset ``name``."""
-    slots, problems = parse_operators(tomllib.loads(preset_text(name)).get("operators", []))
+    table = parse_toml(preset_text(name), f"packaged preset {name!r}")  # not TOML: ConfigUnreadable (reinstall)
+    slots, problems = parse_operators(table.get("operators", []))
     if problems:  # the packaged presets are checked by the test suite; a broken install lands here
         raise UnreadableInput(f"packaged preset {name!r} is broken (reinstall DQ): {'; '.join(problems)}")
     return slots
