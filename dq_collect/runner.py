@@ -32,9 +32,9 @@ from dq_collect.recipe import Recipe
 from dq_datasets.hdf5 import RobomimicWriter
 from dq_datasets.protocol import open_reader
 from dq_errors import InvalidArgument
-from dq_rollouts.backends import make_backend
 from dq_rollouts.engine import Stream, run_streams
-from dq_rollouts.jobs import EnvSpec, EpisodeResult
+from dq_rollouts.jobs import EpisodeResult
+from dq_rollouts.settings import RunSettings
 
 __all__ = ["FAILED_KEY", "CollectionSummary", "OperatorStats", "collect"]
 
@@ -134,11 +134,12 @@ def collect(
     """Collect ``recipe`` into ``out`` (created, or continued when it holds a prefix of it).
 
     ``workers=1`` runs in this process; more starts that many worker processes; ``ray``
-    (``"auto"`` or an address) runs the attempts as Ray tasks on that cluster.
+    (``"auto"`` or an address) runs the attempts as Ray tasks on that cluster. ``seed``,
+    ``workers`` and ``ray`` are checked as :class:`~dq_rollouts.settings.RunSettings`, with the
+    recipe's env and horizon.
     """
     out = Path(out)
-    if int(workers) != workers or workers < 1:
-        raise InvalidArgument(f"workers must be >= 1, got {workers}")
+    run = RunSettings(seed=seed, workers=workers, ray=ray, env_id=recipe.env_id, horizon=recipe.max_episode_steps)
     t0 = time.perf_counter()
     state = _resume_state(out, recipe, seed)
     summary = CollectionSummary(recipe.name, seed, str(out), list(state.stats.values()))
@@ -156,7 +157,7 @@ def collect(
     if not out.exists():
         from dq_rollouts.worker import make_env
 
-        env_args = make_env(EnvSpec(recipe.env_id, recipe.max_episode_steps)).unwrapped.env_metadata()
+        env_args = make_env(run.env_for(None, None)).unwrapped.env_metadata()
     with RobomimicWriter(out, env_args, mode="a" if out.exists() else "x") as writer:
         def on_result(stream: Stream, res: EpisodeResult) -> None:
             st = state.stats[stream.name]
@@ -178,7 +179,7 @@ def collect(
                 progress(summary)
 
         if any(s.already < s.target for s in streams):
-            backend = make_backend(workers, ray, specs=specs)
+            backend = run.backend(specs=specs)
             try:
                 run_streams(streams, backend, on_result)
             finally:

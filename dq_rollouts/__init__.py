@@ -3,8 +3,9 @@ optionally recorded - the one workload behind collection, evaluation and augment
 
 What a user calls is here: :func:`evaluate` / :class:`EvalOptions` (``dq evaluate``),
 :func:`make_evaluator` (a trainer's callback), :func:`augment` / :class:`AugmentOptions`
-(``dq augment``), :func:`final_evaluation` (the chosen checkpoint on fresh episodes). The engine
-itself lives in submodules:
+(``dq augment``), :func:`final_evaluation` (the chosen checkpoint on fresh episodes). Both option
+classes extend :class:`RunSettings` (seed, workers, ray, env id, horizon: :mod:`dq_rollouts.settings`),
+which collection (``dq_collect``) uses too. The engine itself lives in submodules:
 
 * :mod:`dq_rollouts.jobs` - :class:`~dq_rollouts.jobs.EpisodeJob` (env, policy spec, seeds,
   sigma, recording), :class:`~dq_rollouts.jobs.EnvSpec`, :class:`~dq_rollouts.jobs.EpisodeResult`;
@@ -26,12 +27,14 @@ from dq_rollouts.evaluate import (
     wilson_interval,
 )
 from dq_rollouts.selection import final_evaluation
+from dq_rollouts.settings import RunSettings
 
 __all__ = [
     "AugmentOptions",
     "AugmentSummary",
     "EvalOptions",
     "EvalResult",
+    "RunSettings",
     "augment",
     "evaluate",
     "final_evaluation",

@@ -35,6 +35,7 @@ from dq_rollouts.jobs import (
     check_sigma,
     derive_seed,
 )
+from dq_rollouts.settings import RunSettings
 
 __all__ = ["AugmentOptions", "AugmentPart", "AugmentSummary", "augment", "parse_sigmas", "sigma_key"]
 
@@ -57,23 +58,20 @@ def sigma_key(sigma: float) -> str:
     return f"sigma_{sigma:g}"
 
 
-@dataclass(frozen=True)
-class AugmentOptions:
-    """``episodes`` successful rollouts per sigma, split evenly across ``policies`` (the first
+@dataclass(frozen=True, kw_only=True)
+class AugmentOptions(RunSettings):
+    """The :class:`~dq_rollouts.settings.RunSettings` (seed, workers, ray, env_id, horizon) and
+    ``episodes`` successful rollouts per sigma, split evenly across ``policies`` (the first
     ``episodes % len(policies)`` policies get one more); a policy stops after
     ``max_attempts_factor`` attempts per episode it owes."""
 
     policies: tuple[str, ...]
     sigmas: tuple[float, ...] = (0.05,)
     episodes: int = 300
-    seed: int = 0
-    workers: int = 1
-    ray: str | None = None
-    env_id: str | None = None
-    horizon: int | None = None
     max_attempts_factor: int = 20
 
     def __post_init__(self) -> None:
+        super().__post_init__()
         if not self.policies:
             raise InvalidArgument("give at least one policy (--policy SPEC)")
         if len(set(self.policies)) != len(self.policies):
@@ -82,8 +80,6 @@ class AugmentOptions:
         if int(self.episodes) != self.episodes or self.episodes < len(self.policies):
             raise InvalidArgument(f"episodes must be an integer >= the number of policies ({len(self.policies)}), "
                                   f"got {self.episodes!r}")
-        check_positive("workers", self.workers)
-        check_positive("horizon", self.horizon, optional=True)
         check_positive("max_attempts_factor", self.max_attempts_factor)
 
     def shares(self) -> list[int]:
@@ -135,13 +131,12 @@ def _identities(specs: tuple[str, ...]) -> list[dict[str, Any]]:
 
 
 def _env_for(policies: list[Any], opts: AugmentOptions) -> EnvSpec:
-    from dq_rollouts.evaluate import env_spec, policy_env
+    from dq_rollouts.evaluate import policy_env
 
     found = {json.dumps(policy_env(p), sort_keys=True, default=str) for p in policies}
     if len(found) > 1:
         raise InvalidArgument(f"the policies were made for different envs/horizons ({sorted(found)}); augment one env at a time")
-    env_args, horizon = policy_env(policies[0])
-    return env_spec(env_args, horizon or opts.horizon, opts.env_id)
+    return opts.env_for(*policy_env(policies[0]))
 
 
 def _fingerprint(ids: list[dict[str, Any]], env: EnvSpec, seed: int) -> str:
@@ -174,7 +169,6 @@ def augment(out: str | Path, options: AugmentOptions,
     """Write (or continue) the augmentation ``options`` describe into ``out``."""
     from dq_datasets.hdf5 import RobomimicWriter
     from dq_policies.registry import load_policy
-    from dq_rollouts.backends import make_backend
     from dq_rollouts.engine import Stream, run_streams
     from dq_rollouts.worker import make_env
 
@@ -224,7 +218,7 @@ def augment(out: str | Path, options: AugmentOptions,
                 progress(summary.kept, summary.attempts)
 
         if any(s.already < s.target for s in streams):
-            backend = make_backend(options.workers, options.ray, specs=list(options.policies))
+            backend = options.backend(specs=list(options.policies))
             try:
                 run_streams(streams, backend, on_result)
             finally:

@@ -37,6 +37,7 @@ from dq_rollouts.jobs import (
     check_sigma,
     derive_seed,
 )
+from dq_rollouts.settings import RunSettings, env_spec
 
 __all__ = [
     "DEFAULT_ENV_ID",
@@ -65,30 +66,25 @@ def wilson_interval(successes: int, n: int, confidence: float = 0.95) -> tuple[f
     return float(ci.low), float(ci.high)
 
 
-@dataclass(frozen=True)
-class EvalOptions:
-    """How to evaluate. ``env_id``/``horizon`` ``None``: from the policy's metadata, else the
-    defaults; ``record``: write every rollout to this new HDF5 file (``RecordEpisodes``, with
-    ``ActionNoise`` when ``sigma > 0``); ``ray``: ``"auto"`` or a cluster address;
-    ``envs_per_worker``: episodes a worker steps in lock step with one batched policy call per
-    step (policies whose ``max_batch`` is 1 run one at a time; see :mod:`dq_rollouts.engine`)."""
+@dataclass(frozen=True, kw_only=True)
+class EvalOptions(RunSettings):
+    """How to evaluate: the :class:`~dq_rollouts.settings.RunSettings` (seed, workers, ray,
+    env_id, horizon; ``env_id``/``horizon`` ``None``: from the policy's metadata, else the
+    defaults) and ``episodes``; ``record``: write every rollout to this new HDF5 file
+    (``RecordEpisodes``, with ``ActionNoise`` when ``sigma > 0``); ``envs_per_worker``: episodes
+    a worker steps in lock step with one batched policy call per step (policies whose
+    ``max_batch`` is 1 run one at a time; see :mod:`dq_rollouts.engine`)."""
 
     episodes: int = 50
-    seed: int = 0
-    workers: int = 1
-    env_id: str | None = None
-    horizon: int | None = None
     record: Path | None = None
     sigma: float = 0.0
-    ray: str | None = None
     env_args: dict[str, Any] | None = None  # robomimic env_args, when the policy carries none
     envs_per_worker: int = 1
 
     def __post_init__(self) -> None:
+        super().__post_init__()
         check_positive("episodes", self.episodes)
-        check_positive("workers", self.workers)
         check_positive("envs_per_worker", self.envs_per_worker)
-        check_positive("horizon", self.horizon, optional=True)
         check_sigma(self.sigma)
 
 
@@ -164,17 +160,7 @@ def policy_env(policy: Any) -> tuple[dict[str, Any] | None, int | None]:
 
 def _env_spec(policy: Any, opts: EvalOptions) -> EnvSpec:
     env_args, horizon = policy_env(policy)
-    env_args = env_args or opts.env_args
-    return env_spec(env_args, horizon or opts.horizon, opts.env_id)
-
-
-def env_spec(env_args: dict[str, Any] | None, horizon: int | None, env_id: str | None) -> EnvSpec:
-    """The env of an evaluation or augmentation: ``env_args`` (when given and no ``env_id``), else
-    ``env_id`` or the suite's default env; ``horizon`` or that env's registered horizon."""
-    if env_args is not None and env_id is None:
-        return EnvSpec.from_env_args(env_args, horizon)
-    env = env_id or DEFAULT_ENV_ID
-    return EnvSpec(env, int(horizon or default_horizon(env)))
+    return opts.env_for(env_args or opts.env_args, horizon)
 
 
 def eval_jobs(spec: str, env: EnvSpec, opts: EvalOptions) -> Callable[[int], EpisodeJob]:
@@ -193,7 +179,6 @@ def evaluate(policy: str | Policy, options: EvalOptions = EvalOptions(),
              progress: Callable[[int, int], None] | None = None) -> EvalResult:
     """Evaluate ``policy`` (a spec, or an in-memory :class:`Policy`: in-process backend only)."""
     from dq_policies.registry import check_spec, load_policy
-    from dq_rollouts.backends import make_backend
     from dq_rollouts.engine import Stream, run_streams
 
     t0 = time.perf_counter()
@@ -223,7 +208,7 @@ def evaluate(policy: str | Policy, options: EvalOptions = EvalOptions(),
         if progress is not None:
             progress(len(results), options.episodes)
 
-    backend = make_backend(options.workers, options.ray, policies=local, specs=[spec])
+    backend = options.backend(policies=local, specs=[spec])
     try:
         run_streams([stream], backend, on_result)
     finally:
