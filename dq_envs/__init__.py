@@ -19,6 +19,7 @@ from __future__ import annotations
 
 import gymnasium as gym
 
+from dq_envs import rendering as _rendering  # noqa: F401  (reads MUJOCO_GL before robosuite can set it)
 from dq_envs.config import TASKS, env_id
 
 __all__ = ["TASKS", "ENV_IDS"]

@@ -18,6 +18,11 @@ Guarantees (tested in ``tests/dq_envs``):
   :meth:`RobosuiteEnv.env_metadata` give the same states, bit for bit, whether the env steps
   through robosuite or through the fast path (:mod:`dq_envs.fast`, on by default wherever the
   configuration is the one it supports).
+
+Camera observations (``cameras=...``, :mod:`dq_envs.cameras`) are off by default: the low-dim env
+builds no renderer. With cameras on, the env renders each observation's frames itself after
+``sim.forward()``, whichever stepping path runs, through the OpenGL backend
+:func:`dq_envs.rendering.select_gl_backend` picks before robosuite is imported.
 """
 
 from __future__ import annotations
@@ -30,6 +35,7 @@ import gymnasium as gym
 import numpy as np
 from gymnasium import spaces
 
+from dq_envs.cameras import CameraSpec, render
 from dq_envs.config import DEFAULT_OBS_KEYS, OPTIONAL_OBS_KEYS, TASKS, TaskConfig
 from dq_envs.stages import task_stage
 from dq_errors import InvalidArgument
@@ -94,14 +100,26 @@ class RobosuiteEnv(gym.Env[dict[str, np.ndarray], np.ndarray]):
             ``TimeLimit`` (``max_episode_steps``, 400 registered, 500 for MH-style collection).
         render_mode: only ``None`` (no rendering) is supported.
         env_kwargs: ``robosuite.make`` kwargs to use instead of the task's defaults, e.g. the
-            ``env_kwargs`` of a dataset's ``env_args`` (see :meth:`from_env_args`). Rendering and
-            camera observations are switched off whatever they say.
+            ``env_kwargs`` of a dataset's ``env_args`` (see :meth:`from_env_args`). Their rendering
+            and camera entries are ignored: ``cameras`` alone switches camera observations on.
         fast: the stepping path. ``None`` (default): the fast path of :mod:`dq_envs.fast` when the
             robot/controller configuration is the one it supports, else robosuite's own ``step``
             (said once per reason, as a ``RuntimeWarning``). ``True``: the fast path or an
             :class:`~dq_errors.InvalidArgument` saying why not. ``False``: robosuite's ``step``.
             Both give the same states, observations, rewards and infos; :attr:`fast` tells which
             one runs.
+        cameras: camera names (e.g. ``("agentview", "robot0_eye_in_hand")``) whose frames join
+            the observation as ``<camera>_image``, ``uint8 (H, W, 3)``, upright as robomimic's
+            image datasets store them (:mod:`dq_envs.cameras`). Default: none, and no renderer.
+        camera_size: the frames' size, an int or ``(height, width)``; default 84.
+        camera_depth: also ``<camera>_depth``, ``float32 (H, W, 1)``, distances in metres.
+
+    Camera frames are rendered by the env after each step and reset, from the state the step
+    left (both stepping paths give the same frames); robosuite itself is built without camera
+    observables, so its step renders nothing. :meth:`env_metadata` records the cameras as
+    robomimic's image datasets do (``use_camera_obs``, ``camera_names``, ``camera_heights``,
+    ``camera_widths``, ``camera_depths``). Offscreen rendering needs EGL or OSMesa
+    (:mod:`dq_envs.rendering`; :class:`~dq_envs.rendering.RenderingUnavailable` otherwise).
 
     ``info`` on reset and on every step holds ``is_success`` (robosuite ``_check_success``),
     ``task_stage`` (the 0-4 rubric of :mod:`dq_envs.stages`) and ``state`` (the flattened MuJoCo
@@ -126,6 +144,9 @@ class RobosuiteEnv(gym.Env[dict[str, np.ndarray], np.ndarray]):
         render_mode: str | None = None,
         env_kwargs: dict[str, Any] | None = None,
         fast: bool | None = None,
+        cameras: Sequence[str] | None = None,
+        camera_size: int | Sequence[int] = 84,
+        camera_depth: bool = False,
     ) -> None:
         if task not in TASKS:
             raise InvalidArgument(f"unknown task {task!r}; choose one of {sorted(TASKS)}")
@@ -143,6 +164,12 @@ class RobosuiteEnv(gym.Env[dict[str, np.ndarray], np.ndarray]):
         self.obs_keys: tuple[str, ...] = keys
         self.terminate_on_success = bool(terminate_on_success)
         self.render_mode = render_mode
+        self.cameras: CameraSpec | None = CameraSpec.parse(cameras, camera_size, camera_depth)
+        self.image_keys: tuple[str, ...] = () if self.cameras is None else self.cameras.keys()
+        if self.cameras is not None:
+            from dq_envs.rendering import select_gl_backend
+
+            select_gl_backend()  # before robosuite's import and render context read MUJOCO_GL
 
         import robosuite  # deferred: `import dq_envs` must not import robosuite
 
@@ -154,7 +181,12 @@ class RobosuiteEnv(gym.Env[dict[str, np.ndarray], np.ndarray]):
                 f"({self.task.robosuite_env})"
             )
         self._kwargs.update(has_renderer=False, has_offscreen_renderer=False, use_camera_obs=False)
-        self.robosuite_env = robosuite.make(**copy.deepcopy(self._kwargs))
+        if self.cameras is not None:
+            self._kwargs.update(self.cameras.robosuite_kwargs())
+        # The env renders the frames itself (_observe): robosuite gets no camera observables.
+        self.robosuite_env = robosuite.make(**{**copy.deepcopy(self._kwargs), "use_camera_obs": False})
+        if self.cameras is not None:
+            self.cameras.check(self.robosuite_env.sim)
         self.robosuite_env.reset()
         self._stepper: Any = None
         self._fast_obs: Any = None
@@ -166,8 +198,11 @@ class RobosuiteEnv(gym.Env[dict[str, np.ndarray], np.ndarray]):
         # the sub-spaces' elements (arrays here): the stub is wrong, the assignment is right.
         self.observation_space = spaces.Dict(  # pyright: ignore[reportAttributeAccessIssue]
             {
-                k: spaces.Box(-_UNBOUNDED, _UNBOUNDED, shape=first[k].shape, dtype=np.float64)
-                for k in self.obs_keys
+                **{
+                    k: spaces.Box(-_UNBOUNDED, _UNBOUNDED, shape=first[k].shape, dtype=np.float64)
+                    for k in self.obs_keys
+                },
+                **({} if self.cameras is None else self.cameras.spaces()),
             }
         )
         low, high = self.robosuite_env.action_spec
@@ -297,7 +332,8 @@ class RobosuiteEnv(gym.Env[dict[str, np.ndarray], np.ndarray]):
     def env_metadata(self) -> dict[str, Any]:
         """robomimic ``env_args``: ``env_name``, ``env_version``, ``type`` (1: robosuite), ``env_kwargs``.
 
-        ``robosuite.make(**env_metadata()["env_kwargs"])`` rebuilds the same env.
+        ``robosuite.make(**env_metadata()["env_kwargs"])`` rebuilds the same env; with cameras on,
+        one whose camera observables render the same frames (before robomimic's vertical flip).
         """
         return {
             "env_name": self.task.robosuite_env,
@@ -308,8 +344,14 @@ class RobosuiteEnv(gym.Env[dict[str, np.ndarray], np.ndarray]):
 
     # ------------------------------------------------------------------ internals
     def _observe(self) -> dict[str, np.ndarray]:
-        rs = self.robosuite_env
         self.sim.forward()
+        obs = self._low_dim()
+        if self.cameras is not None:
+            obs.update(render(self.sim, self.cameras))
+        return obs
+
+    def _low_dim(self) -> dict[str, np.ndarray]:
+        rs = self.robosuite_env
         if self._fast_obs is not None:
             # Fresh arrays (the cache keeps them, never writes into them): no copy needed.
             raw = self._fast_obs.observe()
