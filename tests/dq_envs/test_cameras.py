@@ -198,7 +198,6 @@ def test_typed_error_when_no_gl_backend_works():
     done = _python("""
         import gymnasium as gym, dq_envs
         from dq_envs.rendering import RenderingUnavailable
-from dq_envs.robosuite_env import RobosuiteEnv
         try:
             gym.make("DQ/Lift-v0", cameras=("agentview",), camera_size=32)
         except RenderingUnavailable as exc:
