@@ -8,6 +8,8 @@ points are strings, robosuite loads on ``gym.make``)::
 
     env = gym.make("DQ/Square-v0")                         # PH horizon, 400 steps
     env = gym.make("DQ/Square-v0", max_episode_steps=500)  # MH-style collection horizon
+    env = gym.make("DQ/Square-v0", cameras=("agentview", "robot0_eye_in_hand"), camera_size=84)
+    # + agentview_image, robot0_eye_in_hand_image: uint8 (84, 84, 3), offscreen (EGL or OSMesa)
 
 Registered ids: ``DQ/Square-v0`` (robosuite ``NutAssemblySquare``), ``DQ/Lift-v0`` (``Lift``),
 ``DQ/Can-v0`` (``PickPlaceCan``). All share :class:`dq_envs.robosuite_env.RobosuiteEnv`, which

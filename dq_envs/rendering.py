@@ -8,8 +8,8 @@ keeps its own copy (``robosuite.utils.binding_utils._MUJOCO_GL``) that its rende
 
 :func:`select_gl_backend` therefore runs before the env imports robosuite:
 
-* the user's ``MUJOCO_GL`` (as it was when ``dq_envs`` was imported, before robosuite could
-  overwrite it) is used when set;
+* the user's ``MUJOCO_GL`` is used when set: the current value while robosuite is not imported
+  yet, else the value it had when ``dq_envs`` was imported (robosuite's import overwrites it);
 * otherwise ``egl``, then ``osmesa``, the first that can create an OpenGL context.
 
 Each candidate is tried in a short child process (a failed EGL start leaves PyOpenGL bound to EGL
@@ -80,7 +80,8 @@ def select_gl_backend() -> str:
     if _chosen is not None:
         _apply(_chosen)
         return _chosen
-    wanted = (_USER_MUJOCO_GL or "").strip().lower()
+    user = _USER_MUJOCO_GL if "robosuite.utils.binding_utils" in sys.modules else os.environ.get("MUJOCO_GL")
+    wanted = (user or "").strip().lower()
     candidates = (wanted,) if wanted else BACKENDS
     failures = []
     for backend in candidates:
@@ -90,7 +91,7 @@ def select_gl_backend() -> str:
             _apply(backend)
             return backend
         failures.append(f"MUJOCO_GL={backend}: {reason}")
-    asked = f"MUJOCO_GL is set to {_USER_MUJOCO_GL!r}" if wanted else "MUJOCO_GL is unset"
+    asked = f"MUJOCO_GL is set to {user!r}" if wanted else "MUJOCO_GL is unset"
     raise RenderingUnavailable(
         f"camera observations need offscreen OpenGL rendering, and none works ({asked}): "
         + "; ".join(failures) + f". To fix: {INSTALL_HINT}"

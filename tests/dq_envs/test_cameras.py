@@ -234,7 +234,7 @@ def test_selection_falls_back_to_osmesa_when_egl_fails(monkeypatch):
     monkeypatch.setattr(rendering, "_probe", probe)
     monkeypatch.setattr(rendering, "_chosen", None)
     monkeypatch.setattr(rendering, "_USER_MUJOCO_GL", None)
-    monkeypatch.setenv("MUJOCO_GL", "egl")
+    monkeypatch.delenv("MUJOCO_GL", raising=False)
     binding = sys.modules.get("robosuite.utils.binding_utils")
     if binding is not None:
         monkeypatch.setattr(binding, "_MUJOCO_GL", binding._MUJOCO_GL)
@@ -245,6 +245,7 @@ def test_selection_falls_back_to_osmesa_when_egl_fails(monkeypatch):
     assert rendering.select_gl_backend() == "osmesa" and tried == ["egl", "osmesa"]  # checked once
 
     monkeypatch.setattr(rendering, "_chosen", None)
+    monkeypatch.delenv("MUJOCO_GL")
     monkeypatch.setattr(rendering, "_probe", lambda backend: f"{backend} missing")
     with pytest.raises(RenderingUnavailable, match="MUJOCO_GL=egl: egl missing; MUJOCO_GL=osmesa: osmesa missing"):
         rendering.select_gl_backend()
