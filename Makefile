@@ -5,7 +5,7 @@ VENV   := .venv
 PY     := $(VENV)/bin/python
 STAMP  := $(VENV)/.installed
 
-.PHONY: demo test lint bench venv clean chromium
+.PHONY: demo test lint bench venv clean chromium gl
 
 venv: $(STAMP)
 
@@ -24,13 +24,17 @@ demo: $(STAMP)
 chromium:
 	@test -x /usr/bin/chromium || (apt-get update -qq && apt-get install -y -qq chromium)
 
+# Mesa's EGL for the camera tests' offscreen rendering (Debian's packages; idempotent).
+gl:
+	@ldconfig -p | grep -q libEGL_mesa.so.0 || (apt-get update -qq && apt-get install -y -qq libegl1 libegl-mesa0 libgl1-mesa-dri)
+
 # Static checks, run by `make test` before the tests: ruff and pyright (basic) on the whole tree
 # (pyright's include list, mode and paths are in pyproject.toml's [tool.pyright]).
 lint: $(STAMP)
 	$(VENV)/bin/ruff check .
 	$(VENV)/bin/pyright --pythonpath $(PY)
 
-test: $(STAMP) lint chromium
+test: $(STAMP) lint chromium gl
 	$(PY) -m pytest -q -p no:cacheprovider
 
 bench: $(STAMP)
