@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import typer
 
-from dq_cli import collect, demo, inspect_, quality, report, rollouts, study
+from dq_cli import collect, demo, inspect_, quality, render, report, rollouts, study
 from dq_cli import train as train_cmd
 from dq_cli.errors import DQGroup
 from dq_cli.export import export_app
@@ -29,6 +29,7 @@ app.command("rollout")(demo.rollout)
 app.command("collect")(collect.collect)
 app.command("evaluate")(rollouts.evaluate)
 app.command("augment")(rollouts.augment)
+app.command("render")(render.render)
 app.command("info")(inspect_.info)
 app.command("metrics")(inspect_.metrics)
 app.command("filter")(inspect_.filter_)

@@ -26,7 +26,7 @@ from typing import Protocol, Self, runtime_checkable
 
 from dq_errors import InvalidArgument
 from dq_policies.protocol import Policy
-from dq_rollouts.jobs import EpisodeJob, EpisodeResult, check_positive
+from dq_rollouts.jobs import EpisodeJob, Job, Result, check_positive
 from dq_rollouts.worker import run_group
 
 __all__ = ["Backend", "InProcessBackend", "ProcessBackend", "make_backend"]
@@ -36,9 +36,9 @@ __all__ = ["Backend", "InProcessBackend", "ProcessBackend", "make_backend"]
 class Backend(Protocol):
     capacity: int
 
-    def submit(self, jobs: Sequence[EpisodeJob]) -> None: ...
+    def submit(self, jobs: Sequence[Job]) -> None: ...
 
-    def wait(self) -> list[EpisodeResult]: ...
+    def wait(self) -> list[Result]: ...
 
     def close(self) -> None: ...
 
@@ -51,16 +51,17 @@ class InProcessBackend:
 
     def __init__(self, policies: Mapping[str, Policy] | None = None) -> None:
         self.policies = dict(policies or {})
-        self._queue: deque[list[EpisodeJob]] = deque()
+        self._queue: deque[list[Job]] = deque()
 
-    def submit(self, jobs: Sequence[EpisodeJob]) -> None:
+    def submit(self, jobs: Sequence[Job]) -> None:
         self._queue.append(list(jobs))
 
-    def wait(self) -> list[EpisodeResult]:
+    def wait(self) -> list[Result]:
         if not self._queue:
             return []
         jobs = self._queue.popleft()
-        return run_group(jobs, self.policies.get(jobs[0].policy))
+        first = jobs[0]
+        return run_group(jobs, self.policies.get(first.policy) if isinstance(first, EpisodeJob) else None)
 
     def close(self) -> None:
         self._queue.clear()
@@ -93,12 +94,12 @@ class ProcessBackend:
         self.capacity = 2 * int(workers)
         self._pool = ProcessPoolExecutor(max_workers=int(workers), mp_context=get_context("spawn"),
                                          initializer=_one_thread_per_worker)
-        self._running: set[Future[list[EpisodeResult]]] = set()
+        self._running: set[Future[list[Result]]] = set()
 
-    def submit(self, jobs: Sequence[EpisodeJob]) -> None:
+    def submit(self, jobs: Sequence[Job]) -> None:
         self._running.add(self._pool.submit(run_group, list(jobs)))
 
-    def wait(self) -> list[EpisodeResult]:
+    def wait(self) -> list[Result]:
         if not self._running:
             return []
         done, _ = wait(self._running, return_when=FIRST_COMPLETED)

@@ -25,22 +25,24 @@ from __future__ import annotations
 
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
-from typing import Literal
+from typing import Any, Generic, Literal, TypeVar
 
 from dq_errors import InvalidArgument
 from dq_rollouts.backends import Backend
-from dq_rollouts.jobs import EpisodeJob, EpisodeResult
+from dq_rollouts.jobs import EpisodeJob, Job, RenderJob, Result
 
 __all__ = ["OnResult", "Stream", "StreamState", "run_streams"]
 
+J = TypeVar("J", EpisodeJob, RenderJob)
+
 
 @dataclass(frozen=True)
-class Stream:
+class Stream(Generic[J]):
     """``make_job(i)`` is attempt ``i``; ``start``/``already``: attempts done and successes kept
     before this run (resume); ``max_attempts``: give up after so many attempts (``None``: never)."""
 
     name: str
-    make_job: Callable[[int], EpisodeJob]
+    make_job: Callable[[int], J]
     target: int
     count: Literal["attempts", "successes"] = "attempts"
     start: int = 0
@@ -69,7 +71,7 @@ class StreamState:
     accepted: int = 0
     next_index: int = 0
     in_flight: list[int] = field(default_factory=list)  # submitted attempt indices, in order
-    finished: dict[int, EpisodeResult] = field(default_factory=dict)
+    finished: dict[int, Result] = field(default_factory=dict)
     successes_seen: int = 0
 
     def __post_init__(self) -> None:
@@ -95,7 +97,8 @@ class StreamState:
         return pending * rate < missing
 
 
-OnResult = Callable[[Stream, EpisodeResult], None]
+# Called with an EpisodeResult for an EpisodeJob, a RenderResult for a RenderJob.
+OnResult = Callable[[Stream, Any], None]
 
 
 def run_streams(streams: Sequence[Stream], backend: Backend, on_result: OnResult,
@@ -142,7 +145,7 @@ def run_streams(streams: Sequence[Stream], backend: Backend, on_result: OnResult
                 continue
             return
 
-    def account(res: EpisodeResult) -> None:
+    def account(res: Result) -> None:
         st = by_stream[res.job.stream]
         if res.job.index not in st.in_flight:  # a stream completed meanwhile: discard
             return
@@ -175,7 +178,7 @@ def _groups_in_flight(st: StreamState) -> int:
     return len({(i - start) // k for i in st.in_flight if i not in st.finished})
 
 
-def _tagged(job: EpisodeJob, stream: int, index: int) -> EpisodeJob:
+def _tagged(job: Job, stream: int, index: int) -> Job:
     if job.stream == stream and job.index == index:
         return job
     from dataclasses import replace

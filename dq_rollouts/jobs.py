@@ -20,7 +20,8 @@ import numpy as np
 from dq_datasets.schema import EpisodeRecord
 from dq_errors import InvalidArgument
 
-__all__ = ["EnvSpec", "EpisodeJob", "EpisodeResult", "Record", "check_positive", "check_sigma", "derive_seed"]
+__all__ = ["EnvSpec", "EpisodeJob", "EpisodeResult", "Job", "Record", "RenderJob", "RenderResult", "Result",
+           "check_positive", "check_sigma", "derive_seed"]
 
 Record = Literal["none", "success", "all"]
 
@@ -51,18 +52,24 @@ def check_sigma(sigma: Any) -> float:
 
 @dataclass(frozen=True)
 class EnvSpec:
-    """The env of a job: ``gym.make(env_id, max_episode_steps=horizon[, env_kwargs=...])``.
+    """The env of a job: ``gym.make(env_id, max_episode_steps=horizon[, env_kwargs=...][, cameras=...,
+    camera_size=...])``.
 
     ``env_kwargs_json`` (robomimic ``env_args["env_kwargs"]`` as JSON) rebuilds the env a dataset
-    or checkpoint was recorded in; ``None`` uses the suite's defaults for ``env_id``.
+    or checkpoint was recorded in; ``None`` uses the suite's defaults for ``env_id``. ``cameras``
+    (none by default) adds their ``camera_size`` square frames to the observation
+    (:mod:`dq_envs.cameras`).
     """
 
     env_id: str
     horizon: int
     env_kwargs_json: str | None = None
+    cameras: tuple[str, ...] = ()
+    camera_size: int = 84
 
     def __post_init__(self) -> None:
         check_positive("horizon", self.horizon)
+        check_positive("camera_size", self.camera_size)
 
     @classmethod
     def from_env_args(cls, env_args: dict[str, Any], horizon: int | None) -> EnvSpec:
@@ -137,3 +144,38 @@ class EpisodeResult:
             "reset_seed": self.job.reset_seed, "policy_seed": self.job.policy_seed, "sigma": self.job.sigma,
             "success": self.success, "steps": self.steps, "max_stage": self.max_stage, "error": self.error,
         }
+
+
+@dataclass(frozen=True)
+class RenderJob:
+    """Render one stored demo's camera frames from its states (``dq render``).
+
+    The worker opens ``source`` read-only itself, reads ``demo``'s ``states`` (and ``actions``,
+    ``@model_file``), and renders ``env.cameras`` at every state: a pure function of the job.
+    """
+
+    env: EnvSpec
+    source: str
+    demo: str
+    stream: int = 0
+    index: int = 0
+
+
+@dataclass
+class RenderResult:
+    """The frames of a :class:`RenderJob`: per ``<camera>_image`` key ``T + 1`` frames (the frame of
+    each stored state, then the one after the last action), or the error that stopped it."""
+
+    job: RenderJob
+    frames: dict[str, np.ndarray] = field(default_factory=dict)
+    steps: int = 0
+    error: str | None = None
+    wall_s: float = 0.0
+
+    @property
+    def success(self) -> bool:
+        return self.error is None
+
+
+Job = EpisodeJob | RenderJob
+Result = EpisodeResult | RenderResult

@@ -20,7 +20,7 @@ from collections.abc import Sequence
 from typing import Any
 
 from dq_errors import DQError
-from dq_rollouts.jobs import EpisodeJob, EpisodeResult
+from dq_rollouts.jobs import Job, Result
 from dq_rollouts.worker import check_policies, run_group
 
 __all__ = ["DEFAULT_RETRIES", "RayBackend", "RayBackendError"]
@@ -71,7 +71,7 @@ class RayBackend:
         cpus = int(ray.cluster_resources().get("CPU", 1))
         self.capacity = max(1, 2 * cpus)
         self._run = ray.remote(num_cpus=1, max_retries=int(max_retries), retry_exceptions=False)(run_group)
-        self._running: dict[Any, list[EpisodeJob]] = {}
+        self._running: dict[Any, list[Job]] = {}
         self.preflight(list(specs or []))
 
     def preflight(self, specs: list[str]) -> None:
@@ -91,10 +91,10 @@ class RayBackend:
                     raise RayBackendError(f"policy {spec!r} cannot load on Ray node {node}: {error} "
                                           "(checkpoint files must exist at the same path on every node)")
 
-    def submit(self, jobs: Sequence[EpisodeJob]) -> None:
+    def submit(self, jobs: Sequence[Job]) -> None:
         self._running[self._run.remote(list(jobs))] = list(jobs)
 
-    def wait(self) -> list[EpisodeResult]:
+    def wait(self) -> list[Result]:
         if not self._running:
             return []
         done, _ = self._ray.wait(list(self._running), num_returns=1)

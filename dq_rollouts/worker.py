@@ -32,7 +32,7 @@ from typing import Any
 import numpy as np
 
 from dq_policies.protocol import Policy, PolicyError
-from dq_rollouts.jobs import EnvSpec, EpisodeJob, EpisodeResult
+from dq_rollouts.jobs import EnvSpec, EpisodeJob, EpisodeResult, Job, RenderJob, Result
 
 __all__ = ["MAX_ENVS", "cached_policy", "check_policies", "make_env", "one_torch_thread", "run_episode", "run_group"]
 
@@ -70,6 +70,8 @@ def make_env(spec: EnvSpec, slot: int = 0) -> Any:
     kwargs: dict[str, Any] = {"max_episode_steps": spec.horizon}
     if spec.env_kwargs_json is not None:
         kwargs["env_kwargs"] = json.loads(spec.env_kwargs_json)
+    if spec.cameras:
+        kwargs.update(cameras=spec.cameras, camera_size=spec.camera_size)
     env = gym.make(spec.env_id, **kwargs)
     _ENVS[key] = env
     while len(_ENVS) > MAX_ENVS + int(slot):
@@ -127,17 +129,24 @@ def run_episode(job: EpisodeJob, policy: Policy | None = None) -> EpisodeResult:
         return _run_one(job, _checked_protocol(policy, job.policy) if policy is not None else cached_policy(job.policy))
 
 
-def run_group(jobs: Sequence[EpisodeJob], policy: Policy | None = None) -> list[EpisodeResult]:
+def run_group(jobs: Sequence[Job], policy: Policy | None = None) -> list[Result]:
     """Run ``jobs`` (one stream's, sharing env, policy, noise and recording) in lock step when the
-    policy's ``max_batch`` allows, else one after the other; results in the jobs' order."""
+    policy's ``max_batch`` allows, else one after the other; results in the jobs' order.
+    :class:`~dq_rollouts.jobs.RenderJob` s render one after the other
+    (:func:`dq_rollouts.render.render_demo`)."""
     if not jobs:
         return []
+    if any(isinstance(job, RenderJob) for job in jobs):
+        from dq_rollouts.render import render_demo
+
+        return [render_demo(job) for job in jobs if isinstance(job, RenderJob)]
+    jobs = [job for job in jobs if isinstance(job, EpisodeJob)]
     with one_torch_thread():
         pol = _checked_protocol(policy, jobs[0].policy) if policy is not None else cached_policy(jobs[0].policy)
         limit = pol.max_batch
         if len(jobs) == 1 or (limit is not None and limit < len(jobs)):
             return [_run_one(job, pol) for job in jobs]
-        return _run_lock_step(list(jobs), pol)
+        return list(_run_lock_step(jobs, pol))
 
 
 @dataclass
