@@ -6,6 +6,8 @@ from __future__ import annotations
 
 import hashlib
 import json
+import signal
+import subprocess
 from typing import Any
 
 import gymnasium as gym
@@ -151,30 +153,37 @@ def test_two_workers_write_the_same_frames_and_a_mask_restricts_the_keys(source,
         assert "agentview_image" in r.obs_keys("demo_0") and "robot0_eye_in_hand_image" not in r.obs_keys("demo_0")
 
 
-class Stop(Exception):
-    pass
+_KILLED_AFTER_ONE_DEMO = """
+import os, signal, sys
+from dq_rollouts.render import RenderOptions, render_dataset
+
+def kill(done, total):
+    if done >= 1:
+        os.kill(os.getpid(), signal.SIGKILL)  # no cleanup of any kind
+
+render_dataset(sys.argv[1], sys.argv[2], RenderOptions(cameras={cameras!r}, size={size}), progress=kill)
+"""
 
 
-def test_an_interrupted_render_resumes(source, rendered, tmp_path):
+def test_a_killed_render_resumes(source, rendered, tmp_path, python_exe, subprocess_env):
     src, _ = source
     out, _ = rendered
     part = tmp_path / "resume.hdf5"
-
-    def stop(done, total):
-        if done >= 1:
-            raise Stop
-
-    with pytest.raises(Stop):
-        render_dataset(src, part, OPTS, progress=stop)
+    code = _KILLED_AFTER_ONE_DEMO.format(cameras=CAMERAS, size=SIZE)
+    done = subprocess.run([python_exe, "-c", code, str(src), str(part)], env=subprocess_env, capture_output=True,
+                          text=True, timeout=300, check=False)
+    assert done.returncode == -signal.SIGKILL, done.stderr
     with h5(part) as f:
         assert list(f["data"]) == ["demo_0"] and "mask" not in f
+    with h5(part, "r+") as f, h5(src) as s:  # what a kill while building a demo leaves behind
+        s.copy(s["data/demo_1"], f.require_group(PARTIAL_GROUP), name="demo_1")
     summary = render_dataset(src, part, OPTS)
     assert summary.resumed == 1 and summary.demos == 3 and summary.frames == sum(STEPS[1:])
     with h5(out) as a, h5(part) as b:
         for i in range(len(STEPS)):
             for k in KEYS:
                 assert np.array_equal(a[f"data/demo_{i}/obs/{k}"][()], b[f"data/demo_{i}/obs/{k}"][()])
-        assert b["data"].attrs["total"] == sum(STEPS)
+        assert b["data"].attrs["total"] == sum(STEPS) and PARTIAL_GROUP not in b
     # Another recipe into the same file is refused, the file untouched.
     before = sha256(part)
     with pytest.raises(OutputExistsError, match="cameras and size"):
