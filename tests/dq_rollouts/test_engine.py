@@ -10,7 +10,7 @@ import pytest
 
 from dq_errors import InvalidArgument
 from dq_rollouts.engine import Stream, run_streams
-from dq_rollouts.jobs import EnvSpec, EpisodeJob, EpisodeResult
+from dq_rollouts.jobs import EnvSpec, EpisodeJob, EpisodeResult, Job, Result
 
 ENV = EnvSpec("DQ/Square-v0", 10)
 
@@ -25,13 +25,14 @@ class ShuffledBackend:
         self.submitted: list[tuple[int, int]] = []
         self.groups: list[list[tuple[int, int]]] = []
 
-    def submit(self, jobs: Sequence[EpisodeJob]) -> None:
+    def submit(self, jobs: Sequence[Job]) -> None:
         assert 0 < len(jobs) and len(self.running) < self.capacity
-        self.running.append(list(jobs))
+        assert all(isinstance(j, EpisodeJob) for j in jobs)
+        self.running.append([j for j in jobs if isinstance(j, EpisodeJob)])
         self.submitted += [(j.stream, j.index) for j in jobs]
         self.groups.append([(j.stream, j.index) for j in jobs])
 
-    def wait(self) -> list[EpisodeResult]:
+    def wait(self) -> list[Result]:
         if not self.running:
             return []
         k = int(self.rng.integers(1, len(self.running) + 1))
