@@ -7,8 +7,9 @@ checked once here.
 :func:`dq_collect.collect` builds one from its keywords. Every field is a keyword.
 
 >>> run = RunSettings(seed=3, env_id="DQ/Lift-v0", horizon=200)
->>> run.env_for(None, None), run.env_for(None, 300).horizon  # a policy's own horizon comes first
-(EnvSpec(env_id='DQ/Lift-v0', horizon=200, env_kwargs_json=None), 300)
+>>> spec = run.env_for(None, None)
+>>> spec.env_id, spec.horizon, run.env_for(None, 300).horizon  # a policy's own horizon comes first
+('DQ/Lift-v0', 200, 300)
 >>> RunSettings(workers=0)
 Traceback (most recent call last):
     ...
