@@ -23,7 +23,7 @@ import numpy as np
 if TYPE_CHECKING:
     from dq_datasets.views import DatasetView
 
-from dq_datasets.schema import InvalidArgument
+from dq_datasets.schema import InvalidArgument, MalformedDatasetError
 from dq_datasets.tasks import TaskDescriptor
 
 __all__ = ["k_center", "stratified_start", "operator_balanced", "episode_descriptors", "start_positions"]
@@ -37,14 +37,31 @@ def _check(view: DatasetView, n: int) -> None:
 def episode_descriptors(view: DatasetView, points: int = 16) -> np.ndarray:
     """``(len(view), points * d)``: each episode's eef-pos + object state resampled to ``points``."""
     rows = []
-    for _, a in view.arrays(["obs/robot0_eef_pos", "obs/object"]):
-        s = np.concatenate([a["obs/robot0_eef_pos"], a["obs/object"]], axis=1)
+    width: int | None = None
+    for (_, a), ref in zip(view.arrays(["obs/robot0_eef_pos", "obs/object"]), view.refs):
+        s = _state_rows(a, str(view.sources[ref.source]), ref.demo)
+        if width is None:
+            width = s.shape[1]
+        elif s.shape[1] != width:  # descriptors of different widths cannot be compared
+            raise MalformedDatasetError(str(view.sources[ref.source]), f"eef pos + object state is {s.shape[1]} wide, "
+                                        f"the view's first episode's {width}", demo=ref.demo, field="obs/object")
         idx = np.linspace(0, len(s) - 1, points)
         lo = np.floor(idx).astype(int)
         hi = np.minimum(lo + 1, len(s) - 1)
         w = (idx - lo)[:, None]
         rows.append(((1 - w) * s[lo] + w * s[hi]).ravel())
     return np.stack(rows)
+
+
+def _state_rows(a: dict[str, np.ndarray], path: str, demo: str) -> np.ndarray:
+    """The eef position and object state of one episode, side by side ``(T, 3 + object width)``."""
+    pos, obj = a["obs/robot0_eef_pos"], a["obs/object"]
+    for field, arr in (("obs/robot0_eef_pos", pos), ("obs/object", obj)):
+        if arr.ndim != 2 or len(arr) == 0:
+            raise MalformedDatasetError(path, f"shape {arr.shape}, expected (T, d) with T > 0", demo=demo, field=field)
+    if len(pos) != len(obj):
+        raise MalformedDatasetError(path, f"{len(obj)} steps, obs/robot0_eef_pos has {len(pos)}", demo=demo, field="obs/object")
+    return np.concatenate([pos, obj], axis=1)
 
 
 def k_center(view: DatasetView, n: int, seed: int = 0, points: int = 16) -> DatasetView:

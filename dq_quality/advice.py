@@ -9,6 +9,7 @@ seed finding it rests on.
 
 from __future__ import annotations
 
+from collections import Counter
 from collections.abc import Mapping, Sequence
 from dataclasses import asdict, dataclass
 from typing import Any
@@ -72,13 +73,20 @@ class Advice:
 
 
 def _states(episodes: Sequence[tuple[str, EpisodeRecord]]) -> dict[str, np.ndarray]:
+    """Each usable episode's coverage states; an unusable episode, or one whose state width is not
+    the most common one (states of different widths cannot be pooled), is left out of coverage,
+    as dataset_metrics does."""
     out = {}
     for name, ep in episodes:
         try:
             out[name] = coverage_states(ep)
         except MetricInputError:
-            continue  # left out of coverage, as dataset_metrics does
-    return out
+            continue
+    widths = Counter(s.shape[1] for s in out.values() if s.ndim == 2)
+    if not widths:
+        return {}
+    common = widths.most_common(1)[0][0]
+    return {k: v for k, v in out.items() if v.ndim == 2 and v.shape[1] == common}
 
 
 def subset_coverage(episodes: Sequence[tuple[str, EpisodeRecord]], subsets: Mapping[str, Sequence[str]],

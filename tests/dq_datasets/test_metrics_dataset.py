@@ -42,3 +42,26 @@ def test_the_export_refuses_a_wider_demo_naming_file_demo_and_field(wide_file, t
         export_lerobot(wide_file, tmp_path / "out")
     assert (exc.value.demo, exc.value.field) == ("demo_2", "actions") and str(wide_file) in str(exc.value)
     assert not (tmp_path / "out").exists()
+
+
+def write_wide_object_file(path):
+    """Four synthetic Square demos; demo_1's ``object`` state is 3 columns wider than the others'."""
+    rng = np.random.default_rng(4)
+    with RobomimicWriter(path, ENV_ARGS) as w:
+        for i in range(4):
+            ep = synthetic_episode(rng, length=40, tier="okay", operator="okay_operator_1")
+            if i == 1:
+                for obs in (ep.obs, ep.next_obs):
+                    if obs is not None:
+                        obs["object"] = np.hstack([obs["object"], np.zeros((40, 3))])
+            w.add_episode(ep)
+    return path
+
+
+def test_descriptors_of_a_wider_object_state_are_refused_naming_file_demo_and_field(tmp_path):
+    from dq_datasets import samplers
+
+    path = write_wide_object_file(tmp_path / "wide_object.hdf5")
+    with pytest.raises(MalformedDatasetError) as e:
+        samplers.k_center(open_dataset(path), 2)
+    assert e.value.demo == "demo_1" and e.value.field == "obs/object" and str(path) in str(e.value)
