@@ -148,7 +148,7 @@ def main() -> None:
             raw1 = raw_rate(args.episodes, args.horizon)[0]
         raw = (raw0 + raw1) / 2
         print(f"trained policies: {args.episodes} episodes x <= {args.horizon} steps per evaluation, 1 worker "
-              f"({', '.join(f'{k}={v}' for k, v in checkpoints.items())})")
+              f"({', '.join(f'{k}={Path(v).parent.name}/{Path(v).name}' for k, v in checkpoints.items())})")
         print(f"{'raw robosuite (before, after)':>40}: {raw0:8.1f} {raw1:8.1f} steps/s")
         for name, rate in rates.items():
             print(f"{name:>40}: {rate:8.1f} steps/s = {rate / raw:.3f}x raw (target >= 0.8)")

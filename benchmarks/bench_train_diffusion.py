@@ -139,6 +139,11 @@ def shape_multiset(model: torch.nn.Module) -> list[list[int]]:
     return sorted(list(p.shape) for p in model.parameters())
 
 
+def _no_dirs(args: list[str]) -> list[str]:
+    """The command's arguments with file paths cut to their names (results files name no machine paths)."""
+    return [Path(x).name if os.sep in x and Path(x).exists() else x for x in args]
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--file", default="datasets/square_ph.hdf5")
@@ -218,7 +223,7 @@ def main() -> None:
     say(f"machine: {machine()}; torch {torch.__version__} (DQ) / {info['torch']} (LeRobot {info['lerobot']}), "
         f"{a.threads} thread(s) each")
     say(f"load average at start {load0[0]:.2f} {load0[1]:.2f} {load0[2]:.2f}, at end {load1[0]:.2f} {load1[1]:.2f} {load1[2]:.2f}")
-    say(f"data: {a.file} ({len(view)} demos, {sizes['windows']} training windows; "
+    say(f"data: {Path(a.file).name} ({len(view)} demos, {sizes['windows']} training windows; "
         f"observation.state {sizes['state']} + environment_state {sizes['env']}; .npz written in {write_s:.1f} s)")
     say(f"model ({a.config}): down dims {list(m.down_dims)}, kernel {m.kernel_size}, groups {m.n_groups}, step embed "
         f"{m.step_embed_dim}, obs horizon {m.obs_horizon}, horizon {m.prediction_horizon}, action steps "
@@ -246,7 +251,7 @@ def main() -> None:
         say(f"ratio {name}/lerobot: {rate(name) / lr_rate:.2f}x total, {1 / med:.2f}x median of rounds, "
             f"{(lr_cpu / n_steps) / (CPU_SECONDS[name] / n_steps):.2f}x in CPU time")
     if a.out:
-        header = [f"# command: .venv/bin/python benchmarks/bench_train_diffusion.py {' '.join(sys.argv[1:])}",
+        header = [f"# command: .venv/bin/python benchmarks/bench_train_diffusion.py {' '.join(_no_dirs(sys.argv[1:]))}",
                   f"# revision: {revision()}"]
         with open(a.out, "a") as f:
             f.write("\n".join(header + lines) + "\n\n")
