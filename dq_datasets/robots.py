@@ -116,12 +116,6 @@ class RobotDescriptor:
             out[EEF_POS] = (b + box[:, 0], b + box[:, 1])
         return out
 
-    def action_slice(self, name: str) -> slice:
-        for n, start, stop in self.action_layout:
-            if n == name:
-                return slice(start, stop)
-        raise UnknownRobotError(f"robot {self.name}: no action field {name!r}; fields: {[n for n, _, _ in self.action_layout]}")
-
 
 _OSC_POSE: tuple[ActionField, ...] = (("delta_pos", 0, 3), ("delta_rot", 3, 6), ("gripper", 6, 7))
 

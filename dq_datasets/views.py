@@ -106,20 +106,26 @@ def _base_table(path: Path) -> pd.DataFrame:
     return cache["base"]
 
 
-def _source_descriptor(path: Path, name: str) -> Any:
-    """The source's ``task`` or ``robot`` descriptor, or the Unknown... error saying why (cached)."""
+def _source_facts(path: Path) -> dict[str, Any]:
+    """The source's ``env_args``, ``task`` and ``robot`` descriptors (or the Unknown... error saying
+    why) and declared ``control_freq``, read with one open and cached per source version."""
     cache = _source_cache(path)
-    if name not in cache:
+    if "facts" not in cache:
+        facts: dict[str, Any] = {}
         with open_reader(path) as r:
-            try:
-                cache[name] = getattr(r, name)
-            except (UnknownTaskError, UnknownRobotError) as exc:
-                cache[name] = exc
-    return cache[name]
+            facts["env_args"] = r.env_args
+            for name in ("task", "robot"):
+                try:
+                    facts[name] = getattr(r, name)
+                except (UnknownTaskError, UnknownRobotError) as exc:
+                    facts[name] = exc
+        facts["control_freq"] = declared_control_freq(facts["env_args"], source=str(path))
+        cache["facts"] = facts
+    return cache["facts"]
 
 
 def _source_task(path: Path) -> TaskDescriptor:
-    found = _source_descriptor(path, "task")
+    found = _source_facts(path)["task"]
     if isinstance(found, UnknownTaskError):
         raise found
     return found
@@ -127,20 +133,12 @@ def _source_task(path: Path) -> TaskDescriptor:
 
 def _source_control_freq(path: Path) -> float | None:
     """The control rate the source's ``env_args`` declare (``None`` where they declare none)."""
-    cache = _source_cache(path)
-    if "control_freq" not in cache:
-        with open_reader(path) as r:
-            cache["control_freq"] = declared_control_freq(r.env_args, source=str(path))
-    return cache["control_freq"]
-
-
-def _source_robot_or_error(path: Path) -> RobotDescriptor | UnknownRobotError:
-    return _source_descriptor(path, "robot")
+    return _source_facts(path)["control_freq"]
 
 
 def _source_robot(path: Path) -> RobotDescriptor | None:
     """The source's robot descriptor, or ``None`` where DQ cannot know it (joint speeds NaN)."""
-    found = _source_robot_or_error(path)
+    found = _source_facts(path)["robot"]
     return None if isinstance(found, UnknownRobotError) else found
 
 
@@ -230,8 +228,12 @@ class DatasetView:
         return DatasetView(self._sources, refs)
 
     def env_args(self) -> dict[str, Any] | None:
-        with open_reader(self._sources[0]) as r:
-            return r.env_args
+        """The first source's robomimic ``env_args``."""
+        return _source_facts(self._sources[0])["env_args"]
+
+    def declared_control_freq(self) -> float | None:
+        """The control rate the first source's ``env_args`` declare (``None`` where they declare none)."""
+        return _source_control_freq(self._sources[0])
 
     def task(self) -> TaskDescriptor:
         """The sources' :class:`~dq_datasets.tasks.TaskDescriptor` (object layout, placement,
@@ -254,7 +256,7 @@ class DatasetView:
         Raises :class:`~dq_datasets.robots.UnknownRobotError` where a source's robot cannot be
         known and when sources disagree.
         """
-        found = [_source_robot_or_error(p) for p in self._sources]
+        found = [_source_facts(p)["robot"] for p in self._sources]
         robots = []
         for r in found:
             if isinstance(r, UnknownRobotError):

@@ -62,8 +62,14 @@ def _probe(backend: str) -> str | None:
     return lines[-1] if lines else f"exit status {done.returncode}"
 
 
+#: Set beside ``MUJOCO_GL`` once a backend passed the check, so processes started from this one
+#: (rollout workers) inherit the verdict instead of probing again.
+CHECKED_ENV = "DQ_MUJOCO_GL_CHECKED"
+
+
 def _apply(backend: str) -> None:
     os.environ["MUJOCO_GL"] = backend
+    os.environ[CHECKED_ENV] = backend
     binding = sys.modules.get("robosuite.utils.binding_utils")
     if binding is not None:  # robosuite keeps the value it saw on import; its render context reads that
         binding._MUJOCO_GL = backend  # pyright: ignore[reportAttributeAccessIssue]
@@ -72,7 +78,8 @@ def _apply(backend: str) -> None:
 def select_gl_backend() -> str:
     """Choose, check and set MuJoCo's offscreen backend for this process; return its name.
 
-    Checked once per process; later calls return the same name. Raises
+    Checked once per process tree (a parent's verdict travels to its workers through the
+    environment); later calls return the same name. Raises
     :class:`RenderingUnavailable` when the user's ``MUJOCO_GL`` cannot create a context, or, with
     it unset, when none of :data:`BACKENDS` can.
     """
@@ -83,6 +90,10 @@ def select_gl_backend() -> str:
     user = _USER_MUJOCO_GL if "robosuite.utils.binding_utils" in sys.modules else os.environ.get("MUJOCO_GL")
     wanted = (user or "").strip().lower()
     candidates = (wanted,) if wanted else BACKENDS
+    if wanted and os.environ.get(CHECKED_ENV) == wanted:  # checked by the process that started this one
+        _chosen = wanted
+        _apply(wanted)
+        return wanted
     failures = []
     for backend in candidates:
         reason = _probe(backend)

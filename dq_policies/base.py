@@ -57,16 +57,18 @@ class NormStats:
 def rows_randn(shape: tuple[int, ...], generators: list[torch.Generator], device: torch.device | str) -> torch.Tensor:
     """Standard normal draws of ``shape``: with one generator, one draw of the whole shape; with
     one per row (``len(generators) == shape[0]``), row ``i`` from ``generators[i]`` alone."""
-    if len(generators) == 1:
-        return torch.randn(shape, generator=generators[0], device=device)
-    return torch.cat([torch.randn((1, *shape[1:]), generator=g, device=device) for g in generators])
+    return _rows(torch.randn, shape, generators, device)
 
 
 def rows_rand(shape: tuple[int, ...], generators: list[torch.Generator], device: torch.device | str) -> torch.Tensor:
     """Uniform ``[0, 1)`` draws, by the same rule as :func:`rows_randn`."""
+    return _rows(torch.rand, shape, generators, device)
+
+
+def _rows(draw: Any, shape: tuple[int, ...], generators: list[torch.Generator], device: torch.device | str) -> torch.Tensor:
     if len(generators) == 1:
-        return torch.rand(shape, generator=generators[0], device=device)
-    return torch.cat([torch.rand((1, *shape[1:]), generator=g, device=device) for g in generators])
+        return draw(shape, generator=generators[0], device=device)
+    return torch.cat([draw((1, *shape[1:]), generator=g, device=device) for g in generators])
 
 
 class Actor:

@@ -74,8 +74,7 @@ class Advice:
 
 def _states(episodes: Sequence[tuple[str, EpisodeRecord]]) -> dict[str, np.ndarray]:
     """Each usable episode's coverage states; an unusable episode, or one whose state width is not
-    the most common one (states of different widths cannot be pooled), is left out of coverage,
-    as dataset_metrics does."""
+    the most common one (states of different widths cannot be pooled), is left out of coverage."""
     out = {}
     for name, ep in episodes:
         try:

@@ -100,11 +100,12 @@ def _range_findings(obs: Mapping[str, np.ndarray], robot: RobotDescriptor, task:
         v = obs.get(key)
         if v is None or np.ndim(v) != 2 or np.shape(v)[1] != len(lo) or not len(v) or not np.isfinite(v).all():
             continue
-        excess = float(np.max(np.maximum(lo - v, v - hi)))
+        per_step = np.max(np.maximum(lo - v, v - hi), axis=1)
+        excess = float(per_step.max())
         joint = key == JOINT_POS
         tol, unit = (t.joint_range_tolerance_rad, "rad") if joint else (t.position_range_tolerance_m, "m")
         if excess > tol:
-            step = int(np.argmax(np.max(np.maximum(lo - v, v - hi), axis=1)))
+            step = int(np.argmax(per_step))
             what = "a joint limit" if joint else "its physical range"
             out.append((key, excess, tol, f"obs[{key!r}] {excess:.3g} {unit} beyond {what} of the "
                                           f"{robot.name} at step {step}: not a physical reading"))

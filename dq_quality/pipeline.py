@@ -34,7 +34,7 @@ from dq_datasets.metrics import metrics_table
 from dq_datasets.protocol import EpisodeReader, open_reader
 from dq_datasets.robots import EEF_POS, EEF_QUAT, GRIPPER_QPOS, JOINT_POS, RobotDescriptor, UnknownRobotError
 from dq_datasets.schema import DatasetError, EpisodeRecord, LengthMismatchError
-from dq_datasets.tasks import TaskDescriptor, UnknownTaskError, declared_control_freq
+from dq_datasets.tasks import TaskDescriptor, UnknownTaskError
 from dq_datasets.views import DatasetView
 from dq_errors import UnreadableInput
 from dq_quality.classifier import SuccessClassifier
@@ -207,7 +207,7 @@ class Layout:
             robot = view.robot()
         except UnknownRobotError as exc:
             robot_error = str(exc)
-        freq = task.control_freq if task is not None else declared_control_freq(view.env_args(), source=str(view.sources[0]))
+        freq = task.control_freq if task is not None else view.declared_control_freq()
         return cls(task, robot, task_error, robot_error, freq)
 
     def as_dict(self) -> dict[str, Any]:
@@ -249,9 +249,15 @@ class Scan:
     corrupt: dict[str, str]
     failed: set[str]
     rules: dict[str, str] = field(default_factory=dict)
-    task: TaskDescriptor | None = None
-    robot: RobotDescriptor | None = None
     layout_info: Layout | None = None
+
+    @property
+    def task(self) -> TaskDescriptor | None:
+        return self.layout_info.task if self.layout_info else None
+
+    @property
+    def robot(self) -> RobotDescriptor | None:
+        return self.layout_info.robot if self.layout_info else None
 
     def layout(self) -> dict[str, Any] | None:
         """The file's task and robot as the results JSON records them."""
@@ -300,7 +306,7 @@ def scan(path: str | Path, thresholds: Thresholds, *, mask: str | None = None,
         if col in base.columns:
             table[col] = base.loc[table.index, col].to_numpy()
     table["failed_key"] = [d in failed for d in table.index]
-    return Scan(names, table, side, corrupt, failed, rules, layout.task, layout.robot, layout)
+    return Scan(names, table, side, corrupt, failed, rules, layout)
 
 
 def run_pipeline(path: str | Path, options: PipelineOptions,

@@ -27,18 +27,12 @@ __all__ = [
     "gate_funnel",
     "grasp_orientations",
     "length_histogram",
-    "png",
     "start_heatmap",
     "subset_coverage",
     "workspace",
 ]
 
 _COLORS = {"accepted": "#2a9d8f", "review": "#e9c46a", "rejected": "#e76f51"}
-
-
-def png(fig: Any) -> bytes:
-    """The figure as PNG bytes (and closed)."""
-    return figure_png(fig)
 
 
 def gate_funnel(gates: Mapping[str, Mapping[str, Any]]) -> bytes:
@@ -58,7 +52,7 @@ def gate_funnel(gates: Mapping[str, Mapping[str, Any]]) -> bytes:
     ax.set_xlim(0, max(entered + [1]) * 1.35)
     ax.set(xlabel="episodes", title="gate funnel")
     ax.legend(loc="lower right", fontsize=8)
-    return png(fig)
+    return figure_png(fig)
 
 
 def length_histogram(lengths: Sequence[float] | np.ndarray, dist: LengthDistribution | None, status: Sequence[str]) -> bytes:
@@ -77,7 +71,7 @@ def length_histogram(lengths: Sequence[float] | np.ndarray, dist: LengthDistribu
         title += (f": CV {dist.cv:.2f} ({'ok' if dist.cv_ok else 'above 0.4'}), bimodality "
                   f"{dist.bimodality_coefficient:.2f} ({'bimodal' if dist.bimodal else 'unimodal'})")
     ax.set(xlabel="steps", ylabel="episodes", title=title)
-    return png(fig)
+    return figure_png(fig)
 
 
 def start_heatmap(cov: StartCoverage) -> bytes:
@@ -85,7 +79,7 @@ def start_heatmap(cov: StartCoverage) -> bytes:
     fig, ax = plt.subplots(layout="constrained", figsize=(4, 5))
     plot_start_heatmap(cov, ax=ax)
     ax.title.set_fontsize(9)
-    return png(fig)
+    return figure_png(fig)
 
 
 def workspace(eef: np.ndarray, coverage: float | None, box: np.ndarray | None) -> bytes:
@@ -105,7 +99,7 @@ def workspace(eef: np.ndarray, coverage: float | None, box: np.ndarray | None) -
         axes[0].legend(fontsize=8, loc="upper right")
     cov = f"{coverage:.1%} of the workspace box (convex hull)" if coverage is not None else "hull not computed"
     fig.suptitle(f"end-effector workspace coverage: {cov}", fontsize=10)
-    return png(fig)
+    return figure_png(fig)
 
 
 def dtw_heatmap(matrix: pd.DataFrame, operators: Sequence[str]) -> bytes:
@@ -126,7 +120,7 @@ def dtw_heatmap(matrix: pd.DataFrame, operators: Sequence[str]) -> bytes:
     ax.set_yticks([(s + e - 1) / 2 for s, e in zip(starts, ends)], [sorted_ops[s] for s in starts], fontsize=7)
     ax.set_xticks([])
     ax.set_title("DTW matrix (grouped by operator)")
-    return png(fig)
+    return figure_png(fig)
 
 
 def grasp_orientations(quats_xyzw: np.ndarray) -> bytes:
@@ -147,7 +141,7 @@ def grasp_orientations(quats_xyzw: np.ndarray) -> bytes:
     axes[0].set(xlim=(-180, 180), ylim=(-90, 90), xlabel="approach azimuth (deg)", ylabel="approach elevation (deg)",
                 title=f"approach axis at grasp (n={len(q)})")
     axes[1].set(xlabel="yaw about world z (deg)", ylabel="grasps", title="grasp yaw")
-    return png(fig)
+    return figure_png(fig)
 
 
 def subset_coverage(rows: Sequence[Mapping[str, Any]]) -> bytes:
@@ -164,4 +158,4 @@ def subset_coverage(rows: Sequence[Mapping[str, Any]]) -> bytes:
     ax.set_yticks(y, [f"{r['name']} ({r['n']})" for r in subs])
     ax.set(xlabel="change vs the whole set (%)", title="state coverage of proposed subsets")
     ax.legend(fontsize=8)
-    return png(fig)
+    return figure_png(fig)

@@ -27,7 +27,7 @@ from typing import Any
 
 import numpy as np
 
-from dq_envs.config import DEFAULT_ENV_ID, default_horizon
+from dq_envs.config import DEFAULT_ENV_ID
 from dq_policies.protocol import Policy
 from dq_rollouts.jobs import (
     EnvSpec,
@@ -41,7 +41,6 @@ from dq_rollouts.settings import RunSettings, env_spec
 
 __all__ = [
     "DEFAULT_ENV_ID",
-    "DEFAULT_HORIZON",
     "EvalOptions",
     "EvalResult",
     "evaluate",
@@ -51,7 +50,6 @@ __all__ = [
     "wilson_interval",
 ]
 
-DEFAULT_HORIZON = default_horizon(DEFAULT_ENV_ID)  # the default env's registered horizon
 _RESET_STREAM = 0xE7A1
 _POLICY_STREAM = 0xE7A2
 
@@ -163,13 +161,18 @@ def _env_spec(policy: Any, opts: EvalOptions) -> EnvSpec:
     return opts.env_for(env_args or opts.env_args, horizon)
 
 
+def episode_seeds(seed: int, i: int) -> tuple[int, int]:
+    """``(reset seed, policy seed)`` of episode ``i`` of an evaluation with seed ``seed``."""
+    return derive_seed(seed, _RESET_STREAM, i), derive_seed(seed, _POLICY_STREAM, i)
+
+
 def eval_jobs(spec: str, env: EnvSpec, opts: EvalOptions) -> Callable[[int], EpisodeJob]:
     """Attempt ``i`` of an evaluation (the job factory of its one stream)."""
     record = "all" if opts.record is not None else "none"
     meta = (("policy_id", spec), ("sigma", float(opts.sigma)), ("eval_seed", int(opts.seed)))
 
     def make(i: int) -> EpisodeJob:
-        return EpisodeJob(env, spec, derive_seed(opts.seed, _RESET_STREAM, i), derive_seed(opts.seed, _POLICY_STREAM, i),
+        return EpisodeJob(env, spec, *episode_seeds(opts.seed, i),
                           sigma=float(opts.sigma), record=record, end_on_success=True,
                           metadata=meta + (("episode", i),))
     return make

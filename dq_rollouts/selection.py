@@ -17,8 +17,8 @@ from pathlib import Path
 from typing import Any
 
 from dq_errors import InvalidArgument
-from dq_rollouts.evaluate import _POLICY_STREAM, _RESET_STREAM, EvalOptions, evaluate, wilson_interval
-from dq_rollouts.jobs import derive_seed
+from dq_datasets.atomic import atomic_write_text
+from dq_rollouts.evaluate import EvalOptions, episode_seeds, evaluate, wilson_interval
 
 __all__ = ["SELECTION_FILE", "final_evaluation"]
 
@@ -26,8 +26,7 @@ SELECTION_FILE = "selection.json"
 
 
 def _reset_seeds(seed: int, episodes: int) -> set[int]:
-    return {derive_seed(seed, _RESET_STREAM, i) for i in range(episodes)} | {
-        derive_seed(seed, _POLICY_STREAM, i) for i in range(episodes)}
+    return {s for i in range(episodes) for s in episode_seeds(seed, i)}
 
 
 def final_evaluation(run_dir: str | Path, best: dict[str, Any] | None, *, selection_seed: int,
@@ -59,7 +58,5 @@ def final_evaluation(run_dir: str | Path, best: dict[str, Any] | None, *, select
                   "success_ci95": list(final.ci95), "mean_stage": final.mean_stage,
                   "env_id": final.env_id, "horizon": final.horizon, "wall_s": final.wall_s},
     }
-    tmp = run / f"{SELECTION_FILE}.tmp"
-    tmp.write_text(json.dumps(doc, indent=2))
-    tmp.replace(run / SELECTION_FILE)
+    atomic_write_text(run / SELECTION_FILE, json.dumps(doc, indent=2))
     return doc

@@ -124,9 +124,10 @@ def _checked_action(policy: Policy, obs: Any, shape: tuple[int, ...],
 
 
 def run_episode(job: EpisodeJob, policy: Policy | None = None) -> EpisodeResult:
-    """Run ``job`` (with ``policy`` instead of loading ``job.policy`` when given)."""
-    with one_torch_thread():
-        return _run_one(job, _checked_protocol(policy, job.policy) if policy is not None else cached_policy(job.policy))
+    """Run ``job`` (with ``policy`` instead of loading ``job.policy`` when given): a group of one."""
+    result = run_group([job], policy)[0]
+    assert isinstance(result, EpisodeResult)
+    return result
 
 
 def run_group(jobs: Sequence[Job], policy: Policy | None = None) -> list[Result]:

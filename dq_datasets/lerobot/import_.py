@@ -116,7 +116,7 @@ class _Native:
         for n, f in feats.items():
             if not n.startswith("observation.") or f["dtype"] in ("video", "string"):
                 continue
-            split = named_columns(n, f) if f["dtype"] not in ("image", "bool") and not n.startswith("observation.images.") else None
+            split = named_columns(f) if f["dtype"] not in ("image", "bool") and not n.startswith("observation.images.") else None
             parts: list[tuple[str, tuple[int, int] | None]] = [(_obs_name(n), None)] if split is None else list(split.items())
             self.obs[n] = [(k, cols) for k, cols in parts if k not in taken]
             twice = [k for k, _ in parts if k in taken]

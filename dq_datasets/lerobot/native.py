@@ -14,10 +14,10 @@ robomimic side: which obs key each column is, the env, the robot and the control
   :class:`~dq_datasets.tasks.UnknownTaskError` / :class:`~dq_datasets.robots.UnknownRobotError`
   saying what the folder lacks.
 
->>> named_columns("observation.state", {"dtype": "float32", "shape": [5],
+>>> named_columns({"dtype": "float32", "shape": [5],
 ...     "names": ["robot0_eef_pos.x", "robot0_eef_pos.y", "robot0_eef_pos.z", "g.left", "g.right"]})
 {'robot0_eef_pos': (0, 3), 'g': (3, 5)}
->>> named_columns("observation.state", {"dtype": "float32", "shape": [2], "names": ["shoulder", "elbow"]}) is None
+>>> named_columns({"dtype": "float32", "shape": [2], "names": ["shoulder", "elbow"]}) is None
 True
 """
 
@@ -37,8 +37,8 @@ __all__ = ["ENV_ARGS_KEY", "carried_env_args", "named_columns", "native_env_args
 ENV_ARGS_KEY = "env_args"  # the key of meta/info.json that carries robomimic's env_args
 
 
-def named_columns(feature: str, spec: dict[str, Any]) -> dict[str, tuple[int, int]] | None:
-    """``obs key -> (start, stop)`` columns of vector feature ``feature`` when its ``names`` say
+def named_columns(spec: dict[str, Any]) -> dict[str, tuple[int, int]] | None:
+    """``obs key -> (start, stop)`` columns of a vector feature (its ``spec`` in info.json) when its ``names`` say
     which columns are which key (``"<key>.<element>"``, one contiguous run per key, one name per
     column); else ``None``."""
     names, shape = spec.get("names"), spec.get("shape")
