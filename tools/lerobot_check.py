@@ -6,7 +6,11 @@ the project's side (tools/lerobot_driver.py) prepares inputs as .npz/.json and c
   python tools/lerobot_check.py check --root DIR --expected EXP.npz [--episodes 1,3]
       Load DIR with LeRobotDataset(repo_id, root=DIR) (and with episodes=[...]) and compare
       frame counts, episode boundaries, feature shapes, values (float32 tolerance), the task,
-      and meta/stats.json against LeRobot's own stats code; run quantile normalisation.
+      and meta/stats.json against LeRobot's own stats code; run quantile normalisation. Video
+      features: the frames LeRobot decodes at each frame's timestamp (__getitem__) against the
+      source frames (mean and max absolute error, reported; bounded by --video-mean-tol) and,
+      where EXP.npz holds them as ``decoded__<feature>``, against DQ's own decoding
+      (bounded by --video-dq-tol, in 0..255 levels).
   python tools/lerobot_check.py write --root DIR --input IN.npz [--dtype float32]
       Write IN.npz's episodes with LeRobot's own create/add_frame/save_episode/finalize
       (optional arrays: per-column names of state/env/action, robot_type, per-frame success as
@@ -31,6 +35,9 @@ os.environ.setdefault("HF_HUB_OFFLINE", "1")  # everything is local; never reach
 import numpy as np  # noqa: E402
 
 REPO_ID = "dq/check"
+# LeRobot's video decoder here: torchcodec needs FFmpeg's shared libraries on the system (this
+# environment's pip wheels do not bring them), so decode with LeRobot's PyAV backend (its fallback).
+VIDEO_BACKEND = "pyav"
 
 
 class CheckFailed(AssertionError):
@@ -59,6 +66,35 @@ def _expected(exp: dict, name: str, rows: np.ndarray) -> np.ndarray:
     if name.startswith("observation.images."):
         return arr.transpose(0, 3, 1, 2).astype(np.float32) / 255.0  # LeRobot gives CHW floats in [0, 1]
     return arr.astype(np.float32) if arr.dtype.kind == "f" else arr
+
+
+def _check_video(ds, exp: dict, rows: np.ndarray, names: list[str], label: str, mean_tol: float, dq_tol: float) -> dict:
+    """LeRobot's decoded frames (``ds[j]``, at frame j's timestamp) against the source frames and DQ's decoding."""
+    out: dict = {}
+    if not names:
+        return out
+    for name in names:
+        src_err, dq_err, dq_mean = [], [], []
+        for j in range(len(rows)):
+            got = ds[j][name].numpy() * 255.0  # CHW float in [0, 1]
+            want = exp[name][rows[j]].transpose(2, 0, 1).astype(np.float64)
+            _require(got.shape == want.shape, f"{label} {name} frame {j}: shape {got.shape} != {want.shape}")
+            src_err.append(np.abs(got - want))
+            key = "decoded__" + name
+            if key in exp:
+                d = np.abs(got - exp[key][rows[j]].transpose(2, 0, 1).astype(np.float64))
+                dq_err.append(float(d.max()))
+                dq_mean.append(float(d.mean()))
+        err = np.stack(src_err)
+        mean = float(err.mean())
+        _require(mean <= mean_tol, f"{label} {name}: LeRobot's frames are off the source by {mean:.2f} levels on average (> {mean_tol})")
+        out[name] = {"frames": len(rows), "source_mean_abs": mean, "source_max_abs": float(err.max()),
+                     "source_psnr_db": float(10 * np.log10(255.0**2 / max(float(np.mean(err**2)), 1e-12)))}
+        if dq_err:
+            worst = max(dq_err)
+            _require(worst <= dq_tol, f"{label} {name}: LeRobot's and DQ's decoded frames differ by up to {worst:.1f} levels (> {dq_tol})")
+            out[name].update({"dq_max_abs": worst, "dq_mean_abs": float(np.mean(dq_mean))})
+    return out
 
 
 def _check_values(ds, exp: dict, rows: np.ndarray, names: list[str], label: str) -> None:
@@ -142,13 +178,15 @@ def _check_normalisation(ds) -> None:
             _require(bool(torch.isfinite(value).all()), "quantile normalisation gave non-finite values")
 
 
-def check(root: str, expected: str, episodes: list[int] | None) -> dict:
+def check(root: str, expected: str, episodes: list[int] | None, video_mean_tol: float = 8.0, video_dq_tol: float = 2.0) -> dict:
     from lerobot.datasets.lerobot_dataset import LeRobotDataset
 
     exp = dict(np.load(expected, allow_pickle=False))
     lengths = exp["lengths"].astype(int)
     names = [str(n) for n in exp["feature_names"]]
-    ds = LeRobotDataset(REPO_ID, root=root)
+    ds = LeRobotDataset(REPO_ID, root=root, video_backend=VIDEO_BACKEND)
+    videos = [n for n in names if n in ds.meta.video_keys]
+    columns = [n for n in names if n not in videos]
     _require(len(ds) == int(lengths.sum()), f"{len(ds)} frames, expected {int(lengths.sum())}")
     _require(ds.num_episodes == len(lengths), f"{ds.num_episodes} episodes, expected {len(lengths)}")
     _require(ds.fps == int(exp["fps"]), f"fps {ds.fps} != {int(exp['fps'])}")
@@ -157,23 +195,27 @@ def check(root: str, expected: str, episodes: list[int] | None) -> dict:
     _require(list(ds.meta.episodes["dataset_to_index"]) == ends.tolist(), "dataset_to_index differs")
     _require(list(ds.meta.episodes["length"]) == lengths.tolist(), "episode lengths differ")
     rows = np.arange(int(lengths.sum()))
-    _check_values(ds, exp, rows, names, "all")
+    _check_values(ds, exp, rows, columns, "all")
+    video = _check_video(ds, exp, rows, videos, "all", video_mean_tol, video_dq_tol)
     _require(_column(ds, "episode_index").tolist() == np.repeat(np.arange(len(lengths)), lengths).tolist(), "episode_index column")
     _require(_column(ds, "frame_index").tolist() == np.concatenate([np.arange(n) for n in lengths]).tolist(), "frame_index column")
     worst = _check_stats(ds, exp, names)
     _check_normalisation(ds)
     result = {"frames": len(ds), "episodes": ds.num_episodes, "features": names, "quantile_max_diff": worst}
+    if video:
+        result["video"] = video
     if episodes:
-        sub = LeRobotDataset(REPO_ID, root=root, episodes=episodes)
+        sub = LeRobotDataset(REPO_ID, root=root, episodes=episodes, video_backend=VIDEO_BACKEND)
         want_rows = np.concatenate([np.arange(ends[e] - lengths[e], ends[e]) for e in sorted(episodes)])
         _require(len(sub) == len(want_rows), f"episodes={episodes}: {len(sub)} frames, expected {len(want_rows)}")
         _require(_column(sub, "index").tolist() == want_rows.tolist(), f"episodes={episodes}: wrong frames")
-        _check_values(sub, exp, want_rows, names, f"episodes={episodes}")
+        _check_values(sub, exp, want_rows, columns, f"episodes={episodes}")
+        _check_video(sub, exp, want_rows, videos, f"episodes={episodes}", video_mean_tol, video_dq_tol)
         result["subset_frames"] = len(sub)
     return result
 
 
-def write(root: str, input_path: str, dtype: str) -> dict:
+def write(root: str, input_path: str, dtype: str, video: bool = False) -> dict:
     from lerobot.datasets.lerobot_dataset import LeRobotDataset
 
     data = dict(np.load(input_path, allow_pickle=False))
@@ -192,9 +234,10 @@ def write(root: str, input_path: str, dtype: str) -> dict:
     robot_type = str(data["robot_type"]) if "robot_type" in data else None
     cams = [k for k in data if k.startswith("image_")]
     for k in cams:
-        features[f"observation.images.{k[6:]}"] = {"dtype": "image", "shape": tuple(data[k].shape[1:]), "names": ["height", "width", "channels"]}
+        features[f"observation.images.{k[6:]}"] = {"dtype": "video" if video else "image", "shape": tuple(data[k].shape[1:]),
+                                                   "names": ["height", "width", "channels"]}
     t0, c0 = time.perf_counter(), time.process_time()
-    ds = LeRobotDataset.create(REPO_ID, fps=fps, features=features, root=root, robot_type=robot_type, use_videos=False,
+    ds = LeRobotDataset.create(REPO_ID, fps=fps, features=features, root=root, robot_type=robot_type, use_videos=video,
                                image_writer_threads=4 if cams else 0)
     if "env_args" in data:  # a converter's extra info.json key: LeRobot's write_info keeps it
         ds.meta.info["env_args"] = json.loads(str(data["env_args"]))
@@ -214,7 +257,7 @@ def write(root: str, input_path: str, dtype: str) -> dict:
         start += n
     ds.finalize()
     seconds, cpu = time.perf_counter() - t0, time.process_time() - c0
-    back = LeRobotDataset(REPO_ID, root=root)  # LeRobot loads what it wrote
+    back = LeRobotDataset(REPO_ID, root=root, video_backend=VIDEO_BACKEND)  # LeRobot loads what it wrote
     _require(len(back) == int(lengths.sum()), f"LeRobot reads {len(back)} frames back, wrote {int(lengths.sum())}")
     if "env_args" in data:
         _require(back.meta.info.get("env_args") == json.loads(str(data["env_args"])), "env_args not kept in meta/info.json")
@@ -229,17 +272,20 @@ def main(argv: list[str] | None = None) -> int:
     c.add_argument("--root", required=True)
     c.add_argument("--expected", required=True)
     c.add_argument("--episodes", default="")
+    c.add_argument("--video-mean-tol", type=float, default=8.0, help="mean |LeRobot's frames - source| bound, 0..255 levels")
+    c.add_argument("--video-dq-tol", type=float, default=2.0, help="max |LeRobot's frames - DQ's decoded frames| bound")
     w = sub.add_parser("write")
     w.add_argument("--root", required=True)
     w.add_argument("--input", required=True)
     w.add_argument("--dtype", default="float32")
+    w.add_argument("--video", action="store_true", help="camera frames as video features (LeRobot's default encoder)")
     args = ap.parse_args(argv)
     try:
         if args.cmd == "check":
             eps = [int(e) for e in args.episodes.split(",") if e.strip()]
-            result = {"ok": True, **check(args.root, args.expected, eps or None)}
+            result = {"ok": True, **check(args.root, args.expected, eps or None, args.video_mean_tol, args.video_dq_tol)}
         else:
-            result = {"ok": True, **write(args.root, args.input, args.dtype)}
+            result = {"ok": True, **write(args.root, args.input, args.dtype, args.video)}
     except CheckFailed as exc:
         print(json.dumps({"ok": False, "error": str(exc)}))
         return 1

@@ -70,8 +70,11 @@ def write_expected(
     state_keys: Sequence[str] = DEFAULT_STATE_KEYS,
     env_state_key: str | None = ENV_STATE_KEY,
     task: str | None = None,
+    decoded: str | Path | None = None,
 ) -> list[str]:
-    """What LeRobot should read back from an export of ``hdf5``, straight from the HDF5 file.
+    """What LeRobot should read back from an export of ``hdf5``, straight from the HDF5 file
+    (``decoded``: an HDF5 file with the same demos whose camera frames are DQ's decoding of the
+    export's video, stored as ``decoded__<feature>`` for the check to compare LeRobot's with).
 
     Returns the feature names written (``observation.state``, ... images).
     """
@@ -98,15 +101,23 @@ def write_expected(
         fps = int((env_args.get("env_kwargs") or {}).get("control_freq", 20))
         text = task or TASK_TEXT.get(str(env_args.get("env_name")), str(env_args.get("env_name")))
     arrays = {name: np.concatenate(v) for name, v in cols.items()}
+    extra: dict[str, np.ndarray] = {}
+    if decoded is not None:
+        with RobomimicReader(decoded) as r:
+            for k in images:
+                extra["decoded__" + image_feature_name(k)] = np.concatenate([r.array(d, f"obs/{k}") for d in demos])
     total = int(sum(lengths))
     np.savez(out_npz, lengths=np.array(lengths), fps=np.array(fps), task=np.array(text), index=np.arange(total),
-             feature_names=np.array(list(arrays)), **arrays)
+             feature_names=np.array(list(arrays)), **arrays, **extra)
     return list(arrays)
 
 
-def check_export(python: Path, root: str | Path, expected: str | Path, episodes: Sequence[int] = (), timeout_s: float = 900) -> dict[str, Any]:
-    """Run ``lerobot_check.py check`` on the export at ``root``; returns its JSON result."""
-    args = ["check", "--root", str(root), "--expected", str(expected)]
+def check_export(python: Path, root: str | Path, expected: str | Path, episodes: Sequence[int] = (), timeout_s: float = 900,
+                 *, video_mean_tol: float = 8.0, video_dq_tol: float = 2.0) -> dict[str, Any]:
+    """Run ``lerobot_check.py check`` on the export at ``root``; returns its JSON result (video
+    features: the tolerances in 0..255 levels, see that script)."""
+    args = ["check", "--root", str(root), "--expected", str(expected),
+            "--video-mean-tol", str(video_mean_tol), "--video-dq-tol", str(video_dq_tol)]
     if episodes:
         args += ["--episodes", ",".join(str(e) for e in episodes)]
     return _run(python, args, timeout_s)
@@ -150,6 +161,9 @@ def write_input(hdf5: str | Path, out_npz: str | Path, demos: Sequence[str] | No
     return int(exp["lengths"].sum())
 
 
-def lerobot_write(python: Path, root: str | Path, input_npz: str | Path, dtype: str = "float32", timeout_s: float = 1800) -> dict[str, Any]:
-    """Write a dataset with LeRobot's own writer (``lerobot_check.py write``); returns timing JSON."""
-    return _run(python, ["write", "--root", str(root), "--input", str(input_npz), "--dtype", dtype], timeout_s)
+def lerobot_write(python: Path, root: str | Path, input_npz: str | Path, dtype: str = "float32", timeout_s: float = 1800,
+                  *, video: bool = False) -> dict[str, Any]:
+    """Write a dataset with LeRobot's own writer (``lerobot_check.py write``; ``video``: camera
+    frames as LeRobot's video features); returns timing JSON."""
+    args = ["write", "--root", str(root), "--input", str(input_npz), "--dtype", dtype]
+    return _run(python, args + (["--video"] if video else []), timeout_s)

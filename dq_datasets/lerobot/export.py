@@ -6,7 +6,10 @@ buffered into row groups of the current ``data/chunk-XXX/file-YYY.parquet``; a n
 when the next episode would pass ``data_files_size_in_mb`` (uncompressed Arrow size, so files
 on disk stay below it), a new chunk folder after ``chunks_size`` files. Per-episode stats come
 from one padded sort over all episodes. Float features are float64 by default (exact; LeRobot's
-reader returns float32 tensors either way).
+reader returns float32 tensors either way). Camera frames become ``observation.images.<camera>``
+features: by default video (each camera's episodes encoded in turn into
+``videos/<key>/chunk-XXX/file-YYY.mp4``, :mod:`.video`), or PNG bytes in the data files with
+``images_as="png"``; their stats are those of the source frames.
 
 What LeRobot has no field for goes to the sidecar (:mod:`.sidecar`), so
 :func:`~dq_datasets.lerobot.import_.import_lerobot` rebuilds the file exactly. The output
@@ -46,20 +49,27 @@ from dq_datasets.hdf5.layout import decode_attrs, guard_h5, int_attr, text_value
 from dq_datasets.lerobot import sidecar as sc
 from dq_datasets.atomic import atomic_path
 from dq_datasets.lerobot.episode import EpisodeArrays, frame_columns, read_episode, sidecar_steps
-from dq_datasets.lerobot.layout import CODEBASE_VERSION, DATA_PATH, DEFAULT_VIDEO_FILE_MB, INFO_PATH, STATS_PATH, column
+from dq_datasets.lerobot.layout import CODEBASE_VERSION, DATA_PATH, INFO_PATH, STATS_PATH, VIDEO_PATH, column
 from dq_datasets.lerobot.plan import DEFAULT_STATE_KEYS, ExportOptions, Plan, make_plan
 from dq_datasets.lerobot.stats import (
     aggregate_stats, episodes_stats_matrix, image_stats, merged_stats_matrix, split_stats, stack_columns, stats_to_json,
 )
+from dq_datasets.lerobot.video import VideoFiles, episode_columns, video_info
 from dq_datasets.lerobot.write import DataFiles, list_column, png_column, write_episodes, write_tasks
 from dq_datasets.schema import DemoNotFoundError, InvalidArgument, MalformedDatasetError
 
 __all__ = ["export_lerobot", "ExportOptions", "ExportResult", "DEFAULT_STATE_KEYS"]
 
-_EPISODE_SCHEMA = pa.schema([
+_EPISODE_FIELDS = [
     ("episode_index", pa.int64()), ("tasks", pa.list_(pa.string())), ("length", pa.int64()), ("data/chunk_index", pa.int64()),
     ("data/file_index", pa.int64()), ("dataset_from_index", pa.int64()), ("dataset_to_index", pa.int64()),
-])
+]
+
+
+def _episode_schema(video_keys: Sequence[str]) -> pa.Schema:
+    """The episode table's columns before the stats: LeRobot's, then each video key's four."""
+    types = (pa.int64(), pa.int64(), pa.float64(), pa.float64())
+    return pa.schema(_EPISODE_FIELDS + [(c, t) for k in video_keys for c, t in zip(episode_columns(k), types)])
 
 
 # Demo attributes the export does not carry (the importer's writer recreates them).
@@ -106,11 +116,15 @@ def _same_bytes(a: np.ndarray, b: np.ndarray) -> bool:
 class _Exporter:
     """One export run: reads each demo once (:class:`DemoReads`), buffers its columns, collects stats and sidecar entries."""
 
-    def __init__(self, reader: RobomimicReader, reads: DemoReads, plan: Plan, root: Path, limit_mb: float, chunks_size: int):
+    def __init__(self, reader: RobomimicReader, reads: DemoReads, plan: Plan, root: Path, limit_mb: float, chunks_size: int,
+                 video_mb: float):
         self.r, self.p, self.root = reader, plan, root
         self._reads = reads
         self.files = DataFiles(root, plan.features, list(plan.steps), limit_mb, chunks_size)
         self.image_of = {f: k for k, f in plan.image_keys.items()}
+        self.video_mb = video_mb
+        self.videos = {name: VideoFiles(root, name, plan.fps, video_mb, chunks_size)
+                       for name in self.image_of if plan.images_as == "video"}
         self.frames = 0
         self.rows: list[dict[str, Any]] = []
         self.ep_images: list[dict[str, dict[str, np.ndarray]]] = []
@@ -149,9 +163,13 @@ class _Exporter:
             self.spec = {name: (int(np.prod(cols[name].shape[1:], dtype=int)), cols[name].dtype) for name in self.numeric}
         nbytes = sum(v.nbytes for v in cols.values())
         images = {}
+        row: dict[str, Any] = {}
         for name, key in self.image_of.items():
+            images[name] = image_stats(obs[key])  # of the source frames, as LeRobot's writer computes them
+            if name in self.videos:
+                row.update(self.videos[name].add(obs[key]))
+                continue
             cols[name] = png_column(obs[key])
-            images[name] = image_stats(obs[key])
             nbytes += cols[name].nbytes
         self.ep_images.append(images)
         self._batch.append([cols[name] for name in self.numeric])
@@ -161,7 +179,7 @@ class _Exporter:
         chunk, file = self.files.add(cols, steps, nbytes + (sum(getattr(v, "nbytes", 8) for v in steps.values()) if steps else 0))
         self.episodes.append(entry)
         self.rows.append({"episode_index": ep, "tasks": [p.task], "length": n, "data/chunk_index": chunk, "data/file_index": file,
-                          "dataset_from_index": start, "dataset_to_index": start + n})
+                          "dataset_from_index": start, "dataset_to_index": start + n, **row})
 
     def _submit_stats(self) -> None:
         if self._batch:
@@ -195,8 +213,10 @@ class _Exporter:
     def finish(self, masks: dict[str, list[int]], env_args: str | None, data_attrs: dict[str, Any]) -> None:
         self._submit_stats()
         self.files.close()
+        for v in self.videos.values():
+            v.close()
         p, root = self.p, self.root
-        table = pa.Table.from_pylist(self.rows, schema=_EPISODE_SCHEMA)
+        table = pa.Table.from_pylist(self.rows, schema=_episode_schema(list(self.videos)))
         lengths = np.array([row["length"] for row in self.rows])
         results = self._stats
         x = np.concatenate([xb for _, xb in results], axis=1)  # (D, frames), each episode's segment sorted
@@ -214,12 +234,17 @@ class _Exporter:
         dataset_stats.update({name: aggregate_stats([e[name] for e in self.ep_images]) for name in self.image_of})
         (root / STATS_PATH).write_text(json.dumps(stats_to_json({name: dataset_stats[name] for name in p.features}), indent=4))
         size_mb = self.files.limit / 1024 / 1024
+        features = {name: dict(ft) for name, ft in p.features.items()}
+        for name, v in self.videos.items():
+            if v.first_path is not None:
+                features[name]["info"] = video_info(v.first_path)
         info = {
             "codebase_version": CODEBASE_VERSION, "robot_type": p.robot_type, "total_episodes": len(self.rows),
             "total_frames": self.frames, "total_tasks": 1, "chunks_size": self.files.chunks_size,
             "data_files_size_in_mb": int(size_mb) if float(size_mb).is_integer() else size_mb,
-            "video_files_size_in_mb": DEFAULT_VIDEO_FILE_MB, "fps": p.fps, "splits": {"train": f"0:{len(self.rows)}"},
-            "data_path": DATA_PATH, "video_path": None, "features": p.features,
+            "video_files_size_in_mb": int(self.video_mb) if float(self.video_mb).is_integer() else self.video_mb,
+            "fps": p.fps, "splits": {"train": f"0:{len(self.rows)}"},
+            "data_path": DATA_PATH, "video_path": VIDEO_PATH if self.videos else None, "features": features,
         }
         (root / INFO_PATH).write_text(json.dumps(info, indent=4))
         self._write_sidecar(masks, env_args, data_attrs)
@@ -288,9 +313,9 @@ def export_lerobot(
     if "state_keys" in overrides:
         overrides["state_keys"] = tuple(overrides["state_keys"])
     opts = replace(options or ExportOptions(), **overrides)
-    if opts.chunks_size < 1 or opts.data_files_size_in_mb <= 0:
-        raise InvalidArgument(
-            f"chunks_size ({opts.chunks_size}) and data_files_size_in_mb ({opts.data_files_size_in_mb}) must be positive")
+    if opts.chunks_size < 1 or opts.data_files_size_in_mb <= 0 or opts.video_files_size_in_mb <= 0:
+        raise InvalidArgument(f"chunks_size ({opts.chunks_size}), data_files_size_in_mb ({opts.data_files_size_in_mb}) and "
+                              f"video_files_size_in_mb ({opts.video_files_size_in_mb}) must be positive")
     with guard_h5(source_path):
         return _export(source_path, Path(out_dir), demos, opts, t0)
 
@@ -305,12 +330,14 @@ def _export(source_path: str | Path, out: Path, demos: Sequence[str] | None, opt
             env_raw, data_attrs = _raw_data_attrs(reads)
             with atomic_path(out, is_dir=True, overwrite=opts.overwrite) as tmp:
                 (tmp / "meta").mkdir()
-                job = _Exporter(reader, reads, plan, tmp, opts.data_files_size_in_mb, opts.chunks_size)
+                job = _Exporter(reader, reads, plan, tmp, opts.data_files_size_in_mb, opts.chunks_size, opts.video_files_size_in_mb)
                 try:
                     job.run(selected)
                     job.finish(masks, env_raw, data_attrs)
                 except BaseException:
                     job.files.abort()
+                    for v in job.videos.values():
+                        v.abort()
                     raise
     return ExportResult(out, len(selected), job.frames, job.files.count, list(plan.features), list(plan.steps),
                         list(plan.notes), time.perf_counter() - t0)

@@ -2,10 +2,11 @@
 
 With DQ's sidecar (datasets :func:`~dq_datasets.lerobot.export.export_lerobot` wrote) the
 result is the source file again: same demo names, arrays bit-equal, same filter keys,
-``env_args`` and ``/data`` attributes. Without one (a dataset LeRobot wrote) it keeps what
+``env_args`` and ``/data`` attributes -- except camera frames exported as video, which are
+decoded (lossy; :mod:`.video`): every other array is still bit-equal. Without one (a dataset LeRobot wrote) it keeps what
 LeRobot has and :attr:`ImportReport.lacks` says what robomimic would want and LeRobot never
 stored: ``observation.*`` features become ``obs/<name>`` (``observation.state`` ->
-``obs/state``, ``observation.images.top`` -> ``obs/top_image``), or, where a vector feature's
+``obs/state``, ``observation.images.top`` -> ``obs/top_image``, video features decoded), or, where a vector feature's
 ``names`` say which columns are which obs key, those keys (``robot0_eef_pos.x, ...`` ->
 ``obs/robot0_eef_pos``: :mod:`dq_datasets.lerobot.native`), ``action`` -> ``actions``,
 ``next.reward``/``next.done`` -> ``rewards``/``dones``, ``next.success`` -> ``successes``,
@@ -38,6 +39,7 @@ from dq_datasets.atomic import atomic_path
 from dq_datasets.lerobot.layout import DEFAULT_FEATURES, column_to_numpy, format_path
 from dq_datasets.lerobot.native import named_columns, native_env_args
 from dq_datasets.lerobot.read import EpisodeSpan, LeRobotSource, read_parquet
+from dq_datasets.lerobot.video import VideoDecoder
 from dq_datasets.schema import EpisodeRecord, MalformedDatasetError
 
 __all__ = ["import_lerobot", "ImportReport"]
@@ -71,6 +73,22 @@ def _feature(table: pa.Table, name: str, ft: dict[str, Any]) -> np.ndarray:
         col = table.column(name)
         return _images(col.combine_chunks() if col.num_chunks != 1 else col.chunk(0))
     return column_to_numpy(table.column(name), ft["shape"])
+
+
+def _video(src: LeRobotSource, decoder: VideoDecoder, ep: EpisodeSpan, name: str) -> np.ndarray:
+    """Episode ``ep``'s frames of video feature ``name``, decoded (uint8 ``(n, H, W, 3)``; lossy)."""
+    _, _, from_ts = ep.videos[name]
+    frames = decoder.episode(src.video_file(ep, name), from_ts, ep.length, int(src.fps), ep.index, f"videos/{name}")
+    shape = tuple(src.features[name]["shape"])
+    if frames.shape[1:] != shape:
+        raise MalformedDatasetError(str(src.root), f"episode {ep.index}: video frames are {list(frames.shape[1:])}, "
+                                    f"the feature's shape is {list(shape)}", field=f"videos/{name}")
+    return frames
+
+
+def _video_note(names: list[str]) -> str:
+    return (f"{', '.join(names)}: decoded from video (lossy: pixels within the codec's error); "
+            "every other array is kept as the dataset stores it")
 
 
 def _cast(values: np.ndarray, dtype: Any, root: Path, episode: int, name: str) -> np.ndarray:
@@ -114,9 +132,9 @@ class _Native:
         self.obs: dict[str, list[tuple[str, tuple[int, int] | None]]] = {}
         taken: set[str] = set()
         for n, f in feats.items():
-            if not n.startswith("observation.") or f["dtype"] in ("video", "string"):
+            if not n.startswith("observation.") or f["dtype"] == "string":
                 continue
-            split = named_columns(f) if f["dtype"] not in ("image", "bool") and not n.startswith("observation.images.") else None
+            split = named_columns(f) if f["dtype"] not in ("image", "video", "bool") and not n.startswith("observation.images.") else None
             parts: list[tuple[str, tuple[int, int] | None]] = [(_obs_name(n), None)] if split is None else list(split.items())
             self.obs[n] = [(k, cols) for k, cols in parts if k not in taken]
             twice = [k for k, _ in parts if k in taken]
@@ -130,14 +148,15 @@ class _Native:
                  "filter keys other than LeRobot's splits", "executed (noisy) actions"]
         if self._env_args.get("env_name") is None:
             lacks.append("env_args (robomimic cannot rebuild the env: env_name/type unknown)")
-        for n, f in feats.items():
-            if f["dtype"] == "video":
-                lacks.append(f"{n}: video feature not imported (decoding video is not implemented)")
+        videos = [n for n in self.obs if feats[n]["dtype"] == "video"]
+        if videos:
+            report.notes.append(_video_note(videos))
+        self.decoder = VideoDecoder(src.root)
         for name in ("next.reward", "next.done"):
             if name not in feats:
                 lacks.append(f"{name} (written as {'zeros' if name == 'next.reward' else 'done on the last step'})")
         known = set(self.obs) | set(DEFAULT_FEATURES) | {"action", "next.reward", "next.done", "next.success"}
-        self.skipped = [n for n, f in feats.items() if n not in known and f["dtype"] != "video"]
+        self.skipped = [n for n in feats if n not in known]
         lacks += [f"{n}: no robomimic field, not imported" for n in self.skipped]
         report.lacks += lacks
 
@@ -148,7 +167,9 @@ class _Native:
         feats, n = self.src.features, ep.length
         obs: dict[str, np.ndarray] = {}
         for name, parts in self.obs.items():
-            values = _feature(table, name, feats[name]) if parts else None
+            if not parts:
+                continue
+            values = _video(self.src, self.decoder, ep, name) if feats[name]["dtype"] == "video" else _feature(table, name, feats[name])
             for key, cols in parts:
                 obs[key] = values if cols is None else np.ascontiguousarray(values[:, cols[0]:cols[1]])  # type: ignore[index]
         actions = _feature(table, "action", feats["action"]).reshape(n, -1)
@@ -179,8 +200,12 @@ class _Native:
 class _Exact:
     """Episodes of a DQ export, rebuilt from the LeRobot features plus the sidecar."""
 
-    def __init__(self, src: LeRobotSource, car: sc.Sidecar) -> None:
+    def __init__(self, src: LeRobotSource, car: sc.Sidecar, report: ImportReport) -> None:
         self.src, self.car, root = src, car, src.root
+        self.decoder = VideoDecoder(root)
+        videos = [name for name in car.layout["images"].values() if src.features.get(name, {}).get("dtype") == "video"]
+        if videos:
+            report.notes.append(_video_note(videos))
         if len(car.episodes) != len(src.episodes) or any(e["length"] != s.length for e, s in zip(car.episodes, src.episodes)):
             raise MalformedDatasetError(str(root), "the sidecar does not match the episodes (dataset edited after export?); "
                                         "import without it (use_sidecar=False / --no-sidecar) to keep what LeRobot has", field=sc.SIDECAR_JSON)
@@ -216,7 +241,7 @@ class _Exact:
             obs[env] = _cast(_feature(table, "observation.environment_state", feats["observation.environment_state"]), dt[env],
                              self.src.root, ep.index, "observation.environment_state")
         for k, name in lay["images"].items():
-            obs[k] = _feature(table, name, feats[name])
+            obs[k] = _video(self.src, self.decoder, ep, name) if feats[name]["dtype"] == "video" else _feature(table, name, feats[name])
         fields = lay["fields"]
         rec: dict[str, Any] = {
             name: _cast(_feature(table, feature, feats[feature]).reshape(shape), fields[name], self.src.root, ep.index, feature)
@@ -270,7 +295,7 @@ def converter(src: LeRobotSource, use_sidecar: bool, report: ImportReport) -> tu
     """How to rebuild ``src``'s episodes: from DQ's sidecar (exact) or from LeRobot's features; and
     the demo names."""
     car = sc.read_sidecar(src.root) if use_sidecar else None
-    conv: _Exact | _Native = _Exact(src, car) if car is not None else _Native(src, report)
+    conv: _Exact | _Native = _Exact(src, car, report) if car is not None else _Native(src, report)
     if car is None and use_sidecar:
         report.notes.append("no DQ sidecar (meta/dq/sidecar.json): a dataset LeRobot wrote; see lacks")
     names = [str(e["demo"]) for e in car.episodes] if car is not None else [f"demo_{e.index}" for e in src.episodes]
@@ -309,12 +334,15 @@ def _import(src_dir: str | Path, out_path: str | Path, use_sidecar: bool, overwr
     report = ImportReport(Path(out_path), len(src.episodes), sum(e.length for e in src.episodes), exact=False)
     conv, car, names = converter(src, use_sidecar, report)
     report.exact = car is not None
-    with atomic_path(out_path, is_dir=False, overwrite=overwrite) as tmp:
-        written: list[str] = []
-        with RobomimicWriter(tmp, conv.env_args() or {}, mode="x") as writer:
-            for record in iter_records(src, conv):
-                name = writer.add_episode(record)
-                written.append(name)
-        _finish(tmp, written, names, conv.masks(names), car)
+    try:
+        with atomic_path(out_path, is_dir=False, overwrite=overwrite) as tmp:
+            written: list[str] = []
+            with RobomimicWriter(tmp, conv.env_args() or {}, mode="x") as writer:
+                for record in iter_records(src, conv):
+                    name = writer.add_episode(record)
+                    written.append(name)
+            _finish(tmp, written, names, conv.masks(names), car)
+    finally:
+        conv.decoder.close()
     report.seconds = time.perf_counter() - t0
     return report

@@ -4,7 +4,8 @@ LeRobot v3.0's layout (checked against LeRobot 0.4.4): a dataset folder holds
 ``meta/info.json``, ``meta/stats.json``, ``meta/tasks.parquet``,
 ``meta/episodes/chunk-XXX/file-YYY.parquet`` and ``data/chunk-XXX/file-YYY.parquet``; a
 shape-``[1]`` feature is a plain scalar column, a 1-D one a ``fixed_size_list``; image
-features are ``struct<bytes: binary, path: string>`` holding PNG bytes.
+features are ``struct<bytes: binary, path: string>`` holding PNG bytes; video features have no
+data column (their frames are in ``videos/<key>/chunk-XXX/file-YYY.mp4``: :mod:`.video`).
 
 DQ's sidecar (what LeRobot has no field for) lives under ``meta/dq/``: see :mod:`.sidecar`.
 """
@@ -33,6 +34,7 @@ __all__ = [
     "VIDEO_PATH",
     "UnsupportedVersionError",
     "UnsafePathError",
+    "VideoFrameSizeError",
     "format_path",
     "feature_arrow_type",
     "column",
@@ -87,6 +89,11 @@ class UnsupportedVersionError(MalformedDatasetError):
 
 class UnsafePathError(MalformedDatasetError):
     """A path template in ``meta/info.json`` resolves outside the dataset folder."""
+
+
+class VideoFrameSizeError(MalformedDatasetError):
+    """Camera frames a video feature cannot hold as they are (an odd height or width: ``yuv420p``
+    needs both even); the message names file, demo and key and says to export them as PNG."""
 
 
 def element_names(key: str, width: int) -> list[str]:

@@ -16,7 +16,10 @@ import numpy as np
 from dq_datasets.hdf5 import RobomimicReader
 from dq_datasets.hdf5.bulk import DemoReads
 from dq_datasets.hdf5.layout import MAX_UNWRITTEN_BYTES
-from dq_datasets.lerobot.layout import ACTION_NAMES_7, DEFAULT_CHUNKS_SIZE, DEFAULT_DATA_FILE_MB, DEFAULT_FEATURES, element_names
+from dq_datasets.lerobot.layout import (
+    ACTION_NAMES_7, DEFAULT_CHUNKS_SIZE, DEFAULT_DATA_FILE_MB, DEFAULT_FEATURES, DEFAULT_VIDEO_FILE_MB, element_names,
+)
+from dq_datasets.lerobot.video import CRF, GOP, PIX_FMT, VCODEC, check_frame_size
 from dq_datasets.schema import MalformedDatasetError, MissingFieldError
 from dq_errors import InvalidArgument
 
@@ -91,6 +94,7 @@ class Plan:
     state_slices: dict[str, tuple[int, int]]  # obs key -> columns of observation.state
     env_state_key: str | None
     image_keys: dict[str, str]  # obs key -> feature name
+    images_as: str  # "video" (MP4 files) or "png" (PNG bytes in the data files)
     obs: dict[str, ArraySpec]
     fields: dict[str, ArraySpec]
     features: dict[str, dict[str, Any]]
@@ -112,8 +116,10 @@ class ExportOptions:
 
     ``mask`` keeps only the demos of that filter key. ``observation.state`` concatenates
     ``state_keys`` (per-element ``names``); ``observation.environment_state`` is
-    ``env_state_key`` when the file has it; uint8 ``(H, W, 3)`` observations become PNG image
-    features unless ``images=False`` (video is not implemented). ``fps`` defaults to
+    ``env_state_key`` when the file has it; uint8 ``(H, W, 3)`` observations become camera
+    features ``observation.images.<camera>`` unless ``images=False`` (then they travel in the
+    sidecar only): ``images_as="video"`` encodes them to MP4 files (AV1, lossy: :mod:`.video`),
+    ``"png"`` stores PNG bytes in the data files (lossless). ``fps`` defaults to
     ``env_kwargs.control_freq``; ``task`` to a sentence for the env. A demo array declaring more
     than ``max_unwritten_bytes`` its file never wrote (fill value only) is refused before any
     read. (Defined here, beside
@@ -127,10 +133,12 @@ class ExportOptions:
     fps: int | None = None
     precision: Literal["float64", "float32"] = "float64"
     images: bool = True
+    images_as: Literal["video", "png"] = "video"
     robot_type: str | None = None
     overwrite: bool = False
     data_files_size_in_mb: float = DEFAULT_DATA_FILE_MB
     chunks_size: int = DEFAULT_CHUNKS_SIZE
+    video_files_size_in_mb: float = DEFAULT_VIDEO_FILE_MB
     max_unwritten_bytes: int = MAX_UNWRITTEN_BYTES
 
 
@@ -217,7 +225,7 @@ def _state(obs: dict[str, ArraySpec], state_keys: Sequence[str], path: str, demo
 
 
 def _features(obs: dict[str, ArraySpec], state_names: list[str], env_key: str | None, image_keys: dict[str, str],
-              action_width: int, precision: str) -> dict[str, dict[str, Any]]:
+              action_width: int, precision: str, images_as: str = "png") -> dict[str, dict[str, Any]]:
     """LeRobot's ``info.json`` features, in the order the data files hold them."""
     features: dict[str, dict[str, Any]] = {}
     if state_names:
@@ -226,7 +234,8 @@ def _features(obs: dict[str, ArraySpec], state_names: list[str], env_key: str | 
         width = obs[env_key].shape[0]
         features["observation.environment_state"] = _vec(precision, width, element_names(env_key, width))
     for k, name in image_keys.items():
-        features[name] = {"dtype": "image", "shape": list(obs[k].shape), "names": ["height", "width", "channels"]}
+        features[name] = {"dtype": "video" if images_as == "video" else "image", "shape": list(obs[k].shape),
+                          "names": ["height", "width", "channels"]}
     features["action"] = _vec(precision, action_width, ACTION_NAMES_7 if action_width == 7 else [f"a{i}" for i in range(action_width)])
     features["next.reward"] = {"dtype": precision, "shape": [1], "names": None}
     features["next.done"] = {"dtype": "bool", "shape": [1], "names": None}
@@ -242,7 +251,7 @@ def _sidecar_steps(reader: RobomimicReader, demos: Sequence[str], obs: dict[str,
     steps: dict[str, ArraySpec] = {}
     for k, spec in obs.items():
         if k in images:
-            continue  # PNG is lossless
+            continue  # PNG is lossless; video is lossy and, as in LeRobot, the frames are the video's
         if k not in numeric or not np.can_cast(spec.dtype, fdt, "safe"):
             steps[f"obs/{k}"] = spec
     for f in ("actions", "rewards"):
@@ -269,6 +278,8 @@ def make_plan(
     path, precision = str(reader.path), options.precision
     if precision not in ("float64", "float32"):
         raise InvalidArgument(f"precision {precision!r}: use 'float64' (exact) or 'float32' (LeRobot's usual)")
+    if options.images_as not in ("video", "png"):
+        raise InvalidArgument(f"images_as {options.images_as!r}: use 'video' (MP4, lossy) or 'png' (lossless)")
     if not demos:
         raise InvalidArgument(f"{path}: nothing to export (no demos selected)")
     first = demos[0]
@@ -283,19 +294,25 @@ def make_plan(
     image_keys: dict[str, str] = {}
     if options.images:
         image_keys = {k: image_feature_name(k) for k, v in obs.items() if v.dtype == np.uint8 and len(v.shape) == 3 and v.shape[2] == 3}
+        if options.images_as == "video":
+            for k in image_keys:
+                check_frame_size(obs[k].shape, path, first, k)
     action_width = int(reader.dataset(first, "actions").shape[1])
     numeric = set(slices) | ({env_key} if env_key else set())
     steps = _sidecar_steps(reader, demos, obs, fields, numeric, set(image_keys), np.dtype(precision), present)
     notes = []
     if precision == "float32":
         notes.append("float32 features; the float64 originals travel in the sidecar (meta/dq/steps)")
-    if image_keys:
-        notes.append("images stored as lossless PNG image features; video encoding is not implemented")
+    if image_keys and options.images_as == "png":
+        notes.append("images stored as lossless PNG image features")
+    elif image_keys:
+        notes.append(f"images encoded as video features ({VCODEC} AV1, {PIX_FMT}, GOP {GOP}, CRF {CRF}: lossy; "
+                     "--images-as png keeps them exactly)")
     return Plan(
         fps=_fps(reader.env_args, options.fps, path), task=_task(reader.env_args, options.task),
         robot_type=_robot_type(reader.env_args, options.robot_type), float_dtype=np.dtype(precision),
         state_keys=tuple(options.state_keys),
-        state_slices=slices, env_state_key=env_key, image_keys=image_keys, obs=obs, fields=fields,
-        features=_features(obs, state_names, env_key, image_keys, action_width, precision), steps=steps,
+        state_slices=slices, env_state_key=env_key, image_keys=image_keys, images_as=options.images_as, obs=obs, fields=fields,
+        features=_features(obs, state_names, env_key, image_keys, action_width, precision, options.images_as), steps=steps,
         notes=tuple(notes),
     )

@@ -15,7 +15,7 @@ subclass) that names the folder and the file or field:
 from __future__ import annotations
 
 import json
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
@@ -26,6 +26,7 @@ import pyarrow.parquet as pq
 from dq_datasets.lerobot.layout import (
     CODEBASE_VERSION, DEFAULT_FEATURES, INFO_PATH, TASKS_PATH, UnsupportedVersionError, format_path, inside,
 )
+from dq_datasets.lerobot.video import episode_columns
 from dq_datasets.hdf5.layout import MAX_JSON_BYTES, guard_h5
 from dq_datasets.schema import MalformedDatasetError
 from dq_datasets.schema import DatasetFileNotFoundError
@@ -59,7 +60,8 @@ def read_parquet(path: Path, root: Path, columns: list[str] | None = None) -> pa
 
 @dataclass(frozen=True)
 class EpisodeSpan:
-    """One row of the episode table: global frame range ``[start, stop)`` and its data file."""
+    """One row of the episode table: global frame range ``[start, stop)``, its data file and, per
+    video feature, ``(chunk, file, from_timestamp)`` of its frames."""
 
     index: int
     length: int
@@ -68,6 +70,7 @@ class EpisodeSpan:
     chunk: int
     file: int
     tasks: tuple[str, ...]
+    videos: dict[str, tuple[int, int, float]] = field(default_factory=dict)
 
 
 class LeRobotSource:
@@ -84,6 +87,8 @@ class LeRobotSource:
         self.info = self._info()
         self.fps = self.info["fps"]
         self.features: dict[str, dict[str, Any]] = self.info["features"]
+        if self.video_keys and not isinstance(self.info.get("video_path"), str):
+            raise self._err(f"video features {self.video_keys} but no video_path template", f"{INFO_PATH}:video_path")
         self.tasks = self._tasks()
         self.episodes = self._episodes()
         self._files: dict[tuple[int, int], Path] = {}
@@ -96,6 +101,22 @@ class LeRobotSource:
                 self._files[key] = path
         if self.info.get("video_path") is not None:
             format_path(self.root, self.info["video_path"], "video_path", video_key="k", chunk_index=0, file_index=0)
+        for ep in self.episodes:
+            for key in ep.videos:
+                path = self.video_file(ep, key)
+                if not path.is_file():
+                    raise MalformedDatasetError(str(self.root), f"video file of episode {ep.index} is missing",
+                                                field=str(path.relative_to(self.root)))
+
+    @property
+    def video_keys(self) -> list[str]:
+        """Features stored as video (their frames are in ``videos/``, not in the data files)."""
+        return [n for n, f in self.features.items() if f.get("dtype") == "video"]
+
+    def video_file(self, ep: EpisodeSpan, key: str) -> Path:
+        """The MP4 file holding episode ``ep``'s frames of video feature ``key``."""
+        chunk, file, _ = ep.videos[key]
+        return format_path(self.root, self.info.get("video_path"), "video_path", video_key=key, chunk_index=chunk, file_index=file)
 
     def _err(self, message: str, field: str | None = None) -> MalformedDatasetError:
         return MalformedDatasetError(str(self.root), message, field=field)
@@ -161,13 +182,18 @@ class LeRobotSource:
             missing = [c for c in _EPISODE_COLUMNS if c not in schema_names]
             if missing:
                 raise self._err(f"episode table lacks columns {missing}", str(f.relative_to(self.root)))
-            cols = list(_EPISODE_COLUMNS) + (["tasks"] if "tasks" in schema_names else [])
+            vids = [c for k in self.video_keys for c in episode_columns(k)[:3]]
+            missing = [c for c in vids if c not in schema_names]
+            if missing:
+                raise self._err(f"episode table lacks the video columns {missing}", str(f.relative_to(self.root)))
+            cols = list(_EPISODE_COLUMNS) + (["tasks"] if "tasks" in schema_names else []) + vids
             rows += read_parquet(f, self.root, cols).to_pylist()
         rows.sort(key=lambda r: r["episode_index"])
         spans, problems, prev = [], [], 0
         for i, r in enumerate(rows):
             ep = EpisodeSpan(int(r["episode_index"]), int(r["length"]), int(r["dataset_from_index"]), int(r["dataset_to_index"]),
-                             int(r["data/chunk_index"]), int(r["data/file_index"]), tuple(r.get("tasks") or ()))
+                             int(r["data/chunk_index"]), int(r["data/file_index"]), tuple(r.get("tasks") or ()),
+                             {k: (int(r[c[0]]), int(r[c[1]]), float(r[c[2]])) for k in self.video_keys for c in [episode_columns(k)]})
             if ep.index != i:
                 problems.append(f"episode indices must be 0..{len(rows) - 1}, found {ep.index} at position {i}")
             if ep.start != prev:

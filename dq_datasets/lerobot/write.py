@@ -31,6 +31,8 @@ def hf_metadata(features: dict[str, dict[str, Any]]) -> bytes:
     """The ``huggingface`` schema metadata ``datasets`` writes (lets it decode images without LeRobot)."""
     out: dict[str, Any] = {}
     for name, ft in features.items():
+        if ft["dtype"] == "video":
+            continue  # no data column: the frames are in videos/
         if ft["dtype"] == "image":
             out[name] = {"_type": "Image"}
         elif ft["shape"] == [1]:
@@ -134,7 +136,8 @@ class DataFiles:
     def __init__(self, root: Path, features: dict[str, dict[str, Any]], steps: Sequence[str], limit_mb: float, chunks_size: int):
         self.root, self.features, self.chunks_size = root, features, chunks_size
         self.limit = limit_mb * 1024 * 1024
-        self.schema = pa.schema([(n, feature_arrow_type(f)) for n, f in features.items()], metadata={b"huggingface": hf_metadata(features)})
+        self.schema = pa.schema([(n, feature_arrow_type(f)) for n, f in features.items() if f["dtype"] != "video"],
+                                metadata={b"huggingface": hf_metadata(features)})
         # The sidecar's per-step arrays: one row per episode, each array as its raw bytes (dtype and
         # shape in sidecar.json). Parquet encodes a blob about 10x faster than a fixed-size list.
         self.steps_schema = pa.schema([("episode_index", pa.int64())] + [(c, pa.large_binary()) for c in steps])

@@ -35,7 +35,7 @@ def src(tmp_path_factory: pytest.TempPathFactory) -> Path:
 @pytest.fixture(scope="module")
 def out(src: Path, tmp_path_factory: pytest.TempPathFactory) -> Path:
     path = tmp_path_factory.mktemp("out") / "lerobot"
-    export_lerobot(src, path)
+    export_lerobot(src, path, images_as="png")
     return path
 
 

@@ -36,12 +36,12 @@ def src(tmp_path_factory: pytest.TempPathFactory) -> Path:
 @pytest.fixture(scope="module")
 def exported(src: Path, tmp_path_factory: pytest.TempPathFactory) -> Path:
     out = tmp_path_factory.mktemp("exp") / "lerobot"
-    export_lerobot(src, out)
+    export_lerobot(src, out, images_as="png")
     return out
 
 
 def _roundtrip(src: Path, tmp: Path, **kw) -> list[str]:
-    export_lerobot(src, tmp / "lr", **kw)
+    export_lerobot(src, tmp / "lr", **{"images_as": "png", **kw})
     report = import_lerobot(tmp / "lr", tmp / "back.hdf5")
     assert report.exact and report.lacks == []
     return snapshot_diff(h5_snapshot(src), h5_snapshot(tmp / "back.hdf5"))
@@ -92,7 +92,7 @@ def test_roundtrip_of_chunked_compressed_source(tmp_path: Path) -> None:
 
 
 def test_export_with_demo_selection_imports_those(src: Path, tmp_path: Path) -> None:
-    export_lerobot(src, tmp_path / "lr", ["demo_4", "demo_1"])
+    export_lerobot(src, tmp_path / "lr", ["demo_4", "demo_1"], images_as="png")
     import_lerobot(tmp_path / "lr", tmp_path / "back.hdf5")
     with RobomimicReader(tmp_path / "back.hdf5") as b, RobomimicReader(src) as a:
         assert b.demos() == ["demo_1", "demo_4"] and b.mask("train") == ["demo_1", "demo_4"]  # the filter key's own order
@@ -104,13 +104,8 @@ def test_lerobot_only_dataset(exported: Path, src: Path, tmp_path: Path) -> None
     plain = tmp_path / "plain"
     shutil.copytree(exported, plain)
     shutil.rmtree(plain / "meta/dq")
-    info = json.loads((plain / "meta/info.json").read_text())
-    info["features"]["observation.images.wrist"] = {"dtype": "video", "shape": [8, 8, 3], "names": ["height", "width", "channels"]}
-    info["video_path"] = "videos/{video_key}/chunk-{chunk_index:03d}/file-{file_index:03d}.mp4"
-    (plain / "meta/info.json").write_text(json.dumps(info))
     report = import_lerobot(plain, tmp_path / "native.hdf5")
     assert not report.exact and any("states" in x for x in report.lacks) and any("model_file" in x for x in report.lacks)
-    assert any("observation.images.wrist: video" in x for x in report.lacks)
     with RobomimicReader(tmp_path / "native.hdf5") as b, RobomimicReader(src) as a:
         assert b.demos() == [f"demo_{i}" for i in range(6)]
         # the state and environment-state columns are named per obs key: split back into those keys

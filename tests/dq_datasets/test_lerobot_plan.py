@@ -29,7 +29,7 @@ def test_plan_reads_no_array(src: Path, monkeypatch: pytest.MonkeyPatch) -> None
     monkeypatch.setattr(DemoReads, "arrays", refuse)
     monkeypatch.setattr(RobomimicReader, "array", refuse)
     with RobomimicReader(src) as r, DemoReads(r, r.demos()) as reads:
-        plan = make_plan(r, reads, r.demos(), ExportOptions(precision="float32", state_keys=("robot0_eef_pos", "object")))
+        plan = make_plan(r, reads, r.demos(), ExportOptions(precision="float32", state_keys=("robot0_eef_pos", "object"), images_as="png"))
     assert plan.float_dtype == np.float32
     assert plan.state_slices == {"robot0_eef_pos": (0, 3), "object": (3, 17)}
     assert plan.features["observation.state"]["shape"] == [17] and plan.features["observation.environment_state"]["shape"] == [14]
@@ -45,7 +45,7 @@ def test_plan_reads_no_array(src: Path, monkeypatch: pytest.MonkeyPatch) -> None
 
 def test_float64_plan_keeps_only_what_lerobot_lacks(src: Path) -> None:
     with RobomimicReader(src) as r, DemoReads(r, r.demos()) as reads:
-        plan = make_plan(r, reads, r.demos(), ExportOptions())
+        plan = make_plan(r, reads, r.demos(), ExportOptions(images_as="png"))
     covered = {"robot0_eef_pos", "robot0_eef_quat", "robot0_gripper_qpos", "object", "agentview_image"}
     assert {k for k in plan.steps if k.startswith("obs/")} == {f"obs/{k}" for k in SQUARE_OBS if k not in covered}
     assert "actions" not in plan.steps and "rewards" not in plan.steps  # float64 features hold them exactly
@@ -53,7 +53,7 @@ def test_float64_plan_keeps_only_what_lerobot_lacks(src: Path) -> None:
 
 def test_episode_columns_by_hand(src: Path) -> None:
     with RobomimicReader(src) as r, DemoReads(r, r.demos()) as reads:
-        plan = make_plan(r, reads, r.demos(), ExportOptions(fps=4))
+        plan = make_plan(r, reads, r.demos(), ExportOptions(fps=4, images_as="png"))
         ep = read_episode(reads, plan, "demo_1")
         expected_obj = r.array("demo_1", "obs/object")
     cols = frame_columns(plan, ep, index=1, start=6)
@@ -70,7 +70,7 @@ def test_episode_columns_by_hand(src: Path) -> None:
 
 def test_episode_that_differs_from_the_plan_is_refused(src: Path, tmp_path: Path) -> None:
     with RobomimicReader(src) as r, DemoReads(r, r.demos()) as reads:
-        plan = make_plan(r, reads, r.demos(), ExportOptions())
+        plan = make_plan(r, reads, r.demos(), ExportOptions(images_as="png"))
         other = ArraySpec(np.dtype("<f4"), (14,))
         plan = dataclasses.replace(plan, obs={**plan.obs, "object": other})
         with pytest.raises(MalformedDatasetError, match=r"obs/object: float64\[14\] differs from the first demo's <f4\[14\]") as exc:

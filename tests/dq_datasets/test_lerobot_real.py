@@ -38,7 +38,7 @@ def lerobot_python(drv: ModuleType) -> Path:
 
 def _check(drv: ModuleType, python: Path, src: Path, tmp: Path, episodes: list[int], **kw) -> dict:
     out = tmp / "lerobot"
-    export_lerobot(src, out, **kw)
+    export_lerobot(src, out, **{"images_as": "png", **kw})
     drv.write_expected(src, tmp / "expected.npz")
     result = drv.check_export(python, out, tmp / "expected.npz", episodes)
     assert result["ok"], result.get("error")
