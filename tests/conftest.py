@@ -115,3 +115,13 @@ def unlabelled_set(recorded_set, tmp_path_factory) -> Path:
             ep.metadata = {k: v for k, v in ep.metadata.items() if k not in ("success", "max_task_stage")}
             w.add_episode(ep)
     return dst
+
+
+@pytest.fixture(scope="session")
+def rendered_square(tmp_path_factory) -> Path:
+    """Three short Square demos (14, 9, 11 steps) with real 32x32 agentview frames (read-only)."""
+    from tests.rendered import record_rendered
+
+    path = record_rendered(tmp_path_factory.mktemp("rendered") / "square_32.hdf5")
+    os.chmod(path, 0o444)
+    return path

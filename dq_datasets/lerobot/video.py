@@ -12,9 +12,10 @@ since padding would change the feature's shape (export those with ``images_as="p
 Layout, as LeRobot's writer leaves it: the episodes of one camera follow each other in
 ``videos/<key>/chunk-XXX/file-YYY.mp4``, frame ``i`` of a file at time ``i / fps``; an episode's
 ``from_timestamp``/``to_timestamp`` (episode table) are its first frame's time and the time
-after its last. A new file starts once the current one reaches ``video_files_size_in_mb`` (the
-size is known only after encoding, so a file may pass it by one episode, as LeRobot's may), a
-new chunk folder after ``chunks_size`` files.
+after its last. A new file starts once the bytes the encoder has given out for the current file
+reach ``video_files_size_in_mb`` (checked between episodes, and the encoder holds its lookahead
+of frames back, so a file may pass the limit by an episode or two; LeRobot's, measured after
+each episode, by one), a new chunk folder after ``chunks_size`` files.
 
 :class:`VideoDecoder` reads an episode's frames back as uint8 RGB (lossy: the pixel error is
 the codec's), decoding each file forward once when episodes are read in order.
