@@ -78,6 +78,39 @@ def test_import_of_a_dataset_lerobot_wrote(drv: ModuleType, lerobot_python: Path
         assert b.metadata("demo_0")["task"].startswith("Pick up the square nut")
 
 
+# LeRobot's and DQ's decodings of the same AV1 stream (both dav1d, both swscale to RGB): measured
+# identical; the bound allows one or two levels of a different colour conversion. Against the
+# source, the codec's error (about 3 levels on average on these 32x32 frames).
+DQ_DECODING_BOUND = 2.0
+SOURCE_MEAN_BOUND = 6.0
+
+
+def test_lerobot_decodes_our_video_export(drv: ModuleType, lerobot_python: Path, rendered_square: Path, tmp_path: Path) -> None:
+    out = tmp_path / "lerobot"
+    export_lerobot(rendered_square, out)
+    import_lerobot(out, tmp_path / "decoded.hdf5")  # DQ's own decoding, for LeRobot's frames to match
+    drv.write_expected(rendered_square, tmp_path / "expected.npz", decoded=tmp_path / "decoded.hdf5")
+    result = drv.check_export(lerobot_python, out, tmp_path / "expected.npz", [1, 2],
+                              video_mean_tol=SOURCE_MEAN_BOUND, video_dq_tol=DQ_DECODING_BOUND)
+    assert result["ok"], result.get("error")
+    video = result["video"]["observation.images.agentview"]
+    assert video["frames"] == result["frames"] == 34 and result["subset_frames"] == 20
+    assert video["dq_max_abs"] <= DQ_DECODING_BOUND and 0 < video["source_mean_abs"] <= SOURCE_MEAN_BOUND
+
+
+def test_import_of_a_video_dataset_lerobot_wrote(drv: ModuleType, lerobot_python: Path, rendered_square: Path, tmp_path: Path) -> None:
+    drv.write_input(rendered_square, tmp_path / "in.npz")
+    written = drv.lerobot_write(lerobot_python, tmp_path / "native", tmp_path / "in.npz", video=True)
+    assert written["ok"], written.get("error")
+    report = import_lerobot(tmp_path / "native", tmp_path / "back.hdf5")
+    assert not report.exact and any("decoded from video" in n for n in report.notes)
+    with RobomimicReader(rendered_square) as a, RobomimicReader(tmp_path / "back.hdf5") as b:
+        for d in a.demos():
+            src, got = a.array(d, "obs/agentview_image"), b.array(d, "obs/agentview_image")
+            assert got.shape == src.shape and np.abs(got.astype(int) - src.astype(int)).mean() <= SOURCE_MEAN_BOUND
+            assert np.allclose(b.array(d, "actions"), a.array(d, "actions").astype(np.float32))
+
+
 @pytest.mark.skipif(not os.environ.get("DQ_LEROBOT_CHECK_FILE"), reason="DQ_LEROBOT_CHECK_FILE not set")
 def test_lerobot_reads_given_file(drv: ModuleType, lerobot_python: Path, tmp_path: Path) -> None:
     src = Path(os.environ["DQ_LEROBOT_CHECK_FILE"])
