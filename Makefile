@@ -5,7 +5,7 @@ VENV   := .venv
 PY     := $(VENV)/bin/python
 STAMP  := $(VENV)/.installed
 
-.PHONY: demo test lint bench venv clean chromium gl
+.PHONY: demo demo-video test lint bench venv clean chromium gl
 
 venv: $(STAMP)
 
@@ -19,6 +19,11 @@ $(STAMP): pyproject.toml
 
 demo: $(STAMP)
 	$(PY) -m dq_cli.main demo
+
+# After `make demo`: camera frames for the demo set, exported to LeRobot v3.0 with video features.
+demo-video: $(STAMP) gl
+	$(PY) -m dq_cli.main render datasets/demo_square_mh.hdf5 --cameras agentview --size 84 --out datasets/demo_square_mh_84.hdf5 --workers 2
+	$(PY) -m dq_cli.main export lerobot datasets/demo_square_mh_84.hdf5 datasets/demo_square_mh_video --overwrite
 
 # Headless Chromium for the report's HTML tests (Debian's package; idempotent).
 chromium:
