@@ -18,7 +18,7 @@ from benchmarks._common import h5_dataset, h5_group
 
 _DATASETS = Path(__file__).resolve().parents[1] / "datasets"  # the collected sources
 
-__all__ = ["DEFECTS", "Defect", "inject"]
+__all__ = ["DEFECTS", "FRAME_DEFECTS", "FROZEN_FRAMES", "Defect", "inject"]
 
 
 @dataclass(frozen=True)
@@ -39,6 +39,12 @@ DEFECTS = {d.name: d for d in (
     Defect("joint_speed_spike", "kinematic", "joint_speed"),
     Defect("jerky_segment", "smoothness", "rms_jerk"),
 )}
+# Camera defects beyond the blank frame: they need a file with image observations (`dq render`).
+FRAME_DEFECTS = {d.name: d for d in (
+    Defect("black_frame", "schema", "black_frames"),
+    Defect("frozen_frame", "schema", "frozen_frames"),
+)}
+FROZEN_FRAMES = 15  # frames the frozen_frame defect repeats
 
 
 def _replace(grp: h5py.Group, name: str, data: np.ndarray) -> None:
@@ -62,11 +68,12 @@ def _shorten(f: h5py.File, demo: str, steps: int) -> None:
 
 
 def inject(path: str | Path, demo: str, defect: str, *, step: int = 40) -> Defect:
-    """Put ``defect`` into ``demo`` of the file at ``path`` (a copy), around step ``step``."""
+    """Put ``defect`` (of :data:`DEFECTS` or :data:`FRAME_DEFECTS`) into ``demo`` of the file at
+    ``path`` (a copy), from step ``step``; the camera defects go into its first image key."""
     p = Path(path).resolve()
     if p.is_relative_to(_DATASETS):
         raise ValueError(f"{p}: refusing to corrupt a shared source file; copy it first")
-    d = DEFECTS[defect]
+    d = {**DEFECTS, **FRAME_DEFECTS}[defect]
     with h5py.File(p, "r+") as f:
         g = h5_group(h5_group(f, "data"), demo)
         obs = h5_group(g, "obs")
@@ -83,11 +90,17 @@ def inject(path: str | Path, demo: str, defect: str, *, step: int = 40) -> Defec
             h5_dataset(obs, "robot0_gripper_qpos")[step:step + 5, 0] = 5.0  # 5 m: no finger opens that far
         elif defect == "truncated_array":
             _replace(obs, "object", h5_dataset(obs, "object")[:-10])
-        elif defect == "blank_frame":
+        elif defect in ("blank_frame", "black_frame", "frozen_frame"):
             keys = [k for k in obs.keys() if h5_dataset(obs, k).ndim == 4]
             if not keys:
-                raise ValueError(f"{p}: no image observations; a blank frame needs a camera")
-            h5_dataset(obs, keys[0])[step] = 0
+                raise ValueError(f"{p}: no image observations; a {defect} needs a camera")
+            frames = h5_dataset(obs, keys[0])
+            if defect == "blank_frame":
+                frames[step] = 128  # a constant grey picture
+            elif defect == "black_frame":
+                frames[step:step + 3] = 0
+            else:
+                frames[step + 1:step + FROZEN_FRAMES] = frames[step]  # the stream stalls on one picture
         elif defect == "too_short":
             _shorten(f, demo, 25)  # 1.25 s at 20 Hz
         elif defect == "joint_speed_spike":

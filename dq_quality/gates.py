@@ -3,8 +3,8 @@
 * Gate 1, ``schema``: layout and dtypes (the robot's action width), per-step arrays as long as
   ``actions``, no NaN/Inf, commands and every proprioceptive key the robot descriptor knows in
   physical range (joint limits, gripper finger range, end effector within reach of the task's
-  robot base, unit quaternions), no frozen proprio sensor, non-blank camera frames where image
-  observations exist.
+  robot base, unit quaternions), no frozen proprio sensor and, where image observations exist,
+  camera frames neither black, blank nor frozen while the robot moves (:mod:`.frame_rules`).
 * Gate 2, ``kinematic``: joint position limits, joint speed above 80 % of the rated limit,
   duration bounds.
 * Gate 3, ``smoothness``: RMS jerk and velocity CV.
@@ -29,6 +29,7 @@ import numpy as np
 from dq_datasets.robots import JOINT_POS, RobotDescriptor
 from dq_datasets.schema import EpisodeRecord
 from dq_datasets.tasks import TaskDescriptor
+from dq_quality.frame_rules import frame_defects
 from dq_quality.presets import Thresholds
 
 __all__ = [
@@ -56,12 +57,16 @@ class Finding:
     preset: str
     detail: str = ""
     action: Literal["reject", "review"] = "reject"
+    key: str | None = None  # the observation key it concerns, where one does (the camera-frame rules)
+    step: int | None = None  # the first step it concerns, where one does
 
     def as_dict(self) -> dict[str, Any]:
+        """The finding as JSON; ``key`` and ``step`` only where set."""
         m = self.measured
-        return {"gate": self.gate, "rule": self.rule,
-                "measured": None if isinstance(m, float) and not np.isfinite(m) else m,
-                "threshold": self.threshold, "preset": self.preset, "detail": self.detail, "action": self.action}
+        out = {"gate": self.gate, "rule": self.rule,
+               "measured": None if isinstance(m, float) and not np.isfinite(m) else m,
+               "threshold": self.threshold, "preset": self.preset, "detail": self.detail, "action": self.action}
+        return out | {k: v for k, v in (("key", self.key), ("step", self.step)) if v is not None}
 
 
 def image_keys(obs: Mapping[str, np.ndarray]) -> list[str]:
@@ -120,10 +125,11 @@ def _range_findings(obs: Mapping[str, np.ndarray], robot: RobotDescriptor, task:
 
 
 def schema_gate(ep: EpisodeRecord, t: Thresholds, robot: RobotDescriptor | None,
-                task: TaskDescriptor | None = None, robot_error: str = "") -> list[Finding]:
+                task: TaskDescriptor | None = None, robot_error: str = "", where: str = "") -> list[Finding]:
     """Gate 1 on one episode as read from the file, against its ``robot`` (and ``task``, for the
     robot's base); ``robot`` ``None``: the robot-dependent checks are skipped and one
-    ``robot_unknown`` finding (for review) says why (``robot_error``)."""
+    ``robot_unknown`` finding (for review) says why (``robot_error``). ``where`` (file and demo)
+    begins the camera-frame findings' details."""
     f: list[Finding] = []
 
     def add(rule: str, measured: float | str, threshold: float | str, detail: str) -> None:
@@ -181,11 +187,8 @@ def schema_gate(ep: EpisodeRecord, t: Thresholds, robot: RobotDescriptor | None,
         frames = obs.get(k)
         if frames is None or np.ndim(frames) != 4 or not len(frames):
             continue
-        std = np.asarray(frames, dtype=np.float32).reshape(len(frames), -1).std(axis=1)
-        blank = np.flatnonzero(std < t.blank_frame_std)
-        if blank.size:
-            add("blank_frames", float(blank.size), 0.0,
-                f"obs[{k!r}]: {blank.size} blank frame(s) (pixel std < {t.blank_frame_std}), first at step {blank[0]}")
+        for d in frame_defects(frames, k, t, obs.get(JOINT_POS), where):
+            f.append(Finding("schema", d.rule, d.measured, d.threshold, t.source, d.detail, d.action, d.key, d.step))
     return f
 
 

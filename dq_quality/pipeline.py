@@ -232,7 +232,7 @@ def _stream(path: Path, names: list[str], t: Thresholds, features: Features | No
                 corrupt[name] = str(exc)
                 rules[name] = "lengths" if isinstance(exc, LengthMismatchError) else "readable"
                 continue
-            side[name] = {"schema": schema_gate(ep, t, robot, task, layout.robot_error), "room": joint_limit_room(ep, robot),
+            side[name] = {"schema": schema_gate(ep, t, robot, task, layout.robot_error, f"{path.name} {name}"), "room": joint_limit_room(ep, robot),
                           "features": features(ep, task) if features is not None else None, "light": _light(ep)}
             yield name, ep
 

@@ -80,6 +80,10 @@ class Thresholds:
     joint_limit_margin_rad: float = 0.0  # gate 2: closer than this to a joint limit = at the limit
     frozen_steps: int = 5  # gate 1: identical proprio readings for this many steps = frozen sensor
     blank_frame_std: float = 2.0  # gate 1: a camera frame with pixel std below this is blank
+    black_frame_mean: float = 10.0  # gate 1: a camera frame with mean intensity (0-255) below this is black
+    frozen_frame_steps: int = 5  # gate 1: this many alike consecutive frames while the robot moves = frozen camera
+    frozen_frame_diff: float = 0.05  # gate 1: frames within this mean absolute pixel difference are alike
+    frozen_frame_motion_rad: float = 0.01  # gate 1: joint travel over alike frames above this = the robot moved
     classifier_margin: float = 0.2  # gate 4: |p - 0.5| below this = doubtful, to review
     coverage_drop_warn: float = 0.02  # advice: relative D_pair / Var drop that earns a warning
     required_obs: tuple[str, ...] = ()  # gate 1: keys required besides the robot descriptor's proprio keys

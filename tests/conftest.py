@@ -115,3 +115,22 @@ def unlabelled_set(recorded_set, tmp_path_factory) -> Path:
             ep.metadata = {k: v for k, v in ep.metadata.items() if k not in ("success", "max_task_stage")}
             w.add_episode(ep)
     return dst
+
+
+# ---- a small real camera set (gate 1's frame rules, review clips): two square-ph demos collected
+# in the real simulator, then `dq render`'s frames (agentview, 32 px) drawn from their states.
+RENDER_SIZE = 32
+
+
+@pytest.fixture(scope="session")
+def rendered_set(tmp_path_factory) -> Path:
+    """The rendered file (read-only: copy it before writing masks or injecting defects)."""
+    from dq_collect import collect, load_recipe
+    from dq_rollouts.render import RenderOptions, render_dataset
+
+    d = tmp_path_factory.mktemp("rendered")
+    collect(load_recipe("square-ph").scaled(2), d / "ph.hdf5", seed=0, workers=1)
+    out = d / "ph_frames.hdf5"
+    render_dataset(d / "ph.hdf5", out, RenderOptions(cameras=("agentview",), size=RENDER_SIZE))
+    os.chmod(out, 0o444)
+    return out

@@ -158,7 +158,7 @@ def test_blank_camera_frames_fail_gate_1(tmp_path, sim_thresholds):
     assert "blank_frames" not in {f.rule for f in by["demo_0"].findings}
     f = next(f for f in by["demo_1"].findings if f.rule == "blank_frames")
     assert by["demo_1"].stopped_at == "schema" and f.measured == 2.0 and "step 5" in f.detail
-    # the injector's blank frame (all zeros) is caught too
+    # the injector's blank frame (constant grey) is caught too
     inject(p, "demo_0", "blank_frame")
     again = {v.demo: v for v in run_pipeline(p, PipelineOptions(sim_thresholds)).verdicts}
     assert "blank_frames" in {f.rule for f in again["demo_0"].findings}
