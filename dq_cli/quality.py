@@ -171,7 +171,8 @@ def review(file: Path = typer.Argument(..., help="dataset the pipeline has run o
            reject: list[str] = typer.Option(None, help="demo to reject (repeatable)"),
            note: str = typer.Option("", help="why (goes into the audit log)"),
            who: str = typer.Option(None, help="reviewer [default: $DQ_REVIEWER or the login name]")) -> None:
-    """List the review queue with reasons, or record decisions (filter keys + audit log)."""
+    """List the review queue with reasons (and, where the dataset has camera frames, where each
+    queued episode's clip is), or record decisions (filter keys + audit log)."""
     from dq_quality import review as rv
 
     if accept or reject:
@@ -190,6 +191,10 @@ def review(file: Path = typer.Argument(..., help="dataset the pipeline has run o
             table.add_row(str(it["demo"]), str(f.get("gate", "")), str(f.get("rule", "")),
                           f"{m:.3g}" if isinstance(m, float) else str(m), str(f.get("threshold", "")), str(f.get("detail", "")))
     console.print(table)
+    from dq_quality.clips import write_clips
+
+    for clip in write_clips(file, {it["demo"]: it["reasons"] for it in items}, rv.media_path(file)):
+        typer.echo(f"watch {clip.demo}: {clip.path}")
     if done:
         console.print(f"decided: {sum(v == 'accept' for v in done.values())} accepted, "
                       f"{sum(v == 'reject' for v in done.values())} rejected (see {rv.audit_log_path(file).name})")

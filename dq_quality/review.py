@@ -4,7 +4,8 @@ Decisions live with the dataset as filter keys (``dq_review_accepted``, ``dq_rev
 in a robomimic file, or beside a LeRobot folder in ``<folder>.dq_filter_keys.json``: see
 :mod:`dq_datasets.filter_keys`), so they travel with it and every later pipeline run respects
 them; each decision is also appended to an audit log (JSON lines: who, when, what, why) beside
-the dataset, ``<stem>.dq_review.jsonl``, which is only ever appended to.
+the dataset, ``<stem>.dq_review.jsonl``, which is only ever appended to. Where the dataset has
+camera frames, ``dq review`` writes each queued episode's clip into ``<stem>.dq_review_media/``.
 """
 
 from __future__ import annotations
@@ -32,6 +33,7 @@ __all__ = [
     "audit_log_path",
     "decide",
     "decisions",
+    "media_path",
     "queue",
     "read_audit_log",
     "results_path",
@@ -53,6 +55,12 @@ class QueueItem(TypedDict):
 def audit_log_path(dataset: str | Path) -> Path:
     p = Path(dataset)
     return p.with_name(p.stem + ".dq_review.jsonl")
+
+
+def media_path(dataset: str | Path) -> Path:
+    """Where ``dq review`` writes the queued episodes' clips (:mod:`.clips`): ``<stem>.dq_review_media/``."""
+    p = Path(dataset)
+    return p.with_name(p.stem + ".dq_review_media")
 
 
 def results_path(dataset: str | Path) -> Path:

@@ -3,6 +3,8 @@ subsets' coverage, architecture advice, and the figures (:mod:`.figures`).
 
 The report reads the dataset and writes only into its output folder: the gates run without
 writing filter keys (``dq quality run`` does that); review decisions already in the file apply.
+Where the dataset has camera frames, each queued episode gets a clip (:mod:`dq_quality.clips`)
+in ``report_media/`` beside the page, named in its review-queue entry (``clip``).
 """
 
 from __future__ import annotations
@@ -28,6 +30,7 @@ from dq_datasets.metrics import (
 )
 from dq_datasets.metrics.diversity import OperatorDTW
 from dq_quality.advice import advise, subset_coverage
+from dq_quality.clips import write_clips
 from dq_quality.classifier import SuccessClassifier
 from dq_quality.pipeline import (
     PipelineOptions,
@@ -40,9 +43,10 @@ from dq_quality.presets import Marks, Thresholds, numeric
 from dq_quality.review import PASS_KEY
 from dq_report import figures
 
-__all__ = ["REPORT_SCHEMA", "Report", "ReportOptions", "build_report", "jsonable"]
+__all__ = ["MEDIA_DIR", "REPORT_SCHEMA", "Report", "ReportOptions", "build_report", "jsonable"]
 
 REPORT_SCHEMA = "dq-report/1"
+MEDIA_DIR = "report_media"  # beside report.html: the review queue's clips
 # Filter keys that are not proposed training subsets (splits, the pipeline's own outputs).
 _NOT_SUBSETS = re.compile(r"^(train|valid|.*_train|.*_valid|dq_.*|failed|.*_operator_\d+)$")
 
@@ -153,6 +157,7 @@ def build_report(path: str | Path, options: ReportOptions, out: Path,
     adv = advise(t, cov, table, dtw, accepted)
     operators = _operators(table, dtw)
     queue = [v.as_dict() for v in result.verdicts if v.status == "review"]
+    clips = _review_clips(p, queue, out, say)
     data: dict[str, Any] = {
         "schema": REPORT_SCHEMA,
         "generated": datetime.now(UTC).isoformat(timespec="seconds"),
@@ -169,7 +174,7 @@ def build_report(path: str | Path, options: ReportOptions, out: Path,
         "operators": jsonable(operators),
         "subset_coverage": [c.as_dict() for c in cov],
         "advice": [a.as_dict() for a in adv],
-        "review_queue": queue,
+        "review_queue": [q | ({"clip": clips[q["demo"]]} if q["demo"] in clips else {}) for q in queue],
         "per_episode": jsonable(table.drop(columns=[c for c in ("reasons",) if c in table.columns])),
         "verdicts": [v.as_dict() for v in result.verdicts],
     }
@@ -179,6 +184,21 @@ def build_report(path: str | Path, options: ReportOptions, out: Path,
     figs = _figures(result, dm, dtw_mat, eps, data, None if box is None else np.asarray(box, dtype=float))
     data["figures"] = sorted(figs)
     return Report(data, figs, result)
+
+
+def _review_clips(path: Path, queue: list[dict[str, Any]], out: Path, say: Callable[[str], None]) -> dict[str, str]:
+    """Write a clip of each queued episode that has camera frames into ``out/report_media`` (older
+    clips there of episodes no longer queued are removed); ``{demo: path relative to out}``."""
+    media = out / MEDIA_DIR
+    if queue:
+        say(f"review clips ({len(queue)})")
+    written = write_clips(path, {q["demo"]: q["findings"] for q in queue}, media) if queue else []
+    if media.is_dir():
+        keep = {c.path.name for c in written}
+        for old in media.glob("*.webp"):
+            if old.name not in keep:
+                old.unlink()
+    return {c.demo: f"{MEDIA_DIR}/{c.path.name}" for c in written}
 
 
 def _figures(result: PipelineResult, dm: Any, dtw_mat: pd.DataFrame | None, eps: list, data: dict[str, Any],

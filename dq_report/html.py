@@ -1,5 +1,6 @@
-"""Render a :class:`~dq_report.build.Report` as one self-contained HTML page (figures embedded as
-base64 PNG, inline CSS, no scripts, no network) and write ``report.json`` + ``report.html``."""
+"""Render a :class:`~dq_report.build.Report` as one HTML page (figures embedded as base64 PNG,
+inline CSS, no scripts, no network; the review queue's clips, where there are any, referenced by
+relative path in ``report_media/`` beside it) and write ``report.json`` + ``report.html``."""
 
 from __future__ import annotations
 
@@ -53,6 +54,13 @@ def _img(name: str, data: bytes) -> str:
     return f'<figure id="fig-{name}">{img(data, cap)}<figcaption class="muted">{escape(cap)}</figcaption></figure>'
 
 
+def _clip(q: dict[str, Any]) -> str:
+    """A queued episode's clip (a file beside the page), captioned."""
+    cap = f"{q['demo']}: camera frames, rubric stage and findings over the steps"
+    return (f'<figure id="clip-{escape(q["demo"])}"><img alt="{escape(cap)}" src="{escape(q["clip"])}">'
+            f'<figcaption class="muted">{escape(cap)}</figcaption></figure>')
+
+
 def render_html(report: Report) -> str:
     d = report.data
     t = d["thresholds"]
@@ -91,8 +99,9 @@ def render_html(report: Report) -> str:
     parts.append(_table(d["subset_coverage"], ["name", "n", "pairwise_distance", "variance", "pairwise_change", "variance_change"]))
     queue = [{"demo": q["demo"], "gate": f["gate"], "rule": f["rule"], "measured": f["measured"], "threshold": f["threshold"],
               "why": f["detail"]} for q in d["review_queue"] for f in q["findings"] if f["action"] == "review"]
-    parts += [f"<h2>Review queue ({len(d['review_queue'])})</h2>", _table(queue, ["demo", "gate", "rule", "measured", "threshold", "why"]),
-              '<p class="muted">Decide with <code>dq review FILE --accept demo_N --reject demo_M --note ...</code></p>']
+    parts += [f"<h2>Review queue ({len(d['review_queue'])})</h2>", _table(queue, ["demo", "gate", "rule", "measured", "threshold", "why"])]
+    parts += [_clip(q) for q in d["review_queue"] if q.get("clip")]
+    parts.append('<p class="muted">Decide with <code>dq review FILE --accept demo_N --reject demo_M --note ...</code></p>')
     return document(f"DQ report: {Path(d['dataset']).name}", "\n".join(parts), _CSS)
 
 

@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import shutil
 import tomllib
+from typing import Any
 
 import h5py
 import numpy as np
@@ -32,10 +33,11 @@ def clean(rendered_set, thresholds, tmp_path_factory):
     return run_pipeline(dst, PipelineOptions(thresholds))
 
 
-def _frames(path, demo="demo_1"):
-    with h5py.File(path, "r") as f:
-        g = f["data"][demo]  # pyright: ignore[reportIndexIssue]
-        return g[f"obs/{KEY}"][()], g["obs/robot0_joint_pos"][()]  # pyright: ignore[reportIndexIssue]
+def _frames(path, demo="demo_1") -> tuple[np.ndarray, np.ndarray]:
+    f: Any = h5py.File(path, "r")  # untyped: h5py's items are a union of groups, datasets and types
+    with f:
+        g = f["data"][demo]
+        return g[f"obs/{KEY}"][()], g["obs/robot0_joint_pos"][()]
 
 
 def test_the_clean_rendered_frames_pass_gate_1(clean):
