@@ -4,7 +4,10 @@ animated WebP per queued episode, `dq review` says where each is, a low-dim repo
 from __future__ import annotations
 
 import json
+import os
 import shutil
+import subprocess
+from pathlib import Path
 from typing import Any
 
 import h5py
@@ -120,3 +123,22 @@ def test_a_low_dim_report_has_no_clips(unlabelled_set, tmp_path):
     write_report(rep, tmp_path)
     assert rep.data["review_queue"] and all("clip" not in q for q in rep.data["review_queue"])
     assert not (tmp_path / MEDIA_DIR).exists() and "<figure id=\"clip-" not in (tmp_path / "report.html").read_text()
+
+
+def test_headless_chromium_decodes_the_clips_beside_the_page(report, tmp_path):
+    chromium = Path("/usr/bin/chromium")
+    if os.environ.get("DQ_SKIP_CHROMIUM") == "1":
+        pytest.skip("DQ_SKIP_CHROMIUM=1")
+    if not chromium.exists():
+        pytest.fail("headless Chromium missing: `make chromium` installs Debian's package (apt-get install -y chromium)")
+    rep, out = report
+    js = ('<script>addEventListener("load",()=>{const i=[...document.images].filter(x=>'
+          'x.src.endsWith(".webp"));const b=i.filter(x=>!(x.complete&&x.naturalWidth>0));'
+          'document.body.setAttribute("data-dq-check",i.length+":"+b.length)});</script>')
+    probe = out / "probe.html"  # beside the page, so the clips' relative paths resolve as the page's do
+    probe.write_text((out / "report.html").read_text().replace("</body>", js + "</body>"))
+    run = subprocess.run([str(chromium), "--headless", "--no-sandbox", "--disable-gpu", "--no-first-run",
+                          f"--user-data-dir={tmp_path / 'profile'}", "--virtual-time-budget=5000", "--dump-dom",
+                          probe.as_uri()], check=False, capture_output=True, text=True, timeout=120)
+    probe.unlink()
+    assert f'data-dq-check="{len(rep.data["review_queue"])}:0"' in run.stdout, run.stdout[-500:]
