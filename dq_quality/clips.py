@@ -55,13 +55,12 @@ def clip_steps(n: int, max_frames: int = MAX_FRAMES) -> np.ndarray:
 
 def _strip(n: int, width: int, stages: np.ndarray | None, findings: Sequence[Mapping[str, Any]]) -> tuple[np.ndarray, float, float]:
     """The timeline as ``(H, width, 3)`` uint8 and the pixel x of step 0 and of step ``n - 1``."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+    from matplotlib.figure import Figure
 
     dpi = 100
-    fig = plt.figure(figsize=(width / dpi, _STRIP_H / dpi), dpi=dpi)
+    fig = Figure(figsize=(width / dpi, _STRIP_H / dpi), dpi=dpi)  # drawn off-screen, pyplot's state untouched
+    canvas = FigureCanvasAgg(fig)
     ax = fig.add_axes((0.06, 0.30, 0.92, 0.62))
     x = np.arange(n)
     if stages is not None and len(stages) == n:
@@ -77,11 +76,10 @@ def _strip(n: int, width: int, stages: np.ndarray | None, findings: Sequence[Map
         ax.text(int(f["step"]), _RUBRIC_MAX + 0.2, str(f.get("rule", "")), fontsize=5, color="#c0392b", va="top")
     rest = sorted({f"{f.get('gate')}.{f.get('rule')}" for f in findings if f not in timed})
     fig.text(0.06, 0.02, ("episode-wide: " + ", ".join(rest)) if rest else "step", fontsize=5, color="#555")
-    fig.canvas.draw()
+    canvas.draw()
     x0, _ = ax.transData.transform((0, 0))
     x1, _ = ax.transData.transform((max(n - 1, 1), 0))
-    rgba = np.asarray(fig.canvas.buffer_rgba())  # pyright: ignore[reportAttributeAccessIssue]
-    plt.close(fig)
+    rgba = np.asarray(canvas.buffer_rgba())
     return np.ascontiguousarray(rgba[..., :3]), float(x0), float(x1)
 
 
