@@ -125,3 +125,22 @@ def rendered_square(tmp_path_factory) -> Path:
     path = record_rendered(tmp_path_factory.mktemp("rendered") / "square_32.hdf5")
     os.chmod(path, 0o444)
     return path
+
+
+# ---- a small real camera set (gate 1's frame rules, review clips): two square-ph demos collected
+# in the real simulator, then `dq render`'s frames (agentview, 32 px) drawn from their states.
+RENDER_SIZE = 32
+
+
+@pytest.fixture(scope="session")
+def rendered_set(tmp_path_factory) -> Path:
+    """The rendered file (read-only: copy it before writing masks or injecting defects)."""
+    from dq_collect import collect, load_recipe
+    from dq_rollouts.render import RenderOptions, render_dataset
+
+    d = tmp_path_factory.mktemp("rendered")
+    collect(load_recipe("square-ph").scaled(2), d / "ph.hdf5", seed=0, workers=1)
+    out = d / "ph_frames.hdf5"
+    render_dataset(d / "ph.hdf5", out, RenderOptions(cameras=("agentview",), size=RENDER_SIZE))
+    os.chmod(out, 0o444)
+    return out
