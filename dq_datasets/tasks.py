@@ -70,6 +70,8 @@ class TaskDescriptor:
             (see :func:`dq_datasets.robots.robot_descriptor`).
         robot_base: world position of robot 0's base (m), or ``None`` where unknown.
         default_horizon: steps of a rollout of this task (robomimic's PH rollout horizon).
+        target_xy: world xy where the object must end up (Square: the square peg), or ``None``
+            where the goal is not one fixed point (Lift lifts in place, Can has a bin region).
     """
 
     env_name: str
@@ -82,6 +84,7 @@ class TaskDescriptor:
     robot: str = "Panda"
     robot_base: tuple[float, float, float] | None = None
     default_horizon: int = 400
+    target_xy: tuple[float, float] | None = None
 
     def object_slice(self, field: str) -> slice:
         """Columns of ``obs["object"]`` holding ``field`` (e.g. ``"object_pos"``)."""
@@ -128,7 +131,7 @@ KNOWN_TASKS: dict[tuple[str, bool], TaskDescriptor] = {}
 for _new in (True, False):
     KNOWN_TASKS[("NutAssemblySquare", _new)] = TaskDescriptor(
         "NutAssemblySquare", _NEW if _new else _OLD, 14, (-0.115, -0.11), (0.11, 0.225), _SQUARE_BOX,
-        robot_base=_TABLE_BASE,
+        robot_base=_TABLE_BASE, target_xy=(0.23, 0.10),
     )
     KNOWN_TASKS[("PickPlaceCan", _new)] = TaskDescriptor(
         "PickPlaceCan", _NEW if _new else _OLD, 14, (-0.045, 0.245), (-0.445, -0.055), None, robot_base=_BINS_BASE

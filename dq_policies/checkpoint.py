@@ -36,7 +36,7 @@ from dq_policies.protocol import Policy, PolicyError, Seeds, row_seeds
 
 __all__ = [
     "FORMAT", "FORMAT_VERSION", "CheckpointError", "CheckpointMismatch", "CheckpointPolicy",
-    "load_checkpoint_policy", "read_checkpoint", "read_metadata", "save_checkpoint", "save_tensors",
+    "load_checkpoint_policy", "read_checkpoint", "read_header", "read_metadata", "save_checkpoint", "save_tensors",
 ]
 
 FORMAT = "dq-policy"
@@ -75,7 +75,7 @@ def save_checkpoint(path: str | Path, model: PolicyModel, meta: Mapping[str, Any
 
 
 # ---------------------------------------------------------------------------- reading
-def _header(path: Path) -> dict[str, Any]:
+def read_header(path: Path) -> dict[str, Any]:
     """The safetensors header, parsed and checked against the file's size (no tensor read)."""
     if not path.is_file():
         raise CheckpointError(path, "file", "no such file")
@@ -116,7 +116,7 @@ def _header(path: Path) -> dict[str, Any]:
 def read_metadata(path: str | Path) -> dict[str, Any]:
     """The ``dq`` metadata of a checkpoint (JSON), after checking the format; reads no tensor."""
     path = Path(path)
-    meta = _header(path).get("__metadata__") or {}
+    meta = read_header(path).get("__metadata__") or {}
     if meta.get("format") != FORMAT:
         raise CheckpointError(path, "format", f"not a DQ policy checkpoint (format {meta.get('format')!r}, "
                                               f"expected {FORMAT!r})")

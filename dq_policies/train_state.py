@@ -11,7 +11,7 @@ from typing import Any
 import torch
 from safetensors.torch import load_file
 
-from dq_policies.checkpoint import CheckpointError, _header, save_tensors
+from dq_policies.checkpoint import CheckpointError, read_header, save_tensors
 
 __all__ = ["load_train_state", "save_train_state"]
 
@@ -34,7 +34,7 @@ def save_train_state(path: Path, model: torch.nn.Module, ema: torch.nn.Module | 
 def load_train_state(path: Path, model: torch.nn.Module, ema: torch.nn.Module | None,
                      optimizer: torch.optim.Optimizer, scheduler: Any) -> dict[str, Any]:
     """Restore everything in place; returns the JSON document (counters, best, elapsed)."""
-    meta = _header(path).get("__metadata__") or {}
+    meta = read_header(path).get("__metadata__") or {}
     if meta.get("format") != STATE_FORMAT:
         raise CheckpointError(path, "format", f"not a DQ training state (format {meta.get('format')!r})")
     doc = json.loads(meta["dq"])

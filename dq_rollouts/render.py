@@ -34,7 +34,7 @@ from dq_envs.cameras import CameraSpec
 from dq_errors import DQError, InvalidArgument
 from dq_rollouts.jobs import EnvSpec, RenderJob, RenderResult, check_positive
 
-__all__ = ["RenderError", "RenderOptions", "RenderSummary", "parse_cameras", "render_dataset", "render_demo"]
+__all__ = ["RenderError", "RenderOptions", "RenderSummary", "frames_at", "parse_cameras", "render_dataset", "render_demo"]
 
 
 class RenderError(DatasetError):
@@ -163,6 +163,22 @@ def render_dataset(source: str | Path, out: str | Path, options: RenderOptions,
     return summary
 
 
+def frames_at(env: Any, states: np.ndarray, model: str | None = None) -> dict[str, np.ndarray]:
+    """The camera frames of ``env`` (an unwrapped DQ env with cameras on) at each of ``states``:
+    ``{<camera>_image: uint8 (len(states), H, W, 3), ...}``, each rendered after
+    ``reset_to(states[t])``; ``model`` (a demo's ``@model_file``) is loaded first where it differs
+    from the env's current model."""
+    if model is not None and model != env.get_model_xml():
+        env.reset_to(states[0], model_xml=model)
+    keys = env.image_keys
+    frames = {k: np.empty((len(states), *env.observation_space[k].shape), dtype=np.uint8) for k in keys}
+    for t in range(len(states)):
+        obs, _ = env.reset_to(states[t])
+        for k in keys:
+            frames[k][t] = obs[k]
+    return frames
+
+
 def render_demo(job: RenderJob) -> RenderResult:
     """The worker side: the frames of ``job.demo`` (``T + 1`` per camera key), or why not."""
     from dq_datasets.hdf5 import RobomimicReader
@@ -175,19 +191,11 @@ def render_demo(job: RenderJob) -> RenderResult:
             last_action = r.array(job.demo, "actions")[-1]
             model = r.model_file(job.demo)
         env = make_env(job.env).unwrapped
-        if model is not None and model != env.get_model_xml():
-            env.reset_to(states[0], model_xml=model)
-        keys = env.image_keys
         steps = int(states.shape[0])
-        frames = {k: np.empty((steps + 1, *env.observation_space[k].shape), dtype=np.uint8) for k in keys}
-        for t in range(steps):
-            obs, _ = env.reset_to(states[t])
-            for k in keys:
-                frames[k][t] = obs[k]
+        at = frames_at(env, states, model)
         env.reset_to(states[-1])
         obs, *_ = env.step(last_action)
-        for k in keys:
-            frames[k][steps] = obs[k]
+        frames = {k: np.concatenate([v, obs[k][None]]) for k, v in at.items()}
     except DQError as exc:
         return RenderResult(job, error=f"{type(exc).__name__}: {exc}", wall_s=time.perf_counter() - t0)
     return RenderResult(job, frames, steps, None, time.perf_counter() - t0)

@@ -82,6 +82,23 @@ def test_robot_facts_agree_with_the_simulators_robot_model(task):
         env.close()
 
 
+def test_square_target_is_the_square_peg_of_the_simulator():
+    import gymnasium as gym
+
+    import dq_envs  # noqa: F401 - registers the suite
+
+    env = gym.make("DQ/Square-v0")
+    try:
+        env.reset(seed=3)
+        rs = env.unwrapped.robosuite_env  # pyright: ignore[reportAttributeAccessIssue]
+        desc = task_descriptor(env.unwrapped.env_metadata())  # pyright: ignore[reportAttributeAccessIssue]
+        assert desc.target_xy is not None
+        np.testing.assert_allclose(rs.sim.data.body_xpos[rs.peg1_body_id][:2], desc.target_xy, atol=1e-9)
+    finally:
+        env.close()
+    assert KNOWN_TASKS[("Lift", True)].target_xy is None
+
+
 def test_robot_comes_from_env_kwargs_else_the_task_and_unknown_ones_are_refused():
     assert robot_descriptor({"env_name": "Lift", "env_kwargs": {"robots": "Panda"}}).name == "Panda"
     assert robot_descriptor(NEW).name == "Panda"  # no robots key: the task's robot
