@@ -84,12 +84,12 @@ def resolve_thresholds(preset: str, thresholds: Path | None, calibrate_on: Path 
 def run_quality(file: Path, preset: str, thresholds: Path | None, calibrate_on: Path | None, quantile: float,
                 mask: str | None, classifier: Path | None, sim: bool = False, marks: str = "auto"):
     """Resolve marks, thresholds and classifier (refusing bad ones before reading the episodes), then run."""
-    from dq_quality.classifier import LowDimSuccessClassifier
+    from dq_quality.classifier import load_classifier
     from dq_quality.pipeline import PipelineOptions, run_pipeline
 
     m = resolve_marks(file, sim, marks)
     t = resolve_thresholds(preset, thresholds, calibrate_on, quantile, m.scale == "sim")
-    clf = LowDimSuccessClassifier.load(classifier) if classifier else None
+    clf = load_classifier(classifier) if classifier else None
     with progress_bar(_count(file, mask), "quality gates") as tick:
         return run_pipeline(file, PipelineOptions(t, mask=mask, classifier=clf, marks=m), progress=tick)
 
@@ -147,10 +147,24 @@ def calibrate_cmd(reference: Path = typer.Argument(..., help="reference set of g
 
 @quality_app.command("train-classifier")
 def train_classifier_cmd(files: list[Path] = typer.Argument(..., help="labelled robomimic files (failed attempts: filter key 'failed')"),
-                         out: Path = typer.Option(..., help="model file (JSON)"),
+                         out: Path = typer.Option(..., help="model file (low-dim: JSON; --image: safetensors)"),
                          holdout: float = typer.Option(0.3, help="share held out for validation"),
-                         seed: int = typer.Option(0, help="split and fit seed")) -> None:
+                         seed: int = typer.Option(0, help="split and fit seed"),
+                         image: str = typer.Option(None, help="train the image classifier (ResNet-18) on this camera "
+                                                   "key, e.g. agentview_image; compared with the low-dim one on the "
+                                                   "same held-out episodes"),
+                         frames: int = typer.Option(4, help="--image: last frames per episode"),
+                         size: int = typer.Option(84, help="--image: input side in pixels (rendered at it where the "
+                                                  "file has no frames)"),
+                         width: int = typer.Option(16, help="--image: channels of the ResNet's first stage"),
+                         epochs: int = typer.Option(20, help="--image: training epochs"),
+                         shift: int = typer.Option(4, help="--image: random-shift augmentation, pixels (0: none)"),
+                         threads: int = typer.Option(None, help="--image: torch CPU threads [default: torch's]"),
+                         as_json: bool = typer.Option(False, "--json", help="--image: print the comparison JSON")) -> None:
     """Train gate 4's success classifier on labelled episodes; report held-out accuracy/precision/recall."""
+    if image is not None:
+        _train_image(files, out, holdout, seed, image, frames, size, width, epochs, shift, threads, as_json)
+        return
     from dq_quality.classifier import lowdim_features, train_classifier
     from dq_quality.pipeline import labelled_features
     from dq_quality.presets import load_preset
@@ -164,6 +178,49 @@ def train_classifier_cmd(files: list[Path] = typer.Argument(..., help="labelled 
         return
     typer.echo(f"trained on {rep.n_train}, held out {rep.n_test}: accuracy {rep.accuracy:.3f}, precision "
                f"{rep.precision:.3f}, recall {rep.recall:.3f}, doubtful {rep.doubtful} -> {out}")
+
+
+def _train_image(files: list[Path], out: Path, holdout: float, seed: int, key: str, frames: int, size: int,
+                 width: int, epochs: int, shift: int, threads: int | None, as_json: bool) -> None:
+    from dq_errors import InvalidArgument
+    from dq_quality.classifier_compare import compare, labelled_episodes
+    from dq_quality.image_classifier import ImageOptions
+
+    if not key.endswith("_image") or key == "_image":
+        raise InvalidArgument(f"--image {key!r}: give a camera's image key, <camera>_image (agentview_image)")
+    if not 0 < holdout < 1:
+        raise InvalidArgument(f"holdout must be in (0, 1), got {holdout}")
+    options = ImageOptions(camera=key.removesuffix("_image"), size=size, frames=frames, width=width, epochs=epochs,
+                           shift=shift)
+    if threads is not None:
+        import torch
+
+        torch.set_num_threads(threads)
+    total = sum(_count(f, None) for f in files)
+    with progress_bar(total, "last frames") as tick:
+        episodes = labelled_episodes(files, options, progress=tick)
+    labels = [e.label for e in episodes]
+    if min(labels.count(0.0), labels.count(1.0)) < 2:
+        raise InvalidArgument(f"need at least 2 successes and 2 failures with labels; got {labels.count(1.0)} and "
+                              f"{labels.count(0.0)} (collect failures with --keep-failures)")
+    img, _, cmp = compare(episodes, options, holdout=holdout, seed=seed)
+    img.save(out)
+    if as_json:
+        typer.echo(json.dumps(cmp.as_dict()))
+        return
+    console = Console()
+    table = Table("classifier", "accuracy", "precision", "recall", "confusion tn fp / fn tp", "doubtful",
+                  title=f"held out {cmp.image.n_test} of {cmp.image.n_test + cmp.image.n_train} episodes (seed {seed})")
+    for name, rep in (("image (ResNet-18)", cmp.image), ("low-dim", cmp.lowdim)):
+        (tn, fp), (fn, tp) = rep.confusion
+        table.add_row(name, f"{rep.accuracy:.3f}", f"{rep.precision:.3f}", f"{rep.recall:.3f}", f"{tn} {fp} / {fn} {tp}",
+                      str(rep.doubtful))
+    console.print(table)
+    kinds = Table("held-out kind", "episodes", "image accuracy", "low-dim accuracy")
+    for kind, row in cmp.by_kind.items():
+        kinds.add_row(kind, str(int(row["n"])), f"{row['image']:.3f}", f"{row['lowdim']:.3f}")
+    console.print(kinds)
+    console.print(f"image classifier -> {out}")
 
 
 def review(file: Path = typer.Argument(..., help="dataset the pipeline has run on"),

@@ -6,7 +6,9 @@ per episode during the pipeline's single pass over the file (an image model woul
 frames there), ``predict_proba`` after it. :class:`LowDimSuccessClassifier` is the shipped one:
 final-state and trajectory features of the low-dimensional observations, scikit-learn's
 ``StandardScaler`` + ``LogisticRegression``. It is saved as JSON (coefficients and scaler
-statistics, no pickle), so loading a model file runs no code.
+statistics, no pickle), so loading a model file runs no code. The image classifier
+(:mod:`dq_quality.image_classifier`) is a safetensors file; :func:`load_classifier` reads either,
+by the file's ``format`` field.
 
 The seed reports 85-92 % accuracy for ResNet/CLIP classifiers on real tasks; calls within
 ``margin`` of 0.5 are doubtful and go to the review queue, never to deletion.
@@ -39,9 +41,13 @@ from dq_errors import InvalidArgument, UnreadableInput
 
 __all__ = [
     "FEATURES",
+    "LOWDIM_FORMAT",
+    "ClassifierFileError",
     "ClassifierReport",
     "LowDimSuccessClassifier",
     "SuccessClassifier",
+    "holdout_split",
+    "load_classifier",
     "lowdim_features",
     "train_classifier",
 ]
@@ -50,6 +56,15 @@ RAW_FEATURES = ("nut_x", "nut_y", "nut_z", "nut_z_max", "eef_to_nut", "gripper_g
 # The model's inputs: the raw features plus distances to the goal learnt from the positives.
 FEATURES = RAW_FEATURES + ("goal_dist_final", "goal_dist_min_tail")
 _TAIL = 0.2  # the last 20 % of the steps
+LOWDIM_FORMAT = "dq-success-classifier/1"
+
+
+class ClassifierFileError(UnreadableInput):
+    """A classifier file cannot be used: unreadable, of another format, or inconsistent (names the file)."""
+
+    def __init__(self, path: str | Path, problem: str) -> None:
+        self.path = str(path)
+        super().__init__(f"{path}: not a usable success classifier ({problem})")
 
 
 @runtime_checkable
@@ -175,7 +190,7 @@ class LowDimSuccessClassifier:
     # -- persistence: plain JSON, no pickle ------------------------------------------------------
     def to_json(self) -> str:
         return json.dumps({
-            "format": "dq-success-classifier/1", "name": self.name, "features": list(FEATURES),
+            "format": LOWDIM_FORMAT, "name": self.name, "features": list(FEATURES),
             "goal_xy": self.goal_xy.tolist(), "scaler_mean": np.asarray(self.scaler.mean_).tolist(),
             "scaler_scale": np.asarray(self.scaler.scale_).tolist(), "coef": np.asarray(self.model.coef_).tolist(),
             "intercept": np.asarray(self.model.intercept_).tolist(),
@@ -192,7 +207,7 @@ class LowDimSuccessClassifier:
         p = Path(path)
         try:
             d = json.loads(p.read_text())
-            if d.get("format") != "dq-success-classifier/1" or d.get("features") != list(FEATURES):
+            if d.get("format") != LOWDIM_FORMAT or d.get("features") != list(FEATURES):
                 raise ValueError("not a DQ low-dim success classifier of this version")
             scaler = StandardScaler()
             scaler.mean_, scaler.scale_ = np.array(d["scaler_mean"]), np.array(d["scaler_scale"])
@@ -203,7 +218,7 @@ class LowDimSuccessClassifier:
             model.classes_ = np.array([0, 1])
             report = ClassifierReport(**d["report"]) if d.get("report") else None
         except (OSError, ValueError, KeyError, TypeError) as exc:
-            raise UnreadableInput(f"{p}: not a readable success classifier ({exc})") from None
+            raise ClassifierFileError(p, str(exc)) from None
         return cls(np.array(d["goal_xy"]), scaler, model, report)
 
 
@@ -223,6 +238,31 @@ def evaluate(clf: SuccessClassifier, features: Sequence[Mapping[str, object]], l
     )
 
 
+def holdout_split(labels: np.ndarray, holdout: float, seed: int) -> tuple[np.ndarray, np.ndarray]:
+    """``(train, test)`` indices: a stratified, seeded split holding out a ``holdout`` share (the
+    same for every classifier kind given the same labels, so kinds compare on the same episodes)."""
+    y = np.asarray(labels)
+    idx_train, idx_test = train_test_split(np.arange(y.size), test_size=holdout, random_state=seed, stratify=y)
+    return np.asarray(idx_train), np.asarray(idx_test)
+
+
+def load_classifier(path: str | Path) -> SuccessClassifier:
+    """A saved classifier of either kind, chosen by the file's ``format`` field (the JSON
+    document's for the low-dim one, the safetensors header's metadata for the image one); never
+    unpickles. :class:`ClassifierFileError` (naming the file) for anything else."""
+    p = Path(path)
+    try:
+        with open(p, "rb") as f:
+            head = f.read(1)
+    except OSError as exc:
+        raise ClassifierFileError(p, str(exc)) from None
+    if head == b"{":
+        return LowDimSuccessClassifier.load(p)
+    from dq_quality.image_classifier import ImageSuccessClassifier
+
+    return ImageSuccessClassifier.load(p)
+
+
 def train_classifier(
     labelled: Iterable[tuple[Mapping[str, object], float]], *, holdout: float = 0.3, seed: int = 0, margin: float = 0.2
 ) -> LowDimSuccessClassifier:
@@ -235,7 +275,7 @@ def train_classifier(
     if min(int((y == 0).sum()), int((y == 1).sum())) < 2:
         raise InvalidArgument(f"need at least 2 successes and 2 failures with labels; got {int((y == 1).sum())} "
                               f"and {int((y == 0).sum())} (collect failures with --keep-failures)")
-    idx_train, idx_test = train_test_split(np.arange(y.size), test_size=holdout, random_state=seed, stratify=y)
+    idx_train, idx_test = holdout_split(y, holdout, seed)
     clf = LowDimSuccessClassifier.fit([feats[i] for i in idx_train], y[idx_train], seed=seed)
     clf.report = evaluate(clf, [feats[i] for i in idx_test], y[idx_test], margin, len(idx_train))
     return clf

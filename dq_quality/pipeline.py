@@ -180,7 +180,7 @@ def _read(r: EpisodeReader, demo: str) -> EpisodeRecord:
                          actions=r.array(demo, "actions"), rewards=r.array(demo, "rewards"),
                          dones=r.array(demo, "dones"), metadata=r.metadata(demo), states=opt["states"],
                          executed_actions=opt["executed_actions"], successes=opt["successes"],
-                         task_stages=opt["task_stages"])
+                         task_stages=opt["task_stages"], model_file=r.model_file(demo))
 
 
 @dataclass(frozen=True)
