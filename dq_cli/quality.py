@@ -153,7 +153,7 @@ def train_classifier_cmd(files: list[Path] = typer.Argument(..., help="labelled 
                          image: str = typer.Option(None, help="train the image classifier (ResNet-18) on this camera "
                                                    "key, e.g. agentview_image; compared with the low-dim one on the "
                                                    "same held-out episodes"),
-                         frames: int = typer.Option(4, help="--image: last frames per episode"),
+                         frames: int = typer.Option(2, help="--image: last frames per episode"),
                          size: int = typer.Option(84, help="--image: input side in pixels (rendered at it where the "
                                                   "file has no frames)"),
                          width: int = typer.Option(16, help="--image: channels of the ResNet's first stage"),

@@ -17,6 +17,7 @@ the 0-4 rubric (:mod:`dq_envs.stages`):
 
 from __future__ import annotations
 
+from collections import Counter
 from collections.abc import Sequence
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
@@ -36,7 +37,7 @@ from dq_quality.classifier import (
 )
 from dq_quality.image_classifier import ImageOptions, ImageSuccessClassifier, image_features
 
-__all__ = ["BESIDE", "CATEGORIES", "Comparison", "LabelledEpisode", "compare", "failure_kind", "labelled_episodes"]
+__all__ = ["BESIDE", "CATEGORIES", "Comparison", "LabelledEpisode", "compare", "failure_kind", "labelled_episodes", "strata"]
 
 BESIDE = 0.10  # m: a nut on the table this close to the peg (xy) was "dropped beside the peg"
 CATEGORIES = ("success", "on_peg", "beside_peg", "other", "never_lifted", "unknown")
@@ -131,12 +132,23 @@ def _kind_accuracy(clf: SuccessClassifier, eps: list[LabelledEpisode], attr: str
     return out
 
 
+def strata(episodes: Sequence[LabelledEpisode]) -> np.ndarray:
+    """The split's strata: each episode's kind, so every kind with two or more episodes lands on
+    both sides (rare hard failures too); a kind with one episode joins the other failures (and
+    where that leaves a stratum of one, the strata are the labels)."""
+    count = Counter(e.kind for e in episodes)
+    out = np.array([e.kind if e.kind == "success" or count[e.kind] >= 2 else "failure" for e in episodes])
+    if min(Counter(out.tolist()).values()) < 2:  # a lone failure of a lone kind: by label only
+        out = np.array(["success" if e.label == 1 else "failure" for e in episodes])
+    return out
+
+
 def compare(episodes: list[LabelledEpisode], options: ImageOptions, *, holdout: float = 0.3, seed: int = 0,
             margin: float = 0.2) -> tuple[ImageSuccessClassifier, LowDimSuccessClassifier, Comparison]:
-    """Split ``episodes`` once (stratified by label, seeded), fit both classifiers on the training
+    """Split ``episodes`` once (stratified by kind, :func:`strata`; seeded), fit both classifiers on the training
     part, validate both on the held-out part; each classifier carries its own report."""
     y = np.array([e.label for e in episodes])
-    tr, te = holdout_split(y, holdout, seed)
+    tr, te = holdout_split(strata(episodes), holdout, seed)
     train, test = [episodes[i] for i in tr], [episodes[i] for i in te]
     img = ImageSuccessClassifier.fit([e.image for e in train], y[tr], options, seed=seed)
     low = LowDimSuccessClassifier.fit([e.lowdim for e in train], y[tr], seed=seed)

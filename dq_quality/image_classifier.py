@@ -46,7 +46,11 @@ IMAGE_FORMAT_VERSION = "1"
 class ImageOptions:
     """What the classifier sees and how it is trained.
 
-    ``frames``: how many of the episode's last frames (each scored, the scores averaged);
+    ``frames``: how many of the episode's last frames (each scored, the scores averaged). Two by
+    default: whether the nut is seated shows in the final frame, a second one a step earlier
+    shows the same end state from a slightly different arm pose (twice the training images,
+    and one odd frame does not decide alone), while more frames of a scene that has stopped
+    moving repeat the same picture and cost one render and one training pass each;
     ``size``: the network's input side (frames of another size are resized; rendered frames are
     rendered at it); ``width``: channels of the ResNet's first stage (torchvision's 64);
     ``epochs``, ``batch_size``, ``lr``, ``weight_decay``: AdamW training; ``shift``: random-shift
@@ -55,7 +59,7 @@ class ImageOptions:
 
     camera: str = "agentview"
     size: int = 84
-    frames: int = 4
+    frames: int = 2
     width: int = 16
     epochs: int = 20
     batch_size: int = 32

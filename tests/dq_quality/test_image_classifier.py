@@ -24,6 +24,17 @@ TINY = ImageOptions(size=32, frames=2, width=8, epochs=15, batch_size=8, shift=0
 TAIL = 6  # steps kept of each recorded episode for the rendered file
 
 
+@pytest.fixture(scope="module", autouse=True)
+def one_torch_thread():
+    """Tiny networks on a shared 2-core machine: more threads only wait on each other."""
+    import torch
+
+    before = torch.get_num_threads()
+    torch.set_num_threads(1)
+    yield
+    torch.set_num_threads(before)
+
+
 @pytest.fixture(scope="module")
 def episodes(recorded_set):
     return labelled_episodes([recorded_set], TINY)
