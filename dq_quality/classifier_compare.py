@@ -7,8 +7,8 @@ the 0-4 rubric (:mod:`dq_envs.stages`):
 
 * ``on_peg``: the nut ends within 3 cm of the peg in x and y (the rubric's stage 3) but not
   seated (the near miss that looks most like a success);
-* ``beside_peg``: it was lifted, then ends on the table within :data:`BESIDE` of the peg (a drop
-  near the goal);
+* ``beside_peg``: it was lifted, then ends low (centre below :data:`LOW_Z`: on the table, or
+  leaning on the peg's base) within :data:`BESIDE` of the peg (a drop near the goal);
 * ``never_lifted``: the nut was never lifted (rubric stage below 2: a fumbled grasp, or an attempt
   cut off by the horizon before it got the nut), the easy kind;
 * ``other``: lifted, and dropped elsewhere or still held at the end; ``unknown`` where the task
@@ -37,9 +37,10 @@ from dq_quality.classifier import (
 )
 from dq_quality.image_classifier import ImageOptions, ImageSuccessClassifier, image_features
 
-__all__ = ["BESIDE", "CATEGORIES", "Comparison", "LabelledEpisode", "compare", "failure_kind", "labelled_episodes", "strata"]
+__all__ = ["BESIDE", "CATEGORIES", "LOW_Z", "Comparison", "LabelledEpisode", "compare", "failure_kind", "labelled_episodes", "strata"]
 
 BESIDE = 0.10  # m: a nut on the table this close to the peg (xy) was "dropped beside the peg"
+LOW_Z = 0.90  # m: nut centre below this and not around the peg: it lies on the table (0.83 flat) or leans
 CATEGORIES = ("success", "on_peg", "beside_peg", "other", "never_lifted", "unknown")
 _SETTLE = 20  # steps: the nut spawns above the table and falls during the first steps
 
@@ -67,7 +68,7 @@ def failure_kind(ep: EpisodeRecord, task: TaskDescriptor | None) -> str:
         lifted = bool(len(nut) > _SETTLE and nut[_SETTLE:, 2].max() > SQUARE_LIFTED_Z)
     if not lifted:
         return "never_lifted"
-    if nut[-1, 2] < SQUARE_LIFTED_Z and float(np.linalg.norm(d)) < BESIDE:
+    if nut[-1, 2] < LOW_Z and float(np.linalg.norm(d)) < BESIDE:
         return "beside_peg"
     return "other"
 
@@ -134,11 +135,13 @@ def _kind_accuracy(clf: SuccessClassifier, eps: list[LabelledEpisode], attr: str
 
 def strata(episodes: Sequence[LabelledEpisode]) -> np.ndarray:
     """The split's strata: each episode's kind, so every kind with two or more episodes lands on
-    both sides (rare hard failures too); a kind with one episode joins the other failures (and
-    where that leaves a stratum of one, the strata are the labels)."""
+    both sides (rare hard failures too); a kind with one episode joins the most common failure
+    kind (and where that leaves a stratum of one, the strata are the labels)."""
     count = Counter(e.kind for e in episodes)
-    out = np.array([e.kind if e.kind == "success" or count[e.kind] >= 2 else "failure" for e in episodes])
-    if min(Counter(out.tolist()).values()) < 2:  # a lone failure of a lone kind: by label only
+    common = [k for k, n in count.most_common() if k != "success" and n >= 2]
+    out = np.array([e.kind if e.kind == "success" or count[e.kind] >= 2 else (common[0] if common else e.kind)
+                    for e in episodes])
+    if min(Counter(out.tolist()).values()) < 2:  # no failure kind to join: by label only
         out = np.array(["success" if e.label == 1 else "failure" for e in episodes])
     return out
 

@@ -14,8 +14,14 @@ from dq_datasets.hdf5 import RobomimicReader, RobomimicWriter
 from dq_datasets.schema import EpisodeRecord
 from dq_datasets.tasks import task_descriptor
 from dq_quality import PipelineOptions, load_preset, run_pipeline
-from dq_quality.classifier import ClassifierFileError, LowDimSuccessClassifier, SuccessClassifier, load_classifier
-from dq_quality.classifier_compare import compare, failure_kind, labelled_episodes
+from dq_quality.classifier import (
+    ClassifierFileError,
+    LowDimSuccessClassifier,
+    SuccessClassifier,
+    holdout_split,
+    load_classifier,
+)
+from dq_quality.classifier_compare import LabelledEpisode, compare, failure_kind, labelled_episodes, strata
 from dq_quality.image_classifier import ImageOptions, ImageSuccessClassifier
 from dq_quality.last_frames import last_frames
 from dq_quality.resnet import ResNet18
@@ -157,6 +163,7 @@ def test_failure_kinds_come_from_the_final_nut_position_and_the_peg():
     path = np.array([rest] * 30 + [lifted] * 10)
     assert failure_kind(_ep(np.vstack([path, [[0.235, 0.095, 0.92]]]), [1] * 30 + [2] * 11), task) == "on_peg"
     assert failure_kind(_ep(np.vstack([path, [[0.30, 0.12, 0.83]]]), None), task) == "beside_peg"
+    assert failure_kind(_ep(np.vstack([path, [[0.17, 0.10, 0.88]]]), None), task) == "beside_peg"  # leaning
     assert failure_kind(_ep(np.vstack([path, [[0.0, 0.0, 0.83]]]), None), task) == "other"
     assert failure_kind(_ep(np.array([[-0.11, 0.17, 0.89]] + [rest] * 40), None), task) == "never_lifted"
     assert failure_kind(_ep(path, [1] * 40), task) == "never_lifted"  # the stages say it never lifted
@@ -186,5 +193,22 @@ def test_cli_trains_an_image_classifier_on_a_rendered_file(rendered_tails, tmp_p
     assert table.exit_code == 0 and "low-dim" in table.stdout and "held-out kind" in table.stdout
     bad = runner.invoke(app, ["quality", "train-classifier", str(rendered), "--out", str(out), "--image", "agentview"])
     assert_cli_error(bad, 1, "agentview", "_image")
+    copy = tmp_path / "rendered.hdf5"
+    shutil.copy(rendered, copy)
+    ran = runner.invoke(app, ["quality", "run", str(copy), "--classifier", str(out), "--max-rejected", "1", "--json"])
+    assert ran.exit_code == 0, ran.output  # `quality run` loads the image classifier file
     res = runner.invoke(app, ["quality", "run", str(rendered), "--classifier", str(tmp_path / "nope.safetensors")])
     assert_cli_error(res, 2, "nope.safetensors")
+
+
+def test_the_split_keeps_rare_kinds_on_both_sides():
+    def ep(kind: str) -> LabelledEpisode:
+        return LabelledEpisode("f.hdf5", kind, float(kind == "success"), kind, {}, {})
+
+    eps = [ep("success")] * 10 + [ep("never_lifted")] * 8 + [ep("on_peg")] * 2 + [ep("other")]
+    s = strata(eps)
+    assert list(s[-3:]) == ["on_peg", "on_peg", "never_lifted"]  # the lone "other" joins the commonest failures
+    tr, te = holdout_split(s, 0.3, 0)
+    assert {s[i] for i in te} >= {"on_peg", "success"} and {s[i] for i in tr} >= {"on_peg", "success"}
+    assert set(strata([ep("success")] * 4 + [ep("never_lifted")] * 3 + [ep("other")])) == {"success", "never_lifted"}
+    assert set(strata([ep("success")] * 4 + [ep("other")])) == {"success", "failure"}  # the labels
