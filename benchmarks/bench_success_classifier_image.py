@@ -6,7 +6,10 @@ states where the file has none, its failure kind), splits once (stratified by ki
 trains both classifiers on the same training episodes and reports held-out accuracy, precision,
 recall and confusion for each, and accuracy per failure kind (:mod:`dq_quality.classifier_compare`).
 
-    benchmarks/bench_success_classifier_image.py --file mh_failures.hdf5 --out benchmarks/results/success_classifier_image.txt
+    dq collect --preset square-mh --keep-failures --episodes-per-operator 100 --out mh_failures.hdf5
+    benchmarks/near_misses.py --out near_misses.hdf5 --n 120
+    benchmarks/bench_success_classifier_image.py --file mh_failures.hdf5 --file near_misses.hdf5 \
+        --out benchmarks/results/success_classifier_image.txt
 """
 
 from __future__ import annotations
@@ -25,8 +28,9 @@ from benchmarks._common import machine  # noqa: E402
 
 
 def main() -> None:
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--file", type=Path, required=True, help="labelled robomimic file with failed attempts")
+    ap = argparse.ArgumentParser(description=(__doc__ or "").splitlines()[0])
+    ap.add_argument("--file", type=Path, action="append", required=True,
+                    help="labelled robomimic file (repeatable: pooled before the split)")
     ap.add_argument("--frames", type=int, default=2)
     ap.add_argument("--size", type=int, default=84)
     ap.add_argument("--width", type=int, default=16)
@@ -47,7 +51,7 @@ def main() -> None:
     load0 = os.getloadavg()
     opts = ImageOptions(size=a.size, frames=a.frames, width=a.width, epochs=a.epochs, shift=a.shift)
     t0 = time.perf_counter()
-    episodes = labelled_episodes([a.file], opts)
+    episodes = labelled_episodes(a.file, opts)
     t_read = time.perf_counter() - t0
     t0 = time.perf_counter()
     img, _, cmp = compare(episodes, opts, holdout=a.holdout, seed=a.seed)
@@ -58,7 +62,8 @@ def main() -> None:
     kinds = Counter(e.kind for e in episodes)
     kind_of = {f"{Path(e.file).name}:{e.demo}": e.kind for e in episodes}
     held = Counter(kind_of[name] for name in cmp.test)
-    cmd = (f"benchmarks/bench_success_classifier_image.py --file {a.file.name} --frames {a.frames} --size {a.size} "
+    files = " ".join(f"--file {f.name}" for f in a.file)
+    cmd = (f"benchmarks/bench_success_classifier_image.py {files} --frames {a.frames} --size {a.size} "
            f"--width {a.width} --epochs {a.epochs} --shift {a.shift} --holdout {a.holdout} --seed {a.seed} "
            f"--threads {a.threads}")
     lines = [
@@ -67,7 +72,8 @@ def main() -> None:
         f"# revision: {rev}",
         f"# machine: {machine()}; load average at start {load0[0]:.2f} {load0[1]:.2f} {load0[2]:.2f}, "
         f"at end {load1[0]:.2f} {load1[1]:.2f} {load1[2]:.2f}",
-        f"# {a.file.name}: {len(episodes)} labelled episodes: " + ", ".join(f"{k} {n}" for k, n in sorted(kinds.items())),
+        f"# {', '.join(f.name for f in a.file)}: {len(episodes)} labelled episodes: "
+        + ", ".join(f"{k} {n}" for k, n in sorted(kinds.items())),
         f"# split: stratified by kind, holdout {a.holdout}, seed {a.seed}: train {cmp.image.n_train}, held out "
         f"{cmp.image.n_test} (" + ", ".join(f"{k} {n}" for k, n in sorted(held.items())) + ")",
         f"# image: camera {opts.camera}, {opts.frames} last frames per episode at {opts.size}x{opts.size}, width "
