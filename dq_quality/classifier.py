@@ -8,7 +8,7 @@ final-state and trajectory features of the low-dimensional observations, scikit-
 ``StandardScaler`` + ``LogisticRegression``. It is saved as JSON (coefficients and scaler
 statistics, no pickle), so loading a model file runs no code. The image classifier
 (:mod:`dq_quality.image_classifier`) is a safetensors file; :func:`load_classifier` reads either,
-by the file's ``format`` field.
+dispatching on the file's ``format`` field.
 
 The seed reports 85-92 % accuracy for ResNet/CLIP classifiers on real tasks; calls within
 ``margin`` of 0.5 are doubtful and go to the review queue, never to deletion.
@@ -46,6 +46,7 @@ __all__ = [
     "ClassifierReport",
     "LowDimSuccessClassifier",
     "SuccessClassifier",
+    "classifier_format",
     "holdout_split",
     "load_classifier",
     "lowdim_features",
@@ -246,21 +247,38 @@ def holdout_split(labels: np.ndarray, holdout: float, seed: int) -> tuple[np.nda
     return np.asarray(idx_train), np.asarray(idx_test)
 
 
-def load_classifier(path: str | Path) -> SuccessClassifier:
-    """A saved classifier of either kind, chosen by the file's ``format`` field (the JSON
-    document's for the low-dim one, the safetensors header's metadata for the image one); never
-    unpickles. :class:`ClassifierFileError` (naming the file) for anything else."""
+def classifier_format(path: str | Path) -> str | None:
+    """The ``format`` field of a saved classifier: the JSON document's (low-dim), else the
+    safetensors header's metadata (image); None where the file has none. Reads no weights."""
     p = Path(path)
     try:
         with open(p, "rb") as f:
             head = f.read(1)
-    except OSError as exc:
+        if head == b"{":
+            doc = json.loads(p.read_text())
+            return doc.get("format") if isinstance(doc, dict) else None
+    except (OSError, UnicodeDecodeError, ValueError) as exc:
         raise ClassifierFileError(p, str(exc)) from None
-    if head == b"{":
-        return LowDimSuccessClassifier.load(p)
-    from dq_quality.image_classifier import ImageSuccessClassifier
+    from dq_policies.checkpoint import CheckpointError, read_header
 
-    return ImageSuccessClassifier.load(p)
+    try:
+        meta = read_header(p).get("__metadata__") or {}
+    except CheckpointError as exc:
+        raise ClassifierFileError(p, str(exc).removeprefix(f"{p}: ")) from None
+    return meta.get("format")
+
+
+def load_classifier(path: str | Path) -> SuccessClassifier:
+    """A saved classifier of either kind, chosen by the file's ``format`` field
+    (:func:`classifier_format`); never unpickles. :class:`ClassifierFileError` (naming the file)
+    for a file of another format or a broken one."""
+    from dq_quality.image_classifier import IMAGE_FORMAT, ImageSuccessClassifier
+
+    loaders = {LOWDIM_FORMAT: LowDimSuccessClassifier.load, IMAGE_FORMAT: ImageSuccessClassifier.load}
+    fmt = classifier_format(path)
+    if fmt not in loaders:
+        raise ClassifierFileError(path, f"format {fmt!r}; success classifiers are {sorted(loaders)}")
+    return loaders[fmt](path)
 
 
 def train_classifier(

@@ -6,6 +6,7 @@ import dataclasses
 import json
 import shutil
 import struct
+import subprocess
 
 import numpy as np
 import pytest
@@ -52,10 +53,9 @@ def tiny(episodes):
 
 
 @pytest.fixture(scope="module")
-def rendered_tails(recorded_set, tmp_path_factory):
-    """The last TAIL steps of each recorded episode (real simulator states), rendered by `dq render`."""
-    from dq_rollouts.render import RenderOptions, render_dataset
-
+def rendered_tails(recorded_set, tmp_path_factory, python_exe, subprocess_env):
+    """The last TAIL steps of each recorded episode (real simulator states), and that file as
+    `dq render` writes it (run as a command, in its own process)."""
     d = tmp_path_factory.mktemp("tails")
     tails = d / "tails.hdf5"
     with RobomimicReader(recorded_set) as r, RobomimicWriter(tails, r.env_args) as w:
@@ -67,8 +67,24 @@ def rendered_tails(recorded_set, tmp_path_factory):
                 ep, **arrays, obs={k: v[-TAIL:] for k, v in ep.obs.items()},
                 next_obs=None if ep.next_obs is None else {k: v[-TAIL:] for k, v in ep.next_obs.items()}))
     out = d / "tails_agentview32.hdf5"
-    render_dataset(tails, out, RenderOptions(cameras=("agentview",), size=32))
+    subprocess.run([python_exe, "-m", "dq_cli.main", "render", str(tails), "--cameras", "agentview", "--size", "32",
+                    "--out", str(out)], check=True, capture_output=True, env=subprocess_env)
     return tails, out
+
+
+# last_frames of the tails file's first demos, rendered in a fresh process: a process that has
+# closed a camera env renders wrong frames in every camera env it builds later (seen with
+# dq_rollouts.worker.make_env's eviction), and earlier tests of a session may have done so.
+_DIRECT = """
+import sys
+import numpy as np
+from dq_datasets.hdf5 import RobomimicReader
+from dq_datasets.tasks import task_descriptor
+from dq_quality.last_frames import last_frames
+with RobomimicReader(sys.argv[1]) as r:
+    task = task_descriptor(r.env_args)
+    np.save(sys.argv[2], np.stack([last_frames(r.episode(d), task, "agentview", 32, 3) for d in r.demos()[:3]]))
+"""
 
 
 def test_a_tiny_resnet_learns_real_rendered_frames(episodes, tiny):
@@ -91,15 +107,18 @@ def test_training_is_seeded(episodes, tiny):
     assert again.losses == tiny.losses
 
 
-def test_stored_frames_are_the_rendered_last_states(rendered_tails):
+def test_stored_frames_are_the_rendered_last_states(rendered_tails, tmp_path, python_exe, subprocess_env):
     tails, rendered = rendered_tails
-    task = task_descriptor({"env_name": "NutAssemblySquare", "env_version": "1.5.2"})
-    with RobomimicReader(tails) as a, RobomimicReader(rendered) as b:
-        for demo in a.demos()[:3]:
-            direct = last_frames(a.episode(demo), task, "agentview", 32, 3)  # no frames in the file: rendered
+    subprocess.run([python_exe, "-c", _DIRECT, str(tails), str(tmp_path / "direct.npy")], check=True,
+                   capture_output=True, env=subprocess_env)
+    direct = np.load(tmp_path / "direct.npy")  # no frames in the tails file: its last states rendered
+    assert direct.shape == (3, 3, 32, 32, 3) and direct.std() > 5
+    with RobomimicReader(rendered) as b:
+        for i, demo in enumerate(b.demos()[:3]):
             stored = last_frames(b.episode(demo), None, "agentview", 32, 3)  # taken from obs/agentview_image
-            assert direct is not None and stored is not None and direct.shape == (3, 32, 32, 3)
-            np.testing.assert_array_equal(direct, stored)
+            assert stored is not None
+            np.testing.assert_array_equal(direct[i], stored)
+    task = task_descriptor({"env_name": "NutAssemblySquare", "env_version": "1.5.2"})
     assert last_frames(EpisodeRecord(obs={}, actions=np.zeros((3, 7)), rewards=np.zeros(3), dones=np.zeros(3)),
                        task, "agentview", 32, 2) is None  # neither frames nor states
 
