@@ -94,15 +94,25 @@ class CameraSpec:
             raise InvalidArgument(f"cameras {missing} are not in the model; its cameras: {known}")
 
 
+def make_current(sim: Any) -> None:
+    """Make ``sim``'s offscreen GL context the current one, if it has one.
+
+    robosuite renders into, and frees its MuJoCo render context's GL objects (framebuffers,
+    textures) from, whichever context is current. With several envs in one process (a rollout
+    worker's) that is the last one used, so call this before rendering and before the sim is
+    destroyed (``close``, loading another model): freeing in another env's context deletes that
+    env's objects, and its later frames come out wrong.
+    """
+    context = getattr(sim, "_render_context_offscreen", None)
+    if context is not None:
+        context.gl_ctx.make_current()
+
+
 def render(sim: Any, spec: CameraSpec) -> dict[str, np.ndarray]:
     """The frames of ``spec``'s cameras at ``sim``'s current (forwarded) state, upright."""
     from robosuite.utils.camera_utils import get_real_depth_map
 
-    context = sim._render_context_offscreen
-    if context is not None:
-        # robosuite renders into whichever GL context is current; with several envs in one
-        # process (a rollout worker's), that is the last one built unless this env's is made so.
-        context.gl_ctx.make_current()
+    make_current(sim)
     out: dict[str, np.ndarray] = {}
     for name in spec.names:
         if spec.depth:

@@ -35,7 +35,7 @@ import gymnasium as gym
 import numpy as np
 from gymnasium import spaces
 
-from dq_envs.cameras import CameraSpec, render
+from dq_envs.cameras import CameraSpec, make_current, render
 from dq_envs.config import DEFAULT_OBS_KEYS, OPTIONAL_OBS_KEYS, TASKS, TaskConfig
 from dq_envs.stages import task_stage
 from dq_errors import InvalidArgument
@@ -284,6 +284,7 @@ class RobosuiteEnv(gym.Env[dict[str, np.ndarray], np.ndarray]):
 
     def close(self) -> None:
         if getattr(self, "robosuite_env", None) is not None:
+            make_current(self.robosuite_env.sim)
             self.robosuite_env.close()
         super().close()
 
@@ -316,6 +317,7 @@ class RobosuiteEnv(gym.Env[dict[str, np.ndarray], np.ndarray]):
         state = np.asarray(state, dtype=np.float64)
         rs = self.robosuite_env
         if model_xml is not None:
+            make_current(rs.sim)
             rs.reset_from_xml_string(model_xml)
         expected = self.sim.get_state().flatten().shape
         if state.shape != expected:

@@ -78,6 +78,25 @@ def test_square_size_from_an_int_and_two_envs_in_one_process(env):
     assert_same_frames(before, frames(env.reset(seed=0)[0]))
 
 
+def test_closing_or_reloading_another_env_leaves_this_envs_frames_alone(env):
+    """A sim is freed (close, a model loaded from XML) in its own GL context, not in whichever env
+    rendered last: freeing in another's would delete that env's framebuffers."""
+    state = raw(env).get_state()
+    before = frames(raw(env).reset_to(state)[0])
+    for how in ("close", "reload"):
+        other = gym.make("DQ/Square-v0", cameras="agentview", camera_size=24)
+        other.reset(seed=1)
+        after_build = frames(raw(env).reset_to(state)[0])  # env's context is now the current one
+        if how == "close":
+            other.close()
+        else:
+            raw(other).reset_to(raw(other).get_state(), model_xml=raw(other).get_model_xml())
+        assert_same_frames(before, after_build)
+        assert_same_frames(before, frames(raw(env).reset_to(state)[0]))
+        if how == "reload":
+            other.close()
+
+
 def test_images_change_when_the_arm_moves(env):
     obs, _ = env.reset(seed=1)
     before = frames(obs)
