@@ -25,7 +25,6 @@ from __future__ import annotations
 
 import argparse
 import json
-import math
 import os
 import subprocess
 import sys
@@ -37,19 +36,12 @@ import numpy as np
 sys.path.insert(0, os.path.dirname(__file__))
 from _common import machine
 
+from dq_rollouts import wilson_interval
+
 HERE = Path(__file__).resolve().parent
 EVAL_SEED = 100_000
 OBS = ["robot0_eef_pos", "robot0_eef_quat", "robot0_gripper_qpos", "object"]
 
-
-def wilson(k: int, n: int, z: float = 1.96) -> tuple[float, float]:
-    if n == 0:
-        return float("nan"), float("nan")
-    p = k / n
-    d = 1 + z * z / n
-    c = (p + z * z / (2 * n)) / d
-    h = z * math.sqrt(p * (1 - p) / n + z * z / (4 * n * n)) / d
-    return c - h, c + h
 
 
 def variant_config(runs: Path) -> Path:
@@ -188,7 +180,7 @@ def main() -> None:
             run = {"dq": dq_run, "dq_all_demos": all_run, "robomimic": rm_run}[arm]
             for e in a.epochs:
                 res = evaluate(run / f"epoch_{e:04d}.safetensors", a.episodes, a.eval_seed, a.workers)
-                lo, hi = wilson(res["success"], res["n"])
+                lo, hi = wilson_interval(res["success"], res["n"])
                 row = {"arm": arm, "seed": seed, "steps": e * 100, **res, "wilson": [lo, hi],
                        "train_wall_s": walls.get(arm)}
                 rows.append(row)

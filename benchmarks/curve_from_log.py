@@ -12,18 +12,12 @@ from __future__ import annotations
 
 import argparse
 import json
-import math
 from pathlib import Path
 
 import numpy as np
 
+from dq_rollouts import wilson_interval
 
-def wilson(k: int, n: int, z: float = 1.96) -> tuple[float, float]:
-    p = k / n
-    d = 1 + z * z / n
-    c = (p + z * z / (2 * n)) / d
-    h = z * math.sqrt(p * (1 - p) / n + z * z / (4 * n * n)) / d
-    return c - h, c + h
 
 
 def curve(run: Path) -> dict:
@@ -70,7 +64,7 @@ def main() -> None:
         if s:
             f, sel = s["final"], s["selection"]
             k = round(f["success_rate"] * f["episodes"])
-            lo, hi = wilson(k, f["episodes"])
+            lo, hi = wilson_interval(k, f["episodes"])
             finals.append(f["success_rate"])
             print(f"final: chosen epoch {s['chosen_epoch']}, selection {sel['success_rate']:.0%} of {sel['episodes']} "
                   f"(seed {sel['seed']}); fresh {k}/{f['episodes']} = {f['success_rate']:.0%} (Wilson {lo:.0%}-{hi:.0%}, "
