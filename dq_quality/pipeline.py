@@ -82,6 +82,7 @@ class PipelineOptions:
     classifier: SuccessClassifier | None = None
     write_masks: bool = True
     results_file: Path | None = None  # default: beside the dataset (review.results_path)
+    write_results: bool = True  # False: compute the verdicts only (nothing is written anywhere)
     marks: Marks | None = None  # which scale of marks the thresholds are (recorded in the results)
 
 
@@ -339,8 +340,9 @@ def run_pipeline(path: str | Path, options: PipelineOptions,
     if options.write_masks:
         add_filter_keys(p, {key: result.names(st) for key, st in
                       ((PASS_KEY, "accepted"), (QUEUE_KEY, "review"), (REJECT_KEY, "rejected"))}, overwrite=True)
-    out = options.results_file or results_path(p)
-    atomic_write_text(out, json.dumps(result.to_json(), indent=1, default=_json_default))
+    if options.write_results:
+        out = options.results_file or results_path(p)
+        atomic_write_text(out, json.dumps(result.to_json(), indent=1, default=_json_default))
     return result
 
 

@@ -157,6 +157,10 @@ class _Resolver:
             return resample(view, int(n or 0), s.method, seed)
         if s.family == "sampler":
             return getattr(samplers, s.method)(view, int(n or 0), seed=seed, **s.kwargs())
+        if s.family == "quality":
+            from dq_quality.views import accepted
+
+            return accepted(view, s.method, **s.kwargs())
         if s.method == "threshold":
             return filters.threshold(view, **s.kwargs())
         return filters.apply_filter(view, s.method, int(n or 0), seed=seed)

@@ -12,7 +12,9 @@ A condition is a base (``dataset``, ``from`` another condition, or a ``union`` o
 optionally narrowed by a robomimic filter key (``mask``), then at most one selection:
 ``filter`` (a :data:`dq_datasets.filters.FILTERS` name, ``random`` or ``threshold``),
 ``sampler`` (a :mod:`dq_datasets.samplers` function), ``tier`` or ``operator`` (cuts), or
-``resample`` (the curation study's proposed control: repeat existing demos up to ``n``). ``n`` is the
+``resample`` (the curation study's proposed control: repeat existing demos up to ``n``), or
+``quality`` (the quality-metrics article's pipeline: the episodes its gates accept under a preset,
+``args = { marks = "sim" }`` for the sim-scale marks; see :func:`dq_quality.views.accepted`). ``n`` is the
 number of demos asked for; a condition that ends up with fewer is refused. ``run = false``
 makes a condition a building block of others (its statistics are reported, nothing trains on it).
 
@@ -56,7 +58,7 @@ __all__ = [
 KNOWN_ALGORITHMS = ALGORITHMS  # the training configs' algorithms (dq_policies.config)
 RESAMPLE_MODES = ("duplicate", "replacement")
 SAMPLERS = ("k_center", "stratified_start", "operator_balanced")
-SELECT_KEYS = ("filter", "sampler", "tier", "operator", "resample")
+SELECT_KEYS = ("filter", "sampler", "tier", "operator", "resample", "quality")
 
 
 class StudyConfigError(ConfigProblems):
@@ -80,8 +82,8 @@ class DatasetSpec:
 class SelectSpec:
     """How demos are chosen from a base view."""
 
-    family: Literal["filter", "sampler", "tier", "operator", "resample"]
-    method: str  # filter/sampler/resample-mode name; for tier/operator cuts: "tier"/"operator"
+    family: Literal["filter", "sampler", "tier", "operator", "resample", "quality"]
+    method: str  # filter/sampler/resample-mode/quality-preset name; for tier/operator cuts: "tier"/"operator"
     args: tuple[tuple[str, Any], ...] = ()  # keyword arguments (sorted)
     values: tuple[str, ...] = ()  # the tiers or operators a cut keeps
 
@@ -241,6 +243,17 @@ def _select(c: Checker, t: dict[str, Any], path: tuple[str, ...]) -> SelectSpec 
         allowed: tuple[str, ...] = ("metric", "min", "max") if name == "threshold" else ()
         if name == "threshold" and "metric" not in args_raw:
             c.add(path + ("args",), "threshold needs args = { metric = ..., min/max = ... }")
+    elif key == "quality":
+        from dq_quality.presets import ALGORITHMS as PRESETS
+        from dq_quality.presets import MARKS
+
+        if name not in PRESETS:
+            c.add(path + (key,), f"unknown quality preset {name!r}; choose one of {', '.join(PRESETS)}")
+            return None
+        allowed = ("marks",)
+        marks = args_raw.get("marks", "auto")
+        if "marks" in args_raw and marks not in MARKS:
+            c.add(path + ("args", "marks"), f"marks {marks!r}: one of {', '.join(MARKS)}")
     elif key == "sampler":
         if name not in SAMPLERS:
             c.add(path + (key,), f"unknown sampler {name!r}; choose one of {', '.join(SAMPLERS)}")
@@ -255,7 +268,7 @@ def _select(c: Checker, t: dict[str, Any], path: tuple[str, ...]) -> SelectSpec 
     for k in args_raw:
         if k not in allowed:
             c.add(path + ("args", k), f"unknown argument for {key} {name!r}; allowed: {', '.join(allowed) or 'none'}")
-    family: Literal["filter", "sampler", "resample"] = key  # type: ignore[assignment]
+    family: Literal["filter", "sampler", "resample", "quality"] = key  # type: ignore[assignment]
     return SelectSpec(family, name, tuple(sorted(args_raw.items())))
 
 
@@ -310,7 +323,7 @@ def filters_needing_n() -> tuple[str, ...]:
 def _group(select: SelectSpec | None) -> str:
     if select is None:
         return "baseline"
-    return {"tier": "cut", "operator": "cut", "resample": "control", "sampler": "sampler"}.get(
+    return {"tier": "cut", "operator": "cut", "resample": "control", "sampler": "sampler", "quality": "quality"}.get(
         select.family, "baseline" if select.method == "random" else "filter")
 
 

@@ -52,6 +52,8 @@ BAD = {
     "args = { radius = 2 }": '\n[conditions.bad_args]\ndataset = "mh"\nsampler = "k_center"\nn = 5\nargs = { radius = 2 }\n',
     'union = ["full", "ghost"]': '\n[conditions.bad_union]\nunion = ["full", "ghost"]\n',
     'architectures = ["bc_rnn", "mlp"]': '\n[conditions.bad_archs]\ndataset = "mh"\narchitectures = ["bc_rnn", "mlp"]\n',
+    'quality = "gmm"': '\n[conditions.bad_preset]\ndataset = "mh"\nquality = "gmm"\n',
+    'args = { marks = "lab" }': '\n[conditions.bad_marks]\ndataset = "mh"\nquality = "bc"\nargs = { marks = "lab" }\n',
 }
 
 
@@ -130,3 +132,28 @@ def test_missing_dataset_file_named(data):
     cfg = load_config(write_study(data["dir"], STUDY.replace('path = "aug.hdf5"', 'path = "gone.hdf5"')))
     with pytest.raises(StudyConfigError, match=r"datasets\.aug\.path: no such file"):
         resolve(cfg)
+
+
+def test_quality_condition_is_the_pipelines_accepted_set(collected_mh, tmp_path):
+    from dq_datasets import open_dataset
+    from dq_quality.views import accepted
+
+    src, _ = collected_mh
+    text = f"""
+    [study]
+    seeds = [0]
+    [datasets.mh]
+    path = "{src}"
+    [architectures.bc_rnn]
+    config = "bc_rnn_cpu"
+    [conditions.quality_bc]
+    dataset = "mh"
+    quality = "bc"
+    args = {{ marks = "sim" }}
+    """
+    cfg = load_config(write_study(tmp_path, text))
+    cond = cfg.conditions["quality_bc"]
+    assert (_select(cond).family, _select(cond).method, _select(cond).kwargs(), cond.group) == (
+        "quality", "bc", {"marks": "sim"}, "quality")
+    view = resolve(cfg)[("quality_bc", 0)]
+    assert view.names == accepted(open_dataset(src), "bc", marks="sim").names and len(view) > 0
