@@ -159,6 +159,7 @@ class StudyConfig:
     evaluation: EvaluationSpec
     coverage: CoverageSpec
     variance: VarianceSpec | None = None
+    findings: dict[str, Any] | None = None  # role -> condition name(s) (see dq_study.findings)
 
     def problem(self, path: tuple[str, ...], message: str) -> Problem:
         return Problem(path, message, find_line(self.text, path))
@@ -415,6 +416,32 @@ def _seeded(cond: ConditionSpec) -> bool:
                               or (s.family == "resample" and s.method == "replacement"))
 
 
+FINDING_ROLES = ("full_mh", "full_ph", "better_only", "random_100")  # one condition each
+FINDING_GROUPS = ("filters", "augmentation")  # lists of conditions
+
+
+def _findings(c: Checker, raw: dict[str, Any], conditions: dict[str, ConditionSpec]) -> dict[str, Any] | None:
+    """``[findings]``: which conditions play the curation study's roles (dq_study.findings)."""
+    if "findings" not in raw:
+        return None
+    t, path = c.table(raw, (), "findings"), ("findings",)
+    c.unknown(t, path, FINDING_ROLES + FINDING_GROUPS)
+    out: dict[str, Any] = {}
+    for role in FINDING_ROLES + FINDING_GROUPS:
+        group = role in FINDING_GROUPS
+        value = c.take(t, path, role, list if group else str, None)
+        if value is None:
+            continue
+        names = list(value) if group else [value]
+        for name in names:
+            if not isinstance(name, str) or name not in conditions:
+                c.add(path + (role,), f"unknown condition {name!r}")
+            elif not conditions[name].run:
+                c.add(path + (role,), f"condition {name!r} has run = false: nothing trains on it")
+        out[role] = tuple(names) if group else value
+    return out
+
+
 # ---------------------------------------------------------------------------- entry points
 def parse_config(text: str, file: str | Path = "<study>", base: Path | None = None) -> StudyConfig:
     """Parse and check a study config given as text (``base``: where relative paths start)."""
@@ -422,7 +449,8 @@ def parse_config(text: str, file: str | Path = "<study>", base: Path | None = No
     base = base or file.resolve().parent
     raw = parse_toml(text, file, error=StudyConfigUnreadable)
     c = Checker(text)
-    c.unknown(raw, (), ("study", "datasets", "conditions", "architectures", "evaluation", "coverage", "variance"))
+    c.unknown(raw, (), ("study", "datasets", "conditions", "architectures", "evaluation", "coverage", "variance",
+                        "findings"))
     study = c.table(raw, (), "study", required=True)
     c.unknown(study, ("study",), ("name", "seeds"))
     name = c.take(study, ("study",), "name", str, file.stem)
@@ -437,7 +465,7 @@ def parse_config(text: str, file: str | Path = "<study>", base: Path | None = No
     config = StudyConfig(
         name=name, file=file, text=text, datasets=datasets, conditions=conditions, architectures=archs,
         seeds=seeds or (), evaluation=_evaluation(c, raw), coverage=_coverage(c, raw),
-        variance=_variance(c, raw, conditions, archs),
+        variance=_variance(c, raw, conditions, archs), findings=_findings(c, raw, conditions),
     )
     if c.problems:
         raise StudyConfigError(file, c.problems)

@@ -10,8 +10,10 @@
 
 Outputs in ``OUT``: ``results.json`` (everything below, plus the config), ``cells.csv`` (one
 row per cell), ``success.csv`` (table 2 shape), ``conditions.csv`` (size, timesteps, tier
-composition, D_pair, Var), ``correlations.csv``, ``variance.csv``, ``curves.csv`` (loss per
-epoch per cell) and ``index.html`` (the tables and figures, self-contained).
+composition, D_pair, Var), ``correlations.csv``, ``variance.csv``, ``findings.csv`` (the curation
+study's claims checked on these cells, :mod:`dq_study.findings`; empty without a ``[findings]``
+table), ``curves.csv`` (loss per epoch per cell) and ``index.html`` (the tables and figures,
+self-contained).
 """
 
 from __future__ import annotations
@@ -28,6 +30,7 @@ import pandas as pd
 
 from dq_datasets.atomic import atomic_file, atomic_write_text
 from dq_study import analysis
+from dq_study.findings import findings_table
 from dq_study.cells import CellRunner
 from dq_study.conditions import resolve
 from dq_study.config import StudyConfig, StudyConfigError, load_config
@@ -56,6 +59,7 @@ class StudyResults:
     correlations: pd.DataFrame
     variance: pd.DataFrame
     curves: pd.DataFrame
+    findings: pd.DataFrame
 
 
 def prepare(config_path: str | Path, out: str | Path, runner: CellRunner) -> StudyPlan:
@@ -105,10 +109,11 @@ def analyse(plan_: StudyPlan) -> StudyResults:
     cells = analysis.cells_frame(records)
     success = analysis.success_table(cells, plan_.config)
     conds = analysis.stats_frame(plan_.config, _stats(plan_))
+    variance = analysis.variance_decomposition(cells, plan_.config)
     return StudyResults(
         cells=cells, success=success, conditions=conds, correlations=analysis.correlations(success, conds),
-        variance=analysis.variance_decomposition(cells, plan_.config),
-        curves=analysis.loss_curves(records, plan_.out / "cells"),
+        variance=variance, curves=analysis.loss_curves(records, plan_.out / "cells"),
+        findings=findings_table(plan_.config, success, conds, variance),
     )
 
 
@@ -122,7 +127,8 @@ def write_results(plan_: StudyPlan, results: StudyResults | None = None, wall_s:
     out = plan_.out
     out.mkdir(parents=True, exist_ok=True)
     tables = {"cells": res.cells, "success": res.success, "conditions": res.conditions,
-              "correlations": res.correlations, "variance": res.variance, "curves": res.curves}
+              "correlations": res.correlations, "variance": res.variance, "findings": res.findings,
+              "curves": res.curves}
     for name, df in tables.items():
         with atomic_file(out / f"{name}.csv") as tmp:
             df.to_csv(tmp, index=False)
@@ -146,7 +152,21 @@ def _sections(plan_: StudyPlan, res: StudyResults) -> list[Section]:
     failed = pd.DataFrame(res.cells.loc[res.cells["status"] == "failed",
                                         ["condition", "architecture", "seed", "selection_seed", "repeat", "reason"]])
     ev = plan_.config.evaluation
-    return [
+    f = res.findings
+    findings = pd.DataFrame({
+        "claim": f["claim"], "source": f["source"], "architecture": f["architecture"], "the study": f["study"],
+        "here": f["ours"], "difference": f["diff"], "noise": f["noise"],
+        "holds here": [_yes_no(v) for v in f["holds"]], "beyond noise": [_yes_no(v) for v in f["beyond_noise"]],
+        "note": f["note"],
+    }) if len(f) else None
+    sections = [] if findings is None else [Section(
+        "Findings: does the curation study hold here?",
+        "Each claim of the curation study (tables 1-2, section 5.4) with its numbers and ours (mean ± std "
+        "over training seeds). 'noise' is the largest of the two sides' seed stds and the variance block's "
+        "training and selection stds (where it ran for that architecture); a difference is 'beyond noise' "
+        "when it is larger. Correlations hold at r >= 0.5 (a correlation) or r < 0.5 (its absence).",
+        findings)]
+    return sections + [
         Section("Success per condition and architecture (table 2)",
                 f"mean ± std (population) over training seeds {list(plan_.config.seeds)}; {ev.episodes} evaluation "
                 f"episodes{'' if not ev.final_episodes else f', best checkpoint re-evaluated on {ev.final_episodes}'}.",
@@ -161,3 +181,10 @@ def _sections(plan_: StudyPlan, res: StudyResults) -> list[Section]:
         Section("Variance decomposition (section 5.3, table 3)", "", res.variance, figs["variance"]),
         Section("Failed cells", "rerunning the study retries them", failed),
     ]
+
+
+def _yes_no(v: Any) -> str:
+    """A findings flag (True/False/None, or NaN after a round trip through pandas) as text."""
+    if v is None or (isinstance(v, float) and math.isnan(v)):
+        return "-"
+    return "yes" if bool(v) else "no"
