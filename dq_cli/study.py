@@ -40,6 +40,9 @@ def study(
     dry_run: Annotated[bool, typer.Option("--dry-run", help="check the config and data, list the cells, train nothing")] = False,
     report_only: Annotated[bool, typer.Option("--report-only", help="write the results of the cells done so far")] = False,
     runner: Annotated[str | None, typer.Option(help="a CellRunner class as module:Class [default: dq_study.runner:PolicyRunner]")] = None,
+    architecture: Annotated[list[str] | None, typer.Option(
+        help="run only this architecture's cells (repeat for several; e.g. the cheap BC-RNN column first)")] = None,
+    condition: Annotated[list[str] | None, typer.Option(help="run only this condition's cells (repeat for several)")] = None,
 ) -> None:
     """Train and evaluate every (condition, architecture, seed) cell once, then write results.json,
     CSVs and index.html. Rerunning continues: finished cells are never rerun, failed ones are retried."""
@@ -51,12 +54,23 @@ def study(
         raise typer.BadParameter("give --workers N or --ray ADDRESS, not both (--ray local uses --workers as its CPUs)")
     threads = threads or (max(1, (os.cpu_count() or 1) // workers) if workers > 1 else None)
     cell_runner = _runner(runner, device, threads)
-    name = load_config(config).name
-    plan = prepare(config, out or Path("studies") / name, cell_runner)
+    cfg = load_config(config)
+    for given, have, what in ((architecture, cfg.architectures, "--architecture"), (condition, cfg.conditions, "--condition")):
+        unknown = sorted(set(given or ()) - set(have))
+        if unknown:
+            from dq_errors import InvalidArgument
+
+            raise InvalidArgument(f"{what} {', '.join(unknown)}: not in {config}; declared: {', '.join(have)}")
+    def asked(spec) -> bool:
+        return (not architecture or spec.architecture in architecture) and (not condition or spec.condition in condition)
+
+    only = asked if architecture or condition else None
+    plan = prepare(config, out or Path("studies") / cfg.name, cell_runner)
     grid = plan.grid
-    pending = grid.pending()
-    console.print(f"[bold]study {plan.config.name}[/]: {len(grid.tasks)} cells, {len(grid.tasks) - len(pending)} "
-                  f"done, {len(pending)} to run -> {plan.out}")
+    pending = grid.pending(only)
+    done = len(grid.tasks) - len(grid.pending())
+    console.print(f"[bold]study {plan.config.name}[/]: {len(grid.tasks)} cells, {done} done, {len(pending)} to run"
+                  f"{' (of those asked for)' if only else ''} -> {plan.out}")
     if dry_run:
         table = Table("cell", "demos", "key", "state")
         for t in grid.tasks:
@@ -77,7 +91,7 @@ def study(
                 if rec.result.status == "failed":
                     console.print(f"[yellow]failed[/] {rec.spec.name}: {rec.result.reason}")
 
-            grid.run(cell_runner, workers=workers, ray=ray, progress=update)
+            grid.run(cell_runner, workers=workers, ray=ray, progress=update, only=only)
     index = write_results(plan, wall_s=time.perf_counter() - start)
     _print_summary(console, index.parent)
     console.print(f"results: {index}")

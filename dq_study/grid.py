@@ -185,9 +185,11 @@ class Grid:
         content (e.g. a tier cut and the equal filter key) share one record, under each name."""
         return [dataclasses.replace(r, spec=t.spec) for t in self.tasks if (r := self.record(t)) is not None]
 
-    def pending(self) -> list[CellTask]:
-        """Cells without a ``done`` record, one per key (equal cells train once)."""
-        todo = {t.key: t for t in reversed(self.tasks) if (r := self.record(t)) is None or r.result.status != "done"}
+    def pending(self, only: Callable[[CellSpec], bool] | None = None) -> list[CellTask]:
+        """Cells without a ``done`` record, one per key (equal cells train once); ``only``
+        narrows them (e.g. one architecture's column first)."""
+        todo = {t.key: t for t in reversed(self.tasks) if (only is None or only(t.spec))
+                and ((r := self.record(t)) is None or r.result.status != "done")}
         return list(reversed(todo.values()))
 
     def _save(self, task: CellTask, result: CellResult, started: float) -> CellRecord:
@@ -200,9 +202,10 @@ class Grid:
 
     # ------------------------------------------------------------------ running
     def run(self, runner: CellRunner, *, workers: int = 1, ray: str | None = None,
-            progress: Callable[[CellRecord], None] | None = None) -> list[CellRecord]:
-        """Run every pending cell; returns the records written in this call."""
-        todo = self.pending()
+            progress: Callable[[CellRecord], None] | None = None,
+            only: Callable[[CellSpec], bool] | None = None) -> list[CellRecord]:
+        """Run every pending cell (those ``only`` accepts); returns the records written in this call."""
+        todo = self.pending(only)
         if not todo:
             return []
         if ray is not None:

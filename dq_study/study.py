@@ -31,7 +31,7 @@ import pandas as pd
 from dq_datasets.atomic import atomic_file, atomic_write_text
 from dq_study import analysis
 from dq_study.findings import findings_table
-from dq_study.cells import CellRunner
+from dq_study.cells import CellRunner, CellSpec
 from dq_study.conditions import resolve
 from dq_study.config import StudyConfig, StudyConfigError, load_config
 from dq_study.grid import CellRecord, Grid, plan, selections
@@ -81,9 +81,10 @@ def prepare(config_path: str | Path, out: str | Path, runner: CellRunner) -> Stu
 
 
 def run_cells(plan_: StudyPlan, runner: CellRunner, *, workers: int = 1, ray: str | None = None,
-              progress: Callable[[CellRecord], None] | None = None) -> list[CellRecord]:
+              progress: Callable[[CellRecord], None] | None = None,
+              only: Callable[[CellSpec], bool] | None = None) -> list[CellRecord]:
     """Run the pending cells (see :meth:`dq_study.grid.Grid.run`)."""
-    return plan_.grid.run(runner, workers=workers, ray=ray, progress=progress)
+    return plan_.grid.run(runner, workers=workers, ray=ray, progress=progress, only=only)
 
 
 def _stats(plan_: StudyPlan) -> dict[str, analysis.ConditionStats]:

@@ -51,3 +51,18 @@ def test_run_dry_run_and_resume(data):
     assert sum(c["status"] == "done" for c in doc["cells"]) == 8
     again = cli.invoke(app, ["study", str(path), "--out", str(outdir), *FAKE])
     assert again.exit_code == 0 and "8 cells, 8 done, 0 to run" in again.output
+
+
+def test_one_architecture_first_then_the_rest(data, assert_cli_error):
+    path, outdir = write_study(data["dir"], TWO), data["dir"] / "out"
+    first = cli.invoke(app, ["study", str(path), "--out", str(outdir), "--architecture", "bc_rnn", *FAKE])
+    assert first.exit_code == 0, first.output
+    assert "8 cells, 0 done, 4 to run (of those asked for)" in first.output
+    doc = json.loads((outdir / "results.json").read_text())
+    assert {c["architecture"] for c in doc["cells"]} == {"bc_rnn"} and len(doc["cells"]) == 4
+    one = cli.invoke(app, ["study", str(path), "--out", str(outdir), "--condition", "aug", *FAKE])
+    assert "8 cells, 4 done, 2 to run" in one.output
+    rest = cli.invoke(app, ["study", str(path), "--out", str(outdir), *FAKE])
+    assert "8 cells, 6 done, 2 to run" in rest.output
+    bad = cli.invoke(app, ["study", str(path), "--out", str(outdir), "--architecture", "mlp", *FAKE])
+    assert_cli_error(bad, 1, "--architecture mlp: not in")
