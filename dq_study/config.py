@@ -18,7 +18,7 @@ optionally narrowed by a robomimic filter key (``mask``), then at most one selec
 number of demos asked for; a condition that ends up with fewer is refused. ``run = false``
 makes a condition a building block of others (its statistics are reported, nothing trains on it).
 
-Example (see ``examples/study_small.toml`` for a whole one)::
+Example (see ``examples/study_cpu.toml`` for a whole one)::
 
     [conditions.shortest_100]
     dataset = "mh"

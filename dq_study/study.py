@@ -4,7 +4,7 @@
     from dq_study.study import prepare, run_cells, write_results
 
     runner = PolicyRunner()
-    plan = prepare("examples/study_small.toml", "studies/small", runner)  # refuses bad input here
+    plan = prepare("examples/study_cpu.toml", "studies/cpu", runner)  # refuses bad input here
     run_cells(plan, runner, workers=2)
     write_results(plan)
 

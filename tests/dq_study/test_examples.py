@@ -16,12 +16,42 @@ def configs_dir(tmp_path, monkeypatch):
     return tmp_path
 
 
-def test_small_example(project_root, configs_dir):
-    cfg = study_config.load_config(project_root / "examples" / "study_small.toml")
+def test_cpu_example(project_root, configs_dir):
+    cfg = study_config.load_config(project_root / "examples" / "study_cpu.toml")
     cells = plan(cfg)
-    assert len(cells) == 20  # 5 trained conditions x 2 architectures x 2 seeds (the budget's count)
-    assert {c.condition for c in cells} == {"full", "random_100", "better_only", "shortest_100", "mh_plus_aug"}
-    assert cfg.architectures["bc_rnn"].config_path == configs_dir / "bc_rnn_cpu.toml"
+    trained = {c.condition for c in cells}
+    assert len(trained) == 12 and {"multi_002", "multi_010"}.isdisjoint(trained)  # building blocks
+    assert {"quality_bc", "quality_diffusion", "mh_plus_multi_010", "full_ph"} <= trained
+    assert len(cells) == 12 * 2 * 3 + 4  # x 2 architectures x 3 seeds, + the variance block's extras
+    assert cfg.evaluation.final_episodes == 50 and cfg.seeds == (0, 1, 2)
+    assert cfg.findings is not None and cfg.findings["augmentation"][0] == "full_mh"
+    q = cfg.conditions["quality_diffusion"].select
+    assert q is not None and (q.family, q.method, q.kwargs()) == ("quality", "diffusion", {"marks": "sim"})
+
+
+def test_smoke_example_runs_end_to_end(project_root, collected_mh, tmp_path):
+    """The shipped smoke config, unchanged, on a small real MH-like set: real training and rollouts."""
+    import json
+    import shutil
+
+    from typer.testing import CliRunner
+
+    from dq_cli.main import app
+
+    (tmp_path / "examples").mkdir()
+    (tmp_path / "datasets").mkdir()
+    shutil.copyfile(project_root / "examples" / "study_smoke.toml", tmp_path / "examples" / "study_smoke.toml")
+    shutil.copyfile(collected_mh[0], tmp_path / "datasets" / "square_mh.hdf5")
+    res = CliRunner().invoke(app, ["study", str(tmp_path / "examples" / "study_smoke.toml"),
+                                   "--out", str(tmp_path / "out"), "--threads", "1"])
+    assert res.exit_code == 0, res.output
+    doc = json.loads((tmp_path / "out" / "results.json").read_text())
+    assert [c["status"] for c in doc["cells"]] == ["done"] * 3
+    assert all(c["episodes"] == 2 for c in doc["cells"])  # the final evaluation's fresh episodes
+    gated = next(c for c in doc["cells"] if c["condition"] == "quality_bc")
+    full = next(c for c in doc["cells"] if c["condition"] == "full_mh")
+    assert 0 < gated["n_demos"] < full["n_demos"]
+    assert {f["finding"] for f in doc["findings"]} >= {"bc_rnn_ph_over_mh"}  # undecided: no PH here
 
 
 def test_full_example(project_root, configs_dir):
