@@ -10,6 +10,8 @@
   success with D_pair, tier entropy and total timesteps, per architecture, over all conditions
   and within each condition group of at least 3 (figures 1, 2 and 4);
 * :func:`loss_curves` - train/valid loss per epoch from each cell's JSON-lines log (figure 3);
+* :func:`cell_costs` - where each cell's time went: gradient steps, in-training selection
+  rollouts (the log's ``eval`` events' ``wall_s``), the final evaluation;
 * :func:`variance_decomposition` - section 5.3's three rows (table 3).
 """
 
@@ -36,6 +38,7 @@ __all__ = [
     "CORRELATES",
     "MIN_POINTS",
     "ConditionStats",
+    "cell_costs",
     "cells_frame",
     "condition_stats",
     "correlations",
@@ -229,6 +232,41 @@ def loss_curves(records: Iterable[CellRecord], cells_dir: Path) -> pd.DataFrame:
         parts.append(curve.assign(**spec)[[*spec, *curve.columns]])
     return pd.concat(parts, ignore_index=True) if parts else pd.DataFrame(
         columns=pd.Index(["condition", "architecture", "seed", "selection_seed", "repeat", "epoch", "train_loss", "valid_loss"]))
+
+
+def _selection_rollout_s(log: Path) -> float:
+    total = 0.0
+    for line in log.read_text().splitlines():
+        try:
+            d = json.loads(line)
+        except ValueError:
+            continue
+        if isinstance(d, dict) and d.get("event") == "eval" and isinstance(d.get("wall_s"), (int, float)):
+            total += float(d["wall_s"])
+    return total
+
+
+COST_COLUMNS = ["condition", "architecture", "seed", "selection_seed", "repeat", "train_s", "fit_s",
+                "selection_rollout_s", "final_rollout_s", "total_s"]
+
+
+def cell_costs(records: Iterable[CellRecord], cells_dir: Path) -> pd.DataFrame:
+    """Per finished cell: ``train_s`` (the trainer's wall time) split into ``fit_s`` (gradient
+    steps, checkpoints) and ``selection_rollout_s`` (its in-training evaluations), the final
+    evaluation's ``final_rollout_s`` and ``total_s``. Cells whose log is missing count all of
+    ``train_s`` as fitting."""
+    rows = []
+    for r in records:
+        res = r.result
+        if res.status != "done":
+            continue
+        log = None if res.log is None else Path(res.log)
+        if log is not None and not log.is_absolute():
+            log = cells_dir / r.key / log
+        sel = _selection_rollout_s(log) if log is not None and log.is_file() else 0.0
+        rows.append({**asdict(r.spec), "train_s": res.train_s, "fit_s": max(res.train_s - sel, 0.0),
+                     "selection_rollout_s": sel, "final_rollout_s": res.eval_s, "total_s": res.train_s + res.eval_s})
+    return pd.DataFrame(rows, columns=pd.Index(COST_COLUMNS))
 
 
 def variance_decomposition(cells: pd.DataFrame, config: StudyConfig) -> pd.DataFrame:

@@ -12,7 +12,8 @@ Outputs in ``OUT``: ``results.json`` (everything below, plus the config), ``cell
 row per cell), ``success.csv`` (table 2 shape), ``conditions.csv`` (size, timesteps, tier
 composition, D_pair, Var), ``correlations.csv``, ``variance.csv``, ``findings.csv`` (the curation
 study's claims checked on these cells, :mod:`dq_study.findings`; empty without a ``[findings]``
-table), ``curves.csv`` (loss per epoch per cell) and ``index.html`` (the tables and figures,
+table), ``costs.csv`` (each cell's time: gradient steps, selection rollouts, final rollouts),
+``curves.csv`` (loss per epoch per cell) and ``index.html`` (the tables and figures,
 self-contained).
 """
 
@@ -60,6 +61,7 @@ class StudyResults:
     variance: pd.DataFrame
     curves: pd.DataFrame
     findings: pd.DataFrame
+    costs: pd.DataFrame
 
 
 def prepare(config_path: str | Path, out: str | Path, runner: CellRunner) -> StudyPlan:
@@ -115,6 +117,7 @@ def analyse(plan_: StudyPlan) -> StudyResults:
         cells=cells, success=success, conditions=conds, correlations=analysis.correlations(success, conds),
         variance=variance, curves=analysis.loss_curves(records, plan_.out / "cells"),
         findings=findings_table(plan_.config, success, conds, variance),
+        costs=analysis.cell_costs(records, plan_.out / "cells"),
     )
 
 
@@ -129,7 +132,7 @@ def write_results(plan_: StudyPlan, results: StudyResults | None = None, wall_s:
     out.mkdir(parents=True, exist_ok=True)
     tables = {"cells": res.cells, "success": res.success, "conditions": res.conditions,
               "correlations": res.correlations, "variance": res.variance, "findings": res.findings,
-              "curves": res.curves}
+              "costs": res.costs, "curves": res.curves}
     for name, df in tables.items():
         with atomic_file(out / f"{name}.csv") as tmp:
             df.to_csv(tmp, index=False)
@@ -180,6 +183,9 @@ def _sections(plan_: StudyPlan, res: StudyResults) -> list[Section]:
                 res.correlations, figs["scatter"]),
         Section("Loss curves (figure 3)", "", None, figs["curves"]),
         Section("Variance decomposition (section 5.3, table 3)", "", res.variance, figs["variance"]),
+        Section("Where the time went", "wall seconds per architecture, summed over its finished cells: "
+                "gradient steps (fit), in-training selection rollouts, the final evaluation's rollouts; per cell "
+                "in costs.csv.", _cost_summary(res.costs)),
         Section("Failed cells", "rerunning the study retries them", failed),
     ]
 
@@ -189,3 +195,16 @@ def _yes_no(v: Any) -> str:
     if v is None or (isinstance(v, float) and math.isnan(v)):
         return "-"
     return "yes" if bool(v) else "no"
+
+
+def _cost_summary(costs: pd.DataFrame) -> pd.DataFrame | None:
+    if not len(costs):
+        return None
+    rows = []
+    for arch, part in costs.groupby("architecture", sort=False):
+        fit, sel, fin = (float(part[c].sum()) for c in ("fit_s", "selection_rollout_s", "final_rollout_s"))
+        total = fit + sel + fin
+        rows.append({"architecture": arch, "cells": len(part), "fit_s": fit, "selection_rollout_s": sel,
+                     "final_rollout_s": fin, "total_s": total, "per_cell_s": total / len(part),
+                     "rollout_share": (sel + fin) / total if total > 0 else math.nan})
+    return pd.DataFrame(rows)

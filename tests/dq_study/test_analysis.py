@@ -145,3 +145,24 @@ def test_study_outputs(data):
     # analysis of a partly run study: only what has records
     res = analyse(study)
     assert len(res.cells) == len(study.grid.tasks)
+
+
+def test_cell_costs_split_training_from_selection_rollouts(tmp_path):
+    from dq_study.cells import CellResult, CellSpec
+    from dq_study.grid import CellRecord
+
+    (tmp_path / "k1").mkdir()
+    (tmp_path / "k1" / "log.jsonl").write_text("\n".join(json.dumps(d) for d in [
+        {"event": "epoch", "epoch": 1, "wall_s": 10.0}, {"event": "eval", "epoch": 1, "wall_s": 4.0},
+        {"event": "eval", "epoch": 2, "wall_s": 6.0}]) + "\nnot json\n")
+
+    def record(key, status, log):
+        res = CellResult(status=status, success_rate=0.5 if status == "done" else None, train_s=30.0, eval_s=7.0, log=log)
+        return CellRecord(key, CellSpec("full", "bc_rnn", 0), res, "sel", 10, 1, 0.0, 1.0, "host")
+
+    costs = analysis.cell_costs([record("k1", "done", "log.jsonl"), record("k2", "done", "gone.jsonl"),
+                                 record("k3", "failed", None)], tmp_path)
+    assert len(costs) == 2  # the failed cell is not a cost of the results
+    first, missing = costs.iloc[0], costs.iloc[1]
+    assert (first["fit_s"], first["selection_rollout_s"], first["final_rollout_s"], first["total_s"]) == (20.0, 10.0, 7.0, 37.0)
+    assert (missing["fit_s"], missing["selection_rollout_s"]) == (30.0, 0.0)
