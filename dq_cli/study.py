@@ -67,6 +67,11 @@ def study(
     only = asked if architecture or condition else None
     plan = prepare(config, out or Path("studies") / cfg.name, cell_runner)
     grid = plan.grid
+    if only is not None and not any(only(t.spec) for t in grid.tasks):
+        from dq_errors import InvalidArgument
+
+        raise InvalidArgument(f"no cell of {config} matches --architecture {architecture or 'any'} and "
+                              f"--condition {condition or 'any'} (a condition with run = false has no cells)")
     pending = grid.pending(only)
     done = len(grid.tasks) - len(grid.pending())
     console.print(f"[bold]study {plan.config.name}[/]: {len(grid.tasks)} cells, {done} done, {len(pending)} to run"

@@ -246,7 +246,7 @@ def _selection_rollout_s(log: Path) -> float:
     return total
 
 
-COST_COLUMNS = ["condition", "architecture", "seed", "selection_seed", "repeat", "train_s", "fit_s",
+COST_COLUMNS = ["condition", "architecture", "seed", "selection_seed", "repeat", "key", "train_s", "fit_s",
                 "selection_rollout_s", "final_rollout_s", "total_s"]
 
 
@@ -254,7 +254,8 @@ def cell_costs(records: Iterable[CellRecord], cells_dir: Path) -> pd.DataFrame:
     """Per finished cell: ``train_s`` (the trainer's wall time) split into ``fit_s`` (gradient
     steps, checkpoints) and ``selection_rollout_s`` (its in-training evaluations), the final
     evaluation's ``final_rollout_s`` and ``total_s``. Cells whose log is missing count all of
-    ``train_s`` as fitting."""
+    ``train_s`` as fitting. Equal cells (one ``key``) are listed under each name but ran once;
+    a resumed cell's ``train_s`` is its last process's, while its log holds every evaluation."""
     rows = []
     for r in records:
         res = r.result
@@ -264,7 +265,7 @@ def cell_costs(records: Iterable[CellRecord], cells_dir: Path) -> pd.DataFrame:
         if log is not None and not log.is_absolute():
             log = cells_dir / r.key / log
         sel = _selection_rollout_s(log) if log is not None and log.is_file() else 0.0
-        rows.append({**asdict(r.spec), "train_s": res.train_s, "fit_s": max(res.train_s - sel, 0.0),
+        rows.append({**asdict(r.spec), "key": r.key, "train_s": res.train_s, "fit_s": max(res.train_s - sel, 0.0),
                      "selection_rollout_s": sel, "final_rollout_s": res.eval_s, "total_s": res.train_s + res.eval_s})
     return pd.DataFrame(rows, columns=pd.Index(COST_COLUMNS))
 

@@ -1,18 +1,21 @@
 """Does the curation study hold here? Its model-dependence findings, checked on a study's cells.
 
-The curation study's central claims (table 1, table 2, section 5.4) name conditions by role (full
+The curation study's central claims (table 1, table 2, section 6 over figure 4) name conditions by role (full
 MH, full PH, better-only, random-100, the heuristic filters, the augmentation conditions); a
 study config's ``[findings]`` table says which of its conditions play each role. For every claim
 the table gives the study's numbers, ours (mean +- population std over training seeds, as
 :func:`dq_study.analysis.success_table`), whether the claim's direction holds here, and whether
 the difference is larger than the noise beside it: the largest of the two sides' seed stds and,
 where the variance block (section 5.3) ran for that architecture, its training and selection
-stds. A claim with a missing side (cells not run yet) has ``holds`` None.
+stds (a side with one seed contributes none). A claim with a missing side (cells not run yet, or
+a claim over all filters while some have not run and the rest could change it) has ``holds`` None.
 
 Correlation claims use Pearson r (``scipy.stats.pearsonr``) of mean success with D_pair over the
-augmentation conditions that have results; a positive correlation "holds" at r >= 0.5, the
-study's r = 0.76 being the reference, and the absence of one holds at r < 0.5. With a handful of
-conditions p is large either way; it is reported beside r.
+augmentation conditions (figure 4's points; full MH is its dashed baseline, not a point), once
+all of them have results and there are at least 3; a positive correlation "holds" at r >= 0.5,
+the study's r = 0.76 being the reference, and its absence holds at r < 0.5 (the study's BC-RNN
+r = -0.59 is such an absence). With a handful of conditions p is large either way; it is
+reported beside r. Each claim is checked on the first architecture of its algorithm.
 """
 
 from __future__ import annotations
@@ -29,7 +32,8 @@ from dq_study.config import StudyConfig
 
 __all__ = ["CLAIMS", "Claim", "findings_table"]
 
-CORRELATION_MARK = 0.5  # |r| from which a correlation counts as present
+CORRELATION_MARK = 0.5  # signed r from which a positive correlation counts as present
+MIN_POINTS = 3  # conditions a Pearson r needs
 
 
 @dataclass(frozen=True)
@@ -58,10 +62,10 @@ CLAIMS = (
           "best_filter_above", "filters", "full_mh", (0.467, 0.433), (0.041, 0.062), "table 2"),
     Claim("diffusion_dpair_correlates", "diffusion",
           "Diffusion: success correlates with D_pair over the augmentation conditions", "correlates",
-          "augmentation", study=(0.76, 0.05), source="section 5.4"),
+          "augmentation", study=(0.76, 0.05), source="section 6, figure 4"),
     Claim("bc_rnn_dpair_no_correlation", "bc_rnn",
           "BC-RNN: success does not correlate with D_pair over the augmentation conditions", "no_correlation",
-          "augmentation", study=(-0.59, 0.12), source="section 5.4"),
+          "augmentation", study=(-0.59, 0.12), source="section 6, figure 4"),
 )
 
 COLUMNS = ["finding", "claim", "source", "architecture", "study", "ours", "diff", "noise", "holds",
@@ -95,29 +99,44 @@ def _best_filter(success: pd.DataFrame, arch: str, filters: tuple[str, ...]) -> 
     return max(scored)[1] if scored else None
 
 
+def _undecided(row: dict[str, Any], note: str) -> dict[str, Any]:
+    row.update(holds=None, beyond_noise=None, diff=math.nan, noise=math.nan, ours="-", note=note)
+    return row
+
+
 def _compare(claim: Claim, config: StudyConfig, arch: str, success: pd.DataFrame,
              noise_extra: list[float]) -> dict[str, Any]:
     roles = config.findings or {}
-    filters = tuple(f for f in roles.get("filters", ()) if config.conditions[f].runs_on(arch))
+    named = tuple(roles.get("filters", ()))
+    filters = tuple(f for f in named if config.conditions[f].runs_on(arch))
     a_name = _best_filter(success, arch, filters) if claim.a == "filters" else roles.get(claim.a)
     b_name = roles.get(claim.b)
     a, b = _side(success, arch, a_name), _side(success, arch, b_name)
     row: dict[str, Any] = {"a": a_name, "a_mean": a[0], "a_std": a[1], "a_n": a[2],
-                           "b": b_name, "b_mean": b[0], "b_std": b[1], "b_n": b[2]}
-    missing = [r for r, n in ((claim.a, a_name), (claim.b, b_name)) if n is None]
+                           "b": b_name, "b_mean": b[0], "b_std": b[1], "b_n": b[2], "note": ""}
+    played = {claim.a: bool(filters) if claim.a == "filters" else a_name is not None, claim.b: b_name is not None}
+    missing = [role for role, ok in played.items() if not ok]
     if missing:
-        row["note"] = f"no condition plays {', '.join(missing)} ([findings] in the config)"
+        why = "" if not (claim.a == "filters" and named) else f" (none of the filters runs on {arch})"
+        return _undecided(row, f"no condition plays {', '.join(missing)}{why}")
+    elsewhere = [n for n in (a_name, b_name) if n is not None and not config.conditions[n].runs_on(arch)]
+    if elsewhere:
+        return _undecided(row, f"{', '.join(elsewhere)} does not run on {arch}")
     if a[2] == 0 or b[2] == 0:
-        row.update(holds=None, beyond_noise=None, diff=math.nan, noise=math.nan,
-                   ours="-", note=row.get("note") or "cells not run yet")
-        return row
-    if claim.a == "filters" and len(filters) > 1:  # every filter must have run for a claim over all of them
-        done = [f for f in filters if _side(success, arch, f)[2] > 0]
-        if len(done) < len(filters):
-            row["note"] = f"{len(done)} of {len(filters)} filters have results"
+        return _undecided(row, "cells not run yet")
     diff = a[0] - b[0]
-    noise = max([s for s in (a[1], b[1], *noise_extra) if math.isfinite(s)], default=math.nan)
     holds = diff < 0 if claim.kind == "best_filter_below" else diff > 0
+    done = [f for f in filters if _side(success, arch, f)[2] > 0] if claim.a == "filters" else []
+    if claim.a == "filters" and len(done) < len(filters):
+        # the best filter so far can only rise: a filter above full MH already decides "every filter
+        # below" (no) and "the best above" (yes); anything else waits for the rest
+        row["note"] = f"{len(done)} of {len(filters)} filters have results"
+        decided = (claim.kind == "best_filter_below" and not holds) or (claim.kind == "best_filter_above" and holds)
+        if not decided:
+            return _undecided({**row, "diff": diff}, row["note"] + "; undecided until they all have")
+    # a seed std of one seed is no measure of noise
+    stds = [sd for sd, n in ((a[1], a[2]), (b[1], b[2])) if n >= 2 and math.isfinite(sd)]
+    noise = max([*stds, *(x for x in noise_extra if math.isfinite(x))], default=math.nan)
     row.update(diff=diff, noise=noise, holds=bool(holds),
                beyond_noise=None if math.isnan(noise) else bool(abs(diff) > noise),
                ours=f"{a_name} {_fmt(a[0], a[1])} vs {b_name} {_fmt(b[0], b[1])}")
@@ -127,6 +146,9 @@ def _compare(claim: Claim, config: StudyConfig, arch: str, success: pd.DataFrame
 def _correlation(claim: Claim, roles: dict[str, Any], arch: str, success: pd.DataFrame,
                  conditions: pd.DataFrame) -> dict[str, Any]:
     names = tuple(roles.get("augmentation", ()))
+    row: dict[str, Any] = {"n": 0, "a": ", ".join(names), "r": math.nan, "p": math.nan, "holds": None, "ours": "-"}
+    if not names:
+        return {**row, "note": "no condition plays augmentation"}
     points = []
     for name in names:
         mean = _side(success, arch, name)[0]
@@ -135,16 +157,17 @@ def _correlation(claim: Claim, roles: dict[str, Any], arch: str, success: pd.Dat
         d_pair = float(d[0]) if len(d) else math.nan
         if math.isfinite(mean) and math.isfinite(d_pair):
             points.append((d_pair, mean))
-    row: dict[str, Any] = {"n": len(points), "a": ", ".join(names)}
-    if len(points) < 3 or len({p[0] for p in points}) < 2 or len({p[1] for p in points}) < 2:
-        row.update(holds=None, r=math.nan, p=math.nan, ours="-",
-                   note=f"{len(points)} of {len(names)} augmentation conditions have results"
-                        + ("" if len(points) < 3 else " (constant values)"))
-        return row
+    row["n"] = len(points)
+    if len(points) < len(names):
+        return {**row, "note": f"{len(points)} of {len(names)} augmentation conditions have results"}
+    if len(points) < MIN_POINTS:
+        return {**row, "note": f"{len(points)} augmentation conditions; a correlation needs {MIN_POINTS}"}
+    if len({p[0] for p in points}) < 2 or len({p[1] for p in points}) < 2:
+        return {**row, "note": "constant values"}
     res = stats.pearsonr(*np.asarray(points).T)
     r, p = float(res.statistic), float(res.pvalue)  # type: ignore[attr-defined]
     holds = r >= CORRELATION_MARK if claim.kind == "correlates" else r < CORRELATION_MARK
-    row.update(r=r, p=p, holds=bool(holds), ours=f"r = {r:.2f}, p = {p:.2f} (n = {len(points)})")
+    row.update(r=r, p=p, holds=bool(holds), ours=f"r = {r:.2f}, p = {p:.2f} (n = {len(points)})", note="")
     return row
 
 

@@ -165,7 +165,7 @@ def _sections(plan_: StudyPlan, res: StudyResults) -> list[Section]:
     }) if len(f) else None
     sections = [] if findings is None else [Section(
         "Findings: does the curation study hold here?",
-        "Each claim of the curation study (tables 1-2, section 5.4) with its numbers and ours (mean ± std "
+        "Each claim of the curation study (tables 1-2; section 6 over figure 4) with its numbers and ours (mean ± std "
         "over training seeds). 'noise' is the largest of the two sides' seed stds and the variance block's "
         "training and selection stds (where it ran for that architecture); a difference is 'beyond noise' "
         "when it is larger. Correlations hold at r >= 0.5 (a correlation) or r < 0.5 (its absence).",
@@ -183,7 +183,8 @@ def _sections(plan_: StudyPlan, res: StudyResults) -> list[Section]:
                 res.correlations, figs["scatter"]),
         Section("Loss curves (figure 3)", "", None, figs["curves"]),
         Section("Variance decomposition (section 5.3, table 3)", "", res.variance, figs["variance"]),
-        Section("Where the time went", "wall seconds per architecture, summed over its finished cells: "
+        Section("Where the time went", "wall seconds per architecture, summed over its finished cells (equal "
+                "cells once): "
                 "gradient steps (fit), in-training selection rollouts, the final evaluation's rollouts; per cell "
                 "in costs.csv.", _cost_summary(res.costs)),
         Section("Failed cells", "rerunning the study retries them", failed),
@@ -201,7 +202,7 @@ def _cost_summary(costs: pd.DataFrame) -> pd.DataFrame | None:
     if not len(costs):
         return None
     rows = []
-    for arch, part in costs.groupby("architecture", sort=False):
+    for arch, part in costs.drop_duplicates("key").groupby("architecture", sort=False):  # equal cells ran once
         fit, sel, fin = (float(part[c].sum()) for c in ("fit_s", "selection_rollout_s", "final_rollout_s"))
         total = fit + sel + fin
         rows.append({"architecture": arch, "cells": len(part), "fit_s": fit, "selection_rollout_s": sel,

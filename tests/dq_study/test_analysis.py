@@ -162,6 +162,7 @@ def test_cell_costs_split_training_from_selection_rollouts(tmp_path):
 
     costs = analysis.cell_costs([record("k1", "done", "log.jsonl"), record("k2", "done", "gone.jsonl"),
                                  record("k3", "failed", None)], tmp_path)
+    assert costs["key"].tolist() == ["k1", "k2"]
     assert len(costs) == 2  # the failed cell is not a cost of the results
     first, missing = costs.iloc[0], costs.iloc[1]
     assert (first["fit_s"], first["selection_rollout_s"], first["final_rollout_s"], first["total_s"]) == (20.0, 10.0, 7.0, 37.0)

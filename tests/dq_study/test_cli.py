@@ -66,3 +66,6 @@ def test_one_architecture_first_then_the_rest(data, assert_cli_error):
     assert "8 cells, 6 done, 2 to run" in rest.output
     bad = cli.invoke(app, ["study", str(path), "--out", str(outdir), "--architecture", "mlp", *FAKE])
     assert_cli_error(bad, 1, "--architecture mlp: not in")
+    stats_only = write_study(data["dir"], TWO + '\n[conditions.block]\nfrom = "aug"\nrun = false\n', name="s2.toml")
+    none = cli.invoke(app, ["study", str(stats_only), "--out", str(outdir), "--condition", "block", *FAKE])
+    assert_cli_error(none, 1, "no cell of", "run = false")

@@ -20,11 +20,11 @@ def test_cpu_example(project_root, configs_dir):
     cfg = study_config.load_config(project_root / "examples" / "study_cpu.toml")
     cells = plan(cfg)
     trained = {c.condition for c in cells}
-    assert len(trained) == 12 and {"multi_002", "multi_010"}.isdisjoint(trained)  # building blocks
+    assert len(trained) == 13 and {"multi_002", "multi_005", "multi_010"}.isdisjoint(trained)  # building blocks
     assert {"quality_bc", "quality_diffusion", "mh_plus_multi_010", "full_ph"} <= trained
-    assert len(cells) == 12 * 2 * 3 + 4  # x 2 architectures x 3 seeds, + the variance block's extras
+    assert len(cells) == 13 * 2 * 3 + 4  # x 2 architectures x 3 seeds, + the variance block's extras
     assert cfg.evaluation.final_episodes == 50 and cfg.seeds == (0, 1, 2)
-    assert cfg.findings is not None and cfg.findings["augmentation"][0] == "full_mh"
+    assert cfg.findings is not None and len(cfg.findings["augmentation"]) == 3
     q = cfg.conditions["quality_diffusion"].select
     assert q is not None and (q.family, q.method, q.kwargs()) == ("quality", "diffusion", {"marks": "sim"})
 
@@ -63,5 +63,6 @@ def test_full_example(project_root, configs_dir):
     bc_only = [c for c in cfg.conditions.values() if c.architectures == ("bc_rnn",)]
     assert len(bc_only) == 9  # table 2's BC-RNN-only filters
     assert cfg.evaluation.episodes == 50 and cfg.seeds == (0, 1, 2)
+    assert cfg.findings is not None and "full_mh" not in cfg.findings["augmentation"]
     extra = [c for c in cells if c.condition == "random_100" and (c.selection_seed or c.repeat or c.seed > 2)]
     assert len(extra) == 4  # variance: 2 more selections, 2 repeats

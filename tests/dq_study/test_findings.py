@@ -94,6 +94,21 @@ def test_missing_cells_leave_a_claim_undecided(data):
     assert partial["holds"] == True and partial["note"] == "1 of 2 filters have results"  # noqa: E712
 
 
+def test_one_seed_is_no_measure_of_noise_and_partial_filters_wait(data):
+    cfg = load_config(write_study(data["dir"], extra=ROLES))
+    success = _success([("ph", "bc_rnn", 0.50, 0.0, 1), ("full", "bc_rnn", 0.43, 0.0, 1),
+                        ("full", "diffusion", 0.50, 0.05, 3), ("shortest_10", "diffusion", 0.40, 0.0, 1)])
+    f = findings_table(cfg, success, NO_CONDITIONS, NO_VARIANCE).set_index("finding")
+    one = f.loc["bc_rnn_ph_over_mh"]
+    assert one["holds"] == True and one["beyond_noise"] is None and math.isnan(one["noise"])  # noqa: E712
+    # Diffusion runs one filter (kcenter_10 is BC-RNN's only): decided; with both filters on
+    # BC-RNN and one of them run below full MH, "the best is above" waits for the other
+    assert f.loc["diffusion_filters_below_mh", "holds"] == True  # noqa: E712
+    partial = _success([("full", "bc_rnn", 0.43, 0.0, 3), ("shortest_10", "bc_rnn", 0.40, 0.0, 3)])
+    row = findings_table(cfg, partial, NO_CONDITIONS, NO_VARIANCE).set_index("finding").loc["bc_rnn_best_filter_above_mh"]
+    assert row["holds"] is None and row["note"].startswith("1 of 2 filters have results; undecided")
+
+
 def test_correlation_over_augmentation_conditions(data):
     cfg = load_config(write_study(data["dir"], extra=ROLES))
     d_pair = {"full": 1.60, "mh_plus_aug": 1.65, "full_x2": 1.55}
