@@ -5,9 +5,9 @@ from __future__ import annotations
 import json
 import math
 
+import numpy as np
 import pandas as pd
 import pytest
-from scipy import stats
 
 from dq_study.config import StudyConfigError, load_config
 from dq_study.findings import findings_table
@@ -118,8 +118,8 @@ def test_correlation_over_augmentation_conditions(data):
     success = _success([(c, "diffusion", v, 0.0, 3) for c, v in diff.items()]
                        + [(c, "bc_rnn", v, 0.0, 3) for c, v in bc.items()])
     f = findings_table(cfg, success, conds, NO_VARIANCE).set_index("finding")
-    expected = stats.pearsonr(list(d_pair.values()), list(diff.values()))
-    assert f.loc["diffusion_dpair_correlates", "r"] == pytest.approx(expected.statistic)
+    expected = float(np.corrcoef(list(d_pair.values()), list(diff.values()))[0, 1])
+    assert f.loc["diffusion_dpair_correlates", "r"] == pytest.approx(expected)
     assert f.loc["diffusion_dpair_correlates", "holds"] == True  # noqa: E712
     assert f.loc["bc_rnn_dpair_no_correlation", "r"] < 0 and f.loc["bc_rnn_dpair_no_correlation", "holds"] == True  # noqa: E712
     # two conditions with results: not enough for a correlation
