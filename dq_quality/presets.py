@@ -38,7 +38,7 @@ from dq_datasets.metrics.kinematics import JERK_GOOD, SPEED_CV_TARGET
 from dq_errors import InvalidArgument, NotFound
 
 __all__ = [
-    "ALGORITHMS", "MARKS", "PRESET_DIR", "Marks", "Thresholds", "ThresholdsError", "ThresholdsUnreadable", "calibrate",
+    "ALGORITHMS", "MARKS", "PRESET_DIR", "Marks", "preset_at", "Thresholds", "ThresholdsError", "ThresholdsUnreadable", "calibrate",
     "choose_marks", "load_preset", "load_sim_preset", "load_thresholds", "to_toml",
 ]
 
@@ -185,6 +185,11 @@ def choose_marks(requested: str, env_args: Mapping[str, Any] | None) -> Marks:
     if env_args is None or (env_type is None and env_args.get("env_name") is None):  # none, or ones naming no env
         return Marks("real", "auto: the file has no env_args naming a simulator")
     return Marks("real", f"auto: env_args type {env_type!r} is not a simulator's")
+
+
+def preset_at(name: str, marks: Marks) -> Thresholds:
+    """Preset ``name`` at the scale ``marks`` chose: the shipped sim-scale form or the article's."""
+    return load_sim_preset(name) if marks.scale == "sim" else load_preset(name)
 
 
 def load_thresholds(path: str | Path, preset: str | None = None, base: Thresholds | None = None) -> Thresholds:

@@ -11,7 +11,7 @@ from __future__ import annotations
 from typing import TYPE_CHECKING
 
 from dq_quality.pipeline import PipelineOptions, run_pipeline
-from dq_quality.presets import choose_marks, load_preset, load_sim_preset
+from dq_quality.presets import choose_marks, preset_at
 
 if TYPE_CHECKING:
     from dq_datasets.views import DatasetView
@@ -29,7 +29,6 @@ def accepted(view: DatasetView, preset: str, marks: str = "auto") -> DatasetView
     keep: dict[int, set[str]] = {}
     for i, path in enumerate(view.sources):
         m = choose_marks(marks, open_dataset(path).env_args() if marks == "auto" else None)
-        t = load_sim_preset(preset) if m.scale == "sim" else load_preset(preset)
-        result = run_pipeline(path, PipelineOptions(t, marks=m, write_masks=False, write_results=False))
+        result = run_pipeline(path, PipelineOptions(preset_at(preset, m), marks=m, write_masks=False, write_results=False))
         keep[i] = set(result.names("accepted"))
     return DatasetView(view.sources, [ref for ref in view.refs if ref.demo in keep[ref.source]])
