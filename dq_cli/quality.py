@@ -11,6 +11,7 @@ import contextlib
 import json
 from collections.abc import Callable, Iterator
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import typer
 from rich.console import Console
@@ -22,6 +23,9 @@ from rich.progress import (
     TimeElapsedColumn,
 )
 from rich.table import Table
+
+if TYPE_CHECKING:
+    from dq_quality.presets import Marks
 
 quality_app = typer.Typer(no_args_is_help=True, help="The quality-metrics article's four-gate quality pipeline.")
 
@@ -65,12 +69,12 @@ def resolve_marks(file: Path, sim: bool, marks: str):
 
 
 def resolve_thresholds(preset: str, thresholds: Path | None, calibrate_on: Path | None, quantile: float,
-                       sim: bool = False):
-    """Preset (or its shipped sim-scale form) -> TOML overrides -> optional calibration on a
-    reference set; all checked before any data is read."""
-    from dq_quality.presets import calibrate, load_preset, load_sim_preset, load_thresholds
+                       marks: Marks | None = None):
+    """Preset at the scale ``marks`` chose (the article's without marks) -> TOML overrides ->
+    optional calibration on a reference set; all checked before any data is read."""
+    from dq_quality.presets import calibrate, load_preset, load_thresholds, preset_at
 
-    base = load_sim_preset(preset) if sim else load_preset(preset)
+    base = preset_at(preset, marks) if marks is not None else load_preset(preset)
     t = load_thresholds(thresholds, base=base) if thresholds else base
     if calibrate_on is not None:
         from dq_quality.pipeline import scan
@@ -88,7 +92,7 @@ def run_quality(file: Path, preset: str, thresholds: Path | None, calibrate_on: 
     from dq_quality.pipeline import PipelineOptions, run_pipeline
 
     m = resolve_marks(file, sim, marks)
-    t = resolve_thresholds(preset, thresholds, calibrate_on, quantile, m.scale == "sim")
+    t = resolve_thresholds(preset, thresholds, calibrate_on, quantile, m)
     clf = load_classifier(classifier) if classifier else None
     with progress_bar(_count(file, mask), "quality gates") as tick:
         return run_pipeline(file, PipelineOptions(t, mask=mask, classifier=clf, marks=m), progress=tick)
@@ -137,10 +141,11 @@ def calibrate_cmd(reference: Path = typer.Argument(..., help="reference set of g
                   quantile: float = typer.Option(0.99, help="reference quantile a quality-metrics article mark maps onto"),
                   out: Path = typer.Option(..., help="thresholds TOML to write")) -> None:
     """Derive sim-scale thresholds from a reference set and write them as a thresholds TOML."""
+    from dq_datasets.atomic import atomic_write_text
     from dq_quality.presets import to_toml
 
     t = resolve_thresholds(preset, None, reference, quantile)
-    out.write_text(to_toml(t))
+    atomic_write_text(out, to_toml(t))
     typer.echo(f"{t.source}\nmax_rms_jerk {t.max_rms_jerk:.3g}, max_speed_cv {t.max_speed_cv:.3g}, duration "
                f"{t.min_duration_s:.3g}-{t.max_duration_s:.3g} s -> {out}")
 

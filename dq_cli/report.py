@@ -31,7 +31,7 @@ def make_report(file: Path, out: Path, *, preset: str = "bc", thresholds: Path |
     from dq_report import ReportOptions, build_report, write_report
 
     m = resolve_marks(file, sim, marks)
-    t = resolve_thresholds(preset, thresholds, calibrate_on, quantile, m.scale == "sim")
+    t = resolve_thresholds(preset, thresholds, calibrate_on, quantile, m)
     clf = LowDimSuccessClassifier.load(classifier) if classifier else None
     err = Console(stderr=True)
     with progress_bar(_count(file, mask), "quality gates") as tick:

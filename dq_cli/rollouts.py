@@ -53,7 +53,9 @@ def evaluate(
         console.print(f"rollouts written to {record}")
     if json_out is not None:
         json_out.parent.mkdir(parents=True, exist_ok=True)
-        json_out.write_text(json.dumps(out, indent=2))
+        from dq_datasets.atomic import atomic_write_text
+
+        atomic_write_text(json_out, json.dumps(out, indent=2))
         console.print(f"results: {json_out}")
 
 

@@ -73,9 +73,11 @@ def study(
         raise InvalidArgument(f"no cell of {config} matches --architecture {architecture or 'any'} and "
                               f"--condition {condition or 'any'} (a condition with run = false has no cells)")
     pending = grid.pending(only)
-    done = len(grid.tasks) - len(grid.pending())
-    console.print(f"[bold]study {plan.config.name}[/]: {len(grid.tasks)} cells, {done} done, {len(pending)} to run"
-                  f"{' (of those asked for)' if only else ''} -> {plan.out}")
+    done = sum(1 for t in grid.tasks if (r := grid.record(t)) is not None and r.result.status == "done")
+    distinct = len({t.key for t in grid.tasks})
+    shared = f" ({distinct} distinct: equal cells train once)" if distinct < len(grid.tasks) else ""
+    console.print(f"[bold]study {plan.config.name}[/]: {len(grid.tasks)} cells{shared}, {done} done, "
+                  f"{len(pending)} to run{' (of those asked for)' if only else ''} -> {plan.out}")
     if dry_run:
         table = Table("cell", "demos", "key", "state")
         for t in grid.tasks:

@@ -234,16 +234,23 @@ def loss_curves(records: Iterable[CellRecord], cells_dir: Path) -> pd.DataFrame:
         columns=pd.Index(["condition", "architecture", "seed", "selection_seed", "repeat", "epoch", "train_loss", "valid_loss"]))
 
 
-def _selection_rollout_s(log: Path) -> float:
-    total = 0.0
+def _log_times(log: Path) -> tuple[float, float]:
+    """``(selection rollout seconds, the trainer's fit seconds)`` from a training log: the sum of
+    its evaluations' ``wall_s`` and the last epoch's cumulative ``wall_s``, which carries over
+    resumes (the trainer keeps it in its resumable state and trims the log to that state)."""
+    sel, fit = 0.0, 0.0
     for line in log.read_text().splitlines():
         try:
             d = json.loads(line)
         except ValueError:
             continue
-        if isinstance(d, dict) and d.get("event") == "eval" and isinstance(d.get("wall_s"), (int, float)):
-            total += float(d["wall_s"])
-    return total
+        if not isinstance(d, dict) or not isinstance(d.get("wall_s"), (int, float)):
+            continue
+        if d.get("event") == "eval":
+            sel += float(d["wall_s"])
+        elif d.get("event") == "epoch":
+            fit = float(d["wall_s"])
+    return sel, fit
 
 
 COST_COLUMNS = ["condition", "architecture", "seed", "selection_seed", "repeat", "key", "train_s", "fit_s",
@@ -254,8 +261,10 @@ def cell_costs(records: Iterable[CellRecord], cells_dir: Path) -> pd.DataFrame:
     """Per finished cell: ``train_s`` (the trainer's wall time) split into ``fit_s`` (gradient
     steps, checkpoints) and ``selection_rollout_s`` (its in-training evaluations), the final
     evaluation's ``final_rollout_s`` and ``total_s``. Cells whose log is missing count all of
-    ``train_s`` as fitting. Equal cells (one ``key``) are listed under each name but ran once;
-    a resumed cell's ``train_s`` is its last process's, while its log holds every evaluation."""
+    ``train_s`` as fitting. Equal cells (one ``key``) are listed under each name but ran once.
+    A resumed cell's result holds its last process's time; its log holds every kept evaluation
+    and the trainer's cumulative fit time, so ``fit_s`` is the larger of the two accounts (work
+    lost past the last resumable state is not counted)."""
     rows = []
     for r in records:
         res = r.result
@@ -264,9 +273,10 @@ def cell_costs(records: Iterable[CellRecord], cells_dir: Path) -> pd.DataFrame:
         log = None if res.log is None else Path(res.log)
         if log is not None and not log.is_absolute():
             log = cells_dir / r.key / log
-        sel = _selection_rollout_s(log) if log is not None and log.is_file() else 0.0
-        rows.append({**asdict(r.spec), "key": r.key, "train_s": res.train_s, "fit_s": max(res.train_s - sel, 0.0),
-                     "selection_rollout_s": sel, "final_rollout_s": res.eval_s, "total_s": res.train_s + res.eval_s})
+        sel, logged_fit = _log_times(log) if log is not None and log.is_file() else (0.0, 0.0)
+        fit = max(res.train_s - sel, logged_fit, 0.0)
+        rows.append({**asdict(r.spec), "key": r.key, "train_s": fit + sel, "fit_s": fit, "selection_rollout_s": sel,
+                     "final_rollout_s": res.eval_s, "total_s": fit + sel + res.eval_s})
     return pd.DataFrame(rows, columns=pd.Index(COST_COLUMNS))
 
 

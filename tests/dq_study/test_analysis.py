@@ -151,6 +151,10 @@ def test_cell_costs_split_training_from_selection_rollouts(tmp_path):
     from dq_study.cells import CellResult, CellSpec
     from dq_study.grid import CellRecord
 
+    (tmp_path / "k4").mkdir()  # resumed: the last process trained 5 s, the log's cumulative fit is 50 s
+    (tmp_path / "k4" / "log.jsonl").write_text("\n".join(json.dumps(d) for d in [
+        {"event": "epoch", "epoch": 1, "wall_s": 40.0}, {"event": "eval", "epoch": 1, "wall_s": 3.0},
+        {"event": "start", "epoch": 1, "resumed": True}, {"event": "epoch", "epoch": 2, "wall_s": 50.0}]) + "\n")
     (tmp_path / "k1").mkdir()
     (tmp_path / "k1" / "log.jsonl").write_text("\n".join(json.dumps(d) for d in [
         {"event": "epoch", "epoch": 1, "wall_s": 10.0}, {"event": "eval", "epoch": 1, "wall_s": 4.0},
@@ -167,3 +171,8 @@ def test_cell_costs_split_training_from_selection_rollouts(tmp_path):
     first, missing = costs.iloc[0], costs.iloc[1]
     assert (first["fit_s"], first["selection_rollout_s"], first["final_rollout_s"], first["total_s"]) == (20.0, 10.0, 7.0, 37.0)
     assert (missing["fit_s"], missing["selection_rollout_s"]) == (30.0, 0.0)
+    resumed = analysis.cell_costs([CellRecord("k4", CellSpec("full", "bc_rnn", 0),
+                                              CellResult(status="done", success_rate=0.5, train_s=5.0, eval_s=7.0,
+                                                         log="log.jsonl"), "sel", 10, 1, 0.0, 1.0, "host")], tmp_path)
+    row = resumed.iloc[0]
+    assert (row["fit_s"], row["selection_rollout_s"], row["train_s"], row["total_s"]) == (50.0, 3.0, 53.0, 60.0)

@@ -69,3 +69,14 @@ def test_one_architecture_first_then_the_rest(data, assert_cli_error):
     stats_only = write_study(data["dir"], TWO + '\n[conditions.block]\nfrom = "aug"\nrun = false\n', name="s2.toml")
     none = cli.invoke(app, ["study", str(stats_only), "--out", str(outdir), "--condition", "block", *FAKE])
     assert_cli_error(none, 1, "no cell of", "run = false")
+
+
+def test_equal_cells_counted_once_to_run_and_each_as_done(data):
+    copy = TWO + '\n[conditions.full_again]\ndataset = "mh"\n'
+    path, outdir = write_study(data["dir"], copy, name="eq.toml"), data["dir"] / "out_eq"
+    dry = cli.invoke(app, ["study", str(path), "--out", str(outdir), "--dry-run", *FAKE])
+    assert "12 cells (8 distinct: equal cells train once), 0 done, 8 to run" in dry.output, dry.output
+    run = cli.invoke(app, ["study", str(path), "--out", str(outdir), *FAKE])
+    assert run.exit_code == 0, run.output
+    again = cli.invoke(app, ["study", str(path), "--out", str(outdir), "--dry-run", *FAKE])
+    assert "12 cells (8 distinct: equal cells train once), 12 done, 0 to run" in again.output
