@@ -99,6 +99,9 @@ def study(
                     console.print(f"[yellow]failed[/] {rec.spec.name}: {rec.result.reason}")
 
             grid.run(cell_runner, workers=workers, ray=ray, progress=update, only=only)
+        if grid.busy:
+            console.print(f"[yellow]{len(grid.busy)} cell(s) skipped: another process is running them "
+                          f"({', '.join(t.spec.name for t in grid.busy[:3])}{' ...' if len(grid.busy) > 3 else ''})[/]")
     index = write_results(plan, wall_s=time.perf_counter() - start)
     _print_summary(console, index.parent)
     console.print(f"results: {index}")

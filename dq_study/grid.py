@@ -14,12 +14,20 @@ process with ``workers`` CPUs; ``"auto"`` or ``HOST:PORT`` connect to a running 
 rollout engine's Ray backend (``dq_rollouts.ray_backend.connect``). On a cluster the datasets
 and the training configs must be at the same paths on every node, and cell folders are written
 where each task runs. Records are always written by the driver, atomically.
+
+Two drivers on one output folder (a second ``dq study`` started on the same config, or one per
+architecture) never run the same cell twice at once: a driver holds an exclusive lock
+(``fcntl.flock``) on ``cells/<key>/running.lock`` while the cell runs, and skips cells whose
+lock another process holds (:attr:`Grid.busy`). The operating system drops a dead process's
+locks, so an interrupted cell is claimable at once.
 """
 
 from __future__ import annotations
 
 import dataclasses
+import fcntl
 import json
+import os
 import socket
 import time
 from collections.abc import Callable, Iterable
@@ -41,6 +49,7 @@ if TYPE_CHECKING:
 __all__ = ["CellRecord", "Grid", "GridError", "plan", "selections"]
 
 RECORD = "cell.json"
+LOCK = "running.lock"
 
 
 class GridError(DQError):
@@ -140,6 +149,8 @@ class Grid:
     def __init__(self, config: StudyConfig, views: dict[tuple[str, int], DatasetView], out: Path,
                  cells: list[CellSpec] | None = None, device: str | None = None) -> None:
         self.config = config
+        self.busy: list[CellTask] = []  # cells the last run() skipped: another process holds their lock
+        self._locks: dict[str, int] = {}  # cell key -> open, flock-ed file descriptor
         # the training device is part of a cell's identity: CPU and CUDA kernels give different
         # (each deterministic) weights, so a cell trained on one is not the other's cached result
         self.device = resolve_device(device)
@@ -204,23 +215,58 @@ class Grid:
     def run(self, runner: CellRunner, *, workers: int = 1, ray: str | None = None,
             progress: Callable[[CellRecord], None] | None = None,
             only: Callable[[CellSpec], bool] | None = None) -> list[CellRecord]:
-        """Run every pending cell (those ``only`` accepts); returns the records written in this call."""
-        todo = self.pending(only)
-        if not todo:
-            return []
-        if ray is not None:
-            return self._run_ray(runner, todo, ray, workers, progress)
-        if workers <= 1:
-            out = []
-            for task in todo:
-                started = time.time()
-                out.append(self._done(task, execute(runner, task), started, progress))
-            return out
-        return self._run_processes(runner, todo, workers, progress)
+        """Run every pending cell (those ``only`` accepts) that no other process is running;
+        returns the records written in this call. Cells skipped as running elsewhere are in
+        :attr:`busy` afterwards."""
+        todo = self._claim(self.pending(only))
+        try:
+            if not todo:
+                return []
+            if ray is not None:
+                return self._run_ray(runner, todo, ray, workers, progress)
+            if workers <= 1:
+                out = []
+                for task in todo:
+                    started = time.time()
+                    out.append(self._done(task, execute(runner, task), started, progress))
+                return out
+            return self._run_processes(runner, todo, workers, progress)
+        finally:
+            for key in list(self._locks):
+                self._release(key)
+
+    def _claim(self, todo: list[CellTask]) -> list[CellTask]:
+        """Lock each cell of ``todo``; those locked elsewhere go to :attr:`busy`, those finished
+        since ``todo`` was listed are dropped."""
+        self.busy = []
+        claimed = []
+        for task in todo:
+            task.workdir.mkdir(parents=True, exist_ok=True)
+            fd = os.open(task.workdir / LOCK, os.O_RDWR | os.O_CREAT, 0o644)
+            try:
+                fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+            except BlockingIOError:
+                os.close(fd)
+                self.busy.append(task)
+                continue
+            self._locks[task.key] = fd
+            rec = self.record(task)
+            if rec is not None and rec.result.status == "done":
+                self._release(task.key)
+                continue
+            claimed.append(task)
+        return claimed
+
+    def _release(self, key: str) -> None:
+        fd = self._locks.pop(key, None)
+        if fd is not None:
+            fcntl.flock(fd, fcntl.LOCK_UN)
+            os.close(fd)
 
     def _done(self, task: CellTask, result: CellResult, started: float,
               progress: Callable[[CellRecord], None] | None) -> CellRecord:
         rec = self._save(task, result, started)
+        self._release(task.key)
         if progress:
             progress(rec)
         return rec

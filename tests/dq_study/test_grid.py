@@ -2,11 +2,13 @@
 
 from __future__ import annotations
 
+import fcntl
+import os
 import shutil
 
 import pytest
 
-from dq_study.grid import Grid, plan
+from dq_study.grid import LOCK, Grid, plan
 from dq_study.study import prepare
 from dq_study.testing import FakeRunner
 
@@ -67,6 +69,35 @@ def test_runs_once_then_cached(data):
     assert again.grid.pending() == [] and again.grid.run(runner) == []
     assert len(_calls(calls)) == 10  # nothing rerun
     assert {r.key: r.result for r in again.grid.records()} == {r.key: r.result for r in recs}
+
+
+def test_a_cell_another_process_runs_is_skipped_then_claimable(data):
+    import subprocess
+    import sys
+
+    calls = data["dir"] / "calls.txt"
+    runner = FakeRunner(calls=calls)
+    study = prepare(write_study(data["dir"], SMALL), data["dir"] / "out", runner)
+    held = study.grid.tasks[3]
+    held.workdir.mkdir(parents=True)
+    hold = ("import fcntl, os, sys; fd = os.open(sys.argv[1], os.O_RDWR | os.O_CREAT); "
+            "fcntl.flock(fd, fcntl.LOCK_EX); print('locked', flush=True); sys.stdin.read()")
+    other = subprocess.Popen([sys.executable, "-c", hold, str(held.workdir / LOCK)],
+                             stdin=subprocess.PIPE, stdout=subprocess.PIPE, text=True)
+    try:
+        assert other.stdout is not None and other.stdout.readline().strip() == "locked"
+        recs = study.grid.run(runner)
+        assert len(recs) == 9 and held.key not in {r.key for r in recs}
+        assert [t.key for t in study.grid.busy] == [held.key] and study.grid.record(held) is None
+    finally:
+        other.communicate("")  # the other process ends; the OS drops its lock
+    again = study.grid.run(runner)
+    assert [r.key for r in again] == [held.key] and study.grid.busy == []
+    assert len(_calls(calls)) == 10  # each cell ran once
+    for task in study.grid.tasks:  # every lock was released: any process can take each one
+        fd = os.open(task.workdir / LOCK, os.O_RDWR)
+        fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        os.close(fd)
 
 
 def test_key_is_content_not_place(data, tmp_path):
