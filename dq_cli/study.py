@@ -43,6 +43,9 @@ def study(
     architecture: Annotated[list[str] | None, typer.Option(
         help="run only this architecture's cells (repeat for several; e.g. the cheap BC-RNN column first)")] = None,
     condition: Annotated[list[str] | None, typer.Option(help="run only this condition's cells (repeat for several)")] = None,
+    adopt: Annotated[list[Path] | None, typer.Option(
+        help="a training folder (dq train --out) to use as the training of the pending cell with its config, "
+             "seed and data: copied in, then only evaluated (repeat for several)")] = None,
 ) -> None:
     """Train and evaluate every (condition, architecture, seed) cell once, then write results.json,
     CSVs and index.html. Rerunning continues: finished cells are never rerun, failed ones are retried."""
@@ -72,6 +75,10 @@ def study(
 
         raise InvalidArgument(f"no cell of {config} matches --architecture {architecture or 'any'} and "
                               f"--condition {condition or 'any'} (a condition with run = false has no cells)")
+    for run_dir in adopt or ():
+        task = grid.adopt(cell_runner, run_dir, only, dry_run=dry_run)
+        console.print(f"{'would adopt' if dry_run else 'adopted'} {run_dir} as {task.spec.name}: "
+                      "its evaluations are redone on the study's episodes")
     pending = grid.pending(only)
     done = sum(1 for t in grid.tasks if (r := grid.record(t)) is not None and r.result.status == "done")
     distinct = len({t.key for t in grid.tasks})

@@ -18,7 +18,7 @@ from dq_policies.base import NormStats
 from dq_policies.config import PolicyConfig
 from dq_policies.protocol import PolicyError
 
-__all__ = ["InsufficientData", "TrainingData", "prepare_data", "split_validation"]
+__all__ = ["InsufficientData", "TrainingData", "content_digest", "prepare_data", "split_validation"]
 
 VALID_KEY = "valid"
 
@@ -88,6 +88,13 @@ def _digest(index: WindowIndex, names: list[str]) -> str:
         h.update(np.ascontiguousarray(v, dtype=np.float64).tobytes())
     h.update(np.ascontiguousarray(index.actions, dtype=np.float64).tobytes())
     return h.hexdigest()
+
+
+def content_digest(view: DatasetView, cfg: PolicyConfig, seed: int) -> str:
+    """The ``content_sha256`` a run of ``cfg`` at ``seed`` on ``view`` records: its training
+    windows' arrays after the validation split (what a resumed or adopted run is checked against)."""
+    train_view, _, _ = split_validation(view, cfg, seed)
+    return _digest(_index(train_view, cfg, "training"), train_view.names)
 
 
 def prepare_data(view: DatasetView, cfg: PolicyConfig, seed: int, device: Any,

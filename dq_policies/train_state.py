@@ -13,7 +13,7 @@ from safetensors.torch import load_file
 
 from dq_policies.checkpoint import CheckpointError, read_header, save_tensors
 
-__all__ = ["load_train_state", "save_train_state"]
+__all__ = ["load_train_state", "read_train_state_info", "save_train_state"]
 
 STATE_FORMAT = "dq-train-state"
 
@@ -31,13 +31,18 @@ def save_train_state(path: Path, model: torch.nn.Module, ema: torch.nn.Module | 
     save_tensors(path, tensors, {"format": STATE_FORMAT, "dq": json.dumps(doc)})
 
 
-def load_train_state(path: Path, model: torch.nn.Module, ema: torch.nn.Module | None,
-                     optimizer: torch.optim.Optimizer, scheduler: Any) -> dict[str, Any]:
-    """Restore everything in place; returns the JSON document (counters, best, elapsed)."""
+def read_train_state_info(path: Path) -> dict[str, Any]:
+    """The JSON document of a training state (config, seed, counters, data hash), no tensor read."""
     meta = read_header(path).get("__metadata__") or {}
     if meta.get("format") != STATE_FORMAT:
         raise CheckpointError(path, "format", f"not a DQ training state (format {meta.get('format')!r})")
-    doc = json.loads(meta["dq"])
+    return json.loads(meta["dq"])
+
+
+def load_train_state(path: Path, model: torch.nn.Module, ema: torch.nn.Module | None,
+                     optimizer: torch.optim.Optimizer, scheduler: Any) -> dict[str, Any]:
+    """Restore everything in place; returns the JSON document (counters, best, elapsed)."""
+    doc = read_train_state_info(path)
     tensors = load_file(str(path))
     dev = next(model.parameters()).device
 

@@ -16,6 +16,11 @@ Determinism: the weights are initialised from ``seed``; epoch ``e`` draws its ba
 ``numpy.random.default_rng([seed, e])`` and its torch randomness (diffusion noise and steps)
 from a generator seeded with ``(seed, e)``. So a run is a pure function of (view, config, seed)
 on CPU, and resuming from the end of any epoch continues exactly as the uninterrupted run.
+Evaluations do not touch the training's randomness, so a run's snapshots are the same with or
+without an evaluator. On resume the best checkpoint is the log's best evaluation, and an
+evaluation epoch the log lacks (the run stopped during that evaluation, or the folder was
+trained without an evaluator) is evaluated from its ``epoch_NNNN`` snapshot first (its log
+record says ``catch_up``).
 
 The evaluator: ``evaluator(policy, epoch) -> dict`` with at least ``success_rate`` (0..1) and
 preferably ``mean_stage`` (mean of each episode's highest 0-4 rubric stage); extra keys are
@@ -243,6 +248,31 @@ def _trim_log(log: Path, epoch: int) -> list[dict[str, Any]]:
     return keep
 
 
+def _catch_up(run: _Run, history: list[dict[str, Any]], out: Path, can_evaluate: bool,
+              evaluate: Callable[..., None]) -> None:
+    """On resume: the best is the log's best evaluation (when the log has any), and each
+    evaluation epoch up to the resumed one that the log lacks (the run stopped during it, or the
+    folder was trained without this evaluator) is evaluated from its snapshot, when it has one."""
+    evals = {int(r["epoch"]): r for r in history if r.get("event") == "eval"}
+    if evals:
+        best = max(evals.values(), key=_score)
+        run.best = {k: v for k, v in best.items() if k not in ("event", "train_wall_s", "catch_up")}
+        snap = out / str(best["checkpoint"])
+        if snap.is_file():
+            with atomic_file(out / "best.safetensors") as tmp:
+                shutil.copyfile(snap, tmp)
+    elif can_evaluate:
+        run.best = None  # every evaluation is redone below
+    if not can_evaluate:
+        return
+    every = run.cfg.train.eval_every
+    walls = {int(r["epoch"]): float(r["wall_s"]) for r in history if r.get("event") == "epoch" and "wall_s" in r}
+    for epoch in range(every, run.epoch + 1, every):
+        snap = out / f"epoch_{epoch:04d}.safetensors"
+        if epoch not in evals and snap.is_file():
+            evaluate(snap, epoch, walls.get(epoch, float("nan")), catch_up=True)
+
+
 def train(view: DatasetView, config: PolicyConfig, *, seed: int, out_dir: str | Path,
           device: Device | str = "cpu", evaluator: Evaluator | None = None, resume: bool = True,
           description: str | None = None, progress: bool = True) -> TrainResult:
@@ -264,6 +294,22 @@ def train(view: DatasetView, config: PolicyConfig, *, seed: int, out_dir: str | 
     start = {"event": "start", "epoch": run.epoch, "resumed": resumed, "seed": seed, "device": str(dev),
              "config": config.to_dict(), "dataset": run.data.identity, "torch_threads": torch.get_num_threads()}
     _append(log, start)
+
+    def evaluate(ckpt: Path, epoch: int, wall_s: float, **extra: Any) -> None:
+        result = dict(evaluator(load_checkpoint_policy(ckpt, dev), epoch))  # type: ignore[misc]
+        if "success_rate" not in result:
+            raise InvalidArgument(f"the evaluator returned {sorted(result)}; it must return 'success_rate'")
+        ev = {"event": "eval", "epoch": epoch, "checkpoint": ckpt.name, **result, "train_wall_s": wall_s, **extra}
+        if run.best is None or _score(result) > _score(run.best):
+            run.best = {**result, "epoch": epoch, "checkpoint": ckpt.name}
+            with atomic_file(out / "best.safetensors") as tmp:
+                shutil.copyfile(ckpt, tmp)
+        run.save(snapshot=False)  # the best so far travels with the resumable state
+        _append(log, ev)
+        history.append(ev)
+
+    if resumed:
+        _catch_up(run, history, out, evaluator is not None and t.eval_every > 0, evaluate)
     columns = (TextColumn("[bold]{task.description}"), BarColumn(), MofNCompleteColumn(),
                TextColumn("loss {task.fields[loss]}"), TimeRemainingColumn())
     with Progress(*columns, disable=not progress) as bar:
@@ -274,8 +320,8 @@ def train(view: DatasetView, config: PolicyConfig, *, seed: int, out_dir: str | 
             run.run_epoch(epoch, lambda: bar.advance(task))
             dt = time.perf_counter() - t0
             run.elapsed += dt
-            evaluate = evaluator is not None and t.eval_every > 0 and epoch % t.eval_every == 0
-            snapshot = evaluate or (t.checkpoint_every > 0 and epoch % t.checkpoint_every == 0) or epoch == t.epochs
+            due = evaluator is not None and t.eval_every > 0 and epoch % t.eval_every == 0
+            snapshot = due or (t.checkpoint_every > 0 and epoch % t.checkpoint_every == 0) or epoch == t.epochs
             rec = {"event": "epoch", "epoch": epoch, "global_step": run.step, "train_loss": run.train_loss,
                    "valid_loss": run.valid_loss, "lr": run.optimizer.param_groups[0]["lr"],
                    "epoch_s": dt, "wall_s": run.elapsed, "steps_per_s": t.steps_per_epoch / dt}
@@ -283,18 +329,8 @@ def train(view: DatasetView, config: PolicyConfig, *, seed: int, out_dir: str | 
             ckpt = run.save(snapshot=snapshot)
             _append(log, rec)
             history.append(rec)
-            if evaluate:
-                result = dict(evaluator(load_checkpoint_policy(ckpt, dev), epoch))  # type: ignore[misc]
-                if "success_rate" not in result:
-                    raise InvalidArgument(f"the evaluator returned {sorted(result)}; it must return 'success_rate'")
-                ev = {"event": "eval", "epoch": epoch, "checkpoint": ckpt.name, **result, "train_wall_s": run.elapsed}
-                if run.best is None or _score(result) > _score(run.best):
-                    run.best = {**result, "epoch": epoch, "checkpoint": ckpt.name}
-                    with atomic_file(out / "best.safetensors") as tmp:
-                        shutil.copyfile(ckpt, tmp)
-                run.save(snapshot=False)  # the best so far travels with the resumable state
-                _append(log, ev)
-                history.append(ev)
+            if due:
+                evaluate(ckpt, epoch, run.elapsed)
     best = out / "best.safetensors"
     return TrainResult(out, out / "last.safetensors", best if best.is_file() else None, run.epoch, run.step,
                        run.train_loss, run.valid_loss, run.best, run.elapsed, log, history)

@@ -38,7 +38,7 @@ from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 from dq_datasets.atomic import atomic_write_text
-from dq_errors import DQError
+from dq_errors import DQError, InvalidArgument
 from dq_study.cells import CellResult, CellRunner, CellSpec, CellTask, execute
 from dq_study.config import StudyConfig
 from dq_study.identity import cell_key, file_digest, selection_digest, view_digests
@@ -46,7 +46,7 @@ from dq_study.identity import cell_key, file_digest, selection_digest, view_dige
 if TYPE_CHECKING:
     from dq_datasets.views import DatasetView
 
-__all__ = ["CellRecord", "Grid", "GridError", "plan", "selections"]
+__all__ = ["AdoptionError", "CellRecord", "Grid", "GridError", "plan", "selections"]
 
 RECORD = "cell.json"
 LOCK = "running.lock"
@@ -54,6 +54,10 @@ LOCK = "running.lock"
 
 class GridError(DQError):
     """The grid cannot run (a backend is missing or unreachable)."""
+
+
+class AdoptionError(InvalidArgument):
+    """A training folder offered as a cell's training matches no pending cell."""
 
 
 def plan(config: StudyConfig) -> list[CellSpec]:
@@ -210,6 +214,38 @@ class Grid:
         task.workdir.mkdir(parents=True, exist_ok=True)
         _write_json(self.record_path(task), rec.to_json())
         return rec
+
+    # ------------------------------------------------------------------ adopting
+    def adopt(self, runner: CellRunner, run_dir: Path,
+              only: Callable[[CellSpec], bool] | None = None, dry_run: bool = False) -> CellTask:
+        """Make training folder ``run_dir`` the training of the first pending cell it matches
+        (same training config, seed, device and data; the runner decides), so the cell only
+        evaluates; returns that cell (``dry_run``: only finds it). Raises :class:`AdoptionError` listing why no cell matched."""
+        run_dir = Path(run_dir)
+        problem = getattr(runner, "adoption_problem", None)
+        if problem is None:
+            raise AdoptionError(f"{run_dir}: the cell runner {type(runner).__name__} cannot adopt training runs")
+        if not run_dir.is_dir():
+            raise AdoptionError(f"{run_dir}: no such training folder")
+        reasons: dict[str, str] = {}
+        for task in self.pending(only):
+            if (task.workdir / "train").exists():
+                reasons[task.spec.name] = "has a training folder of its own"
+                continue
+            why = problem(task, run_dir)
+            if why is None and dry_run:
+                return task
+            if why is None and self._claim([task]):  # not while another process runs the cell
+                try:
+                    runner.adopt(task, run_dir)  # type: ignore[attr-defined]
+                finally:
+                    self._release(task.key)
+                return task
+            reasons[task.spec.name] = why or "another process is running it"
+        listed = "; ".join(f"{name}: {why}" for name, why in list(reasons.items())[:4])
+        more = f"; and {len(reasons) - 4} more" if len(reasons) > 4 else ""
+        raise AdoptionError(f"{run_dir}: matches no pending cell of study {self.config.name!r}"
+                            + (f" ({listed}{more})" if reasons else " (no cell is pending)"))
 
     # ------------------------------------------------------------------ running
     def run(self, runner: CellRunner, *, workers: int = 1, ray: str | None = None,

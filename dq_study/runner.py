@@ -25,6 +25,7 @@ from __future__ import annotations
 
 import dataclasses
 import importlib
+import json
 import math
 import time
 from collections.abc import Callable
@@ -136,6 +137,38 @@ class PolicyRunner:
         opts = dq_rollouts.EvalOptions(episodes=ev.final_episodes, seed=ev.seed + FINAL_SEED_OFFSET,
                                        horizon=ev.horizon, workers=ev.workers)
         return final_evaluation(run_dir, best, selection_seed=ev.seed, options=opts)["final"]
+
+    def adoption_problem(self, task: CellTask, run_dir: Path) -> str | None:
+        """Why ``run_dir`` (a training folder, e.g. from ``dq train``) is not this cell's
+        training, or None when it is: the same training config, seed, device and training data."""
+        from dq_policies.config import config_from_dict
+        from dq_policies.data import content_digest
+        from dq_policies.run_copy import STATE
+        from dq_policies.train_state import read_train_state_info
+
+        info = read_train_state_info(run_dir / STATE)
+        config = self.load(task.architecture)
+        theirs, ours = _flat(info["config"]), _flat(config.to_dict())
+        if config_from_dict(info["config"]) != config:
+            diff = [f"{k} {theirs.get(k)!r} (the cell's {ours.get(k)!r})" for k in sorted(set(theirs) | set(ours))
+                    if theirs.get(k) != ours.get(k)]
+            return "another training config: " + ", ".join(diff[:3] or ["fields differ"])
+        if info.get("seed") != task.spec.seed:
+            return f"training seed {info.get('seed')} (the cell's {task.spec.seed})"
+        device = _run_device(run_dir / "log.jsonl")
+        want = "cuda" if self.device == "auto" and _cuda() else ("cpu" if self.device == "auto" else self.device)
+        if device is not None and device.split(":")[0] != want:
+            return f"trained on {device} (the study trains on {want})"
+        if info.get("content_sha256") != content_digest(task.view, config, task.spec.seed):
+            return "other training data (its training windows' content hash differs)"
+        return None
+
+    def adopt(self, task: CellTask, run_dir: Path) -> dict[str, Any]:
+        """Copy ``run_dir`` in as the cell's training; its evaluations are redone when it runs."""
+        from dq_policies.run_copy import copy_run_for_evaluation
+
+        task.workdir.mkdir(parents=True, exist_ok=True)
+        return copy_run_for_evaluation(run_dir, task.workdir / "train")
     # -----------------------------------------------------------------------------------------
 
     def check(self, config: StudyConfig) -> list[Problem]:
@@ -169,6 +202,9 @@ class PolicyRunner:
         best_epoch = None if best is None or best.get("epoch") is None else int(best["epoch"])
         details: dict[str, Any] = {"best_checkpoint": None if checkpoint is None else str(checkpoint),
                                    "device": self.device}
+        copied = task.workdir / "train" / "copied_from.json"
+        if copied.is_file():
+            details["adopted_from"] = json.loads(copied.read_text())["source"]
         log = Path(result.log)
         log_rel = str(log.relative_to(task.workdir)) if log.is_relative_to(task.workdir) else str(log)
         eval_s = 0.0
@@ -188,6 +224,36 @@ class PolicyRunner:
             episodes=_count(best.get("episodes"), ev.final_episodes or ev.episodes), best_epoch=best_epoch,
             train_s=train_s, eval_s=eval_s, log=log_rel, details=details,
         )
+
+
+def _flat(d: dict[str, Any], prefix: str = "") -> dict[str, Any]:
+    out: dict[str, Any] = {}
+    for k, v in d.items():
+        if isinstance(v, dict):
+            out.update(_flat(v, f"{prefix}{k}."))
+        else:
+            out[f"{prefix}{k}"] = v
+    return out
+
+
+def _run_device(log: Path) -> str | None:
+    """The device of a training log's first ``start`` record."""
+    if not log.is_file():
+        return None
+    for line in log.read_text().splitlines():
+        try:
+            rec = json.loads(line)
+        except ValueError:
+            continue
+        if isinstance(rec, dict) and rec.get("event") == "start":
+            return str(rec.get("device"))
+    return None
+
+
+def _cuda() -> bool:
+    import torch
+
+    return torch.cuda.is_available()
 
 
 def _count(episodes: Any, default: int) -> int:

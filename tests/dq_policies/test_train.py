@@ -119,6 +119,56 @@ def test_resume_matches_uninterrupted_run(small_file, tmp_path, algo):
         train(view, cfg, seed=2, out_dir=tmp_path / "part", progress=False)
 
 
+def _scripted(scores):
+    def evaluator(policy, epoch):
+        return {"success_rate": scores[epoch][0], "mean_stage": scores[epoch][1]}
+    return evaluator
+
+
+def _evals(result):
+    return {r["epoch"]: (r["success_rate"], r.get("catch_up", False))
+            for r in map(json.loads, result.log.read_text().splitlines()) if r["event"] == "eval"}
+
+
+def test_an_evaluation_cut_short_is_made_on_resume(small_file, tmp_path):
+    view = open_dataset(small_file)
+    cfg = tiny_config("bc_mlp", epochs=4, eval_every=2)
+    scores = {2: (0.8, 3.0), 4: (0.4, 2.0)}
+    full = train(view, cfg, seed=1, out_dir=tmp_path / "full", progress=False, evaluator=_scripted(scores))
+
+    def crash(policy, epoch):  # the run dies during epoch 2's evaluation
+        raise KeyboardInterrupt
+
+    with pytest.raises(KeyboardInterrupt):
+        train(view, cfg, seed=1, out_dir=tmp_path / "part", progress=False, evaluator=crash)
+    resumed = train(view, cfg, seed=1, out_dir=tmp_path / "part", progress=False, evaluator=_scripted(scores))
+    assert _evals(resumed) == {2: (0.8, True), 4: (0.4, False)}
+    assert resumed.best is not None and full.best is not None
+    assert resumed.best["epoch"] == full.best["epoch"] == 2 and resumed.best_checkpoint is not None
+    wf, wr = _weights(full.best_checkpoint), _weights(resumed.best_checkpoint)
+    assert all(torch.equal(wf[k], wr[k]) for k in wf)
+
+
+def test_a_run_trained_without_evaluator_is_evaluated_from_its_snapshots(small_file, tmp_path):
+    view = open_dataset(small_file)
+    cfg = tiny_config("diffusion", epochs=4, eval_every=2, checkpoint_every=1)
+    scores = {2: (0.6, 2.0), 4: (0.2, 1.0)}
+    plain = train(view, cfg, seed=1, out_dir=tmp_path / "run", progress=False)
+    assert plain.best is None and plain.best_checkpoint is None
+    before = _weights(plain.last_checkpoint)
+    later = train(view, cfg, seed=1, out_dir=tmp_path / "run", progress=False, evaluator=_scripted(scores))
+    assert later.global_step == plain.global_step  # nothing retrained
+    assert all(torch.equal(before[k], v) for k, v in _weights(later.last_checkpoint).items())
+    assert _evals(later) == {2: (0.6, True), 4: (0.2, True)}
+    assert later.best is not None and later.best["epoch"] == 2
+    # a run evaluated while it trained: the same weights at every epoch, so the same choice
+    ref = train(view, cfg, seed=1, out_dir=tmp_path / "ref", progress=False, evaluator=_scripted(scores))
+    assert ref.best_checkpoint is not None and later.best_checkpoint is not None
+    for a, b in ((ref.best_checkpoint, later.best_checkpoint), (ref.last_checkpoint, plain.last_checkpoint)):
+        wa, wb = _weights(a), _weights(b)
+        assert all(torch.equal(wa[k], wb[k]) for k in wa)
+
+
 def test_validation_from_valid_key_and_split(small_file, tmp_path):
     view = open_dataset(small_file)
     r = train(view, tiny_config("bc_mlp", epochs=1), seed=0, out_dir=tmp_path / "k", progress=False)

@@ -97,3 +97,64 @@ def test_study_end_to_end(square_mh, tmp_path):
     again = cli.invoke(app, ["study", str(config), "--out", str(out)])
     assert again.exit_code == 0 and "4 cells, 4 done, 0 to run" in again.output
     assert mtimes and {p: p.stat().st_mtime_ns for p in mtimes} == mtimes
+
+
+def test_a_trained_run_adopted_as_a_cell_is_only_evaluated(square_mh, tmp_path, assert_cli_error):
+    from dq_datasets import open_dataset
+    from dq_policies.config import load_config
+    from dq_policies.trainer import train
+    from dq_study.runner import apply_overrides
+
+    fields = {**TINY["bc_mlp"], "train.epochs": 4}
+    cfg = apply_overrides(load_config("bc_mlp_cpu"), fields)
+    runs = {s: train(open_dataset(square_mh), cfg, seed=s, out_dir=tmp_path / f"run_s{s}", progress=False)
+            for s in (0, 1)}  # trained without an evaluator, as `dq train --no-eval` does
+    source = {p: p.stat().st_mtime_ns for p in (tmp_path / "run_s0").iterdir()}
+    config = tmp_path / "adopt.toml"
+    config.write_text(textwrap.dedent(f"""
+        [study]
+        name = "adopt"
+        seeds = [0]
+
+        [datasets.mh]
+        path = "{square_mh}"
+
+        [architectures.bc_mlp]
+        config = "bc_mlp_cpu"
+
+        [evaluation]
+        episodes = 2
+        horizon = 40
+
+        [conditions.full]
+        dataset = "mh"
+
+        [conditions.better_only]
+        dataset = "mh"
+        tier = ["better"]
+        n = 4
+    """) + "\n[architectures.bc_mlp.overrides]\n" + "".join(f"{k} = {_toml(v)}\n" for k, v in fields.items()))
+    cli = CliRunner()
+    out, ref = tmp_path / "out", tmp_path / "ref"
+    bad = cli.invoke(app, ["study", str(config), "--out", str(out), "--adopt", str(tmp_path / "run_s1")])
+    assert_cli_error(bad, 1, "run_s1: matches no pending cell", "training seed 1 (the cell's 0)")
+    assert not list((out / "cells").glob("*/train"))
+    run = cli.invoke(app, ["study", str(config), "--out", str(out), "--adopt", str(runs[0].out_dir)])
+    assert run.exit_code == 0, run.output
+    assert "as full@sel0/bc_mlp/seed0: its evaluations are redone" in " ".join(run.output.split())
+    cells = {c["condition"]: c for c in json.loads((out / "results.json").read_text())["cells"]}
+    full = cells["full"]
+    record = json.loads((out / "cells" / full["key"] / "cell.json").read_text())["result"]
+    assert full["status"] == "done" and record["details"]["adopted_from"] == str(runs[0].out_dir.resolve())
+    log = [json.loads(x) for x in (out / "cells" / full["key"] / record["log"]).read_text().splitlines()]
+    assert [r["epoch"] for r in log if r["event"] == "epoch"] == [1, 2, 3, 4]  # trained once, elsewhere
+    assert {r["epoch"]: r.get("catch_up") for r in log if r["event"] == "eval"} == {2: True, 4: True}
+    assert {p: p.stat().st_mtime_ns for p in (tmp_path / "run_s0").iterdir()} == source  # only read
+    # the same cell trained by the study: the same evaluations, the same choice
+    trained = cli.invoke(app, ["study", str(config), "--out", str(ref)])
+    assert trained.exit_code == 0, trained.output
+    ref_full = {c["condition"]: c for c in json.loads((ref / "results.json").read_text())["cells"]}["full"]
+    ref_record = json.loads((ref / "cells" / full["key"] / "cell.json").read_text())["result"]
+    assert ref_full["key"] == full["key"] and "adopted_from" not in ref_record["details"]
+    assert (ref_full["success_rate"], ref_full["mean_stage"], ref_full["best_epoch"]) == (
+        full["success_rate"], full["mean_stage"], full["best_epoch"])
