@@ -135,6 +135,11 @@ class PolicyConfig:
     def with_epochs(self, epochs: int) -> PolicyConfig:
         return dataclasses.replace(self, train=dataclasses.replace(self.train, epochs=epochs))
 
+    def trains_as(self, other: PolicyConfig) -> bool:
+        """Whether a run of this config is a run of ``other``: equal but for ``train.eval_episodes``
+        (the episodes ``dq train``'s evaluator plays; the trainer never reads it)."""
+        return dataclasses.replace(self, train=dataclasses.replace(self.train, eval_episodes=other.train.eval_episodes)) == other
+
 
 # ---------------------------------------------------------------------------- parsing
 _TOP = ("algo", "model", "train", "obs_keys", "name")

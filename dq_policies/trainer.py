@@ -222,7 +222,7 @@ class _Run:
         doc = load_train_state(path, self.model, self.ema.module if self.ema is not None else None,
                                self.optimizer, self.scheduler)
         saved = config_from_dict(doc["config"])
-        if saved.with_epochs(self.cfg.train.epochs) != self.cfg or doc.get("seed") != self.seed:
+        if not saved.with_epochs(self.cfg.train.epochs).trains_as(self.cfg) or doc.get("seed") != self.seed:
             raise CheckpointError(path, "config", f"{self.out} holds a run of another config or seed; "
                                                   "use another --out or resume=False")
         if doc.get("content_sha256") != self.data.identity["content_sha256"]:

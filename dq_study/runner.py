@@ -148,10 +148,10 @@ class PolicyRunner:
 
         info = read_train_state_info(run_dir / STATE)
         config = self.load(task.architecture)
-        theirs, ours = _flat(info["config"]), _flat(config.to_dict())
-        if config_from_dict(info["config"]) != config:
+        if not config_from_dict(info["config"]).trains_as(config):
+            theirs, ours = _flat(info["config"]), _flat(json.loads(json.dumps(config.to_dict())))
             diff = [f"{k} {theirs.get(k)!r} (the cell's {ours.get(k)!r})" for k in sorted(set(theirs) | set(ours))
-                    if theirs.get(k) != ours.get(k)]
+                    if theirs.get(k) != ours.get(k) and k != "train.eval_episodes"]
             return "another training config: " + ", ".join(diff[:3] or ["fields differ"])
         if info.get("seed") != task.spec.seed:
             return f"training seed {info.get('seed')} (the cell's {task.spec.seed})"

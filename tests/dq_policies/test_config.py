@@ -49,3 +49,13 @@ def test_bad_configs_name_the_key(tmp_path, text, key):
 def test_unknown_name():
     with pytest.raises(ConfigError, match="bc_rnn_cpu"):
         load_config("no_such_config")
+
+
+def test_a_run_of_one_config_is_a_run_of_another_only_when_training_matches():
+    import dataclasses
+
+    cfg = load_config("diffusion_cpu")
+    more_episodes = dataclasses.replace(cfg, train=dataclasses.replace(cfg.train, eval_episodes=3))
+    other_lr = dataclasses.replace(cfg, train=dataclasses.replace(cfg.train, lr=cfg.train.lr * 2))
+    assert more_episodes.trains_as(cfg) and cfg.trains_as(more_episodes)
+    assert not other_lr.trains_as(cfg) and not cfg.with_epochs(cfg.train.epochs + 1).trains_as(cfg)
