@@ -40,10 +40,10 @@ def study(
     dry_run: Annotated[bool, typer.Option("--dry-run", help="check the config and data, list the cells, train nothing")] = False,
     report_only: Annotated[bool, typer.Option("--report-only", help="write the results of the cells done so far")] = False,
     runner: Annotated[str | None, typer.Option(help="a CellRunner class as module:Class [default: dq_study.runner:PolicyRunner]")] = None,
-    architecture: Annotated[list[str] | None, typer.Option(
+    architecture: Annotated[list[str] | None, typer.Option(metavar="NAME",
         help="run only this architecture's cells (repeat for several; e.g. the cheap BC-RNN column first)")] = None,
-    condition: Annotated[list[str] | None, typer.Option(help="run only this condition's cells (repeat for several)")] = None,
-    adopt: Annotated[list[Path] | None, typer.Option(
+    condition: Annotated[list[str] | None, typer.Option(metavar="NAME", help="run only this condition's cells (repeat for several)")] = None,
+    adopt: Annotated[list[Path] | None, typer.Option(metavar="RUN_DIR",
         help="a training folder (dq train --out) to use as the training of the pending cell with its config, "
              "seed and data: copied in, then only evaluated (repeat for several)")] = None,
 ) -> None:
