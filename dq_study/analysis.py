@@ -113,16 +113,17 @@ def stats_frame(config: StudyConfig, stats_by_condition: dict[str, ConditionStat
 
 
 def cells_frame(records: Iterable[CellRecord]) -> pd.DataFrame:
-    """One row per recorded cell."""
+    """One row per recorded cell; ``adopted``: its training was made elsewhere and adopted
+    (``dq study --adopt``), the study only evaluated it."""
     rows = []
     for r in records:
         res = r.result
         rows.append({**asdict(r.spec), "status": res.status, "success_rate": res.success_rate,
                      "mean_stage": res.mean_stage, "episodes": res.episodes, "best_epoch": res.best_epoch,
                      "train_s": res.train_s, "eval_s": res.eval_s, "reason": res.reason, "n_demos": r.n_demos,
-                     "attempts": r.attempts, "key": r.key})
+                     "attempts": r.attempts, "adopted": bool(res.details.get("adopted_from")), "key": r.key})
     cols = ["condition", "architecture", "seed", "selection_seed", "repeat", "status", "success_rate", "mean_stage",
-            "episodes", "best_epoch", "train_s", "eval_s", "reason", "n_demos", "attempts", "key"]
+            "episodes", "best_epoch", "train_s", "eval_s", "reason", "n_demos", "attempts", "adopted", "key"]
     return pd.DataFrame(rows, columns=pd.Index(cols))
 
 

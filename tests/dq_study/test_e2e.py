@@ -150,6 +150,8 @@ def test_a_trained_run_adopted_as_a_cell_is_only_evaluated(square_mh, tmp_path, 
     assert [r["epoch"] for r in log if r["event"] == "epoch"] == [1, 2, 3, 4]  # trained once, elsewhere
     assert {r["epoch"]: r.get("catch_up") for r in log if r["event"] == "eval"} == {2: True, 4: True}
     assert {p: p.stat().st_mtime_ns for p in (tmp_path / "run_s0").iterdir()} == source  # only read
+    listed = pd.read_csv(out / "cells.csv").set_index("condition")["adopted"]
+    assert listed.to_dict() == {"full": True, "better_only": False}
     # the same cell trained by the study: the same evaluations, the same choice
     trained = cli.invoke(app, ["study", str(config), "--out", str(ref)])
     assert trained.exit_code == 0, trained.output
