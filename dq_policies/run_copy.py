@@ -20,7 +20,7 @@ from dq_datasets.atomic import atomic_path
 from dq_policies.checkpoint import CheckpointError
 from dq_policies.train_state import read_train_state_info
 
-__all__ = ["STATE", "copy_run_for_evaluation"]
+__all__ = ["COPY_RECORD", "STATE", "copy_run_for_evaluation"]
 
 STATE = "last.state.safetensors"
 COPY_RECORD = "copied_from.json"
@@ -37,11 +37,11 @@ def copy_run_for_evaluation(src: str | Path, dst: str | Path) -> dict[str, objec
     every = int(info["config"]["train"].get("eval_every", 0))
     epochs = list(range(every, epoch + 1, every)) if every > 0 else []
     snaps = [f"epoch_{e:04d}.safetensors" for e in epochs]
-    missing = [s for s in snaps if not (src / s).is_file()]
+    missing = [e for e, name in zip(epochs, snaps) if not (src / name).is_file()]
     if missing:
-        raise CheckpointError(src / missing[0], "file", f"{src}: no snapshot of evaluation epoch "
-                              f"{missing[0][6:10].lstrip('0')} ({len(missing)} of {len(snaps)} missing); "
-                              "the run's evaluations cannot be redone")
+        raise CheckpointError(src / f"epoch_{missing[0]:04d}.safetensors", "file",
+                              f"{src}: no snapshot of evaluation epoch {missing[0]} ({len(missing)} of "
+                              f"{len(snaps)} missing); the run's evaluations cannot be redone")
     log = src / "log.jsonl"
     kept = [line for line in (log.read_text().splitlines() if log.is_file() else [])
             if line.strip() and json.loads(line).get("event") != "eval"]

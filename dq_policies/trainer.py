@@ -248,11 +248,11 @@ def _trim_log(log: Path, epoch: int) -> list[dict[str, Any]]:
     return keep
 
 
-def _catch_up(run: _Run, history: list[dict[str, Any]], out: Path, can_evaluate: bool,
-              evaluate: Callable[..., None]) -> None:
+def _catch_up(run: _Run, history: list[dict[str, Any]], can_evaluate: bool, evaluate: Callable[..., None]) -> None:
     """On resume: the best is the log's best evaluation (when the log has any), and each
     evaluation epoch up to the resumed one that the log lacks (the run stopped during it, or the
     folder was trained without this evaluator) is evaluated from its snapshot, when it has one."""
+    out = run.out
     evals = {int(r["epoch"]): r for r in history if r.get("event") == "eval"}
     if evals:
         best = max(evals.values(), key=_score)
@@ -309,7 +309,7 @@ def train(view: DatasetView, config: PolicyConfig, *, seed: int, out_dir: str | 
         history.append(ev)
 
     if resumed:
-        _catch_up(run, history, out, evaluator is not None and t.eval_every > 0, evaluate)
+        _catch_up(run, history, evaluator is not None and t.eval_every > 0, evaluate)
     columns = (TextColumn("[bold]{task.description}"), BarColumn(), MofNCompleteColumn(),
                TextColumn("loss {task.fields[loss]}"), TimeRemainingColumn())
     with Progress(*columns, disable=not progress) as bar:

@@ -166,11 +166,12 @@ class StudyConfig:
 
 
 # ---------------------------------------------------------------------------- parsing helpers
-def _flatten(d: dict[str, Any], prefix: str = "") -> dict[str, Any]:
+def flatten(d: dict[str, Any], prefix: str = "") -> dict[str, Any]:
+    """Nested tables as one level of dotted keys (``{"train": {"lr": 1}}`` -> ``{"train.lr": 1}``)."""
     out: dict[str, Any] = {}
     for k, v in d.items():
         if isinstance(v, dict):
-            out.update(_flatten(v, f"{prefix}{k}."))
+            out.update(flatten(v, f"{prefix}{k}."))
         else:
             out[f"{prefix}{k}"] = v
     return out
@@ -359,7 +360,7 @@ def _architectures(c: Checker, raw: dict[str, Any], base: Path) -> dict[str, Arc
             c.add(path + ("algorithm",) if "algorithm" in t else path,
                   f"unknown architecture {algo!r}; choose one of {', '.join(KNOWN_ALGORITHMS)}")
         config = c.take(t, path, "config", str)
-        overrides = _flatten(c.take(t, path, "overrides", dict, {}) or {})
+        overrides = flatten(c.take(t, path, "overrides", dict, {}) or {})
         if config is None:
             continue
         cfg_path = _config_path(config, base)

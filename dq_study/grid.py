@@ -222,20 +222,21 @@ class Grid:
         (same training config, seed, device and data; the runner decides), so the cell only
         evaluates; returns that cell (``dry_run``: only finds it). Raises :class:`AdoptionError` listing why no cell matched."""
         run_dir = Path(run_dir)
-        problem = getattr(runner, "adoption_problem", None)
-        if problem is None:
+        matcher = getattr(runner, "adoption_matcher", None)
+        if matcher is None:
             raise AdoptionError(f"{run_dir}: the cell runner {type(runner).__name__} cannot adopt training runs")
         if not run_dir.is_dir():
             raise AdoptionError(f"{run_dir}: no such training folder")
+        problem = matcher(run_dir)
         reasons: dict[str, str] = {}
         for task in self.pending(only):
             if (task.workdir / "train").exists():
                 reasons[task.spec.name] = "has a training folder of its own"
                 continue
-            why = problem(task, run_dir)
+            why = problem(task)
             if why is None and dry_run:
                 return task
-            if why is None and self._claim([task]):  # not while another process runs the cell
+            if why is None and self._lock(task):  # not while another process runs the cell
                 try:
                     runner.adopt(task, run_dir)  # type: ignore[attr-defined]
                 finally:
@@ -277,21 +278,27 @@ class Grid:
         self.busy = []
         claimed = []
         for task in todo:
-            task.workdir.mkdir(parents=True, exist_ok=True)
-            fd = os.open(task.workdir / LOCK, os.O_RDWR | os.O_CREAT, 0o644)
-            try:
-                fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
-            except BlockingIOError:
-                os.close(fd)
+            if not self._lock(task):
                 self.busy.append(task)
                 continue
-            self._locks[task.key] = fd
             rec = self.record(task)
             if rec is not None and rec.result.status == "done":
                 self._release(task.key)
                 continue
             claimed.append(task)
         return claimed
+
+    def _lock(self, task: CellTask) -> bool:
+        """Take the cell's lock (held until :meth:`_release`); False when another process holds it."""
+        task.workdir.mkdir(parents=True, exist_ok=True)
+        fd = os.open(task.workdir / LOCK, os.O_RDWR | os.O_CREAT, 0o644)
+        try:
+            fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except BlockingIOError:
+            os.close(fd)
+            return False
+        self._locks[task.key] = fd
+        return True
 
     def _release(self, key: str) -> None:
         fd = self._locks.pop(key, None)

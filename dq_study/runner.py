@@ -35,7 +35,7 @@ from typing import Any
 
 from dq_errors import InvalidArgument
 from dq_study.cells import CellResult, CellTask
-from dq_study.config import ArchitectureSpec, Problem, StudyConfig
+from dq_study.config import ArchitectureSpec, Problem, StudyConfig, flatten
 
 __all__ = ["FINAL_SEED_OFFSET", "OverrideError", "PolicyRunner", "apply_overrides"]
 
@@ -138,30 +138,40 @@ class PolicyRunner:
                                        horizon=ev.horizon, workers=ev.workers)
         return final_evaluation(run_dir, best, selection_seed=ev.seed, options=opts)["final"]
 
-    def adoption_problem(self, task: CellTask, run_dir: Path) -> str | None:
-        """Why ``run_dir`` (a training folder, e.g. from ``dq train``) is not this cell's
-        training, or None when it is: the same training config, seed, device and training data."""
+    def adoption_matcher(self, run_dir: Path) -> Callable[[CellTask], str | None]:
+        """Reads training folder ``run_dir`` (e.g. from ``dq train``) once; the returned function
+        says why the run is not a cell's training, or None when it is: the same training config,
+        seed, device and training data."""
         from dq_policies.config import config_from_dict
         from dq_policies.data import content_digest
         from dq_policies.run_copy import STATE
         from dq_policies.train_state import read_train_state_info
+        from dq_policies.trainer import resolve_device
 
         info = read_train_state_info(run_dir / STATE)
-        config = self.load(task.architecture)
-        if not config_from_dict(info["config"]).trains_as(config):
-            theirs, ours = _flat(info["config"]), _flat(json.loads(json.dumps(config.to_dict())))
-            diff = [f"{k} {theirs.get(k)!r} (the cell's {ours.get(k)!r})" for k in sorted(set(theirs) | set(ours))
-                    if theirs.get(k) != ours.get(k) and k != "train.eval_episodes"]
-            return "another training config: " + ", ".join(diff[:3] or ["fields differ"])
-        if info.get("seed") != task.spec.seed:
-            return f"training seed {info.get('seed')} (the cell's {task.spec.seed})"
-        device = _run_device(run_dir / "log.jsonl")
-        want = "cuda" if self.device == "auto" and _cuda() else ("cpu" if self.device == "auto" else self.device)
-        if device is not None and device.split(":")[0] != want:
-            return f"trained on {device} (the study trains on {want})"
-        if info.get("content_sha256") != content_digest(task.view, config, task.spec.seed):
-            return "other training data (its training windows' content hash differs)"
-        return None
+        theirs = config_from_dict(info["config"])
+        device, want = _run_device(run_dir / "log.jsonl"), resolve_device(self.device).type
+        configs: dict[str, Any] = {}
+
+        def problem(task: CellTask) -> str | None:
+            name = task.spec.architecture
+            if name not in configs:
+                configs[name] = self.load(task.architecture)
+            config = configs[name]
+            if not theirs.trains_as(config):
+                a, b = flatten(info["config"]), flatten(json.loads(json.dumps(config.to_dict())))
+                diff = [f"{k} {a.get(k)!r} (the cell's {b.get(k)!r})" for k in sorted(set(a) | set(b))
+                        if a.get(k) != b.get(k) and k != "train.eval_episodes"]
+                return "another training config: " + ", ".join(diff[:3] or ["fields differ"])
+            if info.get("seed") != task.spec.seed:
+                return f"training seed {info.get('seed')} (the cell's {task.spec.seed})"
+            if device is not None and device.split(":")[0] != want:
+                return f"trained on {device} (the study trains on {want})"
+            if info.get("content_sha256") != content_digest(task.view, config, task.spec.seed):
+                return "other training data (its training windows' content hash differs)"
+            return None
+
+        return problem
 
     def adopt(self, task: CellTask, run_dir: Path) -> dict[str, Any]:
         """Copy ``run_dir`` in as the cell's training; its evaluations are redone when it runs."""
@@ -169,6 +179,13 @@ class PolicyRunner:
 
         task.workdir.mkdir(parents=True, exist_ok=True)
         return copy_run_for_evaluation(run_dir, task.workdir / "train")
+
+    def _adopted_from(self, task: CellTask) -> str | None:
+        """The folder the cell's training was adopted from, or None when the study trained it."""
+        from dq_policies.run_copy import COPY_RECORD
+
+        copied = task.workdir / "train" / COPY_RECORD
+        return json.loads(copied.read_text())["source"] if copied.is_file() else None
     # -----------------------------------------------------------------------------------------
 
     def check(self, config: StudyConfig) -> list[Problem]:
@@ -202,9 +219,9 @@ class PolicyRunner:
         best_epoch = None if best is None or best.get("epoch") is None else int(best["epoch"])
         details: dict[str, Any] = {"best_checkpoint": None if checkpoint is None else str(checkpoint),
                                    "device": self.device}
-        copied = task.workdir / "train" / "copied_from.json"
-        if copied.is_file():
-            details["adopted_from"] = json.loads(copied.read_text())["source"]
+        source = self._adopted_from(task)
+        if source is not None:
+            details["adopted_from"] = source
         log = Path(result.log)
         log_rel = str(log.relative_to(task.workdir)) if log.is_relative_to(task.workdir) else str(log)
         eval_s = 0.0
@@ -226,16 +243,6 @@ class PolicyRunner:
         )
 
 
-def _flat(d: dict[str, Any], prefix: str = "") -> dict[str, Any]:
-    out: dict[str, Any] = {}
-    for k, v in d.items():
-        if isinstance(v, dict):
-            out.update(_flat(v, f"{prefix}{k}."))
-        else:
-            out[f"{prefix}{k}"] = v
-    return out
-
-
 def _run_device(log: Path) -> str | None:
     """The device of a training log's first ``start`` record."""
     if not log.is_file():
@@ -248,12 +255,6 @@ def _run_device(log: Path) -> str | None:
         if isinstance(rec, dict) and rec.get("event") == "start":
             return str(rec.get("device"))
     return None
-
-
-def _cuda() -> bool:
-    import torch
-
-    return torch.cuda.is_available()
 
 
 def _count(episodes: Any, default: int) -> int:
