@@ -16,11 +16,15 @@ from rich.table import Table
 from dq_cli.progress import progress_columns
 
 
-def _runner(spec: str | None, device: str, threads: int | None):
+def _runner(spec: str | None, device: str, threads: int | None, prune_snapshots: bool):
     if spec is None:
         from dq_study.runner import PolicyRunner
 
-        return PolicyRunner(device=device, threads=threads)
+        return PolicyRunner(device=device, threads=threads, prune_snapshots=prune_snapshots)
+    if prune_snapshots:
+        from dq_errors import InvalidArgument
+
+        raise InvalidArgument(f"--prune-snapshots works with the default runner, not --runner {spec}")
     import importlib
 
     module, _, name = spec.partition(":")
@@ -46,6 +50,9 @@ def study(
     adopt: Annotated[list[Path] | None, typer.Option(metavar="RUN_DIR",
         help="a training folder (dq train --out) to use as the training of the pending cell with its config, "
              "seed and data: copied in, then only evaluated (repeat for several)")] = None,
+    prune_snapshots: Annotated[bool, typer.Option("--prune-snapshots",
+        help="once a cell is done, delete its training snapshots other than the evaluation epochs' (best, last "
+             "and the resumable state stay; most of a Diffusion cell's disk); cells already done are pruned first")] = False,
 ) -> None:
     """Train and evaluate every (condition, architecture, seed) cell once, then write results.json,
     CSVs and index.html. Rerunning continues: finished cells are never rerun, failed ones are retried."""
@@ -56,7 +63,7 @@ def study(
     if ray is not None and workers > 1 and ray != "local":
         raise typer.BadParameter("give --workers N or --ray ADDRESS, not both (--ray local uses --workers as its CPUs)")
     threads = threads or (max(1, (os.cpu_count() or 1) // workers) if workers > 1 else None)
-    cell_runner = _runner(runner, device, threads)
+    cell_runner = _runner(runner, device, threads, prune_snapshots)
     cfg = load_config(config)
     for given, have, what in ((architecture, cfg.architectures, "--architecture"), (condition, cfg.conditions, "--condition")):
         unknown = sorted(set(given or ()) - set(have))
@@ -92,6 +99,8 @@ def study(
             table.add_row(t.spec.name, str(len(t.view)), t.key[:12], rec.result.status if rec else "pending")
         console.print(table)
         return
+    if prune_snapshots:
+        _prune_done(console, grid, cell_runner, only)
     start = time.perf_counter()
     failed = 0
     if not report_only and pending:
@@ -115,6 +124,21 @@ def study(
     if failed:
         console.print(f"[yellow]{failed} cell(s) failed; rerun the same command to retry them[/]")
         raise typer.Exit(1)
+
+
+def _prune_done(console: Console, grid, cell_runner, only) -> None:
+    """Prune the snapshots of the cells already done (those asked for; each training folder once)."""
+    removed = freed = 0
+    seen: set[str] = set()
+    for t in grid.tasks:
+        rec = grid.record(t)
+        if t.key in seen or rec is None or rec.result.status != "done" or (only is not None and not only(t.spec)):
+            continue
+        seen.add(t.key)
+        pruned = cell_runner.prune(t)
+        if pruned is not None:
+            removed, freed = removed + len(pruned.removed), freed + pruned.freed_bytes
+    console.print(f"pruned {removed} snapshot(s) of {len(seen)} done cell(s): {freed / 2**20:.0f} MiB freed")
 
 
 def _print_summary(console: Console, out: Path) -> None:

@@ -18,11 +18,11 @@ from pathlib import Path
 
 from dq_datasets.atomic import atomic_path
 from dq_policies.checkpoint import CheckpointError
+from dq_policies.snapshots import STATE, evaluation_epochs, snapshot_name
 from dq_policies.train_state import read_train_state_info
 
-__all__ = ["COPY_RECORD", "STATE", "copy_run_for_evaluation"]
+__all__ = ["COPY_RECORD", "copy_run_for_evaluation"]
 
-STATE = "last.state.safetensors"
 COPY_RECORD = "copied_from.json"
 
 
@@ -34,12 +34,11 @@ def copy_run_for_evaluation(src: str | Path, dst: str | Path) -> dict[str, objec
     src, dst = Path(src), Path(dst)
     info = read_train_state_info(src / STATE)
     epoch = int(info["epoch"])
-    every = int(info["config"]["train"].get("eval_every", 0))
-    epochs = list(range(every, epoch + 1, every)) if every > 0 else []
-    snaps = [f"epoch_{e:04d}.safetensors" for e in epochs]
+    epochs = evaluation_epochs(info)
+    snaps = [snapshot_name(e) for e in epochs]
     missing = [e for e, name in zip(epochs, snaps) if not (src / name).is_file()]
     if missing:
-        raise CheckpointError(src / f"epoch_{missing[0]:04d}.safetensors", "file",
+        raise CheckpointError(src / snapshot_name(missing[0]), "file",
                               f"{src}: no snapshot of evaluation epoch {missing[0]} ({len(missing)} of "
                               f"{len(snaps)} missing); the run's evaluations cannot be redone")
     log = src / "log.jsonl"

@@ -62,6 +62,7 @@ from dq_policies.config import PolicyConfig, config_from_dict
 from dq_policies.data import TrainingData, prepare_data
 from dq_policies.diffusion.ema import EMA
 from dq_policies.protocol import Policy
+from dq_policies.snapshots import STATE, snapshot_name
 from dq_policies.train_state import load_train_state, save_train_state
 
 __all__ = ["Evaluator", "TrainResult", "train"]
@@ -206,17 +207,17 @@ class _Run:
         info = {"epoch": self.epoch, "global_step": self.step, "elapsed_s": self.elapsed, "best": self.best,
                 "config": self.cfg.to_dict(), "content_sha256": self.data.identity["content_sha256"],
                 "seed": self.seed, "losses": [self.train_loss, self.valid_loss]}
-        save_train_state(self.out / "last.state.safetensors", self.model,
+        save_train_state(self.out / STATE, self.model,
                          self.ema.module if self.ema is not None else None, self.optimizer, self.scheduler, info)
         if snapshot:
-            snap = self.out / f"epoch_{self.epoch:04d}.safetensors"
+            snap = self.out / snapshot_name(self.epoch)
             with atomic_file(snap) as tmp:
                 shutil.copyfile(last, tmp)
             return snap
         return last
 
     def try_resume(self) -> bool:
-        path = self.out / "last.state.safetensors"
+        path = self.out / STATE
         if not path.is_file():
             return False
         doc = load_train_state(path, self.model, self.ema.module if self.ema is not None else None,
@@ -268,7 +269,7 @@ def _catch_up(run: _Run, history: list[dict[str, Any]], can_evaluate: bool, eval
     every = run.cfg.train.eval_every
     walls = {int(r["epoch"]): float(r["wall_s"]) for r in history if r.get("event") == "epoch" and "wall_s" in r}
     for epoch in range(every, run.epoch + 1, every):
-        snap = out / f"epoch_{epoch:04d}.safetensors"
+        snap = out / snapshot_name(epoch)
         if epoch not in evals and snap.is_file():
             evaluate(snap, epoch, walls.get(epoch, float("nan")), catch_up=True)
 

@@ -14,6 +14,7 @@ marked ``# --- dq_policies / dq_rollouts calls``, so reconciling with their APIs
   least ``success_rate``, ``mean_stage``, ``episodes`` (a count or the per-episode list);
 * ``dq_rollouts.evaluate(checkpoint_path, dq_rollouts.EvalOptions(episodes, seed, horizon,
   workers)).to_dict()`` (only for ``evaluation.final_episodes > 0``).
+* ``dq_policies.snapshots.prune_snapshots(run_dir) -> PruneResult`` (``PolicyRunner(prune_snapshots=True)``).
 
 Reported success (the curation study sec. 4.3): the best checkpoint's rollout success, the checkpoint
 chosen by rollout success during training. With ``final_episodes > 0`` the best checkpoint is
@@ -111,6 +112,7 @@ class PolicyRunner:
     device: str = "cpu"
     threads: int | None = None  # torch threads per cell (None: torch's default)
     config_loader: str = "dq_policies.config:load_config"  # "module:function", called with the config path
+    prune_snapshots: bool = False  # a done cell keeps only its evaluation epochs' snapshots (see prune)
 
     # --- dq_policies / dq_rollouts calls ---------------------------------------------------
     def load(self, arch: ArchitectureSpec) -> Any:
@@ -144,7 +146,7 @@ class PolicyRunner:
         seed, device and training data."""
         from dq_policies.config import config_from_dict
         from dq_policies.data import content_digest
-        from dq_policies.run_copy import STATE
+        from dq_policies.snapshots import STATE
         from dq_policies.train_state import read_train_state_info
         from dq_policies.trainer import resolve_device
 
@@ -186,6 +188,15 @@ class PolicyRunner:
 
         copied = task.workdir / "train" / COPY_RECORD
         return json.loads(copied.read_text())["source"] if copied.is_file() else None
+
+    def prune(self, task: CellTask) -> Any:
+        """Delete the cell's training snapshots other than its evaluation epochs' and the last
+        planned one (``best``, ``last`` and the resumable state stay): a
+        ``dq_policies.snapshots.PruneResult``, or None when the cell has no training folder."""
+        from dq_policies.snapshots import STATE, prune_snapshots
+
+        train = task.workdir / "train"
+        return prune_snapshots(train) if (train / STATE).is_file() else None
     # -----------------------------------------------------------------------------------------
 
     def check(self, config: StudyConfig) -> list[Problem]:
@@ -236,6 +247,9 @@ class PolicyRunner:
         sr = float(best["success_rate"])
         if not math.isfinite(sr):
             return CellResult.failed(f"evaluation returned success rate {sr}", **details)
+        if self.prune_snapshots:
+            pruned = self.prune(task)
+            details["snapshots_pruned"] = 0 if pruned is None else len(pruned.removed)
         return CellResult(
             status="done", success_rate=sr, mean_stage=_float(best.get("mean_stage")),
             episodes=_count(best.get("episodes"), ev.final_episodes or ev.episodes), best_epoch=best_epoch,

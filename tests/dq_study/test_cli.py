@@ -80,3 +80,10 @@ def test_equal_cells_counted_once_to_run_and_each_as_done(data):
     assert run.exit_code == 0, run.output
     again = cli.invoke(app, ["study", str(path), "--out", str(outdir), "--dry-run", *FAKE])
     assert "12 cells (8 distinct: equal cells train once), 12 done, 0 to run" in again.output
+
+
+def test_prune_snapshots_needs_the_default_runner(data, assert_cli_error):
+    path = write_study(data["dir"], TWO)
+    out = cli.invoke(app, ["study", str(path), "--out", str(data["dir"] / "out"), "--prune-snapshots", *FAKE])
+    assert_cli_error(out, 1, "--prune-snapshots works with the default runner")
+    assert not (data["dir"] / "out").exists()

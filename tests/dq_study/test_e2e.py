@@ -19,9 +19,9 @@ from dq_cli.main import app
 
 TINY = {
     "bc_rnn": {"train.epochs": 2, "train.steps_per_epoch": 3, "train.batch_size": 8, "train.eval_every": 2,
-               "train.checkpoint_every": 2, "train.valid_fraction": 0.25, "model.rnn_hidden": 16, "model.rnn_layers": 1},
+               "train.checkpoint_every": 1, "train.valid_fraction": 0.25, "model.rnn_hidden": 16, "model.rnn_layers": 1},
     "bc_mlp": {"train.epochs": 2, "train.steps_per_epoch": 3, "train.batch_size": 8, "train.eval_every": 2,
-               "train.checkpoint_every": 2, "train.valid_fraction": 0.25, "model.hidden": [16, 16]},
+               "train.checkpoint_every": 1, "train.valid_fraction": 0.25, "model.hidden": [16, 16]},
 }
 
 
@@ -97,6 +97,13 @@ def test_study_end_to_end(square_mh, tmp_path):
     again = cli.invoke(app, ["study", str(config), "--out", str(out)])
     assert again.exit_code == 0 and "4 cells, 4 done, 0 to run" in again.output
     assert mtimes and {p: p.stat().st_mtime_ns for p in mtimes} == mtimes
+    # pruned to the evaluated snapshots: epoch 1's go, the cells stay done and are not rerun
+    pruned = cli.invoke(app, ["study", str(config), "--out", str(out), "--prune-snapshots"])
+    assert pruned.exit_code == 0, pruned.output
+    assert "pruned 4 snapshot(s) of 4 done cell(s)" in pruned.output and "4 done, 0 to run" in pruned.output
+    left = {p: m for p, m in mtimes.items() if p.exists()}
+    assert sorted(p.name for p in set(mtimes) - set(left)) == ["epoch_0001.safetensors"] * 4
+    assert {p: p.stat().st_mtime_ns for p in left} == left and len(left) == len(mtimes) - 4
 
 
 def test_a_trained_run_adopted_as_a_cell_is_only_evaluated(square_mh, tmp_path, assert_cli_error):
@@ -153,8 +160,13 @@ def test_a_trained_run_adopted_as_a_cell_is_only_evaluated(square_mh, tmp_path, 
     listed = pd.read_csv(out / "cells.csv").set_index("condition")["adopted"]
     assert listed.to_dict() == {"full": True, "better_only": False}
     # the same cell trained by the study: the same evaluations, the same choice
-    trained = cli.invoke(app, ["study", str(config), "--out", str(ref)])
+    trained = cli.invoke(app, ["study", str(config), "--out", str(ref), "--prune-snapshots"])
     assert trained.exit_code == 0, trained.output
+    # pruned as each cell finished: epochs 2 and 4 were evaluated, 1 and 3 are gone
+    for key in {c["key"] for c in json.loads((ref / "results.json").read_text())["cells"]}:
+        train_dir = ref / "cells" / key / "train"
+        assert sorted(p.name for p in train_dir.glob("epoch_*")) == ["epoch_0002.safetensors", "epoch_0004.safetensors"]
+        assert json.loads((ref / "cells" / key / "cell.json").read_text())["result"]["details"]["snapshots_pruned"] == 2
     ref_full = {c["condition"]: c for c in json.loads((ref / "results.json").read_text())["cells"]}["full"]
     ref_record = json.loads((ref / "cells" / full["key"] / "cell.json").read_text())["result"]
     assert ref_full["key"] == full["key"] and "adopted_from" not in ref_record["details"]
