@@ -39,33 +39,20 @@ def _toml(value) -> str:
     return json.dumps(value)  # ints, floats, strings and lists of them are the same in TOML
 
 
-def test_study_end_to_end(square_mh, tmp_path):
-    overrides = "".join(
-        f"\n[architectures.{arch}.overrides]\n" + "".join(f"{k} = {_toml(v)}\n" for k, v in fields.items())
-        for arch, fields in TINY.items()
-    )
-    config = tmp_path / "e2e.toml"
-    config.write_text(textwrap.dedent(f"""
+def _study_toml(name: str, data, architectures: list[str]) -> str:
+    """Seed 0, the full set and its 4 better-tier demos, 2 evaluation episodes of 40 steps."""
+    archs = "".join(f'\n[architectures.{a}]\nconfig = "{a}_cpu"\n' for a in architectures)
+    return textwrap.dedent(f"""
         [study]
-        name = "e2e"
+        name = "{name}"
         seeds = [0]
 
         [datasets.mh]
-        path = "{square_mh}"
-
-        [architectures.bc_rnn]
-        config = "bc_rnn_cpu"
-
-        [architectures.bc_mlp]
-        config = "bc_mlp_cpu"
+        path = "{data}"
 
         [evaluation]
         episodes = 2
         horizon = 40
-
-        [coverage]
-        n_samples = 300
-        n_trials = 2
 
         [conditions.full]
         dataset = "mh"
@@ -74,7 +61,17 @@ def test_study_end_to_end(square_mh, tmp_path):
         dataset = "mh"
         tier = ["better"]
         n = 4
-    """) + overrides)
+    """) + archs
+
+
+def test_study_end_to_end(square_mh, tmp_path):
+    overrides = "".join(
+        f"\n[architectures.{arch}.overrides]\n" + "".join(f"{k} = {_toml(v)}\n" for k, v in fields.items())
+        for arch, fields in TINY.items()
+    )
+    config = tmp_path / "e2e.toml"
+    config.write_text(_study_toml("e2e", square_mh, ["bc_rnn", "bc_mlp"]) + "\n[coverage]\nn_samples = 300\nn_trials = 2\n"
+                      + overrides)
     out = tmp_path / "out"
     cli = CliRunner()
     run = cli.invoke(app, ["study", str(config), "--out", str(out)])
@@ -118,29 +115,7 @@ def test_a_trained_run_adopted_as_a_cell_is_only_evaluated(square_mh, tmp_path, 
             for s in (0, 1)}  # trained without an evaluator, as `dq train --no-eval` does
     source = {p: p.stat().st_mtime_ns for p in (tmp_path / "run_s0").iterdir()}
     config = tmp_path / "adopt.toml"
-    config.write_text(textwrap.dedent(f"""
-        [study]
-        name = "adopt"
-        seeds = [0]
-
-        [datasets.mh]
-        path = "{square_mh}"
-
-        [architectures.bc_mlp]
-        config = "bc_mlp_cpu"
-
-        [evaluation]
-        episodes = 2
-        horizon = 40
-
-        [conditions.full]
-        dataset = "mh"
-
-        [conditions.better_only]
-        dataset = "mh"
-        tier = ["better"]
-        n = 4
-    """) + "\n[architectures.bc_mlp.overrides]\n" + "".join(f"{k} = {_toml(v)}\n" for k, v in fields.items()))
+    config.write_text(_study_toml("adopt", square_mh, ["bc_mlp"]) + "\n[architectures.bc_mlp.overrides]\n" + "".join(f"{k} = {_toml(v)}\n" for k, v in fields.items()))
     cli = CliRunner()
     out, ref = tmp_path / "out", tmp_path / "ref"
     bad = cli.invoke(app, ["study", str(config), "--out", str(out), "--adopt", str(tmp_path / "run_s1")])
