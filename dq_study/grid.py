@@ -18,8 +18,10 @@ where each task runs. Records are always written by the driver, atomically.
 Two drivers on one output folder (a second ``dq study`` started on the same config, or one per
 architecture) never run the same cell twice at once: a driver holds an exclusive lock
 (``fcntl.flock``) on ``cells/<key>/running.lock`` while the cell runs, and skips cells whose
-lock another process holds (:attr:`Grid.busy`). The operating system drops a dead process's
-locks, so an interrupted cell is claimable at once.
+lock another process holds (:attr:`Grid.busy`). Local drivers claim a cell when they start it
+(a worker is free for it), so two drivers given the same cells share them cell by cell; a Ray
+run claims its cells up front. The operating system drops a dead process's locks, so an
+interrupted cell is claimable at once.
 """
 
 from __future__ import annotations
@@ -255,38 +257,35 @@ class Grid:
         """Run every pending cell (those ``only`` accepts) that no other process is running;
         returns the records written in this call. Cells skipped as running elsewhere are in
         :attr:`busy` afterwards."""
-        todo = self._claim(self.pending(only))
+        self.busy = []
+        todo = self.pending(only)
         try:
-            if not todo:
-                return []
-            if ray is not None:
-                return self._run_ray(runner, todo, ray, workers, progress)
+            if ray is not None:  # a cluster runs every cell at once: all are claimed up front
+                claimed = [t for t in todo if self._claim(t)]
+                return self._run_ray(runner, claimed, ray, workers, progress) if claimed else []
             if workers <= 1:
                 out = []
-                for task in todo:
-                    started = time.time()
-                    out.append(self._done(task, execute(runner, task), started, progress))
+                for task in todo:  # claimed one at a time, so another process can take the later ones
+                    if self._claim(task):
+                        started = time.time()
+                        out.append(self._done(task, execute(runner, task), started, progress))
                 return out
             return self._run_processes(runner, todo, workers, progress)
         finally:
             for key in list(self._locks):
                 self._release(key)
 
-    def _claim(self, todo: list[CellTask]) -> list[CellTask]:
-        """Lock each cell of ``todo``; those locked elsewhere go to :attr:`busy`, those finished
-        since ``todo`` was listed are dropped."""
-        self.busy = []
-        claimed = []
-        for task in todo:
-            if not self._lock(task):
-                self.busy.append(task)
-                continue
-            rec = self.record(task)
-            if rec is not None and rec.result.status == "done":
-                self._release(task.key)
-                continue
-            claimed.append(task)
-        return claimed
+    def _claim(self, task: CellTask) -> bool:
+        """Lock the cell to run it; False when another process holds it (it goes to :attr:`busy`)
+        or it was finished since the pending cells were listed."""
+        if not self._lock(task):
+            self.busy.append(task)
+            return False
+        rec = self.record(task)
+        if rec is not None and rec.result.status == "done":
+            self._release(task.key)
+            return False
+        return True
 
     def _lock(self, task: CellTask) -> bool:
         """Take the cell's lock (held until :meth:`_release`); False when another process holds it."""
@@ -316,12 +315,23 @@ class Grid:
 
     def _run_processes(self, runner: CellRunner, todo: list[CellTask], workers: int,
                        progress: Callable[[CellRecord], None] | None) -> list[CellRecord]:
+        """At most ``workers`` cells claimed at once: each is claimed when a worker is free for it."""
         out: list[CellRecord] = []
+        queue = iter(todo)
         with ProcessPoolExecutor(max_workers=workers, mp_context=get_context("spawn")) as pool:
             futures: dict[Future, tuple[CellTask, float]] = {}
-            for task in todo:
-                futures[pool.submit(execute, runner, task)] = (task, time.time())
-            remaining = set(futures)
+
+            def submit_next() -> set[Future]:
+                for task in queue:
+                    if self._claim(task):
+                        f = pool.submit(execute, runner, task)
+                        futures[f] = (task, time.time())
+                        return {f}
+                return set()
+
+            remaining: set[Future] = set()
+            for _ in range(workers):
+                remaining |= submit_next()
             while remaining:
                 finished, remaining = wait(remaining, return_when=FIRST_COMPLETED)
                 for f in finished:
@@ -331,6 +341,7 @@ class Grid:
                     except Exception as exc:  # noqa: BLE001 - the worker died (BrokenProcessPool) or cannot unpickle
                         result = CellResult.failed(f"worker process failed: {type(exc).__name__}: {exc}")
                     out.append(self._done(task, result, started, progress))
+                    remaining |= submit_next()
         return out
 
     def _run_ray(self, runner: CellRunner, todo: list[CellTask], address: str, workers: int,

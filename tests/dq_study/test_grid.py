@@ -194,3 +194,15 @@ def test_the_training_device_is_part_of_a_cells_key(data):
     assert keys[None] == [t.key for t in g.tasks]  # a runner without a device: keys as before
     assert not set(keys["cpu"]) & set(keys["cuda"]) and not set(keys["cpu"]) & set(keys[None])
     assert keys["cpu"] == [t.key for t in Grid(study.config, g.views, g.out, g.cells, device="cpu").tasks]
+
+
+@pytest.mark.parametrize("workers", [1, 2])
+def test_cells_are_claimed_when_they_start(data, workers):
+    """A driver holds the locks of the cells it is running, not of those it will run later, so
+    a second driver on the same folder can take the later ones."""
+    calls = data["dir"] / "calls.txt"
+    runner = FakeRunner(calls=calls, probe_locks=True)
+    study = prepare(write_study(data["dir"], SMALL), data["dir"] / "out", runner)
+    study.grid.run(runner, workers=workers)
+    held = [int(line.split("locks=")[1]) for line in _calls(calls)]
+    assert len(held) == 10 and 1 <= max(held) <= workers, held
