@@ -94,9 +94,15 @@ def study(
                   f"{len(pending)} to run{' (of those asked for)' if only else ''} -> {plan.out}")
     if dry_run:
         table = Table("cell", "demos", "key", "state")
+        trained = getattr(cell_runner, "progress", None)  # the runner's "epoch 260 of 500", if it says
         for t in grid.tasks:
             rec = grid.record(t)
-            table.add_row(t.spec.name, str(len(t.view)), t.key[:12], rec.result.status if rec else "pending")
+            state = rec.result.status if rec else "pending"
+            if state != "done":
+                state = "running elsewhere" if grid.held_elsewhere(t) else state
+                where = trained(t) if trained is not None else None
+                state += f" ({where})" if where else ""
+            table.add_row(t.spec.name, str(len(t.view)), t.key[:12], state)
         console.print(table)
         return
     if prune_snapshots:

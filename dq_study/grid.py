@@ -287,6 +287,15 @@ class Grid:
             return False
         return True
 
+    def held_elsewhere(self, task: CellTask) -> bool:
+        """Whether another process holds the cell's lock now (it is running the cell)."""
+        if task.key in self._locks or not (task.workdir / LOCK).is_file():
+            return False
+        if self._lock(task):
+            self._release(task.key)
+            return False
+        return True
+
     def _lock(self, task: CellTask) -> bool:
         """Take the cell's lock (held until :meth:`_release`); False when another process holds it."""
         task.workdir.mkdir(parents=True, exist_ok=True)

@@ -15,6 +15,8 @@ marked ``# --- dq_policies / dq_rollouts calls``, so reconciling with their APIs
 * ``dq_rollouts.evaluate(checkpoint_path, dq_rollouts.EvalOptions(episodes, seed, horizon,
   workers)).to_dict()`` (only for ``evaluation.final_episodes > 0``).
 * ``dq_policies.snapshots.prune_snapshots(run_dir) -> PruneResult`` (``PolicyRunner(prune_snapshots=True)``).
+* ``dq_policies.train_state.read_train_state_info(path)`` (a training folder's epoch, config,
+  seed and data hash: the dry run's progress, adoption).
 
 Reported success (the curation study sec. 4.3): the best checkpoint's rollout success, the checkpoint
 chosen by rollout success during training. With ``final_episodes > 0`` the best checkpoint is
@@ -188,6 +190,17 @@ class PolicyRunner:
 
         copied = task.workdir / "train" / COPY_RECORD
         return json.loads(copied.read_text())["source"] if copied.is_file() else None
+
+    def progress(self, task: CellTask) -> str | None:
+        """How far the cell's training got (``epoch 260 of 500``), or None before its first epoch."""
+        from dq_policies.snapshots import STATE
+        from dq_policies.train_state import read_train_state_info
+
+        state = task.workdir / "train" / STATE
+        if not state.is_file():
+            return None
+        info = read_train_state_info(state)
+        return f"epoch {info['epoch']} of {info['config']['train']['epochs']}"
 
     def prune(self, task: CellTask) -> Any:
         """Delete the cell's training snapshots other than its evaluation epochs' and the last

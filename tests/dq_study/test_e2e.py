@@ -9,6 +9,9 @@ override names below are dq_policies' config fields (``[train]`` / ``[model]``).
 from __future__ import annotations
 
 import json
+import shutil
+import subprocess
+import sys
 import textwrap
 
 import pandas as pd
@@ -16,6 +19,8 @@ import pytest
 from typer.testing import CliRunner
 
 from dq_cli.main import app
+from dq_study.runner import PolicyRunner
+from dq_study.study import prepare
 
 TINY = {
     "bc_rnn": {"train.epochs": 2, "train.steps_per_epoch": 3, "train.batch_size": 8, "train.eval_every": 2,
@@ -147,3 +152,20 @@ def test_a_trained_run_adopted_as_a_cell_is_only_evaluated(square_mh, tmp_path, 
     assert ref_full["key"] == full["key"] and "adopted_from" not in ref_record["details"]
     assert (ref_full["success_rate"], ref_full["mean_stage"], ref_full["best_epoch"]) == (
         full["success_rate"], full["mean_stage"], full["best_epoch"])
+    # the dry run says how far a cell's training got and whether another process is running it
+    status = tmp_path / "status"
+    task = next(t for t in prepare(config, status, PolicyRunner()).grid.tasks if t.spec.condition == "full")
+    shutil.copytree(runs[0].out_dir, task.workdir / "train")
+    hold = ("import fcntl, os, sys; fd = os.open(sys.argv[1], os.O_RDWR | os.O_CREAT); "
+            "fcntl.flock(fd, fcntl.LOCK_EX); print('locked', flush=True); sys.stdin.read()")
+    other = subprocess.Popen([sys.executable, "-c", hold, str(task.workdir / "running.lock")],
+                             stdin=subprocess.PIPE, stdout=subprocess.PIPE, text=True)
+    try:
+        assert other.stdout is not None and other.stdout.readline().strip() == "locked"
+        dry = cli.invoke(app, ["study", str(config), "--out", str(status), "--dry-run"], env={"COLUMNS": "200"})
+    finally:
+        other.communicate("")
+    assert dry.exit_code == 0, dry.output
+    rows = {line.split()[1]: line for line in dry.output.splitlines() if "@sel0" in line}
+    assert "running elsewhere (epoch 4 of 4)" in rows["full@sel0/bc_mlp/seed0"]
+    assert "pending" in rows["better_only@sel0/bc_mlp/seed0"] and "epoch" not in rows["better_only@sel0/bc_mlp/seed0"]
