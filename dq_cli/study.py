@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import math
 import os
+import threading
 import time
 from pathlib import Path
 from typing import Annotated
@@ -110,8 +111,9 @@ def study(
     start = time.perf_counter()
     failed = 0
     if not report_only and pending:
-        with Progress(*progress_columns("failed {task.fields[failed]}"), console=console) as bar:
-            task = bar.add_task("cells", total=len(pending), failed=0)
+        with Progress(*progress_columns("failed {task.fields[failed]} {task.fields[now]}"), console=console) as bar:
+            task = bar.add_task("cells", total=len(pending), failed=0, now="")
+            stop = _show_running(bar, task, grid, cell_runner)
 
             def update(rec) -> None:
                 nonlocal failed
@@ -120,7 +122,10 @@ def study(
                 if rec.result.status == "failed":
                     console.print(f"[yellow]failed[/] {rec.spec.name}: {rec.result.reason}")
 
-            grid.run(cell_runner, workers=workers, ray=ray, progress=update, only=only)
+            try:
+                grid.run(cell_runner, workers=workers, ray=ray, progress=update, only=only)
+            finally:
+                stop.set()
         if grid.busy:
             console.print(f"[yellow]{len(grid.busy)} cell(s) skipped: another process is running them "
                           f"({', '.join(t.spec.name for t in grid.busy[:3])}{' ...' if len(grid.busy) > 3 else ''})[/]")
@@ -130,6 +135,32 @@ def study(
     if failed:
         console.print(f"[yellow]{failed} cell(s) failed; rerun the same command to retry them[/]")
         raise typer.Exit(1)
+
+
+def _show_running(bar: Progress, task, grid, cell_runner, every_s: float = 10.0) -> threading.Event:
+    """Every ``every_s`` seconds, the bar's note names the running cells and how far their training
+    got (the runner's ``progress``, when it has one); set the returned event to stop."""
+    stop = threading.Event()
+    trained = getattr(cell_runner, "progress", None)
+    if trained is None:
+        return stop
+
+    def note() -> str:
+        parts = []
+        for t in list(grid.running.values()):
+            try:
+                where = trained(t)
+            except Exception:  # noqa: BLE001 - a state being replaced, a remote node's folder: say nothing
+                where = None
+            parts.append(f"{t.spec.name} {where}" if where else t.spec.name)
+        return "| " + "; ".join(parts) if parts else ""
+
+    def poll() -> None:
+        while not stop.wait(every_s):
+            bar.update(task, now=note())
+
+    threading.Thread(target=poll, name="dq-study-progress", daemon=True).start()
+    return stop
 
 
 def _prune_done(console: Console, grid, cell_runner, only) -> None:

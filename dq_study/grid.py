@@ -157,6 +157,7 @@ class Grid:
         self.config = config
         self.busy: list[CellTask] = []  # cells the last run() skipped: another process holds their lock
         self._locks: dict[str, int] = {}  # cell key -> open, flock-ed file descriptor
+        self.running: dict[str, CellTask] = {}  # cells started by run() and not yet recorded
         # the training device is part of a cell's identity: CPU and CUDA kernels give different
         # (each deterministic) weights, so a cell trained on one is not the other's cached result
         self.device = resolve_device(device)
@@ -267,11 +268,12 @@ class Grid:
                 out = []
                 for task in todo:  # claimed one at a time, so another process can take the later ones
                     if self._claim(task):
-                        started = time.time()
+                        started, self.running[task.key] = time.time(), task
                         out.append(self._done(task, execute(runner, task), started, progress))
                 return out
             return self._run_processes(runner, todo, workers, progress)
         finally:
+            self.running.clear()
             for key in list(self._locks):
                 self._release(key)
 
@@ -317,6 +319,7 @@ class Grid:
     def _done(self, task: CellTask, result: CellResult, started: float,
               progress: Callable[[CellRecord], None] | None) -> CellRecord:
         rec = self._save(task, result, started)
+        self.running.pop(task.key, None)
         self._release(task.key)
         if progress:
             progress(rec)
@@ -334,7 +337,7 @@ class Grid:
                 for task in queue:
                     if self._claim(task):
                         f = pool.submit(execute, runner, task)
-                        futures[f] = (task, time.time())
+                        futures[f], self.running[task.key] = (task, time.time()), task
                         return {f}
                 return set()
 
@@ -363,6 +366,7 @@ class Grid:
         try:
             remote = ray.remote(num_cpus=1, max_retries=1)(execute)
             refs = {remote.remote(runner, t): (t, time.time()) for t in todo}
+            self.running.update((t.key, t) for t in todo)
             out: list[CellRecord] = []
             pending = list(refs)
             while pending:

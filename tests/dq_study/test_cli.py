@@ -87,3 +87,30 @@ def test_prune_snapshots_needs_the_default_runner(data, assert_cli_error):
     out = cli.invoke(app, ["study", str(path), "--out", str(data["dir"] / "out"), "--prune-snapshots", *FAKE])
     assert_cli_error(out, 1, "--prune-snapshots works with the default runner")
     assert not (data["dir"] / "out").exists()
+
+
+def test_the_bar_names_the_running_cells_and_their_progress():
+    import threading
+    from types import SimpleNamespace
+    from typing import Any, cast
+
+    from dq_cli.study import _show_running
+
+    notes, seen = [], threading.Event()
+
+    class Bar:
+        def update(self, task, now):
+            notes.append(now)
+            seen.set()
+
+    cell = SimpleNamespace(key="k", spec=SimpleNamespace(name="full@sel0/diffusion/seed0"))
+    other = SimpleNamespace(key="j", spec=SimpleNamespace(name="full@sel0/diffusion/seed1"))
+    grid = SimpleNamespace(running={"k": cell, "j": other})
+    runner = SimpleNamespace(progress=lambda t: "epoch 260 of 500" if t is cell else None)
+    bar = cast(Any, Bar())  # records what the bar would show
+    stop = _show_running(bar, 0, grid, runner, every_s=0.01)
+    try:
+        assert seen.wait(5)
+    finally:
+        stop.set()
+    assert notes[0] == "| full@sel0/diffusion/seed0 epoch 260 of 500; full@sel0/diffusion/seed1"

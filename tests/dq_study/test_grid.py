@@ -6,6 +6,8 @@ import fcntl
 import os
 import shutil
 
+from typing import Any
+
 import pytest
 
 from dq_study.grid import LOCK, Grid, plan
@@ -206,3 +208,26 @@ def test_cells_are_claimed_when_they_start(data, workers):
     study.grid.run(runner, workers=workers)
     held = [int(line.split("locks=")[1]) for line in _calls(calls)]
     assert len(held) == 10 and 1 <= max(held) <= workers, held
+
+
+def test_running_names_the_cells_being_run(data):
+    class Watching:
+        """Records, as each cell runs, which cells the grid says are running."""
+
+        def __init__(self) -> None:
+            self.inner, self.seen = FakeRunner(), []
+            self.grid: Any = None
+
+        def check(self, config):
+            return []
+
+        def run(self, task):
+            self.seen.append((task.key, sorted(self.grid.running)))
+            return self.inner.run(task)
+
+    runner = Watching()
+    study = prepare(write_study(data["dir"], SMALL), data["dir"] / "out", runner)
+    runner.grid = study.grid
+    study.grid.run(runner)
+    assert len(runner.seen) == 10 and all(running == [key] for key, running in runner.seen)
+    assert study.grid.running == {}
