@@ -140,6 +140,10 @@ def _compare(claim: Claim, config: StudyConfig, arch: str, success: pd.DataFrame
     row.update(diff=diff, noise=noise, holds=bool(holds),
                beyond_noise=None if math.isnan(noise) else bool(abs(diff) > noise),
                ours=f"{a_name} {_fmt(a[0], a[1])} vs {b_name} {_fmt(b[0], b[1])}")
+    seeds = len(config.seeds)
+    partial = [f"{name} on {n} of {seeds} seeds" for name, n in ((a_name, a[2]), (b_name, b[2])) if n < seeds]
+    if partial:
+        row["note"] = "; ".join([*filter(None, [row["note"]]), "so far: " + ", ".join(partial)])
     return row
 
 

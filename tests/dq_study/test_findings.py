@@ -91,7 +91,8 @@ def test_missing_cells_leave_a_claim_undecided(data):
     f = findings_table(cfg, success, NO_CONDITIONS, NO_VARIANCE).set_index("finding")
     assert f.loc["bc_rnn_ph_over_mh", "holds"] is None and f.loc["bc_rnn_ph_over_mh", "note"] == "cells not run yet"
     partial = f.loc["bc_rnn_best_filter_above_mh"]
-    assert partial["holds"] == True and partial["note"] == "1 of 2 filters have results"  # noqa: E712
+    assert partial["holds"] == True  # noqa: E712
+    assert partial["note"] == "1 of 2 filters have results; so far: shortest_10 on 1 of 2 seeds"
 
 
 def test_one_seed_is_no_measure_of_noise_and_partial_filters_wait(data):
@@ -101,6 +102,7 @@ def test_one_seed_is_no_measure_of_noise_and_partial_filters_wait(data):
     f = findings_table(cfg, success, NO_CONDITIONS, NO_VARIANCE).set_index("finding")
     one = f.loc["bc_rnn_ph_over_mh"]
     assert one["holds"] == True and one["beyond_noise"] is None and math.isnan(one["noise"])  # noqa: E712
+    assert one["note"] == "so far: ph on 1 of 2 seeds, full on 1 of 2 seeds"  # the study plans 2
     # Diffusion runs one filter (kcenter_10 is BC-RNN's only): decided; with both filters on
     # BC-RNN and one of them run below full MH, "the best is above" waits for the other
     assert f.loc["diffusion_filters_below_mh", "holds"] == True  # noqa: E712
