@@ -181,6 +181,8 @@ def _prune_done(console: Console, grid, cell_runner, only) -> None:
 def _print_summary(console: Console, out: Path) -> None:
     import pandas as pd
 
+    from dq_study.analysis import mean_std
+
     s = pd.read_csv(out / "success.csv")
     table = Table("condition", "architecture", "success (mean ± std)", "seeds", "failed", "stage", title="success")
     def num(v: float, spec: str) -> str:
@@ -189,6 +191,6 @@ def _print_summary(console: Console, out: Path) -> None:
     for r in s.to_dict("records"):
         mean, std, stage = float(r["success_mean"]), float(r["success_std"]), float(r["stage_mean"])
         table.add_row(str(r["label"]), str(r["architecture"]),
-                      "-" if math.isnan(mean) else f"{mean:.3f} ± {std:.3f}",
+                      mean_std(mean, std),
                       str(r["n_seeds"]), str(r["n_failed"]), num(stage, ".2f"))
     console.print(table)

@@ -132,8 +132,14 @@ def _main_grid(cells: pd.DataFrame, config: StudyConfig) -> pd.DataFrame:
     return cells.loc[(cells["repeat"] == 0) & (cells["selection_seed"] == own) & cells["seed"].isin(config.seeds)]
 
 
+def mean_std(mean: float, std: float) -> str:
+    """``0.760 ± 0.075``; the mean alone when the std is NaN (one seed); ``-`` when nothing ran."""
+    return "-" if math.isnan(mean) else (f"{mean:.3f}" if math.isnan(std) else f"{mean:.3f} ± {std:.3f}")
+
+
 def success_table(cells: pd.DataFrame, config: StudyConfig) -> pd.DataFrame:
-    """Rows (condition, architecture): seeds done/failed, mean and std (ddof=0) of success and stage."""
+    """Rows (condition, architecture): seeds done/failed, mean and std (ddof=0) of success and stage
+    (the std NaN below two seeds: one seed says nothing about the spread)."""
     main = _main_grid(cells, config)
     rows = []
     for cond in config.conditions.values():
@@ -148,9 +154,9 @@ def success_table(cells: pd.DataFrame, config: StudyConfig) -> pd.DataFrame:
                 "condition": cond.name, "label": cond.label, "group": cond.group, "architecture": arch,
                 "n_seeds": len(done), "n_failed": int((part["status"] == "failed").sum()),
                 "success_mean": float(np.mean(sr)) if len(done) else math.nan,
-                "success_std": float(np.std(sr, ddof=0)) if len(done) else math.nan,
+                "success_std": float(np.std(sr, ddof=0)) if len(done) >= 2 else math.nan,
                 "stage_mean": float(np.mean(st)) if len(done) else math.nan,
-                "stage_std": float(np.std(st, ddof=0)) if len(done) else math.nan,
+                "stage_std": float(np.std(st, ddof=0)) if len(done) >= 2 else math.nan,
                 "values": [round(float(v), 4) for v in sr],
             })
     return pd.DataFrame(rows)

@@ -28,6 +28,7 @@ import numpy as np
 import pandas as pd
 from scipy import stats
 
+from dq_study.analysis import mean_std
 from dq_study.config import StudyConfig
 
 __all__ = ["CLAIMS", "Claim", "findings_table"]
@@ -71,10 +72,6 @@ CLAIMS = (
 COLUMNS = ["finding", "claim", "source", "architecture", "study", "ours", "diff", "noise", "holds",
            "beyond_noise", "note", "study_a", "study_b", "a", "a_mean", "a_std", "a_n", "b", "b_mean", "b_std",
            "b_n", "r", "p", "n"]
-
-
-def _fmt(mean: float, std: float) -> str:
-    return "-" if math.isnan(mean) else (f"{mean:.3f}" if math.isnan(std) else f"{mean:.3f} ± {std:.3f}")
 
 
 def _side(success: pd.DataFrame, arch: str, condition: str | None) -> tuple[float, float, int]:
@@ -139,7 +136,7 @@ def _compare(claim: Claim, config: StudyConfig, arch: str, success: pd.DataFrame
     noise = max([*stds, *(x for x in noise_extra if math.isfinite(x))], default=math.nan)
     row.update(diff=diff, noise=noise, holds=bool(holds),
                beyond_noise=None if math.isnan(noise) else bool(abs(diff) > noise),
-               ours=f"{a_name} {_fmt(a[0], a[1])} vs {b_name} {_fmt(b[0], b[1])}")
+               ours=f"{a_name} {mean_std(a[0], a[1])} vs {b_name} {mean_std(b[0], b[1])}")
     seeds = len(config.seeds)
     partial = [f"{name} on {n} of {seeds} seeds" for name, n in ((a_name, a[2]), (b_name, b[2])) if n < seeds]
     if partial:
@@ -189,7 +186,7 @@ def findings_table(config: StudyConfig, success: pd.DataFrame, conditions: pd.Da
             continue
         correlation = claim.kind in ("correlates", "no_correlation")
         study = (f"r = {claim.study[0]:.2f}, p = {claim.study[1]:.2f}" if correlation else
-                 f"{_fmt(claim.study[0], claim.study_std[0])} vs {_fmt(claim.study[1], claim.study_std[1])}")
+                 f"{mean_std(claim.study[0], claim.study_std[0])} vs {mean_std(claim.study[1], claim.study_std[1])}")
         base = {"finding": claim.id, "claim": claim.text, "source": claim.source, "architecture": arch,
                 "study": study, "study_a": claim.study[0], "study_b": claim.study[1], "note": ""}
         extra = (_correlation(claim, roles, arch, success, conditions) if correlation else

@@ -150,7 +150,7 @@ def _sections(plan_: StudyPlan, res: StudyResults) -> list[Section]:
     s = res.success
     table2 = pd.DataFrame({
         "condition": s["label"], "group": s["group"], "architecture": s["architecture"],
-        "success": [f"{m:.3f} ± {d:.3f}" if not math.isnan(m) else "-" for m, d in zip(s["success_mean"], s["success_std"])],
+        "success": [analysis.mean_std(m, d) for m, d in zip(s["success_mean"], s["success_std"])],
         "n_seeds": s["n_seeds"], "n_failed": s["n_failed"], "stage_mean": s["stage_mean"],
     }) if len(s) else s
     failed = pd.DataFrame(res.cells.loc[res.cells["status"] == "failed",

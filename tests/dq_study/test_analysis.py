@@ -41,7 +41,8 @@ def test_success_table_mean_std_over_training_seeds(data):
     r = t.loc[("random_10", "bc_rnn")]
     assert r["n_seeds"] == 2 and r["success_mean"] == pytest.approx(0.24) and r["success_std"] == pytest.approx(0.04)
     f = t.loc[("full", "bc_rnn")]
-    assert (f["n_seeds"], f["n_failed"], f["success_mean"], f["success_std"]) == (1, 1, 0.5, 0.0)
+    assert (f["n_seeds"], f["n_failed"], f["success_mean"]) == (1, 1, 0.5)
+    assert math.isnan(f["success_std"]) and analysis.mean_std(f["success_mean"], f["success_std"]) == "0.500"
     assert math.isnan(t.loc[("shortest_10", "diffusion")]["success_mean"])
     assert ("kcenter_10", "diffusion") not in t.index  # that condition runs on bc_rnn only
 
