@@ -101,7 +101,7 @@ def study(
             state = rec.result.status if rec else "pending"
             if state != "done":
                 state = "running elsewhere" if grid.held_elsewhere(t) else state
-                where = trained(t) if trained is not None else None
+                where = _trained(trained, t)
                 state += f" ({where})" if where else ""
             table.add_row(t.spec.name, str(len(t.view)), t.key[:12], state)
         console.print(table)
@@ -137,6 +137,19 @@ def study(
         raise typer.Exit(1)
 
 
+SHOWN_RUNNING = 3  # cells the bar names (a Ray run has every cell in flight)
+
+
+def _trained(trained, task) -> str | None:
+    """The runner's progress of a cell (``epoch 260 of 500``); None when it cannot say."""
+    if trained is None:
+        return None
+    try:
+        return trained(task)
+    except Exception:  # noqa: BLE001 - a state being replaced, a foreign file, a remote node's folder
+        return None
+
+
 def _show_running(bar: Progress, task, grid, cell_runner, every_s: float = 10.0) -> threading.Event:
     """Every ``every_s`` seconds, the bar's note names the running cells and how far their training
     got (the runner's ``progress``, when it has one); set the returned event to stop."""
@@ -146,14 +159,11 @@ def _show_running(bar: Progress, task, grid, cell_runner, every_s: float = 10.0)
         return stop
 
     def note() -> str:
-        parts = []
-        for t in list(grid.running.values()):
-            try:
-                where = trained(t)
-            except Exception:  # noqa: BLE001 - a state being replaced, a remote node's folder: say nothing
-                where = None
-            parts.append(f"{t.spec.name} {where}" if where else t.spec.name)
-        return "| " + "; ".join(parts) if parts else ""
+        running = list(grid.running.values())
+        parts = [f"{t.spec.name} {where}" if (where := _trained(trained, t)) else t.spec.name
+                 for t in running[:SHOWN_RUNNING]]
+        more = f"; +{len(running) - SHOWN_RUNNING} more" if len(running) > SHOWN_RUNNING else ""
+        return "| " + "; ".join(parts) + more if parts else ""
 
     def poll() -> None:
         while not stop.wait(every_s):
@@ -165,6 +175,8 @@ def _show_running(bar: Progress, task, grid, cell_runner, every_s: float = 10.0)
 
 def _prune_done(console: Console, grid, cell_runner, only) -> None:
     """Prune the snapshots of the cells already done (those asked for; each training folder once)."""
+    from dq_errors import DQError
+
     removed = freed = 0
     seen: set[str] = set()
     for t in grid.tasks:
@@ -172,7 +184,11 @@ def _prune_done(console: Console, grid, cell_runner, only) -> None:
         if t.key in seen or rec is None or rec.result.status != "done" or (only is not None and not only(t.spec)):
             continue
         seen.add(t.key)
-        pruned = cell_runner.prune(t)
+        try:
+            pruned = cell_runner.prune(t)
+        except DQError as exc:  # an unreadable training state: that cell keeps its files
+            console.print(f"[yellow]not pruned[/] {t.spec.name}: {exc}")
+            continue
         if pruned is not None:
             removed, freed = removed + len(pruned.removed), freed + pruned.freed_bytes
     console.print(f"pruned {removed} snapshot(s) of {len(seen)} done cell(s): {freed / 2**20:.0f} MiB freed")

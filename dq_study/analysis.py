@@ -43,6 +43,7 @@ __all__ = [
     "condition_stats",
     "correlations",
     "loss_curves",
+    "mean_std",
     "read_curve",
     "success_table",
     "variance_decomposition",

@@ -34,6 +34,7 @@ import socket
 import time
 from collections.abc import Callable, Iterable
 from concurrent.futures import FIRST_COMPLETED, Future, ProcessPoolExecutor, wait
+from concurrent.futures.process import BrokenProcessPool
 from dataclasses import asdict, dataclass
 from multiprocessing import get_context
 from pathlib import Path
@@ -52,6 +53,7 @@ __all__ = ["AdoptionError", "CellRecord", "Grid", "GridError", "plan", "selectio
 
 RECORD = "cell.json"
 LOCK = "running.lock"
+LOCK_TRIES, LOCK_RETRY_S = 5, 0.02  # a lock held through these tries is another driver's
 
 
 class GridError(DQError):
@@ -302,13 +304,17 @@ class Grid:
         """Take the cell's lock (held until :meth:`_release`); False when another process holds it."""
         task.workdir.mkdir(parents=True, exist_ok=True)
         fd = os.open(task.workdir / LOCK, os.O_RDWR | os.O_CREAT, 0o644)
-        try:
-            fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
-        except BlockingIOError:
-            os.close(fd)
-            return False
-        self._locks[task.key] = fd
-        return True
+        for attempt in range(LOCK_TRIES):
+            try:
+                fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+            except BlockingIOError:
+                if attempt + 1 < LOCK_TRIES:
+                    time.sleep(LOCK_RETRY_S)  # a status probe holds it for microseconds; a driver for hours
+                continue
+            self._locks[task.key] = fd
+            return True
+        os.close(fd)
+        return False
 
     def _release(self, key: str) -> None:
         fd = self._locks.pop(key, None)
@@ -327,20 +333,28 @@ class Grid:
 
     def _run_processes(self, runner: CellRunner, todo: list[CellTask], workers: int,
                        progress: Callable[[CellRecord], None] | None) -> list[CellRecord]:
-        """At most ``workers`` cells claimed at once: each is claimed when a worker is free for it."""
+        """At most ``workers`` cells claimed at once: each is claimed when a worker is free for it.
+        A worker that dies (killed for memory, a crash in the simulator) breaks its pool: the cells
+        it was running are recorded as failed and the rest go on in a new pool."""
         out: list[CellRecord] = []
         queue = iter(todo)
-        with ProcessPoolExecutor(max_workers=workers, mp_context=get_context("spawn")) as pool:
-            futures: dict[Future, tuple[CellTask, float]] = {}
+        futures: dict[Future, tuple[CellTask, float]] = {}
+        pools = [self._pool(workers)]
 
-            def submit_next() -> set[Future]:
-                for task in queue:
-                    if self._claim(task):
-                        f = pool.submit(execute, runner, task)
-                        futures[f], self.running[task.key] = (task, time.time()), task
-                        return {f}
-                return set()
+        def submit_next() -> set[Future]:
+            for task in queue:
+                if self._claim(task):
+                    try:
+                        f = pools[-1].submit(execute, runner, task)
+                    except BrokenProcessPool:  # a worker died: its cells fail below, the rest get a new pool
+                        pools[-1].shutdown(wait=False)
+                        pools.append(self._pool(workers))
+                        f = pools[-1].submit(execute, runner, task)
+                    futures[f], self.running[task.key] = (task, time.time()), task
+                    return {f}
+            return set()
 
+        try:
             remaining: set[Future] = set()
             for _ in range(workers):
                 remaining |= submit_next()
@@ -354,7 +368,14 @@ class Grid:
                         result = CellResult.failed(f"worker process failed: {type(exc).__name__}: {exc}")
                     out.append(self._done(task, result, started, progress))
                     remaining |= submit_next()
+        finally:
+            for pool in pools:
+                pool.shutdown(wait=True, cancel_futures=True)
         return out
+
+    @staticmethod
+    def _pool(workers: int) -> ProcessPoolExecutor:
+        return ProcessPoolExecutor(max_workers=workers, mp_context=get_context("spawn"))
 
     def _run_ray(self, runner: CellRunner, todo: list[CellTask], address: str, workers: int,
                  progress: Callable[[CellRecord], None] | None) -> list[CellRecord]:

@@ -103,14 +103,20 @@ def test_the_bar_names_the_running_cells_and_their_progress():
             notes.append(now)
             seen.set()
 
-    cell = SimpleNamespace(key="k", spec=SimpleNamespace(name="full@sel0/diffusion/seed0"))
-    other = SimpleNamespace(key="j", spec=SimpleNamespace(name="full@sel0/diffusion/seed1"))
-    grid = SimpleNamespace(running={"k": cell, "j": other})
-    runner = SimpleNamespace(progress=lambda t: "epoch 260 of 500" if t is cell else None)
+    cells = [SimpleNamespace(key=str(i), spec=SimpleNamespace(name=f"full@sel0/diffusion/seed{i}")) for i in range(5)]
+    grid = SimpleNamespace(running={c.key: c for c in cells})
+
+    def progress(t):
+        if t is cells[2]:
+            raise OSError("a state being replaced")
+        return "epoch 260 of 500" if t is cells[0] else None
+
+    runner = SimpleNamespace(progress=progress)
     bar = cast(Any, Bar())  # records what the bar would show
     stop = _show_running(bar, 0, grid, runner, every_s=0.01)
     try:
         assert seen.wait(5)
     finally:
         stop.set()
-    assert notes[0] == "| full@sel0/diffusion/seed0 epoch 260 of 500; full@sel0/diffusion/seed1"
+    assert notes[0] == ("| full@sel0/diffusion/seed0 epoch 260 of 500; full@sel0/diffusion/seed1; "
+                        "full@sel0/diffusion/seed2; +2 more")

@@ -6,6 +6,7 @@ import fcntl
 import os
 import shutil
 
+from dataclasses import dataclass
 from typing import Any
 
 import pytest
@@ -151,6 +152,29 @@ def test_two_worker_processes_match_in_process(data):
     a = {r.key: r.result.success_rate for r in one.grid.run(runner)}
     b = {r.key: r.result.success_rate for r in two.grid.run(runner, workers=2)}
     assert a == b and len(a) == 10
+
+
+@dataclass(frozen=True)
+class DyingRunner(FakeRunner):
+    die: str = ""  # the cell (by name) whose worker process exits, as one killed for memory would
+
+    def run(self, task):
+        if task.spec.name == self.die:
+            os._exit(1)
+        return super().run(task)
+
+
+def test_a_worker_that_dies_fails_its_cells_and_the_rest_run(data):
+    study = prepare(write_study(data["dir"], SMALL), data["dir"] / "out", FakeRunner())
+    first = study.grid.tasks[0].spec.name  # the pool breaks before most cells were submitted
+    recs = study.grid.run(DyingRunner(die=first), workers=2)
+    by = {r.spec.name: r.result for r in recs}
+    assert len(by) == 10 and by[first].status == "failed" and "worker process failed" in str(by[first].reason)
+    failed = sorted(n for n, r in by.items() if r.status == "failed")
+    assert len(failed) <= 2  # the dead worker's cell and at most the one running beside it
+    assert study.grid.running == {}
+    again = study.grid.run(FakeRunner(), workers=2)  # a rerun retries exactly the failed cells
+    assert sorted(r.spec.name for r in again) == failed and all(r.result.status == "done" for r in again)
 
 
 @pytest.mark.timeout(180)
