@@ -47,7 +47,8 @@ def study(
     runner: Annotated[str | None, typer.Option(help="a CellRunner class as module:Class [default: dq_study.runner:PolicyRunner]")] = None,
     architecture: Annotated[list[str] | None, typer.Option(metavar="NAME",
         help="run only this architecture's cells (repeat for several; e.g. the cheap BC-RNN column first)")] = None,
-    condition: Annotated[list[str] | None, typer.Option(metavar="NAME", help="run only this condition's cells (repeat for several)")] = None,
+    condition: Annotated[list[str] | None, typer.Option(metavar="NAME",
+        help="run only this condition's cells (repeat for several: they run in the order given)")] = None,
     adopt: Annotated[list[Path] | None, typer.Option(metavar="RUN_DIR",
         help="a training folder (dq train --out) to use as the training of the pending cell with its config, "
              "seed and data: copied in, then only evaluated (repeat for several)")] = None,
@@ -76,6 +77,7 @@ def study(
         return (not architecture or spec.architecture in architecture) and (not condition or spec.condition in condition)
 
     only = asked if architecture or condition else None
+    order = (lambda spec: condition.index(spec.condition)) if condition else None
     plan = prepare(config, out or Path("studies") / cfg.name, cell_runner)
     grid = plan.grid
     if only is not None and not any(only(t.spec) for t in grid.tasks):
@@ -87,7 +89,7 @@ def study(
         task = grid.adopt(cell_runner, run_dir, only, dry_run=dry_run)
         console.print(f"{'would adopt' if dry_run else 'adopted'} {run_dir} as {task.spec.name}: "
                       "its evaluations are redone on the study's episodes")
-    pending = grid.pending(only)
+    pending = grid.pending(only, order)
     done = sum(1 for t in grid.tasks if (r := grid.record(t)) is not None and r.result.status == "done")
     distinct = len({t.key for t in grid.tasks})
     shared = f" ({distinct} distinct: equal cells train once)" if distinct < len(grid.tasks) else ""
@@ -123,7 +125,7 @@ def study(
                     console.print(f"[yellow]failed[/] {rec.spec.name}: {rec.result.reason}")
 
             try:
-                grid.run(cell_runner, workers=workers, ray=ray, progress=update, only=only)
+                grid.run(cell_runner, workers=workers, ray=ray, progress=update, only=only, order=order)
             finally:
                 stop.set()
         if grid.busy:

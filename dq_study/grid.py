@@ -205,12 +205,14 @@ class Grid:
         content (e.g. a tier cut and the equal filter key) share one record, under each name."""
         return [dataclasses.replace(r, spec=t.spec) for t in self.tasks if (r := self.record(t)) is not None]
 
-    def pending(self, only: Callable[[CellSpec], bool] | None = None) -> list[CellTask]:
-        """Cells without a ``done`` record, one per key (equal cells train once); ``only``
-        narrows them (e.g. one architecture's column first)."""
+    def pending(self, only: Callable[[CellSpec], bool] | None = None,
+                order: Callable[[CellSpec], Any] | None = None) -> list[CellTask]:
+        """Cells without a ``done`` record, one per key (equal cells train once), in plan order
+        or sorted by ``order`` (stable); ``only`` narrows them (e.g. one architecture's column first)."""
         todo = {t.key: t for t in reversed(self.tasks) if (only is None or only(t.spec))
                 and ((r := self.record(t)) is None or r.result.status != "done")}
-        return list(reversed(todo.values()))
+        cells = list(reversed(todo.values()))
+        return cells if order is None else sorted(cells, key=lambda t: order(t.spec))
 
     def _save(self, task: CellTask, result: CellResult, started: float) -> CellRecord:
         old = self.record(task)
@@ -256,12 +258,13 @@ class Grid:
     # ------------------------------------------------------------------ running
     def run(self, runner: CellRunner, *, workers: int = 1, ray: str | None = None,
             progress: Callable[[CellRecord], None] | None = None,
-            only: Callable[[CellSpec], bool] | None = None) -> list[CellRecord]:
-        """Run every pending cell (those ``only`` accepts) that no other process is running;
-        returns the records written in this call. Cells skipped as running elsewhere are in
-        :attr:`busy` afterwards."""
+            only: Callable[[CellSpec], bool] | None = None,
+            order: Callable[[CellSpec], Any] | None = None) -> list[CellRecord]:
+        """Run every pending cell (those ``only`` accepts; in ``order``, see :meth:`pending`)
+        that no other process is running; returns the records written in this call. Cells
+        skipped as running elsewhere are in :attr:`busy` afterwards."""
         self.busy = []
-        todo = self.pending(only)
+        todo = self.pending(only, order)
         try:
             if ray is not None:  # a cluster runs every cell at once: all are claimed up front
                 claimed = [t for t in todo if self._claim(t)]

@@ -255,3 +255,13 @@ def test_running_names_the_cells_being_run(data):
     study.grid.run(runner)
     assert len(runner.seen) == 10 and all(running == [key] for key, running in runner.seen)
     assert study.grid.running == {}
+
+
+def test_cells_run_in_the_order_asked(data):
+    calls = data["dir"] / "calls.txt"
+    runner = FakeRunner(calls=calls)
+    study = prepare(write_study(data["dir"], SMALL), data["dir"] / "out", runner)
+    rank = {"shortest_10": 0, "full": 1, "random_10": 2}  # plan order is full, random_10, shortest_10
+    study.grid.run(runner, order=lambda spec: rank[spec.condition])
+    names = [line.split()[0].split("@")[0] for line in _calls(calls)]
+    assert len(names) == 10 and names == sorted(names, key=rank.__getitem__) and names[0] == "shortest_10"
