@@ -52,6 +52,10 @@ def study(
     adopt: Annotated[list[Path] | None, typer.Option(metavar="RUN_DIR",
         help="a training folder (dq train --out) to use as the training of the pending cell with its config, "
              "seed and data: copied in, then only evaluated (repeat for several)")] = None,
+    import_results: Annotated[list[Path] | None, typer.Option("--import-results", metavar="RESULTS_JSON",
+        exists=True, dir_okay=False,
+        help="another run's results.json of this study: its finished cells whose keys (data, training config, seed, "
+             "evaluation) equal cells here become their records, without training (repeat for several)")] = None,
     prune_snapshots: Annotated[bool, typer.Option("--prune-snapshots",
         help="once a cell is done, delete its training snapshots other than the evaluation epochs' (best, last "
              "and the resumable state stay; most of a Diffusion cell's disk); cells already done are pruned first")] = False,
@@ -89,6 +93,10 @@ def study(
         task = grid.adopt(cell_runner, run_dir, only, dry_run=dry_run)
         console.print(f"{'would adopt' if dry_run else 'adopted'} {run_dir} as {task.spec.name}: "
                       "its evaluations are redone on the study's episodes")
+    for results_file in import_results or ():
+        from dq_study.importing import import_results as import_cells
+
+        console.print(import_cells(grid, results_file, dry_run=dry_run).line(dry_run))
     pending = grid.pending(only, order)
     done = sum(1 for t in grid.tasks if (r := grid.record(t)) is not None and r.result.status == "done")
     distinct = len({t.key for t in grid.tasks})
@@ -101,7 +109,9 @@ def study(
         for t in grid.tasks:
             rec = grid.record(t)
             state = rec.result.status if rec else "pending"
-            if state != "done":
+            if rec is not None and rec.result.details.get("imported_from"):
+                state += " (imported)"
+            if not state.startswith("done"):
                 state = "running elsewhere" if grid.held_elsewhere(t) else state
                 where = _trained(trained, t)
                 state += f" ({where})" if where else ""

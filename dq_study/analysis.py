@@ -115,16 +115,18 @@ def stats_frame(config: StudyConfig, stats_by_condition: dict[str, ConditionStat
 
 def cells_frame(records: Iterable[CellRecord]) -> pd.DataFrame:
     """One row per recorded cell; ``adopted``: its training was made elsewhere and adopted
-    (``dq study --adopt``), the study only evaluated it."""
+    (``dq study --adopt``), the study only evaluated it; ``imported``: its result is another run's
+    of the same key (``dq study --import-results``, :mod:`dq_study.importing`)."""
     rows = []
     for r in records:
         res = r.result
         rows.append({**asdict(r.spec), "status": res.status, "success_rate": res.success_rate,
                      "mean_stage": res.mean_stage, "episodes": res.episodes, "best_epoch": res.best_epoch,
                      "train_s": res.train_s, "eval_s": res.eval_s, "reason": res.reason, "n_demos": r.n_demos,
-                     "attempts": r.attempts, "adopted": bool(res.details.get("adopted_from")), "key": r.key})
+                     "attempts": r.attempts, "adopted": bool(res.details.get("adopted_from")),
+                     "imported": bool(res.details.get("imported_from")), "key": r.key})
     cols = ["condition", "architecture", "seed", "selection_seed", "repeat", "status", "success_rate", "mean_stage",
-            "episodes", "best_epoch", "train_s", "eval_s", "reason", "n_demos", "attempts", "adopted", "key"]
+            "episodes", "best_epoch", "train_s", "eval_s", "reason", "n_demos", "attempts", "adopted", "imported", "key"]
     return pd.DataFrame(rows, columns=pd.Index(cols))
 
 
@@ -226,17 +228,28 @@ def read_curve(path: Path) -> pd.DataFrame:
     return out
 
 
+def _curve(r: CellRecord, cells_dir: Path) -> pd.DataFrame | None:
+    """A cell's curve from its training log, or from its record (an imported cell has no log)."""
+    if r.result.log is not None:
+        log = Path(r.result.log)
+        log = log if log.is_absolute() else cells_dir / r.key / log
+        if log.is_file():
+            return read_curve(log)
+    kept = r.result.details.get("curve")
+    if isinstance(kept, dict) and kept.get("epoch"):
+        out = pd.DataFrame({k: v for k, v in kept.items() if isinstance(v, list) and any(x is not None for x in v)})
+        return out.astype(float).astype({"epoch": int})
+    return None
+
+
 def loss_curves(records: Iterable[CellRecord], cells_dir: Path) -> pd.DataFrame:
     """Every cell's curve, long form: ``condition, architecture, seed, ..., epoch, train_loss, valid_loss``."""
     parts = []
     for r in records:
-        if r.result.log is None:
+        curve = _curve(r, cells_dir)
+        if curve is None:
             continue
-        log = Path(r.result.log)
-        log = log if log.is_absolute() else cells_dir / r.key / log
-        if not log.is_file():
-            continue
-        curve, spec = read_curve(log), asdict(r.spec)
+        spec = asdict(r.spec)
         parts.append(curve.assign(**spec)[[*spec, *curve.columns]])
     return pd.concat(parts, ignore_index=True) if parts else pd.DataFrame(
         columns=pd.Index(["condition", "architecture", "seed", "selection_seed", "repeat", "epoch", "train_loss", "valid_loss"]))
@@ -282,6 +295,9 @@ def cell_costs(records: Iterable[CellRecord], cells_dir: Path) -> pd.DataFrame:
         if log is not None and not log.is_absolute():
             log = cells_dir / r.key / log
         sel, logged_fit = _log_times(log) if log is not None and log.is_file() else (0.0, 0.0)
+        kept = res.details.get("costs")  # an imported cell's split, as its source run measured it
+        if isinstance(kept, dict) and log is None:
+            sel, logged_fit = float(kept["selection_rollout_s"]), float(kept["fit_s"])
         fit = max(res.train_s - sel, logged_fit, 0.0)
         rows.append({**asdict(r.spec), "key": r.key, "train_s": fit + sel, "fit_s": fit, "selection_rollout_s": sel,
                      "final_rollout_s": res.eval_s, "total_s": fit + sel + res.eval_s})

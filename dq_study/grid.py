@@ -222,6 +222,24 @@ class Grid:
         _write_json(self.record_path(task), rec.to_json())
         return rec
 
+    def save_imported(self, task: CellTask, result: CellResult, attempts: int = 1) -> str:
+        """Record ``result``, made elsewhere (:mod:`dq_study.importing`), as the cell's:
+        ``"imported"``; ``"busy"`` when another process is running the cell; ``"done"`` when it
+        has a ``done`` record here (never replaced)."""
+        if not self._lock(task):
+            return "busy"
+        try:
+            old = self.record(task)
+            if old is not None and old.result.status == "done":
+                return "done"
+            now = time.time()
+            rec = CellRecord(task.key, task.spec, result, self.selection[(task.spec.condition, task.spec.selection_seed)],
+                             len(task.view), attempts, now, now, "imported")
+            _write_json(self.record_path(task), rec.to_json())
+            return "imported"
+        finally:
+            self._release(task.key)
+
     # ------------------------------------------------------------------ adopting
     def adopt(self, runner: CellRunner, run_dir: Path,
               only: Callable[[CellSpec], bool] | None = None, dry_run: bool = False) -> CellTask:
