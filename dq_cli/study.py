@@ -82,7 +82,16 @@ def study(
 
     only = asked if architecture or condition else None
     order = (lambda spec: condition.index(spec.condition)) if condition else None
-    plan = prepare(config, out or Path("studies") / cfg.name, cell_runner)
+    out_dir = out or Path("studies") / cfg.name
+    plan = prepare(config, out_dir, cell_runner, missing_ok=True)
+    if plan.waiting:
+        from dq_study.grid import plan as plan_cells
+
+        needed = sorted({c.condition for c in plan_cells(cfg) if c.condition in plan.waiting and asked(c)})
+        if needed and not (dry_run or report_only):
+            prepare(config, out_dir, cell_runner)  # refuses, naming each missing file with its line
+        console.print(f"[yellow]waiting for their data, not in the grid:[/] {', '.join(plan.waiting)} "
+                      f"({'; '.join(sorted({str(p) for p in plan.waiting.values()}))}: no such file or folder)")
     grid = plan.grid
     if only is not None and not any(only(t.spec) for t in grid.tasks):
         from dq_errors import InvalidArgument

@@ -116,7 +116,8 @@ def stats_frame(config: StudyConfig, stats_by_condition: dict[str, ConditionStat
 def cells_frame(records: Iterable[CellRecord]) -> pd.DataFrame:
     """One row per recorded cell; ``adopted``: its training was made elsewhere and adopted
     (``dq study --adopt``), the study only evaluated it; ``imported``: its result is another run's
-    of the same key (``dq study --import-results``, :mod:`dq_study.importing`)."""
+    of the same key (``dq study --import-results``, :mod:`dq_study.importing`); ``selection``: the
+    content digest of the demos it trained on (:func:`dq_study.identity.selection_digest`)."""
     rows = []
     for r in records:
         res = r.result
@@ -124,9 +125,10 @@ def cells_frame(records: Iterable[CellRecord]) -> pd.DataFrame:
                      "mean_stage": res.mean_stage, "episodes": res.episodes, "best_epoch": res.best_epoch,
                      "train_s": res.train_s, "eval_s": res.eval_s, "reason": res.reason, "n_demos": r.n_demos,
                      "attempts": r.attempts, "adopted": bool(res.details.get("adopted_from")),
-                     "imported": bool(res.details.get("imported_from")), "key": r.key})
+                     "imported": bool(res.details.get("imported_from")), "key": r.key, "selection": r.selection})
     cols = ["condition", "architecture", "seed", "selection_seed", "repeat", "status", "success_rate", "mean_stage",
-            "episodes", "best_epoch", "train_s", "eval_s", "reason", "n_demos", "attempts", "adopted", "imported", "key"]
+            "episodes", "best_epoch", "train_s", "eval_s", "reason", "n_demos", "attempts", "adopted", "imported", "key",
+            "selection"]
     return pd.DataFrame(rows, columns=pd.Index(cols))
 
 

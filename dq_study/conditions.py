@@ -17,6 +17,7 @@ view.)
 from __future__ import annotations
 
 from collections.abc import Iterable
+from pathlib import Path
 from typing import TYPE_CHECKING
 
 import numpy as np
@@ -27,7 +28,7 @@ from dq_study.config import ConditionSpec, Problem, StudyConfig, StudyConfigErro
 if TYPE_CHECKING:
     from dq_datasets.views import DatasetView
 
-__all__ = ["resample", "resolve"]
+__all__ = ["resample", "resolve", "resolve_available"]
 
 _Key = tuple[str, int]  # (condition, selection seed)
 
@@ -50,10 +51,12 @@ def resample(view: DatasetView, n: int, mode: str, seed: int = 0) -> DatasetView
 
 
 class _Resolver:
-    def __init__(self, config: StudyConfig) -> None:
+    def __init__(self, config: StudyConfig, missing_ok: bool = False) -> None:
         self.config = config
+        self.missing_ok = missing_ok
         self.views: dict[_Key, DatasetView | None] = {}
         self.datasets: dict[str, DatasetView | None] = {}
+        self.missing: dict[str, Path] = {}  # datasets whose file is not there yet (missing_ok)
         self.problems: list[Problem] = []
 
     def fail(self, path: tuple[str, ...], message: str) -> None:
@@ -68,7 +71,10 @@ class _Resolver:
 
         spec, view = self.config.datasets[name], None
         if not spec.path.exists():
-            self.fail(("datasets", name, "path"), f"no such file or folder: {spec.path}")
+            if self.missing_ok:
+                self.missing[name] = spec.path
+            else:
+                self.fail(("datasets", name, "path"), f"no such file or folder: {spec.path}")
         else:
             try:
                 view = open_dataset(spec.path)
@@ -169,10 +175,33 @@ class _Resolver:
 def resolve(config: StudyConfig, wanted: Iterable[_Key] | None = None) -> dict[_Key, DatasetView]:
     """Views of the ``(condition, selection_seed)`` pairs in ``wanted`` (default: every condition
     at its own selection seed); raises :class:`StudyConfigError` listing every problem."""
-    r = _Resolver(config)
+    return resolve_available(config, wanted, missing_ok=False)[0]
+
+
+def resolve_available(config: StudyConfig, wanted: Iterable[_Key] | None = None,
+                      missing_ok: bool = True) -> tuple[dict[_Key, DatasetView], dict[str, Path]]:
+    """:func:`resolve`, except that (``missing_ok``) a dataset whose file is not there yet is no
+    problem: the conditions built on it are left out and returned as ``{condition: missing path}``.
+    Every other problem (an unreadable file, a filter key it lacks, too few demos) still raises."""
+    r = _Resolver(config, missing_ok)
     keys = list(wanted) if wanted is not None else [(c.name, c.selection_seed) for c in config.conditions.values()]
     for name, seed in keys:
         r.condition(name, seed)
     if r.problems:
         raise StudyConfigError(config.file, r.problems)
-    return {k: v for k, v in ((k, r.views[k]) for k in keys) if v is not None}
+    waiting = {}
+    asked = {n for n, _ in keys}
+    for name in (n for n in config.conditions if n in asked):  # in the config's order
+        needs = [d for d in _datasets_of(config, name) if d in r.missing]
+        if needs:
+            waiting[name] = r.missing[needs[0]]
+    return {k: v for k, v in ((k, r.views[k]) for k in keys) if v is not None}, waiting
+
+
+def _datasets_of(config: StudyConfig, name: str) -> list[str]:
+    """The datasets a condition is built from (through its parent and union members)."""
+    cond = config.conditions[name]
+    if cond.dataset is not None:
+        return [cond.dataset]
+    parts = [cond.parent] if cond.parent is not None else list(cond.union)
+    return list(dict.fromkeys(d for p in parts for d in _datasets_of(config, p)))

@@ -11,9 +11,8 @@ The record keeps what ``results.json`` holds of the cell: its result, the loss c
 cost split (stored in the record's ``details``, as the training log is not part of the file),
 and where it came from (``details["imported_from"]``). Imported cells have no training folder:
 their policies are not here to evaluate again. Cells done here are never replaced, and a cell
-another driver is running is left to it.
-
->>> # results = import_results(plan.grid, Path("benchmarks/results/study_cpu/results.json"))
+another driver is running is left to it. Usage: ``import_results(plan.grid, path)`` after
+:func:`dq_study.study.prepare`, or ``dq study CONFIG --import-results PATH``.
 """
 
 from __future__ import annotations
@@ -46,6 +45,7 @@ class ImportSummary:
     already_done: list[str] = field(default_factory=list)  # done here: kept
     running_here: list[str] = field(default_factory=list)  # another driver holds the cell's lock
     unmatched: int = 0  # finished cells of the file whose key no cell planned here has
+    other_data: int = 0  # of those: the file says what its demos were, and they differ from this study's
     not_done: int = 0  # failed cells of the file (they run here)
 
     def line(self, dry_run: bool = False) -> str:
@@ -56,8 +56,12 @@ class ImportSummary:
         if self.running_here:
             parts.append(f"{len(self.running_here)} running here")
         if self.unmatched:
-            parts.append(f"{self.unmatched} match no cell of this study (its data, training config, "
-                         "seed or evaluation differ)")
+            why = (f"{self.other_data} trained on other demos (content digests differ: the data here were "
+                   "made elsewhere or changed)" if self.other_data else "")
+            rest = self.unmatched - self.other_data
+            if rest:
+                why += ("; " if why else "") + f"{rest} with another training config, seed, evaluation, device or data"
+            parts.append(f"{self.unmatched} match no cell of this study: {why}")
         if self.not_done:
             parts.append(f"{self.not_done} not finished there")
         return parts[0] + (f" ({'; '.join(parts[1:])})" if len(parts) > 1 else "")
@@ -144,6 +148,8 @@ def import_results(grid: Grid, source: str | Path, dry_run: bool = False) -> Imp
         tasks = by_key.get(key)
         if not tasks:
             summary.unmatched += 1
+            here = grid.selection.get((row.get("condition"), row.get("selection_seed")))  # type: ignore[arg-type]
+            summary.other_data += isinstance(row.get("selection"), str) and here is not None and row["selection"] != here
             continue
         task = tasks[0]
         n = row.get("n_demos")

@@ -23,7 +23,7 @@ import json
 import math
 import time
 from collections.abc import Callable
-from dataclasses import asdict, dataclass
+from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
@@ -33,7 +33,7 @@ from dq_datasets.atomic import atomic_file, atomic_write_text
 from dq_study import analysis
 from dq_study.findings import findings_table
 from dq_study.cells import CellRunner, CellSpec
-from dq_study.conditions import resolve
+from dq_study.conditions import resolve_available
 from dq_study.config import StudyConfig, StudyConfigError, load_config
 from dq_study.grid import CellRecord, Grid, plan, selections
 from dq_study.html import Section, study_figures, write_page
@@ -50,6 +50,7 @@ class StudyPlan:
     config: StudyConfig
     grid: Grid
     out: Path
+    waiting: dict[str, Path] = field(default_factory=dict)  # conditions whose dataset is not made yet
 
 
 @dataclass(frozen=True)
@@ -64,22 +65,27 @@ class StudyResults:
     costs: pd.DataFrame
 
 
-def prepare(config_path: str | Path, out: str | Path, runner: CellRunner) -> StudyPlan:
-    """Load and check everything (config, runner's view of it, datasets, sizes); no training."""
+def prepare(config_path: str | Path, out: str | Path, runner: CellRunner, missing_ok: bool = False) -> StudyPlan:
+    """Load and check everything (config, runner's view of it, datasets, sizes); no training.
+    ``missing_ok``: a dataset whose file is not there yet leaves its conditions out of the plan
+    (in :attr:`StudyPlan.waiting`) instead of refusing the study."""
     config = load_config(config_path)
     problems = list(runner.check(config))
     cells = plan(config)
     views: dict[tuple[str, int], DatasetView] = {}
+    waiting: dict[str, Path] = {}
     try:
         own = [(c.name, c.selection_seed) for c in config.conditions.values()]  # stats of every condition
-        views = resolve(config, list(dict.fromkeys(selections(cells) + own)))
+        views, waiting = resolve_available(config, list(dict.fromkeys(selections(cells) + own)), missing_ok)
     except StudyConfigError as exc:
         problems.extend(exc.problems)
     if problems:
         raise StudyConfigError(config.file, problems)
+    cells = [c for c in cells if c.condition not in waiting]
     out = Path(out)
     device = getattr(runner, "device", None)  # a runner that trains on a device names it
-    return StudyPlan(config, Grid(config, views, out, cells, device=device if isinstance(device, str) else None), out)
+    return StudyPlan(config, Grid(config, views, out, cells, device=device if isinstance(device, str) else None), out,
+                     waiting)
 
 
 def run_cells(plan_: StudyPlan, runner: CellRunner, *, workers: int = 1, ray: str | None = None,
@@ -95,6 +101,8 @@ def _stats(plan_: StudyPlan) -> dict[str, analysis.ConditionStats]:
     cache.mkdir(parents=True, exist_ok=True)
     out = {}
     for cond in cfg.conditions.values():
+        if cond.name in plan_.waiting:
+            continue
         sel = (cond.name, cond.selection_seed)
         f = cache / f"{cell_key({'selection': grid.selection[sel], 'coverage': asdict(cfg.coverage)})}.json"
         if f.is_file():
@@ -138,11 +146,22 @@ def write_results(plan_: StudyPlan, results: StudyResults | None = None, wall_s:
             df.to_csv(tmp, index=False)
     cfg = plan_.config
     doc = {"study": cfg.name, "config_file": str(cfg.file), "config_text": cfg.text, "generated": time.time(),
-           "wall_s": wall_s, "n_cells": len(plan_.grid.tasks),
+           "wall_s": wall_s, "n_cells": len(plan_.grid.tasks), "waiting": sorted(plan_.waiting),
            **{name: _records(df) for name, df in tables.items()}}
     atomic_write_text(out / "results.json", json.dumps(doc, indent=1))
     return write_page(out / "index.html", f"Study {cfg.name}", _sections(plan_, res),
-                      intro=f"{len(res.cells)} of {len(plan_.grid.tasks)} cells recorded; config {cfg.file}.")
+                      intro=f"{len(res.cells)} of {len(plan_.grid.tasks)} cells recorded; config {cfg.file}."
+                      + _waiting_line(plan_))
+
+
+def _waiting_line(plan_: StudyPlan) -> str:
+    if not plan_.waiting:
+        return ""
+    by_path: dict[Path, list[str]] = {}
+    for name, path in plan_.waiting.items():
+        by_path.setdefault(path, []).append(name)
+    listed = "; ".join(f"{', '.join(names)} ({path.name} is not made yet)" for path, names in by_path.items())
+    return f" Conditions waiting for their data, not in the grid: {listed}."
 
 
 def _sections(plan_: StudyPlan, res: StudyResults) -> list[Section]:

@@ -5,6 +5,7 @@ from __future__ import annotations
 import fcntl
 import json
 import os
+from typing import Any
 
 import pandas as pd
 import pytest
@@ -16,7 +17,7 @@ from dq_study.importing import ResultsFileError, import_results
 from dq_study.study import analyse, prepare, write_results
 from dq_study.testing import FakeRunner
 
-from .conftest import HEAD, write_study
+from .conftest import HEAD, make_dataset, write_study
 
 TWO = HEAD + '\n[conditions.full]\ndataset = "mh"\n\n[conditions.aug]\ndataset = "aug"\nmask = "sigma_0.05"\n'
 SPEC = ["condition", "architecture", "seed", "selection_seed", "repeat"]
@@ -32,8 +33,8 @@ def _source(data, runner=None, extra: str = "") -> tuple:
     return path, data["dir"] / "there" / "results.json"
 
 
-def _sorted(df: pd.DataFrame, by: list[str]) -> pd.DataFrame:
-    return df.sort_values(by).reset_index(drop=True)
+def _sorted(df: Any, by: list[str]) -> pd.DataFrame:
+    return pd.DataFrame(df).sort_values(by).reset_index(drop=True)
 
 
 def test_imported_cells_are_not_rerun_and_report_as_the_source(data):
@@ -48,7 +49,7 @@ def test_imported_cells_are_not_rerun_and_report_as_the_source(data):
     assert results.read_bytes() == before  # the source is only read
     there = json.loads(before)
     ours = analyse(here)
-    assert ours.cells["imported"].all()
+    assert bool(ours.cells["imported"].all())
     pd.testing.assert_frame_equal(_sorted(ours.success, ["condition", "architecture"]),
                                   _sorted(pd.DataFrame(there["success"]), ["condition", "architecture"]),
                                   check_dtype=False)
@@ -143,3 +144,21 @@ def test_cli_import_dry_run_then_import(data):
     assert shown.output.count("done (imported)") == 8
     doc = json.loads((outdir / "results.json").read_text())
     assert all(c["imported"] for c in doc["cells"])
+
+
+def test_cells_trained_on_other_demos_are_named_as_such(data):
+    path, results = _source(data)
+    data["mh"].unlink()
+    make_dataset(data["mh"], 30, seed=7)  # the "same" file made again, with other content
+    here = prepare(path, data["dir"] / "here", FakeRunner())
+    summary = import_results(here.grid, results)
+    assert summary.unmatched == 4 and summary.other_data == 4
+    assert len(summary.imported) == 4 and all(n.startswith("aug@") for n in summary.imported)  # aug is unchanged
+    assert "4 trained on other demos (content digests differ" in summary.line()
+    doc = json.loads(results.read_text())
+    for row in doc["cells"]:
+        del row["selection"]  # a file that does not say what its demos were: no reason is guessed
+    old = data["dir"] / "old.json"
+    old.write_text(json.dumps(doc))
+    again = import_results(prepare(path, data["dir"] / "again", FakeRunner()).grid, old)
+    assert again.other_data == 0 and "4 with another training config" in again.line()
