@@ -88,8 +88,12 @@ def study(
         from dq_study.grid import plan as plan_cells
 
         needed = sorted({c.condition for c in plan_cells(cfg) if c.condition in plan.waiting and asked(c)})
-        if needed and not (dry_run or report_only):
-            prepare(config, out_dir, cell_runner)  # refuses, naming each missing file with its line
+        if needed and not (dry_run or report_only):  # refused as a missing file is, with its line
+            from dq_study.config import StudyConfigError
+
+            missing = set(plan.waiting.values())
+            raise StudyConfigError(cfg.file, [cfg.problem(("datasets", name, "path"), f"no such file or folder: {d.path}")
+                                              for name, d in cfg.datasets.items() if d.path in missing])
         console.print(f"[yellow]waiting for their data, not in the grid:[/] {', '.join(plan.waiting)} "
                       f"({'; '.join(sorted({str(p) for p in plan.waiting.values()}))}: no such file or folder)")
     grid = plan.grid
