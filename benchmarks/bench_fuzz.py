@@ -1,6 +1,9 @@
 """Long fuzz run: corrupted HDF5 files and LeRobot folders against DQ's dataset layer.
 
-    python benchmarks/bench_fuzz.py --cases 10000 [--seed 0] [--timeout 30] [--workers 2]
+    python benchmarks/bench_fuzz.py --cases 10000 [--seed 0] [--timeout 30] [--workers 2] [--metadata]
+
+``--metadata``: only the cases aimed at the file's metadata (byte flips and zeroed runs in the
+superblock, object headers, heaps and B-trees) under table(), dq info, dq metrics and dq quality run.
 
 Prints the counts the project holds at zero (untyped exceptions, hangs, crashes, modified
 sources), the untyped classes (type and innermost frame) and the machine. The cases are those of
@@ -27,13 +30,15 @@ def main() -> int:
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--timeout", type=float, default=30.0, help="seconds per case before it counts as a hang")
     ap.add_argument("--workers", type=int, default=1, help="worker processes")
+    ap.add_argument("--metadata", action="store_true", help="only the metadata-aimed cases")
     args = ap.parse_args()
 
     def progress(i: int) -> None:
         if (i + 1) % 500 == 0:
             print(f"  {i + 1} cases", flush=True)
 
-    s = harness.run(args.cases, seed=args.seed, timeout_s=args.timeout, progress=progress, workers=args.workers)
+    s = harness.run(args.cases, seed=args.seed, timeout_s=args.timeout, progress=progress, workers=args.workers,
+                   focus=args.metadata)
     load = os.getloadavg() if hasattr(os, "getloadavg") else ("?",)
     print(f"machine: {platform.machine()} {os.cpu_count()} cores, load {load}, python {platform.python_version()}")
     print(s.line())

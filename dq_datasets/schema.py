@@ -25,6 +25,7 @@ __all__ = [
     "EpisodeSink",
     "DatasetError",
     "MalformedDatasetError",
+    "DatasetWriteError",
     "InvalidEpisodeError",
     "DatasetLockedError",
     "MissingFieldError",
@@ -67,6 +68,17 @@ class MalformedDatasetError(DatasetError, UnreadableInput):
             where += f", demo {demo!r}"
         if field is not None:
             where += f", field {field!r}"
+        super().__init__(f"{where}: {message}")
+
+
+class DatasetWriteError(DatasetError):
+    """Writing a file failed inside libhdf5 (e.g. flushing a copy of a file whose metadata is
+    damaged); the source is unchanged and the partial output removed. ``path`` names the file
+    written to, ``field`` what was being written."""
+
+    def __init__(self, path: str, message: str, field: str | None = None):
+        self.path, self.field, self.message = str(path), field, message
+        where = self.path if field is None else f"{self.path}, field {field!r}"
         super().__init__(f"{where}: {message}")
 
 

@@ -64,6 +64,7 @@ __all__ = [
     "MAX_UNWRITTEN_BYTES",
     "never_written",
     "MAX_JSON_BYTES",
+    "H5_CLOSE_ERRORS",
     "as_group",
     "as_dataset",
 ]
@@ -84,6 +85,10 @@ MAX_ARRAY_BYTES = 1 << 31
 MAX_UNWRITTEN_BYTES = 64 << 20
 # JSON attributes (``@env_args``, metadata) longer than this are refused before parsing.
 MAX_JSON_BYTES = 64 << 20
+
+
+# What closing an HDF5 file can raise (libhdf5 flushes metadata then).
+H5_CLOSE_ERRORS = (OSError, RuntimeError, ValueError, KeyError)
 
 
 @contextmanager

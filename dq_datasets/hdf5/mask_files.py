@@ -10,10 +10,10 @@ from collections.abc import Iterable, Mapping
 from pathlib import Path
 
 from dq_datasets.atomic import atomic_file
-from dq_datasets.hdf5.layout import guard_h5, open_h5
+from dq_datasets.hdf5.layout import H5_CLOSE_ERRORS, guard_h5, open_h5
 from dq_datasets.hdf5.masks import check_mask, write_mask
 from dq_datasets.hdf5.reader import RobomimicReader
-from dq_datasets.schema import DatasetFileNotFoundError, MalformedDatasetError
+from dq_datasets.schema import DatasetFileNotFoundError, DatasetWriteError, MalformedDatasetError
 
 __all__ = ["add_mask", "add_masks"]
 
@@ -57,12 +57,18 @@ def add_masks(path: str | Path, masks: Mapping[str, Iterable[str]], *, overwrite
         shutil.copyfile(p, tmp)
         shutil.copymode(p, tmp)
         f = open_h5(tmp, "r+")
+        fields = ", ".join(f"mask/{name}" for name in todo)
         try:
             for name, names in todo.items():
                 with guard_h5(p, field=f"mask/{name}"):
                     write_mask(f, name, names, overwrite=overwrite)
         finally:
-            f.close()
+            try:
+                f.close()  # libhdf5 flushes the copy's metadata here, and can fail on a damaged source's
+            except H5_CLOSE_ERRORS as exc:
+                raise DatasetWriteError(str(p), f"writing the filter keys failed when libhdf5 flushed the copy "
+                                        f"({type(exc).__name__}: {exc}); the source is unchanged and the copy removed",
+                                        field=fields) from exc
         with RobomimicReader(tmp) as back:
             for name, names in todo.items():
                 if back.mask(name) != names:

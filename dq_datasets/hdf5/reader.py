@@ -36,6 +36,7 @@ from dq_datasets.hdf5 import masks as _masks
 from dq_datasets.hdf5.layout import (
     COMPLETE_ATTR,
     DQ_FORMAT_ATTR,
+    H5_CLOSE_ERRORS,
     MAX_ARRAY_BYTES,
     ClosingContext,
     as_dataset,
@@ -66,14 +67,11 @@ from dq_datasets.schema import (
 )
 from dq_datasets.hdf5.attributes import AttributeView
 from dq_datasets.hdf5.structure import REFUSED, ArrayInfo, DemoLayout, Problem, demo_problems, kind_name, shared_checks
-from dq_datasets.hdf5.watchdog import probe_data_attributes
+from dq_datasets.hdf5.watchdog import FileProbe, open_version, probe_data_attributes, probe_file
 from dq_datasets.robots import RobotDescriptor, robot_descriptor
 from dq_datasets.tasks import TaskDescriptor, task_descriptor
 
 __all__ = ["RobomimicReader", "file_identity"]
-
-H5_CLOSE_ERRORS = (OSError, RuntimeError, ValueError, KeyError)
-
 
 def file_identity(path: str | Path) -> str:
     """The version of a robomimic file: ``<size>|<mtime_ns>`` (every write DQ makes replaces the
@@ -118,11 +116,17 @@ class RobomimicReader(ClosingContext):
         self._file: h5py.File | None = None
         if not self.path.is_file():
             raise DatasetFileNotFoundError(f"{self.path}: no such dataset file")
-        self._file = open_h5(self.path, "r")
         self._data: h5py.h5g.GroupID | None = None
         self._fd: int | None = None
+        self._version: tuple[int, ...] | None = None
+        probe = self._open()
         # Checked once per file version in this process, whichever reader asks first.
-        self._shared = shared_checks(self._file, self.allow_external, self.max_array_bytes)
+        self._shared = shared_checks(self._f, self.allow_external, self.max_array_bytes)
+        # The probe children check demos under the default refusals: their verdicts serve those readers.
+        self._probed_checks = not self.allow_external and self.max_array_bytes == MAX_ARRAY_BYTES
+        self._structure_probed = False
+        if probe is not None:
+            self._fill(probe)
         self._verdicts: dict[str, _Verdict] = self._shared.verdicts
         self._env_args: dict[str, Any] | None = None
         self._env_args_read = False
@@ -133,6 +137,33 @@ class RobomimicReader(ClosingContext):
         except BaseException:
             self.close()
             raise
+
+    def _open(self) -> FileProbe | None:
+        """Open the file once the watchdog's child has read its metadata (:func:`probe_file`: a
+        file whose metadata makes libhdf5 spin or crash is refused before this process touches
+        it); the probe of the version opened. A file replaced between the probe and the open is
+        probed again."""
+        for _ in range(3):
+            probe = probe_file(self.path)
+            self._file = open_h5(self.path, "r")
+            self._version = opened = open_version(self._file)
+            if probe is None or opened is None or probe.version == opened:
+                return probe
+            self._file.close()
+            self._file = None
+        raise MalformedDatasetError(str(self.path), "the file kept changing while it was opened; read it once its "
+                                    "writer is done", field="data")
+
+    def _fill(self, probe: FileProbe) -> None:
+        """Take what a probe child of this file version found: decoded metadata, and verdicts
+        where this reader refuses what the child's did."""
+        if probe.version != self._version or not probe.stages:
+            return
+        if self._probed_checks:
+            probe.fill(self._shared)
+        else:
+            for demo, meta in probe.metadata.items():
+                self._shared.metadata.setdefault(demo, meta)
 
     def _scan(self) -> tuple[list[str], list[str]]:
         data = self._f.get("data")
@@ -276,6 +307,13 @@ class RobomimicReader(ClosingContext):
         """Check ``demo`` once: the verdict is kept in the checks shared by the readers of this
         file version (see :func:`~dq_datasets.hdf5.structure.shared_checks`)."""
         known = self._verdicts.get(demo)
+        if known is None and not self._structure_probed:
+            # The first check of this reader: every demo's structure read in a probe child first.
+            self._structure_probed = True
+            probe = probe_file(self.path, "structure")
+            if probe is not None and self._probed_checks:
+                self._fill(probe)
+                known = self._verdicts.get(demo)
         if known is None:
             try:
                 with guard_h5(self.path, demo):

@@ -2,7 +2,7 @@
 
 What is checked is the reader's contract for a demo (see :class:`~dq_datasets.hdf5.reader.RobomimicReader`):
 ``actions`` is a 2-D dataset; every per-step array (the ``STEP_FIELDS``, ``obs/*``,
-``next_obs/*``) is a dataset as long as ``actions`` and declares at most ``max_array_bytes``;
+``next_obs/*``) is a dataset as long as ``actions``, with no zero-width dimension, and declares at most ``max_array_bytes``;
 ``@num_samples`` agrees; nothing points outside the file (external links, external raw storage,
 virtual datasets) unless allowed. Each problem is a :class:`Problem` naming demo and field.
 
@@ -309,6 +309,9 @@ def _check(grp: h5g.GroupID, check: _Demo, max_array_bytes: int, path: str,
     if problems:
         return n, problems, None
     for name, dims in space.items():
+        if dims is not None and len(dims) > 1 and 0 in dims[1:]:
+            problems.append(Problem(demo, name, f"shape {dims}: a per-step array must hold values at each step (zero width)"))
+            continue
         if name == "actions":
             continue
         if dims is None or len(dims) < 1:

@@ -1,22 +1,32 @@
-"""A watchdog for what libhdf5 itself cannot bound (see :func:`probe_attributes`).
+"""A watchdog for what libhdf5 itself cannot bound: :func:`probe_file` and :func:`probe_attributes`.
 
-Some corruptions (zeroed storage of a string attribute, measured in DQ's fuzz runs) make
-libhdf5 spin inside an attribute read and never return; no Python-level timeout can interrupt
-C code. Operations that read *every* attribute of the demos they touch (``to_hdf5``'s group
-copy, the LeRobot export) therefore first read those attributes in a child process with a time
-limit, and the reader does the same for ``/data``'s attributes (``@env_args``) once per file
-version: a child that does not finish is killed and the file refused with
-:class:`~dq_datasets.schema.MalformedDatasetError`.
+Corrupt metadata (object headers, link tables, attribute storage, heaps, the superblock) can make
+libhdf5 spin inside a read and never return, or crash the process; no Python-level timeout or
+handler can stop either. So the first read of a file version's metadata in a process is made in a
+child process with a time limit (:func:`probe_file`, called by ``RobomimicReader`` before it opens
+the file): the child opens the file as a reader does, checks every demo's structure, decodes every
+demo's metadata and reads every attribute and object header under ``/data`` and ``/mask``, then
+sends back the verdicts and metadata, which the readers of that file version in this process use
+instead of reading them again (:class:`~dq_datasets.hdf5.structure.FileChecks`). A child that
+does not finish in time is killed and one that dies by a signal is collected; either way the file
+is refused with :class:`~dq_datasets.schema.MalformedDatasetError` naming the file and the demo and
+field the child was reading. One probe per file version per process: a fork and the reads, a few
+milliseconds for a small file.
 
-On Linux the child is a fork of the calling process (h5py is already loaded, so a probe costs
-the fork and the reads, a few milliseconds); it is made while holding h5py's global lock, so
-no other thread of the caller is inside libhdf5 at that moment, and it ends with ``os._exit``
-(no handlers of the caller run in it). Elsewhere the child is a fresh interpreter (about 0.3 s
-more). ``DQ_HDF5_WATCHDOG_S`` sets the limit in seconds (default 60; ``0`` turns the probe off).
+:func:`probe_attributes` / :func:`start_probe` are the same kind of child for one set of demos
+(what a group copy reads); a file version already probed whole needs no second child.
+
+On Linux the child is a fork of the calling process (h5py is already loaded); it is made while
+holding h5py's global lock, so no other thread of the caller is inside libhdf5 at that moment, and
+it ends with ``os._exit`` (no handlers of the caller run in it). Elsewhere the child is a fresh
+interpreter (about 0.3 s more) that sends nothing back. ``DQ_HDF5_WATCHDOG_S`` sets the limit in
+seconds (default 60; ``0`` turns the probes off).
 """
 
 from __future__ import annotations
 
+import faulthandler
+import mmap
 import os
 import pickle
 import select
@@ -24,7 +34,9 @@ import signal
 import subprocess
 import sys
 import time
+from collections import OrderedDict
 from collections.abc import Sequence
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
@@ -32,22 +44,34 @@ import h5py
 import h5py._objects as h5objects
 import h5py.h5o as h5o
 
+from dq_datasets.hdf5 import structure
 from dq_datasets.hdf5.attributes import AttributeReads
+from dq_datasets.hdf5.layout import decode_attrs
 from dq_datasets.schema import InvalidArgument, MalformedDatasetError
 
-__all__ = ["Probe", "probe_attributes", "probe_data_attributes", "start_probe", "DEFAULT_TIMEOUT_S"]
+__all__ = ["FileProbe", "Probe", "probe_attributes", "probe_data_attributes", "probe_file", "start_probe",
+           "file_version", "DEFAULT_TIMEOUT_S"]
 
 # File versions (path, mtime, size) whose /data attributes were probed in this process.
 _PROBED: set[tuple[str, int, int]] = set()
 _PROBED_MAX = 4096
+# Whole-file probes by file version (see :func:`file_version`), newest last.
+_FILES: OrderedDict[tuple[int, ...], FileProbe] = OrderedDict()
+_FILES_MAX = 64
+# True in a probe's child: the reader it builds must not probe again.
+_IN_CHILD = False
 
 DEFAULT_TIMEOUT_S = 60.0
 
 # The child's reads, for a child that is a fresh interpreter (``_read_attributes`` below).
 _PROBE = """
 import sys
-from dq_datasets.hdf5.watchdog import _read_attributes
-_read_attributes(sys.argv[2], sys.argv[3:], deep=sys.argv[1] == "deep")
+from dq_datasets.hdf5 import watchdog
+if sys.argv[1] in watchdog.STAGES:
+    watchdog._IN_CHILD = True
+    watchdog._walk_file(sys.argv[2], sys.argv[1], watchdog._no_mark)
+else:
+    watchdog._read_attributes(sys.argv[2], sys.argv[3:], deep=sys.argv[1] == "deep")
 """
 _FORK = sys.platform.startswith("linux")
 
@@ -121,7 +145,7 @@ def probe_data_attributes(path: str | Path) -> None:
     version per process: the reader calls it before its first ``/data`` string attribute read.
     Any probe of the file counts (every probe reads ``/data``'s attributes)."""
     key = _version(path)
-    if key is not None and key not in _PROBED:
+    if key is not None and key not in _PROBED and not _IN_CHILD:
         probe_attributes(path, [], deep=False)
 
 
@@ -131,8 +155,11 @@ def probe_attributes(path: str | Path, demos: Sequence[str], timeout_s: float | 
     finish within ``timeout_s`` (default: ``DQ_HDF5_WATCHDOG_S`` or 60 s; 0: no probe).
 
     A child that fails for another reason is ignored: the caller's own read then raises the
-    typed error with the details.
+    typed error with the details. Without ``deep`` this is what :func:`probe_file`'s
+    ``attributes`` stage reads: that stage is run (once per file version) instead.
     """
+    if not deep and probe_file(path, timeout_s=timeout_s) is not None:
+        return
     with start_probe(path, demos, timeout_s, deep=deep):
         pass
 
@@ -147,7 +174,11 @@ def start_probe(path: str | Path, demos: Sequence[str], timeout_s: float | None 
     (:attr:`Probe.values`, ``{demo: {name: value}}``; a demo with an attribute that did not read,
     or every demo where the child is not a fork, is left out: the caller reads those itself).
     """
-    return Probe(str(path), list(demos), _timeout(timeout_s), deep, keep)
+    limit = _timeout(timeout_s)
+    known = _FILES.get(file_version(path) or ())
+    if _IN_CHILD or (not deep and known is not None and known.error is None and "attributes" in known.stages):
+        limit = 0.0  # these attributes of this file version were read in a child already: nothing to bound
+    return Probe(str(path), list(demos), limit, deep, keep)
 
 
 class Probe:
@@ -293,3 +324,281 @@ def _wait_child(child: subprocess.Popen[bytes] | None, limit: float) -> int:
         child.kill()
         child.wait()
         return _TIMED_OUT
+
+
+# ------------------------------------------------------------------------------ whole-file probe
+
+
+def file_version(path: str | Path) -> tuple[int, ...] | None:
+    """The version of the file at ``path`` as the probes key it: device, inode, size, modification
+    and change times (ns); ``None`` when it cannot be stat'ed."""
+    try:
+        st = os.stat(path)
+    except OSError:
+        return None
+    return (st.st_dev, st.st_ino, st.st_size, st.st_mtime_ns, st.st_ctime_ns)
+
+
+def open_version(f: h5py.File) -> tuple[int, ...] | None:
+    """:func:`file_version` of a file h5py holds open (``fstat`` of its descriptor), ``None``
+    where h5py gives no plain descriptor."""
+    try:
+        st = os.fstat(f.id.get_vfd_handle())
+    except (OSError, ValueError, TypeError, RuntimeError):
+        return None
+    return (st.st_dev, st.st_ino, st.st_size, st.st_mtime_ns, st.st_ctime_ns)
+
+
+STAGES = ("attributes", "structure")
+
+
+@dataclass
+class FileProbe:
+    """What the children of :func:`probe_file` found in one file version: the ``stages`` read,
+    each demo's decoded metadata (stage ``attributes``) and structure verdict (stage
+    ``structure``), only those that read without error (the reader redoes the rest and raises
+    their typed errors itself), or the ``error`` that refuses the file."""
+
+    version: tuple[int, ...]
+    stages: set[str] = field(default_factory=set)
+    verdicts: dict[str, Any] = field(default_factory=dict)
+    metadata: dict[str, dict[str, Any]] = field(default_factory=dict)
+    error: MalformedDatasetError | None = None
+
+    def fill(self, checks: Any) -> None:
+        """Give a reader's shared :class:`~dq_datasets.hdf5.structure.FileChecks` what the
+        children found (what they hold already stays)."""
+        for demo, verdict in self.verdicts.items():
+            checks.verdicts.setdefault(demo, verdict)
+        for demo, meta in self.metadata.items():
+            checks.metadata.setdefault(demo, meta)
+
+    def raise_error(self) -> None:
+        if self.error is not None:
+            e = self.error
+            raise MalformedDatasetError(e.path, e.message, e.demo, e.field)
+
+
+def probe_file(path: str | Path, stage: str = "attributes", timeout_s: float | None = None) -> FileProbe | None:
+    """Read ``path``'s metadata in a child process (see the module docstring), once per file
+    version and ``stage`` per process:
+
+    * ``"attributes"`` (a reader's open): the superblock, ``/data``'s entries and attributes,
+      every demo's attributes (names and values) and the filter keys; sends back each demo's
+      decoded metadata;
+    * ``"structure"`` (a reader's first demo check): every demo's structure check (each link,
+      object header, dataspace, type and storage layout of its arrays); sends back the verdicts.
+
+    Returns the :class:`FileProbe`, or ``None`` when probes are off (``DQ_HDF5_WATCHDOG_S=0``),
+    inside a probe's child, or when the file cannot be stat'ed (the caller's open then raises).
+    Raises :class:`MalformedDatasetError` (kept for the version: asking again raises again,
+    without another child) when the child runs past the limit or dies by a signal. A file
+    changed within the last moments (see :func:`~dq_datasets.hdf5.structure.shared_checks`)
+    is probed on every call and what it found is not kept."""
+    if stage not in STAGES:
+        raise InvalidArgument(f"probe stage {stage!r}: one of {STAGES}")
+    limit = _timeout(timeout_s)
+    version = file_version(path)
+    if limit <= 0 or _IN_CHILD or version is None:
+        return None
+    known = _FILES.get(version)
+    if known is not None:
+        _FILES.move_to_end(version)
+        known.raise_error()
+        if stage in known.stages:
+            return known
+    found = _run_file_probe(str(path), version, stage, limit)
+    if found.error is None and not _settled(version):
+        # Changed moments ago: a second write within the file system's timestamp tick could
+        # leave the same version, so (as with the reader's shared checks) nothing is kept.
+        return FileProbe(found.version, {stage})
+    if known is not None and known.version == found.version:
+        known.stages |= found.stages
+        known.verdicts.update(found.verdicts)
+        known.metadata.update(found.metadata)
+        known.error = found.error
+        found = known
+    for key in {version, found.version}:  # a file replaced while the child opened it: known by both
+        _FILES[key] = found
+    while len(_FILES) > _FILES_MAX:
+        _FILES.popitem(last=False)
+    if found.error is None and (v := _version(path)) is not None:  # /data's attributes read, too
+        if len(_PROBED) >= _PROBED_MAX:
+            _PROBED.clear()
+        _PROBED.add(v)
+    found.raise_error()
+    return found
+
+
+def _settled(version: tuple[int, ...]) -> bool:
+    return time.time() - max(version[3], version[4]) / 1e9 >= structure._SETTLED_S  # noqa: SLF001
+
+
+def _run_file_probe(path: str, version: tuple[int, ...], stage: str, limit: float) -> FileProbe:
+    if not _FORK:
+        args = [sys.executable, "-c", _PROBE, stage, path]
+        status = _wait_child(subprocess.Popen(args, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL), limit)
+        if status == _TIMED_OUT:
+            return FileProbe(version, {stage}, error=_spun(path, limit, None, None))
+        return FileProbe(version, {stage})
+    where = mmap.mmap(-1, _MARK_BYTES)  # shared with the child: what it is reading now
+    try:
+        read_end, write_end = os.pipe()
+        with h5objects.phil:  # no other thread is inside libhdf5 while the process is copied
+            pid = os.fork()
+            if pid == 0:
+                code = 1
+                try:
+                    global _IN_CHILD
+                    _IN_CHILD = True
+                    faulthandler.disable()  # a crash here is the caller's finding, not a report on its stderr
+                    os.close(read_end)
+                    found = _walk_file(path, stage, _Mark(where))
+                    try:
+                        payload = pickle.dumps(found, protocol=pickle.HIGHEST_PROTOCOL)
+                    except Exception:
+                        payload = b""  # the caller reads them itself
+                    _write_all(write_end, b"\x01" + payload)
+                    code = 0
+                finally:
+                    os._exit(code)
+        os.close(write_end)
+        status, data, signum = _wait_file_child(pid, read_end, limit)
+        demo, fld = _Mark.read(where)
+    finally:
+        where.close()
+    if status == _TIMED_OUT:
+        return FileProbe(version, {stage}, error=_spun(path, limit, demo, fld))
+    if signum:
+        try:
+            name = signal.Signals(signum).name
+        except ValueError:
+            name = f"signal {signum}"
+        return FileProbe(version, {stage}, error=MalformedDatasetError(
+            path, f"libhdf5 crashed reading its metadata (the probe child died by {name}); refused",
+            demo or None, fld or "metadata"))
+    found: Any = {}
+    if data[:1] == b"\x01" and len(data) > 1:
+        try:
+            found = pickle.loads(data[1:])
+        except Exception:
+            found = {}
+    if not isinstance(found, dict):
+        found = {}
+    return FileProbe(found.get("version") or version, {stage}, found.get("verdicts", {}), found.get("metadata", {}))
+
+
+def _spun(path: str, limit: float, demo: str | None, fld: str | None) -> MalformedDatasetError:
+    return MalformedDatasetError(
+        path, f"reading its metadata did not finish within {limit:g} s: corrupt metadata makes libhdf5 spin; "
+        "refused (DQ_HDF5_WATCHDOG_S sets the limit)", demo or None, fld or "metadata")
+
+
+def _wait_file_child(pid: int, pipe: int, limit: float) -> tuple[int, bytes, int]:
+    """(status, what it sent, the signal that ended it or 0) of the whole-file probe's child
+    ``pid``; status ``_TIMED_OUT`` when it neither finished nor died within ``limit`` s (it is
+    then killed)."""
+    deadline = time.monotonic() + limit
+    chunks: list[bytes] = []
+    try:
+        while True:
+            ready, _, _ = select.select([pipe], [], [], max(0.0, deadline - time.monotonic()))
+            if not ready:
+                return _TIMED_OUT, b"", 0
+            chunk = os.read(pipe, 1 << 20)
+            if not chunk:
+                break
+            chunks.append(chunk)
+        _, status = os.waitpid(pid, 0)
+        pid = 0
+    finally:
+        os.close(pipe)
+        if pid:
+            _reap(pid)
+    signum = os.WTERMSIG(status) if os.WIFSIGNALED(status) else 0
+    return (0 if status == 0 else 1), b"".join(chunks), signum
+
+
+_MARK_BYTES = 1024
+
+
+class _Mark:
+    """Where a probe's child is: the demo and field it reads now, written into memory the parent
+    shares (a plain store, no system call), so a child that dies or spins can be named."""
+
+    def __init__(self, buf: mmap.mmap) -> None:
+        self.buf = buf
+
+    def __call__(self, demo: str | None, fld: str | None) -> None:
+        data = f"{demo or ''}\x00{fld or ''}".encode("utf-8", "surrogateescape")[: _MARK_BYTES - 2]
+        self.buf[2 : 2 + len(data)] = data
+        self.buf[0:2] = len(data).to_bytes(2, "little")
+
+    @staticmethod
+    def read(buf: mmap.mmap) -> tuple[str, str]:
+        n = int.from_bytes(buf[0:2], "little")
+        demo, _, fld = bytes(buf[2 : 2 + min(n, _MARK_BYTES - 2)]).decode("utf-8", "replace").partition("\x00")
+        return demo, fld
+
+
+def _no_mark(demo: str | None, fld: str | None) -> None:
+    pass
+
+
+def _walk_file(path: str, stage: str, mark: Any) -> dict[str, Any]:
+    """What a :func:`probe_file` child does: open ``path`` as a reader does, then read what
+    ``stage`` names with the reader's own code (the results it returns). Errors libhdf5 raises
+    are passed over (the caller's own reads raise them, typed); a spin or a crash is what the
+    caller watches for."""
+    from dq_datasets.hdf5.reader import RobomimicReader  # the reader's own reads, made in the child
+
+    found: dict[str, Any] = {"verdicts": {}, "metadata": {}}
+    mark(None, "superblock")
+    try:
+        r = RobomimicReader(path)
+    except Exception:
+        return found  # the caller's reader raises the same, typed
+    with r:
+        found["version"] = open_version(r._f)  # noqa: SLF001 - same package
+        if stage == "structure":
+            for demo in r.demos():
+                mark(demo, "structure")
+                verdict = _attempt(lambda: r._verdict(demo))  # noqa: SLF001, B023
+                if verdict is not None and verdict.error is None:
+                    found["verdicts"][demo] = verdict
+            return found
+        for what, read in (("@env_args", lambda: r.env_args), ("data", lambda: (r.data_attrs, r.total))):
+            mark(None, what)
+            _attempt(read)
+        reads = AttributeReads()
+        for demo in r.demos() + r.incomplete_demos():
+            mark(demo, "attributes")
+            gid = _attempt(lambda: r._gid(demo) if demo in r else h5o.open(r._data_id(), demo.encode()))  # noqa: SLF001, B023
+            if gid is None:
+                continue
+            values = _attempt(lambda: _read_all(gid, reads))  # noqa: B023 - every attribute, values included
+            if demo not in r:
+                continue
+            # The metadata decoded from the values just read (a dict serves as the attributes), else read again.
+            exact = values is not None and all(_utf8(k) for k in values)  # names as the reader's view gives them
+            meta = _attempt(lambda: decode_attrs(values, path, demo) if exact else r.metadata(demo))  # noqa: B023
+            if meta is not None:
+                found["metadata"][demo] = meta
+        mark(None, "mask")
+        _attempt(lambda: [r.mask(k) for k in r.filter_keys()])
+    return found
+
+
+def _utf8(name: str) -> bool:
+    try:
+        name.encode("utf-8")
+    except UnicodeEncodeError:  # a name that is not UTF-8, held as surrogates
+        return False
+    return True
+
+
+def _attempt(read: Any) -> Any:
+    try:
+        return read()
+    except Exception:
+        return None

@@ -62,6 +62,7 @@ from dq_datasets.hdf5.layout import (
     COMPLETE_ATTR,
     DQ_FORMAT,
     DQ_FORMAT_ATTR,
+    H5_CLOSE_ERRORS,
     JSON_ATTRS_ATTR,
     as_dataset,
     as_group,
@@ -73,10 +74,12 @@ from dq_datasets.hdf5.layout import (
     open_h5,
     sort_demos,
 )
+from dq_datasets.hdf5.watchdog import probe_file
 from dq_datasets.schema import (
     DatasetClosedError,
     DatasetError,
     DatasetLockedError,
+    DatasetWriteError,
     EpisodeRecord,
     InvalidEpisodeError,
     MalformedDatasetError,
@@ -306,6 +309,8 @@ class RobomimicWriter(ClosingContext):
             raise DatasetLockedError(f"{self.path}: already open by another RobomimicWriter in this process")
         if mode == "x" and self.path.exists():
             raise OutputExistsError(f"{self.path}: exists; use mode='a' to append to it")
+        if mode == "a" and self.path.is_file():
+            probe_file(self.path)  # its metadata read first where a spin or a crash cannot take this process
         self._file: h5py.File | None = open_h5(self.path, mode)
         _OPEN_FOR_WRITE.add(self._key)
         try:
@@ -458,6 +463,9 @@ class RobomimicWriter(ClosingContext):
             if f.id.valid:
                 f.flush()
                 f.close()
+        except H5_CLOSE_ERRORS as exc:  # libhdf5 failed to flush (e.g. damaged metadata in a file appended to)
+            raise DatasetWriteError(str(self.path), f"flushing the file on close failed ({type(exc).__name__}: {exc}); "
+                                    "demos finished before the last flush are kept") from exc
         finally:
             _OPEN_FOR_WRITE.discard(self._key)
 

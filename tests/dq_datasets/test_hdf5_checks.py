@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import os
+import signal
 import time
 from pathlib import Path
 
@@ -55,6 +56,40 @@ def test_arrays_read_by_offset_equal_h5py(tmp_path: Path) -> None:
         assert all(bulk[k].tobytes() == r.array("demo_0", k).tobytes() for k in layout.arrays)
 
 
+def test_a_settled_file_is_checked_by_the_probe_child_and_its_verdicts_shared(tmp_path: Path, monkeypatch) -> None:
+    src = robomimic_file(tmp_path / "rm.hdf5")
+    calls: list[str] = []
+    real = structure.demo_problems
+    monkeypatch.setattr("dq_datasets.hdf5.reader.demo_problems", lambda data, demo, **kw: calls.append(demo) or real(data, demo, **kw))
+    monkeypatch.setattr(structure, "_SETTLED_S", 0.0)
+    pids = _record_file_children(monkeypatch)
+    for _ in range(3):
+        with RobomimicReader(src) as r:
+            assert r.check("demo_0") == 5 and r.metadata("demo_0") == {} and len(r.demos()) == 3
+    assert calls == [] and pids == ["attributes", "structure"]  # a child per stage for the version; none re-read here
+    time.sleep(0.01)
+    with h5py.File(src, "r+") as f:  # a new version: a new child, whose verdict names the problem
+        g = h5_group(f, "data/demo_0")
+        del g["rewards"]
+        g["rewards"] = np.zeros(4)
+    with RobomimicReader(src) as r, pytest.raises(MalformedDatasetError, match="length 4 != 5"):
+        r.check("demo_0")
+    assert calls == [] and pids == ["attributes", "structure"] * 2
+
+
+def _record_file_children(monkeypatch) -> list[str]:
+    """The stages of the whole-file probes run (each is one child)."""
+    paths: list[str] = []
+    real = watchdog._run_file_probe
+
+    def recording(path, version, stage, limit):
+        paths.append(stage)
+        return real(path, version, stage, limit)
+
+    monkeypatch.setattr(watchdog, "_run_file_probe", recording)
+    return paths
+
+
 def test_layout_lists_entries_and_obs_counts(tmp_path: Path) -> None:
     src = robomimic_file(tmp_path / "rm.hdf5")
     with RobomimicReader(src) as r:
@@ -80,6 +115,7 @@ def test_verdicts_are_shared_by_readers_of_a_settled_file_and_renewed_after_a_wr
         r.check("demo_0")
     assert calls == ["demo_0", "demo_0"]
     monkeypatch.setattr(structure, "_SETTLED_S", 0.0)
+    monkeypatch.setenv("DQ_HDF5_WATCHDOG_S", "0")  # no probe child: this process checks (its verdicts: the next test)
     calls.clear()
     for _ in range(3):
         with RobomimicReader(src) as r:
@@ -142,7 +178,7 @@ def test_watchdog_refuses_a_read_that_does_not_finish_and_kills_its_child(tmp_pa
     pids = _record_children(monkeypatch)
     t = time.monotonic()
     with pytest.raises(MalformedDatasetError, match="did not finish within 0.5 s") as exc:
-        watchdog.probe_attributes(src, ["demo_0"], 0.5)
+        watchdog.start_probe(src, ["demo_0"], 0.5).wait()  # the per-demo child (what a group copy reads)
     assert time.monotonic() - t < 10 and exc.value.field == "attributes" and str(src) in str(exc.value)
     _assert_reaped(pids)
 
@@ -186,3 +222,39 @@ def test_attributes_sent_back_by_the_child_equal_those_read_here(tmp_path: Path)
             assert sent[k].dtype == v.dtype and np.array_equal(sent[k], v), k
         elif not isinstance(v, h5py.Empty):
             assert sent[k] == v, k
+
+
+def test_a_probe_child_that_dies_by_a_signal_refuses_the_file_naming_demo_and_field(tmp_path: Path, monkeypatch) -> None:
+    src = robomimic_file(tmp_path / "rm.hdf5")
+    real = watchdog._read_all
+
+    def crash(oid, reads):  # what libhdf5 does on some corrupt attribute storage
+        if watchdog._IN_CHILD and h5py.h5i.get_name(oid) == b"/data/demo_1":
+            os.kill(os.getpid(), signal.SIGSEGV)
+        return real(oid, reads)
+
+    monkeypatch.setattr(watchdog, "_read_all", crash)
+    pids = _record_file_children(monkeypatch)
+    for _ in range(2):  # refused once per version: the second reader gets the same error, no new child
+        with pytest.raises(MalformedDatasetError, match="libhdf5 crashed reading its metadata") as exc:
+            RobomimicReader(src)
+        assert exc.value.demo == "demo_1" and exc.value.field == "attributes" and "SIGSEGV" in str(exc.value)
+    assert pids == ["attributes"]
+
+
+def test_a_probe_child_that_spins_is_killed_and_named(tmp_path: Path, monkeypatch) -> None:
+    src = robomimic_file(tmp_path / "rm.hdf5")
+    real = structure.demo_problems
+
+    def spin(data, demo, **kw):
+        if watchdog._IN_CHILD and demo == "demo_2":
+            time.sleep(60)
+        return real(data, demo, **kw)
+
+    monkeypatch.setattr("dq_datasets.hdf5.reader.demo_problems", spin)
+    monkeypatch.setenv("DQ_HDF5_WATCHDOG_S", "0.5")
+    t = time.monotonic()
+    with RobomimicReader(src) as r, pytest.raises(
+            MalformedDatasetError, match=r"demo 'demo_2', field 'structure': reading its metadata did not finish within 0.5 s") as exc:
+        r.check("demo_0")  # the first check of the file: every demo's structure is read in the child
+    assert time.monotonic() - t < 10 and exc.value.demo == "demo_2"

@@ -10,6 +10,10 @@ DQ-written HDF5 file and its LeRobot export) and one operation on it. A case end
 * ``hang`` - it ran past the per-case timeout (the worker process is killed and restarted);
 * ``crash`` - the worker died (a segfault in a C library);
 
+The mutations include byte flips and zeroed runs aimed at the file's metadata, found from its own
+structure (:func:`metadata_regions`: superblock, object headers, heaps and B-trees), the class
+that makes libhdf5 spin or crash inside attribute and header reads;
+
 and, separately, ``modified`` counts cases whose *source* changed (bytes of the input file, or
 of any file of the input folder) although the operation failed, or although the operation only
 reads. Cases run in a forked worker process so that a hang inside libhdf5 (which no Python-level
@@ -285,10 +289,83 @@ def insert_byte(path: Path, rng: np.random.Generator) -> None:
     path.write_bytes(data[:i] + bytes([int(rng.integers(256))]) + data[i:])
 
 
+def metadata_regions(path: Path) -> dict[str, list[tuple[int, int]]]:
+    """Byte ranges ``[start, end)`` of a file's metadata, found from its own structure: the
+    superblock (the bytes before the first object header), every object header (address and
+    size from ``H5Oget_info``), and the rest of what is not raw data (``heaps``: local and global
+    heaps, B-tree nodes, dense attribute storage, free space); raw data extents (contiguous
+    offsets and every chunk) are left out."""
+    import h5py
+    import h5py.h5o as h5o
+
+    size = path.stat().st_size
+    headers: list[tuple[int, int]] = []
+    raw: list[tuple[int, int]] = []
+    with h5py.File(path, "r") as f:
+        def note(oid: Any) -> None:
+            info = h5o.get_info(oid)
+            headers.append((int(info.addr), int(info.addr) + int(info.hdr.space.total)))
+            if isinstance(oid, h5py.h5d.DatasetID):
+                offset = oid.get_offset()
+                if offset is not None:
+                    raw.append((int(offset), int(offset) + int(oid.get_storage_size())))
+                elif oid.get_create_plist().get_layout() == h5py.h5d.CHUNKED:
+                    for i in range(oid.get_num_chunks()):
+                        chunk = oid.get_chunk_info(i)
+                        raw.append((int(chunk.byte_offset), int(chunk.byte_offset) + int(chunk.size)))
+
+        note(f.id)
+        h5o.visit(f.id, lambda name, *_: note(h5o.open(f.id, name)))
+    headers = sorted(set(headers))
+    taken = sorted(raw + headers)
+    first = min(start for start, _ in headers)
+    heaps, at = [], first
+    for start, end in taken:
+        if start > at:
+            heaps.append((at, start))
+        at = max(at, end)
+    if at < size:
+        heaps.append((at, size))
+    return {"superblock": [(0, first)], "headers": headers, "heaps": heaps}
+
+
+def _meta_target(path: Path, rng: np.random.Generator) -> tuple[int, int]:
+    regions = metadata_regions(path)
+    kinds = [k for k in ("superblock", "headers", "heaps") if regions[k]]
+    kind = kinds[int(rng.choice(len(kinds), p=_weights(kinds)))]
+    return _pick(rng, regions[kind])
+
+
+def _weights(kinds: list[str]) -> np.ndarray:
+    w = np.array([{"superblock": 1.0, "headers": 3.0, "heaps": 3.0}[k] for k in kinds])
+    return w / w.sum()
+
+
+def meta_flip(path: Path, rng: np.random.Generator) -> None:
+    """Flip or zero bytes inside the file's metadata (see :func:`metadata_regions`): one region,
+    from a single byte up to a few hundred."""
+    start, end = _meta_target(path, rng)
+    data = bytearray(path.read_bytes())
+    for _ in range(int(rng.integers(1, min(300, end - start) + 1))):
+        i = int(rng.integers(start, end))
+        data[i] = int(rng.integers(256)) if rng.random() < 0.5 else 0
+    path.write_bytes(bytes(data))
+
+
+def meta_zeros(path: Path, rng: np.random.Generator) -> None:
+    """Zero a run of bytes that starts inside the file's metadata (clipped to its region)."""
+    start, end = _meta_target(path, rng)
+    i = int(rng.integers(start, end))
+    n = min(int(rng.integers(1, 513)), end - i)
+    data = bytearray(path.read_bytes())
+    data[i : i + n] = bytes(n)
+    path.write_bytes(bytes(data))
+
+
 H5_MUTATIONS: dict[str, Callable[[Path, np.random.Generator], None]] = {
     "attr": h5_attr_edit, "delete": h5_delete, "reshape": h5_reshape, "huge": h5_huge, "foreign": h5_foreign,
     "masks": h5_masks, "rename": h5_rename, "soft": h5_soft, "flip": byte_flip, "zeros": byte_zero_run,
-    "truncate": truncate, "insert": insert_byte,
+    "truncate": truncate, "insert": insert_byte, "meta_flip": meta_flip, "meta_zeros": meta_zeros,
 }
 
 # ------------------------------------------------------------------------------ LeRobot mutations
@@ -473,24 +550,35 @@ def op_import(src: Path, scratch: Path) -> None:
 
 def op_cli(src: Path, scratch: Path) -> None:
     """The CLI on the input: any exit but a clean one must come with a one-line error, no traceback."""
+    for args in (["info", str(src)], ["metrics", str(src), "--json"]):
+        _invoke(args)
+
+
+def _invoke(args: list[str]) -> None:
+    """Run ``dq ARGS`` in this process: an exception other than the CLI's own exit is raised, and
+    an exit code other than 0, 1 (done, with a finding) or 2 (input refused) fails."""
     from typer.testing import CliRunner
 
     from dq_cli.main import app
 
-    for args in (["info", str(src)], ["metrics", str(src), "--json"]):
-        res = CliRunner().invoke(app, args)
-        if res.exception is not None and not isinstance(res.exception, SystemExit):
-            raise res.exception
-        if res.exit_code not in (0, 1, 2):
-            raise AssertionError(f"exit code {res.exit_code}")
+    res = CliRunner().invoke(app, args)
+    if res.exception is not None and not isinstance(res.exception, SystemExit):
+        raise res.exception
+    if res.exit_code not in (0, 1, 2):
+        raise AssertionError(f"exit code {res.exit_code}")
+
+
+def op_quality(src: Path, scratch: Path) -> None:
+    """``dq quality run --sim`` (it writes its filter keys into the file when it succeeds)."""
+    _invoke(["quality", "run", "--sim", str(src)])
 
 
 H5_OPS: dict[str, Callable[[Path, Path], None]] = {
     "validate": op_validate, "table": op_table, "metrics": op_metrics, "filter": op_filter,
-    "samplers": op_samplers, "to_hdf5": op_to_hdf5, "export": op_export, "cli": op_cli,
+    "samplers": op_samplers, "to_hdf5": op_to_hdf5, "export": op_export, "cli": op_cli, "quality": op_quality,
 }
 LR_OPS: dict[str, Callable[[Path, Path], None]] = {"import": op_import}
-WRITES_SOURCE = {"filter"}  # may change its source when it succeeds
+WRITES_SOURCE = {"filter", "quality"}  # may change its source when it succeeds
 
 # ------------------------------------------------------------------------------ running cases
 
@@ -517,18 +605,26 @@ class Case:
     op: str
 
 
-def case_of(seed: int, index: int) -> Case:
+METADATA = ("meta_flip", "meta_zeros")  # the mutations aimed at the file's metadata
+METADATA_OPS = ("table", "cli", "quality")  # table(), dq info, dq metrics --json, dq quality run --sim
+
+
+def case_of(seed: int, index: int, focus: bool = False) -> Case:
+    """Case ``index`` of ``seed``; ``focus``: only metadata-aimed mutations of the HDF5 file,
+    under the calls that read every demo's metadata (:data:`METADATA`, :data:`METADATA_OPS`)."""
     rng = np.random.default_rng([seed, index, 0])
+    if focus:
+        return Case(index, "h5", _pick(rng, list(METADATA)), _pick(rng, list(METADATA_OPS)))
     if rng.random() < 0.8:
         return Case(index, "h5", _pick(rng, sorted(H5_MUTATIONS)), _pick(rng, sorted(H5_OPS)))
     return Case(index, "lerobot", _pick(rng, sorted(LR_MUTATIONS)), "import")
 
 
-def run_case(seed: int, index: int, seeds: tuple[Path, Path], scratch_root: Path) -> dict[str, Any]:
+def run_case(seed: int, index: int, seeds: tuple[Path, Path], scratch_root: Path, focus: bool = False) -> dict[str, Any]:
     """Build case ``index`` in a fresh folder, run it, classify the outcome."""
     from dq_errors import DQError
 
-    case = case_of(seed, index)
+    case = case_of(seed, index, focus)
     rng = np.random.default_rng([seed, index, 1])
     work = Path(tempfile.mkdtemp(prefix=f"case{index}-", dir=scratch_root))
     try:
@@ -568,14 +664,14 @@ def run_case(seed: int, index: int, seeds: tuple[Path, Path], scratch_root: Path
         shutil.rmtree(work, ignore_errors=True)
 
 
-def _worker(conn: Any, seed: int, seeds: tuple[Path, Path], scratch_root: str) -> None:
+def _worker(conn: Any, seed: int, seeds: tuple[Path, Path], scratch_root: str, focus: bool) -> None:
     os.environ.setdefault("HDF5_USE_FILE_LOCKING", "FALSE")
     os.environ.setdefault("DQ_HDF5_WATCHDOG_S", "10")  # below the per-case timeout: a spin is refused, typed
     while True:
         index = conn.recv()
         if index is None:
             return
-        conn.send(run_case(seed, index, seeds, Path(scratch_root)))
+        conn.send(run_case(seed, index, seeds, Path(scratch_root), focus))
 
 
 @dataclass
@@ -610,9 +706,11 @@ def run(
     timeout_s: float = 30.0,
     progress: Callable[[int], None] | None = None,
     workers: int = 1,
+    focus: bool = False,
 ) -> Summary:
     """Run ``cases`` cases in ``workers`` forked worker processes (each restarted after a hang
-    or crash); the outcome of a case does not depend on the worker count."""
+    or crash); the outcome of a case does not depend on the worker count. ``focus``: the
+    metadata-aimed cases only (:func:`case_of`)."""
     from multiprocessing.connection import wait
 
     ctx = mp.get_context("fork")
@@ -625,7 +723,7 @@ def run(
 
         def start() -> tuple[Any, Any]:
             parent, child = ctx.Pipe()
-            p = ctx.Process(target=_worker, args=(child, seed, seeds, str(scratch)), daemon=True)
+            p = ctx.Process(target=_worker, args=(child, seed, seeds, str(scratch), focus), daemon=True)
             p.start()
             child.close()
             return p, parent
@@ -652,7 +750,7 @@ def run(
             for slot in list(busy):
                 index, started = busy[slot]
                 proc, conn = pool[slot]
-                label = str(case_of(seed, index))
+                label = str(case_of(seed, index, focus))
                 if conn in ready:
                     try:
                         _record(summary, label, conn.recv())

@@ -9,6 +9,7 @@ import os
 from tests.fuzz import harness
 
 QUICK_CASES = int(os.environ.get("DQ_FUZZ_CASES", "200"))
+METADATA_CASES = int(os.environ.get("DQ_FUZZ_METADATA_CASES", "80"))
 
 
 def test_quick_fuzz():
@@ -17,4 +18,15 @@ def test_quick_fuzz():
     report += "".join(f"\n  hang {h}" for h in s.hangs) + "".join(f"\n  modified {m}" for m in s.modified)
     assert s.cases == QUICK_CASES
     assert s.counts["typed"] > QUICK_CASES // 10, report  # the mutations do break things
+    assert s.counts["untyped"] == 0 and not s.hangs and not s.crashes and not s.modified, report
+
+
+def test_quick_metadata_fuzz():
+    """Bytes of the file's metadata flipped or zeroed, under table(), dq info, dq metrics and dq
+    quality run: none may crash the process, hang or end in an untyped error."""
+    s = harness.run(METADATA_CASES, seed=20261225, timeout_s=30.0, focus=True)
+    report = s.line() + "".join(f"\n  untyped {c}" for c in s.untyped_cases[:20])
+    report += "".join(f"\n  hang {h}" for h in s.hangs) + "".join(f"\n  crash {c}" for c in s.crashes)
+    assert s.cases == METADATA_CASES
+    assert s.counts["typed"] > 0, report  # the mutations do break things
     assert s.counts["untyped"] == 0 and not s.hangs and not s.crashes and not s.modified, report
