@@ -35,7 +35,7 @@ import subprocess
 import sys
 import time
 from collections import OrderedDict
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -248,18 +248,29 @@ _TIMED_OUT = -1
 def _fork(path: str, demos: list[str], deep: bool, keep: bool) -> tuple[int, int]:
     """Fork the child; its pid and the read end of a pipe on which it writes, once its reads are
     done, one byte and (``keep``) the demos' attribute values, pickled."""
+    return _fork_child(lambda: _read_attributes(path, demos, deep), keep)
+
+
+def _fork_child(work: Callable[[], Any], send: bool = True) -> tuple[int, int]:
+    """Fork a child that runs ``work`` and then writes, on a pipe, one byte and (``send``)
+    ``work``'s result, pickled; its pid and the pipe's read end. The child is a probe child
+    (:data:`_IN_CHILD`: the reader it builds probes nothing) and leaves with ``os._exit``
+    whatever happens."""
     read_end, write_end = os.pipe()
     with h5objects.phil:  # no other thread is inside libhdf5 while the process is copied
         pid = os.fork()
         if pid == 0:  # the child: read, report, then leave at once whatever happened
             code = 1
             try:
+                global _IN_CHILD
+                _IN_CHILD = True
+                faulthandler.disable()  # a crash here is the caller's finding, not a report on its stderr
                 os.close(read_end)
-                values = _read_attributes(path, demos, deep)
+                result = work()
                 payload = b""
-                if keep:
+                if send:
                     try:
-                        payload = pickle.dumps(values, protocol=pickle.HIGHEST_PROTOCOL)
+                        payload = pickle.dumps(result, protocol=pickle.HIGHEST_PROTOCOL)
                     except Exception:
                         payload = b""  # the caller reads them itself
                 _write_all(write_end, b"\x01" + payload)
@@ -443,26 +454,7 @@ def _run_file_probe(path: str, version: tuple[int, ...], stage: str, limit: floa
         return FileProbe(version, {stage})
     where = mmap.mmap(-1, _MARK_BYTES)  # shared with the child: what it is reading now
     try:
-        read_end, write_end = os.pipe()
-        with h5objects.phil:  # no other thread is inside libhdf5 while the process is copied
-            pid = os.fork()
-            if pid == 0:
-                code = 1
-                try:
-                    global _IN_CHILD
-                    _IN_CHILD = True
-                    faulthandler.disable()  # a crash here is the caller's finding, not a report on its stderr
-                    os.close(read_end)
-                    found = _walk_file(path, stage, _Mark(where))
-                    try:
-                        payload = pickle.dumps(found, protocol=pickle.HIGHEST_PROTOCOL)
-                    except Exception:
-                        payload = b""  # the caller reads them itself
-                    _write_all(write_end, b"\x01" + payload)
-                    code = 0
-                finally:
-                    os._exit(code)
-        os.close(write_end)
+        pid, read_end = _fork_child(lambda: _walk_file(path, stage, _Mark(where)))
         status, data, signum = _wait_file_child(pid, read_end, limit)
         demo, fld = _Mark.read(where)
     finally:
