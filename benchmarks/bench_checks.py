@@ -3,8 +3,9 @@
 On a robomimic file (``--file``, default: a synthesised Square-shaped file of ``--demos`` demos):
 
 * **checks alone**, in this process with no verdict kept from earlier rounds: the structural check
-  of every demo (``RobomimicReader.check``: links, storage, declared sizes, per-step lengths) and
-  the attribute watchdog's probe of every demo (the child process the LeRobot export starts);
+  of every demo (``RobomimicReader.check``: links, storage, declared sizes, per-step lengths) with
+  the watchdog off, and the watchdog's two probe children of the file (``probe_file``: every
+  demo's attributes, then every demo's structure, each sent back);
 * **baseline**: every per-step array of every demo read whole with plain h5py (``f[path][()]``),
   what a user without DQ runs;
 * **DQ**: the same arrays through ``RobomimicReader.array`` on a fresh reader (checks included);
@@ -12,8 +13,9 @@ On a robomimic file (``--file``, default: a synthesised Square-shaped file of ``
   every demo, ``open_dataset(f).table()``, ``.table(metrics=True)``, the study's
   ``demo_digests`` and ``export_lerobot``;
 * **commands**, each a fresh process (import time included): ``dq info`` (the listing),
-  ``dq info --metrics``, ``dq metrics --json`` and ``dq quality run --sim`` (on a copy: it writes
-  filter keys).
+  ``dq info --metrics``, ``dq metrics --json`` and ``dq quality run --sim`` (on a copy, which it
+  writes filter keys into, left to settle for 2 s as a user's file has); with ``--compare`` the
+  two checkouts alternate round by round and each figure is the best round.
 
 ``--compare DIR`` times the calls and commands for the checkout at ``DIR`` too (another
 revision), in the same run.
@@ -48,7 +50,7 @@ from _common import h5_dataset, h5_group, machine  # noqa: E402
 
 from dq_datasets.hdf5 import RobomimicReader  # noqa: E402
 from dq_datasets.hdf5 import structure  # noqa: E402
-from dq_datasets.hdf5.watchdog import probe_attributes  # noqa: E402
+from dq_datasets.hdf5 import watchdog  # noqa: E402
 from dq_datasets.lerobot.testing import synth_square  # noqa: E402
 
 
@@ -70,6 +72,7 @@ def _bare_read(path: Path, fields: list[str]) -> int:
 
 def _dq_read(path: Path, fields: list[str]) -> int:
     structure._SHARED.clear()
+    watchdog._FILES.clear()  # as a fresh process: both probe children run
     n = 0
     with RobomimicReader(path) as r:
         for name in fields:
@@ -80,17 +83,21 @@ def _dq_read(path: Path, fields: list[str]) -> int:
 
 def _checks(path: Path) -> int:
     structure._SHARED.clear()
-    with RobomimicReader(path) as r:
-        for d in r.demos():
-            r.check(d)
-        return len(r.demos())
+    os.environ["DQ_HDF5_WATCHDOG_S"] = "0"  # the checks themselves, in this process
+    try:
+        with RobomimicReader(path) as r:
+            for d in r.demos():
+                r.check(d)
+            return len(r.demos())
+    finally:
+        del os.environ["DQ_HDF5_WATCHDOG_S"]
 
 
 def _probe(path: Path) -> int:
-    with RobomimicReader(path) as r:
-        demos = r.demos()
-    probe_attributes(path, demos, deep=False)
-    return len(demos)
+    watchdog._FILES.clear()
+    probe = watchdog.probe_file(path, "attributes")
+    watchdog.probe_file(path, "structure")
+    return len(probe.metadata) if probe is not None else 0
 
 
 def _best(fn, rounds: int) -> tuple[float, float]:
@@ -112,6 +119,7 @@ def _command(tree: Path, args: list[str], rounds: int, copy_of: Path | None = No
             target = work / f"copy_{copy_of.name}"
             shutil.copyfile(copy_of, target)
             argv = [str(target) if a == str(copy_of) else a for a in argv]
+            time.sleep(structure._SETTLED_S + 0.1)  # a user's file was not written a moment ago
         t = time.perf_counter()
         # cwd=tree: ``python -m`` puts the working folder first on sys.path
         res = subprocess.run([sys.executable, "-m", "dq_cli.main", *argv], env=env, cwd=tree, capture_output=True, text=True,
@@ -204,10 +212,12 @@ def main() -> None:
                         "metrics --json": ["metrics", "--json", str(src)],
                         "quality run --sim": ["quality", "run", str(src), "--sim", "--max-rejected", "1"]}
             for label, argv in commands.items():
-                row = {}
-                for tree_name, tree in trees.items():
-                    copy_of = src if label.startswith("quality") else None
-                    row[tree_name] = _command(tree, argv, args.command_rounds, copy_of, work)
+                copy_of = src if label.startswith("quality") else None
+                times: dict[str, list[float]] = {tree_name: [] for tree_name in trees}
+                for _ in range(args.command_rounds):  # the checkouts alternate: drift in the machine's speed hits both
+                    for tree_name, tree in trees.items():
+                        times[tree_name].append(_command(tree, argv, 1, copy_of, work))
+                row = {tree_name: min(t) for tree_name, t in times.items()}
                 result[f"cmd {label}"] = row
                 extra = f"  compare {row['compare']:.2f} s ({row['compare'] / row['this']:.1f}x)" if "compare" in row else ""
                 print(f"dq {label:18s} {row['this']:.2f} s{extra}")

@@ -398,14 +398,15 @@ def probe_file(path: str | Path, stage: str = "attributes", timeout_s: float | N
       every demo's attributes (names and values) and the filter keys; sends back each demo's
       decoded metadata;
     * ``"structure"`` (a reader's first demo check): every demo's structure check (each link,
-      object header, dataspace, type and storage layout of its arrays); sends back the verdicts.
+      object header, dataspace, type and storage layout of its arrays, and the chunk index of
+      chunked ones); sends back the verdicts.
 
     Returns the :class:`FileProbe`, or ``None`` when probes are off (``DQ_HDF5_WATCHDOG_S=0``),
     inside a probe's child, or when the file cannot be stat'ed (the caller's open then raises).
     Raises :class:`MalformedDatasetError` (kept for the version: asking again raises again,
     without another child) when the child runs past the limit or dies by a signal. A file
     changed within the last moments (see :func:`~dq_datasets.hdf5.structure.shared_checks`)
-    is probed on every call and what it found is not kept."""
+    is probed once too, but what the child read is not handed on (readers read it themselves)."""
     if stage not in STAGES:
         raise InvalidArgument(f"probe stage {stage!r}: one of {STAGES}")
     limit = _timeout(timeout_s)
@@ -421,8 +422,9 @@ def probe_file(path: str | Path, stage: str = "attributes", timeout_s: float | N
     found = _run_file_probe(str(path), version, stage, limit)
     if found.error is None and not _settled(version):
         # Changed moments ago: a second write within the file system's timestamp tick could
-        # leave the same version, so (as with the reader's shared checks) nothing is kept.
-        return FileProbe(found.version, {stage})
+        # leave the same version, so (as with the reader's shared checks) what the child read
+        # is not handed to readers; that the version reads safely is kept.
+        found = FileProbe(found.version, {stage})
     if known is not None and known.version == found.version:
         known.stages |= found.stages
         known.verdicts.update(found.verdicts)
@@ -558,6 +560,9 @@ def _walk_file(path: str, stage: str, mark: Any) -> dict[str, Any]:
                 verdict = _attempt(lambda: r._verdict(demo))  # noqa: SLF001, B023
                 if verdict is not None and verdict.error is None:
                     found["verdicts"][demo] = verdict
+                    for fld in _chunked(verdict.layout):
+                        mark(demo, fld)
+                        _attempt(lambda: _chunk_index(r, demo, fld))  # noqa: B023
             return found
         for what, read in (("@env_args", lambda: r.env_args), ("data", lambda: (r.data_attrs, r.total))):
             mark(None, what)
@@ -579,6 +584,21 @@ def _walk_file(path: str, stage: str, mark: Any) -> dict[str, Any]:
         mark(None, "mask")
         _attempt(lambda: [r.mask(k) for k in r.filter_keys()])
     return found
+
+
+def _chunked(layout: Any) -> list[str]:
+    """The arrays of a demo's layout not read by file offset (chunked ones among them)."""
+    return [] if layout is None else [k for k, info in layout.arrays.items() if info.offset is None]
+
+
+def _chunk_index(r: Any, demo: str, fld: str) -> None:
+    """Walk the chunk index of ``fld`` of ``demo`` when it is chunked (what a read of it walks)."""
+    ds = h5o.open(r._data_id(), f"{demo}/{fld}".encode("utf-8", "surrogateescape"))  # noqa: SLF001
+    try:
+        if ds.get_create_plist().get_layout() == h5py.h5d.CHUNKED:
+            ds.get_num_chunks()
+    finally:
+        ds.close()
 
 
 def _utf8(name: str) -> bool:

@@ -191,6 +191,7 @@ def test_a_failed_check_stops_the_probe_beside_it(tmp_path: Path, monkeypatch) -
     pids = _record_children(monkeypatch)
     t = time.monotonic()
     with RobomimicReader(src) as r, pytest.raises(MalformedDatasetError, match="9 != 4"):
+        watchdog._FILES.clear()  # attributes not read whole by a probe yet: the bulk read starts its own child
         DemoReads(r, r.demos())
     assert time.monotonic() - t < 10
     _assert_reaped(pids)
