@@ -447,6 +447,22 @@ def _settled(version: tuple[int, ...]) -> bool:
     return time.time() - max(version[3], version[4]) / 1e9 >= structure._SETTLED_S  # noqa: SLF001
 
 
+# A file this large is read by several probe children, each a share of the demos, on as many
+# cores (at most _MAX_CHILDREN): the wall time of a probe is what a command waits.
+_SPLIT_BYTES = 16 << 20
+_MAX_CHILDREN = 4
+
+
+def _children(version: tuple[int, ...]) -> int:
+    if version[2] < _SPLIT_BYTES:
+        return 1
+    try:
+        cores = len(os.sched_getaffinity(0))
+    except (AttributeError, OSError):
+        cores = os.cpu_count() or 1
+    return max(1, min(cores, _MAX_CHILDREN))
+
+
 def _run_file_probe(path: str, version: tuple[int, ...], stage: str, limit: float) -> FileProbe:
     if not _FORK:
         args = [sys.executable, "-c", _PROBE, stage, path]
@@ -454,32 +470,49 @@ def _run_file_probe(path: str, version: tuple[int, ...], stage: str, limit: floa
         if status == _TIMED_OUT:
             return FileProbe(version, {stage}, error=_spun(path, limit, None, None))
         return FileProbe(version, {stage})
-    where = mmap.mmap(-1, _MARK_BYTES)  # shared with the child: what it is reading now
+    k = _children(version)
+    marks = [mmap.mmap(-1, _MARK_BYTES) for _ in range(k)]  # shared with each child: what it is reading now
+    started: list[tuple[int, int]] = []
+    results: list[tuple[int, bytes, int]] = []
+    deadline = time.monotonic() + limit
     try:
-        pid, read_end = _fork_child(lambda: _walk_file(path, stage, _Mark(where)))
-        status, data, signum = _wait_file_child(pid, read_end, limit)
-        demo, fld = _Mark.read(where)
+        for i in range(k):
+            started.append(_fork_child(lambda i=i: _walk_file(path, stage, _Mark(marks[i]), i, k)))
+        for pid, pipe in started:
+            results.append(_wait_file_child(pid, pipe, max(0.0, deadline - time.monotonic())))
+            if results[-1][0] == _TIMED_OUT or results[-1][2]:
+                break  # the file is refused: the other children are stopped below
+        where = [_Mark.read(m) for m in marks]
     finally:
-        where.close()
-    if status == _TIMED_OUT:
-        return FileProbe(version, {stage}, error=_spun(path, limit, demo, fld))
-    if signum:
-        try:
-            name = signal.Signals(signum).name
-        except ValueError:
-            name = f"signal {signum}"
-        return FileProbe(version, {stage}, error=MalformedDatasetError(
-            path, f"libhdf5 crashed reading its metadata (the probe child died by {name}); refused",
-            demo or None, fld or "metadata"))
-    found: Any = {}
-    if data[:1] == b"\x01" and len(data) > 1:
-        try:
-            found = pickle.loads(data[1:])
-        except Exception:
-            found = {}
-    if not isinstance(found, dict):
-        found = {}
-    return FileProbe(found.get("version") or version, {stage}, found.get("verdicts", {}), found.get("metadata", {}))
+        for pid, pipe in started[len(results):]:
+            os.close(pipe)
+            _reap(pid)
+        for m in marks:
+            m.close()
+    found: dict[str, Any] = {"verdicts": {}, "metadata": {}}
+    for i, (status, data, signum) in enumerate(results):
+        demo, fld = where[i]
+        if status == _TIMED_OUT:
+            return FileProbe(version, {stage}, error=_spun(path, limit, demo, fld))
+        if signum:
+            try:
+                name = signal.Signals(signum).name
+            except ValueError:
+                name = f"signal {signum}"
+            return FileProbe(version, {stage}, error=MalformedDatasetError(
+                path, f"libhdf5 crashed reading its metadata (the probe child died by {name}); refused",
+                demo or None, fld or "metadata"))
+        part: Any = {}
+        if data[:1] == b"\x01" and len(data) > 1:
+            try:
+                part = pickle.loads(data[1:])
+            except Exception:
+                part = {}
+        if isinstance(part, dict):
+            found["version"] = found.get("version") or part.get("version")
+            found["verdicts"].update(part.get("verdicts", {}))
+            found["metadata"].update(part.get("metadata", {}))
+    return FileProbe(found.get("version") or version, {stage}, found["verdicts"], found["metadata"])
 
 
 def _spun(path: str, limit: float, demo: str | None, fld: str | None) -> MalformedDatasetError:
@@ -539,11 +572,12 @@ def _no_mark(demo: str | None, fld: str | None) -> None:
     pass
 
 
-def _walk_file(path: str, stage: str, mark: Any) -> dict[str, Any]:
+def _walk_file(path: str, stage: str, mark: Any, share: int = 0, shares: int = 1) -> dict[str, Any]:
     """What a :func:`probe_file` child does: open ``path`` as a reader does, then read what
-    ``stage`` names with the reader's own code (the results it returns). Errors libhdf5 raises
-    are passed over (the caller's own reads raise them, typed); a spin or a crash is what the
-    caller watches for."""
+    ``stage`` names with the reader's own code (the results it returns), for the demos of its
+    ``share`` (demos ``share::shares``; share 0 also reads the file-level attributes and the
+    filter keys). Errors libhdf5 raises are passed over (the caller's own reads raise them,
+    typed); a spin or a crash is what the caller watches for."""
     from dq_datasets.hdf5.reader import RobomimicReader  # the reader's own reads, made in the child
 
     found: dict[str, Any] = {"verdicts": {}, "metadata": {}}
@@ -555,7 +589,7 @@ def _walk_file(path: str, stage: str, mark: Any) -> dict[str, Any]:
     with r:
         found["version"] = open_version(r._f)  # noqa: SLF001 - same package
         if stage == "structure":
-            for demo in r.demos():
+            for demo in r.demos()[share::shares]:
                 mark(demo, "structure")
                 verdict = _attempt(lambda: r._verdict(demo))  # noqa: SLF001, B023
                 if verdict is not None and verdict.error is None:
@@ -564,11 +598,13 @@ def _walk_file(path: str, stage: str, mark: Any) -> dict[str, Any]:
                         mark(demo, fld)
                         _attempt(lambda: _chunk_index(r, demo, fld))  # noqa: B023
             return found
-        for what, read in (("@env_args", lambda: r.env_args), ("data", lambda: (r.data_attrs, r.total))):
-            mark(None, what)
-            _attempt(read)
+        if share == 0:
+            for what, read in (("@env_args", lambda: r.env_args), ("data", lambda: (r.data_attrs, r.total)),
+                               ("mask", lambda: [r.mask(k) for k in r.filter_keys()])):
+                mark(None, what)
+                _attempt(read)
         reads = AttributeReads()
-        for demo in r.demos() + r.incomplete_demos():
+        for demo in (r.demos() + r.incomplete_demos())[share::shares]:
             mark(demo, "attributes")
             gid = _attempt(lambda: r._gid(demo) if demo in r else h5o.open(r._data_id(), demo.encode()))  # noqa: SLF001, B023
             if gid is None:
@@ -581,8 +617,6 @@ def _walk_file(path: str, stage: str, mark: Any) -> dict[str, Any]:
             meta = _attempt(lambda: decode_attrs(values, path, demo) if exact else r.metadata(demo))  # noqa: B023
             if meta is not None:
                 found["metadata"][demo] = meta
-        mark(None, "mask")
-        _attempt(lambda: [r.mask(k) for k in r.filter_keys()])
     return found
 
 
