@@ -13,6 +13,7 @@ from dq_datasets.atomic import atomic_file
 from dq_datasets.hdf5.layout import H5_CLOSE_ERRORS, guard_h5, open_h5
 from dq_datasets.hdf5.masks import check_mask, write_mask
 from dq_datasets.hdf5.reader import RobomimicReader
+from dq_datasets.hdf5.watchdog import file_version, vouch
 from dq_datasets.schema import DatasetFileNotFoundError, DatasetWriteError, MalformedDatasetError
 
 __all__ = ["add_mask", "add_masks"]
@@ -45,6 +46,7 @@ def add_masks(path: str | Path, masks: Mapping[str, Iterable[str]], *, overwrite
     todo = {str(k): [str(n) for n in v] for k, v in masks.items()}
     if not todo:
         return
+    source = file_version(p)
     with RobomimicReader(p) as r:
         _ = r.env_args  # parsed, and so checked
         for demo in r.demos():
@@ -69,8 +71,10 @@ def add_masks(path: str | Path, masks: Mapping[str, Iterable[str]], *, overwrite
                 raise DatasetWriteError(str(p), f"writing the filter keys failed when libhdf5 flushed the copy "
                                         f"({type(exc).__name__}: {exc}); the source is unchanged and the copy removed",
                                         field=fields) from exc
+        vouch(tmp, source)  # the source's bytes, probed, plus the keys libhdf5 wrote here
         with RobomimicReader(tmp) as back:
             for name, names in todo.items():
                 if back.mask(name) != names:
                     raise MalformedDatasetError(str(p), "filter key did not read back as written; source left unchanged",
                                                 field=f"mask/{name}")
+    vouch(p, source)  # renamed into place: the same bytes

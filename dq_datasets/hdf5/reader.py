@@ -124,7 +124,8 @@ class RobomimicReader(ClosingContext):
         self._shared = shared_checks(self._f, self.allow_external, self.max_array_bytes)
         # The probe children check demos under the default refusals: their verdicts serve those readers.
         self._probed_checks = not self.allow_external and self.max_array_bytes == MAX_ARRAY_BYTES
-        self._structure_probed = False
+        self._structure_probes = 0
+        self._attributes_probed = False
         if probe is not None:
             self._fill(probe)
         self._verdicts: dict[str, _Verdict] = self._shared.verdicts
@@ -144,7 +145,7 @@ class RobomimicReader(ClosingContext):
         it); the probe of the version opened. A file replaced between the probe and the open is
         probed again."""
         for _ in range(3):
-            probe = probe_file(self.path)
+            probe = probe_file(self.path, "open")
             self._file = open_h5(self.path, "r")
             self._version = opened = open_version(self._file)
             if probe is None or opened is None or probe.version == opened:
@@ -157,13 +158,22 @@ class RobomimicReader(ClosingContext):
     def _fill(self, probe: FileProbe) -> None:
         """Take what a probe child of this file version found: decoded metadata, and verdicts
         where this reader refuses what the child's did."""
-        if probe.version != self._version or not probe.stages:
+        if probe.version != self._version or not (probe.stages or probe.checked):
             return
         if self._probed_checks:
             probe.fill(self._shared)
         else:
             for demo, meta in probe.metadata.items():
                 self._shared.metadata.setdefault(demo, meta)
+
+    def _probe_attributes(self) -> None:
+        """Before this reader's first read of a demo's attributes: every demo's attributes read
+        in a probe child (once per file version), their decoded metadata taken."""
+        if not self._attributes_probed:
+            self._attributes_probed = True
+            probe = probe_file(self.path, "attributes")
+            if probe is not None:
+                self._fill(probe)
 
     def _scan(self) -> tuple[list[str], list[str]]:
         data = self._f.get("data")
@@ -296,6 +306,7 @@ class RobomimicReader(ClosingContext):
             return oid
 
     def _attrs(self, demo: str) -> AttributeView:
+        self._probe_attributes()
         return AttributeView(self._gid(demo), self._shared.attributes)
 
     def _data_id(self) -> h5py.h5g.GroupID:
@@ -307,10 +318,10 @@ class RobomimicReader(ClosingContext):
         """Check ``demo`` once: the verdict is kept in the checks shared by the readers of this
         file version (see :func:`~dq_datasets.hdf5.structure.shared_checks`)."""
         known = self._verdicts.get(demo)
-        if known is None and not self._structure_probed:
-            # The first check of this reader: every demo's structure read in a probe child first.
-            self._structure_probed = True
-            probe = probe_file(self.path, "structure")
+        if known is None and self._structure_probes < 2:
+            # Read in a probe child first: this reader's first checked demo alone, then every demo.
+            self._structure_probes += 1
+            probe = probe_file(self.path, "structure", demos=[demo] if self._structure_probes == 1 else None)
             if probe is not None and self._probed_checks:
                 self._fill(probe)
                 known = self._verdicts.get(demo)
@@ -367,6 +378,7 @@ class RobomimicReader(ClosingContext):
         known = self._verdicts.get(demo)
         if check or (known is not None and not known.problems):
             return self.check(demo)
+        self._probe_attributes()
         grp = self._group(demo)
         with guard_h5(self.path, demo, "@num_samples"):
             if "num_samples" in grp.attrs:
@@ -418,6 +430,9 @@ class RobomimicReader(ClosingContext):
         process (each call returns its own copy).
         """
         known = self._shared.metadata.get(demo)
+        if known is None and not self._attributes_probed:
+            self._probe_attributes()
+            known = self._shared.metadata.get(demo)
         if known is None:
             known = self._shared.metadata[demo] = decode_attrs(self._attrs(demo), str(self.path), demo)
         return copy.deepcopy(known)

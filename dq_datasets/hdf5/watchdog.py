@@ -4,10 +4,10 @@ Corrupt metadata (object headers, link tables, attribute storage, heaps, the sup
 libhdf5 spin inside a read and never return, or crash the process; no Python-level timeout or
 handler can stop either. So the first read of a file version's metadata in a process is made in a
 child process with a time limit (:func:`probe_file`, called by ``RobomimicReader`` before it opens
-the file): the child opens the file as a reader does, checks every demo's structure, decodes every
-demo's metadata and reads every attribute and object header under ``/data`` and ``/mask``, then
-sends back the verdicts and metadata, which the readers of that file version in this process use
-instead of reading them again (:class:`~dq_datasets.hdf5.structure.FileChecks`). A child that
+the file, and again before its first read of the demos' attributes and its first demo check): the
+child reads what that stage names with the reader's own code (the file's entries, every demo's
+attributes, every demo's structure) and sends back the decoded metadata and the verdicts, which the
+readers of that file version in this process use instead of reading them again (:class:`~dq_datasets.hdf5.structure.FileChecks`). A child that
 does not finish in time is killed and one that dies by a signal is collected; either way the file
 is refused with :class:`~dq_datasets.schema.MalformedDatasetError` naming the file and the demo and
 field the child was reading. One probe per file version per process: a fork and the reads, a few
@@ -26,6 +26,7 @@ seconds (default 60; ``0`` turns the probes off).
 from __future__ import annotations
 
 import faulthandler
+import gc
 import mmap
 import os
 import pickle
@@ -50,7 +51,7 @@ from dq_datasets.hdf5.layout import decode_attrs
 from dq_datasets.schema import InvalidArgument, MalformedDatasetError
 
 __all__ = ["FileProbe", "Probe", "probe_attributes", "probe_data_attributes", "probe_file", "start_probe",
-           "file_version", "DEFAULT_TIMEOUT_S"]
+           "file_version", "vouch", "DEFAULT_TIMEOUT_S"]
 
 # File versions (path, mtime, size) whose /data attributes were probed in this process.
 _PROBED: set[tuple[str, int, int]] = set()
@@ -265,6 +266,7 @@ def _fork_child(work: Callable[[], Any], send: bool = True) -> tuple[int, int]:
                 global _IN_CHILD
                 _IN_CHILD = True
                 faulthandler.disable()  # a crash here is the caller's finding, not a report on its stderr
+                gc.disable()  # short-lived: a collection would touch, and so copy, every page of the caller's heap
                 os.close(read_end)
                 result = work()
                 payload = b""
@@ -360,18 +362,20 @@ def open_version(f: h5py.File) -> tuple[int, ...] | None:
     return (st.st_dev, st.st_ino, st.st_size, st.st_mtime_ns, st.st_ctime_ns)
 
 
-STAGES = ("attributes", "structure")
+STAGES = ("open", "attributes", "structure")
 
 
 @dataclass
 class FileProbe:
-    """What the children of :func:`probe_file` found in one file version: the ``stages`` read,
-    each demo's decoded metadata (stage ``attributes``) and structure verdict (stage
-    ``structure``), only those that read without error (the reader redoes the rest and raises
-    their typed errors itself), or the ``error`` that refuses the file."""
+    """What the children of :func:`probe_file` found in one file version: the ``stages`` read
+    whole, the demos whose structure a child read (``checked``), each demo's decoded metadata
+    (stage ``attributes``) and structure verdict (stage ``structure``), only those that read
+    without error (the reader redoes the rest and raises their typed errors itself), or the
+    ``error`` that refuses the file."""
 
     version: tuple[int, ...]
     stages: set[str] = field(default_factory=set)
+    checked: set[str] = field(default_factory=set)
     verdicts: dict[str, Any] = field(default_factory=dict)
     metadata: dict[str, dict[str, Any]] = field(default_factory=dict)
     error: MalformedDatasetError | None = None
@@ -390,16 +394,19 @@ class FileProbe:
             raise MalformedDatasetError(e.path, e.message, e.demo, e.field)
 
 
-def probe_file(path: str | Path, stage: str = "attributes", timeout_s: float | None = None) -> FileProbe | None:
+def probe_file(path: str | Path, stage: str = "attributes", timeout_s: float | None = None, *,
+               demos: Sequence[str] | None = None) -> FileProbe | None:
     """Read ``path``'s metadata in a child process (see the module docstring), once per file
     version and ``stage`` per process:
 
-    * ``"attributes"`` (a reader's open): the superblock, ``/data``'s entries and attributes,
-      every demo's attributes (names and values) and the filter keys; sends back each demo's
-      decoded metadata;
-    * ``"structure"`` (a reader's first demo check): every demo's structure check (each link,
-      object header, dataspace, type and storage layout of its arrays, and the chunk index of
-      chunked ones); sends back the verdicts.
+    * ``"open"`` (a reader's open): the superblock, ``/data``'s entries and attributes, each
+      demo group's header and completion marker (what the reader's open reads) and the filter keys;
+    * ``"attributes"`` (a reader's first read of a demo's attributes): every demo's attributes,
+      names and values; sends back each demo's decoded metadata;
+    * ``"structure"``: every demo's structure check (each link, object header, dataspace, type
+      and storage layout of its arrays, and the chunk index of chunked ones), or only those of
+      ``demos``; sends back the verdicts. A reader asks for its first checked demo alone, then
+      for all of them (one demo costs a fork; a file's worth costs its reads).
 
     Returns the :class:`FileProbe`, or ``None`` when probes are off (``DQ_HDF5_WATCHDOG_S=0``),
     inside a probe's child, or when the file cannot be stat'ed (the caller's open then raises).
@@ -414,19 +421,21 @@ def probe_file(path: str | Path, stage: str = "attributes", timeout_s: float | N
     if limit <= 0 or _IN_CHILD or version is None:
         return None
     known = _FILES.get(version)
+    wanted = None if demos is None or stage != "structure" else list(demos)
     if known is not None:
         _FILES.move_to_end(version)
         known.raise_error()
-        if stage in known.stages:
+        if stage in known.stages or (wanted is not None and known.checked.issuperset(wanted)):
             return known
-    found = _run_file_probe(str(path), version, stage, limit)
+    found = _run_file_probe(str(path), version, stage, limit, wanted)
     if found.error is None and not _settled(version):
         # Changed moments ago: a second write within the file system's timestamp tick could
         # leave the same version, so (as with the reader's shared checks) what the child read
         # is not handed to readers; that the version reads safely is kept.
-        found = FileProbe(found.version, {stage})
+        found = FileProbe(found.version, found.stages, found.checked)
     if known is not None and known.version == found.version:
         known.stages |= found.stages
+        known.checked |= found.checked
         known.verdicts.update(found.verdicts)
         known.metadata.update(found.metadata)
         known.error = found.error
@@ -441,6 +450,19 @@ def probe_file(path: str | Path, stage: str = "attributes", timeout_s: float | N
         _PROBED.add(v)
     found.raise_error()
     return found
+
+
+def vouch(path: str | Path, source: tuple[int, ...] | None) -> None:
+    """Let the file at ``path``, which this process has just written as a copy of the bytes of
+    file version ``source`` plus changes libhdf5 made here (a filter key added), count as probed
+    as far as ``source`` was (the same stages and checked demos; nothing read is handed on)."""
+    known = _FILES.get(source or ())
+    version = file_version(path)
+    if known is None or known.error is not None or version is None:
+        return
+    _FILES[version] = FileProbe(version, set(known.stages), set(known.checked))
+    while len(_FILES) > _FILES_MAX:
+        _FILES.popitem(last=False)
 
 
 def _settled(version: tuple[int, ...]) -> bool:
@@ -463,21 +485,24 @@ def _children(version: tuple[int, ...]) -> int:
     return max(1, min(cores, _MAX_CHILDREN))
 
 
-def _run_file_probe(path: str, version: tuple[int, ...], stage: str, limit: float) -> FileProbe:
-    if not _FORK:
+def _run_file_probe(path: str, version: tuple[int, ...], stage: str, limit: float,
+                    demos: list[str] | None = None) -> FileProbe:
+    """Run the children of one probe (``demos``: the structure of these demos only)."""
+    stages = {stage} if demos is None else set()
+    if not _FORK:  # a fresh interpreter reads the whole stage and sends nothing back
         args = [sys.executable, "-c", _PROBE, stage, path]
         status = _wait_child(subprocess.Popen(args, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL), limit)
         if status == _TIMED_OUT:
             return FileProbe(version, {stage}, error=_spun(path, limit, None, None))
         return FileProbe(version, {stage})
-    k = _children(version)
+    k = _children(version) if stage != "open" and (demos is None or len(demos) > 50) else 1
     marks = [mmap.mmap(-1, _MARK_BYTES) for _ in range(k)]  # shared with each child: what it is reading now
     started: list[tuple[int, int]] = []
     results: list[tuple[int, bytes, int]] = []
     deadline = time.monotonic() + limit
     try:
         for i in range(k):
-            started.append(_fork_child(lambda i=i: _walk_file(path, stage, _Mark(marks[i]), i, k)))
+            started.append(_fork_child(lambda i=i: _walk_file(path, stage, _Mark(marks[i]), i, k, demos)))
         for pid, pipe in started:
             results.append(_wait_file_child(pid, pipe, max(0.0, deadline - time.monotonic())))
             if results[-1][0] == _TIMED_OUT or results[-1][2]:
@@ -489,17 +514,17 @@ def _run_file_probe(path: str, version: tuple[int, ...], stage: str, limit: floa
             _reap(pid)
         for m in marks:
             m.close()
-    found: dict[str, Any] = {"verdicts": {}, "metadata": {}}
+    found: dict[str, Any] = {"verdicts": {}, "metadata": {}, "checked": set()}
     for i, (status, data, signum) in enumerate(results):
         demo, fld = where[i]
         if status == _TIMED_OUT:
-            return FileProbe(version, {stage}, error=_spun(path, limit, demo, fld))
+            return FileProbe(version, stages, error=_spun(path, limit, demo, fld))
         if signum:
             try:
                 name = signal.Signals(signum).name
             except ValueError:
                 name = f"signal {signum}"
-            return FileProbe(version, {stage}, error=MalformedDatasetError(
+            return FileProbe(version, stages, error=MalformedDatasetError(
                 path, f"libhdf5 crashed reading its metadata (the probe child died by {name}); refused",
                 demo or None, fld or "metadata"))
         part: Any = {}
@@ -512,7 +537,8 @@ def _run_file_probe(path: str, version: tuple[int, ...], stage: str, limit: floa
             found["version"] = found.get("version") or part.get("version")
             found["verdicts"].update(part.get("verdicts", {}))
             found["metadata"].update(part.get("metadata", {}))
-    return FileProbe(found.get("version") or version, {stage}, found["verdicts"], found["metadata"])
+            found["checked"].update(part.get("checked", ()))
+    return FileProbe(found.get("version") or version, stages, found["checked"], found["verdicts"], found["metadata"])
 
 
 def _spun(path: str, limit: float, demo: str | None, fld: str | None) -> MalformedDatasetError:
@@ -572,15 +598,15 @@ def _no_mark(demo: str | None, fld: str | None) -> None:
     pass
 
 
-def _walk_file(path: str, stage: str, mark: Any, share: int = 0, shares: int = 1) -> dict[str, Any]:
+def _walk_file(path: str, stage: str, mark: Any, share: int = 0, shares: int = 1,
+               demos: list[str] | None = None) -> dict[str, Any]:
     """What a :func:`probe_file` child does: open ``path`` as a reader does, then read what
     ``stage`` names with the reader's own code (the results it returns), for the demos of its
-    ``share`` (demos ``share::shares``; share 0 also reads the file-level attributes and the
-    filter keys). Errors libhdf5 raises are passed over (the caller's own reads raise them,
+    ``share`` (demos ``share::shares``; ``demos``: the structure stage for these demos only). Errors libhdf5 raises are passed over (the caller's own reads raise them,
     typed); a spin or a crash is what the caller watches for."""
     from dq_datasets.hdf5.reader import RobomimicReader  # the reader's own reads, made in the child
 
-    found: dict[str, Any] = {"verdicts": {}, "metadata": {}}
+    found: dict[str, Any] = {"verdicts": {}, "metadata": {}, "checked": []}
     mark(None, "superblock")
     try:
         r = RobomimicReader(path)
@@ -589,7 +615,9 @@ def _walk_file(path: str, stage: str, mark: Any, share: int = 0, shares: int = 1
     with r:
         found["version"] = open_version(r._f)  # noqa: SLF001 - same package
         if stage == "structure":
-            for demo in r.demos()[share::shares]:
+            names = r.demos() if demos is None else [d for d in r.demos() if d in set(demos)]
+            for demo in names[share::shares]:
+                found["checked"].append(demo)
                 mark(demo, "structure")
                 verdict = _attempt(lambda: r._verdict(demo))  # noqa: SLF001, B023
                 if verdict is not None and verdict.error is None:
@@ -598,11 +626,12 @@ def _walk_file(path: str, stage: str, mark: Any, share: int = 0, shares: int = 1
                         mark(demo, fld)
                         _attempt(lambda: _chunk_index(r, demo, fld))  # noqa: B023
             return found
-        if share == 0:
+        if stage == "open":
             for what, read in (("@env_args", lambda: r.env_args), ("data", lambda: (r.data_attrs, r.total)),
                                ("mask", lambda: [r.mask(k) for k in r.filter_keys()])):
                 mark(None, what)
                 _attempt(read)
+            return found
         reads = AttributeReads()
         for demo in (r.demos() + r.incomplete_demos())[share::shares]:
             mark(demo, "attributes")

@@ -66,7 +66,9 @@ def test_a_settled_file_is_checked_by_the_probe_child_and_its_verdicts_shared(tm
     for _ in range(3):
         with RobomimicReader(src) as r:
             assert r.check("demo_0") == 5 and r.metadata("demo_0") == {} and len(r.demos()) == 3
-    assert calls == [] and pids == ["attributes", "structure"]  # a child per stage for the version; none re-read here
+            r.check("demo_1")
+    # A child per stage for the version (a reader's first check alone, then every demo); none re-read here.
+    assert calls == [] and pids == ["open", "structure of demo_0", "attributes", "structure"]
     time.sleep(0.01)
     with h5py.File(src, "r+") as f:  # a new version: a new child, whose verdict names the problem
         g = h5_group(f, "data/demo_0")
@@ -74,7 +76,7 @@ def test_a_settled_file_is_checked_by_the_probe_child_and_its_verdicts_shared(tm
         g["rewards"] = np.zeros(4)
     with RobomimicReader(src) as r, pytest.raises(MalformedDatasetError, match="length 4 != 5"):
         r.check("demo_0")
-    assert calls == [] and pids == ["attributes", "structure"] * 2
+    assert calls == [] and pids == ["open", "structure of demo_0", "attributes", "structure", "open", "structure of demo_0"]
 
 
 def _record_file_children(monkeypatch) -> list[str]:
@@ -82,9 +84,9 @@ def _record_file_children(monkeypatch) -> list[str]:
     paths: list[str] = []
     real = watchdog._run_file_probe
 
-    def recording(path, version, stage, limit):
-        paths.append(stage)
-        return real(path, version, stage, limit)
+    def recording(path, version, stage, limit, demos=None):
+        paths.append(stage if demos is None else f"{stage} of {','.join(demos)}")
+        return real(path, version, stage, limit, demos)
 
     monkeypatch.setattr(watchdog, "_run_file_probe", recording)
     return paths
@@ -236,11 +238,12 @@ def test_a_probe_child_that_dies_by_a_signal_refuses_the_file_naming_demo_and_fi
 
     monkeypatch.setattr(watchdog, "_read_all", crash)
     pids = _record_file_children(monkeypatch)
-    for _ in range(2):  # refused once per version: the second reader gets the same error, no new child
-        with pytest.raises(MalformedDatasetError, match="libhdf5 crashed reading its metadata") as exc:
-            RobomimicReader(src)
-        assert exc.value.demo == "demo_1" and exc.value.field == "attributes" and "SIGSEGV" in str(exc.value)
-    assert pids == ["attributes"]
+    with RobomimicReader(src) as r, pytest.raises(MalformedDatasetError, match="libhdf5 crashed reading its metadata") as exc:
+        r.metadata("demo_0")  # the first attribute read: every demo's attributes read in a child
+    assert exc.value.demo == "demo_1" and exc.value.field == "attributes" and "SIGSEGV" in str(exc.value)
+    with pytest.raises(MalformedDatasetError, match="libhdf5 crashed") as again:  # the version stays refused
+        RobomimicReader(src)
+    assert again.value.demo == "demo_1" and pids == ["open", "attributes"]  # no new child
 
 
 def test_a_probe_child_that_spins_is_killed_and_named(tmp_path: Path, monkeypatch) -> None:
@@ -257,5 +260,6 @@ def test_a_probe_child_that_spins_is_killed_and_named(tmp_path: Path, monkeypatc
     t = time.monotonic()
     with RobomimicReader(src) as r, pytest.raises(
             MalformedDatasetError, match=r"demo 'demo_2', field 'structure': reading its metadata did not finish within 0.5 s") as exc:
-        r.check("demo_0")  # the first check of the file: every demo's structure is read in the child
+        r.check("demo_0")  # the first check of the file: this demo's structure read in a child
+        r.check("demo_1")  # the second: every demo's
     assert time.monotonic() - t < 10 and exc.value.demo == "demo_2"
