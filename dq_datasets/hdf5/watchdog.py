@@ -3,24 +3,25 @@
 Corrupt metadata (object headers, link tables, attribute storage, heaps, the superblock) can make
 libhdf5 spin inside a read and never return, or crash the process; no Python-level timeout or
 handler can stop either. So the first read of a file version's metadata in a process is made in a
-child process with a time limit (:func:`probe_file`, called by ``RobomimicReader`` before it opens
-the file, and again before its first read of the demos' attributes and its first demo check): the
-child reads what that stage names with the reader's own code (the file's entries, every demo's
-attributes, every demo's structure) and sends back the decoded metadata and the verdicts, which the
-readers of that file version in this process use instead of reading them again (:class:`~dq_datasets.hdf5.structure.FileChecks`). A child that
-does not finish in time is killed and one that dies by a signal is collected; either way the file
-is refused with :class:`~dq_datasets.schema.MalformedDatasetError` naming the file and the demo and
-field the child was reading. One probe per file version per process: a fork and the reads, a few
-milliseconds for a small file.
+child process with a time limit (:func:`probe_file`), in the stages ``RobomimicReader`` asks for:
+before it opens the file (its entries), before its first read of a demo's attributes (every demo's
+attributes) and before its first demo checks (that demo's structure, then every demo's). Each child
+reads with the reader's own code and sends back the decoded metadata and the verdicts, which the
+readers of that file version in this process use instead of reading them again
+(:class:`~dq_datasets.hdf5.structure.FileChecks`); a large file's demos are split between one
+child per core. A child that does not finish in time is killed and one that dies by a signal is
+collected; either way the file is refused with :class:`~dq_datasets.schema.MalformedDatasetError`
+naming the file and the demo and field the child was reading, and stays refused for that version.
 
 :func:`probe_attributes` / :func:`start_probe` are the same kind of child for one set of demos
-(what a group copy reads); a file version already probed whole needs no second child.
+(what a group copy reads: every attribute of every object under them).
 
 On Linux the child is a fork of the calling process (h5py is already loaded); it is made while
-holding h5py's global lock, so no other thread of the caller is inside libhdf5 at that moment, and
-it ends with ``os._exit`` (no handlers of the caller run in it). Elsewhere the child is a fresh
-interpreter (about 0.3 s more) that sends nothing back. ``DQ_HDF5_WATCHDOG_S`` sets the limit in
-seconds (default 60; ``0`` turns the probes off).
+holding h5py's global lock, so no other thread of the caller is inside libhdf5 at that moment, runs
+without garbage collection (which would copy the caller's heap page by page) and ends with
+``os._exit`` (no handlers of the caller run in it). Elsewhere the child is a fresh interpreter
+(about 0.3 s more) that sends nothing back. ``DQ_HDF5_WATCHDOG_S`` sets the limit in seconds
+(default 60; ``0`` turns the probes off).
 """
 
 from __future__ import annotations
