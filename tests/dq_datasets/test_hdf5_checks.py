@@ -8,6 +8,7 @@ import time
 from pathlib import Path
 
 import h5py
+import h5py.h5i as h5i
 import numpy as np
 import pytest
 
@@ -232,7 +233,7 @@ def test_a_probe_child_that_dies_by_a_signal_refuses_the_file_naming_demo_and_fi
     real = watchdog._read_all
 
     def crash(oid, reads):  # what libhdf5 does on some corrupt attribute storage
-        if watchdog._IN_CHILD and h5py.h5i.get_name(oid) == b"/data/demo_1":
+        if watchdog._IN_CHILD and h5i.get_name(oid) == b"/data/demo_1":
             os.kill(os.getpid(), signal.SIGSEGV)
         return real(oid, reads)
 

@@ -18,7 +18,7 @@ from dq_datasets import open_dataset
 from dq_datasets.hdf5 import RobomimicReader, add_masks
 from dq_datasets.schema import DatasetWriteError, MalformedDatasetError
 from tests.fuzz import harness
-from tests.h5nodes import h5_group
+from tests.h5nodes import h5_dataset, h5_group
 
 ROOT = Path(__file__).resolve().parents[2]
 
@@ -44,7 +44,7 @@ def test_a_zero_width_per_step_array_is_malformed_and_named(tmp_path: Path, seed
     src.write_bytes(seed_file.read_bytes())
     with h5py.File(src, "r+") as f:
         g = h5_group(f, "data/demo_2")
-        n = g["actions"].shape[0]
+        n = h5_dataset(g, "actions").shape[0]
         if "task_stages" in g:
             del g["task_stages"]
         g.create_dataset("task_stages", shape=(n, 0), dtype="i8")
@@ -52,8 +52,8 @@ def test_a_zero_width_per_step_array_is_malformed_and_named(tmp_path: Path, seed
         r.check("demo_2")
     assert exc.value.demo == "demo_2" and exc.value.field == "task_stages"
     t = open_dataset(src).table(metrics=True)  # the rest of the file reads; the bad demo says why
-    assert "zero width" in t.loc["demo_2", "reasons"] and np.isnan(t.loc["demo_2", "rubric"])
-    assert t.drop(index="demo_2")["rubric"].notna().all()
+    assert "zero width" in str(t.at["demo_2", "reasons"]) and np.isnan(float(t.at["demo_2", "rubric"]))
+    assert bool(t.drop(index="demo_2")["rubric"].notna().all())
 
 
 def test_a_copy_that_libhdf5_cannot_flush_is_a_typed_write_failure(tmp_path: Path, seed_file: Path) -> None:
