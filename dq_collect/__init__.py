@@ -10,6 +10,8 @@ Collection runs on the rollout engine (:mod:`dq_rollouts`): each operator is a s
 ``dq_datasets``, ``dq_policies`` and ``dq_rollouts``.
 """
 
+import dq_numerics.auto  # noqa: F401  (pins the kernels before numpy and torch load: see dq_numerics)
+
 from dq_collect.recipe import OperatorSlot, Recipe, load_recipe
 from dq_collect.runner import CollectionSummary, collect
 

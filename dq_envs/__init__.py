@@ -19,6 +19,8 @@ the configuration is the supported one, and through robosuite's own ``step`` oth
 
 from __future__ import annotations
 
+import dq_numerics.auto  # noqa: F401  (pins the kernels before numpy and torch load: see dq_numerics)
+
 import gymnasium as gym
 
 from dq_envs import rendering as _rendering  # noqa: F401  (reads MUJOCO_GL before robosuite can set it)

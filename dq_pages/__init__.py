@@ -6,6 +6,8 @@ a package of its own because the two sit on the same floor and neither may impor
 it imports only the dataset layer (for the atomic write), so any package above it may use it.
 """
 
+import dq_numerics.auto  # noqa: F401  (pins the kernels before numpy and torch load: see dq_numerics)
+
 from dq_pages.page import BASE_CSS, document, escape, figure_png, img, write_html
 
 __all__ = ["BASE_CSS", "document", "escape", "figure_png", "img", "write_html"]

@@ -13,6 +13,8 @@ True
 
 from __future__ import annotations
 
+import dq_numerics.auto  # noqa: F401  (pins the kernels before numpy and torch load: see dq_numerics)
+
 import importlib
 from typing import TYPE_CHECKING, Any
 

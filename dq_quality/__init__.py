@@ -8,6 +8,8 @@ algorithm with sim-scale calibration (:mod:`.presets`), gate 4's success classif
 >>> result.gate_counts()["smoothness"]["rejected"]                                 # doctest: +SKIP
 """
 
+import dq_numerics.auto  # noqa: F401  (pins the kernels before numpy and torch load: see dq_numerics)
+
 from dq_quality.gates import GATES, Finding
 from dq_quality.pipeline import PipelineOptions, PipelineResult, run_pipeline, scan
 from dq_quality.presets import (

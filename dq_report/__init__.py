@@ -7,6 +7,8 @@ self-contained ``report.html`` (figures embedded, no network).
 >>> write_report(rep, Path("out"))                                    # doctest: +SKIP
 """
 
+import dq_numerics.auto  # noqa: F401  (pins the kernels before numpy and torch load: see dq_numerics)
+
 from dq_report.build import REPORT_SCHEMA, Report, ReportOptions, build_report
 from dq_report.html import render_html, write_report
 

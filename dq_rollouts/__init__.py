@@ -18,6 +18,8 @@ which collection (``dq_collect``) uses too. The engine itself lives in submodule
 Sits above ``dq_envs``, ``dq_wrappers``, ``dq_datasets`` and ``dq_policies``.
 """
 
+import dq_numerics.auto  # noqa: F401  (pins the kernels before numpy and torch load: see dq_numerics)
+
 from dq_rollouts.augment import AugmentOptions, AugmentSummary, augment
 from dq_rollouts.evaluate import (
     EvalOptions,

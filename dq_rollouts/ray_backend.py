@@ -53,8 +53,14 @@ def connect(address: str) -> Any:
         return ray
     if address != "auto":
         _probe(address)
+    import dq_numerics
+
+    # A running cluster's workers did not inherit this process's settings: they receive them, so
+    # they load numpy and torch with the kernels pinned as here.
+    runtime_env = {"env_vars": dq_numerics.pinned_env()} if dq_numerics.pin().pinned else None
     try:
-        ray.init(address=address, include_dashboard=False, log_to_driver=False, configure_logging=False)
+        ray.init(address=address, include_dashboard=False, log_to_driver=False, configure_logging=False,
+                 runtime_env=runtime_env)
     except Exception as exc:
         raise RayBackendError(f"cannot connect to the Ray cluster at {address!r}: {type(exc).__name__}: {exc}") from exc
     return ray

@@ -7,6 +7,8 @@ cached by content (:mod:`dq_study.grid`), and summarised in the study's tables a
 (:mod:`dq_study.analysis`, :mod:`dq_study.html`). ``dq study CONFIG.toml`` runs it all.
 """
 
+import dq_numerics.auto  # noqa: F401  (pins the kernels before numpy and torch load: see dq_numerics)
+
 from dq_study.config import StudyConfig, StudyConfigError, load_config
 
 __all__ = ["StudyConfig", "StudyConfigError", "load_config"]

@@ -10,6 +10,8 @@ Typical stack::
                          sink=SuccessOnly(writer), metadata={"policy_id": "bc_rnn_s0"})
 """
 
+import dq_numerics.auto  # noqa: F401  (pins the kernels before numpy and torch load: see dq_numerics)
+
 from dq_wrappers.action_noise import CONTINUOUS_DIMS, ActionNoise
 from dq_wrappers.recording import RecordEpisodes
 from dq_wrappers.success import SuccessOnly

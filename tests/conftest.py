@@ -12,6 +12,7 @@ import shutil
 import sys
 from pathlib import Path
 
+import dq_numerics.auto  # noqa: F401  (the suite computes as the dq command does: pinned kernels)
 import pytest
 
 ROOT = Path(__file__).resolve().parents[1]

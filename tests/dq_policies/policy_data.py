@@ -51,3 +51,20 @@ def tiny_config(algo: str, epochs: int = 2, **train) -> PolicyConfig:
     opts = {"epochs": epochs, "steps_per_epoch": 3, "batch_size": 4, "valid_batches": 2, "checkpoint_every": 0,
             **train}
     return config_from_dict({"algo": algo, "model": model, "train": opts, "name": f"tiny_{algo}"})
+
+
+def tiny_checkpoints(root: Path, algos: tuple[str, ...] = ("bc_rnn", "diffusion")) -> dict[str, Path]:
+    """One freshly trained tiny checkpoint per algorithm (one torch thread, seed 0), under ``root``."""
+    import torch
+
+    from dq_datasets import open_dataset
+    from dq_policies.trainer import train
+
+    data = make_file(root / "small.hdf5", [24, 30, 36, 40])
+    before = torch.get_num_threads()
+    torch.set_num_threads(1)
+    try:
+        return {algo: train(open_dataset(data), tiny_config(algo, epochs=1), seed=0, out_dir=root / algo,
+                            progress=False).last_checkpoint for algo in algos}
+    finally:
+        torch.set_num_threads(before)

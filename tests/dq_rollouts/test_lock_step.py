@@ -10,29 +10,19 @@ import numpy as np
 import pytest
 import torch
 
-from dq_datasets import open_dataset
 from dq_datasets.hdf5 import RobomimicReader
 from dq_policies import Policy, PolicyError, RandomPolicy
 from dq_policies.checkpoint import load_checkpoint_policy
-from dq_policies.trainer import train
 from dq_rollouts import EvalOptions, evaluate
 from dq_rollouts.worker import run_group
-from tests.dq_policies.policy_data import DIMS, make_file, tiny_config
+from tests.dq_policies.policy_data import DIMS, tiny_checkpoints
 
 HORIZON = 12
 
 
 @pytest.fixture(scope="module")
 def checkpoints(tmp_path_factory):
-    root = tmp_path_factory.mktemp("lock_step")
-    data = make_file(root / "small.hdf5", [24, 30, 36, 40])
-    before = torch.get_num_threads()
-    torch.set_num_threads(1)
-    try:
-        return {algo: train(open_dataset(data), tiny_config(algo, epochs=1), seed=0, out_dir=root / algo,
-                            progress=False).last_checkpoint for algo in ("bc_rnn", "diffusion")}
-    finally:
-        torch.set_num_threads(before)
+    return tiny_checkpoints(tmp_path_factory.mktemp("lock_step"))
 
 
 class Counting(RandomPolicy):

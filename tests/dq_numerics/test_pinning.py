@@ -1,0 +1,142 @@
+"""The same seed gives the same bytes whatever kernels this CPU would pick.
+
+Each ``dq`` command runs in a fresh process under a setting that makes a library pick another
+CPU's kernels (``OPENBLAS_CORETYPE``, ``NPY_DISABLE_CPU_FEATURES``, ``ATEN_CPU_CAPABILITY``,
+``MKL_CBWR``, ``ONEDNN_MAX_CPU_ISA``), as a user's machine would by default, and with 1 and 2
+workers. The pinned runs must write byte-identical files; the same settings with pinning turned
+off (``DQ_NUMERICS=native``) must not, which shows the settings reach the libraries.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+import dq_numerics
+from tests.dq_policies.policy_data import tiny_checkpoints
+
+ROOT = Path(__file__).resolve().parents[2]
+
+
+def _flags() -> set[str]:
+    for line in Path("/proc/cpuinfo").read_text().splitlines() if Path("/proc/cpuinfo").is_file() else []:
+        if line.startswith("flags"):
+            return set(line.partition(":")[2].split())
+    return set()
+
+
+AVX512 = {"avx512f", "avx512bw", "avx512vl", "avx512dq", "avx512cd"} <= _flags()
+pytestmark = pytest.mark.skipif(not dq_numerics.pin().pinned, reason=f"kernels not pinned: {dq_numerics.pin().reason}")
+
+# Another CPU's default choice (SkylakeX and avx512 only where this CPU runs them), one per run.
+OTHER_BLAS = "SkylakeX" if AVX512 else "Prescott"
+OTHER_TORCH = {"ATEN_CPU_CAPABILITY": "avx512" if AVX512 else "default", "MKL_CBWR": "COMPATIBLE",
+               "ONEDNN_MAX_CPU_ISA": "AVX512_CORE" if AVX512 else "SSE41"}
+
+
+def _clean_env(**env: str) -> dict[str, str]:
+    clean = {k: v for k, v in os.environ.items() if k not in dq_numerics.PINNED and k != dq_numerics.OPT_OUT}
+    return {**clean, **env}
+
+
+def _run(tmp: Path, args: list[str], **env: str) -> subprocess.CompletedProcess[str]:
+    res = subprocess.run(args, env=_clean_env(**env), cwd=tmp, capture_output=True, text=True, timeout=600)
+    assert res.returncode == 0, res.stderr[-2000:]
+    return res
+
+
+def _dq(tmp: Path, *args: str, **env: str) -> subprocess.CompletedProcess[str]:
+    return _run(tmp, [sys.executable, "-m", "dq_cli.main", *args], **env)
+
+
+def _sha(path: Path) -> str:
+    return hashlib.sha256(path.read_bytes()).hexdigest()
+
+
+def test_collection_is_the_same_bytes_under_other_kernels_and_worker_counts(tmp_path):
+    runs = {"Haswell, 1 worker": ("1", {"OPENBLAS_CORETYPE": "Haswell"}),
+            "Sandybridge, AVX numpy, 2 workers": ("2", {"OPENBLAS_CORETYPE": "Sandybridge",
+                                                        "NPY_DISABLE_CPU_FEATURES": "AVX2 FMA3"}),
+            f"{OTHER_BLAS}, 1 worker": ("1", {"OPENBLAS_CORETYPE": OTHER_BLAS}),
+            "Sandybridge, native": ("1", {"OPENBLAS_CORETYPE": "Sandybridge", "DQ_NUMERICS": "native"})}
+    files = {}
+    for name, (workers, env) in runs.items():
+        out = tmp_path / f"{len(files)}.hdf5"
+        _dq(tmp_path, "collect", "--preset", "square-ph", "--episodes-per-operator", "1", "--workers", workers,
+            "--out", str(out), **env)
+        files[name] = _sha(out)
+    native = files.pop("Sandybridge, native")
+    assert len(set(files.values())) == 1, files
+    assert native not in files.values(), "unpinned Sandybridge kernels gave the pinned bytes: the test shows nothing"
+
+
+def test_scripted_augmentation_is_the_same_bytes_under_other_kernels_and_worker_counts(tmp_path):
+    shas = set()
+    for workers, cpu in (("2", "Sandybridge"), ("1", OTHER_BLAS)):
+        out = tmp_path / f"{cpu}.hdf5"
+        _dq(tmp_path, "augment", "--policy", "scripted:expert", "--sigma", "0.05", "--episodes", "1", "--workers",
+            workers, "--out", str(out), OPENBLAS_CORETYPE=cpu)
+        shas.add(_sha(out))
+    assert len(shas) == 1
+
+
+@pytest.fixture(scope="module")
+def checkpoints(tmp_path_factory):
+    return tiny_checkpoints(tmp_path_factory.mktemp("pinned_policies"))
+
+
+# Both checkpoints evaluated in one process (the kernel choice is per process), recorded and summarised.
+EVALUATE = """
+import json, sys
+from pathlib import Path
+from dq_rollouts import EvalOptions, evaluate
+out = {}
+for i, spec in enumerate(sys.argv[2:]):
+    rec = Path(f"{sys.argv[1]}_{i}.hdf5")
+    res = evaluate(spec, EvalOptions(episodes=2, horizon=16, env_id="DQ/Square-v0", record=rec))
+    out[spec] = res.episodes
+print(json.dumps(out, sort_keys=True))
+"""
+
+
+def test_evaluation_is_the_same_under_other_torch_and_blas_kernels(checkpoints, tmp_path):
+    specs = [str(checkpoints[a]) for a in ("bc_rnn", "diffusion")]
+    runs = {"pinned": {}, "other CPU": {**OTHER_TORCH, "OPENBLAS_CORETYPE": "Sandybridge"},
+            "other CPU, native": {**OTHER_TORCH, "OPENBLAS_CORETYPE": "Sandybridge", "DQ_NUMERICS": "native"}}
+    got = {}
+    for name, env in runs.items():
+        stem = str(tmp_path / name.replace(" ", "_").replace(",", ""))
+        summary = _run(tmp_path, [sys.executable, "-c", EVALUATE, stem, *specs], **env).stdout.splitlines()[-1]
+        got[name] = (summary, [_sha(Path(f"{stem}_{i}.hdf5")) for i in range(len(specs))])
+    assert got["pinned"] == got["other CPU"], got
+    assert not set(got["other CPU, native"][1]) & set(got["pinned"][1]), \
+        "unpinned kernels gave the pinned bytes: the test shows nothing"
+
+
+def test_a_process_that_loaded_numpy_first_is_told_and_left_alone():
+    code = ("import warnings, os\nimport numpy\nwith warnings.catch_warnings(record=True) as w:\n"
+            "    warnings.simplefilter('always')\n    import dq_numerics\n    p = dq_numerics.pin()\n"
+            "print(p.pinned, [x.category.__name__ for x in w], os.environ.get('OPENBLAS_CORETYPE'))\n")
+    clean = {k: v for k, v in os.environ.items() if k not in dq_numerics.PINNED}
+    out = subprocess.run([sys.executable, "-c", code], env=clean, cwd=ROOT, capture_output=True, text=True, check=True)
+    assert out.stdout.split() == ["False", "['NumericsWarning']", "None"], out
+
+
+def test_import_pins_and_the_loaded_libraries_report_the_pinned_choice():
+    code = ("import json, dq_envs, scipy.linalg, torch, dq_numerics\nprint(json.dumps(dq_numerics.state()))\n")
+    clean = {k: v for k, v in os.environ.items() if k not in dq_numerics.PINNED}
+    state = json.loads(subprocess.run([sys.executable, "-c", code], env={**clean, "OPENBLAS_CORETYPE": "Sandybridge"},
+                                      cwd=ROOT, capture_output=True, text=True, check=True).stdout)
+    assert state["pin"].startswith("pinned (") and len(state["blas"]) == 2, state
+    assert set(state["blas"].values()) == {"Haswell"}, state
+    assert "AVX2" in state["numpy_dispatch"] and not any(f.startswith("AVX512") for f in state["numpy_dispatch"])
+    assert state["torch_capability"] == "AVX2"
+    native = json.loads(subprocess.run([sys.executable, "-c", code], env={**clean, "DQ_NUMERICS": "native"},
+                                       cwd=ROOT, capture_output=True, text=True, check=True).stdout)
+    assert native["pin"] == "not pinned: DQ_NUMERICS=native"
