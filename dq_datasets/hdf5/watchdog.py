@@ -194,14 +194,14 @@ class Probe:
         self._pid, self._pipe = 0, -1
         self._child: subprocess.Popen[bytes] | None = None
         self._started = time.monotonic()
+        # Demo names go on the command line; pass at most a few thousand (the rest are read in-process).
+        self._args = ["deep" if deep else "demos", path, *demos[:5000]]
         if limit <= 0:
             self.status = 0
         elif _FORK:
             self._pid, self._pipe = _fork(path, demos, deep, keep)
         else:
-            # Demo names go on the command line; pass at most a few thousand (the rest are read in-process).
-            args = [sys.executable, "-c", _PROBE, "deep" if deep else "demos", path, *demos[:5000]]
-            self._child = subprocess.Popen(args, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+            self._child = _interpreter(self._args)
 
     def __enter__(self) -> Probe:
         return self
@@ -220,6 +220,8 @@ class Probe:
             if self._pid:
                 self.status, values = _wait_fork(self._pid, self._pipe, remaining)
                 self.values = {d: v for d, v in values.items() if v is not None}
+                if self.status == _TIMED_OUT and not _spins_afresh(self._args, self.limit):
+                    self.status = 0  # the copy of this process hung, not libhdf5: the caller reads them itself
             else:
                 self.status = _wait_child(self._child, remaining)
             self._pid, self._pipe, self._child = 0, -1, None
@@ -326,6 +328,23 @@ def _reap(pid: int) -> None:
         os.waitpid(pid, 0)
     except (ProcessLookupError, ChildProcessError):
         pass
+
+
+def _interpreter(args: list[str]) -> subprocess.Popen[bytes]:
+    """A fresh interpreter running the probe's reads (:data:`_PROBE`) with ``args``."""
+    return subprocess.Popen([sys.executable, "-c", _PROBE, *args], stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+
+
+def _spins_afresh(args: list[str], limit: float) -> bool:
+    """Whether the reads of a forked child that ran past its limit also run past it in a fresh
+    interpreter (:data:`_PROBE` with ``args``).
+
+    A fork copies only the calling thread: a lock that another thread of this process (a library's
+    worker pool, a progress bar) held at that moment stays locked in the copy, which can then wait
+    forever on a file that reads fine. A fresh interpreter holds no such lock; only a file that
+    also stalls there is refused.
+    """
+    return _wait_child(_interpreter(args), limit) == _TIMED_OUT
 
 
 def _wait_child(child: subprocess.Popen[bytes] | None, limit: float) -> int:
@@ -491,8 +510,7 @@ def _run_file_probe(path: str, version: tuple[int, ...], stage: str, limit: floa
     """Run the children of one probe (``demos``: the structure of these demos only)."""
     stages = {stage} if demos is None else set()
     if not _FORK:  # a fresh interpreter reads the whole stage and sends nothing back
-        args = [sys.executable, "-c", _PROBE, stage, path]
-        status = _wait_child(subprocess.Popen(args, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL), limit)
+        status = _wait_child(_interpreter([stage, path]), limit)
         if status == _TIMED_OUT:
             return FileProbe(version, {stage}, error=_spun(path, limit, None, None))
         return FileProbe(version, {stage})
@@ -519,6 +537,8 @@ def _run_file_probe(path: str, version: tuple[int, ...], stage: str, limit: floa
     for i, (status, data, signum) in enumerate(results):
         demo, fld = where[i]
         if status == _TIMED_OUT:
+            if not _spins_afresh([stage, path], limit):
+                return FileProbe(version, {stage})  # the copy of this process hung, not libhdf5
             return FileProbe(version, stages, error=_spun(path, limit, demo, fld))
         if signum:
             try:

@@ -178,6 +178,7 @@ def test_watchdog_refuses_a_read_that_does_not_finish_and_kills_its_child(tmp_pa
         time.sleep(60)
 
     monkeypatch.setattr(watchdog, "_read_attributes", spin)
+    monkeypatch.setattr(watchdog, "_spins_afresh", lambda *_a: True)  # a fresh interpreter stalls there too
     pids = _record_children(monkeypatch)
     t = time.monotonic()
     with pytest.raises(MalformedDatasetError, match="did not finish within 0.5 s") as exc:
@@ -257,6 +258,7 @@ def test_a_probe_child_that_spins_is_killed_and_named(tmp_path: Path, monkeypatc
         return real(data, demo, **kw)
 
     monkeypatch.setattr("dq_datasets.hdf5.reader.demo_problems", spin)
+    monkeypatch.setattr(watchdog, "_spins_afresh", lambda *_a: True)  # a fresh interpreter stalls there too
     monkeypatch.setenv("DQ_HDF5_WATCHDOG_S", "0.5")
     t = time.monotonic()
     with RobomimicReader(src) as r, pytest.raises(
@@ -264,3 +266,23 @@ def test_a_probe_child_that_spins_is_killed_and_named(tmp_path: Path, monkeypatc
         r.check("demo_0")  # the first check of the file: this demo's structure read in a child
         r.check("demo_1")  # the second: every demo's
     assert time.monotonic() - t < 10 and exc.value.demo == "demo_2"
+
+
+def test_a_forked_child_that_hangs_on_a_file_a_fresh_interpreter_reads_refuses_nothing(tmp_path: Path, monkeypatch) -> None:
+    """A fork copies one thread: a lock another thread held stays locked in the copy. The copy
+    hangs (here: forever), a fresh interpreter reads the file, and the file is read."""
+    src = robomimic_file(tmp_path / "rm.hdf5")
+    monkeypatch.setattr(structure, "_SETTLED_S", 0.0)
+    monkeypatch.setattr(watchdog, "_read_attributes", lambda *_a, **_k: time.sleep(60))
+    monkeypatch.setattr(watchdog, "_walk_file", lambda *_a, **_k: time.sleep(60))  # in forked children only
+    monkeypatch.setenv("DQ_HDF5_WATCHDOG_S", "1")
+    watchdog._FILES.clear()
+    pids = _record_children(monkeypatch)
+    t = time.monotonic()
+    assert watchdog.start_probe(src, ["demo_0"], 1.0, deep=False, keep=True).wait() == 0
+    with RobomimicReader(src) as r:  # the open, attributes and structure stages each hang in the fork
+        r.check("demo_0")
+        r.check("demo_1")
+        assert r.metadata("demo_0") == {} and r.num_samples("demo_1") == 3
+    assert time.monotonic() - t < 30
+    _assert_reaped(pids)
