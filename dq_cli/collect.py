@@ -52,4 +52,7 @@ def collect(
     failed = f", {summary.failed_written} failed attempts kept (filter key 'failed')" if summary.failed_written else ""
     console.print(f"{summary.kept} demos in {out}{resumed}{failed}; {summary.wall_s:.1f} s, "
                   f"{summary.sim_steps} simulated steps")
+    from dq_study.identity import dataset_digest
+
+    console.print(f"content sha256: {dataset_digest(out)}")
 

@@ -36,9 +36,17 @@ def _readable(view):
     return view.take([n for n in view.names if n not in bad]) if bad else view
 
 
+def _digest(file: Path) -> str:
+    from dq_study.identity import dataset_digest
+
+    return dataset_digest(file)
+
+
 def info(file: Path = typer.Argument(..., exists=True, help="robomimic HDF5 file or LeRobot v3.0 folder"),
          metrics: bool = typer.Option(False, help="also summarise per-episode quality metrics by tier "
-                                      "(reads every episode; `dq metrics` has them all)")) -> None:
+                                      "(reads every episode; `dq metrics` has them all)"),
+         digest: bool = typer.Option(True, help="print the content digest (sha256 over every demo's arrays, "
+                                     "the one `dq study` keys cells on)")) -> None:
     """Dataset summary like robomimic's get_dataset_info: demos, lengths, keys, env, filter keys
     (every demo's structure checked; an unreadable one is reported and skipped)."""
     from dq_datasets.protocol import open_reader
@@ -76,6 +84,8 @@ def info(file: Path = typer.Argument(..., exists=True, help="robomimic HDF5 file
         for k in r.filter_keys():
             keys.add_row(k, str(len(r.mask(k))))
         console.print(keys)
+    if digest:
+        console.print(f"content sha256: {_digest(file) if not bad else 'not computed (unreadable demos)'}")
     if metrics and len(demos):
         view = _view(file, None)
         tier_summary(console, view.take([n for n in view.names if n not in bad]).table(metrics=True))

@@ -40,7 +40,11 @@ from dq_envs.config import DEFAULT_OBS_KEYS, OPTIONAL_OBS_KEYS, TASKS, TaskConfi
 from dq_envs.stages import task_stage
 from dq_errors import InvalidArgument
 
-__all__ = ["RobosuiteEnv", "robosuite_kwargs"]
+__all__ = ["CONSTRUCTION_SEED", "RobosuiteEnv", "robosuite_kwargs"]
+
+#: robosuite's seed at construction when ``env_kwargs`` give none: what a task draws while it is
+#: built (Lift's cube size) is the same in every construction and process.
+CONSTRUCTION_SEED = 0
 
 # Observation bounds are not known a priori (poses, velocities); robomimic leaves them open too.
 _UNBOUNDED = np.inf
@@ -184,7 +188,12 @@ class RobosuiteEnv(gym.Env[dict[str, np.ndarray], np.ndarray]):
         if self.cameras is not None:
             self._kwargs.update(self.cameras.robosuite_kwargs())
         # The env renders the frames itself (_observe): robosuite gets no camera observables.
-        self.robosuite_env = robosuite.make(**{**copy.deepcopy(self._kwargs), "use_camera_obs": False})
+        # robosuite draws construction-time randomness (Lift's cube size) from its own generator:
+        # seeded here unless env_kwargs give a seed, and not recorded in env_args (a Square or Can
+        # file's env_args stay robomimic's).
+        make = {**copy.deepcopy(self._kwargs), "use_camera_obs": False}
+        make.setdefault("seed", CONSTRUCTION_SEED)
+        self.robosuite_env = robosuite.make(**make)
         if self.cameras is not None:
             self.cameras.check(self.robosuite_env.sim)
         self.robosuite_env.reset()

@@ -29,7 +29,7 @@ from dq_datasets.atomic import atomic_write_text
 if TYPE_CHECKING:
     from dq_datasets.views import DatasetView
 
-__all__ = ["cell_key", "demo_digests", "file_digest", "selection_digest", "view_digests"]
+__all__ = ["cell_key", "dataset_digest", "demo_digests", "file_digest", "selection_digest", "view_digests"]
 
 KEY_VERSION = 1  # bump when what a cell's result depends on changes meaning
 
@@ -77,6 +77,15 @@ def view_digests(view: DatasetView, cache_dir: Path | None = None) -> list[str]:
 def selection_digest(digests: list[str]) -> str:
     """One digest for an ordered selection of demos."""
     return _sha("\n".join(digests).encode())
+
+
+def dataset_digest(path: Path, cache_dir: Path | None = None) -> str:
+    """The content digest of a whole dataset: :func:`selection_digest` of every demo in file order.
+
+    It is what a study keys a cell on when the cell trains on the whole set; two copies with the
+    same digest hold the same arrays, whatever their paths, filter keys or attributes.
+    """
+    return selection_digest(list(demo_digests(path, cache_dir).values()))
 
 
 def cell_key(parts: dict[str, Any]) -> str:

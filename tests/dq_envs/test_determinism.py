@@ -2,7 +2,11 @@
 
 from __future__ import annotations
 
+import hashlib
+import json
 import subprocess
+import sys
+from pathlib import Path
 
 import gymnasium as gym
 import numpy as np
@@ -145,3 +149,25 @@ def test_async_vector_env_steps():
         assert info["task_stage"].shape == (2,)
     finally:
         envs.close()
+
+
+def _lift_first_obs() -> tuple[list[float], bytes]:
+    env = gym.make("DQ/Lift-v0")
+    try:
+        rs = env.unwrapped.robosuite_env  # pyright: ignore[reportAttributeAccessIssue]
+        size = rs.sim.model.geom_size[rs.sim.model.geom_name2id("cube_g0")].tolist()
+        obs, _ = env.reset(seed=3)
+        return size, b"".join(np.ascontiguousarray(obs[k]).tobytes() for k in sorted(obs))
+    finally:
+        env.close()
+
+
+def test_lift_is_the_same_env_in_every_construction_and_process():
+    """robosuite draws the cube's size while it builds Lift: the construction is seeded."""
+    here = _lift_first_obs()
+    assert _lift_first_obs() == here
+    code = ("import hashlib, json, sys\nsys.path.insert(0, '.')\nfrom tests.dq_envs.test_determinism import "
+            "_lift_first_obs\nsize, obs = _lift_first_obs()\nprint(json.dumps([size, hashlib.sha256(obs).hexdigest()]))")
+    out = subprocess.run([sys.executable, "-c", code], cwd=Path(__file__).resolve().parents[2], capture_output=True,
+                         text=True, check=True).stdout.splitlines()[-1]
+    assert json.loads(out) == [here[0], hashlib.sha256(here[1]).hexdigest()]
