@@ -4,7 +4,10 @@ Every subcommand runs inside :class:`DQGroup`: a :class:`~dq_errors.DQError` bec
 stderr (``dq: error: <message>``, no traceback) and an exit status of
 :data:`EXIT_UNREADABLE` (2) for input that cannot be read as what it claims to be
 (:class:`~dq_errors.UnreadableInput`, a missing or corrupt dataset) or :data:`EXIT_FAILED` (1)
-for every other refused operation (bad argument, existing output, unknown task...). Anything
+for every other refused operation (bad argument, existing output, unknown task...). A Ctrl-C
+(SIGINT) ends the command with one line and :data:`EXIT_INTERRUPTED` (130, the shell's 128 +
+SIGINT), also when it arrived inside compiled code that reports it wrapped in another exception
+(numba's dispatcher raises ``SystemError`` with the ``KeyboardInterrupt`` as its cause). Anything
 else is a bug in DQ and keeps its traceback.
 """
 
@@ -17,10 +20,11 @@ from typer.core import TyperGroup
 
 from dq_errors import DQError, UnreadableInput
 
-__all__ = ["DQGroup", "EXIT_FAILED", "EXIT_UNREADABLE", "exit_code", "one_line"]
+__all__ = ["DQGroup", "EXIT_FAILED", "EXIT_INTERRUPTED", "EXIT_UNREADABLE", "exit_code", "interrupted", "one_line"]
 
 EXIT_FAILED = 1
 EXIT_UNREADABLE = 2
+EXIT_INTERRUPTED = 130
 _MAX_MESSAGE = 2000
 
 
@@ -35,6 +39,18 @@ def one_line(exc: BaseException) -> str:
     return text if len(text) <= _MAX_MESSAGE else text[:_MAX_MESSAGE] + " ..."
 
 
+def interrupted(exc: BaseException) -> bool:
+    """Whether ``exc`` is a ``KeyboardInterrupt`` or was caused by one (its cause/context chain)."""
+    seen: set[int] = set()
+    cur: BaseException | None = exc
+    while cur is not None and id(cur) not in seen:
+        if isinstance(cur, KeyboardInterrupt):
+            return True
+        seen.add(id(cur))
+        cur = cur.__cause__ or cur.__context__
+    return False
+
+
 class DQGroup(TyperGroup):
     """The root command group: runs a subcommand and maps a DQError to one stderr line + exit code."""
 
@@ -42,5 +58,17 @@ class DQGroup(TyperGroup):
         try:
             return super().invoke(ctx)
         except DQError as exc:
+            if interrupted(exc):
+                _interrupted()
             typer.echo(f"dq: error: {one_line(exc)}", err=True)
             raise typer.Exit(exit_code(exc)) from None
+        except (KeyboardInterrupt, Exception) as exc:
+            if interrupted(exc):
+                _interrupted()
+            raise
+
+
+def _interrupted() -> None:
+    typer.echo("\ndq: interrupted: finished episodes and files are kept (rerun the same command to "
+               "continue where it can)", err=True)
+    raise typer.Exit(EXIT_INTERRUPTED) from None

@@ -32,6 +32,7 @@ from dq_collect.recipe import Recipe
 from dq_datasets.hdf5 import RobomimicWriter
 from dq_datasets.protocol import open_reader
 from dq_errors import InvalidArgument
+from dq_rollouts.backends import running
 from dq_rollouts.engine import Stream, run_streams
 from dq_rollouts.jobs import EpisodeResult
 from dq_rollouts.settings import RunSettings
@@ -179,11 +180,8 @@ def collect(
                 progress(summary)
 
         if any(s.already < s.target for s in streams):
-            backend = run.backend(specs=specs)
-            try:
+            with running(run.backend(specs=specs)) as backend:
                 run_streams(streams, backend, on_result)
-            finally:
-                backend.close()
         masks = collection_masks(recipe, state.names, seed)
         if state.failed:
             masks[FAILED_KEY] = sorted(state.failed, key=lambda n: int(n[5:]))

@@ -169,6 +169,7 @@ def augment(out: str | Path, options: AugmentOptions,
     """Write (or continue) the augmentation ``options`` describe into ``out``."""
     from dq_datasets.hdf5 import RobomimicWriter
     from dq_policies.registry import load_policy
+    from dq_rollouts.backends import running
     from dq_rollouts.engine import Stream, run_streams
     from dq_rollouts.worker import make_env
 
@@ -218,11 +219,8 @@ def augment(out: str | Path, options: AugmentOptions,
                 progress(summary.kept, summary.attempts)
 
         if any(s.already < s.target for s in streams):
-            backend = options.backend(specs=list(options.policies))
-            try:
+            with running(options.backend(specs=list(options.policies))) as backend:
                 run_streams(streams, backend, on_result)
-            finally:
-                backend.close()
         writer.set_data_attr("dq_augmentation", json.dumps({**summary.to_dict(), "fingerprint": fingerprint,
                                                             "policies": ids, "env_id": env.env_id,
                                                             "horizon": env.horizon, "seed": options.seed}))

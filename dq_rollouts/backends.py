@@ -4,7 +4,12 @@
 * ``submit(jobs)`` - start a group of jobs (returns at once);
 * ``wait()`` - block until at least one group has finished and return the finished results
   (empty only when nothing is in flight);
-* ``close()`` - release workers.
+* ``close()`` - release workers (the jobs still running finish first);
+* ``abort()`` (optional; ``close`` stands in) - stop at once: running jobs are dropped unfinished.
+
+:func:`running` closes a backend when the block ends and aborts it when the block raises (a
+Ctrl-C included), so an interrupted command stops within a second, with every result already
+delivered kept.
 
 Every backend runs :func:`dq_rollouts.worker.run_group` on each group; grouping, ordering,
 keeping and writing are the engine's (:mod:`dq_rollouts.engine`), so results do not depend on
@@ -17,9 +22,11 @@ the backend.
 from __future__ import annotations
 
 import os
+import signal
 import sys
 from collections import deque
-from collections.abc import Mapping, Sequence
+from collections.abc import Iterator, Mapping, Sequence
+from contextlib import contextmanager
 from concurrent.futures import FIRST_COMPLETED, Future, ProcessPoolExecutor, wait
 from multiprocessing import get_context
 from typing import Protocol, Self, runtime_checkable
@@ -29,7 +36,7 @@ from dq_policies.protocol import Policy
 from dq_rollouts.jobs import EpisodeJob, Job, Result, check_positive
 from dq_rollouts.worker import run_group
 
-__all__ = ["Backend", "InProcessBackend", "ProcessBackend", "make_backend"]
+__all__ = ["Backend", "InProcessBackend", "ProcessBackend", "make_backend", "running"]
 
 
 @runtime_checkable
@@ -73,13 +80,16 @@ class InProcessBackend:
         self.close()
 
 
-def _one_thread_per_worker() -> None:
-    """Each worker is one of ``workers`` processes sharing the cores: one intra-op thread each.
+def _worker_init() -> None:
+    """Each worker is one of ``workers`` processes sharing the cores: one intra-op thread each;
+    and it ignores SIGINT (a Ctrl-C reaches the whole process group: the driver alone handles it,
+    and aborts the workers).
 
     torch's default (a thread per core) in every worker oversubscribes the machine; on 2 cores
     two OpenMP threads waiting on each other made a small model's step about 30x slower (measured
     while sizing the cpu training configs). Ray already sets OMP_NUM_THREADS per task.
     """
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
     os.environ["OMP_NUM_THREADS"] = "1"
     os.environ["MKL_NUM_THREADS"] = "1"
     if "torch" in sys.modules:
@@ -93,7 +103,7 @@ class ProcessBackend:
         check_positive("workers", workers)
         self.capacity = 2 * int(workers)
         self._pool = ProcessPoolExecutor(max_workers=int(workers), mp_context=get_context("spawn"),
-                                         initializer=_one_thread_per_worker)
+                                         initializer=_worker_init)
         self._running: set[Future[list[Result]]] = set()
 
     def submit(self, jobs: Sequence[Job]) -> None:
@@ -112,11 +122,33 @@ class ProcessBackend:
         self._running.clear()
         self._pool.shutdown(wait=True, cancel_futures=True)
 
+    def abort(self) -> None:
+        """Terminate the workers (running episodes are lost; delivered results are not)."""
+        for f in self._running:
+            f.cancel()
+        self._running.clear()
+        # concurrent.futures offers no public way to stop a running call before Python 3.14
+        # (terminate_workers); its worker table is the only handle on the processes.
+        for proc in list((getattr(self._pool, "_processes", None) or {}).values()):
+            proc.terminate()
+        self._pool.shutdown(wait=True, cancel_futures=True)
+
     def __enter__(self) -> Self:
         return self
 
     def __exit__(self, *exc: object) -> None:
         self.close()
+
+
+@contextmanager
+def running(backend: Backend) -> Iterator[Backend]:
+    """``backend`` for the block: closed at its end, aborted if it raises (Ctrl-C included)."""
+    try:
+        yield backend
+    except BaseException:
+        getattr(backend, "abort", backend.close)()
+        raise
+    backend.close()
 
 
 def make_backend(workers: int = 1, ray: str | None = None, *, policies: Mapping[str, Policy] | None = None,

@@ -182,6 +182,7 @@ def evaluate(policy: str | Policy, options: EvalOptions = EvalOptions(),
              progress: Callable[[int, int], None] | None = None) -> EvalResult:
     """Evaluate ``policy`` (a spec, or an in-memory :class:`Policy`: in-process backend only)."""
     from dq_policies.registry import check_spec, load_policy
+    from dq_rollouts.backends import running
     from dq_rollouts.engine import Stream, run_streams
 
     t0 = time.perf_counter()
@@ -211,11 +212,10 @@ def evaluate(policy: str | Policy, options: EvalOptions = EvalOptions(),
         if progress is not None:
             progress(len(results), options.episodes)
 
-    backend = options.backend(policies=local, specs=[spec])
     try:
-        run_streams([stream], backend, on_result)
+        with running(options.backend(policies=local, specs=[spec])) as backend:
+            run_streams([stream], backend, on_result)
     finally:
-        backend.close()
         if writer is not None:
             writer.close()
     episodes = [r.summary() for r in results]

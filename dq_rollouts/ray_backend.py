@@ -115,3 +115,9 @@ class RayBackend:
         for ref in self._running:
             self._ray.cancel(ref)  # queued tasks; running ones finish and are dropped
         self._running.clear()
+
+    def abort(self) -> None:
+        """Cancel every task, running ones included (their worker processes are killed)."""
+        for ref in self._running:
+            self._ray.cancel(ref, force=True)
+        self._running.clear()

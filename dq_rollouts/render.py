@@ -119,7 +119,7 @@ def render_dataset(source: str | Path, out: str | Path, options: RenderOptions,
                    progress: Callable[[int, int], None] | None = None) -> RenderSummary:
     """Write (or continue) ``out``: the chosen demos of ``source`` with ``options``' camera frames."""
     from dq_datasets.hdf5.frames import FramesWriter
-    from dq_rollouts.backends import make_backend
+    from dq_rollouts.backends import make_backend, running
     from dq_rollouts.engine import Stream, run_streams
     from dq_rollouts.worker import make_env
 
@@ -153,11 +153,8 @@ def render_dataset(source: str | Path, out: str | Path, options: RenderOptions,
             progress(len(writer.done), len(demos))
         if todo:
             stream = Stream("render", lambda i: RenderJob(env, path, todo[i]), len(todo))
-            backend = make_backend(options.workers, options.ray)
-            try:
+            with running(make_backend(options.workers, options.ray)) as backend:
                 run_streams([stream], backend, on_result)
-            finally:
-                backend.close()
         writer.finish()
         summary.demos = len(writer.done)
     summary.wall_s = time.perf_counter() - t0
