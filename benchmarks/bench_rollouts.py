@@ -14,11 +14,12 @@ weights learned), with one env per worker and with ``--envs-per-worker`` envs st
 episodes end at the horizon or at success, as an evaluation does; the figure is env steps per
 second of wall time (the JSON's ``env_steps / wall_s``).
 
-    .venv/bin/python benchmarks/bench_rollouts.py [--episodes 8] [--horizon 200] [--no-ray]
+    .venv/bin/python benchmarks/bench_rollouts.py [--episodes 32] [--horizon 200] [--no-ray] [--ray-rounds 2]
         [--no-engine] [--no-policies] [--checkpoint NAME=PATH ...] [--envs-per-worker 4]
 
-Targets: engine >= 0.8x raw per worker; 2 workers >= 1.7x of 1; Ray >= 0.85x of local processes
-at the same CPU count; evaluation of a trained BC-RNN and Diffusion checkpoint >= 0.8x raw env
+Targets: engine >= 0.8x raw per worker; 2 workers >= 1.7x of 1; Ray >= 0.9x of local processes
+at the same CPU count (Ray with one episode per task and with its default task size, each
+measured in turn with the local processes); evaluation of a trained BC-RNN and Diffusion checkpoint >= 0.8x raw env
 steps/s per worker.
 """
 
@@ -123,9 +124,10 @@ def policy_rates(checkpoints: dict[str, Path], episodes: int, horizon: int, batc
 
 def main() -> None:
     p = argparse.ArgumentParser(description=(__doc__ or "").splitlines()[0])
-    p.add_argument("--episodes", type=int, default=8)
+    p.add_argument("--episodes", type=int, default=32)
     p.add_argument("--horizon", type=int, default=200)
     p.add_argument("--no-ray", action="store_true")
+    p.add_argument("--ray-rounds", type=int, default=2, help="local/Ray measurements in turn")
     p.add_argument("--no-engine", action="store_true", help="skip part 1 (random policy on every backend)")
     p.add_argument("--no-policies", action="store_true", help="skip part 2 (trained checkpoints)")
     p.add_argument("--checkpoint", action="append", default=[], metavar="NAME=PATH",
@@ -164,18 +166,11 @@ def engine_part(args: argparse.Namespace) -> None:
     with InProcessBackend() as b:
         rates["engine, in process"] = engine_rate(b, args.episodes, args.horizon)
     rates["raw robosuite again"] = raw_rate(args.episodes, args.horizon)
-    with ProcessBackend(2) as b:
-        rates["engine, 2 local processes"] = engine_rate(b, args.episodes, args.horizon)
-    if not args.no_ray:
-        import ray
-
-        from dq_rollouts.ray_backend import RayBackend
-
-        ray.init(num_cpus=2, include_dashboard=False, log_to_driver=False, _node_ip_address="127.0.0.1")
-        b = RayBackend("auto")
-        rates["engine, Ray (local 2-CPU cluster)"] = engine_rate(b, args.episodes, args.horizon)
-        b.close()
-        ray.shutdown()
+    pair: dict[str, list[tuple[float, float]]] = {}
+    with ProcessBackend(2) as local:
+        rates["engine, 2 local processes"] = engine_rate(local, args.episodes, args.horizon)
+        if not args.no_ray:
+            pair = ray_rates(local, args)
     raw = [(a + b) / 2 for a, b in zip(rates["raw robosuite (1 process)"], rates["raw robosuite again"])]
     print(f"engine: load average {load0:.2f} at start, {os.getloadavg()[0]:.2f} at end")
     print(f"{args.episodes} episodes x {args.horizon} steps per timed plan (random policy, DQ/Square-v0)")
@@ -186,9 +181,40 @@ def engine_part(args: argparse.Namespace) -> None:
     print(f"engine in process / raw: wall {one[0] / raw[0]:.3f}, CPU {one[1] / raw[1]:.3f} (target >= 0.8)")
     print(f"2 local processes / 1 (wall): {two[0] / one[0]:.3f} (target >= 1.7; needs 2 idle cores)")
     print(f"per-worker CPU efficiency, 2 processes / 1: {two[1] / one[1]:.3f}")
-    if "engine, Ray (local 2-CPU cluster)" in rates:
-        ray_r = rates["engine, Ray (local 2-CPU cluster)"]
-        print(f"Ray / 2 local processes: wall {ray_r[0] / two[0]:.3f}, CPU {ray_r[1] / two[1]:.3f} (target >= 0.85)")
+    if pair:
+        print("Ray (local 2-CPU cluster) vs 2 local processes, measured in turn (local, Ray per task size), "
+              f"{args.ray_rounds} rounds:")
+        for name, runs in pair.items():
+            walls = ", ".join(f"{w:.1f}" for w, _ in runs)
+            print(f"{name:>36}: steps/s {walls}")
+        base = pair["2 local processes"]
+        for name, runs in pair.items():
+            if name == "2 local processes":
+                continue
+            wall = np.mean([r[0] / b[0] for r, b in zip(runs, base)])
+            cpu = np.mean([r[1] / b[1] for r, b in zip(runs, base)])
+            print(f"{name} / 2 local processes: wall {wall:.3f}, CPU {cpu:.3f} (target >= 0.9)")
+
+
+def ray_rates(local, args: argparse.Namespace) -> dict[str, list[tuple[float, float]]]:
+    """Local processes and Ray with one group per task and with the default task size, measured
+    in turn ``--ray-rounds`` times (this machine's speed drifts within minutes)."""
+    import ray
+
+    from dq_rollouts.ray_backend import DEFAULT_GROUPS_PER_TASK, RayBackend
+
+    ray.init(num_cpus=2, include_dashboard=False, log_to_driver=False, _node_ip_address="127.0.0.1")
+    sizes = sorted({1, DEFAULT_GROUPS_PER_TASK})
+    backends = {f"Ray, {k} episode(s) per task": RayBackend("auto", groups_per_task=k) for k in sizes}
+    out: dict[str, list[tuple[float, float]]] = {"2 local processes": []}
+    for _ in range(args.ray_rounds):
+        out["2 local processes"].append(engine_rate(local, args.episodes, args.horizon))
+        for name, b in backends.items():
+            out.setdefault(name, []).append(engine_rate(b, args.episodes, args.horizon))
+    for b in backends.values():
+        b.close()
+    ray.shutdown()
+    return out
 
 
 if __name__ == "__main__":

@@ -7,9 +7,12 @@ Before any work it checks that the cluster answers (a TCP probe of ``HOST:PORT``
 ``ray.init``) and that every policy spec loads on every alive node (a preflight task pinned to
 each node); either failure raises :class:`RayBackendError` naming the address, node and spec.
 
-Each group of jobs is one task of :func:`dq_rollouts.worker.run_group` (``num_cpus=1``); a task
-whose worker process dies is retried by Ray (``max_retries``), and since a group is a pure
-function of its jobs the retry gives the same results. The driver consumes each job's result once, so a retried
+The engine's groups of jobs travel ``groups_per_task`` at a time: one task of
+:func:`dq_rollouts.worker.run_groups` (``num_cpus=1``) runs them one after the other, so a task
+holds several episodes (a Square episode is about half a second, on the order of Ray's cost per
+task) and the results are those of one task per group. A task whose worker process dies is
+retried by Ray (``max_retries``), and since a group is a pure function of its jobs the retry
+gives the same results. The driver consumes each job's result once, so a retried
 episode is never duplicated, and nothing is written before a result has arrived whole.
 """
 
@@ -21,11 +24,13 @@ from typing import Any
 
 from dq_errors import DQError
 from dq_rollouts.jobs import Job, Result
-from dq_rollouts.worker import check_policies, run_group
+from dq_errors import InvalidArgument
+from dq_rollouts.worker import check_policies, run_groups
 
-__all__ = ["DEFAULT_RETRIES", "RayBackend", "RayBackendError"]
+__all__ = ["DEFAULT_GROUPS_PER_TASK", "DEFAULT_RETRIES", "RayBackend", "RayBackendError"]
 
 DEFAULT_RETRIES = 3
+DEFAULT_GROUPS_PER_TASK = 4
 
 
 class RayBackendError(DQError):
@@ -67,17 +72,22 @@ def connect(address: str) -> Any:
 
 
 class RayBackend:
-    """Run jobs as Ray tasks; ``capacity`` is twice the cluster's CPUs (tasks queue in Ray)."""
+    """Run jobs as Ray tasks of ``groups_per_task`` groups; ``capacity`` (groups) keeps two tasks
+    per cluster CPU in flight (tasks queue in Ray)."""
 
     def __init__(self, address: str = "auto", *, specs: list[str] | None = None,
-                 max_retries: int = DEFAULT_RETRIES) -> None:
+                 max_retries: int = DEFAULT_RETRIES, groups_per_task: int = DEFAULT_GROUPS_PER_TASK) -> None:
+        if isinstance(groups_per_task, bool) or not isinstance(groups_per_task, int) or groups_per_task < 1:
+            raise InvalidArgument(f"groups_per_task must be a positive integer, got {groups_per_task!r}")
         ray = connect(address)
         self._ray = ray
         self.address = address
-        cpus = int(ray.cluster_resources().get("CPU", 1))
-        self.capacity = max(1, 2 * cpus)
-        self._run = ray.remote(num_cpus=1, max_retries=int(max_retries), retry_exceptions=False)(run_group)
-        self._running: dict[Any, list[Job]] = {}
+        self.groups_per_task = groups_per_task
+        self._cpus = max(1, int(ray.cluster_resources().get("CPU", 1)))
+        self.capacity = 2 * self._cpus * groups_per_task
+        self._run = ray.remote(num_cpus=1, max_retries=int(max_retries), retry_exceptions=False)(run_groups)
+        self._pending: list[list[Job]] = []
+        self._running: dict[Any, list[list[Job]]] = {}
         self.preflight(list(specs or []))
 
     def preflight(self, specs: list[str]) -> None:
@@ -98,9 +108,19 @@ class RayBackend:
                                           "(checkpoint files must exist at the same path on every node)")
 
     def submit(self, jobs: Sequence[Job]) -> None:
-        self._running[self._run.remote(list(jobs))] = list(jobs)
+        self._pending.append(list(jobs))  # sent as tasks at the next wait()
+
+    def _send(self) -> None:
+        """Send the pending groups as tasks of at most ``groups_per_task``, and smaller when few
+        are pending (a plan's last groups spread over the cluster's CPUs instead of one task)."""
+        pending, self._pending = self._pending, []
+        k = max(1, min(self.groups_per_task, -(-len(pending) // self._cpus)))
+        for i in range(0, len(pending), k):
+            groups = pending[i:i + k]
+            self._running[self._run.remote(groups)] = groups
 
     def wait(self) -> list[Result]:
+        self._send()
         if not self._running:
             return []
         done, _ = self._ray.wait(list(self._running), num_returns=1)
@@ -112,12 +132,14 @@ class RayBackend:
         return out
 
     def close(self) -> None:
+        self._pending.clear()
         for ref in self._running:
             self._ray.cancel(ref)  # queued tasks; running ones finish and are dropped
         self._running.clear()
 
     def abort(self) -> None:
         """Cancel every task, running ones included (their worker processes are killed)."""
+        self._pending.clear()
         for ref in self._running:
             self._ray.cancel(ref, force=True)
         self._running.clear()

@@ -34,7 +34,8 @@ import numpy as np
 from dq_policies.protocol import Policy, PolicyError
 from dq_rollouts.jobs import EnvSpec, EpisodeJob, EpisodeResult, Job, RenderJob, Result
 
-__all__ = ["MAX_ENVS", "cached_policy", "check_policies", "make_env", "one_torch_thread", "run_episode", "run_group"]
+__all__ = ["MAX_ENVS", "cached_policy", "check_policies", "make_env", "one_torch_thread", "run_episode", "run_group",
+           "run_groups"]
 
 MAX_ENVS = 2  # envs kept per process beyond those of the largest group (each holds a MuJoCo model, tens of MB)
 _ENVS: OrderedDict[tuple[EnvSpec, int], Any] = OrderedDict()
@@ -148,6 +149,12 @@ def run_group(jobs: Sequence[Job], policy: Policy | None = None) -> list[Result]
         if len(jobs) == 1 or (limit is not None and limit < len(jobs)):
             return [_run_one(job, pol) for job in jobs]
         return list(_run_lock_step(jobs, pol))
+
+
+def run_groups(groups: Sequence[Sequence[Job]]) -> list[Result]:
+    """:func:`run_group` on each group, one after the other: one remote task carrying several
+    groups gives the results those groups give one task each."""
+    return [res for group in groups for res in run_group(group)]
 
 
 @dataclass

@@ -101,3 +101,27 @@ def test_collect_on_ray_is_the_local_file(cluster, tmp_path):
             for f in a.fields(d):
                 assert np.array_equal(a.array(d, f), b.array(d, f)), (d, f)
         assert {k: a.mask(k) for k in a.filter_keys()} == {k: b.mask(k) for k in b.filter_keys()}
+
+
+def test_episodes_per_task_do_not_change_results(cluster):
+    from dq_rollouts.backends import InProcessBackend
+    from dq_rollouts.engine import Stream, run_streams
+    from dq_rollouts.jobs import EnvSpec, EpisodeJob
+
+    env = EnvSpec("DQ/Square-v0", 40)
+    stream = Stream("s", lambda i: EpisodeJob(env, "scripted:better-3", 100 + i, 200 + i, sigma=0.05, record="all"), 7)
+
+    def run(backend) -> list[tuple[int, int, bytes]]:
+        out: list[tuple[int, int, bytes]] = []
+        try:
+            run_streams([stream], backend, lambda _, r: out.append((r.job.index, r.steps, r.record.actions.tobytes())))
+        finally:
+            backend.close()
+        return out
+
+    here = run(InProcessBackend())
+    assert [i for i, _, _ in here] == list(range(7))
+    for k in (1, 3, 4):
+        backend = RayBackend("auto", groups_per_task=k)
+        assert backend.capacity == 2 * 2 * k
+        assert run(backend) == here, k
