@@ -5,6 +5,7 @@ failed attempts from here until ``dq collect --keep-failures`` writes them (filt
 
 from __future__ import annotations
 
+import dq_numerics.auto  # noqa: F401  (first: pins the kernels numpy and torch load with)
 from collections.abc import Sequence
 from pathlib import Path
 

@@ -23,6 +23,7 @@ Wilson 95 % interval, mean rubric stage) and writes ``--json``.
 
 from __future__ import annotations
 
+import dq_numerics.auto  # noqa: F401  (first: pins the kernels numpy and torch load with)
 import argparse
 import json
 import os

@@ -29,6 +29,7 @@ Prints ratios (checks / baseline, DQ / baseline), the absolute figures, the mach
 
 from __future__ import annotations
 
+import dq_numerics.auto  # noqa: F401  (first: pins the kernels numpy and torch load with)
 import argparse
 import json
 import os

@@ -19,6 +19,7 @@ the bare limit, and the recording stack (``RecordEpisodes(ActionNoise(env))`` wr
 
 from __future__ import annotations
 
+import dq_numerics.auto  # noqa: F401  (first: pins the kernels numpy and torch load with)
 import argparse
 import json
 import os

@@ -14,6 +14,7 @@ states 45, actions 7, executed_actions 7, masks), then times on the same data:
 
 from __future__ import annotations
 
+import dq_numerics.auto  # noqa: F401  (first: pins the kernels numpy and torch load with)
 import argparse
 import json
 import shutil

@@ -18,6 +18,7 @@ the MP4 bytes of a camera over its frames, against the raw uint8 ``H*W*3`` bytes
 
 from __future__ import annotations
 
+import dq_numerics.auto  # noqa: F401  (first: pins the kernels numpy and torch load with)
 import argparse
 import json
 import os

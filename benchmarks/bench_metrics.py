@@ -15,6 +15,7 @@ Data: ``datasets/square_mh.hdf5`` when present (or ``--file``), else synthetic e
 
 from __future__ import annotations
 
+import dq_numerics.auto  # noqa: F401  (first: pins the kernels numpy and torch load with)
 import argparse
 import math
 import os

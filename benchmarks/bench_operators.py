@@ -10,6 +10,7 @@ count of gripper sign changes and mean grasp attempts.
 
 from __future__ import annotations
 
+import dq_numerics.auto  # noqa: F401  (first: pins the kernels numpy and torch load with)
 import argparse
 import json
 import time

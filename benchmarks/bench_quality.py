@@ -11,6 +11,7 @@ Targets: pipeline + report < 15 s without DTW, < 45 s with it, on 2 cores.
 
 from __future__ import annotations
 
+import dq_numerics.auto  # noqa: F401  (first: pins the kernels numpy and torch load with)
 import argparse
 import os
 import shutil

@@ -18,6 +18,7 @@ cut at a third of their demos and the counts scaled to 100.
 
 from __future__ import annotations
 
+import dq_numerics.auto  # noqa: F401  (first: pins the kernels numpy and torch load with)
 import argparse
 import json
 import os

@@ -22,6 +22,7 @@ and the ratios of the run, with the machine and the load.
 
 from __future__ import annotations
 
+import dq_numerics.auto  # noqa: F401  (first: pins the kernels numpy and torch load with)
 import argparse
 import os
 import sys

@@ -25,6 +25,7 @@ steps/s per worker.
 
 from __future__ import annotations
 
+import dq_numerics.auto  # noqa: F401  (first: pins the kernels numpy and torch load with)
 import argparse
 import os
 import sys

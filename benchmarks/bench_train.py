@@ -18,6 +18,7 @@ torch's two OpenMP threads wait on each other (``--threads 2`` to compare).
 
 from __future__ import annotations
 
+import dq_numerics.auto  # noqa: F401  (first: pins the kernels numpy and torch load with)
 import argparse
 import json
 import os

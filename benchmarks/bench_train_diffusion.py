@@ -29,6 +29,7 @@ ratios. One torch thread in both by default.
 
 from __future__ import annotations
 
+import dq_numerics.auto  # noqa: F401  (first: pins the kernels numpy and torch load with)
 import argparse
 import dataclasses
 import json

@@ -10,6 +10,7 @@ compares BC-RNN with robomimic's trainer).
 
 from __future__ import annotations
 
+import dq_numerics.auto  # noqa: F401  (first: pins the kernels numpy and torch load with)
 import argparse
 import os
 import sys

@@ -8,6 +8,7 @@ padding, as robomimic does with ``hdf5_cache_mode=None``), same file, same run.
 
 from __future__ import annotations
 
+import dq_numerics.auto  # noqa: F401  (first: pins the kernels numpy and torch load with)
 import argparse
 import os
 import shutil

@@ -12,6 +12,7 @@ successes on each path; exits 1 if anything differs.
 
 from __future__ import annotations
 
+import dq_numerics.auto  # noqa: F401  (first: pins the kernels numpy and torch load with)
 import argparse
 import json
 import os

@@ -10,6 +10,7 @@ block each, then the final figures side by side with their mean and standard dev
 
 from __future__ import annotations
 
+import dq_numerics.auto  # noqa: F401  (first: pins the kernels numpy and torch load with)
 import argparse
 import json
 from pathlib import Path

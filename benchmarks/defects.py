@@ -8,6 +8,7 @@ point it at a source file; :func:`inject` refuses to write into the project's ``
 
 from __future__ import annotations
 
+import dq_numerics.auto  # noqa: F401  (first: pins the kernels numpy and torch load with)
 from dataclasses import dataclass
 from pathlib import Path
 

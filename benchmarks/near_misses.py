@@ -16,6 +16,7 @@ anyway, which the label then records), demo attribute ``near_miss`` naming the k
 
 from __future__ import annotations
 
+import dq_numerics.auto  # noqa: F401  (first: pins the kernels numpy and torch load with)
 from pathlib import Path
 
 import numpy as np

@@ -156,9 +156,9 @@ def collect(
     out.parent.mkdir(parents=True, exist_ok=True)
     env_args = None
     if not out.exists():
-        from dq_rollouts.worker import make_env
+        from dq_rollouts.worker import env_args as recorded_env_args
 
-        env_args = make_env(run.env_for(None, None)).unwrapped.env_metadata()
+        env_args = recorded_env_args(run.env_for(None, None))
     with RobomimicWriter(out, env_args, mode="a" if out.exists() else "x") as writer:
         def on_result(stream: Stream, res: EpisodeResult) -> None:
             st = state.stats[stream.name]

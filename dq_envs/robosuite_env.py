@@ -40,7 +40,7 @@ from dq_envs.config import DEFAULT_OBS_KEYS, OPTIONAL_OBS_KEYS, TASKS, TaskConfi
 from dq_envs.stages import task_stage
 from dq_errors import InvalidArgument
 
-__all__ = ["CONSTRUCTION_SEED", "RobosuiteEnv", "robosuite_kwargs"]
+__all__ = ["CONSTRUCTION_SEED", "RobosuiteEnv", "recorded_env_args", "robosuite_kwargs"]
 
 #: robosuite's seed at construction when ``env_kwargs`` give none: what a task draws while it is
 #: built (Lift's cube size) is the same in every construction and process.
@@ -89,6 +89,25 @@ def robosuite_kwargs(task: TaskConfig) -> dict[str, Any]:
         # Resetting without reloading the model: 3-5 ms instead of 0.25 s, same placements.
         "hard_reset": False,
     }
+
+
+def recorded_env_args(task: str, env_kwargs: dict[str, Any] | None = None,
+                      cameras: CameraSpec | None = None) -> dict[str, Any]:
+    """The robomimic ``env_args`` an env of ``task`` built with ``env_kwargs`` (``None``: the
+    task's) and ``cameras`` records (:meth:`RobosuiteEnv.env_metadata`), without building it."""
+    import robosuite  # deferred: `import dq_envs` must not import robosuite
+
+    if task not in TASKS:
+        raise InvalidArgument(f"unknown task {task!r}; choose one of {sorted(TASKS)}")
+    cfg = TASKS[task]
+    kwargs = robosuite_kwargs(cfg) if env_kwargs is None else dict(copy.deepcopy(env_kwargs))
+    if kwargs.get("env_name") != cfg.robosuite_env:
+        raise InvalidArgument(f"env_kwargs env_name {kwargs.get('env_name')!r} is not task {task!r} "
+                              f"({cfg.robosuite_env})")
+    kwargs.update(has_renderer=False, has_offscreen_renderer=False, use_camera_obs=False)
+    if cameras is not None:
+        kwargs.update(cameras.robosuite_kwargs())
+    return {"env_name": cfg.robosuite_env, "env_version": robosuite.__version__, "type": 1, "env_kwargs": kwargs}
 
 
 class RobosuiteEnv(gym.Env[dict[str, np.ndarray], np.ndarray]):
@@ -177,16 +196,9 @@ class RobosuiteEnv(gym.Env[dict[str, np.ndarray], np.ndarray]):
 
         import robosuite  # deferred: `import dq_envs` must not import robosuite
 
-        self._robosuite_version: str = robosuite.__version__
-        self._kwargs = robosuite_kwargs(self.task) if env_kwargs is None else dict(copy.deepcopy(env_kwargs))
-        if self._kwargs.get("env_name") != self.task.robosuite_env:
-            raise InvalidArgument(
-                f"env_kwargs env_name {self._kwargs.get('env_name')!r} is not task {task!r} "
-                f"({self.task.robosuite_env})"
-            )
-        self._kwargs.update(has_renderer=False, has_offscreen_renderer=False, use_camera_obs=False)
-        if self.cameras is not None:
-            self._kwargs.update(self.cameras.robosuite_kwargs())
+        recorded = recorded_env_args(task, env_kwargs, self.cameras)
+        self._robosuite_version: str = recorded["env_version"]
+        self._kwargs = recorded["env_kwargs"]
         # The env renders the frames itself (_observe): robosuite gets no camera observables.
         # robosuite draws construction-time randomness (Lift's cube size) from its own generator:
         # seeded here unless env_kwargs give a seed, and not recorded in env_args (a Square or Can

@@ -38,6 +38,7 @@ __all__ = [
     "check_spec",
     "load_policy",
     "policy_identity",
+    "policy_metadata",
     "register_policy",
     "registered_policies",
     "scripted_spec",
@@ -147,6 +148,27 @@ def check_spec(spec: str) -> None:
         if spec.startswith("sb3:"):
             raise PolicyError(f"{spec}: no such file {path}")
         raise _unknown(spec)
+
+
+def policy_metadata(spec: str) -> dict[str, Any]:
+    """What the policy ``spec`` names states about itself (``env_args``, ``rollout_horizon``,
+    ...). A DQ checkpoint's metadata is read from its header (no tensor read, no model built);
+    other specs are built (scripted operators and registry names cost nothing; an SB3 zip is
+    loaded) and their ``metadata`` dict and ``env_args`` / ``rollout_horizon`` attributes taken."""
+    check_spec(spec)
+    path = spec_path(spec)
+    if path is not None and not spec.startswith("sb3:"):
+        from dq_policies.checkpoint import read_metadata
+
+        return read_metadata(path)
+    policy = load_policy(spec)
+    meta = getattr(policy, "metadata", None)
+    out: dict[str, Any] = dict(meta) if isinstance(meta, dict) else {}
+    for key in ("env_args", "rollout_horizon", "horizon"):
+        value = getattr(policy, key, None)
+        if value is not None:
+            out[key] = value
+    return out
 
 
 def load_policy(spec: str, *, device: str = "cpu") -> Policy:

@@ -168,16 +168,15 @@ def augment(out: str | Path, options: AugmentOptions,
             progress: Callable[[int, int], None] | None = None) -> AugmentSummary:
     """Write (or continue) the augmentation ``options`` describe into ``out``."""
     from dq_datasets.hdf5 import RobomimicWriter
-    from dq_policies.registry import load_policy
     from dq_rollouts.backends import running
     from dq_rollouts.engine import Stream, run_streams
-    from dq_rollouts.worker import make_env
+    from dq_rollouts.worker import env_args as recorded_env_args
 
     t0 = time.perf_counter()
     out = Path(out)
     sigmas = parse_sigmas(tuple(options.sigmas))
     ids = _identities(options.policies)  # unknown policies and missing files: refused here
-    env = _env_for([load_policy(s) for s in options.policies], options)
+    env = _env_for([options.policy_facts(s) for s in options.policies], options)
     fingerprint = _fingerprint(ids, env, options.seed)
     shares = options.shares()
     parts = {(p, s): AugmentPart(spec, s, f"policy_{p + 1}_{sigma_key(s)}", shares[p])
@@ -205,7 +204,7 @@ def augment(out: str | Path, options: AugmentOptions,
                for (p, s), part in parts.items()]
     part_of = {st.name: part for st, part in zip(streams, parts.values())}
     out.parent.mkdir(parents=True, exist_ok=True)
-    env_args = None if out.exists() else make_env(env).unwrapped.env_metadata()
+    env_args = None if out.exists() else recorded_env_args(env)
     with RobomimicWriter(out, env_args, mode="a" if out.exists() else "x") as writer:
         def on_result(stream: Stream, res: EpisodeResult) -> None:
             part = part_of[stream.name]

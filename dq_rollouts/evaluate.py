@@ -145,9 +145,13 @@ class EvalResult:
 
 def policy_env(policy: Any) -> tuple[dict[str, Any] | None, int | None]:
     """``(env_args, horizon)`` a policy carries: attributes ``env_args`` / ``rollout_horizon``
-    (or ``horizon``), or the same keys in a ``metadata`` dict; ``None`` where absent."""
-    meta = getattr(policy, "metadata", None)
-    meta = meta if isinstance(meta, dict) else {}
+    (or ``horizon``), or the same keys in a ``metadata`` dict, or in ``policy`` itself when it is
+    a policy's metadata (:func:`dq_policies.registry.policy_metadata`); ``None`` where absent."""
+    if isinstance(policy, dict):
+        policy, meta = None, policy
+    else:
+        meta = getattr(policy, "metadata", None)
+        meta = meta if isinstance(meta, dict) else {}
     env_args = getattr(policy, "env_args", None) or meta.get("env_args")
     if isinstance(env_args, str):
         env_args = json.loads(env_args)
@@ -181,14 +185,14 @@ def eval_jobs(spec: str, env: EnvSpec, opts: EvalOptions) -> Callable[[int], Epi
 def evaluate(policy: str | Policy, options: EvalOptions = EvalOptions(),
              progress: Callable[[int, int], None] | None = None) -> EvalResult:
     """Evaluate ``policy`` (a spec, or an in-memory :class:`Policy`: in-process backend only)."""
-    from dq_policies.registry import check_spec, load_policy
+    from dq_policies.registry import check_spec
     from dq_rollouts.backends import running
     from dq_rollouts.engine import Stream, run_streams
 
     t0 = time.perf_counter()
     if isinstance(policy, str):
         check_spec(policy)
-        spec, obj, local = policy, load_policy(policy), None
+        spec, obj, local = policy, options.policy_facts(policy), None
     else:
         spec, obj = str(getattr(policy, "policy_id", "policy")), policy
         local = {spec: policy}
@@ -199,11 +203,11 @@ def evaluate(policy: str | Policy, options: EvalOptions = EvalOptions(),
     writer = None
     if options.record is not None:
         from dq_datasets.hdf5 import RobomimicWriter
-        from dq_rollouts.worker import make_env
+        from dq_rollouts.worker import env_args
 
         out = Path(options.record)
         out.parent.mkdir(parents=True, exist_ok=True)
-        writer = RobomimicWriter(out, make_env(env).unwrapped.env_metadata(), mode="x")
+        writer = RobomimicWriter(out, env_args(env), mode="x")
 
     def on_result(_: Stream, res: EpisodeResult) -> None:
         results.append(res)

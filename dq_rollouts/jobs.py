@@ -82,6 +82,8 @@ class EnvSpec:
         if not tasks:
             raise InvalidArgument(f"env_args env_name {name!r} is not a task of the DQ suite ({sorted(TASKS)})")
         kwargs = env_args.get("env_kwargs")
+        if isinstance(kwargs, dict) and "env_name" not in kwargs:
+            kwargs = {**kwargs, "env_name": name}  # robomimic's files keep env_name beside env_kwargs
         steps = TASKS[tasks[0]].default_horizon if horizon is None else int(horizon)
         return cls(env_id(tasks[0]), steps, None if kwargs is None else json.dumps(kwargs, sort_keys=True))
 

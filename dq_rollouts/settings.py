@@ -68,6 +68,24 @@ class RunSettings:
             raise InvalidArgument(f"env_id must be an env id such as {DEFAULT_ENV_ID!r}, got {self.env_id!r}")
         check_positive("horizon", self.horizon, optional=True)
 
+    @property
+    def in_process(self) -> bool:
+        """Whether the episodes run in this process (one worker, no Ray)."""
+        return self.ray is None and self.workers == 1
+
+    def policy_facts(self, spec: str) -> Any:
+        """What the driver needs of a policy spec (its env_args and horizon, :func:`policy_env`):
+        in process, the policy itself, loaded once for the driver and the episodes
+        (:func:`dq_rollouts.worker.cached_policy`); else its metadata, without building the model
+        (:func:`dq_policies.registry.policy_metadata`): the workers load it."""
+        if self.in_process:
+            from dq_rollouts.worker import cached_policy
+
+            return cached_policy(spec)
+        from dq_policies.registry import policy_metadata
+
+        return policy_metadata(spec)
+
     def env_for(self, env_args: dict[str, Any] | None, horizon: int | None) -> EnvSpec:
         """The env for a policy or recipe that carries ``env_args`` / ``horizon`` (``None``
         where it carries none): this run's ``env_id`` overrides the ``env_args``, and the given

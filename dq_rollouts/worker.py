@@ -34,12 +34,12 @@ import numpy as np
 from dq_policies.protocol import Policy, PolicyError
 from dq_rollouts.jobs import EnvSpec, EpisodeJob, EpisodeResult, Job, RenderJob, Result
 
-__all__ = ["MAX_ENVS", "cached_policy", "check_policies", "make_env", "one_torch_thread", "run_episode", "run_group",
+__all__ = ["MAX_ENVS", "cached_policy", "check_policies", "env_args", "make_env", "one_torch_thread", "run_episode", "run_group",
            "run_groups"]
 
 MAX_ENVS = 2  # envs kept per process beyond those of the largest group (each holds a MuJoCo model, tens of MB)
 _ENVS: OrderedDict[tuple[EnvSpec, int], Any] = OrderedDict()
-_POLICIES: dict[str, Policy] = {}
+_POLICIES: dict[str, tuple[tuple[int, int, int] | None, Policy]] = {}
 
 
 @contextmanager
@@ -81,6 +81,25 @@ def make_env(spec: EnvSpec, slot: int = 0) -> Any:
     return env
 
 
+def env_args(spec: EnvSpec) -> dict[str, Any]:
+    """The robomimic ``env_args`` the env of ``spec`` records (what a written file stores), without
+    building it for the suite's envs (:func:`dq_envs.robosuite_env.recorded_env_args`); another
+    registered env is built once here (:func:`make_env`)."""
+    import gymnasium as gym
+
+    import dq_envs  # noqa: F401  (registers DQ/*)
+    from dq_envs.cameras import CameraSpec
+    from dq_envs.robosuite_env import RobosuiteEnv, recorded_env_args
+
+    registered = gym.spec(spec.env_id)
+    if registered.entry_point not in (RobosuiteEnv, "dq_envs.robosuite_env:RobosuiteEnv"):
+        return make_env(spec).unwrapped.env_metadata()
+    kwargs = dict(registered.kwargs)
+    env_kwargs = None if spec.env_kwargs_json is None else json.loads(spec.env_kwargs_json)
+    cameras = CameraSpec.parse(spec.cameras or None, spec.camera_size, bool(kwargs.get("camera_depth", False)))
+    return recorded_env_args(kwargs.get("task", "Square"), env_kwargs, cameras)
+
+
 def _checked_protocol(policy: Any, spec: str) -> Policy:
     if not isinstance(policy, Policy):
         missing = [m for m in ("policy_id", "max_batch", "reset", "act", "act_batch", "done", "episode_info")
@@ -90,12 +109,28 @@ def _checked_protocol(policy: Any, spec: str) -> Policy:
     return policy
 
 
+def _file_version(spec: str) -> tuple[int, int, int] | None:
+    """The file a spec reads, as (inode, size, mtime): a checkpoint rewritten at the same path
+    (a training run's ``last``) is a new policy."""
+    from dq_policies.registry import spec_path
+
+    path = spec_path(spec)
+    try:
+        st = path.stat() if path is not None else None
+    except OSError:
+        return None
+    return None if st is None else (st.st_ino, st.st_size, st.st_mtime_ns)
+
+
 def cached_policy(spec: str) -> Policy:
-    if spec not in _POLICIES:
+    """The policy ``spec`` names, loaded once per process (and again when its file changed)."""
+    version = _file_version(spec)
+    cached = _POLICIES.get(spec)
+    if cached is None or cached[0] != version:
         from dq_policies.registry import load_policy
 
-        _POLICIES[spec] = _checked_protocol(load_policy(spec), spec)
-    return _POLICIES[spec]
+        _POLICIES[spec] = (version, _checked_protocol(load_policy(spec), spec))
+    return _POLICIES[spec][1]
 
 
 def check_policies(specs: list[str]) -> dict[str, str | None]:

@@ -59,21 +59,95 @@ def _sha(path: Path) -> str:
     return hashlib.sha256(path.read_bytes()).hexdigest()
 
 
-def test_collection_is_the_same_bytes_under_other_kernels_and_worker_counts(tmp_path):
+@pytest.fixture(scope="module")
+def collections(tmp_path_factory) -> dict[str, Path]:
+    """The same collection under other CPUs' kernels and worker counts, and once unpinned."""
+    tmp = tmp_path_factory.mktemp("collections")
     runs = {"Haswell, 1 worker": ("1", {"OPENBLAS_CORETYPE": "Haswell"}),
             "Sandybridge, AVX numpy, 2 workers": ("2", {"OPENBLAS_CORETYPE": "Sandybridge",
                                                         "NPY_DISABLE_CPU_FEATURES": "AVX2 FMA3"}),
             f"{OTHER_BLAS}, 1 worker": ("1", {"OPENBLAS_CORETYPE": OTHER_BLAS}),
-            "Sandybridge, native": ("1", {"OPENBLAS_CORETYPE": "Sandybridge", "DQ_NUMERICS": "native"})}
+            NATIVE: ("1", {"OPENBLAS_CORETYPE": "Sandybridge", "DQ_NUMERICS": "native"})}
     files = {}
     for name, (workers, env) in runs.items():
-        out = tmp_path / f"{len(files)}.hdf5"
-        _dq(tmp_path, "collect", "--preset", "square-ph", "--episodes-per-operator", "1", "--workers", workers,
+        out = tmp / f"{len(files)}" / "ph.hdf5"
+        out.parent.mkdir()
+        _dq(tmp, "collect", "--preset", "square-ph", "--episodes-per-operator", "1", "--workers", workers,
             "--out", str(out), **env)
-        files[name] = _sha(out)
-    native = files.pop("Sandybridge, native")
+        files[name] = out
+    return files
+
+
+NATIVE = "Sandybridge, native"
+
+
+def test_collection_is_the_same_bytes_under_other_kernels_and_worker_counts(collections):
+    files = {name: _sha(path) for name, path in collections.items()}
+    native = files.pop(NATIVE)
     assert len(set(files.values())) == 1, files
     assert native not in files.values(), "unpinned Sandybridge kernels gave the pinned bytes: the test shows nothing"
+
+
+STUDY = """
+[study]
+name = "pooled"
+seeds = [0, 1]
+
+[datasets.ph]
+path = "ph.hdf5"
+
+[architectures.bc_rnn]
+config = "tiny.toml"
+
+[evaluation]
+episodes = 4
+
+[conditions.full]
+dataset = "ph"
+"""
+
+
+def test_a_study_pools_with_a_run_on_another_cpus_recollection(collections):
+    """A study published from one collection; the same study over the collection made under
+    another CPU's kernels imports every cell; over the unpinned one, none (each named)."""
+    from dq_study.importing import import_results
+    from dq_study.study import prepare, write_results
+    from dq_study.testing import FakeRunner
+
+    def study(name: str) -> Path:
+        folder = collections[name].parent
+        (folder / "tiny.toml").write_text("[train]\nepochs = 1\n")
+        (folder / "study.toml").write_text(STUDY)
+        return folder / "study.toml"
+
+    there = prepare(study("Haswell, 1 worker"), collections["Haswell, 1 worker"].parent / "run", FakeRunner())
+    there.grid.run(FakeRunner())
+    write_results(there)
+    published = collections["Haswell, 1 worker"].parent / "run" / "results.json"
+    cells = len(there.grid.tasks)
+    assert cells == 2 and len({t.key for t in there.grid.tasks}) == cells
+    for name in ("Sandybridge, AVX numpy, 2 workers", f"{OTHER_BLAS}, 1 worker"):
+        here = prepare(study(name), collections[name].parent / "run", FakeRunner())
+        summary = import_results(here.grid, published)
+        assert len(summary.imported) == cells and summary.unmatched == 0, (name, summary.line())
+    native = prepare(study(NATIVE), collections[NATIVE].parent / "run", FakeRunner())
+    summary = import_results(native.grid, published)
+    assert not summary.imported and summary.unmatched == summary.other_data == cells, summary.line()
+    assert f"{cells} trained on other demos" in summary.line()
+
+
+def test_rendered_frames_are_the_same_bytes_under_other_kernels_and_vector_widths(collections, tmp_path):
+    """``dq render`` sets each stored state and renders it (Mesa's llvmpipe on the CPU, whose
+    vector width follows the CPU unless ``LP_NATIVE_VECTOR_WIDTH`` says otherwise)."""
+    source = collections["Haswell, 1 worker"]
+    shas = set()
+    for i, (workers, env) in enumerate((("1", {}), ("2", {"OPENBLAS_CORETYPE": OTHER_BLAS, "LP_NATIVE_VECTOR_WIDTH": "128",
+                                                          "NPY_DISABLE_CPU_FEATURES": "AVX2 FMA3"}))):
+        out = tmp_path / f"{i}.hdf5"
+        _dq(tmp_path, "render", str(source), "--cameras", "agentview", "--size", "32", "--workers", workers,
+            "--out", str(out), **env)
+        shas.add(_sha(out))
+    assert len(shas) == 1
 
 
 def test_scripted_augmentation_is_the_same_bytes_under_other_kernels_and_worker_counts(tmp_path):
