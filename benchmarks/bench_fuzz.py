@@ -21,6 +21,7 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
+import dq_numerics.auto  # noqa: E402, F401  (first: pins the kernels numpy loads with)
 from tests.fuzz import harness  # noqa: E402
 
 

@@ -9,8 +9,8 @@ each node); either failure raises :class:`RayBackendError` naming the address, n
 
 The engine's groups of jobs travel ``groups_per_task`` at a time: one task of
 :func:`dq_rollouts.worker.run_groups` (``num_cpus=1``) runs them one after the other, so a task
-holds several episodes (a Square episode is about half a second, on the order of Ray's cost per
-task) and the results are those of one task per group. A task whose worker process dies is
+holds several episodes (fewer tasks for Ray to schedule and ship) and the results are those of one
+task per group. A task whose worker process dies is
 retried by Ray (``max_retries``), and since a group is a pure function of its jobs the retry
 gives the same results. The driver consumes each job's result once, so a retried
 episode is never duplicated, and nothing is written before a result has arrived whole.
@@ -22,9 +22,8 @@ import socket
 from collections.abc import Sequence
 from typing import Any
 
-from dq_errors import DQError
+from dq_errors import DQError, InvalidArgument
 from dq_rollouts.jobs import Job, Result
-from dq_errors import InvalidArgument
 from dq_rollouts.worker import check_policies, run_groups
 
 __all__ = ["DEFAULT_GROUPS_PER_TASK", "DEFAULT_RETRIES", "RayBackend", "RayBackendError"]
