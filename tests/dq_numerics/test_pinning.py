@@ -150,6 +150,35 @@ def test_rendered_frames_are_the_same_bytes_under_other_kernels_and_vector_width
     assert len(shas) == 1
 
 
+ROBOSUITE_PATH = """
+import hashlib, sys
+import dq_envs, gymnasium as gym, numpy as np
+from dq_policies import load_policy
+env = gym.make("DQ/Square-v0", fast=False, max_episode_steps=120)
+assert not env.unwrapped.fast
+policy = load_policy("scripted:okay-4")
+h = hashlib.sha256()
+for seed in (0, 1):
+    obs, _ = env.reset(seed=seed)
+    policy.reset(seed=seed, env=env.unwrapped, n=1)
+    for _ in range(120):
+        obs, *_ = env.step(policy.act(obs))
+        h.update(env.unwrapped.sim.get_state().flatten().tobytes())
+print(h.hexdigest())
+"""
+
+
+def test_robosuites_own_step_is_the_same_under_other_kernels(tmp_path):
+    """The path a user takes with ``fast=False`` (or an env the fast path does not cover): robosuite's
+    controller and step in Python, with the operator's numpy."""
+    out = {name: _run(tmp_path, [sys.executable, "-W", "ignore", "-c", ROBOSUITE_PATH], **env).stdout.strip()
+           for name, env in (("Haswell", {"OPENBLAS_CORETYPE": "Haswell"}),
+                             ("other", {"OPENBLAS_CORETYPE": "Sandybridge", "NPY_DISABLE_CPU_FEATURES": "AVX2 FMA3"}),
+                             ("native", {"OPENBLAS_CORETYPE": "Sandybridge", "DQ_NUMERICS": "native"}))}
+    assert out["Haswell"] == out["other"], out
+    assert out["native"] != out["Haswell"], "unpinned kernels gave the pinned states: the test shows nothing"
+
+
 def test_scripted_augmentation_is_the_same_bytes_under_other_kernels_and_worker_counts(tmp_path):
     shas = set()
     for workers, cpu in (("2", "Sandybridge"), ("1", OTHER_BLAS)):
