@@ -202,7 +202,8 @@ from dq_rollouts import EvalOptions, evaluate
 out = {}
 for i, spec in enumerate(sys.argv[2:]):
     rec = Path(f"{sys.argv[1]}_{i}.hdf5")
-    res = evaluate(spec, EvalOptions(episodes=2, horizon=16, env_id="DQ/Square-v0", record=rec))
+    # with action noise and recorded: the rollouts augmentation runs with a trained policy
+    res = evaluate(spec, EvalOptions(episodes=2, horizon=16, env_id="DQ/Square-v0", record=rec, sigma=0.05))
     out[spec] = res.episodes
 print(json.dumps(out, sort_keys=True))
 """
