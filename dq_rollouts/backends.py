@@ -24,6 +24,7 @@ from __future__ import annotations
 import os
 import signal
 import sys
+import threading
 from collections import deque
 from collections.abc import Iterator, Mapping, Sequence
 from contextlib import contextmanager
@@ -97,7 +98,16 @@ def _worker_init() -> None:
 
 
 class ProcessBackend:
-    """Run jobs in ``workers`` local processes (spawned: no MuJoCo or HDF5 state crosses over)."""
+    """Run jobs in ``workers`` local processes (spawned: no MuJoCo or HDF5 state crosses over).
+
+    Inside :func:`running`, a Ctrl-C only sets a flag that :meth:`wait` turns into
+    ``KeyboardInterrupt`` between its polls: an interrupt raised at an arbitrary point of the
+    driver could leave one of concurrent.futures' locks held (between a lock's acquire and its
+    ``with`` block), and the shutdown that follows would wait on it forever. A second Ctrl-C
+    raises at once.
+    """
+
+    poll_s = 0.2  # how often wait() looks at the interrupt flag
 
     def __init__(self, workers: int) -> None:
         check_positive("workers", workers)
@@ -105,6 +115,13 @@ class ProcessBackend:
         self._pool = ProcessPoolExecutor(max_workers=int(workers), mp_context=get_context("spawn"),
                                          initializer=_worker_init)
         self._running: set[Future[list[Result]]] = set()
+        self.interrupted = False
+
+    def on_sigint(self, signum: int, frame: object) -> None:
+        """The SIGINT handler :func:`running` installs while the backend runs."""
+        if self.interrupted:
+            raise KeyboardInterrupt
+        self.interrupted = True
 
     def submit(self, jobs: Sequence[Job]) -> None:
         self._running.add(self._pool.submit(run_group, list(jobs)))
@@ -112,7 +129,12 @@ class ProcessBackend:
     def wait(self) -> list[Result]:
         if not self._running:
             return []
-        done, _ = wait(self._running, return_when=FIRST_COMPLETED)
+        while True:
+            done, _ = wait(self._running, timeout=self.poll_s, return_when=FIRST_COMPLETED)
+            if self.interrupted:
+                raise KeyboardInterrupt
+            if done:
+                break
         self._running -= done
         return [res for f in done for res in f.result()]
 
@@ -142,13 +164,25 @@ class ProcessBackend:
 
 @contextmanager
 def running(backend: Backend) -> Iterator[Backend]:
-    """``backend`` for the block: closed at its end, aborted if it raises (Ctrl-C included)."""
+    """``backend`` for the block: closed at its end, aborted if it raises (Ctrl-C included).
+    A backend with an ``on_sigint`` handler gets SIGINT while the block runs in the main thread
+    (unless SIGINT is ignored, as for a shell's background job)."""
+    handler = getattr(backend, "on_sigint", None)
+    previous = signal.getsignal(signal.SIGINT)
+    installed = (handler is not None and threading.current_thread() is threading.main_thread()
+                 and previous is not signal.SIG_IGN)
+    if installed:
+        signal.signal(signal.SIGINT, handler)
     try:
         yield backend
     except BaseException:
         getattr(backend, "abort", backend.close)()
         raise
-    backend.close()
+    else:
+        backend.close()
+    finally:
+        if installed:
+            signal.signal(signal.SIGINT, previous if previous is not None else signal.SIG_DFL)
 
 
 def make_backend(workers: int = 1, ray: str | None = None, *, policies: Mapping[str, Policy] | None = None,
