@@ -13,6 +13,8 @@ else is a bug in DQ and keeps its traceback.
 
 from __future__ import annotations
 
+import os
+import sys
 from typing import Any
 
 import typer
@@ -69,6 +71,11 @@ class DQGroup(TyperGroup):
 
 
 def _interrupted() -> None:
+    """Say so and end the process now. Files are closed by then (every writer closes in a
+    ``finally``); the interpreter's exit handlers are skipped: after an interrupt, the one that
+    joins concurrent.futures' manager threads can wait forever on a lock the interrupt left held."""
     typer.echo("\ndq: interrupted: finished episodes and files are kept (rerun the same command to "
                "continue where it can)", err=True)
-    raise typer.Exit(EXIT_INTERRUPTED) from None
+    sys.stdout.flush()
+    sys.stderr.flush()
+    os._exit(EXIT_INTERRUPTED)

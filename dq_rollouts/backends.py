@@ -151,9 +151,16 @@ class ProcessBackend:
         self._running.clear()
         # concurrent.futures offers no public way to stop a running call before Python 3.14
         # (terminate_workers); its worker table is the only handle on the processes.
-        for proc in list((getattr(self._pool, "_processes", None) or {}).values()):
+        procs = list((getattr(self._pool, "_processes", None) or {}).values())
+        for proc in procs:
             proc.terminate()
-        self._pool.shutdown(wait=True, cancel_futures=True)
+        for proc in procs:
+            proc.join(timeout=2.0)
+            if proc.is_alive():
+                proc.kill()
+        # Not waiting for the pool's manager thread: after an interrupt it may wait on a lock the
+        # interrupted driver left held; the workers it manages are gone.
+        self._pool.shutdown(wait=False, cancel_futures=True)
 
     def __enter__(self) -> Self:
         return self

@@ -51,8 +51,11 @@ def _interrupt(proc: subprocess.Popen, *, group: bool) -> tuple[int, float, str]
     try:
         _, err = proc.communicate(timeout=60)
     except subprocess.TimeoutExpired:
+        status = Path(f"/proc/{proc.pid}/status")
+        signals = [line for line in (status.read_text().splitlines() if status.exists() else [])
+                   if line.startswith(("State", "Threads", "Sig", "Shd"))]
         os.killpg(proc.pid, signal.SIGKILL)
-        pytest.fail("the command ignored SIGINT for 60 s")
+        pytest.fail(f"the command ignored SIGINT for 60 s; its state then: {signals}")
     return proc.returncode, time.perf_counter() - t0, err
 
 
