@@ -5,6 +5,8 @@ from __future__ import annotations
 
 import os
 import signal
+import threading
+import time
 from pathlib import Path
 
 import numpy as np
@@ -69,14 +71,24 @@ def test_policy_missing_on_workers_is_refused(cluster, tmp_path):
 def test_same_results_as_local_and_a_killed_worker_is_retried(cluster, tmp_path):
     opts = {"episodes": 4, "seed": 3, "horizon": 400, "sigma": 0.05}
     local = evaluate("scripted:expert", EvalOptions(workers=1, record=tmp_path / "local.hdf5", **opts))
-    killed: list[int | None] = []
+    killed: list[int] = []
+    stop = threading.Event()
 
-    def kill_once(done: int, total: int) -> None:
-        if not killed:
-            killed.append(_kill_a_rollout_worker())
+    def kill_once() -> None:  # as soon as a task runs (a task carries several episodes)
+        while not stop.is_set() and not killed:
+            pid = _kill_a_rollout_worker()
+            if pid is not None:
+                killed.append(pid)
+            time.sleep(0.05)
 
-    on_ray = evaluate("scripted:expert", EvalOptions(ray="auto", record=tmp_path / "ray.hdf5", **opts), progress=kill_once)
-    assert killed and killed[0] is not None, "no running Ray rollout worker found to kill"
+    killer = threading.Thread(target=kill_once, daemon=True)
+    killer.start()
+    try:
+        on_ray = evaluate("scripted:expert", EvalOptions(ray="auto", record=tmp_path / "ray.hdf5", **opts))
+    finally:
+        stop.set()
+        killer.join()
+    assert killed, "no running Ray rollout worker found to kill"
     assert on_ray.episodes == local.episodes and on_ray.n == 4  # retried, not lost, not duplicated
     with RobomimicReader(tmp_path / "local.hdf5") as a, RobomimicReader(tmp_path / "ray.hdf5") as b:
         assert a.demos() == b.demos() == [f"demo_{i}" for i in range(4)]
