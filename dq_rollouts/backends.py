@@ -8,8 +8,8 @@
 * ``abort()`` (optional; ``close`` stands in) - stop at once: running jobs are dropped unfinished.
 
 :func:`running` closes a backend when the block ends and aborts it when the block raises (a
-Ctrl-C included), so an interrupted command stops within a second, with every result already
-delivered kept.
+Ctrl-C included), so an interrupted command stops without waiting for running episodes, with every
+result already delivered kept.
 
 Every backend runs :func:`dq_rollouts.worker.run_group` on each group; grouping, ordering,
 keeping and writing are the engine's (:mod:`dq_rollouts.engine`), so results do not depend on
@@ -138,17 +138,18 @@ class ProcessBackend:
         self._running -= done
         return [res for f in done for res in f.result()]
 
-    def close(self) -> None:
+    def _drop_running(self) -> None:
         for f in self._running:
             f.cancel()
         self._running.clear()
+
+    def close(self) -> None:
+        self._drop_running()
         self._pool.shutdown(wait=True, cancel_futures=True)
 
     def abort(self) -> None:
         """Terminate the workers (running episodes are lost; delivered results are not)."""
-        for f in self._running:
-            f.cancel()
-        self._running.clear()
+        self._drop_running()
         # concurrent.futures offers no public way to stop a running call before Python 3.14
         # (terminate_workers); its worker table is the only handle on the processes.
         procs = list((getattr(self._pool, "_processes", None) or {}).values())

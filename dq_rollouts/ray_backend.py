@@ -130,15 +130,15 @@ class RayBackend:
             out.extend(self._ray.get(ref))
         return out
 
-    def close(self) -> None:
+    def _cancel(self, force: bool) -> None:
         self._pending.clear()
         for ref in self._running:
-            self._ray.cancel(ref)  # queued tasks; running ones finish and are dropped
+            self._ray.cancel(ref, force=force)
         self._running.clear()
+
+    def close(self) -> None:
+        self._cancel(force=False)  # queued tasks; running ones finish and are dropped
 
     def abort(self) -> None:
         """Cancel every task, running ones included (their worker processes are killed)."""
-        self._pending.clear()
-        for ref in self._running:
-            self._ray.cancel(ref, force=True)
-        self._running.clear()
+        self._cancel(force=True)
