@@ -5,7 +5,10 @@ from __future__ import annotations
 
 import os
 import platform
+import subprocess
+import sys
 import time
+from pathlib import Path
 from typing import TYPE_CHECKING, Callable
 
 if TYPE_CHECKING:
@@ -23,6 +26,27 @@ def machine() -> str:
     except OSError:
         pass
     return f"{cpu}, {os.cpu_count()} cores, Python {platform.python_version()}, {platform.system()}"
+
+
+class ResultsLog:
+    """Lines a benchmark prints and, with ``out``, writes to a results file, headed by the command,
+    the revision, the machine and the load average."""
+
+    def __init__(self, script: str, extra: str = "") -> None:
+        self.lines: list[str] = []
+        root = Path(__file__).resolve().parents[1]
+        rev = subprocess.run(["git", "rev-parse", "--short", "HEAD"], cwd=root, capture_output=True, text=True).stdout.strip()
+        self.say(f"command: benchmarks/{script} {' '.join(sys.argv[1:])}")
+        self.say(f"revision: {rev}; machine: {machine()}{'; ' + extra if extra else ''}")
+        self.say(f"load average at start: {' '.join(f'{x:.2f}' for x in os.getloadavg())}")
+
+    def say(self, line: str) -> None:
+        print(line, flush=True)
+        self.lines.append(line)
+
+    def write(self, out: Path | None) -> None:
+        if out is not None:
+            out.write_text("\n".join(self.lines) + "\n")
 
 
 def interleaved(runs: dict[str, Callable[[], int]], rounds: int) -> dict[str, float]:

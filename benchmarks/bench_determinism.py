@@ -24,7 +24,7 @@ import time
 from pathlib import Path
 
 sys.path.insert(0, os.path.dirname(__file__))
-from _common import machine  # noqa: E402
+from _common import ResultsLog  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
@@ -78,15 +78,8 @@ def main() -> None:
     p.add_argument("--out", type=Path, help="also write the printed results here")
     args = p.parse_args()
     flags = _flags()
-    lines: list[str] = []
-
-    def say(s: str) -> None:
-        print(s, flush=True)
-        lines.append(s)
-
-    rev = subprocess.run(["git", "rev-parse", "--short", "HEAD"], cwd=ROOT, capture_output=True, text=True).stdout.strip()
-    say(f"command: benchmarks/bench_determinism.py {' '.join(sys.argv[1:])}")
-    say(f"revision: {rev}; machine: {machine()}; load at start: {os.getloadavg()[0]:.2f}")
+    log = ResultsLog("bench_determinism.py")
+    say = log.say
     cores = [c for c, need in CORETYPES.items() if need <= flags]
     say(f"OpenBLAS core types this CPU runs: {', '.join(cores)}; skipped: "
         f"{', '.join(c for c in CORETYPES if c not in cores) or 'none'}")
@@ -132,8 +125,7 @@ def main() -> None:
             say(f"  {name:20} pinned {pin_s:6.1f} s  native {nat_s:6.1f} s  ratio {pin_s / nat_s:.3f} "
                 f"(best of {args.cost_rounds}, process wall incl. about 5 s of imports; rounds {json.dumps(walls)})")
     say(f"load at end: {os.getloadavg()[0]:.2f}")
-    if args.out:
-        args.out.write_text("\n".join(lines) + "\n")
+    log.write(args.out)
 
 
 if __name__ == "__main__":

@@ -12,14 +12,16 @@ import typer
 from rich.console import Console
 from rich.table import Table
 
+from dq_cli.quality import CALIBRATION_HELP, ROBOT_HELP
+
 SUMMARY_METRICS = ("length", "smooth_action", "smooth_pos", "smooth_ori_rad", "gripper_transitions",
                    "rms_jerk", "eef_speed_cv", "joint_speed_frac_max", "rubric", "success")
 
 
-def _view(file: Path, mask: str | None):
+def _view(file: Path, mask: str | None, robot: Path | None = None, calibration: Path | None = None):
     from dq_datasets import open_dataset
 
-    view = open_dataset(file)
+    view = open_dataset(file, robot=robot, calibration=calibration)
     return view.mask(mask) if mask else view
 
 
@@ -80,6 +82,7 @@ def info(file: Path = typer.Argument(..., exists=True, help="robomimic HDF5 file
             console.print(f"env: {env['env_name']} (robosuite {env.get('env_version')}, type {env.get('type')})")
         else:
             console.print("env: unknown (no env_name in @env_args)" if env else "env: no @env_args")
+        console.print(_robot_line(r))
         keys = Table("filter key", "demos")
         for k in r.filter_keys():
             keys.add_row(k, str(len(r.mask(k))))
@@ -89,6 +92,20 @@ def info(file: Path = typer.Argument(..., exists=True, help="robomimic HDF5 file
     if metrics and len(demos):
         view = _view(file, None)
         tier_summary(console, view.take([n for n in view.names if n not in bad]).table(metrics=True))
+
+
+def _robot_line(r) -> str:
+    """The embodiment DQ reads the file through: robot, action fields (columns, kind, unit), rate, assumptions."""
+    from dq_datasets.robots import UnknownRobotError
+
+    try:
+        emb = r.robot
+    except UnknownRobotError as exc:
+        return f"robot: unknown ({exc})"
+    fields = ", ".join(f"{f.name}[{f.start}:{f.stop}] {f.kind.value if f.kind else '?'} {f.unit.value}" for f in emb.action)
+    rate = f"{emb.rate_hz:g} Hz" if emb.rate_hz else "rate unknown"
+    notes = "".join(f"\n  {n}" for n in emb.notes)
+    return f"robot: {emb.name}{'' if emb.known else ' (no descriptor: columns from the names)'}, {rate}; action: {fields}{notes}"
 
 
 def tier_summary(console: Console, t) -> None:
@@ -108,7 +125,9 @@ def metrics(file: list[Path] = typer.Argument(..., exists=True,
                                                "their union, with D_pair / Var per part"),
             mask: str = typer.Option(None, help="only the demos of this filter key"),
             as_json: bool = typer.Option(False, "--json", help="machine-readable output"),
-            dtw: bool = typer.Option(False, help="also the DTW matrix summaries (slower)")) -> None:
+            dtw: bool = typer.Option(False, help="also the DTW matrix summaries (slower)"),
+            robot: Path = typer.Option(None, exists=True, dir_okay=False, help=ROBOT_HELP),
+            calibration: Path = typer.Option(None, exists=True, dir_okay=False, help=CALIBRATION_HELP)) -> None:
     """Per-episode metrics and dataset-wide metrics (coverage, diversity, consistency).
 
     With several files the view is their union (no copy): the dataset metrics are of the whole,
@@ -117,23 +136,28 @@ def metrics(file: list[Path] = typer.Argument(..., exists=True,
     """
     from dq_datasets.metrics import dataset_metrics, episode_dtw_matrix, operator_dtw_summary
 
-    from dq_datasets.robots import JOINT_POS
+    from dq_datasets.robots import JOINT_POS, UnknownRobotError
     from dq_datasets.tasks import UnknownTaskError
 
     files = list(file)
-    whole = _union([_view(f, mask) for f in files])
+    whole = _union([_view(f, mask, robot, calibration) for f in files])
     view = _readable(whole)
     t = view.table(metrics=True)
     try:
         task = view.task()
     except UnknownTaskError:
         task = None
-    ds = dataset_metrics(view.episodes(), task=task)
+    try:
+        emb = view.robot()
+    except UnknownRobotError:
+        emb = None
+    ds = dataset_metrics(view.episodes(), task=task, robot=emb)
     label = str(files[0]) if len(files) == 1 else " + ".join(map(str, files))
     out = {"file": label, "mask": mask, "episodes": len(view), "dataset": _plain(ds),
            "unreadable": sorted(set(whole.names) - set(view.names))}
     if len(files) > 1:
-        out["parts"] = [_coverage_row(str(f), _readable(_view(f, mask)), dataset_metrics, task) for f in files]
+        out["parts"] = [_coverage_row(str(f), _readable(_view(f, mask, robot, calibration)), dataset_metrics, task, emb)
+                        for f in files]
         out["parts"].append({"part": "union", "episodes": len(view), **_coverage(ds)})
     if dtw:
         mat, _ = episode_dtw_matrix(view.episodes(keys=[JOINT_POS]))
@@ -172,8 +196,8 @@ def _coverage(ds) -> dict:
             "var_std": c.variance_std}
 
 
-def _coverage_row(name: str, view, dataset_metrics, task) -> dict:
-    return {"part": name, "episodes": len(view), **_coverage(dataset_metrics(view.episodes(), task=task))}
+def _coverage_row(name: str, view, dataset_metrics, task, robot) -> dict:
+    return {"part": name, "episodes": len(view), **_coverage(dataset_metrics(view.episodes(), task=task, robot=robot))}
 
 
 def _fmt(value, std) -> str:
@@ -203,7 +227,8 @@ def _plain(x):
     return x
 
 
-def filter_(file: Path = typer.Argument(..., exists=True, dir_okay=False),
+def filter_(file: Path = typer.Argument(..., exists=True, help="robomimic HDF5 file, or LeRobot v3.0 folder (left as it is: "
+                                        "the key goes into <folder>.dq_filter_keys.json)"),
             by: str = typer.Option(..., help="shortest, longest, smoothest, most_gripper_changes, random, ..."),
             n: int = typer.Option(100, min=0, help="episodes to select"),
             name: str = typer.Option(None, help="filter key to write [default: <by>_<n>]"),
@@ -218,5 +243,25 @@ def filter_(file: Path = typer.Argument(..., exists=True, dir_okay=False),
     chosen.to_mask(key, overwrite=overwrite)
     t = chosen.table()
     tiers = t["tier"].value_counts().to_dict() if "tier" in t.columns else {}
-    typer.echo(f"wrote filter key {key!r} ({len(chosen)} demos) to {file}; tiers: {tiers}")
-    typer.echo(f"robomimic: config.train.hdf5_filter_key = {key!r}")
+    if file.is_dir():
+        from dq_datasets.lerobot.lists import lists_path
+
+        typer.echo(f"wrote filter key {key!r} ({len(chosen)} episodes) to {lists_path(file)}; tiers: {tiers}")
+        typer.echo(f"lerobot-train: {_episodes_arg(file, key)}")
+    else:
+        typer.echo(f"wrote filter key {key!r} ({len(chosen)} demos) to {file}; tiers: {tiers}")
+        typer.echo(f"robomimic: config.train.hdf5_filter_key = {key!r}")
+
+
+def _episodes_arg(folder: Path, key: str) -> str:
+    from dq_datasets.lerobot.reader import LeRobotReader
+
+    with LeRobotReader(folder) as r:
+        eps = sorted(r.episode_index(d) for d in r.mask(key))
+    return f"--dataset.episodes=[{','.join(map(str, eps))}]"
+
+
+def episodes(folder: Path = typer.Argument(..., exists=True, file_okay=False, help="LeRobot v3.0 folder"),
+             key: str = typer.Argument(..., help="filter key (dq quality run's dq_accepted, dq filter's, the export's)")) -> None:
+    """Print a filter key's episodes as lerobot-train's --dataset.episodes=[...] (LeRobotDataset(..., episodes=...))."""
+    typer.echo(_episodes_arg(folder, key))

@@ -29,6 +29,9 @@ if TYPE_CHECKING:
 
 quality_app = typer.Typer(no_args_is_help=True, help="The quality-metrics article's four-gate quality pipeline.")
 
+ROBOT_HELP = ("a TOML describing the robot (dq_embodiment.user): overrides what DQ reads from the dataset "
+              "(joint_unit, gripper_unit, rate_hz) or describes a robot DQ does not ship")
+CALIBRATION_HELP = "the robot's LeRobot calibration JSON: turns RANGE_M100_100 joint values into radians"
 PRESET_HELP = "target algorithm: bc, act, diffusion, ibc, gail (the quality-metrics article's table)"
 SIM_HELP = "the preset's shipped sim-scale form (calibrated on the suite's PH-like set); same as --marks sim"
 MARKS_HELP = ("which marks: sim (the shipped sim-scale presets), real (the quality-metrics article's real-robot "
@@ -86,7 +89,8 @@ def resolve_thresholds(preset: str, thresholds: Path | None, calibrate_on: Path 
 
 
 def run_quality(file: Path, preset: str, thresholds: Path | None, calibrate_on: Path | None, quantile: float,
-                mask: str | None, classifier: Path | None, sim: bool = False, marks: str = "auto"):
+                mask: str | None, classifier: Path | None, sim: bool = False, marks: str = "auto",
+                robot: Path | None = None, calibration: Path | None = None):
     """Resolve marks, thresholds and classifier (refusing bad ones before reading the episodes), then run."""
     from dq_quality.classifier import load_classifier
     from dq_quality.pipeline import PipelineOptions, run_pipeline
@@ -95,7 +99,8 @@ def run_quality(file: Path, preset: str, thresholds: Path | None, calibrate_on: 
     t = resolve_thresholds(preset, thresholds, calibrate_on, quantile, m)
     clf = load_classifier(classifier) if classifier else None
     with progress_bar(_count(file, mask), "quality gates") as tick:
-        return run_pipeline(file, PipelineOptions(t, mask=mask, classifier=clf, marks=m), progress=tick)
+        return run_pipeline(file, PipelineOptions(t, mask=mask, classifier=clf, marks=m, robot=robot, calibration=calibration),
+                            progress=tick)
 
 
 def print_result(console: Console, result) -> None:
@@ -124,9 +129,11 @@ def run(file: Path = typer.Argument(..., help="robomimic HDF5 file (filter keys 
         mask: str = typer.Option(None, help="only the demos of this filter key"),
         classifier: Path = typer.Option(None, help="success classifier (from train-classifier) for unlabelled demos"),
         max_rejected: float = typer.Option(0.25, help="exit 1 when a larger share is rejected"),
+        robot: Path = typer.Option(None, exists=True, dir_okay=False, help=ROBOT_HELP),
+        calibration: Path = typer.Option(None, exists=True, dir_okay=False, help=CALIBRATION_HELP),
         as_json: bool = typer.Option(False, "--json", help="print the results JSON")) -> None:
     """Run the four gates; write dq_accepted / dq_review / dq_rejected and <stem>.dq_quality.json."""
-    result = run_quality(file, preset, thresholds, calibrate_on, quantile, mask, classifier, sim, marks)
+    result = run_quality(file, preset, thresholds, calibrate_on, quantile, mask, classifier, sim, marks, robot, calibration)
     if as_json:
         typer.echo(json.dumps(result.to_json(), default=str))
     else:

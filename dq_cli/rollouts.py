@@ -26,7 +26,7 @@ def evaluate(
     ray: str = typer.Option(None, "--ray", help="run episodes as Ray tasks: 'auto' or a cluster address"),
     env: str = typer.Option(None, "--env", help=f"env id (default: from the checkpoint's env_args, else {DEFAULT_ENV_ID})"),
     horizon: int = typer.Option(None, min=1, help="steps per episode (default: the checkpoint's, else the env's registered horizon)"),
-    sigma: float = typer.Option(0.0, help="action noise on dims 0-5 while evaluating (0: none)"),
+    sigma: float = typer.Option(0.0, help="action noise on the non-gripper action columns while evaluating (0: none)"),
     record: Path = typer.Option(None, "--record", help="also write every rollout to this new HDF5 file"),
     json_out: Path = typer.Option(None, "--json", help="write the results (per episode too) as JSON here"),
 ) -> None:

@@ -7,7 +7,7 @@ What a user needs is importable from here (loaded lazily, so ``import dq_dataset
   v3.0 folder), :func:`open_reader` / :class:`EpisodeReader` (one stored dataset, demo by demo);
 * writing: :class:`RobomimicWriter`, :class:`EpisodeRecord`, :func:`add_filter_keys`,
   :func:`export_lerobot` / :class:`ExportOptions`, :func:`import_lerobot`;
-* task and robot facts: :class:`TaskDescriptor`, :func:`task_descriptor`, :class:`RobotDescriptor`,
+* task and robot facts: :class:`TaskDescriptor`, :func:`task_descriptor`, :class:`~dq_embodiment.schema.Embodiment`,
   :func:`robot_descriptor`;
 * curation: the modules :mod:`~dq_datasets.filters`, :mod:`~dq_datasets.samplers`,
   :mod:`~dq_datasets.metrics`;
@@ -32,7 +32,8 @@ if TYPE_CHECKING:  # for type checkers; at run time the names load lazily (below
     from dq_datasets.hdf5 import RobomimicWriter
     from dq_datasets.lerobot import ExportOptions, export_lerobot, import_lerobot
     from dq_datasets.protocol import EpisodeReader, open_reader
-    from dq_datasets.robots import RobotDescriptor, UnknownRobotError, robot_descriptor
+    from dq_datasets.robots import UnknownRobotError, robot_descriptor
+    from dq_embodiment.schema import Embodiment
     from dq_datasets.schema import (
         DatasetError,
         DatasetFileNotFoundError,
@@ -50,7 +51,7 @@ _NAMES = {
     "RobomimicWriter": "hdf5", "add_filter_keys": "filter_keys",
     "export_lerobot": "lerobot", "ExportOptions": "lerobot", "import_lerobot": "lerobot",
     "TaskDescriptor": "tasks", "task_descriptor": "tasks", "UnknownTaskError": "tasks",
-    "RobotDescriptor": "robots", "robot_descriptor": "robots", "UnknownRobotError": "robots",
+    "Embodiment": "robots", "robot_descriptor": "robots", "UnknownRobotError": "robots",
     "EpisodeRecord": "schema", "DatasetError": "schema", "MalformedDatasetError": "schema",
     "DatasetFileNotFoundError": "schema", "DemoNotFoundError": "schema", "FilterKeyNotFoundError": "schema",
 }
@@ -68,7 +69,7 @@ __all__ = [
     "FilterKeyNotFoundError",
     "MalformedDatasetError",
     "RobomimicWriter",
-    "RobotDescriptor",
+    "Embodiment",
     "TaskDescriptor",
     "UnknownRobotError",
     "UnknownTaskError",

@@ -24,20 +24,24 @@ __all__ = ["write_filter_key", "write_hdf5"]
 
 
 def write_filter_key(view: DatasetView, name: str, *, overwrite: bool = False) -> None:
-    """Add filter key ``name`` listing the view's demos to its source file.
+    """Add filter key ``name`` listing the view's demos to its source: into a robomimic file, or
+    beside a LeRobot folder (``<folder>.dq_filter_keys.json``, with the LeRobot episode indices;
+    the folder itself is never modified: :func:`~dq_datasets.filter_keys.add_filter_keys`).
 
     Touches nothing else in the file. Refuses (``FileExistsError``) to replace an existing key
     unless ``overwrite``; refuses a view over several files (write one key per source, or
     :meth:`DatasetView.to_hdf5` a merged file).
     """
-    if view.sources and view.sources[0].is_dir():
-        raise InvalidArgument(f"{view.sources[0]}: filter keys are written into robomimic HDF5 files; "
-                              "to_hdf5() the view first, or export it again with --mask")
     if len(view.sources) != 1:
         raise InvalidArgument(
             f"to_mask needs a view over one file, this one spans {len(view.sources)}: "
             "use to_hdf5() to merge them first"
         )
+    if view.sources[0].is_dir():
+        from dq_datasets.filter_keys import add_filter_keys
+
+        add_filter_keys(view.sources[0], {name: [r.demo for r in view.refs]}, overwrite=overwrite)
+        return
     add_mask(view.sources[0], name, [r.demo for r in view.refs], overwrite=overwrite)
 
 

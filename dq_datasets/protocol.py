@@ -19,7 +19,7 @@ from typing import Any, Protocol, runtime_checkable
 import numpy as np
 
 from dq_datasets.schema import DatasetFileNotFoundError, EpisodeRecord
-from dq_datasets.robots import RobotDescriptor
+from dq_embodiment.schema import Embodiment
 from dq_datasets.tasks import TaskDescriptor
 
 __all__ = ["EpisodeReader", "dataset_identity", "open_reader"]
@@ -89,7 +89,7 @@ class EpisodeReader(Protocol):
     def task(self) -> TaskDescriptor: ...
 
     @property
-    def robot(self) -> RobotDescriptor: ...
+    def robot(self) -> Embodiment: ...
 
     def close(self) -> None: ...
 

@@ -35,7 +35,10 @@ from dq_datasets.schema import (
     InvalidArgument,
     MalformedDatasetError,
 )
-from dq_datasets.robots import RobotDescriptor, UnknownRobotError
+from dq_datasets.robots import UnknownRobotError
+from dq_embodiment.schema import Embodiment
+from dq_embodiment.units import Calibration, read_calibration
+from dq_embodiment.user import apply_user_file
 from dq_datasets.tasks import TaskDescriptor, UnknownTaskError, checked_control_freq, declared_control_freq
 
 __all__ = ["DatasetView", "EpisodeRef", "open_dataset"]
@@ -136,15 +139,16 @@ def _source_control_freq(path: Path) -> float | None:
     return _source_facts(path)["control_freq"]
 
 
-def _source_robot(path: Path) -> RobotDescriptor | None:
+def _source_robot(path: Path) -> Embodiment | None:
     """The source's robot descriptor, or ``None`` where DQ cannot know it (joint speeds NaN)."""
     found = _source_facts(path)["robot"]
     return None if isinstance(found, UnknownRobotError) else found
 
 
-def _metrics_table(path: Path, task: TaskDescriptor | None, control_freq: float) -> pd.DataFrame:
+def _metrics_table(path: Path, task: TaskDescriptor | None, control_freq: float, robot: Embodiment | None = None,
+                   calibration: Calibration | None = None) -> pd.DataFrame:
     cache = _source_cache(path)
-    key = ("metrics", task, control_freq)
+    key = ("metrics", task, control_freq, robot, None if calibration is None else calibration.source)
     if key not in cache:
         from dq_datasets.metrics.table import metrics_table  # heavy: only when asked for
 
@@ -160,7 +164,8 @@ def _metrics_table(path: Path, task: TaskDescriptor | None, control_freq: float)
                 yield d, ep
 
         with open_reader(path) as r:
-            t = metrics_table(episodes(r), control_freq=control_freq, task=task, robot=_source_robot(path))
+            t = metrics_table(episodes(r), control_freq=control_freq, task=task,
+                              robot=robot if robot is not None else _source_robot(path), calibration=calibration)
             order = r.demos()
         if bad:
             rows = pd.DataFrame(np.nan, index=pd.Index(list(bad), name="demo"), columns=t.columns).astype(t.dtypes)
@@ -191,9 +196,11 @@ def _content_digest(path: Path) -> dict[str, bytes]:
 class DatasetView:
     """An immutable selection of episodes over ``sources`` (see the module docstring)."""
 
-    def __init__(self, sources: Sequence[str | Path], refs: Iterable[EpisodeRef]) -> None:
+    def __init__(self, sources: Sequence[str | Path], refs: Iterable[EpisodeRef], *,
+                 robot: Embodiment | None = None, calibration: Calibration | None = None) -> None:
         self._sources = tuple(Path(s).resolve() for s in sources)
         self._refs = tuple(refs)
+        self._robot, self._calibration = robot, calibration
         bad = [r for r in self._refs if not 0 <= r.source < len(self._sources)]
         if bad:
             raise InvalidArgument(f"episode refs point at no source: {bad[:5]}")
@@ -225,7 +232,12 @@ class DatasetView:
         return [f"{r.source}:{r.demo}" for r in self._refs]
 
     def _new(self, refs: Iterable[EpisodeRef]) -> DatasetView:
-        return DatasetView(self._sources, refs)
+        return DatasetView(self._sources, refs, robot=self._robot, calibration=self._calibration)
+
+    @property
+    def calibration(self) -> Calibration | None:
+        """The LeRobot calibration the joint metrics convert normalised units with (``None``: none given)."""
+        return self._calibration
 
     def env_args(self) -> dict[str, Any] | None:
         """The first source's robomimic ``env_args``."""
@@ -250,12 +262,15 @@ class DatasetView:
             )
         return tasks[0]
 
-    def robot(self) -> RobotDescriptor:
-        """The sources' :class:`~dq_datasets.robots.RobotDescriptor`, read from their ``env_args``.
+    def robot(self) -> Embodiment:
+        """The sources' :class:`~dq_embodiment.schema.Embodiment`: the one the view was opened with
+        (``open_dataset(..., robot=)``), else the one read from each source.
 
         Raises :class:`~dq_datasets.robots.UnknownRobotError` where a source's robot cannot be
         known and when sources disagree.
         """
+        if self._robot is not None:
+            return self._robot
         found = [_source_facts(p)["robot"] for p in self._sources]
         robots = []
         for r in found:
@@ -313,7 +328,7 @@ class DatasetView:
             t = _base_table(path).loc[demos].copy()
             if metrics:
                 src_task, freq = self._task_for(path, task, control_freq)
-                m = _metrics_table(path, src_task, freq).loc[demos]
+                m = _metrics_table(path, src_task, freq, self._robot, self._calibration).loc[demos]
                 t = t.join(m[[c for c in m.columns if c not in t.columns]])
             t.insert(0, "source", str(path))
             t["_ref"] = [EpisodeRef(i, d) for d in demos]
@@ -438,7 +453,8 @@ class DatasetView:
             remap[i] = sources.index(p)
         seen = set(self._refs)
         extra = [EpisodeRef(remap[r.source], r.demo) for r in other.refs]
-        return DatasetView(sources, list(self._refs) + [r for r in extra if r not in seen])
+        return DatasetView(sources, list(self._refs) + [r for r in extra if r not in seen], robot=self._robot,
+                           calibration=self._calibration)
 
     def mask(self, name: str) -> DatasetView:
         """Episodes of this view in robomimic filter key ``name`` (of any source that has it)."""
@@ -513,10 +529,17 @@ def _check_n(n: int) -> None:
         raise InvalidArgument(f"n must be a non-negative integer, got {n!r}")
 
 
-def open_dataset(*paths: str | Path) -> DatasetView:
+def open_dataset(*paths: str | Path, robot: str | Path | Embodiment | None = None,
+                 calibration: str | Path | Calibration | None = None) -> DatasetView:
     """A view over every demo of one or more datasets (robomimic's numeric order): robomimic HDF5
     files or LeRobot v3.0 folders (:func:`~dq_datasets.protocol.open_reader` picks the backend),
-    with the same table and metrics either way."""
+    with the same table and metrics either way.
+
+    ``robot``: an :class:`~dq_embodiment.schema.Embodiment`, or a user's TOML file
+    (:mod:`dq_embodiment.user`) that overrides what DQ reads from the first source or describes
+    the robot whole. ``calibration``: a LeRobot calibration file (or
+    :class:`~dq_embodiment.units.Calibration`) that turns normalised joint units into radians.
+    """
     if not paths:
         raise InvalidArgument("open_dataset needs at least one path")
     refs = []
@@ -525,4 +548,11 @@ def open_dataset(*paths: str | Path) -> DatasetView:
             raise DatasetFileNotFoundError(f"{p}: no such file or folder")
         with open_reader(p) as r:
             refs.extend(EpisodeRef(i, d) for d in r.demos())
-    return DatasetView(paths, refs)
+    emb: Embodiment | None = None
+    if isinstance(robot, Embodiment):
+        emb = robot
+    elif robot is not None:
+        found = _source_facts(Path(paths[0]).resolve())["robot"]
+        emb = apply_user_file(None if isinstance(found, UnknownRobotError) else found, robot)
+    cal = calibration if isinstance(calibration, Calibration) or calibration is None else read_calibration(calibration)
+    return DatasetView(paths, refs, robot=emb, calibration=cal)

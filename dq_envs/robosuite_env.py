@@ -38,6 +38,8 @@ from gymnasium import spaces
 from dq_envs.cameras import CameraSpec, make_current, render
 from dq_envs.config import DEFAULT_OBS_KEYS, OPTIONAL_OBS_KEYS, TASKS, TaskConfig
 from dq_envs.stages import task_stage
+from dq_embodiment.robomimic import robosuite_embodiment
+from dq_embodiment.schema import Embodiment
 from dq_errors import InvalidArgument
 
 __all__ = ["CONSTRUCTION_SEED", "RobosuiteEnv", "recorded_env_args", "robosuite_kwargs"]
@@ -351,6 +353,14 @@ class RobosuiteEnv(gym.Env[dict[str, np.ndarray], np.ndarray]):
             for gripper in robot.gripper.values():
                 gripper.current_action = np.zeros(gripper.dof)
         return self._observe(), self._info()
+
+    @property
+    def embodiment(self) -> Embodiment:
+        """The robot's :class:`~dq_embodiment.schema.Embodiment` (action fields, observation keys by role)."""
+        emb = robosuite_embodiment(self.task.robot, self.task.control_freq)
+        if emb is None:
+            raise InvalidArgument(f"task {self.task.name}: robot {self.task.robot!r} has no embodiment descriptor")
+        return emb
 
     def env_metadata(self) -> dict[str, Any]:
         """robomimic ``env_args``: ``env_name``, ``env_version``, ``type`` (1: robosuite), ``env_kwargs``.

@@ -6,8 +6,8 @@ the matching builtin (``class InvalidArgument(DQError, ValueError)``) so ``excep
 keeps working for code written before the root existed.
 
 Layers define their own errors under these (``dq_datasets.schema.DatasetError`` and below,
-``dq_policies`` checkpoint errors, rollout errors, ...). ``dq_envs`` may import this package: it
-is the only project import ``dq_envs`` allows.
+``dq_policies`` checkpoint errors, rollout errors, ...). Every package may import it, ``dq_envs``
+included (which otherwise imports only the kernel pinning and the embodiment schema).
 
 >>> issubclass(InvalidArgument, ValueError) and issubclass(InvalidArgument, DQError)
 True

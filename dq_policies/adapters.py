@@ -74,10 +74,10 @@ class CallablePolicy(Policy):
 
 def _default_action_dim() -> int:
     """The action width of the suite's default task's robot."""
-    from dq_datasets.robots import KNOWN_ROBOTS
+    from dq_embodiment.robomimic import ROBOSUITE_ROBOTS
     from dq_envs.config import DEFAULT_TASK, TASKS
 
-    return KNOWN_ROBOTS[TASKS[DEFAULT_TASK].robot].action_dim
+    return ROBOSUITE_ROBOTS[TASKS[DEFAULT_TASK].robot].action_dim
 
 
 class RandomPolicy(Policy):

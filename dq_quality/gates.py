@@ -14,7 +14,7 @@
 Each rule returns :class:`Finding` objects naming gate, rule, measured value, threshold and the
 preset the threshold came from. Gates 2-3 read the per-episode metrics of
 :func:`dq_datasets.metrics.episode_metrics` (never re-derived here). Robot facts come from the
-file's :class:`~dq_datasets.robots.RobotDescriptor`; where the robot is unknown, gate 1 says so
+file's :class:`~dq_embodiment.schema.Embodiment`; where the robot is unknown, gate 1 says so
 (a ``robot_unknown`` finding for review) and the joint-limit room is NaN.
 """
 
@@ -26,7 +26,9 @@ from typing import Any, Literal
 
 import numpy as np
 
-from dq_datasets.robots import JOINT_POS, RobotDescriptor
+from dq_datasets.metrics.table import split_reasons
+from dq_datasets.robots import JOINT_POS
+from dq_embodiment.schema import ActionKind, Embodiment
 from dq_datasets.schema import EpisodeRecord
 from dq_datasets.tasks import TaskDescriptor
 from dq_quality.frame_rules import frame_defects
@@ -84,19 +86,34 @@ def _arrays(ep: EpisodeRecord) -> dict[str, Any]:
     return out
 
 
-def _longest_repeat(x: np.ndarray) -> int:
-    """Longest run of consecutive bit-identical rows (1 when no row repeats)."""
+def _longest_repeat(x: np.ndarray, commands: np.ndarray | None = None) -> int:
+    """Longest run of consecutive bit-identical rows of ``x`` (1 when no row repeats); with
+    ``commands`` (the actions, same length) only runs during which the command changes count: a
+    real robot held still reads the same encoder values, a frozen sensor repeats while it is moved."""
     if x.shape[0] < 2:
         return int(x.shape[0])
     same = np.all(x[1:] == x[:-1], axis=tuple(range(1, x.ndim)))
+    moved = None if commands is None else np.any(commands[1:] != commands[:-1], axis=tuple(range(1, commands.ndim)))
     best = run = 0
-    for s in same:  # a plain scan: a few hundred booleans
-        run = run + 1 if s else 0
-        best = max(best, run)
+    moving = False
+    for i, s in enumerate(same):  # a plain scan: a few hundred booleans
+        if s:
+            run += 1
+            moving = moving or (moved is not None and bool(moved[i]))
+        else:
+            run, moving = 0, False
+        if moved is None or moving:
+            best = max(best, run)
     return best + 1
 
 
-def _range_findings(obs: Mapping[str, np.ndarray], robot: RobotDescriptor, task: TaskDescriptor | None,
+def _commands_joints(robot: Embodiment) -> bool:
+    """Whether ``robot``'s actions are joint targets (a still command means a still arm, whose
+    encoders may repeat exactly) rather than simulator commands whose readings never repeat."""
+    return bool(robot.action_fields(ActionKind.ABS_JOINT_POS, ActionKind.JOINT_VEL))
+
+
+def _range_findings(obs: Mapping[str, np.ndarray], robot: Embodiment, task: TaskDescriptor | None,
                     t: Thresholds) -> list[tuple[str, float, float, str]]:
     """``(key, excess, tolerance, detail)`` of each proprio key beyond its physical range."""
     out = []
@@ -124,7 +141,34 @@ def _range_findings(obs: Mapping[str, np.ndarray], robot: RobotDescriptor, task:
     return out
 
 
-def schema_gate(ep: EpisodeRecord, t: Thresholds, robot: RobotDescriptor | None,
+def _action_range(acts: np.ndarray, robot: Embodiment, t: Thresholds) -> list[tuple[float, float | str, str]]:
+    """``(measured, threshold, detail)`` of the action field (with a range in ``robot``'s embodiment)
+    the episode leaves furthest, by more than ``t.action_range_tolerance`` of the range; one
+    finding per episode at most."""
+    out: list[tuple[float, float, float | str, str]] = []
+    for fld in robot.action:
+        if not fld.low:
+            continue
+        lo, hi = np.asarray(fld.low), np.asarray(fld.high)
+        a = acts[:, fld.cols]
+        per_step = np.max(np.maximum(lo - a, a - hi) / (hi - lo), axis=1)
+        if float(per_step.max()) <= t.action_range_tolerance + 1e-9:
+            continue
+        step = int(np.argmax(per_step))
+        excess = float(per_step[step])
+        if np.allclose(lo, -hi) and np.allclose(hi, hi[0]):  # a symmetric command range: report |a| against it
+            peak = float(np.abs(a[step]).max())
+            out.append((excess, peak, float(hi[0]), f"|action| {peak:.3g} at step {step} beyond the command range"
+                                           f"{'' if fld.unit.value == 'command' else f' ({fld.name}, {fld.unit.value})'}"))
+        else:
+            col = int(np.argmax(np.maximum(lo - a[step], a[step] - hi)))
+            value = float(a[step, col])
+            out.append((excess, value, f"[{lo[col]:g}, {hi[col]:g}]", f"action {fld.names[col] if fld.names else fld.name} {value:.4g} "
+                                                               f"{fld.unit.value} at step {step} beyond its range [{lo[col]:g}, {hi[col]:g}]"))
+    return [o[1:] for o in sorted(out, key=lambda o: -o[0])[:1]]
+
+
+def schema_gate(ep: EpisodeRecord, t: Thresholds, robot: Embodiment | None,
                 task: TaskDescriptor | None = None, robot_error: str = "", where: str = "") -> list[Finding]:
     """Gate 1 on one episode as read from the file, against its ``robot`` (and ``task``, for the
     robot's base); ``robot`` ``None``: the robot-dependent checks are skipped and one
@@ -140,7 +184,7 @@ def schema_gate(ep: EpisodeRecord, t: Thresholds, robot: RobotDescriptor | None,
     if acts.ndim != 2 or acts.shape[1] != width:
         want = f"(T, {robot.action_dim})" if robot is not None else "(T, D)"
         add("layout", str(acts.shape), want, f"actions must be {want}: {robot.name if robot else 'the robot'}'s "
-            f"{', '.join(n for n, _, _ in robot.action_layout) if robot else 'command'}")
+            f"{', '.join(f.name for f in robot.action) if robot else 'command'}")
         return f
     if robot is None:
         f.append(Finding("schema", "robot_unknown", float("nan"), "a known robot", t.source,
@@ -170,19 +214,19 @@ def schema_gate(ep: EpisodeRecord, t: Thresholds, robot: RobotDescriptor | None,
                  if np.asarray(v).dtype.kind == "f" and not np.isfinite(v).all()}
     if nonfinite:
         add("finite", float(sum(nonfinite.values())), 0.0, f"NaN/Inf values: {nonfinite}")
-    if np.isfinite(acts).all():
-        peak = float(np.abs(acts).max()) if n else 0.0
-        if peak > t.action_limit + 1e-9:
-            step = int(np.unravel_index(np.argmax(np.abs(acts)), acts.shape)[0])
-            add("action_range", peak, t.action_limit, f"|action| {peak:.3g} at step {step} beyond the command range")
+    if np.isfinite(acts).all() and n and robot is not None:
+        for measured, threshold, detail in _action_range(acts, robot, t):
+            add("action_range", measured, threshold, detail)
     for _key, excess, tol, detail in (_range_findings(obs, robot, task, t) if robot is not None else ()):
         add("proprio_range", excess, tol, detail)
+    joints = robot is not None and _commands_joints(robot)
     for k in robot.frozen_obs if robot is not None else ():
         v = obs.get(k)
         if v is not None and np.ndim(v) == 2 and len(v) == n:
-            run = _longest_repeat(np.asarray(v))
+            run = _longest_repeat(np.asarray(v), acts if joints else None)
             if run >= t.frozen_steps:
-                add("frozen_sensor", float(run), float(t.frozen_steps), f"obs[{k!r}] repeats exactly for {run} steps")
+                moving = " while the commanded joints move" if joints else ""
+                add("frozen_sensor", float(run), float(t.frozen_steps), f"obs[{k!r}] repeats exactly for {run} steps{moving}")
     for k in sorted(images):
         frames = obs.get(k)
         if frames is None or np.ndim(frames) != 4 or not len(frames):
@@ -201,19 +245,19 @@ def _metric(row: Mapping[str, Any], name: str) -> float:
 
 
 def _missing(gate: str, rule: str, name: str, row: Mapping[str, Any], t: Thresholds) -> Finding:
-    why = str(row.get("reasons") or "")
+    why = split_reasons(str(row.get("reasons") or "")).get(name, "")
     return Finding(gate, rule, float("nan"), "computable", t.source,
                    f"{name} could not be computed ({why or 'unknown reason'})", "review")
 
 
-def joint_limit_room(ep: EpisodeRecord, robot: RobotDescriptor | None) -> float:
+def joint_limit_room(ep: EpisodeRecord, robot: Embodiment | None) -> float:
     """Smallest distance (rad) of any joint to its limit (``robot``'s) over the episode
     (negative: beyond it); NaN without a robot or usable joint positions."""
     q = (ep.obs or {}).get(JOINT_POS)
     if robot is None:
         return float("nan")
     lim = robot.joint_limits
-    if q is None or np.ndim(q) != 2 or np.shape(q)[1] != robot.n_joints or not len(q) or not np.isfinite(q).all():
+    if q is None or np.ndim(q) != 2 or np.shape(q)[1] != len(robot.joints) or not len(q) or not np.isfinite(q).all():
         return float("nan")
     return float(np.minimum(q - lim[:, 0], lim[:, 1] - q).min())
 

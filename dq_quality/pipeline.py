@@ -32,7 +32,8 @@ from dq_datasets.atomic import atomic_write_text
 from dq_datasets.filter_keys import add_filter_keys
 from dq_datasets.metrics import metrics_table
 from dq_datasets.protocol import EpisodeReader, open_reader
-from dq_datasets.robots import EEF_POS, EEF_QUAT, GRIPPER_QPOS, JOINT_POS, RobotDescriptor, UnknownRobotError
+from dq_datasets.robots import EEF_POS, EEF_QUAT, GRIPPER_QPOS, JOINT_POS, UnknownRobotError
+from dq_embodiment.schema import Embodiment
 from dq_datasets.schema import DatasetError, EpisodeRecord, LengthMismatchError
 from dq_datasets.tasks import TaskDescriptor, UnknownTaskError
 from dq_datasets.views import DatasetView
@@ -84,6 +85,8 @@ class PipelineOptions:
     results_file: Path | None = None  # default: beside the dataset (review.results_path)
     write_results: bool = True  # False: compute the verdicts only (nothing is written anywhere)
     marks: Marks | None = None  # which scale of marks the thresholds are (recorded in the results)
+    robot: Path | None = None  # a user's embodiment TOML (dq_embodiment.user): overrides what the dataset says
+    calibration: Path | None = None  # a LeRobot calibration file: normalised joint units -> radians
 
 
 @dataclass
@@ -191,10 +194,11 @@ class Layout:
     folder's ``fps``; ``None`` where neither says)."""
 
     task: TaskDescriptor | None
-    robot: RobotDescriptor | None
+    robot: Embodiment | None
     task_error: str = ""
     robot_error: str = ""
     control_freq: float | None = None
+    embodiment: Embodiment | None = None  # what the metrics read columns through (``robot``, or one with known=False)
 
     @classmethod
     def of(cls, view: DatasetView) -> Layout:
@@ -208,8 +212,13 @@ class Layout:
             robot = view.robot()
         except UnknownRobotError as exc:
             robot_error = str(exc)
+        emb = robot
+        if robot is not None and not robot.known:  # no descriptor: its columns come from names only
+            robot, robot_error = None, "; ".join(robot.notes[:1]) or f"{robot.name}: robot unknown"
         freq = task.control_freq if task is not None else view.declared_control_freq()
-        return cls(task, robot, task_error, robot_error, freq)
+        if freq is None and emb is not None:
+            freq = emb.rate_hz
+        return cls(task, robot, task_error, robot_error, freq, emb)
 
     def as_dict(self) -> dict[str, Any]:
         return {"task": self.task.env_name if self.task else None, "task_error": self.task_error or None,
@@ -257,7 +266,7 @@ class Scan:
         return self.layout_info.task if self.layout_info else None
 
     @property
-    def robot(self) -> RobotDescriptor | None:
+    def robot(self) -> Embodiment | None:
         return self.layout_info.robot if self.layout_info else None
 
     def layout(self) -> dict[str, Any] | None:
@@ -282,12 +291,14 @@ def _light(ep: EpisodeRecord) -> EpisodeRecord:
 
 def scan(path: str | Path, thresholds: Thresholds, *, mask: str | None = None,
          features: Features | None = None,
-         progress: Callable[[str], None] | None = None) -> Scan:
+         progress: Callable[[str], None] | None = None,
+         robot: Path | None = None, calibration: Path | None = None) -> Scan:
     """Read every episode of ``path`` (or of its filter key ``mask``) once; writes nothing.
-    ``features`` (a classifier's ``episode_features``) runs on each readable episode."""
+    ``features`` (a classifier's ``episode_features``) runs on each readable episode; ``robot``
+    and ``calibration`` are :func:`~dq_datasets.views.open_dataset`'s."""
     p = Path(path)
     try:
-        view = open_dataset(p)
+        view = open_dataset(p, robot=robot, calibration=calibration)
         if mask:
             view = view.mask(mask)
         base = view.table()
@@ -301,7 +312,8 @@ def scan(path: str | Path, thresholds: Thresholds, *, mask: str | None = None,
     rules: dict[str, str] = {}
     side: dict[str, dict[str, Any]] = {}
     table = metrics_table(_stream(p, names, thresholds, features, layout, corrupt, rules, side, progress),
-                          control_freq=layout.control_freq, task=layout.task, robot=layout.robot)
+                          control_freq=layout.control_freq, task=layout.task, robot=layout.embodiment,
+                          calibration=view.calibration)
     table["joint_limit_room_rad"] = [side[d]["room"] for d in table.index]
     for col in ("operator", "tier"):
         if col in base.columns:
@@ -316,7 +328,8 @@ def run_pipeline(path: str | Path, options: PipelineOptions,
     p = Path(path)
     t = options.thresholds
     clf = options.classifier
-    s = scan(p, t, mask=options.mask, features=clf.episode_features if clf else None, progress=progress)
+    s = scan(p, t, mask=options.mask, features=clf.episode_features if clf else None, progress=progress,
+             robot=options.robot, calibration=options.calibration)
     try:
         decided = decisions(p)
     except (DatasetError, OSError) as exc:

@@ -73,7 +73,7 @@ class Thresholds:
     max_joint_speed_frac: float = 0.8  # gate 2, the quality-metrics article "Joint velocity limits"
     min_duration_s: float = 2.0  # gate 2 duration bounds
     max_duration_s: float = 25.0
-    action_limit: float = 1.0  # gate 1: |a| of robosuite's normalised OSC command
+    action_range_tolerance: float = 0.0  # gate 1: an action beyond its field's range (the robot's embodiment) by more, as a fraction of the range
     joint_range_tolerance_rad: float = 0.05  # gate 1: beyond the robot's joint limits by more = impossible reading
     position_range_tolerance_m: float = 0.01  # gate 1: gripper fingers / end effector beyond their range by more
     quat_norm_tolerance: float = 0.01  # gate 1: an orientation quaternion's norm further from 1 = not a rotation

@@ -1,5 +1,5 @@
 """Noisy-rollout augmentation (the curation study, sections 3.3, 5.4-5.5): roll policies out with Gaussian
-noise on the executed action (dims 0-5, gripper untouched), record the clean action as the label,
+noise on the executed action (every non-gripper column, gripper untouched), record the clean action as the label,
 keep successful rollouts until the requested number is kept, split evenly across the policies.
 
 One engine stream per (sigma, policy), in that order: attempt ``i`` of policy ``p`` at ``sigma``

@@ -98,7 +98,7 @@ class EpisodeJob:
             to an in-memory policy object instead.
         reset_seed: ``env.reset(seed=...)``: the initial state, and the noise stream.
         policy_seed: ``policy.reset(seed=...)``: the policy's own randomness.
-        sigma: ``ActionNoise`` standard deviation on action dims 0-5 (0: no noise wrapper).
+        sigma: ``ActionNoise`` standard deviation on the non-gripper action columns (0: no noise wrapper).
         record: ``"none"``, ``"success"`` (keep the record of a successful episode) or ``"all"``.
         end_on_success: end the episode at the first success (robomimic's rollouts); otherwise
             it ends at the horizon or when the policy reports ``done`` (scripted operators).

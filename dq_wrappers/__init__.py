@@ -12,8 +12,8 @@ Typical stack::
 
 import dq_numerics.auto  # noqa: F401  (pins the kernels before numpy and torch load: see dq_numerics)
 
-from dq_wrappers.action_noise import CONTINUOUS_DIMS, ActionNoise
+from dq_wrappers.action_noise import ActionNoise, noise_dims
 from dq_wrappers.recording import RecordEpisodes
 from dq_wrappers.success import SuccessOnly
 
-__all__ = ["ActionNoise", "RecordEpisodes", "SuccessOnly", "CONTINUOUS_DIMS"]
+__all__ = ["ActionNoise", "RecordEpisodes", "SuccessOnly", "noise_dims"]

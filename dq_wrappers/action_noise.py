@@ -1,7 +1,10 @@
 """Gaussian action-noise injection (the curation study, section 3.3, eq. 1).
 
-``a_exec = clip(a + eps, -1, 1)``, ``eps ~ N(0, sigma^2 I)`` on the chosen action dimensions
-(default the 6 continuous OSC deltas; the binary gripper dimension is left untouched).
+``a_exec = clip(a + eps, -1, 1)``, ``eps ~ N(0, sigma^2 I)`` on the chosen action dimensions.
+The default (:func:`noise_dims`) is every action column the env's embodiment
+(``env.unwrapped.embodiment``, a :class:`~dq_embodiment.schema.Embodiment`) does not name a
+gripper: robosuite's 6 OSC deltas, not the binary gripper; an env without an embodiment gets
+every dimension.
 """
 
 from __future__ import annotations
@@ -10,6 +13,8 @@ from typing import Any, Sequence, cast
 
 import gymnasium as gym
 import numpy as np
+
+from dq_embodiment.schema import ActionKind, Embodiment
 from dq_errors import InvalidArgument
 
 
@@ -17,9 +22,22 @@ class UnsupportedSpaceError(InvalidArgument, TypeError):
     """The wrapped env's action space is not one this wrapper handles (also a ``TypeError``)."""
 
 
-__all__ = ["ActionNoise", "CONTINUOUS_DIMS"]
+__all__ = ["ActionNoise", "noise_dims"]
 
-CONTINUOUS_DIMS: tuple[int, ...] = (0, 1, 2, 3, 4, 5)
+_GRIPPERS = (ActionKind.GRIPPER_BINARY, ActionKind.GRIPPER_CONTINUOUS)
+
+
+def noise_dims(env: gym.Env, width: int) -> tuple[int, ...]:
+    """The action columns noise goes on by default: those the env's embodiment does not name a gripper.
+
+    >>> noise_dims(gym.make("Pendulum-v1"), 1)
+    (0,)
+    """
+    emb = getattr(env.unwrapped, "embodiment", None)
+    if not isinstance(emb, Embodiment) or emb.action_dim != width:
+        return tuple(range(width))
+    grip = {i for f in emb.action_fields(*_GRIPPERS) for i in range(f.start, f.stop)}
+    return tuple(i for i in range(width) if i not in grip)
 
 # Mixed into the reset seed so that the noise stream differs from any stream seeded with the
 # same integer elsewhere (the env's own generator, a policy's).
@@ -32,7 +50,7 @@ class ActionNoise(gym.ActionWrapper, gym.utils.RecordConstructorArgs):
     Args:
         env: an env with a ``Box`` action space.
         sigma: standard deviation, a scalar or one value per entry of ``dims``; finite, >= 0.
-        dims: action dimensions that receive noise (default 0-5, not the gripper).
+        dims: action dimensions that receive noise (default :func:`noise_dims`: not the gripper).
 
     The wrapper owns its generator: ``reset(seed=s)`` reseeds it from
     ``SeedSequence([s, stream])``; an unseeded first reset draws fresh entropy; later unseeded
@@ -66,7 +84,7 @@ class ActionNoise(gym.ActionWrapper, gym.utils.RecordConstructorArgs):
         if not isinstance(space, gym.spaces.Box) or len(space.shape) != 1:
             raise UnsupportedSpaceError(f"ActionNoise needs a 1-D Box action space, got {space}")
         n = space.shape[0]
-        dims_t = tuple(CONTINUOUS_DIMS if dims is None else (int(d) for d in dims))
+        dims_t = noise_dims(env, n) if dims is None else tuple(int(d) for d in dims)
         if not dims_t or len(set(dims_t)) != len(dims_t) or any(d < 0 or d >= n for d in dims_t):
             raise InvalidArgument(f"dims must be distinct indices in [0, {n}), got {list(dims_t)}")
         sig = np.atleast_1d(np.asarray(sigma, dtype=np.float64))

@@ -36,6 +36,18 @@ def lerobot_driver():
 
 
 @pytest.fixture(scope="session")
+def lerobot_python(lerobot_driver) -> Path:
+    """The LeRobot 0.4.4 environment's python (built on first use); skips with DQ_SKIP_LEROBOT=1,
+    fails when the environment cannot be built."""
+    if os.environ.get("DQ_SKIP_LEROBOT") == "1":
+        pytest.skip("DQ_SKIP_LEROBOT=1: LeRobot checks skipped")
+    try:
+        return lerobot_driver.lerobot_python()
+    except lerobot_driver.LeRobotEnvError as exc:
+        pytest.fail(f"could not build the LeRobot 0.4.4 environment (set DQ_SKIP_LEROBOT=1 to skip): {exc}")
+
+
+@pytest.fixture(scope="session")
 def python_exe() -> str:
     return sys.executable
 

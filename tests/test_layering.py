@@ -14,12 +14,13 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parents[1]
 
 #: Floors, lowest first. A package may import packages of lower floors only (not its own floor's
-#: neighbours): the error root and the kernel pinning; the config reader; the envs and the dataset layer (independent of
-#: each other); the wrappers; the policies; the rollout engine; the HTML page builder; collection
+#: neighbours): the error root and the kernel pinning; the config reader; the embodiment schema (robot facts); the
+#: envs and the dataset layer (independent of each other); the wrappers; the policies; the rollout engine; the HTML page builder; collection
 #: and the quality pipeline; the report and the study; the CLI.
 FLOORS: tuple[tuple[str, ...], ...] = (
     ("dq_errors", "dq_numerics"),
     ("dq_config",),
+    ("dq_embodiment",),
     ("dq_envs", "dq_datasets"),
     ("dq_wrappers",),
     ("dq_policies",),

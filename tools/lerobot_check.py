@@ -215,6 +215,27 @@ def check(root: str, expected: str, episodes: list[int] | None, video_mean_tol: 
     return result
 
 
+def convert_v21(root: str) -> dict:
+    """Convert the v2.1 folder ``root`` in place with LeRobot's own converter (offline: a local root, no push)."""
+    from pathlib import Path
+
+    from lerobot.datasets.v30.convert_dataset_v21_to_v30 import convert_dataset
+
+    p = Path(root)
+    convert_dataset(repo_id=p.name, root=str(p.parent), push_to_hub=False)
+    info = json.loads((p / "meta" / "info.json").read_text())
+    return {"codebase_version": info["codebase_version"], "total_frames": info["total_frames"]}
+
+
+def load_episodes(root: str, episodes: list[int]) -> dict:
+    """What ``LeRobotDataset(root=..., episodes=...)`` loads: its frame count and episode indices."""
+    from lerobot.datasets.lerobot_dataset import LeRobotDataset
+
+    sub = LeRobotDataset(REPO_ID, root=root, episodes=episodes, video_backend=VIDEO_BACKEND)
+    got = sorted({int(e) for e in _column(sub, "episode_index").tolist()})
+    return {"frames": len(sub), "episode_indices": got}
+
+
 def write(root: str, input_path: str, dtype: str, video: bool = False) -> dict:
     from lerobot.datasets.lerobot_dataset import LeRobotDataset
 
@@ -279,9 +300,18 @@ def main(argv: list[str] | None = None) -> int:
     w.add_argument("--input", required=True)
     w.add_argument("--dtype", default="float32")
     w.add_argument("--video", action="store_true", help="camera frames as video features (LeRobot's default encoder)")
+    v = sub.add_parser("convert-v21", help="convert a v2.1 folder to v3.0 in place with LeRobot's converter")
+    v.add_argument("--root", required=True)
+    e = sub.add_parser("episodes", help="load a subset of episodes with LeRobotDataset(..., episodes=...)")
+    e.add_argument("--root", required=True)
+    e.add_argument("--episodes", required=True, help="comma-separated episode indices")
     args = ap.parse_args(argv)
     try:
-        if args.cmd == "check":
+        if args.cmd == "convert-v21":
+            result = {"ok": True, **convert_v21(args.root)}
+        elif args.cmd == "episodes":
+            result = {"ok": True, **load_episodes(args.root, [int(x) for x in args.episodes.split(",") if x.strip()])}
+        elif args.cmd == "check":
             eps = [int(e) for e in args.episodes.split(",") if e.strip()]
             result = {"ok": True, **check(args.root, args.expected, eps or None, args.video_mean_tol, args.video_dq_tol)}
         else:

@@ -23,7 +23,8 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
 from dq_datasets.hdf5 import RobomimicReader  # noqa: E402
-from dq_datasets.lerobot.layout import ACTION_NAMES_7, element_names  # noqa: E402
+from dq_datasets.lerobot.layout import action_names, element_names  # noqa: E402
+from dq_datasets.robots import robot_or_none  # noqa: E402
 from dq_datasets.lerobot.plan import DEFAULT_STATE_KEYS, ENV_STATE_KEY, TASK_TEXT, image_feature_name  # noqa: E402
 
 ENV_SCRIPT = ROOT / "tools" / "lerobot_env.sh"
@@ -147,7 +148,7 @@ def write_input(hdf5: str | Path, out_npz: str | Path, demos: Sequence[str] | No
             out["state_names"] = np.array([n for k in state_keys for n in element_names(k, width[k])])
             if "env" in out:
                 out["env_names"] = np.array(element_names(ENV_STATE_KEY, out["env"].shape[1]))
-            out["action_names"] = np.array(ACTION_NAMES_7 if out["action"].shape[1] == 7 else [f"a{i}" for i in range(out["action"].shape[1])])
+            out["action_names"] = np.array(action_names(robot_or_none(r), out["action"].shape[1]))
         if env_args:
             out["env_args"] = np.array(json.dumps(r.env_args))
         if success:
@@ -167,3 +168,14 @@ def lerobot_write(python: Path, root: str | Path, input_npz: str | Path, dtype: 
     frames as LeRobot's video features); returns timing JSON."""
     args = ["write", "--root", str(root), "--input", str(input_npz), "--dtype", dtype]
     return _run(python, args + (["--video"] if video else []), timeout_s)
+
+
+def lerobot_episodes(python: Path, root: str | Path, episodes: Sequence[int], timeout_s: float = 600) -> dict[str, Any]:
+    """Frames and episode indices ``LeRobotDataset(root=root, episodes=episodes)`` loads."""
+    return _run(python, ["episodes", "--root", str(root), "--episodes", ",".join(map(str, episodes))], timeout_s)
+
+
+def lerobot_convert_v21(python: Path, root: str | Path, timeout_s: float = 900) -> dict[str, Any]:
+    """Convert the v2.1 folder ``root`` to v3.0 in place with LeRobot's ``convert_dataset_v21_to_v30``
+    (it keeps the original as ``<root>_old`` beside it)."""
+    return _run(python, ["convert-v21", "--root", str(root)], timeout_s)

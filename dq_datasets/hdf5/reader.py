@@ -68,7 +68,8 @@ from dq_datasets.schema import (
 from dq_datasets.hdf5.attributes import AttributeView
 from dq_datasets.hdf5.structure import REFUSED, ArrayInfo, DemoLayout, Problem, demo_problems, kind_name, shared_checks
 from dq_datasets.hdf5.watchdog import FileProbe, open_version, probe_data_attributes, probe_file
-from dq_datasets.robots import RobotDescriptor, robot_descriptor
+from dq_datasets.robots import robot_descriptor
+from dq_embodiment.schema import Embodiment
 from dq_datasets.tasks import TaskDescriptor, task_descriptor
 
 __all__ = ["RobomimicReader", "file_identity"]
@@ -234,8 +235,8 @@ class RobomimicReader(ClosingContext):
         return task_descriptor(self.env_args, source=str(self.path))
 
     @property
-    def robot(self) -> RobotDescriptor:
-        """The file's :class:`~dq_datasets.robots.RobotDescriptor` (joint limits, rated speeds,
+    def robot(self) -> Embodiment:
+        """The file's :class:`~dq_embodiment.schema.Embodiment` (joint limits, rated speeds,
         proprio ranges, action layout) from ``@env_args``; :class:`UnknownRobotError` where DQ
         cannot know it."""
         return robot_descriptor(self.env_args, source=str(self.path))

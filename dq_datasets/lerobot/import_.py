@@ -37,10 +37,11 @@ from dq_datasets.hdf5.finish import finish_file
 from dq_datasets.lerobot import sidecar as sc
 from dq_datasets.atomic import atomic_path
 from dq_datasets.lerobot.layout import DEFAULT_FEATURES, column_to_numpy, format_path
-from dq_datasets.lerobot.native import named_columns, native_env_args
+from dq_datasets.lerobot.native import named_columns, native_env_args, native_obs_name
 from dq_datasets.lerobot.read import EpisodeSpan, LeRobotSource, read_parquet
 from dq_datasets.lerobot.video import VideoDecoder
 from dq_datasets.schema import EpisodeRecord, MalformedDatasetError
+from dq_embodiment.lerobot import ACTION_KEYS, action_key
 
 __all__ = ["import_lerobot", "ImportReport"]
 
@@ -107,35 +108,30 @@ def _cast(values: np.ndarray, dtype: Any, root: Path, episode: int, name: str) -
     return out
 
 
-def _obs_name(feature: str) -> str:
-    """``observation.images.top`` -> ``top_image``; ``observation.state`` -> ``state``.
-
-    >>> _obs_name("observation.images.top"), _obs_name("observation.environment_state")
-    ('top_image', 'environment_state')
-    """
-    rest = feature[len("observation."):]
-    if rest.startswith("images."):
-        return rest[len("images."):].replace(".", "_") + "_image"
-    return rest.replace(".", "_")
-
-
 class _Native:
     """Episodes of a dataset LeRobot wrote (no sidecar)."""
 
     def __init__(self, src: LeRobotSource, report: ImportReport) -> None:
         self.src, self.report = src, report
         feats = src.features
-        if "action" not in feats:
-            raise MalformedDatasetError(str(src.root), "no 'action' feature; robomimic demos need actions", field="meta/info.json:features")
+        action = action_key(feats)
+        if action is None:
+            raise MalformedDatasetError(str(src.root), f"no action feature ({' or '.join(map(repr, ACTION_KEYS))}); robomimic "
+                                        "demos need actions", field="meta/info.json:features")
+        self.action = action
         self._env_args = native_env_args(src.info, src.root)
         # feature -> [(obs key, columns or None for the whole feature)]
         self.obs: dict[str, list[tuple[str, tuple[int, int] | None]]] = {}
         taken: set[str] = set()
+        for n in src.missing_videos:
+            report.notes.append(src.missing_video_note(n))
+            report.lacks.append(f"{n}: video files absent, camera not imported")
         for n, f in feats.items():
-            if not n.startswith("observation.") or f["dtype"] == "string":
+            if n in DEFAULT_FEATURES or n == action or n.startswith("next.") or f["dtype"] == "string" or n in src.missing_videos:
                 continue
-            split = named_columns(f) if f["dtype"] not in ("image", "video", "bool") and not n.startswith("observation.images.") else None
-            parts: list[tuple[str, tuple[int, int] | None]] = [(_obs_name(n), None)] if split is None else list(split.items())
+            image = f["dtype"] in ("image", "video")
+            split = named_columns(f) if not image and f["dtype"] != "bool" and not n.startswith("observation.images.") else None
+            parts: list[tuple[str, tuple[int, int] | None]] = [(native_obs_name(n, image), None)] if split is None else list(split.items())
             self.obs[n] = [(k, cols) for k, cols in parts if k not in taken]
             twice = [k for k, _ in parts if k in taken]
             if twice:
@@ -155,7 +151,7 @@ class _Native:
         for name in ("next.reward", "next.done"):
             if name not in feats:
                 lacks.append(f"{name} (written as {'zeros' if name == 'next.reward' else 'done on the last step'})")
-        known = set(self.obs) | set(DEFAULT_FEATURES) | {"action", "next.reward", "next.done", "next.success"}
+        known = set(self.obs) | set(DEFAULT_FEATURES) | set(src.missing_videos) | {action, "next.reward", "next.done", "next.success"}
         self.skipped = [n for n in feats if n not in known]
         lacks += [f"{n}: no robomimic field, not imported" for n in self.skipped]
         report.lacks += lacks
@@ -172,7 +168,7 @@ class _Native:
             values = _video(self.src, self.decoder, ep, name) if feats[name]["dtype"] == "video" else _feature(table, name, feats[name])
             for key, cols in parts:
                 obs[key] = values if cols is None else np.ascontiguousarray(values[:, cols[0]:cols[1]])  # type: ignore[index]
-        actions = _feature(table, "action", feats["action"]).reshape(n, -1)
+        actions = _feature(table, self.action, feats[self.action]).reshape(n, -1)
         rewards = _feature(table, "next.reward", feats["next.reward"]).reshape(n) if "next.reward" in feats else np.zeros(n)
         dones = _cast(_feature(table, "next.done", feats["next.done"]).reshape(n) if "next.done" in feats
                       else np.arange(n) == n - 1, np.int64, self.src.root, ep.index, "next.done")
@@ -203,9 +199,13 @@ class _Exact:
     def __init__(self, src: LeRobotSource, car: sc.Sidecar, report: ImportReport) -> None:
         self.src, self.car, root = src, car, src.root
         self.decoder = VideoDecoder(root)
-        videos = [name for name in car.layout["images"].values() if src.features.get(name, {}).get("dtype") == "video"]
+        videos = [name for name in car.layout["images"].values() if src.features.get(name, {}).get("dtype") == "video"
+                  and name not in src.missing_videos]
         if videos:
             report.notes.append(_video_note(videos))
+        for n in src.missing_videos:
+            report.notes.append(src.missing_video_note(n))
+            report.lacks.append(f"{n}: video files absent, camera not imported (the import is not exact)")
         if len(car.episodes) != len(src.episodes) or any(e["length"] != s.length for e, s in zip(car.episodes, src.episodes)):
             raise MalformedDatasetError(str(root), "the sidecar does not match the episodes (dataset edited after export?); "
                                         "import without it (use_sidecar=False / --no-sidecar) to keep what LeRobot has", field=sc.SIDECAR_JSON)
@@ -241,6 +241,8 @@ class _Exact:
             obs[env] = _cast(_feature(table, "observation.environment_state", feats["observation.environment_state"]), dt[env],
                              self.src.root, ep.index, "observation.environment_state")
         for k, name in lay["images"].items():
+            if name in self.src.missing_videos:
+                continue
             obs[k] = _video(self.src, self.decoder, ep, name) if feats[name]["dtype"] == "video" else _feature(table, name, feats[name])
         fields = lay["fields"]
         rec: dict[str, Any] = {
@@ -294,6 +296,7 @@ def _finish(path: Path, written: list[str], names: list[str], masks: dict[str, l
 def converter(src: LeRobotSource, use_sidecar: bool, report: ImportReport) -> tuple[_Exact | _Native, sc.Sidecar | None, list[str]]:
     """How to rebuild ``src``'s episodes: from DQ's sidecar (exact) or from LeRobot's features; and
     the demo names."""
+    report.notes.extend(src.notes)
     car = sc.read_sidecar(src.root) if use_sidecar else None
     conv: _Exact | _Native = _Exact(src, car, report) if car is not None else _Native(src, report)
     if car is None and use_sidecar:
@@ -316,7 +319,7 @@ def iter_records(src: LeRobotSource, conv: _Exact | _Native) -> Iterator[Episode
 
 
 def import_lerobot(src_dir: str | Path, out_path: str | Path, *, use_sidecar: bool = True, overwrite: bool = False) -> ImportReport:
-    """Convert the LeRobot v3.0 dataset at ``src_dir`` into the robomimic HDF5 file ``out_path``.
+    """Convert the LeRobot v3.0 (or v2.1) dataset at ``src_dir`` into the robomimic HDF5 file ``out_path``.
 
     Exact when the folder carries DQ's sidecar (and ``use_sidecar``); otherwise see the module
     docstring and the returned report's ``lacks``. Bad input raises

@@ -20,6 +20,7 @@ import numpy as np
 import pyarrow as pa
 
 from dq_datasets.schema import MalformedDatasetError
+from dq_embodiment.schema import Embodiment
 
 __all__ = [
     "CODEBASE_VERSION",
@@ -40,6 +41,7 @@ __all__ = [
     "column",
     "column_to_numpy",
     "element_names",
+    "action_names",
     "IMAGE_TYPE",
 ]
 
@@ -80,11 +82,16 @@ _KNOWN_NAMES: dict[str, list[str]] = {
         "nut_x", "nut_y", "nut_z", "nut_qx", "nut_qy", "nut_qz", "nut_qw",
     ],
 }
-ACTION_NAMES_7 = ["dx", "dy", "dz", "dax", "day", "daz", "gripper"]
+
+def action_names(robot: Embodiment | None, width: int) -> list[str]:
+    """The ``names`` of an exported ``action`` feature: the robot's action field names where its
+    embodiment names every column of that width, else ``a0, a1, ...``."""
+    names = robot.action_names if robot is not None and robot.action_dim == width else None
+    return list(names) if names else [f"a{i}" for i in range(width)]
 
 
 class UnsupportedVersionError(MalformedDatasetError):
-    """``meta/info.json`` names a codebase version other than v3.0 (the message says how to convert)."""
+    """``meta/info.json`` names a codebase version DQ does not read (v3.0 and v2.0/v2.1 it does)."""
 
 
 class UnsafePathError(MalformedDatasetError):

@@ -17,9 +17,10 @@ from dq_datasets.hdf5 import RobomimicReader
 from dq_datasets.hdf5.bulk import DemoReads
 from dq_datasets.hdf5.layout import MAX_UNWRITTEN_BYTES
 from dq_datasets.lerobot.layout import (
-    ACTION_NAMES_7, DEFAULT_CHUNKS_SIZE, DEFAULT_DATA_FILE_MB, DEFAULT_FEATURES, DEFAULT_VIDEO_FILE_MB, element_names,
+    DEFAULT_CHUNKS_SIZE, DEFAULT_DATA_FILE_MB, DEFAULT_FEATURES, DEFAULT_VIDEO_FILE_MB, element_names, action_names,
 )
 from dq_datasets.lerobot.video import CRF, GOP, PIX_FMT, VCODEC, check_frame_size
+from dq_datasets.robots import robot_or_none
 from dq_datasets.schema import MalformedDatasetError, MissingFieldError
 from dq_errors import InvalidArgument
 
@@ -225,7 +226,7 @@ def _state(obs: dict[str, ArraySpec], state_keys: Sequence[str], path: str, demo
 
 
 def _features(obs: dict[str, ArraySpec], state_names: list[str], env_key: str | None, image_keys: dict[str, str],
-              action_width: int, precision: str, images_as: str = "png") -> dict[str, dict[str, Any]]:
+              action_names: list[str], precision: str, images_as: str = "png") -> dict[str, dict[str, Any]]:
     """LeRobot's ``info.json`` features, in the order the data files hold them."""
     features: dict[str, dict[str, Any]] = {}
     if state_names:
@@ -236,7 +237,7 @@ def _features(obs: dict[str, ArraySpec], state_names: list[str], env_key: str | 
     for k, name in image_keys.items():
         features[name] = {"dtype": "video" if images_as == "video" else "image", "shape": list(obs[k].shape),
                           "names": ["height", "width", "channels"]}
-    features["action"] = _vec(precision, action_width, ACTION_NAMES_7 if action_width == 7 else [f"a{i}" for i in range(action_width)])
+    features["action"] = _vec(precision, len(action_names), action_names)
     features["next.reward"] = {"dtype": precision, "shape": [1], "names": None}
     features["next.done"] = {"dtype": "bool", "shape": [1], "names": None}
     features.update({k: dict(v) for k, v in DEFAULT_FEATURES.items()})
@@ -313,6 +314,7 @@ def make_plan(
         robot_type=_robot_type(reader.env_args, options.robot_type), float_dtype=np.dtype(precision),
         state_keys=tuple(options.state_keys),
         state_slices=slices, env_state_key=env_key, image_keys=image_keys, images_as=options.images_as, obs=obs, fields=fields,
-        features=_features(obs, state_names, env_key, image_keys, action_width, precision, options.images_as), steps=steps,
+        features=_features(obs, state_names, env_key, image_keys, action_names(robot_or_none(reader), action_width), precision,
+                           options.images_as), steps=steps,
         notes=tuple(notes),
     )

@@ -4,12 +4,17 @@
 and checks, raising a typed error (:class:`~dq_datasets.schema.MalformedDatasetError` or a
 subclass) that names the folder and the file or field:
 
-* missing meta files; ``codebase_version`` other than v3.0 (:class:`UnsupportedVersionError`,
-  with the command that converts v2.1);
+* missing meta files; ``codebase_version`` other than v3.0 or v2.0/v2.1
+  (:class:`UnsupportedVersionError`; v2.x folders are read directly: :mod:`dq_datasets.lerobot.v21`);
 * path templates that leave the dataset folder (:class:`UnsafePathError`);
 * parquet files LeRobot never finished (no footer: a writer without ``finalize()``);
-* episode index ranges that are not contiguous, do not match ``length`` or ``total_frames``,
-  and data rows that do not match their episode's range (:meth:`episode_frames`).
+* episode index ranges that are not contiguous or do not match ``length``, and data rows that do
+  not match their episode's range (:meth:`episode_frames`); ``total_episodes`` / ``total_frames``
+  of ``info.json`` that disagree with a consistent episode table are only noted (:attr:`LeRobotSource.notes`).
+
+Video files that are absent (a download of ``data/`` and ``meta/`` only) do not refuse the
+folder: :attr:`LeRobotSource.missing_videos` lists them per feature, and readers skip that camera
+and say so (:meth:`LeRobotSource.missing_video_note`).
 """
 
 from __future__ import annotations
@@ -26,6 +31,7 @@ import pyarrow.parquet as pq
 from dq_datasets.lerobot.layout import (
     CODEBASE_VERSION, DEFAULT_FEATURES, INFO_PATH, TASKS_PATH, UnsupportedVersionError, format_path, inside,
 )
+from dq_datasets.lerobot import v21
 from dq_datasets.lerobot.video import episode_columns
 from dq_datasets.hdf5.layout import MAX_JSON_BYTES, guard_h5
 from dq_datasets.schema import MalformedDatasetError
@@ -35,10 +41,6 @@ from dq_datasets.tasks import MAX_CONTROL_FREQ, MIN_CONTROL_FREQ, is_control_fre
 __all__ = ["LeRobotSource", "read_parquet", "EpisodeSpan"]
 
 _EPISODE_COLUMNS = ("episode_index", "length", "data/chunk_index", "data/file_index", "dataset_from_index", "dataset_to_index")
-V21_HINT = (
-    "LeRobot 0.4 converts it: `python -m lerobot.datasets.v30.convert_dataset_v21_to_v30 "
-    "--repo-id=<id> --root={root} --push-to-hub=false` (in an environment with lerobot 0.4.x)"
-)
 
 
 def read_parquet(path: Path, root: Path, columns: list[str] | None = None) -> pa.Table:
@@ -84,6 +86,7 @@ class LeRobotSource:
             self._open()
 
     def _open(self) -> None:
+        self.notes: list[str] = []  # what is off but does not stop the folder being read
         self.info = self._info()
         self.fps = self.info["fps"]
         self.features: dict[str, dict[str, Any]] = self.info["features"]
@@ -95,18 +98,24 @@ class LeRobotSource:
         for ep in self.episodes:
             key = (ep.chunk, ep.file)
             if key not in self._files:
-                path = format_path(self.root, self.info["data_path"], "data_path", chunk_index=ep.chunk, file_index=ep.file)
+                path = format_path(self.root, self.info["data_path"], "data_path", **v21.template_values(self.version, chunk=ep.chunk,
+                                                                                                           file=ep.file))
                 if not path.is_file():
                     raise MalformedDatasetError(str(self.root), f"data file of episode {ep.index} is missing", field=str(path.relative_to(self.root)))
                 self._files[key] = path
         if self.info.get("video_path") is not None:
-            format_path(self.root, self.info["video_path"], "video_path", video_key="k", chunk_index=0, file_index=0)
+            format_path(self.root, self.info["video_path"], "video_path", video_key="k", **v21.template_values(self.version, chunk=0, file=0))
+        # feature -> episodes whose video file is absent (a common download: data/ and meta/ only)
+        self.missing_videos: dict[str, list[int]] = {}
         for ep in self.episodes:
             for key in ep.videos:
-                path = self.video_file(ep, key)
-                if not path.is_file():
-                    raise MalformedDatasetError(str(self.root), f"video file of episode {ep.index} is missing",
-                                                field=str(path.relative_to(self.root)))
+                if not self.video_file(ep, key).is_file():
+                    self.missing_videos.setdefault(key, []).append(ep.index)
+
+    def missing_video_note(self, key: str) -> str:
+        """The finding for video feature ``key`` whose files are (partly) absent."""
+        n = len(self.missing_videos[key])
+        return f"{key}: skipped: video missing ({n} of {len(self.episodes)} episodes' files absent)"
 
     @property
     def video_keys(self) -> list[str]:
@@ -116,7 +125,8 @@ class LeRobotSource:
     def video_file(self, ep: EpisodeSpan, key: str) -> Path:
         """The MP4 file holding episode ``ep``'s frames of video feature ``key``."""
         chunk, file, _ = ep.videos[key]
-        return format_path(self.root, self.info.get("video_path"), "video_path", video_key=key, chunk_index=chunk, file_index=file)
+        return format_path(self.root, self.info.get("video_path"), "video_path", video_key=key,
+                           **v21.template_values(self.version, chunk=chunk, file=file))
 
     def _err(self, message: str, field: str | None = None) -> MalformedDatasetError:
         return MalformedDatasetError(str(self.root), message, field=field)
@@ -134,9 +144,10 @@ class LeRobotSource:
         if not isinstance(info, dict):
             raise self._err("must be a JSON object", INFO_PATH)
         version = info.get("codebase_version")
-        if version != CODEBASE_VERSION:
-            hint = V21_HINT.format(root=self.root) if isinstance(version, str) and version.startswith("v2") else "DQ reads LeRobot v3.0 only"
-            raise UnsupportedVersionError(str(self.root), f"codebase_version {version!r}, expected {CODEBASE_VERSION!r}; {hint}", field=f"{INFO_PATH}:codebase_version")
+        if version != CODEBASE_VERSION and version not in v21.V21_VERSIONS:
+            raise UnsupportedVersionError(str(self.root), f"codebase_version {version!r}: DQ reads LeRobot v3.0 and v2.0/v2.1",
+                                          field=f"{INFO_PATH}:codebase_version")
+        self.version: str = version
         problems = []
         fps = info.get("fps")
         if not is_control_freq(fps):  # the folder's control rate: metrics' time step (jerk divides by dt**3)
@@ -161,6 +172,8 @@ class LeRobotSource:
         return info
 
     def _tasks(self) -> dict[int, str]:
+        if self.version in v21.V21_VERSIONS:
+            return v21.tasks(self.root)
         table = read_parquet(self.root / TASKS_PATH, self.root)
         names = [n for n in table.column_names if n != "task_index"]
         if "task_index" not in table.column_names or not names:
@@ -169,6 +182,12 @@ class LeRobotSource:
         return {int(i): str(t) for i, t in zip(table.column("task_index").to_pylist(), table.column(text).to_pylist())}
 
     def _episodes(self) -> list[EpisodeSpan]:
+        rows = v21.episode_rows(self.root, self.info, self.video_keys) if self.version in v21.V21_VERSIONS else self._episode_table()
+        rows.sort(key=lambda r: r["episode_index"])
+        return self._check_spans(rows)
+
+    def _episode_table(self) -> list[dict[str, Any]]:
+        """The rows of a v3.0 folder's episode table (``meta/episodes/chunk-*/file-*.parquet``)."""
         files = sorted((self.root / "meta" / "episodes").glob("*/*.parquet"))
         if not files:
             raise self._err("no episode files (meta/episodes/chunk-*/file-*.parquet)", "meta/episodes")
@@ -188,7 +207,9 @@ class LeRobotSource:
                 raise self._err(f"episode table lacks the video columns {missing}", str(f.relative_to(self.root)))
             cols = list(_EPISODE_COLUMNS) + (["tasks"] if "tasks" in schema_names else []) + vids
             rows += read_parquet(f, self.root, cols).to_pylist()
-        rows.sort(key=lambda r: r["episode_index"])
+        return rows
+
+    def _check_spans(self, rows: list[dict[str, Any]]) -> list[EpisodeSpan]:
         spans, problems, prev = [], [], 0
         for i, r in enumerate(rows):
             ep = EpisodeSpan(int(r["episode_index"]), int(r["length"]), int(r["dataset_from_index"]), int(r["dataset_to_index"]),
@@ -204,10 +225,13 @@ class LeRobotSource:
             spans.append(ep)
             if len(problems) >= 10:
                 break
-        if len(rows) != self.info["total_episodes"]:
-            problems.append(f"{len(rows)} episodes, info.json says total_episodes {self.info['total_episodes']}")
-        if prev != self.info["total_frames"] and not problems:
-            problems.append(f"episodes end at frame {prev}, info.json says total_frames {self.info['total_frames']}")
+        if not problems:  # the totals are a summary: with a consistent episode table, a stale one is only noted
+            if len(rows) != self.info["total_episodes"]:
+                self.notes.append(f"{len(rows)} episodes in meta/episodes, info.json says total_episodes "
+                                  f"{self.info['total_episodes']}: read as meta/episodes says")
+            if prev != self.info["total_frames"]:
+                self.notes.append(f"episodes end at frame {prev}, info.json says total_frames {self.info['total_frames']}: "
+                                  "read as meta/episodes says")
         if problems:
             raise MalformedDatasetError(str(self.root), "inconsistent index ranges: " + "; ".join(problems), field="meta/episodes", problems=problems)
         return spans

@@ -35,7 +35,8 @@ from dq_datasets.schema import (
     FilterKeyNotFoundError,
     MissingFieldError,
 )
-from dq_datasets.robots import RobotDescriptor, robot_descriptor
+from dq_datasets.robots import robot_descriptor
+from dq_embodiment.schema import Embodiment
 from dq_datasets.tasks import TaskDescriptor, task_descriptor
 
 __all__ = ["LeRobotReader", "CACHE_SIZE", "folder_identity", "folder_key"]
@@ -51,6 +52,7 @@ class _Loaded:
     env_args: dict[str, Any] | None
     exact: bool
     index: dict[str, int]  # demo name -> LeRobot episode index
+    info: dict[str, Any]  # meta/info.json
 
 
 _CACHE: OrderedDict[tuple[str, tuple[tuple[str, int, int], ...], bool], _Loaded] = OrderedDict()
@@ -89,7 +91,7 @@ def _load(root: Path, use_sidecar: bool) -> _Loaded:
         conv, car, names = converter(src, use_sidecar, report)
         episodes = dict(zip(names, iter_records(src, conv)))
         loaded = _Loaded(episodes, sort_demos(names) if all(n.startswith("demo_") and n[5:].isdigit() for n in names) else names,
-                         conv.masks(names), conv.env_args(), car is not None, {n: i for i, n in enumerate(names)})
+                         conv.masks(names), conv.env_args(), car is not None, {n: i for i, n in enumerate(names)}, src.info)
     _CACHE[key] = loaded
     while len(_CACHE) > CACHE_SIZE:
         _CACHE.popitem(last=False)
@@ -161,12 +163,12 @@ class LeRobotReader(ClosingContext):
         return task_descriptor(env, source=str(self.path))
 
     @property
-    def robot(self) -> RobotDescriptor:
+    def robot(self) -> Embodiment:
         """From the sidecar's ``env_args``; for a folder without one from those ``meta/info.json``
-        carries or its ``robot_type``, else :class:`~dq_datasets.robots.UnknownRobotError`."""
+        carries, else the embodiment its ``meta/info.json`` describes (:func:`~dq_datasets.lerobot.native.native_robot`)."""
         env = self.env_args
         if not self._d.exact and env is not None:
-            return native_robot(env, self.path)
+            return native_robot(env, self.path, self._d.info)
         return robot_descriptor(env, source=str(self.path))
 
     def filter_keys(self) -> list[str]:

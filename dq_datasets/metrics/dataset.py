@@ -25,7 +25,8 @@ from dq_datasets.metrics.coverage import (
     state_coverage,
 )
 from dq_datasets.metrics.diversity import ActionEntropy, GraspSpread, action_entropy, grasp_orientation, grasp_pose_spread
-from dq_datasets.robots import EEF_POS, RobotDescriptor
+from dq_datasets.robots import EEF_POS
+from dq_embodiment.schema import Embodiment
 from dq_datasets.schema import EpisodeRecord
 from dq_datasets.tasks import TaskDescriptor, UnknownTaskError
 
@@ -80,7 +81,7 @@ def dataset_metrics(
     start_bins: tuple[int, int] = (5, 10),
     entropy_bins: int = 5,
     task: TaskDescriptor | None = None,
-    robot: RobotDescriptor | None = None,
+    robot: Embodiment | None = None,
 ) -> DatasetMetrics:
     """All dataset-level metrics except DTW, reading each episode once.
 
@@ -88,7 +89,7 @@ def dataset_metrics(
     (``n_samples`` per trial, ``n_trials`` trials, ``seed``) as in the curation study's section 3.4.
     ``task`` (the file's :class:`~dq_datasets.tasks.TaskDescriptor`, e.g. ``view.task()``)
     gives the object layout and width, placement range and workspace box, ``robot`` (its
-    :class:`~dq_datasets.robots.RobotDescriptor`) the action width; ``workspace`` overrides the
+    :class:`~dq_embodiment.schema.Embodiment`) the action width; ``workspace`` overrides the
     task's box. Without them the metrics that need them are ``None`` with the reason in
     ``errors`` (state coverage then pools the object columns as stored, actions of any width).
     """
@@ -155,7 +156,7 @@ def dataset_metrics(
         starts=(run("starts", "starts", lambda xy: start_position_coverage(xy, bins=start_bins, **placement))
                 if start_error is None else _none(errors, "starts", start_error)),
         lengths=run("lengths", "lengths", length_distribution),
-        action_entropy=run("actions", "action_entropy", action_entropy, entropy_bins),
+        action_entropy=run("actions", "action_entropy", lambda a: action_entropy(a, entropy_bins, embodiment=robot)),
         grasp_spread=run("grasps", "grasp_spread", grasp_pose_spread),
         skipped={k: v for k, v in skipped.items() if v},
         errors=errors,

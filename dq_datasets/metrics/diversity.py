@@ -15,7 +15,9 @@ from scipy.spatial.transform import Rotation
 
 from dq_datasets.metrics._checks import MetricInputError, finite_array, obs_array
 from dq_datasets.robots import EEF_QUAT, GRIPPER_QPOS, JOINT_POS
+from dq_datasets.metrics.smoothness import STUDY_EMBODIMENT
 from dq_datasets.schema import EpisodeRecord
+from dq_embodiment.schema import ActionKind, Embodiment
 from dq_errors import InvalidArgument
 
 __all__ = [
@@ -50,14 +52,17 @@ class ActionEntropy:
     n: int
 
 
-def action_entropy(actions: np.ndarray, bins: int = 5, low: float = -1.0, high: float = 1.0) -> ActionEntropy:
+def action_entropy(actions: np.ndarray, bins: int = 5, low: float | None = None, high: float | None = None,
+                   embodiment: Embodiment | None = None) -> ActionEntropy:
     """Entropy of the discretised action marginal (the quality-metrics article, "Action entropy").
 
-    ``actions`` is ``(N, 7)``, typically every step of a dataset stacked. Dimensions 0-5 are
-    cut into ``bins`` equal cells over ``[low, high]`` (values outside are clipped into the edge
-    cells); the gripper (dim 6) into its two states by sign. The entropy is that of the
-    empirical distribution over the joint cells, in bits; low values mean the demos repeat
-    nearly the same actions.
+    ``actions`` is ``(N, D)``, typically every step of a dataset stacked, in the layout of
+    ``embodiment`` (default the curation study's 7-D OSC action). A binary gripper column is cut
+    into its two states by sign; every other column into ``bins`` equal cells over its range:
+    ``[low, high]`` when given, else the action field's range in the embodiment (robosuite's
+    command: [-1, 1]), else the column's own min..max over ``actions`` (values outside are clipped
+    into the edge cells). The entropy is that of the empirical distribution over the joint cells,
+    in bits; low values mean the demos repeat nearly the same actions.
 
     >>> a = np.zeros((4, 7)); a[:, 0] = [-0.9, -0.9, 0.9, 0.9]  # two cells, equally often
     >>> action_entropy(a).bits
@@ -65,18 +70,28 @@ def action_entropy(actions: np.ndarray, bins: int = 5, low: float = -1.0, high: 
     """
     if bins < 1:
         raise InvalidArgument(f"bins must be >= 1, got {bins}")
-    a = finite_array(actions, "actions", width=7)
-    cont = np.clip(((a[:, :6] - low) / (high - low) * bins).astype(np.int64), 0, bins - 1)
-    cells = np.column_stack([cont, (a[:, 6] > 0).astype(np.int64)])
-    dims = (bins,) * 6 + (2,)
-    flat = np.ravel_multi_index(tuple(cells.T), dims)
-    _, counts = np.unique(flat, return_counts=True)
-    per_dim = tuple(
-        float(stats.entropy(np.bincount(cells[:, d], minlength=dims[d]), base=2)) for d in range(7)
-    )
+    emb = STUDY_EMBODIMENT if embodiment is None else embodiment
+    a = finite_array(actions, "actions", width=emb.action_dim)
+    if a.shape[1] != emb.action_dim:
+        raise MetricInputError(f"actions: {a.shape[1]} columns, the {emb.name} action has {emb.action_dim}")
+    binary = {i for f in emb.action_fields(ActionKind.GRIPPER_BINARY) for i in range(f.start, f.stop)}
+    ranges: dict[int, tuple[float, float]] = {i: (f.low[i - f.start], f.high[i - f.start])
+                                              for f in emb.action if f.low for i in range(f.start, f.stop)}
+    cells = np.empty(a.shape, dtype=np.int64)
+    dims = []
+    for c in range(a.shape[1]):
+        if c in binary:
+            cells[:, c], n = (a[:, c] > 0).astype(np.int64), 2
+        else:
+            lo, hi = (low, high) if low is not None and high is not None else ranges.get(c, (a[:, c].min(), a[:, c].max()))
+            n = bins
+            cells[:, c] = 0 if hi <= lo else np.clip(((a[:, c] - lo) / (hi - lo) * bins).astype(np.int64), 0, bins - 1)
+        dims.append(n)
+    _, counts = np.unique(cells, axis=0, return_counts=True)
+    per_dim = tuple(float(stats.entropy(np.bincount(cells[:, d], minlength=dims[d]), base=2)) for d in range(len(dims)))
     bits = float(stats.entropy(counts, base=2))
-    max_bits = float(np.log2(np.prod(dims, dtype=np.float64)))
-    return ActionEntropy(bits, max_bits, bits / max_bits, per_dim, int(a.shape[0]))
+    max_bits = float(np.sum(np.log2(np.asarray(dims, dtype=np.float64))))
+    return ActionEntropy(bits, max_bits, bits / max_bits if max_bits else float("nan"), per_dim, int(a.shape[0]))
 
 
 # -- DTW ------------------------------------------------------------------------------------------

@@ -3,7 +3,7 @@
 Derivatives are finite differences at the control rate (the file's task descriptor's; robosuite's
 default :data:`~dq_datasets.tasks.DEFAULT_CONTROL_FREQ` when none is given): one observation per
 control step. Joint speeds are measured against the robot's rated limits
-(:attr:`dq_datasets.robots.RobotDescriptor.joint_vel_limits`).
+(:attr:`dq_embodiment.schema.Embodiment.rated_speeds`).
 """
 
 from __future__ import annotations

@@ -12,7 +12,8 @@ import numpy as np
 from scipy.ndimage import uniform_filter1d
 from scipy.spatial.transform import Rotation
 
-from dq_datasets.robots import KNOWN_ROBOTS, RobotDescriptor
+from dq_embodiment.schema import Embodiment
+from dq_embodiment.robomimic import ROBOSUITE_ROBOTS
 from dq_datasets.schema import EpisodeRecord
 from dq_datasets.tasks import KNOWN_TASKS, TaskDescriptor
 
@@ -20,7 +21,7 @@ __all__ = ["SYNTHETIC_ROBOT", "SYNTHETIC_TASK", "synthetic_episode", "synthetic_
 
 # The task and robot the synthetic episodes imitate (robosuite >= 1.5's object layout).
 SYNTHETIC_TASK: TaskDescriptor = KNOWN_TASKS[("NutAssemblySquare", True)]
-SYNTHETIC_ROBOT: RobotDescriptor = KNOWN_ROBOTS[SYNTHETIC_TASK.robot]
+SYNTHETIC_ROBOT: Embodiment = ROBOSUITE_ROBOTS[SYNTHETIC_TASK.robot]
 
 _START = np.array([-0.092, -0.009, 1.016])
 _PEG = np.array([0.23, 0.10, 0.95])

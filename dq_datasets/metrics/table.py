@@ -16,16 +16,19 @@ import pandas as pd
 
 from dq_datasets.metrics import kinematics as kin
 from dq_datasets.metrics import smoothness as sm
-from dq_datasets.metrics._checks import MetricInputError
+from dq_datasets.metrics import joints as jm
+from dq_datasets.metrics._checks import MetricInputError, finite_array
 from dq_datasets.metrics.coverage import nut_start_xy
 from dq_datasets.metrics.diversity import grasp_orientation
+from dq_datasets.metrics.embodied import JOINT_COLUMNS, embodied_metrics
 from dq_datasets.metrics.success import RUBRIC_KEEP, episode_success, rubric_score
-from dq_datasets.robots import EEF_POS, JOINT_VEL, RobotDescriptor
+from dq_embodiment.schema import ActionKind, Embodiment, Role
+from dq_embodiment.units import Calibration
 from dq_datasets.schema import EpisodeRecord
 from dq_datasets.tasks import DEFAULT_CONTROL_FREQ, TaskDescriptor
 
 __all__ = [
-    "COLUMNS", "Column", "episode_metrics", "metrics_table", "add_smooth_ranked", "split_reasons", "quality_flags",
+    "COLUMNS", "Column", "episode_metrics", "metrics_table", "add_smooth_ranked", "join_reasons", "split_reasons", "quality_flags",
 ]
 
 
@@ -44,9 +47,9 @@ COLUMNS: dict[str, Column] = {
     "smooth_action": Column("action units", "mean ||a_{t+1} - a_t|| over 7 dims", "the curation study eq. 4"),
     "smooth_pos": Column("action units", "eq. 4 on a[:, 0:3]", "the curation study eq. 5"),
     "smooth_ori_rad": Column("rad", "mean geodesic distance of consecutive a[:, 3:6] rotations", "the curation study eq. 6"),
-    "gripper_transitions": Column("count", "sign changes of a[:, 6]", "the curation study eq. 7"),
+    "gripper_transitions": Column("count", "sign changes of the binary gripper command (a[:, 6]), open/close changes of a continuous one", "the curation study eq. 7"),
     "smooth_ranked": Column("rank sum", "r_pos + r_ori + r_grip across the table", "the curation study eq. 8"),
-    "rms_jerk": Column("m/s^3", f"RMS third derivative of {EEF_POS}", "the quality-metrics article Jerk metric"),
+    "rms_jerk": Column("m/s^3", "RMS third derivative of the end-effector position", "the quality-metrics article Jerk metric"),
     "eef_speed_cv": Column("-", "std / mean of end-effector speed", "the quality-metrics article Velocity variance"),
     "joint_speed_frac_max": Column("-", "max |qdot| / the robot's rated joint speed", "the quality-metrics article Joint velocity limits"),
     "nut_x0": Column("m", "object start x, obs['object'][0, object_pos.start]", "the quality-metrics article Object position coverage"),
@@ -56,6 +59,8 @@ COLUMNS: dict[str, Column] = {
     "grasp_qy": Column("-", "", "the quality-metrics article Grasp pose diversity"),
     "grasp_qz": Column("-", "", "the quality-metrics article Grasp pose diversity"),
     "grasp_qw": Column("-", "", "the quality-metrics article Grasp pose diversity"),
+    **{name: Column(unit, meaning, "the quality-metrics article Trajectory smoothness / Gate 2")
+       for name, (unit, meaning) in JOINT_COLUMNS.items()},
 }
 _GRASP = ("grasp_step", "grasp_qx", "grasp_qy", "grasp_qz", "grasp_qw")
 _PER_EPISODE = [c for c in COLUMNS if c != "smooth_ranked"]
@@ -67,6 +72,7 @@ def _grasp(ep: EpisodeRecord) -> tuple[float, ...]:
 
 
 _NO_ROBOT = "the robot is unknown (no robot descriptor), so are its rated joint speeds"
+_NO_ROBOT_JOINTS = "the robot is unknown (no robot descriptor), so are its joints"
 
 
 def _nut(ep: EpisodeRecord, pos_index: int | None) -> tuple[float, ...]:
@@ -81,10 +87,39 @@ def _pos_index(task: TaskDescriptor | None, default: int | None) -> int | None:
     return default if task is None else task.object_slice("object_pos").start
 
 
-def _joint_speed(joint_vel: Any, robot: RobotDescriptor | None) -> float:
-    if robot is None:
-        raise MetricInputError(_NO_ROBOT)
-    return kin.max_joint_speed_fraction(joint_vel, robot.joint_vel_limits)
+def _gripper(act: Any, robot: Embodiment | None) -> float:
+    """The curation study's eq. 7 on a binary gripper command; on a continuous one, changes between
+    the open and closed halves of the range the episode uses (an operator rarely opens a gripper
+    fully), with hysteresis (:func:`~dq_datasets.metrics.joints.gripper_transitions`); an episode
+    whose gripper moves less than :data:`GRIPPER_MIN_SPAN` of its physical range has none."""
+    emb = sm.STUDY_EMBODIMENT if robot is None else robot
+    cont = emb.action_fields(ActionKind.GRIPPER_CONTINUOUS)
+    if emb.action_fields(ActionKind.GRIPPER_BINARY) or not cont:
+        return sm.gripper_transitions(act, robot)
+    total = 0
+    for f in cont:
+        g = finite_array(act, f"actions[:, {f.start}:{f.stop}]", width=f.stop, cols=f.cols)
+        lo, hi = float(g.min()), float(g.max())
+        span = (f.high[0] - f.low[0]) if f.low else hi - lo
+        if hi - lo > GRIPPER_MIN_SPAN * span:
+            total += jm.gripper_transitions(g, lo, hi)
+    return total
+
+
+# A continuous gripper that moves less than this fraction of its range does not open or close.
+GRIPPER_MIN_SPAN = 0.05
+
+
+def _eef_key(robot: Embodiment | None) -> str | None:
+    fields = (sm.STUDY_EMBODIMENT if robot is None else robot).obs_fields(Role.EEF_POS)
+    return fields[0].key if fields else None
+
+
+def _eef(obs: dict[str, Any], robot: Embodiment | None, key: Callable[[str], str]) -> Any:
+    k = _eef_key(robot)
+    if k is None:
+        raise MetricInputError(f"{robot.name if robot else 'robot'}: no end-effector position observation")
+    return obs.get(key(k))
 
 
 def episode_metrics(
@@ -93,8 +128,10 @@ def episode_metrics(
     rot_scale: float = 1.0,
     *,
     task: TaskDescriptor | None = None,
-    robot: RobotDescriptor | None = None,
+    robot: Embodiment | None = None,
     object_pos_index: int | None = None,
+    calibration: Calibration | None = None,
+    obs_key: Callable[[str], str] = lambda k: k,
 ) -> tuple[dict[str, float], dict[str, str]]:
     """Every per-episode metric of :data:`COLUMNS` except ``smooth_ranked`` (a cross-episode rank).
 
@@ -105,8 +142,11 @@ def episode_metrics(
     :func:`~dq_datasets.metrics.smoothness.orientation_smoothness`. ``task`` (the file's
     :class:`~dq_datasets.tasks.TaskDescriptor`) gives the object layout, or ``object_pos_index``
     the first column of the object position in ``obs["object"]``; with neither, ``nut_x0`` /
-    ``nut_y0`` are NaN. ``robot`` (a :class:`~dq_datasets.robots.RobotDescriptor`) gives the
-    rated joint speeds; without it ``joint_speed_frac_max`` is NaN.
+    ``nut_y0`` are NaN. ``robot`` (a :class:`~dq_embodiment.schema.Embodiment`) says which
+    columns are which (default: the curation study's robomimic layout) and gives the joints, their
+    limits and rated speeds; without it the joint metrics are NaN. ``calibration`` converts
+    LeRobot's normalised joint units to radians; ``obs_key`` maps the embodiment's keys to the
+    episode's obs keys.
 
     >>> T = 30; t = np.arange(T) / 20.0
     >>> ep = EpisodeRecord(obs={"robot0_eef_pos": np.column_stack([0.1 * t, 0 * t, 0 * t])},
@@ -118,7 +158,8 @@ def episode_metrics(
     'the robot is unknown (no robot descriptor), so are its rated joint speeds'
     """
     if control_freq is None:
-        control_freq = task.control_freq if task is not None else DEFAULT_CONTROL_FREQ
+        control_freq = task.control_freq if task is not None else robot.rate_hz if robot is not None and robot.rate_hz \
+            else DEFAULT_CONTROL_FREQ
     pos_index = _pos_index(task, object_pos_index)
     obs = ep.obs if ep.obs is not None else {}
     act = ep.actions
@@ -127,16 +168,26 @@ def episode_metrics(
         "duration_s": lambda: kin.duration(sm.trajectory_length(act), control_freq),
         "success": lambda: episode_success(ep.successes, ep.metadata),
         "rubric": lambda: rubric_score(ep.task_stages),
-        "smooth_action": lambda: sm.action_smoothness(act),
-        "smooth_pos": lambda: sm.position_smoothness(act),
-        "smooth_ori_rad": lambda: sm.orientation_smoothness(act, rot_scale),
-        "gripper_transitions": lambda: sm.gripper_transitions(act),
-        "rms_jerk": lambda: kin.rms_jerk(obs.get(EEF_POS), control_freq),
-        "eef_speed_cv": lambda: kin.speed_cv(obs.get(EEF_POS), control_freq),
-        "joint_speed_frac_max": lambda: _joint_speed(obs.get(JOINT_VEL), robot),
+        "smooth_action": lambda: sm.action_smoothness(act, robot),
+        "smooth_pos": lambda: sm.position_smoothness(act, robot),
+        "smooth_ori_rad": lambda: sm.orientation_smoothness(act, rot_scale, robot),
+        "gripper_transitions": lambda: _gripper(act, robot),
+        "rms_jerk": lambda: kin.rms_jerk(_eef(obs, robot, obs_key), control_freq),
+        "eef_speed_cv": lambda: kin.speed_cv(_eef(obs, robot, obs_key), control_freq),
     }
     values: dict[str, float] = {}
     reasons: dict[str, str] = {}
+    if robot is None:
+        for name in (*JOINT_COLUMNS, "joint_speed_frac_max"):
+            values[name], reasons[name] = float("nan"), _NO_ROBOT if name == "joint_speed_frac_max" else _NO_ROBOT_JOINTS
+    else:
+        v, r = embodied_metrics(ep, robot, calibration=calibration, obs_key=obs_key, rate_hz=control_freq)
+        values.update(v)
+        reasons.update(r)
+        vel = robot.obs_fields(Role.JOINT_VEL)
+        if vel and obs_key(vel[0].key) in obs:  # a measured joint velocity beats differentiated positions
+            single["joint_speed_frac_max"] = lambda: kin.max_joint_speed_fraction(obs.get(obs_key(vel[0].key)), robot.rated_speeds)
+            reasons.pop("joint_speed_frac_max", None)
     for name, fn in single.items():
         try:
             values[name] = float(fn())
@@ -162,8 +213,10 @@ def metrics_table(
     metadata_keys: Sequence[str] = (),
     *,
     task: TaskDescriptor | None = None,
-    robot: RobotDescriptor | None = None,
+    robot: Embodiment | None = None,
     object_pos_index: int | None = None,
+    calibration: Calibration | None = None,
+    obs_key: Callable[[str], str] = lambda k: k,
 ) -> pd.DataFrame:
     """One row per episode (index ``demo``), one column per :data:`COLUMNS` entry, plus
     ``metadata_keys`` copied from each episode's metadata (e.g. ``("operator", "tier")``) and a
@@ -172,7 +225,7 @@ def metrics_table(
     ``smooth_ranked`` (the curation study eq. 8) ranks the episodes of this table against each other
     (:func:`add_smooth_ranked` recomputes it for another set of rows). ``task``, ``robot``,
     ``control_freq`` and ``object_pos_index`` are :func:`episode_metrics`' (with a ``task``, its
-    control frequency is used).
+    control frequency is used; ``calibration`` and ``obs_key`` are :func:`episode_metrics`').
 
     >>> T = 10; eps = []
     >>> for i, g in enumerate(([-1] * T, [-1, 1] * 5, [1] * T)):
@@ -187,7 +240,7 @@ def metrics_table(
     rows, index, reason_col = [], [], []
     for name, ep in episodes:
         values, reasons = episode_metrics(ep, control_freq, rot_scale, task=task, robot=robot,
-                                          object_pos_index=object_pos_index)
+                                          object_pos_index=object_pos_index, calibration=calibration, obs_key=obs_key)
         meta = ep.metadata or {}
         for key in metadata_keys:
             values[key] = meta.get(key)  # type: ignore[assignment]
@@ -199,7 +252,7 @@ def metrics_table(
     if table.empty:
         table = table.astype({c: np.float64 for c in _PER_EPISODE})
     table.insert(list(table.columns).index("gripper_transitions") + 1, "smooth_ranked", np.nan)
-    table["reasons"] = ["; ".join(f"{k}: {v}" for k, v in r.items()) for r in reason_col]
+    table["reasons"] = [join_reasons(r) for r in reason_col]
     return add_smooth_ranked(table)
 
 
@@ -228,6 +281,16 @@ def add_smooth_ranked(table: pd.DataFrame) -> pd.DataFrame:
             "; ".join(filter(None, [c, _RANK_REASON])) if not np.isfinite(v) else c for c, v in zip(cleaned, ranked)
         ]
     return out
+
+
+def join_reasons(reasons: dict[str, str]) -> str:
+    """The ``reasons`` cell of ``{metric: reason}`` (a reason's own ``"; "`` becomes ``", "`` so
+    :func:`split_reasons` gives the same dict back).
+
+    >>> split_reasons(join_reasons({"a": "x; y", "b": "z"}))
+    {'a': 'x, y', 'b': 'z'}
+    """
+    return "; ".join(f"{k}: {v.replace('; ', ', ')}" for k, v in reasons.items())
 
 
 def split_reasons(text: str) -> dict[str, str]:

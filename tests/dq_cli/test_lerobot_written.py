@@ -6,7 +6,8 @@ Three folders, as a LeRobot user could write them (``tools/lerobot_check.py writ
 * ``carried``: every low-dim obs key in ``observation.state`` with DQ's per-column names,
   ``robot_type`` Panda, ``next.success``, and the file's robomimic env_args in meta/info.json;
 * ``named``: the same without env_args (the task is unknown);
-* ``bare``: DQ's default state keys, no names, no robot_type (obs keys, robot and task unknown).
+* ``bare``: DQ's default state keys, no names, no robot_type (obs keys, robot and task unknown: only
+  the metrics that need no column layout are computed).
 
 Figures that only need actions, lengths or the named obs keys match the file (float32 rounding
 apart); what the folders cannot say (operator/tier metadata, task_stages, the task) comes out
@@ -42,15 +43,10 @@ OBS_METRICS = ("smooth_pos", "smooth_ori_rad", "rms_jerk", "eef_speed_cv", "join
 
 
 @pytest.fixture(scope="module")
-def written(collected_mh, lerobot_driver: ModuleType, tmp_path_factory: pytest.TempPathFactory) -> dict[str, Path]:
+def written(collected_mh, lerobot_driver: ModuleType, lerobot_python: Path,
+            tmp_path_factory: pytest.TempPathFactory) -> dict[str, Path]:
     """The collected file (a writable copy) and the three folders LeRobot wrote from it."""
-    if os.environ.get("DQ_SKIP_LEROBOT") == "1":
-        pytest.skip("DQ_SKIP_LEROBOT=1: LeRobot checks skipped")
-    drv = lerobot_driver
-    try:
-        python = drv.lerobot_python()
-    except drv.LeRobotEnvError as exc:
-        pytest.fail(f"could not build the LeRobot 0.4.4 environment (set DQ_SKIP_LEROBOT=1 to skip): {exc}")
+    drv, python = lerobot_driver, lerobot_python
     tmp = tmp_path_factory.mktemp("lerobot_written")
     h5 = tmp / "mh.hdf5"
     shutil.copy(collected_mh[0], h5)
@@ -111,13 +107,14 @@ def test_metrics_match_where_the_folder_has_the_data(written) -> None:
         assert _close(got["dataset"]["action_entropy"]["bits"], ref["dataset"]["action_entropy"]["bits"], 1e-9)
         for demo, want in ref["per_episode"].items():
             have = got["per_episode"][demo]
-            for m in ACTION_METRICS if name != "bare" else ACTION_METRICS[:-1]:
+            for m in ACTION_METRICS if name != "bare" else ACTION_METRICS[:3]:
                 assert _close(have[m], want[m], 1e-6), (name, demo, m, have[m], want[m])
             assert have["operator"] is None and have["tier"] is None  # LeRobot has no per-episode metadata
             assert have["rubric"] is None and "rubric: task_stages: missing" in have["reasons"]
-            if name == "bare":
-                assert have["rms_jerk"] is None and "rms_jerk: obs['robot0_eef_pos']: missing" in have["reasons"]
-                assert "joint_speed_frac_max: the robot is unknown" in have["reasons"]
+            if name == "bare":  # no robot_type, no names: which column is the gripper or the end effector is not guessed
+                assert have["rms_jerk"] is None and "rms_jerk: unknown: no end-effector position observation" in have["reasons"]
+                assert have["gripper_transitions"] is None and "unknown has no gripper_binary action field" in have["reasons"]
+                assert have["smooth_pos"] is None and have["joint_speed_frac_max"] is None
                 continue
             for m in OBS_METRICS:  # float32 columns: rounding only
                 assert _close(have[m], want[m], 1e-4), (name, demo, m, have[m], want[m])

@@ -78,12 +78,20 @@ def test_same_selections(backend: Path, files: dict[str, Path]) -> None:
     assert samplers.stratified_start(v, 4, seed=1).names == samplers.stratified_start(ref, 4, seed=1).names
 
 
-def test_lerobot_views_refuse_in_place_writes(files: dict[str, Path], tmp_path: Path) -> None:
+def test_lerobot_views_write_keys_beside_the_folder_never_into_it(files: dict[str, Path], tmp_path: Path) -> None:
+    import shutil
+
+    from dq_datasets.lerobot.lists import lists_path
+    from dq_datasets.lerobot.reader import folder_identity
     from dq_errors import InvalidArgument
 
-    v = open_dataset(files["lerobot"])
-    with pytest.raises(InvalidArgument, match="HDF5"):
-        v.to_mask("x")
+    folder = tmp_path / "lr"
+    shutil.copytree(files["lerobot"], folder)
+    before = folder_identity(folder)
+    v = open_dataset(folder)
+    v.take(v.names[:2]).to_mask("x")
+    assert folder_identity(folder) == before and lists_path(folder).is_file()
+    assert open_dataset(folder).mask("x").names == v.names[:2]
     with pytest.raises(InvalidArgument, match="import"):
         v.to_hdf5(tmp_path / "x.hdf5")
 

@@ -177,11 +177,12 @@ def test_missing_meta_files(exported: Path, tmp_path: Path, case: str) -> None:
     assert not (tmp_path / "out.hdf5").exists()
 
 
-def test_old_codebase_version_says_how_to_convert(exported: Path, tmp_path: Path) -> None:
+def test_a_v3_folder_that_says_v21_is_refused_naming_what_it_lacks(exported: Path, tmp_path: Path) -> None:
     bad = _copy(exported, tmp_path)
-    _edit_info(bad, codebase_version="v2.1")
-    with pytest.raises(UnsupportedVersionError, match="convert_dataset_v21_to_v30"):
+    _edit_info(bad, codebase_version="v2.1")  # read as v2.1: its JSON-lines metadata are missing
+    with pytest.raises(MalformedDatasetError, match="v2.1 folder keeps it in meta") as exc:
         import_lerobot(bad, tmp_path / "out.hdf5")
+    assert exc.value.field == "meta/tasks.jsonl"
     _edit_info(bad, codebase_version="v4.0")
     with pytest.raises(UnsupportedVersionError, match="v3.0"):
         import_lerobot(bad, tmp_path / "out.hdf5")
@@ -240,10 +241,17 @@ def test_data_rows_that_do_not_match_the_episode_table(exported: Path, tmp_path:
     _rewrite(path, "index", [i + 1 for i in idx])
     with pytest.raises(MalformedDatasetError, match="index column"):
         import_lerobot(bad, tmp_path / "out.hdf5")
-    _edit_info(bad, total_frames=3)
-    with pytest.raises(MalformedDatasetError, match="total_frames"):
-        import_lerobot(bad, tmp_path / "out.hdf5")
     assert sorted(os.listdir(tmp_path)) == ["bad"]
+
+
+def test_stale_totals_in_info_json_are_noted_not_refused(src: Path, exported: Path, tmp_path: Path) -> None:
+    stale = _copy(exported, tmp_path)
+    _edit_info(stale, total_frames=3, total_episodes=99)  # a copy that kept the full set's info.json
+    report = import_lerobot(stale, tmp_path / "out.hdf5")
+    assert any("total_frames 3: read as meta/episodes says" in n for n in report.notes)
+    assert any("total_episodes 99" in n for n in report.notes)
+    with RobomimicReader(tmp_path / "out.hdf5") as r, RobomimicReader(src) as s:
+        assert r.demos() == s.demos()
 
 
 @pytest.mark.parametrize("bad_value", [float("nan"), 0.5, 2.0**70])

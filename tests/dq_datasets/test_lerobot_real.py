@@ -26,16 +26,6 @@ def drv(lerobot_driver: ModuleType) -> ModuleType:
     return lerobot_driver
 
 
-@pytest.fixture(scope="module")
-def lerobot_python(drv: ModuleType) -> Path:
-    if os.environ.get("DQ_SKIP_LEROBOT") == "1":
-        pytest.skip("DQ_SKIP_LEROBOT=1: LeRobot checks skipped")
-    try:
-        return drv.lerobot_python()
-    except drv.LeRobotEnvError as exc:
-        pytest.fail(f"could not build the LeRobot 0.4.4 environment (set DQ_SKIP_LEROBOT=1 to skip): {exc}")
-
-
 def _check(drv: ModuleType, python: Path, src: Path, tmp: Path, episodes: list[int], **kw) -> dict:
     out = tmp / "lerobot"
     export_lerobot(src, out, **{"images_as": "png", **kw})

@@ -163,13 +163,18 @@ def test_odd_frame_sizes_are_refused_for_video(tmp_path: Path) -> None:
     assert export_lerobot(src, tmp_path / "out", images_as="png").frames == 8
 
 
-def test_missing_or_short_video_is_a_typed_error(exported: Path, tmp_path: Path) -> None:
+def test_missing_video_skips_the_camera_and_short_video_is_a_typed_error(exported: Path, rendered_square: Path, tmp_path: Path) -> None:
     broken = tmp_path / "broken"
     shutil.copytree(exported, broken)
     (broken / "videos" / KEY / "chunk-000" / "file-000.mp4").unlink()
-    with pytest.raises(MalformedDatasetError) as exc:
-        import_lerobot(broken, tmp_path / "a.hdf5")
-    assert "episode 0" in str(exc.value) and str(exc.value.field).startswith("videos/")
+    before = sorted(p.relative_to(broken) for p in broken.rglob("*"))
+    report = import_lerobot(broken, tmp_path / "a.hdf5")  # a download of data/ and meta/ only is still readable
+    assert any(n.startswith(f"{KEY}: skipped: video missing") for n in report.notes), report.notes
+    with RobomimicReader(tmp_path / "a.hdf5") as r, RobomimicReader(rendered_square) as s:
+        d = r.demos()[0]
+        assert IMAGE not in r.obs_keys(d) and set(r.obs_keys(d)) == set(s.obs_keys(d)) - {IMAGE}
+        np.testing.assert_array_equal(r.episode(d).actions, s.episode(d).actions)
+    assert sorted(p.relative_to(broken) for p in broken.rglob("*")) == before  # the source is untouched
     # a video holding only the first episode's 14 frames: episode 1 finds none of its 9
     short = tmp_path / "short"
     shutil.copytree(exported, short)

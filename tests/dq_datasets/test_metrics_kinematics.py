@@ -14,9 +14,9 @@ from dq_datasets.metrics import (
     rubric_score,
     speed_cv,
 )
-from dq_datasets.robots import KNOWN_ROBOTS
+from dq_embodiment.robomimic import ROBOSUITE_ROBOTS
 
-PANDA_JOINT_VEL_LIMITS = KNOWN_ROBOTS["Panda"].joint_vel_limits
+PANDA_JOINT_VEL_LIMITS = ROBOSUITE_ROBOTS["Panda"].rated_speeds
 
 
 def _path(fx, T: int = 40, f: float = 20.0) -> np.ndarray:

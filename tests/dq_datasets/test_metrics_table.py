@@ -74,14 +74,14 @@ def test_table_bad_episodes_report_nan_with_reason_for_that_metric_only(eps):
     def nan_cols(name: str) -> set[str]:
         return set(tab.columns[tab.loc[name, metric_cols].isna().to_numpy().nonzero()[0]])
 
-    assert nan_cols("nan_eef") == {"rms_jerk", "eef_speed_cv"}
+    assert nan_cols("nan_eef") == {"rms_jerk", "eef_speed_cv", "eef_path_m"}
     r = split_reasons(tab.loc["nan_eef", "reasons"])
-    assert set(r) == {"rms_jerk", "eef_speed_cv"} and "NaN/Inf" in r["rms_jerk"] and "step 7" in r["rms_jerk"]
-    assert nan_cols("no_vel") == {"joint_speed_frac_max"}
-    assert "missing" in split_reasons(tab.loc["no_vel", "reasons"])["joint_speed_frac_max"]
+    assert set(r) == {"rms_jerk", "eef_speed_cv", "eef_path_m"} and "NaN/Inf" in r["rms_jerk"] and "step 7" in r["rms_jerk"]
+    # without measured joint velocities the rated-speed fraction comes from the joint positions' derivative
+    assert nan_cols("no_vel") == set()
     # without task_stages the grasp falls back to the gripper-only detector
     assert nan_cols("no_stages") == {"success", "rubric"}
-    assert nan_cols("inf_rot") == {"smooth_action", "smooth_ori_rad", "smooth_ranked"}
+    assert nan_cols("inf_rot") == {"smooth_action", "smooth_ori_rad", "smooth_ranked", "frozen_frac"}
     assert "component" in split_reasons(tab.loc["inf_rot", "reasons"])["smooth_ranked"]
     assert np.isfinite(tab.loc["inf_rot", "smooth_pos"]) and np.isfinite(tab.loc["inf_rot", "gripper_transitions"])
     assert tab.loc["empty", metric_cols].isna().all()

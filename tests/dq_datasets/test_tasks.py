@@ -12,7 +12,8 @@ from dq_datasets import open_dataset, samplers
 from dq_datasets.hdf5 import RobomimicWriter
 from dq_datasets.metrics.synthetic import synthetic_dataset
 from dq_datasets.metrics.table import metrics_table
-from dq_datasets.robots import KNOWN_ROBOTS, UnknownRobotError, robot_descriptor
+from dq_datasets.robots import GRIPPER_QPOS, UnknownRobotError, robot_descriptor
+from dq_embodiment.robomimic import ROBOSUITE_ROBOTS
 from dq_datasets.tasks import KNOWN_TASKS, UnknownTaskError, task_descriptor
 from dq_envs.robosuite_env import RobosuiteEnv
 
@@ -45,7 +46,7 @@ def test_descriptors_agree_with_dq_envs_config():
             assert desc.control_freq == cfg.control_freq
             assert desc.robot == cfg.robot and desc.default_horizon == cfg.default_horizon
     assert {k[0] for k in KNOWN_TASKS} == {c.robosuite_env for c in TASKS.values()}
-    assert {c.robot for c in TASKS.values()} <= set(KNOWN_ROBOTS)
+    assert {c.robot for c in TASKS.values()} <= set(ROBOSUITE_ROBOTS)
 
 
 @pytest.mark.parametrize("task", ["Square", "Lift", "Can"])
@@ -69,10 +70,11 @@ def test_robot_facts_agree_with_the_simulators_robot_model(task):
         np.testing.assert_allclose(model.jnt_range[joints], robot.joint_limits, atol=1e-9)
         grip = arm.gripper["right"] if isinstance(arm.gripper, dict) else arm.gripper
         fingers = [model.joint_name2id(n) for n in grip.joints]
-        np.testing.assert_allclose(model.jnt_range[fingers], robot.gripper_qpos_range, atol=1e-9)
+        lo, hi = robot.proprio_ranges()[GRIPPER_QPOS]
+        np.testing.assert_allclose(model.jnt_range[fingers], np.column_stack([lo, hi]), atol=1e-9)
         assert desc.robot_base is not None
         np.testing.assert_allclose(rs.sim.data.get_body_xpos(arm.robot_model.root_body), np.asarray(desc.robot_base), atol=1e-9)
-        assert env.action_space.shape == (robot.action_dim,) and robot.action_layout[-1][2] == robot.action_dim
+        assert env.action_space.shape == (robot.action_dim,) and robot.action[-1].stop == robot.action_dim
         # every proprio reading at reset lies in the descriptor's ranges
         for key, (lo, hi) in robot.proprio_ranges(desc.robot_base).items():
             assert np.all((lo <= obs[key]) & (obs[key] <= hi)), key

@@ -7,9 +7,14 @@ import gymnasium as gym
 import numpy as np
 import pytest
 
+from dq_embodiment.robots import ROBOSUITE_PANDA
+
 
 class EchoEnv(gym.Env):
-    """Observation ``{"executed": last action the env saw, "t": [step]}``; success from step ``k``."""
+    """Observation ``{"executed": last action the env saw, "t": [step]}``; success from step ``k``.
+    Its actions are laid out as robosuite's Panda's (``embodiment``: 6 deltas, then the gripper)."""
+
+    embodiment = ROBOSUITE_PANDA
 
     def __init__(self, success_at: int | None = 3, horizon: int = 100):
         self.action_space = gym.spaces.Box(-1.0, 1.0, (7,), np.float32)

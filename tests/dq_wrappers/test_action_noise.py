@@ -82,3 +82,21 @@ def test_settings_travel_into_env_spec():
     assert spec.additional_wrappers[-1].kwargs == {"sigma": 0.08, "dims": None}
     assert "ActionNoise" in spec.to_json()
     env.close()
+
+
+def test_default_dims_follow_the_embodiment(echo_env):
+    from dq_embodiment.lerobot import embodiment_from_info
+    from dq_wrappers import noise_dims
+
+    assert ActionNoise(echo_env(), sigma=0.1).dims == (0, 1, 2, 3, 4, 5)  # robosuite's Panda: not the gripper (6)
+
+    class NoLayout(EchoEnv):
+        embodiment = None
+
+    assert ActionNoise(NoLayout(), sigma=0.1).dims == tuple(range(7))  # nothing says which column is a gripper
+    so101 = embodiment_from_info({"robot_type": "so101_follower", "features": {"action": {"shape": [7], "names": None}}})
+    # a 7-wide action whose layout the SO-101 does not have: every column
+    assert noise_dims(type("E", (EchoEnv,), {"embodiment": so101})(), 7) == tuple(range(7))
+    gripper_first = embodiment_from_info({"robot_type": "koch_follower", "features": {"action": {"shape": [6], "names": [
+        "gripper.pos", "shoulder_pan.pos", "shoulder_lift.pos", "elbow_flex.pos", "wrist_flex.pos", "wrist_roll.pos"]}}})
+    assert noise_dims(type("E", (EchoEnv,), {"embodiment": gripper_first})(), 6) == (1, 2, 3, 4, 5)

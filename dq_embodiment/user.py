@@ -1,0 +1,137 @@
+"""A user's embodiment file (``--robot FILE``, TOML): override what DQ read from a dataset, or
+describe a robot DQ does not ship.
+
+Overrides of a dataset's embodiment (every key optional)::
+
+    joint_unit = "deg"          # the unit of every arm's joint columns (rad, deg, range_m100_100)
+    gripper_unit = "range_0_100"
+    rate_hz = 30
+
+A whole robot (replaces what DQ read; fields are column runs of the stored arrays)::
+
+    name = "my_arm"
+    rate_hz = 50
+    [[arms]]
+    name = ""
+    joints = ["j1", "j2"]
+    lower = [-3.1, -1.5]        # rad
+    upper = [3.1, 1.5]
+    rated_speed = [3.0, 3.0]    # rad/s
+    [[action]]
+    name = "joints"
+    start = 0
+    stop = 2
+    kind = "abs_joint_pos"      # dq_embodiment.schema.ActionKind values
+    unit = "rad"
+    [[obs]]
+    key = "observation.state"
+    name = "joints"
+    start = 0
+    stop = 2
+    role = "joint_pos"          # dq_embodiment.schema.Role values
+    unit = "rad"
+
+>>> import tempfile, pathlib
+>>> from dq_embodiment.lerobot import embodiment_from_info
+>>> info = {"robot_type": "so101_follower", "fps": 30, "features": {"action": {"shape": [6], "names": None}}}
+>>> with tempfile.TemporaryDirectory() as d:
+...     p = pathlib.Path(d, "robot.toml"); _ = p.write_text('joint_unit = "deg"\\n')
+...     e = apply_user_file(embodiment_from_info(info), p)
+>>> e.action[0].unit.value, e.notes[-1].endswith("robot.toml")
+('deg', True)
+"""
+
+from __future__ import annotations
+
+import tomllib
+from dataclasses import replace
+from pathlib import Path
+from typing import Any
+
+from dq_embodiment.schema import ActionKind, Arm, Embodiment, Field, Joint, Role
+from dq_embodiment.units import Unit
+from dq_errors import InvalidArgument, UnreadableInput
+
+__all__ = ["apply_user_file", "read_user_file", "UserFileError"]
+
+_OVERRIDES = {"joint_unit", "gripper_unit", "rate_hz"}
+_WHOLE = {"name", "arms", "action", "obs", "rate_hz", "action_dim"}
+
+
+class UserFileError(UnreadableInput, InvalidArgument):
+    """A ``--robot`` file that is not valid TOML or does not describe an embodiment."""
+
+
+def read_user_file(path: str | Path) -> dict[str, Any]:
+    p = Path(path)
+    try:
+        data = tomllib.loads(p.read_text())
+    except (OSError, UnicodeDecodeError, tomllib.TOMLDecodeError) as exc:
+        raise UserFileError(f"{p}: not a readable TOML file ({exc})") from exc
+    unknown = set(data) - _OVERRIDES - _WHOLE
+    if unknown:
+        raise UserFileError(f"{p}: unknown keys {sorted(unknown)} (known: {sorted(_OVERRIDES | _WHOLE)})")
+    return data
+
+
+def _enum(cls: Any, value: Any, where: str) -> Any:
+    try:
+        return cls(value)
+    except ValueError:
+        raise UserFileError(f"{where}: {value!r} is not one of {[m.value for m in cls]}") from None
+
+
+def _whole(data: dict[str, Any], p: Path) -> Embodiment:
+    try:
+        arms = []
+        for i, a in enumerate(data.get("arms", [])):
+            names = list(a["joints"])
+            n = len(names)
+            cols = {k: [float(v) for v in a.get(k, [float("nan")] * n)] for k in ("lower", "upper", "rated_speed")}
+            if any(len(v) != n for v in cols.values()):
+                raise UserFileError(f"{p}: arms[{i}]: lower/upper/rated_speed need {n} values")
+            arms.append(Arm(str(a.get("name", "")), tuple(Joint(nm, lo, hi, sp) for nm, lo, hi, sp in
+                                                          zip(names, cols["lower"], cols["upper"], cols["rated_speed"]))))
+        action = tuple(Field("action", str(f["name"]), int(f["start"]), int(f["stop"]), _enum(Unit, f.get("unit", "unknown"), str(p)),
+                             kind=_enum(ActionKind, f["kind"], str(p)), arm=f.get("arm"))
+                       for f in data.get("action", []))
+        obs = tuple(Field(str(f["key"]), str(f["name"]), int(f["start"]), int(f["stop"]), _enum(Unit, f.get("unit", "unknown"), str(p)),
+                          role=_enum(Role, f["role"], str(p)), arm=f.get("arm"))
+                    for f in data.get("obs", []))
+        if not action:
+            raise UserFileError(f"{p}: a whole robot needs at least one [[action]] field")
+        dim = int(data.get("action_dim", max(f.stop for f in action)))
+        return Embodiment(str(data["name"]), tuple(arms), action, dim, obs, rate_hz=data.get("rate_hz"),
+                          source=f"user file {p}")
+    except (KeyError, TypeError, ValueError) as exc:
+        if isinstance(exc, UserFileError):
+            raise
+        raise UserFileError(f"{p}: not an embodiment ({type(exc).__name__}: {exc})") from None
+
+
+def apply_user_file(emb: Embodiment | None, path: str | Path) -> Embodiment:
+    """``emb`` with the overrides of the TOML file at ``path``, or the robot the file describes whole."""
+    p = Path(path)
+    data = read_user_file(p)
+    if "action" in data or "arms" in data:
+        out = _whole(data, p)
+    elif emb is None:
+        raise UserFileError(f"{p}: overrides need a robot DQ read from the dataset; describe the whole robot "
+                            "([[arms]], [[action]]) for one DQ does not know")
+    else:
+        out = emb
+        joint_unit = _enum(Unit, data["joint_unit"], str(p)) if "joint_unit" in data else None
+        grip_unit = _enum(Unit, data["gripper_unit"], str(p)) if "gripper_unit" in data else None
+
+        def fix(f: Field) -> Field:
+            joint = f.kind in (ActionKind.ABS_JOINT_POS,) or f.role is Role.JOINT_POS
+            grip = f.kind in (ActionKind.GRIPPER_CONTINUOUS,) or f.role is Role.GRIPPER
+            unit = joint_unit if joint else grip_unit if grip else None
+            if unit is None or unit is f.unit:
+                return f
+            keep = unit in (Unit.RANGE_M100_100, Unit.RANGE_0_100) and f.unit is unit
+            return replace(f, unit=unit, low=f.low if keep else (), high=f.high if keep else ())
+        out = replace(out, action=tuple(map(fix, out.action)), obs=tuple(map(fix, out.obs)))
+        if "rate_hz" in data:
+            out = out.with_rate(float(data["rate_hz"]))
+    return out.with_notes(f"embodiment from the user's file {p}")
