@@ -83,6 +83,8 @@ def info(file: Path = typer.Argument(..., exists=True, help="robomimic HDF5 file
         else:
             console.print("env: unknown (no env_name in @env_args)" if env else "env: no @env_args")
         console.print(_robot_line(r))
+        for note in getattr(r, "notes", ()):  # a LeRobot folder's: what was read around
+            console.print(f"note: {note}")
         keys = Table("filter key", "demos")
         for k in r.filter_keys():
             keys.add_row(k, str(len(r.mask(k))))

@@ -3,7 +3,8 @@
 * Gate 1, ``schema``: layout and dtypes (the robot's action width), per-step arrays as long as
   ``actions``, no NaN/Inf, commands and every proprioceptive key the robot descriptor knows in
   physical range (joint limits, gripper finger range, end effector within reach of the task's
-  robot base, unit quaternions), no frozen proprio sensor and, where image observations exist,
+  robot base, unit quaternions), no frozen proprio sensor (on a joint-target robot: none that
+  repeats while a commanded joint travels), commands within their action fields' ranges and, where image observations exist,
   camera frames neither black, blank nor frozen while the robot moves (:mod:`.frame_rules`).
 * Gate 2, ``kinematic``: joint position limits, joint speed above 80 % of the rated limit,
   duration bounds.
@@ -86,25 +87,40 @@ def _arrays(ep: EpisodeRecord) -> dict[str, Any]:
     return out
 
 
-def _longest_repeat(x: np.ndarray, commands: np.ndarray | None = None) -> int:
+def _longest_repeat(x: np.ndarray, commands: np.ndarray | None = None, scale: np.ndarray | None = None,
+                    travel: float = 0.0) -> int:
     """Longest run of consecutive bit-identical rows of ``x`` (1 when no row repeats); with
-    ``commands`` (the actions, same length) only runs during which the command changes count: a
-    real robot held still reads the same encoder values, a frozen sensor repeats while it is moved."""
+    ``commands`` (the actions, same length) only runs over which some commanded column travels
+    more than ``travel`` of its ``scale`` count: a real robot held still (or commanded within its
+    servos' deadband) reads the same encoder values, a frozen sensor repeats while it is moved."""
     if x.shape[0] < 2:
         return int(x.shape[0])
     same = np.all(x[1:] == x[:-1], axis=tuple(range(1, x.ndim)))
-    moved = None if commands is None else np.any(commands[1:] != commands[:-1], axis=tuple(range(1, commands.ndim)))
-    best = run = 0
-    moving = False
-    for i, s in enumerate(same):  # a plain scan: a few hundred booleans
-        if s:
-            run += 1
-            moving = moving or (moved is not None and bool(moved[i]))
-        else:
-            run, moving = 0, False
-        if moved is None or moving:
-            best = max(best, run)
+    edges = np.flatnonzero(np.diff(np.r_[0, same.astype(np.int8), 0]))
+    best = 0
+    for a, b in zip(edges[::2], edges[1::2]):  # rows a..b of x are identical (b - a + 1 of them)
+        if commands is not None:
+            c = commands[a:b + 1]
+            span = (c.max(axis=0) - c.min(axis=0)) / (scale if scale is not None else 1.0)
+            if not float(np.nanmax(span)) > travel:
+                continue
+        best = max(best, int(b - a))
     return best + 1
+
+
+def _joint_commands(robot: Embodiment, acts: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The joint-target action columns (not the grippers: one closed on an object is commanded on
+    while its reading stays) and, per column, the range a travel is measured against: its field's
+    range, else the episode's own."""
+    fields = robot.action_fields(ActionKind.ABS_JOINT_POS, ActionKind.JOINT_VEL)
+    cols = np.concatenate([np.arange(f.start, f.stop) for f in fields])
+    scale = acts[:, cols].max(axis=0) - acts[:, cols].min(axis=0)
+    at = 0
+    for f in fields:
+        if f.low:
+            scale[at:at + f.width] = np.asarray(f.high) - np.asarray(f.low)
+        at += f.width
+    return acts[:, cols], np.where(scale > 0, scale, np.inf)
 
 
 def _commands_joints(robot: Embodiment) -> bool:
@@ -219,13 +235,14 @@ def schema_gate(ep: EpisodeRecord, t: Thresholds, robot: Embodiment | None,
             add("action_range", measured, threshold, detail)
     for _key, excess, tol, detail in (_range_findings(obs, robot, task, t) if robot is not None else ()):
         add("proprio_range", excess, tol, detail)
-    joints = robot is not None and _commands_joints(robot)
+    joints = robot is not None and _commands_joints(robot) and n > 0
+    commands, scale = _joint_commands(robot, acts) if joints and robot is not None else (None, None)
     for k in robot.frozen_obs if robot is not None else ():
         v = obs.get(k)
         if v is not None and np.ndim(v) == 2 and len(v) == n:
-            run = _longest_repeat(np.asarray(v), acts if joints else None)
+            run = _longest_repeat(np.asarray(v), commands, scale, t.frozen_command_travel)
             if run >= t.frozen_steps:
-                moving = " while the commanded joints move" if joints else ""
+                moving = f" while a commanded joint travels over {t.frozen_command_travel:.0%} of its range" if joints else ""
                 add("frozen_sensor", float(run), float(t.frozen_steps), f"obs[{k!r}] repeats exactly for {run} steps{moving}")
     for k in sorted(images):
         frames = obs.get(k)

@@ -79,6 +79,7 @@ class Thresholds:
     quat_norm_tolerance: float = 0.01  # gate 1: an orientation quaternion's norm further from 1 = not a rotation
     joint_limit_margin_rad: float = 0.0  # gate 2: closer than this to a joint limit = at the limit
     frozen_steps: int = 5  # gate 1: identical proprio readings for this many steps = frozen sensor
+    frozen_command_travel: float = 0.05  # gate 1, joint-target robots: ... while a commanded joint travels more than this fraction of its range
     blank_frame_std: float = 2.0  # gate 1: a camera frame with pixel std below this is blank
     black_frame_mean: float = 10.0  # gate 1: a camera frame with mean intensity (0-255) below this is black
     frozen_frame_steps: int = 5  # gate 1: this many alike consecutive frames while the robot moves = frozen camera

@@ -53,6 +53,7 @@ class _Loaded:
     exact: bool
     index: dict[str, int]  # demo name -> LeRobot episode index
     info: dict[str, Any]  # meta/info.json
+    notes: tuple[str, ...]  # what the reading noted (absent videos, stale totals, split columns, ...)
 
 
 _CACHE: OrderedDict[tuple[str, tuple[tuple[str, int, int], ...], bool], _Loaded] = OrderedDict()
@@ -91,7 +92,8 @@ def _load(root: Path, use_sidecar: bool) -> _Loaded:
         conv, car, names = converter(src, use_sidecar, report)
         episodes = dict(zip(names, iter_records(src, conv)))
         loaded = _Loaded(episodes, sort_demos(names) if all(n.startswith("demo_") and n[5:].isdigit() for n in names) else names,
-                         conv.masks(names), conv.env_args(), car is not None, {n: i for i, n in enumerate(names)}, src.info)
+                         conv.masks(names), conv.env_args(), car is not None, {n: i for i, n in enumerate(names)}, src.info,
+                         tuple(report.notes))
     _CACHE[key] = loaded
     while len(_CACHE) > CACHE_SIZE:
         _CACHE.popitem(last=False)
@@ -152,6 +154,12 @@ class LeRobotReader(ClosingContext):
     @property
     def env_args(self) -> dict[str, Any] | None:
         return self._d.env_args
+
+    @property
+    def notes(self) -> tuple[str, ...]:
+        """What reading the folder noted and went on from: absent video files, stale totals in
+        ``info.json``, columns split into obs keys by their names, ..."""
+        return self._d.notes
 
     @property
     def task(self) -> TaskDescriptor:

@@ -162,3 +162,40 @@ def test_blank_camera_frames_fail_gate_1(tmp_path, sim_thresholds):
     inject(p, "demo_0", "blank_frame")
     again = {v.demo: v for v in run_pipeline(p, PipelineOptions(sim_thresholds)).verdicts}
     assert "blank_frames" in {f.rule for f in again["demo_0"].findings}
+
+
+def _so101_episode(state: np.ndarray, action: np.ndarray):
+    from dq_datasets.schema import EpisodeRecord
+
+    n = len(action)
+    return EpisodeRecord(obs={"state": state}, actions=action, rewards=np.zeros(n), dones=(np.arange(n) == n - 1).astype(np.int64))
+
+
+def test_gate1_on_a_joint_target_robot_reads_ranges_and_frozen_sensors_from_its_embodiment():
+    from dataclasses import replace
+
+    from dq_embodiment.lerobot import embodiment_from_info
+    from dq_quality.gates import schema_gate
+    from dq_quality.presets import load_preset
+
+    names = [f"{j}.pos" for j in ("shoulder_pan", "shoulder_lift", "elbow_flex", "wrist_flex", "wrist_roll", "gripper")]
+    emb = embodiment_from_info({"robot_type": "so101_follower", "fps": 30, "features": {
+        "action": {"shape": [6], "names": names}, "observation.state": {"shape": [6], "names": names}}})
+    emb = replace(emb, obs=tuple(replace(f, key="state") for f in emb.obs))
+    t = load_preset("bc")
+    act = np.tile(np.linspace(-50, 50, 60)[:, None], (1, 6))
+    act[:, 5] = 40.0
+    rules = lambda ep: [f.rule for f in schema_gate(ep, t, emb)]  # noqa: E731
+    assert rules(_so101_episode(act.copy(), act)) == []  # |a| up to 50: a Panda's [-1, 1] does not apply
+    frozen = act.copy()
+    frozen[20:40] = frozen[20]  # the readings stop while the commands travel 33 of 200 units
+    assert "frozen_sensor" in rules(_so101_episode(frozen, act))
+    held = act.copy()
+    held[20:40] = held[20]
+    still = held.copy()
+    still[20:40, 0] += np.linspace(0, 2, 20)  # commanded within 1 % of the range: a servo's deadband, not a frozen sensor
+    assert "frozen_sensor" not in rules(_so101_episode(held, still))
+    over = act.copy()
+    over[10, 5] = 130.0
+    found = [f for f in schema_gate(_so101_episode(act.copy(), over), t, emb) if f.rule == "action_range"]
+    assert len(found) == 1 and found[0].measured == 130.0 and "step 10" in found[0].detail
