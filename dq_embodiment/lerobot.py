@@ -74,6 +74,15 @@ def feature_names(spec: Mapping[str, Any]) -> list[str] | None:
     return list(names)
 
 
+def _width(spec: Any) -> int | None:
+    """The width of a vector feature's ``shape`` ``[n]`` (a positive int), else ``None``."""
+    shape = spec.get("shape") if isinstance(spec, Mapping) else None
+    if isinstance(shape, (list, tuple)) and len(shape) == 1 and isinstance(shape[0], int) and not isinstance(shape[0], bool) \
+            and shape[0] > 0:
+        return shape[0]
+    return None
+
+
 def action_key(features: Mapping[str, Any]) -> str | None:
     return next((k for k in ACTION_KEYS if k in features), None)
 
@@ -94,8 +103,11 @@ def detect_joint_unit(stats: Mapping[str, Any] | None, keys: Sequence[str], cols
         if not isinstance(s, Mapping):
             continue
         for stat in ("min", "max"):
-            v = np.asarray(s.get(stat, []), dtype=np.float64).ravel()
-            if v.size > max(cols, default=-1):
+            try:
+                v = np.asarray(s.get(stat, []), dtype=np.float64).ravel()
+            except (TypeError, ValueError):  # statistics that are not numbers say nothing about the unit
+                continue
+            if cols and v.size > max(cols):
                 seen = True
                 if np.nanmax(np.abs(v[list(cols)])) > 100 + _RANGE_SLACK:
                     return Unit.DEG, f"joint units: degrees (a {key} {stat} beyond +-100 rules out RANGE_M100_100)"
@@ -152,36 +164,50 @@ def _arms(model: ArmModel, prefixes: tuple[str, ...], grip_unit: Unit) -> tuple[
     return tuple(out), note
 
 
+def _side(name: str) -> str | None:
+    """``left`` / ``right`` for a column named ``left_...`` / ``left....`` (a bimanual set's arm), else ``None``."""
+    for side in ("left", "right"):
+        if name.startswith((f"{side}_", f"{side}.")):
+            return side
+    return None
+
+
 def _generic(name: str, features: Mapping[str, Any], akey: str, skey: str | None, known_note: str) -> Embodiment:
-    """Columns from names alone: ``*.pos`` runs as joint positions, ``*gripper*`` as a gripper."""
+    """Columns from names alone: ``*.pos`` runs as joint positions, ``*gripper*`` as a gripper, a
+    ``left``/``right`` prefix as the arm they belong to."""
     def fields(key: str, action: bool) -> list[Field]:
         spec = features[key]
         width = int(spec["shape"][0])
         names = feature_names(spec)
         if names is None:
             return [Field(key, key, 0, width, kind=ActionKind.OTHER) if action else Field(key, key, 0, width, role=Role.OTHER)]
+
+        def kind_of(n: str) -> str:
+            return "gripper" if "gripper" in n.lower() else "joint" if n.endswith(".pos") else "other"
+
         out: list[Field] = []
         i = 0
         while i < width:
-            n = names[i]
-            grip = "gripper" in n.lower()
-            joint = n.endswith(".pos") and not grip
+            what, side = kind_of(names[i]), _side(names[i])
             j = i + 1
-            while j < width and not grip and (names[j].endswith(".pos") and "gripper" not in names[j].lower()) == joint:
+            while j < width and what != "gripper" and kind_of(names[j]) == what and _side(names[j]) == side:
                 j += 1
-            label = names[i] if j == i + 1 else "joints" if joint else "other"
+            label = names[i] if j == i + 1 else f"{side + '_' if side else ''}{'joints' if what == 'joint' else 'other'}"
             if action:
-                kind = ActionKind.GRIPPER_CONTINUOUS if grip else ActionKind.ABS_JOINT_POS if joint else ActionKind.OTHER
-                out.append(Field(key, label, i, j, names=tuple(names[i:j]), kind=kind))
+                kind = {"gripper": ActionKind.GRIPPER_CONTINUOUS, "joint": ActionKind.ABS_JOINT_POS}.get(what, ActionKind.OTHER)
+                out.append(Field(key, label, i, j, names=tuple(names[i:j]), kind=kind, arm=side))
             else:
-                role = Role.GRIPPER if grip else Role.JOINT_POS if joint else Role.OTHER
-                out.append(Field(key, label, i, j, names=tuple(names[i:j]), role=role))
+                role = {"gripper": Role.GRIPPER, "joint": Role.JOINT_POS}.get(what, Role.OTHER)
+                out.append(Field(key, label, i, j, names=tuple(names[i:j]), role=role, arm=side))
             i = j
         return out
     action = fields(akey, True)
     obs = fields(skey, False) if skey else []
-    joints = [Joint(n) for f in action if f.kind is ActionKind.ABS_JOINT_POS for n in f.names]
-    arms = (Arm("", tuple(joints)),) if joints else ()
+    per_arm: dict[str | None, list[Joint]] = {}
+    for f in action:
+        if f.kind is ActionKind.ABS_JOINT_POS:
+            per_arm.setdefault(f.arm, []).extend(Joint(n) for n in f.names)
+    arms = tuple(Arm(side or "", tuple(js)) for side, js in per_arm.items())
     return Embodiment(name, arms, tuple(action), int(features[akey]["shape"][0]), tuple(obs), known=False,
                       source="the dataset's feature names", notes=(known_note,))
 
@@ -227,9 +253,9 @@ def _openpi_franka(robot_type: str, features: Mapping[str, Any], akey: str, skey
         action = (Field(akey, "joint_vel", 0, 7, Unit.RAD_PER_S, kind=ActionKind.JOINT_VEL),
                   Field(akey, "gripper", 7, 8, Unit.UNIT_INTERVAL, kind=ActionKind.GRIPPER_CONTINUOUS, low=(0.0,), high=(1.0,)))
         obs = ()
-        if "joint_position" in features:
+        if _width(features.get("joint_position")) == 7:
             obs += (Field("joint_position", "joints", 0, 7, Unit.RAD, role=Role.JOINT_POS),)
-        if "gripper_position" in features:
+        if _width(features.get("gripper_position")) == 1:
             obs += (Field("gripper_position", "gripper", 0, 1, Unit.UNIT_INTERVAL, role=Role.GRIPPER, low=(0.0,), high=(1.0,)),)
         return Embodiment("franka_droid", (arm,), action, 8, obs, source=f"openpi DROID conversion ({robot_type})")
     return None
@@ -247,7 +273,11 @@ def embodiment_from_info(info: Mapping[str, Any], stats: Mapping[str, Any] | Non
     features: Mapping[str, Any] = raw if isinstance(raw, Mapping) else {}
     akey, skey = action_key(features), state_key(features)
     if akey is None:
-        raise FieldNotFound(f"{source}: no action feature (looked for {list(ACTION_KEYS)}; features: {sorted(features)})")
+        raise FieldNotFound(f"{source}: no action feature (looked for {list(ACTION_KEYS)}; features: {sorted(map(str, features))})")
+    if _width(features[akey]) is None:
+        raise FieldNotFound(f"{source}: feature {akey!r} is not a vector (shape {features[akey].get('shape') if isinstance(features[akey], Mapping) else features[akey]!r})")
+    if skey is not None and _width(features[skey]) is None:
+        skey = None  # a state that is not one vector: its columns are not read through the embodiment
     fps = info.get("fps")
     rate = float(fps) if isinstance(fps, (int, float)) and not isinstance(fps, bool) and fps > 0 else None
     robot_type = str(info.get("robot_type") or "").strip()

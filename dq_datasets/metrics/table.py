@@ -66,7 +66,11 @@ _GRASP = ("grasp_step", "grasp_qx", "grasp_qy", "grasp_qz", "grasp_qw")
 _PER_EPISODE = [c for c in COLUMNS if c != "smooth_ranked"]
 
 
-def _grasp(ep: EpisodeRecord) -> tuple[float, ...]:
+def _grasp(ep: EpisodeRecord, robot: Embodiment | None) -> tuple[float, ...]:
+    if robot is not None and not robot.obs_fields(Role.EEF_QUAT):
+        raise MetricInputError(f"{robot.name}: no end-effector orientation observation, so no grasp orientation")
+    if robot is not None and not robot.action_fields(ActionKind.GRIPPER_BINARY):
+        raise MetricInputError(f"{robot.name}: no binary gripper command to find the grasp by")
     step, q = grasp_orientation(ep)
     return (float(step), *map(float, q))
 
@@ -195,7 +199,7 @@ def episode_metrics(
             values[name], reasons[name] = float("nan"), str(exc)
     parts: tuple[tuple[tuple[str, ...], Callable[[], tuple[float, ...]]], ...] = (
         (("nut_x0", "nut_y0"), lambda: _nut(ep, pos_index)),
-        (_GRASP, lambda: _grasp(ep)),
+        (_GRASP, lambda: _grasp(ep, robot)),
     )
     for names, fn in parts:
         try:

@@ -117,3 +117,42 @@ def test_no_action_feature_is_a_typed_error_naming_the_folder() -> None:
 def test_rate_only_from_a_positive_fps() -> None:
     assert embodiment_from_info(_info("so101", SO_NAMES, 6, fps=0)).rate_hz is None
     assert math.isclose(embodiment_from_info(_info("so101", SO_NAMES, 6, fps=12)).rate_hz or 0, 12.0)
+
+
+def test_any_info_json_gives_an_embodiment_or_a_typed_error() -> None:
+    """Seeded random feature specs (shapes, names, robot types, statistics of every JSON type)."""
+    import random
+
+    from dq_errors import DQError
+
+    vals = [None, 0, -1, 6, 7, 8, 14, 2.5, True, "x", "6", [], [6], [7], [0], [-3], ["6"], [6, 2], {}, {"motors": ["a"]},
+            SO_NAMES, [SO_NAMES], {"motors": SO_NAMES}, [1] * 6, ["gripper"] * 7, [float("nan")] * 6]
+    keys = ["action", "actions", "observation.state", "state", "joint_position", "gripper_position", "image"]
+    types = [None, "", "so101_follower", "bi_so100_follower", "koch", "aloha", "panda", "droid", "x", 5, ["so101"]]
+    rng = random.Random(0)
+    for _ in range(3000):
+        feats: dict = {}
+        for k in rng.sample(keys, rng.randint(0, len(keys))):
+            spec: dict = {"dtype": rng.choice(["float32", "video", 3, None])}
+            if rng.random() < 0.9:
+                spec["shape"] = rng.choice(vals)
+            if rng.random() < 0.8:
+                spec["names"] = rng.choice(vals)
+            feats[k] = spec if rng.random() < 0.95 else rng.choice(vals)
+        info = {"robot_type": rng.choice(types), "fps": rng.choice([30, 0, None, "30", float("nan"), True]), "features": feats}
+        stats = rng.choice([None, {}, {"action": {"min": rng.choice(vals), "max": rng.choice(vals)}}, {"action": 5}])
+        try:
+            e = embodiment_from_info(info, stats)
+        except DQError:
+            continue
+        assert e.action_dim >= 1 and all(f.stop <= e.action_dim for f in e.action)
+
+
+def test_an_unknown_bimanual_robot_gets_its_arms_from_the_left_right_prefixes() -> None:
+    names = ["left_j1.pos", "left_j2.pos", "left_gripper.pos", "right_j1.pos", "right_j2.pos", "right_gripper.pos", "base.vel"]
+    e = embodiment_from_info(_info("bi_piper", names, 7))
+    assert not e.known and [a.name for a in e.arms] == ["left", "right"]
+    assert [j.name for j in e.arm("right").joints] == ["right_j1.pos", "right_j2.pos"]
+    assert e.action_field(ActionKind.ABS_JOINT_POS, arm="left").cols == slice(0, 2)
+    assert e.action_field(ActionKind.GRIPPER_CONTINUOUS, arm="right").cols == slice(5, 6)
+    assert e.obs_field(Role.JOINT_POS, arm="right").cols == slice(3, 5)
