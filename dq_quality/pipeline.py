@@ -32,8 +32,9 @@ from dq_datasets.atomic import atomic_write_text
 from dq_datasets.filter_keys import add_filter_keys
 from dq_datasets.metrics import metrics_table
 from dq_datasets.protocol import EpisodeReader, open_reader
-from dq_datasets.robots import EEF_POS, EEF_QUAT, GRIPPER_QPOS, JOINT_POS, UnknownRobotError
-from dq_embodiment.schema import Embodiment
+from dq_datasets.metrics.smoothness import STUDY_EMBODIMENT
+from dq_datasets.robots import UnknownRobotError
+from dq_embodiment.schema import Embodiment, Role
 from dq_datasets.schema import DatasetError, EpisodeRecord, LengthMismatchError
 from dq_datasets.tasks import TaskDescriptor, UnknownTaskError
 from dq_datasets.views import DatasetView
@@ -232,6 +233,7 @@ def _stream(path: Path, names: list[str], t: Thresholds, features: Features | No
     """Read each episode once; run what needs the arrays (gate 1, joint room, classifier features).
     An unreadable episode goes into ``corrupt`` (its error) and ``rules`` (gate 1's rule for it)."""
     task, robot = layout.task, layout.robot  # unknown: features needing them come out NaN, not guessed
+    light = light_obs(layout.embodiment)
     with open_reader(path) as r:
         for name in names:
             if progress:
@@ -243,7 +245,7 @@ def _stream(path: Path, names: list[str], t: Thresholds, features: Features | No
                 rules[name] = "lengths" if isinstance(exc, LengthMismatchError) else "readable"
                 continue
             side[name] = {"schema": schema_gate(ep, t, robot, task, layout.robot_error, f"{path.name} {name}"), "room": joint_limit_room(ep, robot),
-                          "features": features(ep, task) if features is not None else None, "light": _light(ep)}
+                          "features": features(ep, task) if features is not None else None, "light": _light(ep, light)}
             yield name, ep
 
 
@@ -274,18 +276,26 @@ class Scan:
         return self.layout_info.as_dict() if self.layout_info else None
 
     def episodes(self, names: list[str] | None = None) -> list[tuple[str, EpisodeRecord]]:
-        """Readable episodes (light: low-dim obs of :data:`LIGHT_OBS`, actions, labels), in order."""
+        """Readable episodes (light: low-dim obs of :func:`light_obs`, actions, labels), in order."""
         return [(d, self.side[d]["light"]) for d in (self.names if names is None else names) if d in self.side]
 
 
-# Observation keys the dataset-level metrics, DTW and the report need after the pass.
-LIGHT_OBS = (EEF_POS, EEF_QUAT, GRIPPER_QPOS, JOINT_POS, "object")
+# Roles of the observation keys the dataset-level metrics, DTW and the report need after the pass
+# (with the task's object state, ``object``).
+LIGHT_ROLES = (Role.EEF_POS, Role.EEF_QUAT, Role.GRIPPER, Role.JOINT_POS, Role.OBJECT)
 
 
-def _light(ep: EpisodeRecord) -> EpisodeRecord:
+def light_obs(robot: Embodiment | None) -> tuple[str, ...]:
+    """The observation keys kept after the pass: those of :data:`LIGHT_ROLES` in ``robot``'s
+    embodiment (the curation study's robosuite keys without one) and ``object``."""
+    emb = STUDY_EMBODIMENT if robot is None else robot
+    return (*emb.obs_keys(*LIGHT_ROLES), "object")
+
+
+def _light(ep: EpisodeRecord, keys: tuple[str, ...]) -> EpisodeRecord:
     """The episode without what the dataset-level metrics never read (next_obs, states, images)."""
     obs = ep.obs or {}
-    return EpisodeRecord(obs={k: obs[k] for k in LIGHT_OBS if k in obs}, actions=ep.actions, rewards=ep.rewards,
+    return EpisodeRecord(obs={k: obs[k] for k in keys if k in obs}, actions=ep.actions, rewards=ep.rewards,
                          dones=ep.dones, successes=ep.successes, task_stages=ep.task_stages, metadata=ep.metadata)
 
 

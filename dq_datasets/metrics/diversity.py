@@ -90,7 +90,9 @@ def action_entropy(actions: np.ndarray, bins: int = 5, low: float | None = None,
     _, counts = np.unique(cells, axis=0, return_counts=True)
     per_dim = tuple(float(stats.entropy(np.bincount(cells[:, d], minlength=dims[d]), base=2)) for d in range(len(dims)))
     bits = float(stats.entropy(counts, base=2))
-    max_bits = float(np.sum(np.log2(np.asarray(dims, dtype=np.float64))))
+    with np.errstate(over="ignore"):
+        cells_total = np.prod(np.asarray(dims, dtype=np.float64))
+    max_bits = float(np.log2(cells_total)) if np.isfinite(cells_total) else float(np.sum(np.log2(np.asarray(dims, dtype=np.float64))))
     return ActionEntropy(bits, max_bits, bits / max_bits if max_bits else float("nan"), per_dim, int(a.shape[0]))
 
 
