@@ -104,7 +104,10 @@ def test_metrics_match_where_the_folder_has_the_data(written) -> None:
     for name in ("carried", "named", "bare"):
         got = _metrics(written[name])
         assert got["episodes"] == n > 0 and got["dataset"]["lengths"] == ref["dataset"]["lengths"]
-        assert _close(got["dataset"]["action_entropy"]["bits"], ref["dataset"]["action_entropy"]["bits"], 1e-9)
+        if name == "bare":  # no robot, no names: each column binned over its own range, no gripper by sign
+            assert len(got["dataset"]["action_entropy"]["per_dim_bits"]) == 7 and got["dataset"]["action_entropy"]["bits"] > 0
+        else:
+            assert _close(got["dataset"]["action_entropy"]["bits"], ref["dataset"]["action_entropy"]["bits"], 1e-9)
         for demo, want in ref["per_episode"].items():
             have = got["per_episode"][demo]
             for m in ACTION_METRICS if name != "bare" else ACTION_METRICS[:3]:
