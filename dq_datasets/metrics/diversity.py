@@ -15,7 +15,7 @@ from scipy.spatial.transform import Rotation
 
 from dq_datasets.metrics._checks import MetricInputError, finite_array, obs_array
 from dq_datasets.robots import EEF_QUAT, GRIPPER_QPOS, JOINT_POS
-from dq_datasets.metrics.smoothness import STUDY_EMBODIMENT
+from dq_datasets.metrics.smoothness import STUDY_EMBODIMENT, action_columns
 from dq_datasets.schema import EpisodeRecord
 from dq_embodiment.schema import ActionKind, Embodiment
 from dq_errors import InvalidArgument
@@ -206,7 +206,8 @@ def grasp_step(
 ) -> int:
     """The step of grasp contact: the gripper has closed on the object (the quality-metrics article, "Grasp pose diversity").
 
-    A contact is the first step after a close command starts (``action[6]`` switches to ``> 0``)
+    A contact is the first step after a close command starts (the study layout's binary gripper
+    column, ``action[6]``, switches to ``> 0``)
     at which the finger gap has stopped shrinking (the next step shrinks it by less than
     0.2 mm) while still wider
     than :data:`GRASP_EMPTY_GAP` (fingers closed on nothing are narrower), the command staying
@@ -219,7 +220,8 @@ def grasp_step(
     >>> grasp_step(a, np.column_stack([q, -q]))
     5
     """
-    g = finite_array(actions, "actions[:, 6]", width=7, cols=6) > 0
+    cols, name = action_columns(ActionKind.GRIPPER_BINARY)
+    g = finite_array(actions, name, width=cols.stop, cols=cols).ravel() > 0
     q = finite_array(gripper_qpos, f"obs[{GRIPPER_QPOS!r}]", width=2, cols=slice(0, 2))
     if q.shape[0] != g.shape[0]:
         raise MetricInputError(f"obs[{GRIPPER_QPOS!r}]: {q.shape[0]} steps, actions {g.shape[0]}")

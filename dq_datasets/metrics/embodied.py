@@ -24,6 +24,7 @@ True
 
 from __future__ import annotations
 
+import functools
 from collections.abc import Callable
 from typing import Any
 
@@ -76,25 +77,33 @@ def _radians(values: np.ndarray, f: Field, calibration: Calibration | None) -> n
 
 def _arm_values(emb: Embodiment, arm: Arm, ep: EpisodeRecord, t: np.ndarray, obs_key: Callable[[str], str],
                 calibration: Calibration | None) -> dict[str, Callable[[], float]]:
-    def q() -> np.ndarray:
-        return _joint_source(emb, arm, ep, obs_key)[0]
+    @functools.cache
+    def source() -> tuple[np.ndarray, Field]:  # read once per arm and episode, shared by every metric
+        return _joint_source(emb, arm, ep, obs_key)
 
-    def q_rad() -> np.ndarray:
-        values, f = _joint_source(emb, arm, ep, obs_key)
+    @functools.cache
+    def radians() -> np.ndarray | str:  # the joint angles in rad, or why they cannot be
+        values, f = source()
         try:
             return _radians(values, f, calibration)
         except UnitsUnknown as exc:
-            raise MetricInputError(str(exc)) from None
+            return str(exc)
+
+    def q() -> np.ndarray:
+        return source()[0]
+
+    def q_rad() -> np.ndarray:
+        rad = radians()
+        if isinstance(rad, str):
+            raise MetricInputError(rad)
+        return rad
 
     def q_best() -> np.ndarray:  # radians where they are a fact, else the data's unit
-        values, f = _joint_source(emb, arm, ep, obs_key)
-        try:
-            return _radians(values, f, calibration)
-        except UnitsUnknown:
-            return values
+        rad = radians()
+        return q() if isinstance(rad, str) else rad
 
     def margin() -> float:
-        values, f = _joint_source(emb, arm, ep, obs_key)
+        values, f = source()
         if f.low:
             return jm.limit_margin(values, np.array(f.low), np.array(f.high))
         if not emb.known:

@@ -12,7 +12,7 @@ import numpy as np
 from scipy.ndimage import uniform_filter1d
 from scipy.spatial.transform import Rotation
 
-from dq_embodiment.schema import Embodiment
+from dq_embodiment.schema import ActionKind, Embodiment, Role
 from dq_embodiment.robomimic import ROBOSUITE_ROBOTS
 from dq_datasets.schema import EpisodeRecord
 from dq_datasets.tasks import KNOWN_TASKS, TaskDescriptor
@@ -48,15 +48,17 @@ def synthetic_episode(
     target = np.column_stack([np.interp(t, keys, way[:, k]) for k in range(3)])
     wobble = uniform_filter1d(np.cumsum(rng.normal(0, noise * 2e-3, (T, 3)), axis=0), 15, axis=0)
     pos = uniform_filter1d(target + wobble, 5, axis=0)
-    act = np.zeros((T, 7))
-    act[:-1, :3] = np.clip(np.diff(pos, axis=0) / 0.05 * 4 + rng.normal(0, noise * 0.1, (T - 1, 3)), -1, 1)
-    act[:, 3:6] = np.clip(uniform_filter1d(rng.normal(0, noise * 0.3, (T, 3)), 4, axis=0), -1, 1)
+    act = np.zeros((T, SYNTHETIC_ROBOT.action_dim))
+    dpos = SYNTHETIC_ROBOT.action_field(ActionKind.DELTA_EEF_POS).cols
+    drot = SYNTHETIC_ROBOT.action_field(ActionKind.DELTA_EEF_ROT).cols
+    act[:-1, dpos] = np.clip(np.diff(pos, axis=0) / 0.05 * 4 + rng.normal(0, noise * 0.1, (T - 1, 3)), -1, 1)
+    act[:, drot] = np.clip(uniform_filter1d(rng.normal(0, noise * 0.3, (T, 3)), 4, axis=0), -1, 1)
     grip = np.where((t >= t_grasp) & (t < t_release), 1.0, -1.0)
     for _ in range(toggles):  # hesitations: open-close blips before the grasp
         s = int(rng.integers(5, max(6, t_grasp - 6)))
         grip[s:s + 3] = 1.0
-    act[:, 6] = grip
-    quat = (Rotation.from_rotvec(np.cumsum(act[:, 3:6] * 0.02, axis=0)) * Rotation.from_quat(
+    act[:, SYNTHETIC_ROBOT.action_field(ActionKind.GRIPPER_BINARY).cols] = grip[:, None]
+    quat = (Rotation.from_rotvec(np.cumsum(act[:, drot] * 0.02, axis=0)) * Rotation.from_quat(
         [0.9975, -0.0124, 0.0692, -0.0011])).as_quat()
     gap = np.empty(T)  # one finger's qpos: 0.039 open, stops at 0.015 on the handle, 0.0 on nothing
     g = 0.039
@@ -77,12 +79,13 @@ def synthetic_episode(
     stages[int(0.5 * T):] = 2
     stages[int(0.8 * T):] = 3
     stages[T - 5:] = 4
+    key = {f.role: f.key for f in SYNTHETIC_ROBOT.obs}
     obs = {
-        "robot0_eef_pos": pos,
-        "robot0_eef_quat": quat,
-        "robot0_gripper_qpos": np.column_stack([gap, -gap]),
-        "robot0_joint_pos": jp,
-        "robot0_joint_vel": np.vstack([np.zeros((1, 7)), np.diff(jp, axis=0) * 20.0]),
+        key[Role.EEF_POS]: pos,
+        key[Role.EEF_QUAT]: quat,
+        key[Role.GRIPPER]: np.column_stack([gap, -gap]),
+        key[Role.JOINT_POS]: jp,
+        key[Role.JOINT_VEL]: np.vstack([np.zeros((1, 7)), np.diff(jp, axis=0) * SYNTHETIC_TASK.control_freq]),
         "object": obj,
     }
     return EpisodeRecord(
