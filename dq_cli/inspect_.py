@@ -1,5 +1,6 @@
-"""``dq info``, ``dq metrics`` and ``dq filter``: look at a dataset (a robomimic HDF5 file or a
-LeRobot v3.0 folder), write filter keys (into an HDF5 file)."""
+"""``dq info``, ``dq metrics`` and ``dq filter``: look at a dataset (a robomimic HDF5 file, a
+LeRobot folder or repo id in LeRobot's cache, an ACT episode folder), write filter keys (into an
+HDF5 file, beside a folder). Dataset arguments go through :func:`~dq_datasets.locate.resolve_dataset`."""
 
 from __future__ import annotations
 
@@ -14,6 +15,7 @@ from rich.table import Table
 
 from dq_cli.quality import CALIBRATION_HELP, ROBOT_HELP
 
+DATASET_HELP = ("robomimic HDF5 file, LeRobot folder (or repo id user/name in LeRobot's cache) or ACT episode folder")
 SUMMARY_METRICS = ("length", "smooth_action", "smooth_pos", "smooth_ori_rad", "gripper_transitions",
                    "rms_jerk", "eef_speed_cv", "joint_speed_frac_max", "rubric", "success")
 
@@ -44,16 +46,18 @@ def _digest(file: Path) -> str:
     return dataset_digest(file)
 
 
-def info(file: Path = typer.Argument(..., exists=True, help="robomimic HDF5 file or LeRobot v3.0 folder"),
+def info(file: Path = typer.Argument(..., help=DATASET_HELP),
          metrics: bool = typer.Option(False, help="also summarise per-episode quality metrics by tier "
                                       "(reads every episode; `dq metrics` has them all)"),
          digest: bool = typer.Option(True, help="print the content digest (sha256 over every demo's arrays, "
                                      "the one `dq study` keys cells on)")) -> None:
     """Dataset summary like robomimic's get_dataset_info: demos, lengths, keys, env, filter keys
     (every demo's structure checked; an unreadable one is reported and skipped)."""
+    from dq_datasets.locate import resolve_dataset
     from dq_datasets.protocol import open_reader
     from dq_datasets.schema import MalformedDatasetError
 
+    file = resolve_dataset(file)
     console = Console()
     with open_reader(file) as r:
         bad: dict[str, str] = {}
@@ -122,12 +126,12 @@ def tier_summary(console: Console, t) -> None:
     console.print(table)
 
 
-def metrics(file: list[Path] = typer.Argument(..., exists=True,
-                                               help="one dataset (HDF5 file or LeRobot folder), or several: "
-                                               "their union, with D_pair / Var per part"),
+def metrics(file: list[Path] = typer.Argument(..., help="one dataset (HDF5 file, LeRobot folder or repo id, ACT folder), "
+                                               "or several: their union, with D_pair / Var per part"),
             mask: str = typer.Option(None, help="only the demos of this filter key"),
             as_json: bool = typer.Option(False, "--json", help="machine-readable output"),
-            dtw: bool = typer.Option(False, help="also the DTW matrix summaries (slower)"),
+            dtw: bool = typer.Option(False, help="also the per-operator DTW summary on joint trajectories: the robot's joint "
+                                     "positions, in radians with --calibration (slower)"),
             robot: Path = typer.Option(None, exists=True, dir_okay=False, help=ROBOT_HELP),
             calibration: Path = typer.Option(None, exists=True, dir_okay=False, help=CALIBRATION_HELP)) -> None:
     """Per-episode metrics and dataset-wide metrics (coverage, diversity, consistency).
@@ -136,12 +140,12 @@ def metrics(file: list[Path] = typer.Argument(..., exists=True,
     and the state coverage of the curation study eq. 2-3 (D_pair, Var) is reported per part and for the
     whole, as the study's tables 5 and 7 do.
     """
-    from dq_datasets.metrics import dataset_metrics, episode_dtw_matrix, operator_dtw_summary
-
-    from dq_datasets.robots import JOINT_POS, UnknownRobotError
+    from dq_datasets.locate import resolve_dataset
+    from dq_datasets.metrics import dataset_metrics
+    from dq_datasets.robots import UnknownRobotError
     from dq_datasets.tasks import UnknownTaskError
 
-    files = list(file)
+    files = [resolve_dataset(f) for f in file]
     whole = _union([_view(f, mask, robot, calibration) for f in files])
     view = _readable(whole)
     t = view.table(metrics=True)
@@ -153,7 +157,7 @@ def metrics(file: list[Path] = typer.Argument(..., exists=True,
         emb = view.robot()
     except UnknownRobotError:
         emb = None
-    ds = dataset_metrics(view.episodes(), task=task, robot=emb)
+    ds = dataset_metrics(view.episodes(), task=task, robot=emb, calibration=view.calibration, dtw=dtw)
     label = str(files[0]) if len(files) == 1 else " + ".join(map(str, files))
     out = {"file": label, "mask": mask, "episodes": len(view), "dataset": _plain(ds),
            "unreadable": sorted(set(whole.names) - set(view.names))}
@@ -162,9 +166,7 @@ def metrics(file: list[Path] = typer.Argument(..., exists=True,
                         for f in files]
         out["parts"].append({"part": "union", "episodes": len(view), **_coverage(ds)})
     if dtw:
-        mat, _ = episode_dtw_matrix(view.episodes(keys=[JOINT_POS]))
-        ops = t["operator"].fillna("unknown").tolist() if "operator" in t.columns else ["unknown"] * len(t)
-        out["dtw"] = _plain(operator_dtw_summary(mat.to_numpy(), ops))
+        out["dtw"] = _plain(ds.dtw) if ds.dtw is not None else _dtw_summary(view, t, emb)
     if as_json:
         out["per_episode"] = json.loads(t.drop(columns=["source"]).to_json(orient="index") or "{}")
         typer.echo(json.dumps(out, indent=2, default=str))
@@ -181,6 +183,20 @@ def metrics(file: list[Path] = typer.Argument(..., exists=True,
     console.print_json(json.dumps(out["dataset"], default=str))
     if dtw:
         console.print_json(json.dumps(out["dtw"], default=str))
+
+
+def _dtw_summary(view, t, emb):
+    """The per-operator DTW summary on every episode's joint trajectory (the embodiment's joint
+    positions, in radians where the calibration converts them), operators ``unknown`` where the
+    episodes name none; episodes without a usable trajectory are NaN rows the summary leaves out."""
+    from dq_datasets.metrics import episode_dtw_matrix, operator_dtw_summary
+    from dq_datasets.robots import JOINT_POS
+    from dq_embodiment.schema import Role
+
+    keys = list(emb.obs_keys(Role.JOINT_POS)) if emb is not None else [JOINT_POS]
+    mat, _ = episode_dtw_matrix(view.episodes(keys=keys), robot=emb, calibration=view.calibration)
+    ops = t["operator"].fillna("unknown").tolist() if "operator" in t.columns else ["unknown"] * len(t)
+    return _plain(operator_dtw_summary(mat.to_numpy(), ops))
 
 
 def _union(views: list):
@@ -229,8 +245,8 @@ def _plain(x):
     return x
 
 
-def filter_(file: Path = typer.Argument(..., exists=True, help="robomimic HDF5 file, or LeRobot v3.0 folder (left as it is: "
-                                        "the key goes into <folder>.dq_filter_keys.json)"),
+def filter_(file: Path = typer.Argument(..., help="robomimic HDF5 file, or LeRobot folder / repo id or ACT folder (left as "
+                                        "it is: the key goes into <folder>.dq_filter_keys.json)"),
             by: str = typer.Option(..., help="shortest, longest, smoothest, most_gripper_changes, random, ..."),
             n: int = typer.Option(100, min=0, help="episodes to select"),
             name: str = typer.Option(None, help="filter key to write [default: <by>_<n>]"),
@@ -239,7 +255,9 @@ def filter_(file: Path = typer.Argument(..., exists=True, help="robomimic HDF5 f
             overwrite: bool = typer.Option(False, help="replace an existing filter key")) -> None:
     """Select episodes with one of the study's filters and write them as a robomimic filter key."""
     from dq_datasets.filters import apply_filter
+    from dq_datasets.locate import resolve_dataset
 
+    file = resolve_dataset(file)
     chosen = apply_filter(_view(file, mask), by, n, seed=seed)
     key = name or f"{by}_{n}"
     chosen.to_mask(key, overwrite=overwrite)
@@ -263,7 +281,9 @@ def _episodes_arg(folder: Path, key: str) -> str:
     return f"--dataset.episodes=[{','.join(map(str, eps))}]"
 
 
-def episodes(folder: Path = typer.Argument(..., exists=True, file_okay=False, help="LeRobot v3.0 folder"),
+def episodes(folder: Path = typer.Argument(..., help="LeRobot folder (or repo id user/name in LeRobot's cache)"),
              key: str = typer.Argument(..., help="filter key (dq quality run's dq_accepted, dq filter's, the export's)")) -> None:
     """Print a filter key's episodes as lerobot-train's --dataset.episodes=[...] (LeRobotDataset(..., episodes=...))."""
-    typer.echo(_episodes_arg(folder, key))
+    from dq_datasets.locate import resolve_dataset
+
+    typer.echo(_episodes_arg(resolve_dataset(folder), key))

@@ -119,7 +119,8 @@ def print_result(console: Console, result) -> None:
 
 @quality_app.command("run")
 def run(file: Path = typer.Argument(..., help="robomimic HDF5 file (filter keys are added, nothing else changes) or "
-                                   "LeRobot v3.0 folder (left as it is: the keys go into <folder>.dq_filter_keys.json)"),
+                                   "LeRobot folder / repo id or ACT folder (left as it is: the keys go into "
+                                   "<folder>.dq_filter_keys.json)"),
         preset: str = typer.Option("bc", help=PRESET_HELP),
         sim: bool = typer.Option(False, help=SIM_HELP),
         marks: str = typer.Option("auto", help=MARKS_HELP),
@@ -133,7 +134,10 @@ def run(file: Path = typer.Argument(..., help="robomimic HDF5 file (filter keys 
         calibration: Path = typer.Option(None, exists=True, dir_okay=False, help=CALIBRATION_HELP),
         as_json: bool = typer.Option(False, "--json", help="print the results JSON")) -> None:
     """Run the four gates; write dq_accepted / dq_review / dq_rejected and <stem>.dq_quality.json."""
-    result = run_quality(file, preset, thresholds, calibrate_on, quantile, mask, classifier, sim, marks, robot, calibration)
+    from dq_datasets.locate import resolve_dataset
+
+    reference = resolve_dataset(calibrate_on) if calibrate_on is not None else None
+    result = run_quality(resolve_dataset(file), preset, thresholds, reference, quantile, mask, classifier, sim, marks, robot, calibration)
     if as_json:
         typer.echo(json.dumps(result.to_json(), default=str))
     else:
@@ -149,9 +153,10 @@ def calibrate_cmd(reference: Path = typer.Argument(..., help="reference set of g
                   out: Path = typer.Option(..., help="thresholds TOML to write")) -> None:
     """Derive sim-scale thresholds from a reference set and write them as a thresholds TOML."""
     from dq_datasets.atomic import atomic_write_text
+    from dq_datasets.locate import resolve_dataset
     from dq_quality.presets import to_toml
 
-    t = resolve_thresholds(preset, None, reference, quantile)
+    t = resolve_thresholds(preset, None, resolve_dataset(reference), quantile)
     atomic_write_text(out, to_toml(t))
     typer.echo(f"{t.source}\nmax_rms_jerk {t.max_rms_jerk:.3g}, max_speed_cv {t.max_speed_cv:.3g}, duration "
                f"{t.min_duration_s:.3g}-{t.max_duration_s:.3g} s -> {out}")
@@ -242,8 +247,10 @@ def review(file: Path = typer.Argument(..., help="dataset the pipeline has run o
            who: str = typer.Option(None, help="reviewer [default: $DQ_REVIEWER or the login name]")) -> None:
     """List the review queue with reasons (and, where the dataset has camera frames, where each
     queued episode's clip is), or record decisions (filter keys + audit log)."""
+    from dq_datasets.locate import resolve_dataset
     from dq_quality import review as rv
 
+    file = resolve_dataset(file)
     if accept or reject:
         entries = rv.decide(file, accept=accept or [], reject=reject or [], note=note, who=who)
         for e in entries:

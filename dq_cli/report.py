@@ -40,7 +40,8 @@ def make_report(file: Path, out: Path, *, preset: str = "bc", thresholds: Path |
     return rep, write_report(rep, out)
 
 
-def report(file: Path = typer.Argument(..., help="robomimic HDF5 file or LeRobot v3.0 folder (read only)"),
+def report(file: Path = typer.Argument(..., help="robomimic HDF5 file, LeRobot folder (or repo id user/name in "
+                                      "LeRobot's cache) or ACT folder (read only)"),
            out: Path = typer.Option(..., help="output folder for report.json and report.html"),
            mask: str = typer.Option(None, help="only the demos of this filter key"),
            preset: str = typer.Option("bc", help=PRESET_HELP),
@@ -52,8 +53,13 @@ def report(file: Path = typer.Argument(..., help="robomimic HDF5 file or LeRobot
            dtw: bool = typer.Option(False, help="also the DTW matrix and per-operator DTW consistency (slower)"),
            classifier: Path = typer.Option(None, help="success classifier for unlabelled demos"),
            max_rejected: float = typer.Option(0.25, help="exit 1 when a larger share is rejected")) -> None:
-    """Gate funnel, per-operator table, coverage and diversity figures, advice and the review queue."""
-    rep, (j, h) = make_report(file, out, preset=preset, thresholds=thresholds, calibrate_on=calibrate_on,
+    """Gate funnel, the robot (from its embodiment: arms, joints, units, rate, assumptions), per-joint
+    plots per arm, per-arm metrics, per-operator table, coverage and diversity figures, what could not
+    be computed and why, advice, and the review queue (with clips where the set has camera frames)."""
+    from dq_datasets.locate import resolve_dataset
+
+    reference = resolve_dataset(calibrate_on) if calibrate_on is not None else None
+    rep, (j, h) = make_report(resolve_dataset(file), out, preset=preset, thresholds=thresholds, calibrate_on=reference,
                               quantile=quantile, mask=mask, dtw=dtw, classifier=classifier, sim=sim, marks=marks)
     c = rep.data["counts"]
     mk = rep.data.get("marks") or {}

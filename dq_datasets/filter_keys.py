@@ -3,8 +3,8 @@
 A robomimic HDF5 file takes them inside, as ``mask/<name>`` (:func:`~dq_datasets.hdf5.mask_files.add_masks`:
 checked, written into a copy, read back, renamed over the file). A LeRobot folder is never
 modified: its keys go into ``<folder>.dq_filter_keys.json`` beside it (:mod:`dq_datasets.lerobot.lists`),
-with each key's LeRobot episode indices, and :func:`~dq_datasets.protocol.open_reader` lists
-them with the folder's own. Either way all keys of one call appear together or none do.
+with each key's LeRobot episode indices (an ACT folder's: the ``N`` of ``episode_<N>.hdf5``), and
+:func:`~dq_datasets.protocol.open_reader` lists them with the folder's own. Either way all keys of one call appear together or none do.
 """
 
 from __future__ import annotations
@@ -25,12 +25,13 @@ def add_filter_keys(path: str | Path, masks: Mapping[str, Iterable[str]], *, ove
     p = Path(path)
     todo = {str(k): [str(n) for n in v] for k, v in masks.items()}
     if p.is_dir():
+        from dq_datasets.act import ActReader, is_act_folder
         from dq_datasets.lerobot.lists import lists_path, write_lists
         from dq_datasets.lerobot.reader import LeRobotReader
 
         if not todo:
             return lists_path(p)
-        with LeRobotReader(p) as r:
+        with ActReader(p) if is_act_folder(p) else LeRobotReader(p) as r:
             index = {d: r.episode_index(d) for d in r.demos()}
             existing = set(r.filter_keys())
         return write_lists(p, todo, index, existing, overwrite=overwrite)

@@ -18,12 +18,12 @@ from dq_datasets.hdf5.copy import copy_demos
 from dq_datasets.schema import InvalidArgument, OutputExistsError
 
 if TYPE_CHECKING:
-    from dq_datasets.views import DatasetView
+    from dq_datasets.view_protocol import ViewLike
 
 __all__ = ["write_filter_key", "write_hdf5"]
 
 
-def write_filter_key(view: DatasetView, name: str, *, overwrite: bool = False) -> None:
+def write_filter_key(view: ViewLike, name: str, *, overwrite: bool = False) -> None:
     """Add filter key ``name`` listing the view's demos to its source: into a robomimic file, or
     beside a LeRobot folder (``<folder>.dq_filter_keys.json``, with the LeRobot episode indices;
     the folder itself is never modified: :func:`~dq_datasets.filter_keys.add_filter_keys`).
@@ -45,7 +45,7 @@ def write_filter_key(view: DatasetView, name: str, *, overwrite: bool = False) -
     add_mask(view.sources[0], name, [r.demo for r in view.refs], overwrite=overwrite)
 
 
-def write_hdf5(view: DatasetView, path: Path, *, overwrite: bool = False) -> Path:
+def write_hdf5(view: ViewLike, path: Path, *, overwrite: bool = False) -> Path:
     """Copy the view's episodes (renumbered ``demo_0``...) into a new robomimic file at ``path``.
 
     Every array and attribute of a demo is copied bit for bit (h5py group copy keeps dtypes,
@@ -67,7 +67,7 @@ def write_hdf5(view: DatasetView, path: Path, *, overwrite: bool = False) -> Pat
     return path
 
 
-def _common_env_args(view: DatasetView) -> dict | None:
+def _common_env_args(view: ViewLike) -> dict | None:
     args = []
     for p in view.sources:
         with RobomimicReader(p) as r:
@@ -77,6 +77,6 @@ def _common_env_args(view: DatasetView) -> dict | None:
     return args[0]
 
 
-def _write(view: DatasetView, tmp: Path, env_args: dict | None) -> None:
+def _write(view: ViewLike, tmp: Path, env_args: dict | None) -> None:
     selections = [(p, [r.demo for r in view.refs if r.source == i]) for i, p in enumerate(view.sources)]
     copy_demos(tmp, selections, env_args)

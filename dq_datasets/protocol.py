@@ -1,10 +1,13 @@
 """The reader protocol: what views, metrics and exports need from a stored dataset.
 
-Two backends implement it: :class:`~dq_datasets.hdf5.RobomimicReader` (robomimic HDF5, lazy)
-and :class:`~dq_datasets.lerobot.reader.LeRobotReader` (a LeRobot v3.0 folder, rebuilt exactly
-from DQ's sidecar when it has one). :func:`open_reader` picks the backend from the path: a
-folder is LeRobot, a file robomimic HDF5; :func:`dataset_identity` gives the version
-:meth:`EpisodeReader.identity` gives without opening the dataset. Both raise the dataset layer's typed errors: a missing
+Three backends implement it: :class:`~dq_datasets.hdf5.RobomimicReader` (robomimic HDF5, lazy),
+:class:`~dq_datasets.lerobot.reader.LeRobotReader` (a LeRobot v3.0 or v2.1 folder, rebuilt exactly
+from DQ's sidecar when it has one) and :class:`~dq_datasets.act.reader.ActReader` (an ACT / ALOHA
+folder of ``episode_<N>.hdf5`` files, lazy). :func:`open_reader` picks the backend from the path:
+a folder of ``episode_<N>.hdf5`` files without ``meta/info.json`` is ACT, another folder LeRobot, a
+file robomimic HDF5; a ``user/name`` that is no path is a LeRobot repo id in LeRobot's cache
+(:func:`~dq_datasets.locate.resolve_dataset`). :func:`dataset_identity` gives the version
+:meth:`EpisodeReader.identity` gives without opening the dataset. All raise the dataset layer's typed errors: a missing
 demo :class:`~dq_datasets.schema.DemoNotFoundError`, an unknown filter key
 :class:`~dq_datasets.schema.FilterKeyNotFoundError`, a bad input
 :class:`~dq_datasets.schema.MalformedDatasetError`.
@@ -18,6 +21,7 @@ from typing import Any, Protocol, runtime_checkable
 
 import numpy as np
 
+from dq_datasets.locate import resolve_dataset
 from dq_datasets.schema import DatasetFileNotFoundError, EpisodeRecord
 from dq_embodiment.schema import Embodiment
 from dq_datasets.tasks import TaskDescriptor
@@ -99,9 +103,16 @@ class EpisodeReader(Protocol):
 
 
 def open_reader(path: str | Path) -> EpisodeReader:
-    """The reader for ``path``: a LeRobot v3.0 folder or a robomimic HDF5 file."""
-    p = Path(path)
+    """The reader for ``path`` (or a LeRobot repo id in LeRobot's cache: :func:`~dq_datasets.locate.resolve_dataset`):
+    an ACT episode folder, a LeRobot folder or a robomimic HDF5 file."""
+    p = resolve_dataset(path)
     if p.is_dir():
+        from dq_datasets.act.layout import is_act_folder
+
+        if is_act_folder(p):
+            from dq_datasets.act.reader import ActReader
+
+            return ActReader(p)
         from dq_datasets.lerobot.reader import LeRobotReader
 
         return LeRobotReader(p)
@@ -113,9 +124,13 @@ def open_reader(path: str | Path) -> EpisodeReader:
 
 
 def dataset_identity(path: str | Path) -> str:
-    """:meth:`EpisodeReader.identity` of the dataset at ``path``, without opening it."""
-    p = Path(path)
+    """:meth:`EpisodeReader.identity` of the dataset at ``path`` (or repo id), without opening it."""
+    p = resolve_dataset(path)
     if p.is_dir():
+        from dq_datasets.act.layout import act_folder_identity, is_act_folder
+
+        if is_act_folder(p):
+            return act_folder_identity(p)
         from dq_datasets.lerobot.reader import folder_identity
 
         return folder_identity(p)

@@ -21,7 +21,7 @@ import numpy as np
 from dq_errors import InvalidArgument
 
 if TYPE_CHECKING:
-    from dq_datasets.views import DatasetView
+    from dq_datasets.view_protocol import ViewLike
 
 __all__ = ["WindowIndex", "iter_batches"]
 
@@ -45,7 +45,7 @@ class WindowIndex:
     @classmethod
     def build(
         cls,
-        view: DatasetView,
+        view: ViewLike,
         obs_keys: Sequence[str],
         seq_length: int = 1,
         frame_stack: int = 1,
@@ -112,7 +112,7 @@ class WindowIndex:
 
 
 def iter_batches(
-    view: DatasetView,
+    view: ViewLike,
     obs_keys: Sequence[str],
     batch_size: int,
     *,

@@ -15,7 +15,7 @@ from dq_datasets.sequences import WindowIndex
 from dq_datasets.schema import InvalidIndexError
 
 if TYPE_CHECKING:
-    from dq_datasets.views import DatasetView
+    from dq_datasets.view_protocol import ViewLike
 
 __all__ = ["SequenceDataset", "WindowTensors"]
 
@@ -32,7 +32,7 @@ class SequenceDataset(Dataset):
     with ``L = frame_stack - 1 + seq_length``; float arrays as float32 tensors (robomimic casts
     the same way for training). ``obs_normalization_stats`` gives the mean/std used."""
 
-    def __init__(self, view: DatasetView, obs_keys: Sequence[str], seq_length: int = 1,
+    def __init__(self, view: ViewLike, obs_keys: Sequence[str], seq_length: int = 1,
                  frame_stack: int = 1, **options: bool) -> None:
         """``options``: ``pad_seq_length``, ``pad_frame_stack``, ``normalize_obs``
         (see :meth:`dq_datasets.sequences.WindowIndex.build`)."""

@@ -26,9 +26,9 @@ from typing import Any, Callable, Iterable, Iterator, Sequence
 import numpy as np
 import pandas as pd
 
+from dq_datasets.locate import resolve_dataset
 from dq_datasets.protocol import EpisodeReader, dataset_identity, open_reader
 from dq_datasets.schema import (
-    DatasetFileNotFoundError,
     DemoNotFoundError,
     EpisodeRecord,
     FilterKeyNotFoundError,
@@ -532,8 +532,9 @@ def _check_n(n: int) -> None:
 def open_dataset(*paths: str | Path, robot: str | Path | Embodiment | None = None,
                  calibration: str | Path | Calibration | None = None) -> DatasetView:
     """A view over every demo of one or more datasets (robomimic's numeric order): robomimic HDF5
-    files or LeRobot v3.0 folders (:func:`~dq_datasets.protocol.open_reader` picks the backend),
-    with the same table and metrics either way.
+    files, LeRobot folders (or repo ids in LeRobot's cache: :func:`~dq_datasets.locate.resolve_dataset`)
+    or ACT episode folders (:func:`~dq_datasets.protocol.open_reader` picks the backend), with the
+    same table and metrics either way.
 
     ``robot``: an :class:`~dq_embodiment.schema.Embodiment`, or a user's TOML file
     (:mod:`dq_embodiment.user`) that overrides what DQ reads from the first source or describes
@@ -542,10 +543,9 @@ def open_dataset(*paths: str | Path, robot: str | Path | Embodiment | None = Non
     """
     if not paths:
         raise InvalidArgument("open_dataset needs at least one path")
+    paths = tuple(resolve_dataset(p) for p in paths)  # a LeRobot repo id: its folder in LeRobot's cache
     refs = []
     for i, p in enumerate(paths):
-        if not Path(p).exists():
-            raise DatasetFileNotFoundError(f"{p}: no such file or folder")
         with open_reader(p) as r:
             refs.extend(EpisodeRef(i, d) for d in r.demos())
     emb: Embodiment | None = None

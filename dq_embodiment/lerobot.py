@@ -10,12 +10,17 @@
   targets named ``<joint>.pos``; the body joints are in ``RANGE_M100_100`` or, with
   ``use_degrees``, degrees, and ``info.json`` does not say which. :func:`detect_joint_unit` reads it
   from the statistics (a value beyond +-100 cannot be ``RANGE_M100_100``) and the embodiment's
-  ``notes`` state what was assumed. Grippers are ``RANGE_0_100``.
+  ``notes`` state what was assumed. Grippers are ``RANGE_0_100``. Statistics within the motors'
+  raw tick range (``0..4095``, beyond 360) are ticks: no unit, no joint angles. Sets whose
+  ``robot_type`` names such an arm (``so101_bimanual``) but whose columns are not LeRobot's names
+  (``arm1_j1``..``arm1_j6``) are matched by position where each arm's run holds exactly the
+  model's joints and gripper, and the notes say "joints matched by position".
 * ALOHA (``robot_type`` ``aloha``): 14 columns, two ViperX arms of 6 joints (rad) and a gripper
   (0-1), left first. Franka via openpi: LIBERO (``panda``, 7 delta end-effector + gripper) and
   DROID (8: joint velocities + absolute gripper), told apart by the action width.
-* Any other robot: ``known=False``; columns named ``*.pos`` are joint positions in unknown units,
-  a column whose name holds ``gripper`` a gripper; the rest of the action one ``OTHER`` field.
+* Any other robot: ``known=False``; arms, joints, grippers and hands from the names alone
+  (:mod:`dq_embodiment.named`: ``left_``/``right_``/``arm1_``/``l_`` prefixes, ``*.pos`` and numbered
+  joints, ``*gripper*``, ``<side>_hand`` fields), in unknown units.
 
 >>> info = {"robot_type": "so101_follower", "fps": 30, "features": {
 ...     "action": {"dtype": "float32", "shape": [6], "names": [f"{j}.pos" for j in SO101.joint_names + ("gripper",)]},
@@ -30,14 +35,15 @@
 from __future__ import annotations
 
 from collections.abc import Mapping, Sequence
-from dataclasses import replace
+from dataclasses import dataclass, replace
 from typing import Any
 
 import numpy as np
 
+from dq_embodiment.named import generic_embodiment, parse_columns
 from dq_embodiment.robots import KOCH, PANDA, ROBOSUITE_PANDA, SO100, SO101, VIPERX, ArmModel
-from dq_embodiment.schema import ActionKind, Arm, Embodiment, Field, Gripper, Joint, Role
-from dq_embodiment.units import Unit
+from dq_embodiment.schema import ActionKind, Arm, Embodiment, Field, Gripper, Role
+from dq_embodiment.units import TICKS_PER_TURN, Unit
 
 __all__ = ["ACTION_KEYS", "STATE_KEYS", "ROBOT_TYPES", "feature_names", "detect_joint_unit", "embodiment_from_info",
            "action_key", "state_key"]
@@ -46,12 +52,14 @@ ACTION_KEYS = ("action", "actions")
 STATE_KEYS = ("observation.state", "state")
 
 # robot_type -> (arm model, arm prefixes). LeRobot 0.4.x names (huggingface/lerobot src/lerobot/robots/);
-# so_follower / bi_so_follower are the merged names from 0.4.3.
+# so_follower / bi_so_follower are the merged names from 0.4.3 (0.4.4 registers so100_follower,
+# so101_follower and bi_so_follower). so101_bimanual / so100_bimanual are names public bimanual sets
+# give themselves; their columns are found by LeRobot's names or, failing those, by position.
 ROBOT_TYPES: dict[str, tuple[ArmModel, tuple[str, ...]]] = {
     **{t: (SO101, ("",)) for t in ("so101", "so101_follower", "so_follower")},
     **{t: (SO100, ("",)) for t in ("so100", "so100_follower")},
-    **{t: (SO101, ("left_", "right_")) for t in ("bi_so101_follower", "bi_so_follower")},
-    **{t: (SO100, ("left_", "right_")) for t in ("bi_so100_follower",)},
+    **{t: (SO101, ("left_", "right_")) for t in ("bi_so101_follower", "bi_so_follower", "so101_bimanual", "bi_so101")},
+    **{t: (SO100, ("left_", "right_")) for t in ("bi_so100_follower", "so100_bimanual", "bi_so100")},
     **{t: (KOCH, ("",)) for t in ("koch", "koch_follower")},
     **{t: (KOCH, ("left_", "right_")) for t in ("koch_bimanual", "bi_koch_follower")},
     "aloha": (VIPERX, ("left_", "right_")),
@@ -94,10 +102,12 @@ def state_key(features: Mapping[str, Any]) -> str | None:
 def detect_joint_unit(stats: Mapping[str, Any] | None, keys: Sequence[str], cols: Sequence[int]) -> tuple[Unit, str]:
     """The unit of LeRobot arm joint columns ``cols`` of features ``keys``, and the sentence saying why.
 
-    Degrees where the statistics show a value beyond +-100 (``RANGE_M100_100`` cannot hold it),
-    else ``RANGE_M100_100`` (the default of LeRobot up to 0.4.3), said to be an assumption.
+    Raw motor ticks (``UNKNOWN``) where every statistic lies in ``0..4095`` and one is beyond 360
+    (LeRobot's degrees count from the middle of the calibrated range, so they are never that far);
+    degrees where a value is beyond +-100 (``RANGE_M100_100`` cannot hold it); else
+    ``RANGE_M100_100`` (the default of LeRobot up to 0.4.3), said to be an assumption.
     """
-    seen = False
+    got: list[tuple[str, str, np.ndarray]] = []
     for key in keys:
         s = stats.get(key) if stats else None
         if not isinstance(s, Mapping):
@@ -108,16 +118,35 @@ def detect_joint_unit(stats: Mapping[str, Any] | None, keys: Sequence[str], cols
             except (TypeError, ValueError):  # statistics that are not numbers say nothing about the unit
                 continue
             if cols and v.size > max(cols):
-                seen = True
-                if np.nanmax(np.abs(v[list(cols)])) > 100 + _RANGE_SLACK:
-                    return Unit.DEG, f"joint units: degrees (a {key} {stat} beyond +-100 rules out RANGE_M100_100)"
-    why = "no statistics beyond +-100" if seen else "no statistics to tell"
+                v = v[list(cols)]
+                got.append((key, stat, v[np.isfinite(v)]))
+    seen = np.concatenate([v for _, _, v in got]) if got else np.zeros(0)
+    if seen.size and seen.min() >= 0 and 360 < seen.max() <= TICKS_PER_TURN + _RANGE_SLACK:
+        return Unit.UNKNOWN, (f"joint units: raw motor ticks, it seems (statistics within 0..{TICKS_PER_TURN} and beyond 360: "
+                              "neither RANGE_M100_100 nor LeRobot's degrees); no unit assumed, so no joint angles")
+    for key, stat, v in got:
+        if v.size and np.abs(v).max() > 100 + _RANGE_SLACK:
+            return Unit.DEG, f"joint units: degrees (a {key} {stat} beyond +-100 rules out RANGE_M100_100)"
+    why = "no statistics beyond +-100" if got else "no statistics to tell"
     return Unit.RANGE_M100_100, f"joint units: RANGE_M100_100 assumed (info.json does not record the mode; {why})"
 
 
-def _lerobot_arms(model: ArmModel, prefixes: tuple[str, ...], names: list[str] | None, width: int,
-                  unit: Unit, grip_unit: Unit, key: str, kind: Mapping[str, dict[str, Any]]) -> tuple[list[Field], list[str]] | None:
-    """Fields of ``key`` for arms laid out as ``<prefix><joint>[.pos]`` columns; ``None`` if the names do not match."""
+@dataclass(frozen=True)
+class _Placed:
+    """One arm's columns in one feature: its joints' ``prefix`` (``left_``), the column of each of
+    the model's joints and of its gripper, and the names its fields carry."""
+
+    prefix: str
+    joints: tuple[int, ...]
+    gripper: int | None
+    names: tuple[str, ...]
+    grip_name: str
+
+
+def _place(model: ArmModel, prefixes: tuple[str, ...], names: list[str] | None, width: int,
+           key: str) -> tuple[list[_Placed], list[str]] | None:
+    """The arms of ``key`` laid out as LeRobot names them (``<prefix><joint>[.pos]``), else by
+    position (:func:`_by_position`); ``None`` where neither fits."""
     per_arm = [*model.joint_names, *([model.gripper] if model.gripper else [])]
     expected = [f"{p}{n}" for p in prefixes for n in per_arm]
     notes: list[str] = []
@@ -129,87 +158,74 @@ def _lerobot_arms(model: ArmModel, prefixes: tuple[str, ...], names: list[str] |
     else:
         index = {n.removesuffix(".pos"): i for i, n in enumerate(names)}
         if not set(expected) <= set(index):
-            return None
-    fields: list[Field] = []
+            return _by_position(model, len(prefixes), names, key)
+    placed = []
     for p in prefixes:
-        arm = p.rstrip("_")
-        cols = [index[f"{p}{n}"] for n in model.joint_names]
-        if cols != list(range(cols[0], cols[0] + len(cols))):
+        cols = tuple(index[f"{p}{n}"] for n in model.joint_names)
+        if cols != tuple(range(cols[0], cols[0] + len(cols))):
             return None  # joints not contiguous: the schema's fields are column runs
-        low, high = ((-100.0,) * len(cols), (100.0,) * len(cols)) if unit is Unit.RANGE_M100_100 else ((), ())
-        fields.append(Field(key, f"{p}joints", cols[0], cols[-1] + 1, unit, arm=arm or None,
-                            names=tuple(f"{p}{n}" for n in model.joint_names), low=low, high=high, **kind["joints"]))
-        if model.gripper:
-            g = index[f"{p}{model.gripper}"]
-            glo, ghi = (0.0, 100.0) if grip_unit is Unit.RANGE_0_100 else (0.0, 1.0)
-            fields.append(Field(key, f"{p}gripper", g, g + 1, grip_unit, arm=arm or None, names=(f"{p}{model.gripper}",),
-                                low=(glo,), high=(ghi,), **kind["gripper"]))
-    return fields, notes
+        placed.append(_Placed(p, cols, index[f"{p}{model.gripper}"] if model.gripper else None,
+                              tuple(f"{p}{n}" for n in model.joint_names), f"{p}{model.gripper}"))
+    return placed, notes
+
+
+def _by_position(model: ArmModel, n_arms: int, names: list[str], key: str) -> tuple[list[_Placed], list[str]] | None:
+    """Arms whose columns are not LeRobot's names but whose prefixes (:func:`~dq_embodiment.named.parse_columns`:
+    ``arm1_``, ``left.``, none for one arm) give ``n_arms`` contiguous runs of exactly the model's
+    joints and gripper, each column a joint or a gripper by its name (a gripper only last): the
+    model's joints in its order, then its gripper."""
+    cols = parse_columns(names)
+    labels = list(dict.fromkeys(c.arm for c in cols))
+    per = len(model.joint_names) + (1 if model.gripper else 0)
+    if len(labels) != n_arms or (n_arms > 1 and "" in labels) or any(c.hand or c.what == "other" for c in cols):
+        return None
+    placed = []
+    n = len(model.joint_names)
+    for label in labels:
+        idx = [i for i, c in enumerate(cols) if c.arm == label]
+        if idx != list(range(idx[0], idx[0] + per)) or any(cols[i].what == "gripper" for i in idx[:n]):
+            return None
+        placed.append(_Placed(f"{label}_" if label else "", tuple(idx[:n]), idx[n] if model.gripper else None,
+                              tuple(names[i] for i in idx[:n]), names[idx[n]] if model.gripper else ""))
+    first = placed[0]
+    grip = f" and {first.grip_name} as its gripper" if model.gripper else ""
+    return placed, [f"{key}: joints matched by position (the names are not LeRobot's): {first.names[0]}..{first.names[-1]} "
+                    f"read as {model.name}'s {', '.join(model.joint_names)}{grip}, and alike for each of the "
+                    f"{len(placed)} arm{'s' if len(placed) > 1 else ''}"]
 
 
 _ACTION_KIND: dict[str, dict[str, Any]] = {"joints": {"kind": ActionKind.ABS_JOINT_POS}, "gripper": {"kind": ActionKind.GRIPPER_CONTINUOUS}}
 _STATE_ROLE: dict[str, dict[str, Any]] = {"joints": {"role": Role.JOINT_POS}, "gripper": {"role": Role.GRIPPER}}
+# A gripper's physical range in its unit, where the unit has one.
+_GRIP_RANGE = {Unit.RANGE_0_100: (0.0, 100.0), Unit.UNIT_INTERVAL: (0.0, 1.0)}
+
+
+def _arm_fields(placed: list[_Placed], key: str, unit: Unit, grip_unit: Unit, kind: Mapping[str, dict[str, Any]]) -> list[Field]:
+    fields: list[Field] = []
+    for pl in placed:
+        arm = pl.prefix.rstrip("_") or None
+        n = len(pl.joints)
+        low, high = ((-100.0,) * n, (100.0,) * n) if unit is Unit.RANGE_M100_100 else ((), ())
+        fields.append(Field(key, f"{pl.prefix}joints", pl.joints[0], pl.joints[-1] + 1, unit, arm=arm, names=pl.names,
+                            low=low, high=high, **kind["joints"]))
+        if pl.gripper is not None:
+            g, span = pl.gripper, _GRIP_RANGE.get(grip_unit)
+            fields.append(Field(key, f"{pl.prefix}gripper", g, g + 1, grip_unit, arm=arm, names=(pl.grip_name,),
+                                low=(span[0],) if span else (), high=(span[1],) if span else (), **kind["gripper"]))
+    return fields
 
 
 def _arms(model: ArmModel, prefixes: tuple[str, ...], grip_unit: Unit) -> tuple[tuple[Arm, ...], str]:
     """The arms, each with the model's chain only where its joint zero is the data's, and the note saying which."""
     out = []
+    span = _GRIP_RANGE.get(grip_unit)
     for p in prefixes:
-        g = Gripper(f"{p}{model.gripper}", *((0.0, 100.0) if grip_unit is Unit.RANGE_0_100 else (0.0, 1.0)),
-                    closed="low", unit=grip_unit) if model.gripper else None
+        g = Gripper(f"{p}{model.gripper}", *span, closed="low", unit=grip_unit) if model.gripper and span else None
         arm = model.arm(p, g)
         out.append(arm if model.zero_note else replace(arm, chain=None))
     note = model.zero_note or (f"no end-effector metrics: the {model.name} kinematic model's joint zero is not "
                                "LeRobot's calibrated middle")
     return tuple(out), note
-
-
-def _side(name: str) -> str | None:
-    """``left`` / ``right`` for a column named ``left_...`` / ``left....`` (a bimanual set's arm), else ``None``."""
-    for side in ("left", "right"):
-        if name.startswith((f"{side}_", f"{side}.")):
-            return side
-    return None
-
-
-def _generic(name: str, features: Mapping[str, Any], akey: str, skey: str | None, known_note: str) -> Embodiment:
-    """Columns from names alone: ``*.pos`` runs as joint positions, ``*gripper*`` as a gripper, a
-    ``left``/``right`` prefix as the arm they belong to."""
-    def fields(key: str, action: bool) -> list[Field]:
-        spec = features[key]
-        width = int(spec["shape"][0])
-        names = feature_names(spec)
-        if names is None:
-            return [Field(key, key, 0, width, kind=ActionKind.OTHER) if action else Field(key, key, 0, width, role=Role.OTHER)]
-
-        def kind_of(n: str) -> str:
-            return "gripper" if "gripper" in n.lower() else "joint" if n.endswith(".pos") else "other"
-
-        out: list[Field] = []
-        i = 0
-        while i < width:
-            what, side = kind_of(names[i]), _side(names[i])
-            j = i + 1
-            while j < width and what != "gripper" and kind_of(names[j]) == what and _side(names[j]) == side:
-                j += 1
-            label = names[i] if j == i + 1 else f"{side + '_' if side else ''}{'joints' if what == 'joint' else 'other'}"
-            if action:
-                kind = {"gripper": ActionKind.GRIPPER_CONTINUOUS, "joint": ActionKind.ABS_JOINT_POS}.get(what, ActionKind.OTHER)
-                out.append(Field(key, label, i, j, names=tuple(names[i:j]), kind=kind, arm=side))
-            else:
-                role = {"gripper": Role.GRIPPER, "joint": Role.JOINT_POS}.get(what, Role.OTHER)
-                out.append(Field(key, label, i, j, names=tuple(names[i:j]), role=role, arm=side))
-            i = j
-        return out
-    action = fields(akey, True)
-    obs = fields(skey, False) if skey else []
-    per_arm: dict[str | None, list[Joint]] = {}
-    for f in action:
-        if f.kind is ActionKind.ABS_JOINT_POS:
-            per_arm.setdefault(f.arm, []).extend(Joint(n) for n in f.names)
-    arms = tuple(Arm(side or "", tuple(js)) for side, js in per_arm.items())
-    return Embodiment(name, arms, tuple(action), int(features[akey]["shape"][0]), tuple(obs), known=False,
-                      source="the dataset's feature names", notes=(known_note,))
 
 
 def _robosuite_named(features: Mapping[str, Any], akey: str, skey: str | None, why: str) -> Embodiment | None:
@@ -283,43 +299,52 @@ def embodiment_from_info(info: Mapping[str, Any], stats: Mapping[str, Any] | Non
     robot_type = str(info.get("robot_type") or "").strip()
     emb: Embodiment | None = None
     if robot_type in ROBOT_TYPES:
-        model, prefixes = ROBOT_TYPES[robot_type]
-        keys = [akey, *([skey] if skey else [])]
-        if model is VIPERX:
-            unit, why = Unit.RAD, "joint units: rad (ALOHA)"
-            grip_unit = Unit.UNIT_INTERVAL
-        else:
-            joint_cols = _joint_columns(model, prefixes, features[akey])
-            unit, why = detect_joint_unit(stats, keys, joint_cols)
-            grip_unit = Unit.RANGE_0_100
-        laid = _lerobot_arms(model, prefixes, feature_names(features[akey]), int(features[akey]["shape"][0]), unit, grip_unit,
-                             akey, _ACTION_KIND)
-        if laid is not None:
-            action, notes = laid
-            obs: list[Field] = []
-            if skey:
-                s = _lerobot_arms(model, prefixes, feature_names(features[skey]), int(features[skey]["shape"][0]), unit,
-                                  grip_unit, skey, _STATE_ROLE)
-                if s is not None:
-                    obs, more = s
-                    notes += more
-            arms, zero = _arms(model, prefixes, grip_unit)
-            emb = Embodiment(model.name if len(prefixes) == 1 else f"bi_{model.name}", arms,
-                             tuple(action), int(features[akey]["shape"][0]), tuple(obs),
-                             source=f"LeRobot robot_type {robot_type!r}", notes=(why, *notes, zero))
+        emb = _known_arms(robot_type, features, stats, akey, skey)
     elif robot_type in ("panda", "franka", "fr3", "droid"):
         emb = _openpi_franka(robot_type, features, akey, skey)
     if emb is None:
         why = (f"robot unknown: robot_type {robot_type!r} is not one DQ ships" if robot_type and robot_type not in ROBOT_TYPES
                else "robot unknown: the folder has no robot_type" if not robot_type
                else f"robot unknown: the columns do not match {robot_type!r}'s layout")
-        emb = _robosuite_named(features, akey, skey, why) or _generic(robot_type or "unknown", features, akey, skey, why)
+        if robot_type in ROBOT_TYPES:
+            why += " (neither LeRobot's names nor, by position, its joints and gripper per arm)"
+        emb = _robosuite_named(features, akey, skey, why) or generic_embodiment(
+            robot_type or "unknown", _spec(features, akey), _spec(features, skey) if skey else None, why)
     return emb.with_rate(rate)
 
 
-def _joint_columns(model: ArmModel, prefixes: tuple[str, ...], spec: Mapping[str, Any]) -> list[int]:
-    names = feature_names(spec)
-    per_arm = [*model.joint_names, *([model.gripper] if model.gripper else [])]
-    order = [f"{p}{n}" for p in prefixes for n in per_arm]
-    index = {n.removesuffix(".pos"): i for i, n in enumerate(names)} if names else {n: i for i, n in enumerate(order)}
-    return [index[f"{p}{n}"] for p in prefixes for n in model.joint_names if f"{p}{n}" in index]
+def _spec(features: Mapping[str, Any], key: str) -> tuple[str, int, list[str] | None]:
+    return key, int(features[key]["shape"][0]), feature_names(features[key])
+
+
+def _known_arms(robot_type: str, features: Mapping[str, Any], stats: Mapping[str, Any] | None, akey: str,
+                skey: str | None) -> Embodiment | None:
+    """A LeRobot arm robot of :data:`ROBOT_TYPES` laid out over the action and state, ``None`` where
+    the action's columns fit neither LeRobot's names nor the model by position."""
+    model, prefixes = ROBOT_TYPES[robot_type]
+    _, width, names = _spec(features, akey)
+    laid = _place(model, prefixes, names, width, akey)
+    if laid is None:
+        return None
+    placed, notes = laid
+    if model is VIPERX:
+        unit, why, grip_unit = Unit.RAD, "joint units: rad (ALOHA)", Unit.UNIT_INTERVAL
+    else:
+        unit, why = detect_joint_unit(stats, [akey, *([skey] if skey else [])], [c for pl in placed for c in pl.joints])
+        grip_unit = Unit.UNKNOWN if unit is Unit.UNKNOWN else Unit.RANGE_0_100
+    obs: list[Field] = []
+    if skey:
+        _, swidth, snames = _spec(features, skey)
+        s = _place(model, prefixes, snames, swidth, skey)
+        if s is not None and [pl.prefix for pl in s[0]] == [pl.prefix for pl in placed]:
+            obs = _arm_fields(s[0], skey, unit, grip_unit, _STATE_ROLE)
+            for note in s[1]:  # the action's note, where the state's says the same, names both keys
+                same = f"{akey}:{note.partition(':')[2]}"
+                notes = [f"{akey}, {note}" if n == same else n for n in notes] if same in notes else [*notes, note]
+        else:
+            notes.append(f"{skey}: its columns do not lay out as the action's arms, so it is not read through the embodiment")
+    arms, zero = _arms(model, tuple(pl.prefix for pl in placed), grip_unit)
+    return Embodiment(model.name if len(placed) == 1 else f"bi_{model.name}", arms,
+                      tuple(_arm_fields(placed, akey, unit, grip_unit, _ACTION_KIND)), width, tuple(obs),
+                      source=f"LeRobot robot_type {robot_type!r}", notes=(why, *notes, zero))
+

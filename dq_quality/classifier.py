@@ -18,7 +18,6 @@ from __future__ import annotations
 
 import json
 from collections.abc import Iterable, Mapping, Sequence
-from dataclasses import asdict, dataclass
 from pathlib import Path
 from typing import Protocol, runtime_checkable
 
@@ -37,7 +36,8 @@ from dq_datasets.atomic import atomic_write_text
 from dq_datasets.robots import GRIPPER_QPOS
 from dq_datasets.schema import EpisodeRecord
 from dq_datasets.tasks import TaskDescriptor, UnknownTaskError
-from dq_errors import InvalidArgument, UnreadableInput
+from dq_errors import InvalidArgument
+from dq_quality.classifier_file import ClassifierFileError, ClassifierReport
 
 __all__ = [
     "FEATURES",
@@ -58,14 +58,6 @@ RAW_FEATURES = ("nut_x", "nut_y", "nut_z", "nut_z_max", "eef_to_nut", "gripper_g
 FEATURES = RAW_FEATURES + ("goal_dist_final", "goal_dist_min_tail")
 _TAIL = 0.2  # the last 20 % of the steps
 LOWDIM_FORMAT = "dq-success-classifier/1"
-
-
-class ClassifierFileError(UnreadableInput):
-    """A classifier file cannot be used: unreadable, of another format, or inconsistent (names the file)."""
-
-    def __init__(self, path: str | Path, problem: str) -> None:
-        self.path = str(path)
-        super().__init__(f"{path}: not a usable success classifier ({problem})")
 
 
 @runtime_checkable
@@ -132,22 +124,6 @@ def _matrix(features: Sequence[Mapping[str, object]], goal: np.ndarray) -> np.nd
         rows.append([float(f[k]) for k in RAW_FEATURES] + [d_final, d_tail])  # type: ignore[arg-type]
     m = np.asarray(rows, dtype=np.float64).reshape(-1, len(FEATURES))
     return m
-
-
-@dataclass(frozen=True)
-class ClassifierReport:
-    """Held-out validation of a classifier (the quality-metrics article: always validate on a fresh labelled set)."""
-
-    n_train: int
-    n_test: int
-    accuracy: float
-    precision: float
-    recall: float
-    confusion: list[list[int]]  # [[tn, fp], [fn, tp]]
-    doubtful: int  # held-out calls within the margin of 0.5
-
-    def as_dict(self) -> dict[str, object]:
-        return asdict(self)
 
 
 class LowDimSuccessClassifier:

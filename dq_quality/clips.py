@@ -2,7 +2,9 @@
 decides it, with a timeline strip under the frames.
 
 The clip shows every image key of the demo side by side (nearest-neighbour enlarged to at least
-:data:`MIN_WIDTH` pixels wide), at most :data:`MAX_FRAMES` frames evenly taken over the episode,
+:data:`MIN_WIDTH` pixels wide; a camera wider than :data:`MAX_TILE_WIDTH`, such as a real robot's
+480x640 video decoded by the LeRobot reader, reduced by an integer factor with a box filter), at
+most :data:`MAX_FRAMES` frames evenly taken over the episode,
 played at :data:`FPS` frames per second. The strip under the frames plots the rubric stage
 (``task_stages``, 0-4) over the steps, marks each finding that names a step (the camera-frame
 rules) with a red line and its rule, lists the episode's other findings, and moves a cursor
@@ -23,11 +25,13 @@ import numpy as np
 from dq_datasets.atomic import atomic_write_bytes
 from dq_datasets.protocol import EpisodeReader, open_reader
 
-__all__ = ["FPS", "MAX_FRAMES", "MIN_WIDTH", "Clip", "clip_steps", "dataset_image_keys", "write_clips"]
+__all__ = ["FPS", "MAX_FRAMES", "MAX_TILE_WIDTH", "MIN_WIDTH", "Clip", "clip_steps", "dataset_image_keys", "reduce_factor",
+           "write_clips"]
 
 FPS = 6
 MAX_FRAMES = 48
 MIN_WIDTH = 160
+MAX_TILE_WIDTH = 320  # pixels a camera's tile may be wide in a clip
 _STRIP_H = 72  # pixels
 _RUBRIC_MAX = 4
 
@@ -51,6 +55,25 @@ def dataset_image_keys(r: EpisodeReader, demo: str) -> list[str]:
 def clip_steps(n: int, max_frames: int = MAX_FRAMES) -> np.ndarray:
     """The steps a clip of an ``n``-step episode shows: every ``ceil(n / max_frames)``-th from 0."""
     return np.arange(0, n, max(1, math.ceil(n / max_frames)))
+
+
+def reduce_factor(width: int, max_width: int = MAX_TILE_WIDTH) -> int:
+    """The integer factor a camera ``width`` pixels wide is reduced by to fit ``max_width``.
+
+    >>> reduce_factor(640), reduce_factor(320), reduce_factor(84)
+    (2, 1, 1)
+    """
+    return max(1, math.ceil(width / max_width))
+
+
+def _reduced(frames: np.ndarray) -> np.ndarray:
+    """``(n, H, W, 3)`` frames of a camera reduced by :func:`reduce_factor` (box filter, PIL)."""
+    k = reduce_factor(frames.shape[2])
+    if k == 1:
+        return frames
+    from PIL import Image
+
+    return np.stack([np.asarray(Image.fromarray(np.ascontiguousarray(f)).reduce(k)) for f in frames])
 
 
 def _strip(n: int, width: int, stages: np.ndarray | None, findings: Sequence[Mapping[str, Any]]) -> tuple[np.ndarray, float, float]:
@@ -87,7 +110,7 @@ def _clip_frames(r: EpisodeReader, demo: str, keys: Sequence[str], findings: Seq
                  max_frames: int) -> tuple[list[np.ndarray], np.ndarray]:
     n = r.num_samples(demo)
     steps = clip_steps(n, max_frames)
-    tiles = [np.asarray(r.array(demo, f"obs/{k}"))[steps] for k in keys]  # one key of one demo at a time
+    tiles = [_reduced(np.asarray(r.array(demo, f"obs/{k}"))[steps]) for k in keys]  # one key of one demo at a time
     height = max(t.shape[1] for t in tiles)
     tiles = [np.pad(t, ((0, 0), (0, height - t.shape[1]), (0, 0), (0, 0))) for t in tiles]
     row = np.concatenate(tiles, axis=2)

@@ -4,13 +4,30 @@
   ``actions``, no NaN/Inf, commands and every proprioceptive key the robot descriptor knows in
   physical range (joint limits, gripper finger range, end effector within reach of the task's
   robot base, unit quaternions), no frozen proprio sensor (on a joint-target robot: none that
-  repeats while a commanded joint travels), commands within their action fields' ranges and, where image observations exist,
+  repeats while a commanded joint travels), commands within their action fields' ranges, where the
+  episode has timestamps, times strictly increasing at the declared rate (:mod:`.timing`; none:
+  no timestamp rule) and, where image observations exist,
   camera frames neither black, blank nor frozen while the robot moves (:mod:`.frame_rules`).
 * Gate 2, ``kinematic``: joint position limits, joint speed above 80 % of the rated limit,
   duration bounds.
 * Gate 3, ``smoothness``: RMS jerk and velocity CV.
 * Gate 4, ``success``: the simulator's label, else a success classifier (:mod:`.pipeline`
   applies it; the rule helpers are here).
+
+On real-robot layouts (a robot that commands joint targets, or one DQ has no descriptor of) the
+pipeline passes a :class:`RealScope`:
+
+* gate 1 adds the dataset rules' stuck dimensions (:mod:`.dataset_rules`, for review);
+* gate 2 checks joint limits where no radian room is known by ``joint_limit_margin`` (the
+  closest approach to a limit as a fraction of the joint's range in the data's own unit: for
+  LeRobot's RANGE_M100_100 joints the normalised range is the calibrated range) against
+  ``joint_limit_margin_frac``;
+* gate 3 on a robot without end-effector metrics checks ``joint_rms_jerk`` and
+  ``joint_speed_cv`` against marks from the set's own quantiles or a reference set's
+  (:class:`JointMarks`), and each such finding says which;
+* a metric that no episode has, for one and the same reason (normalised joint units and no
+  calibration: no rated speeds; no end-effector position), is said once in the dataset checks
+  (``RealScope.once``) instead of sending every episode to review.
 
 Each rule returns :class:`Finding` objects naming gate, rule, measured value, threshold and the
 preset the threshold came from. Gates 2-3 read the per-episode metrics of
@@ -34,10 +51,13 @@ from dq_datasets.schema import EpisodeRecord
 from dq_datasets.tasks import TaskDescriptor
 from dq_quality.frame_rules import frame_defects
 from dq_quality.presets import Thresholds
+from dq_quality.timing import TIMESTAMP_KEY, timestamp_defects
 
 __all__ = [
     "GATES",
     "Finding",
+    "JointMarks",
+    "RealScope",
     "image_keys",
     "joint_limit_room",
     "kinematic_gate",
@@ -70,6 +90,24 @@ class Finding:
                "measured": None if isinstance(m, float) and not np.isfinite(m) else m,
                "threshold": self.threshold, "preset": self.preset, "detail": self.detail, "action": self.action}
         return out | {k: v for k, v in (("key", self.key), ("step", self.step)) if v is not None}
+
+
+@dataclass(frozen=True)
+class JointMarks:
+    """Gate 3's joint-space marks: metric (``joint_rms_jerk``, ``joint_speed_cv``) -> mark (NaN:
+    none) and where it came from (``origin``, said in every finding it makes)."""
+
+    marks: Mapping[str, float]
+    origin: Mapping[str, str]
+
+
+@dataclass(frozen=True)
+class RealScope:
+    """What the pipeline hands gates 2-3 on a real-robot layout: the metrics said once for the
+    whole set (metric -> why none of its episodes has it) and gate 3's joint-space marks."""
+
+    once: Mapping[str, str]
+    marks: JointMarks
 
 
 def image_keys(obs: Mapping[str, np.ndarray]) -> list[str]:
@@ -185,11 +223,14 @@ def _action_range(acts: np.ndarray, robot: Embodiment, t: Thresholds) -> list[tu
 
 
 def schema_gate(ep: EpisodeRecord, t: Thresholds, robot: Embodiment | None,
-                task: TaskDescriptor | None = None, robot_error: str = "", where: str = "") -> list[Finding]:
+                task: TaskDescriptor | None = None, robot_error: str = "", where: str = "",
+                timestamps: np.ndarray | None = None, rate_hz: float | None = None) -> list[Finding]:
     """Gate 1 on one episode as read from the file, against its ``robot`` (and ``task``, for the
     robot's base); ``robot`` ``None``: the robot-dependent checks are skipped and one
     ``robot_unknown`` finding (for review) says why (``robot_error``). ``where`` (file and demo)
-    begins the camera-frame findings' details."""
+    begins the camera-frame findings' details. ``timestamps`` (else ``obs["timestamp"]``) are
+    checked against the declared ``rate_hz`` (:mod:`.timing`); without them there is no
+    timestamp rule."""
     f: list[Finding] = []
 
     def add(rule: str, measured: float | str, threshold: float | str, detail: str) -> None:
@@ -230,6 +271,11 @@ def schema_gate(ep: EpisodeRecord, t: Thresholds, robot: Embodiment | None,
                  if np.asarray(v).dtype.kind == "f" and not np.isfinite(v).all()}
     if nonfinite:
         add("finite", float(sum(nonfinite.values())), 0.0, f"NaN/Inf values: {nonfinite}")
+    ts = timestamps if timestamps is not None else obs.get(TIMESTAMP_KEY)
+    if ts is not None and np.size(ts) == n:
+        for d in timestamp_defects(np.asarray(ts), rate_hz, t):
+            f.append(Finding("schema", d.rule, d.measured, d.threshold, t.source, d.detail,
+                             "reject" if d.action == "reject" else "review", TIMESTAMP_KEY, d.step))
     if np.isfinite(acts).all() and n and robot is not None:
         for measured, threshold, detail in _action_range(acts, robot, t):
             add("action_range", measured, threshold, detail)
@@ -279,17 +325,23 @@ def joint_limit_room(ep: EpisodeRecord, robot: Embodiment | None) -> float:
     return float(np.minimum(q - lim[:, 0], lim[:, 1] - q).min())
 
 
-def kinematic_gate(row: Mapping[str, Any], t: Thresholds) -> list[Finding]:
+def kinematic_gate(row: Mapping[str, Any], t: Thresholds, scope: RealScope | None = None) -> list[Finding]:
     """Gate 2 on one episode's metrics row: joint position limits (``joint_limit_room_rad``, from
-    :func:`joint_limit_room`), joint speed, duration bounds."""
+    :func:`joint_limit_room`; with a ``scope``, where that is unknown, ``joint_limit_margin`` in
+    the data's own unit), joint speed, duration bounds."""
     f: list[Finding] = []
     room = _metric(row, "joint_limit_room_rad")
+    margin = _metric(row, "joint_limit_margin") if scope is not None and not np.isfinite(room) else float("nan")
     if np.isfinite(room) and room <= t.joint_limit_margin_rad:
         f.append(Finding("kinematic", "joint_limits", room, t.joint_limit_margin_rad, t.source,
                          f"a joint at its limit ({room:.3g} rad of room)"))
+    elif np.isfinite(margin) and margin <= t.joint_limit_margin_frac:
+        f.append(Finding("kinematic", "joint_limits", margin, t.joint_limit_margin_frac, t.source,
+                         f"a joint at its limit: {margin:.3g} of its range from it (its field's range, in the data's unit)"))
     speed = _metric(row, "joint_speed_frac_max")
     if not np.isfinite(speed):
-        f.append(_missing("kinematic", "joint_speed", "joint_speed_frac_max", row, t))
+        if scope is None or "joint_speed_frac_max" not in scope.once:
+            f.append(_missing("kinematic", "joint_speed", "joint_speed_frac_max", row, t))
     elif speed > t.max_joint_speed_frac:
         f.append(Finding("kinematic", "joint_speed", speed, t.max_joint_speed_frac, t.source,
                          f"a joint reached {speed:.0%} of its rated velocity"))
@@ -301,14 +353,34 @@ def kinematic_gate(row: Mapping[str, Any], t: Thresholds) -> list[Finding]:
     return f
 
 
-def smoothness_gate(row: Mapping[str, Any], t: Thresholds) -> list[Finding]:
-    """Gate 3: RMS jerk (m/s^3) and end-effector speed CV."""
+# Gate 3's end-effector metrics and the joint-space metric that stands in for each on a robot without them.
+_SMOOTH = (("rms_jerk", "rms_jerk", "RMS jerk (m/s^3)", "joint_rms_jerk", "joint RMS jerk (joint unit/s^3)"),
+           ("eef_speed_cv", "speed_cv", "speed CV", "joint_speed_cv", "joint-speed CV"))
+
+
+def smoothness_gate(row: Mapping[str, Any], t: Thresholds, scope: RealScope | None = None) -> list[Finding]:
+    """Gate 3: RMS jerk (m/s^3) and end-effector speed CV; with a ``scope`` whose set has no
+    end-effector metric (``scope.once``), the joint-space metric against its
+    :class:`JointMarks` mark instead."""
     f: list[Finding] = []
-    for metric, rule, limit, what in (("rms_jerk", "rms_jerk", t.max_rms_jerk, "RMS jerk (m/s^3)"),
-                                      ("eef_speed_cv", "speed_cv", t.max_speed_cv, "speed CV")):
+    for (metric, rule, what, joint, joint_what), limit in zip(_SMOOTH, (t.max_rms_jerk, t.max_speed_cv)):
         v = _metric(row, metric)
-        if not np.isfinite(v):
+        if np.isfinite(v):
+            if v > limit:
+                f.append(Finding("smoothness", rule, v, limit, t.source, f"{what} {v:.3g} above {limit:.3g}"))
+        elif scope is not None and metric in scope.once:
+            f.extend(_joint_smoothness(row, t, scope, joint, joint_what))
+        else:
             f.append(_missing("smoothness", rule, metric, row, t))
-        elif v > limit:
-            f.append(Finding("smoothness", rule, v, limit, t.source, f"{what} {v:.3g} above {limit:.3g}"))
     return f
+
+
+def _joint_smoothness(row: Mapping[str, Any], t: Thresholds, scope: RealScope, metric: str, what: str) -> list[Finding]:
+    v = _metric(row, metric)
+    mark = float(scope.marks.marks.get(metric, float("nan")))
+    if not np.isfinite(v):
+        return [] if metric in scope.once else [_missing("smoothness", metric, metric, row, t)]
+    if not np.isfinite(mark) or v <= mark:
+        return []
+    return [Finding("smoothness", metric, v, mark, t.source,
+                    f"{what} {v:.4g} above {mark:.4g} ({scope.marks.origin.get(metric, '')})")]

@@ -33,7 +33,7 @@ import numpy as np
 from dq_datasets.schema import EpisodeRecord
 from dq_datasets.tasks import TaskDescriptor
 from dq_errors import InvalidArgument
-from dq_quality.classifier import ClassifierFileError, ClassifierReport
+from dq_quality.classifier_file import ClassifierFileError, ClassifierReport
 from dq_quality.last_frames import last_frames
 
 __all__ = ["IMAGE_FORMAT", "IMAGE_FORMAT_VERSION", "ImageOptions", "ImageSuccessClassifier", "image_features"]

@@ -3,7 +3,7 @@
 Success is a property of where an episode ends, so an image classifier looks at its last frames
 only. Where the episode carries the camera's frames (``obs/<camera>_image``, as ``dq render``
 writes them) their last ``k`` are taken as stored; otherwise the last ``k`` stored states are
-rendered, the same way ``dq render`` renders every one (:func:`dq_rollouts.render.frames_at`:
+rendered, the same way ``dq render`` renders every one (:func:`dq_rollouts.frames.frames_at`:
 ``reset_to(states[t])`` in the task's env of the DQ suite with that camera on, the episode's
 ``@model_file`` loaded first where it has one), so a rendered file and its source give the same
 frames. Rendering ``k`` states costs ``k`` frames, not the episode's length.
@@ -38,7 +38,7 @@ def last_frames(ep: EpisodeRecord, task: TaskDescriptor | None, camera: str, siz
     from dataclasses import replace
 
     from dq_rollouts.jobs import EnvSpec
-    from dq_rollouts.render import frames_at
+    from dq_rollouts.frames import frames_at
     from dq_rollouts.worker import make_env
 
     spec = replace(EnvSpec.from_env_args({"env_name": task.env_name}, None), cameras=(camera,), camera_size=size)

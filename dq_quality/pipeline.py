@@ -14,9 +14,19 @@ an HDF5 file, where nothing else in the file changes; for a LeRobot folder, whic
 modified, into ``<folder>.dq_filter_keys.json`` beside it), and a JSON results file beside the
 dataset (:func:`~dq_quality.review.results_path`). A corrupt episode is reported by name with its
 reason (gate 1, rule ``readable``) and the rest of the file is processed.
+
+On a real-robot layout (:attr:`Layout.real_robot`: a robot commanding joint targets, or one DQ
+has no descriptor of) the pass also keeps per-episode column summaries for the dataset rules
+(:mod:`.dataset_rules`: stuck dimensions, drift), the metrics no episode has for one reason are
+said once, and gate 3's joint-space marks come from the thresholds (a reference set's, set by
+:func:`~dq_quality.presets.calibrate`) or the set's own quantiles (:func:`real_checks`); the
+dataset checks then carry ``not_checked``, ``joint_marks``, ``stuck_dims`` and ``drift``.
+A LeRobot folder's recorded times (``obs["timestamp"]``) feed gate 1's timestamp rule (:mod:`.timing`).
 """
 
 from __future__ import annotations
+
+from collections import Counter
 
 import json
 from collections.abc import Callable, Iterator
@@ -31,24 +41,28 @@ from dq_datasets import open_dataset
 from dq_datasets.atomic import atomic_write_text
 from dq_datasets.filter_keys import add_filter_keys
 from dq_datasets.metrics import metrics_table
+from dq_datasets.metrics.table import split_reasons
 from dq_datasets.protocol import EpisodeReader, open_reader
 from dq_datasets.metrics.smoothness import STUDY_EMBODIMENT
 from dq_datasets.robots import UnknownRobotError
-from dq_embodiment.schema import Embodiment, Role
+from dq_embodiment.schema import ActionKind, Embodiment, Role
 from dq_datasets.schema import DatasetError, EpisodeRecord, LengthMismatchError
 from dq_datasets.tasks import TaskDescriptor, UnknownTaskError
 from dq_datasets.views import DatasetView
 from dq_errors import UnreadableInput
 from dq_quality.classifier import SuccessClassifier
+from dq_quality.dataset_rules import dataset_rules, dim_summaries
 from dq_quality.gates import (
     GATES,
     Finding,
+    JointMarks,
+    RealScope,
     joint_limit_room,
     kinematic_gate,
     schema_gate,
     smoothness_gate,
 )
-from dq_quality.presets import Marks, Thresholds, numeric
+from dq_quality.presets import JOINT_MARKED, Marks, Thresholds, joint_mark, numeric
 from dq_quality.review import PASS_KEY, QUEUE_KEY, decisions, results_path
 
 Features = Callable[[EpisodeRecord, TaskDescriptor | None], Any]
@@ -65,6 +79,7 @@ __all__ = [
     "PipelineResult",
     "Scan",
     "labelled_features",
+    "real_checks",
     "run_pipeline",
     "scan",
     "success_labels",
@@ -115,6 +130,7 @@ class PipelineResult:
     corrupt: dict[str, str]
     scan: Scan | None = None  # the pass behind it (light episodes for dataset-level metrics)
     marks: Marks | None = None
+    real: dict[str, Any] | None = None  # the real-robot layout's dataset checks (real_checks, dataset_rules)
 
     def names(self, status: str) -> list[str]:
         return [v.demo for v in self.verdicts if v.status == status]
@@ -151,9 +167,10 @@ class PipelineResult:
         labelled = label[np.isfinite(label)]
         rate = float(labelled.mean()) if len(labelled) else None
         n_acc = len(self.names("accepted"))
-        return {"labelled": len(labelled), "success_rate": rate, "min_success_rate": t.min_success_rate,
-                "meets_min_success_rate": None if rate is None else rate > t.min_success_rate,
-                "accepted": n_acc, "min_demos": t.min_demos, "meets_min_demos": n_acc >= t.min_demos}
+        out = {"labelled": len(labelled), "success_rate": rate, "min_success_rate": t.min_success_rate,
+               "meets_min_success_rate": None if rate is None else rate > t.min_success_rate,
+               "accepted": n_acc, "min_demos": t.min_demos, "meets_min_demos": n_acc >= t.min_demos}
+        return out if self.real is None else out | self.real
 
     def to_json(self) -> dict[str, Any]:
         layout = self.scan.layout() if self.scan is not None else None
@@ -221,6 +238,12 @@ class Layout:
             freq = emb.rate_hz
         return cls(task, robot, task_error, robot_error, freq, emb)
 
+    @property
+    def real_robot(self) -> bool:
+        """A robot that commands joint targets, or one DQ has no descriptor of: the real-robot rules apply."""
+        emb = self.embodiment
+        return emb is not None and (not emb.known or bool(emb.action_fields(ActionKind.ABS_JOINT_POS, ActionKind.JOINT_VEL)))
+
     def as_dict(self) -> dict[str, Any]:
         return {"task": self.task.env_name if self.task else None, "task_error": self.task_error or None,
                 "robot": self.robot.name if self.robot else None, "robot_error": self.robot_error or None,
@@ -244,8 +267,11 @@ def _stream(path: Path, names: list[str], t: Thresholds, features: Features | No
                 corrupt[name] = str(exc)
                 rules[name] = "lengths" if isinstance(exc, LengthMismatchError) else "readable"
                 continue
-            side[name] = {"schema": schema_gate(ep, t, robot, task, layout.robot_error, f"{path.name} {name}"), "room": joint_limit_room(ep, robot),
+            side[name] = {"schema": schema_gate(ep, t, robot, task, layout.robot_error, f"{path.name} {name}", None,
+                                                layout.control_freq), "room": joint_limit_room(ep, robot),
                           "features": features(ep, task) if features is not None else None, "light": _light(ep, light)}
+            if layout.real_robot and layout.embodiment is not None:
+                side[name]["dims"] = dim_summaries(ep, layout.embodiment)
             yield name, ep
 
 
@@ -346,6 +372,14 @@ def run_pipeline(path: str | Path, options: PipelineOptions,
         raise UnreadableInput(f"{p}: cannot read its filter keys ({exc})") from None
     names, table, side, corrupt, failed = s.names, s.table, s.side, s.corrupt, s.failed
     probs = _classify(options.classifier, table, side, failed)
+    scope, real = None, None
+    if s.layout_info is not None and s.layout_info.real_robot:
+        scope, real = real_checks(table, t)
+        rules = dataset_rules({d: side[d]["dims"] for d in names if d in side and "dims" in side[d]}, t)
+        real |= rules.checks
+        for demo, found in rules.findings.items():
+            side[demo]["schema"] = [*side[demo]["schema"], *(Finding("schema", rule, m, thr, t.source, detail, "review", key)
+                                                             for rule, key, m, thr, detail in found)]
     verdicts = []
     for name in names:
         if name in corrupt:
@@ -353,13 +387,13 @@ def run_pipeline(path: str | Path, options: PipelineOptions,
             v = EpisodeVerdict(name, "rejected", "schema",
                                [Finding("schema", rule, "unreadable", "readable", t.source, corrupt[name])])
         else:
-            v = _judge(name, table.loc[name].to_dict(), side[name], t, name in failed, probs.get(name))
+            v = _judge(name, table.loc[name].to_dict(), side[name], t, name in failed, probs.get(name), scope)
         if name in decided:
             _apply_decision(v, decided[name], t)
         verdicts.append(v)
     status = {v.demo: v.status for v in verdicts}
     table["dq_status"] = [status[d] for d in table.index]
-    result = PipelineResult(p, t, verdicts, table, corrupt, s, options.marks)
+    result = PipelineResult(p, t, verdicts, table, corrupt, s, options.marks, real)
     if options.write_masks:
         add_filter_keys(p, {key: result.names(st) for key, st in
                       ((PASS_KEY, "accepted"), (QUEUE_KEY, "review"), (REJECT_KEY, "rejected"))}, overwrite=True)
@@ -367,6 +401,53 @@ def run_pipeline(path: str | Path, options: PipelineOptions,
         out = options.results_file or results_path(p)
         atomic_write_text(out, json.dumps(result.to_json(), indent=1, default=_json_default))
     return result
+
+
+# Metrics gates 2-3 read on a real-robot layout, with the rule each feeds.
+_ONCE = {"joint_limit_margin": "kinematic.joint_limits", "joint_speed_frac_max": "kinematic.joint_speed",
+         "rms_jerk": "smoothness.rms_jerk", "eef_speed_cv": "smoothness.speed_cv",
+         "joint_rms_jerk": "smoothness.joint_rms_jerk", "joint_speed_cv": "smoothness.joint_speed_cv"}
+_STANDS_IN = {"rms_jerk": "joint_rms_jerk", "eef_speed_cv": "joint_speed_cv"}
+
+
+def real_checks(table: pd.DataFrame, t: Thresholds) -> tuple[RealScope, dict[str, Any]]:
+    """Gates 2-3's scope on a real-robot layout and its dataset checks: each metric of
+    :data:`_ONCE` that no episode has, for one and the same reason, is said once
+    (``not_checked``: rule -> why) and sends no episode to review; gate 3's joint-space marks
+    are the thresholds' fixed ones (``max_joint_rms_jerk``/``max_joint_speed_cv`` > 0, from a
+    reference set) or :func:`~dq_quality.presets.joint_mark` of this set (``joint_marks``)."""
+    once: dict[str, str] = {}
+    n = len(table)
+    for metric in _ONCE:
+        v = numeric(table, metric) if metric in table.columns else np.full(n, np.nan)
+        if n and not np.isfinite(v).any():
+            reasons = table["reasons"] if "reasons" in table.columns else [""] * n
+            whys = Counter(split_reasons(str(r or "")).get(metric, "") for r in reasons)
+            whys.pop("", None)
+            if whys:  # the common reason first; an episode's own (e.g. its timestamps) after it
+                once[metric] = "; ".join(f"{why} ({k} of {n} episodes)" if len(whys) > 1 else why
+                                         for why, k in whys.most_common())
+    marks: dict[str, float] = {}
+    origin: dict[str, str] = {}
+    for metric, key in JOINT_MARKED.items():
+        fixed = float(getattr(t, key))
+        if fixed > 0:
+            marks[metric], origin[metric] = fixed, f"mark from {t.joint_marks_from or f'the thresholds ({key})'}"
+            continue
+        marks[metric], used = joint_mark(table, metric, t)
+        origin[metric] = (f"mark from this dataset's own quantile: {t.joint_mark_factor:g} x q{t.joint_mark_quantile:g} of "
+                          f"{used} episodes" if np.isfinite(marks[metric]) else
+                          f"no mark: {used} episodes have {metric}, the mark needs {t.joint_mark_min_episodes}")
+    not_checked = {}
+    for metric, why in once.items():
+        stand_in = _STANDS_IN.get(metric)
+        instead = f"; {_ONCE[stand_in]} applies instead" if stand_in and stand_in not in once else ""
+        not_checked[_ONCE[metric]] = f"{metric}: {why}{instead}"
+    uses_joint = any(m in once and _STANDS_IN[m] not in once for m in _STANDS_IN)
+    checks = {"not_checked": not_checked,
+              "joint_marks": ({m: {"mark": marks[m] if np.isfinite(marks[m]) else None, "origin": origin[m]}
+                               for m in JOINT_MARKED if m not in once} if uses_joint else {})}
+    return RealScope(once, JointMarks(marks, origin)), checks
 
 
 def labelled_features(path: str | Path, thresholds: Thresholds, features: Features,
@@ -424,9 +505,10 @@ def _success_findings(row: dict[str, Any], t: Thresholds, in_failed: bool, p: fl
 
 
 def _judge(name: str, row: dict[str, Any], side: dict[str, Any], t: Thresholds, in_failed: bool,
-           p: float | None) -> EpisodeVerdict:
+           p: float | None, scope: RealScope | None = None) -> EpisodeVerdict:
     v = EpisodeVerdict(name, "accepted", None)
-    per_gate = {"schema": side["schema"], "kinematic": kinematic_gate(row, t), "smoothness": smoothness_gate(row, t)}
+    per_gate = {"schema": side["schema"], "kinematic": kinematic_gate(row, t, scope),
+                "smoothness": smoothness_gate(row, t, scope)}
     for gate in GATES:
         found = per_gate[gate] if gate != "success" else _success_findings(row, t, in_failed, p, v)
         v.findings.extend(found)

@@ -38,8 +38,8 @@ from dq_datasets.metrics.kinematics import JERK_GOOD, SPEED_CV_TARGET
 from dq_errors import InvalidArgument, NotFound
 
 __all__ = [
-    "ALGORITHMS", "MARKS", "PRESET_DIR", "Marks", "preset_at", "Thresholds", "ThresholdsError", "ThresholdsUnreadable", "calibrate",
-    "choose_marks", "load_preset", "load_sim_preset", "load_thresholds", "to_toml",
+    "ALGORITHMS", "JOINT_MARKED", "MARKS", "PRESET_DIR", "Marks", "preset_at", "Thresholds", "ThresholdsError", "ThresholdsUnreadable", "calibrate",
+    "choose_marks", "joint_mark", "load_preset", "load_sim_preset", "load_thresholds", "to_toml",
 ]
 
 PRESET_DIR: Traversable = resources.files("dq_quality") / "presets"
@@ -87,6 +87,19 @@ class Thresholds:
     frozen_frame_motion_rad: float = 0.01  # gate 1: joint travel over alike frames above this = the robot moved
     classifier_margin: float = 0.2  # gate 4: |p - 0.5| below this = doubtful, to review
     coverage_drop_warn: float = 0.02  # advice: relative D_pair / Var drop that earns a warning
+    # Real-robot rules (timestamps; joint-target and unknown robots: see gates.py and dataset_rules.py)
+    timestamp_step_tolerance: float = 0.5  # gate 1: a time step further than this fraction of 1/rate from it = irregular
+    joint_limit_margin_frac: float = 0.0  # gate 2 without a radian room: closer than this fraction of a joint's range (its field's, in the data's unit) = at the limit
+    joint_mark_quantile: float = 0.75  # gate 3, joint space: the mark is this quantile of the set's metric ...
+    joint_mark_factor: float = 3.0  # ... times this (reject above it)
+    joint_mark_min_episodes: int = 3  # ... taken over at least this many episodes, else not checked
+    max_joint_rms_jerk: float = 0.0  # gate 3, joint space: a fixed mark (calibrate on a reference set); 0: the dataset's own
+    max_joint_speed_cv: float = 0.0  # the same for the joint-speed CV
+    joint_marks_from: str = ""  # where the fixed joint marks came from (calibrate: the reference set)
+    stuck_dim_min_steps: int = 10  # dataset rules: a dimension constant over a whole episode this long or longer ...
+    stuck_dim_moving_share: float = 0.9  # ... that moves in at least this share of the other episodes: that episode's stuck dimension
+    drift_min_episodes: int = 8  # dataset rules: first vs last quarter of the episodes only with this many
+    drift_max_shift: float = 1.0  # ... a dimension's mean moved by more than this many pooled standard deviations = drift
     required_obs: tuple[str, ...] = ()  # gate 1: keys required besides the robot descriptor's proprio keys
     source: str = "the quality-metrics article's table"
 
@@ -211,6 +224,26 @@ def _quantile(table: pd.DataFrame, column: str, q: float) -> float:
     return float(np.quantile(v, q))
 
 
+# Gate 3's joint-space metrics (no end-effector position): marks from a set's own quantiles.
+JOINT_MARKED = {"joint_rms_jerk": "max_joint_rms_jerk", "joint_speed_cv": "max_joint_speed_cv"}
+
+
+def joint_mark(table: pd.DataFrame, column: str, t: Thresholds) -> tuple[float, int]:
+    """``t.joint_mark_factor`` x the ``t.joint_mark_quantile`` quantile of ``column`` over the
+    rows where it is finite, and how many rows that is; NaN with fewer than
+    ``t.joint_mark_min_episodes`` such rows (or no such column).
+
+    >>> t = load_preset("bc")
+    >>> joint_mark(pd.DataFrame({"joint_rms_jerk": [1.0, 2.0, 3.0, 4.0, 5.0]}), "joint_rms_jerk", t)
+    (12.0, 5)
+    """
+    v = numeric(table, column) if column in table.columns else np.array([])
+    v = v[np.isfinite(v)]
+    if v.size < max(1, t.joint_mark_min_episodes):
+        return float("nan"), int(v.size)
+    return t.joint_mark_factor * float(np.quantile(v, t.joint_mark_quantile)), int(v.size)
+
+
 def calibrate(preset: Thresholds, reference: pd.DataFrame, *, quantile: float = 0.99, name: str = "reference") -> Thresholds:
     """Sim-scale thresholds from a reference set of good demos (its metrics table).
 
@@ -223,7 +256,12 @@ def calibrate(preset: Thresholds, reference: pd.DataFrame, *, quantile: float = 
     ``joint_limit_room_rad`` column (the pipeline's table), the joint-limit margin widens to
     twice the reference's ``1 - quantile`` room when that is negative: MuJoCo's soft joint
     limits let good sim demos press a few mrad past a limit (the PH-like set reaches joint 4's).
-    The rated joint-speed limit is physical and is never calibrated.
+    The rated joint-speed limit is physical and is never calibrated. Where the reference has
+    joint-space smoothness (``joint_rms_jerk``, ``joint_speed_cv``) in enough episodes, gate 3's
+    joint-space marks become fixed at :func:`joint_mark` of the reference (used on a set without
+    end-effector metrics instead of that set's own quantiles; in the joint unit of the reference,
+    so calibrate on a set of the same robot); a reference with no end-effector metric at all
+    keeps the article's end-effector marks.
 
     >>> t = pd.DataFrame({"rms_jerk": np.linspace(10, 40, 50), "eef_speed_cv": np.full(50, 0.4),
     ...                   "duration_s": np.linspace(6, 12, 50)})
@@ -233,22 +271,39 @@ def calibrate(preset: Thresholds, reference: pd.DataFrame, *, quantile: float = 
     """
     if not 0.5 <= quantile < 1:
         raise InvalidArgument(f"quantile must be in [0.5, 1), got {quantile}")
-    jerk_scale = max(1.0, _quantile(reference, "rms_jerk", quantile) / JERK_GOOD)
-    cv_scale = max(1.0, _quantile(reference, "eef_speed_cv", quantile) / SPEED_CV_TARGET)
+    joint: dict[str, Any] = {}
+    for column, key in JOINT_MARKED.items():
+        mark, n = joint_mark(reference, column, preset)
+        if np.isfinite(mark):
+            joint[key] = mark
+            joint["joint_marks_from"] = (f"the reference set {name} ({preset.joint_mark_factor:g} x its "
+                                         f"q{preset.joint_mark_quantile:g}, n={n})")
+    # A reference without any end-effector metric (a joint-target robot without forward
+    # kinematics) keeps the article's end-effector marks; its joint-space marks are the calibration.
+    joint_only = bool(joint) and not any(_has(reference, c) for c in ("rms_jerk", "eef_speed_cv"))
+    jerk_scale = 1.0 if joint_only else max(1.0, _quantile(reference, "rms_jerk", quantile) / JERK_GOOD)
+    cv_scale = 1.0 if joint_only else max(1.0, _quantile(reference, "eef_speed_cv", quantile) / SPEED_CV_TARGET)
     lo = 0.5 * _quantile(reference, "duration_s", 1 - quantile)
     hi = 2.0 * _quantile(reference, "duration_s", quantile)
     margin = preset.joint_limit_margin_rad
-    if "joint_limit_room_rad" in reference.columns:
+    if _has(reference, "joint_limit_room_rad"):
         margin = min(margin, 2.0 * _quantile(reference, "joint_limit_room_rad", 1 - quantile))
+    kept = "; no end-effector metrics: their marks kept, joint-space marks from it" if joint_only else ""
     return preset.replace(
+        **joint,
         joint_limit_margin_rad=margin,
         max_rms_jerk=preset.max_rms_jerk * jerk_scale,
         max_speed_cv=preset.max_speed_cv * cv_scale,
         min_duration_s=min(preset.min_duration_s, lo),
         max_duration_s=max(preset.max_duration_s, hi),
         source=(f"{preset.algorithm}: the quality-metrics article's table calibrated on {name} (n={len(reference)}, q={quantile}: "
-                f"jerk x{jerk_scale:.2f}, speed CV x{cv_scale:.2f})"),
+                f"jerk x{jerk_scale:.2f}, speed CV x{cv_scale:.2f}{kept})"),
     )
+
+
+def _has(table: pd.DataFrame, column: str) -> bool:
+    """Whether ``table`` has ``column`` with any finite value."""
+    return column in table.columns and bool(np.isfinite(numeric(table, column)).any())
 
 
 def _toml_value(v: Any) -> str:

@@ -1,6 +1,13 @@
 """Build a dataset report: the pipeline's gate results, every dataset metric, the proposed
 subsets' coverage, architecture advice, and the figures (:mod:`.figures`).
 
+The robot comes from the dataset's embodiment, for any robot (:mod:`.robot`): its section (arms,
+joints, units, rate, the embodiment's assumptions) and one per-joint figure per arm. The
+per-episode table gives the per-arm metrics (``<metric>@<arm>`` columns) and the cells that could
+not be computed, grouped by the table's reasons (:mod:`.metric_tables`); a figure that needs facts
+the dataset lacks (a simulator task's object layout, an end-effector observation) is left out,
+with why, in ``figures_skipped``.
+
 The report reads the dataset and writes only into its output folder: the gates run without
 writing filter keys (``dq quality run`` does that); review decisions already in the file apply.
 Where the dataset has camera frames, each queued episode gets a clip (:mod:`dq_quality.clips`)
@@ -39,14 +46,18 @@ from dq_quality.pipeline import (
     success_labels,
 )
 from dq_datasets.robots import EEF_POS
+from dq_embodiment.schema import Embodiment, Role
 from dq_quality.presets import Marks, Thresholds, numeric
 from dq_quality.review import PASS_KEY
 from dq_report import figures
+from dq_report.metric_tables import not_computed, per_arm
+from dq_report.robot import arm_groups, robot_section, sample_episodes
 
-__all__ = ["MEDIA_DIR", "REPORT_SCHEMA", "Report", "ReportOptions", "build_report", "jsonable"]
+__all__ = ["JOINT_EPISODES", "MEDIA_DIR", "REPORT_SCHEMA", "Report", "ReportOptions", "build_report", "jsonable"]
 
 REPORT_SCHEMA = "dq-report/1"
 MEDIA_DIR = "report_media"  # beside report.html: the review queue's clips
+JOINT_EPISODES = 6  # episodes a per-joint figure draws (evenly taken over the set)
 # Filter keys that are not proposed training subsets (splits, the pipeline's own outputs).
 _NOT_SUBSETS = re.compile(r"^(train|valid|.*_train|.*_valid|dq_.*|failed|.*_operator_\d+)$")
 
@@ -94,7 +105,8 @@ def jsonable(x: Any) -> Any:
     return str(x)
 
 
-def _subsets(path: Path, view_names: list[str], accepted: list[str]) -> dict[str, list[str]]:
+def _subsets(path: Path, view_names: list[str], accepted: list[str]) -> tuple[dict[str, list[str]], list[str]]:
+    """The proposed subsets (filter keys) within the view, and what reading the dataset noted."""
     inside = set(view_names)
     out = {PASS_KEY: accepted}
     with open_reader(path) as r:
@@ -103,7 +115,8 @@ def _subsets(path: Path, view_names: list[str], accepted: list[str]) -> dict[str
                 members = [d for d in r.mask(k) if d in inside]
                 if 0 < len(members) < len(inside):
                     out[k] = members
-    return out
+        notes = [str(n) for n in getattr(r, "notes", ())]
+    return out, notes
 
 
 def _operators(table: pd.DataFrame, dtw: OperatorDTW | None) -> list[dict[str, Any]]:
@@ -144,6 +157,8 @@ def build_report(path: str | Path, options: ReportOptions, out: Path,
         raise RuntimeError("pipeline result without its scan")
     eps = scan.episodes()
     table = result.table
+    # what the metrics read columns through: the robot's descriptor, or the file's names (known=False)
+    emb = scan.layout_info.embodiment if scan.layout_info is not None else None
     say("dataset metrics")
     dm = dataset_metrics(eps, task=scan.task, robot=scan.robot)
     dtw_mat, dtw = None, None
@@ -153,7 +168,8 @@ def build_report(path: str | Path, options: ReportOptions, out: Path,
         dtw = operator_dtw_summary(dtw_mat.to_numpy(), table.loc[dtw_mat.index, "operator"].fillna("unknown").tolist())
     say("subset coverage")
     accepted = result.names("accepted")
-    cov = subset_coverage(eps, _subsets(p, scan.names, accepted))
+    subsets, reader_notes = _subsets(p, scan.names, accepted)
+    cov = subset_coverage(eps, subsets)
     adv = advise(t, cov, table, dtw, accepted)
     operators = _operators(table, dtw)
     queue = [v.as_dict() for v in result.verdicts if v.status == "review"]
@@ -164,11 +180,15 @@ def build_report(path: str | Path, options: ReportOptions, out: Path,
         "dataset": str(p), "mask": options.mask, "episodes": len(scan.names),
         "thresholds": t.as_dict(), "calibrated": "calibrated" in t.source,
         "marks": options.marks.as_dict() if options.marks else None, "layout": scan.layout(),
+        "robot": robot_section(emb, (scan.layout() or {}).get("robot_error")), "reader_notes": reader_notes,
         "counts": {s: len(result.names(s)) for s in ("accepted", "review", "rejected")},
         "rejected_fraction": result.rejected_fraction,
         "gates": result.gate_counts(), "rules": result.rule_counts(), "dataset_checks": result.dataset_checks(),
         "corrupt": result.corrupt, "failed_key_episodes": sorted(scan.failed),
         "metric_columns": {k: dataclasses.asdict(v) for k, v in COLUMNS.items()},
+        "per_arm": per_arm(table, [label for label, _ in arm_groups(emb)]),
+        "not_computed": not_computed(table),
+        "dataset_metrics_not_computed": _dataset_not_computed(dm),
         "dataset_metrics": jsonable(dm),
         "dtw": None if dtw is None else jsonable(dtw),
         "operators": jsonable(operators),
@@ -181,9 +201,55 @@ def build_report(path: str | Path, options: ReportOptions, out: Path,
     data = jsonable(data)
     say("figures")
     box = scan.task.workspace if scan.task is not None else None
-    figs = _figures(result, dm, dtw_mat, eps, data, None if box is None else np.asarray(box, dtype=float))
+    figs, skipped = _figures(result, emb, dm, dtw_mat, eps, data, None if box is None else np.asarray(box, dtype=float))
+    joints, data["joint_figures"] = _joint_figures(emb, eps, table, (scan.layout() or {}).get("control_freq"))
+    figs |= joints
+    if not joints:
+        skipped["joints"] = ("the robot is unknown (no embodiment)" if emb is None else
+                             f"{emb.name}: no joint-position or gripper observation field")
     data["figures"] = sorted(figs)
+    data["figures_skipped"] = skipped
     return Report(data, figs, result)
+
+
+def _dataset_not_computed(dm: Any) -> dict[str, str]:
+    """``{dataset metric: why it is None}``; "no usable episode" says the episodes' most common reason."""
+    out = {}
+    for name, why in dm.errors.items():
+        per_demo = list(dm.skipped.get(name, {}).values())  # "no usable episode" is keyed as the episodes' skips
+        if per_demo and why == "no usable episode":
+            common = max(sorted(set(per_demo)), key=per_demo.count)
+            why = f"{why} ({per_demo.count(common)} of {dm.n_episodes} episodes: {common})"
+        out[name] = why
+    return out
+
+
+def _joint_figures(robot: Embodiment | None, eps: list, table: pd.DataFrame,
+                   rate: float | None) -> tuple[dict[str, bytes], dict[str, dict[str, Any]]]:
+    """One per-joint figure per arm (``joints_<arm>``) over :data:`JOINT_EPISODES` episodes, and
+    what each shows (arm, panels, units, episodes)."""
+    groups = arm_groups(robot)
+    by_name = dict(eps)
+    figs: dict[str, bytes] = {}
+    info: dict[str, dict[str, Any]] = {}
+    rate = (robot.rate_hz if robot is not None and robot.rate_hz else None) or rate
+    for label, cols in groups:
+        have = [d for d in by_name if all(c.key in (by_name[d].obs or {}) for c in cols)]
+        chosen = sample_episodes(have, JOINT_EPISODES)
+        series = []
+        for d in chosen:
+            obs = by_name[d].obs or {}
+            n = len(obs[cols[0].key])
+            t = np.arange(n) / rate if rate else np.arange(n, dtype=float)
+            status = str(table.at[d, "dq_status"]) if d in table.index and "dq_status" in table.columns else "-"
+            series.append((d, status, t, {c.key: obs[c.key] for c in cols}))
+        if not series:
+            continue
+        name = f"joints_{label}"
+        figs[name] = figures.joint_positions(label, cols, series, "s" if rate else "step")
+        info[name] = {"arm": label, "panels": [c.label for c in cols], "units": [c.unit for c in cols],
+                      "episodes": chosen, "of": len(have)}
+    return figs, info
 
 
 def _review_clips(path: Path, queue: list[dict[str, Any]], out: Path, say: Callable[[str], None]) -> dict[str, str]:
@@ -201,21 +267,50 @@ def _review_clips(path: Path, queue: list[dict[str, Any]], out: Path, say: Calla
     return {c.demo: f"{MEDIA_DIR}/{c.path.name}" for c in written}
 
 
-def _figures(result: PipelineResult, dm: Any, dtw_mat: pd.DataFrame | None, eps: list, data: dict[str, Any],
-             box: np.ndarray | None) -> dict[str, bytes]:
+def _eef(robot: Embodiment | None, ep: Any) -> np.ndarray | None:
+    """Every 5th end-effector position of an episode, from the embodiment's end-effector fields
+    (each arm's, stacked; the robosuite key without an embodiment); ``None`` if it has none."""
+    obs = ep.obs or {}
+    fields = [(f.key, f.cols) for f in robot.obs_fields(Role.EEF_POS) if f.width == 3] if robot is not None \
+        else [(EEF_POS, slice(0, 3))]
+    parts = [np.asarray(obs[k])[::5, cols] for k, cols in fields if k in obs]
+    return np.concatenate(parts) if parts else None
+
+
+def _reason(table: pd.DataFrame, col: str) -> str:
+    """The table's most common reason for ``col`` being NaN."""
+    found = [g for g in not_computed(table) if col in g["metrics"]]
+    return found[0]["reason"] if found else f"{col} is NaN in every episode"
+
+
+def _figures(result: PipelineResult, robot: Embodiment | None, dm: Any, dtw_mat: pd.DataFrame | None, eps: list,
+             data: dict[str, Any], box: np.ndarray | None) -> tuple[dict[str, bytes], dict[str, str]]:
+    """The figures that can be drawn, and ``{figure: why not}`` for those that cannot."""
     table = result.table
+    skipped: dict[str, str] = {}
     figs = {"gate_funnel": figures.gate_funnel(result.gate_counts()),
             "length_histogram": figures.length_histogram(numeric(table, "length"), dm.lengths,
                                                          table["dq_status"].tolist())}
     if dm.starts is not None:
         figs["start_heatmap"] = figures.start_heatmap(dm.starts)
-    eef = [ep.obs[EEF_POS][::5] for _, ep in eps if EEF_POS in ep.obs]
+    else:
+        skipped["start_heatmap"] = dm.errors.get("starts", "no object start positions")
+    eef = [e for _, ep in eps if (e := _eef(robot, ep)) is not None]
     if eef:
         figs["workspace"] = figures.workspace(np.concatenate(eef), dm.hull.coverage if dm.hull else None, box)
+    else:
+        skipped["workspace"] = f"{robot.name if robot else 'the robot'}: no end-effector position observation"
     if dtw_mat is not None:
         figs["dtw_matrix"] = figures.dtw_heatmap(dtw_mat, table.loc[dtw_mat.index, "operator"].fillna("unknown").tolist())
+    else:
+        skipped["dtw_matrix"] = "not computed (pass --dtw; it needs two or more episodes)"
     quats = table[["grasp_qx", "grasp_qy", "grasp_qz", "grasp_qw"]].to_numpy(dtype=float)
-    figs["grasp_orientations"] = figures.grasp_orientations(quats)
+    if np.isfinite(quats).all(axis=1).any():
+        figs["grasp_orientations"] = figures.grasp_orientations(quats)
+    else:
+        skipped["grasp_orientations"] = _reason(table, "grasp_qx")
     if len(data["subset_coverage"]) > 1:
         figs["subset_coverage"] = figures.subset_coverage(data["subset_coverage"])
-    return figs
+    else:
+        skipped["subset_coverage"] = "no proposed subset: no filter key holds some but not all of the episodes"
+    return figs, skipped

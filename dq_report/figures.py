@@ -21,11 +21,13 @@ from scipy.spatial.transform import Rotation
 from dq_datasets.metrics import plot_start_heatmap
 from dq_datasets.metrics.coverage import LengthDistribution, StartCoverage
 from dq_pages import figure_png
+from dq_report.robot import JointColumn
 
 __all__ = [
     "dtw_heatmap",
     "gate_funnel",
     "grasp_orientations",
+    "joint_positions",
     "length_histogram",
     "start_heatmap",
     "subset_coverage",
@@ -158,4 +160,43 @@ def subset_coverage(rows: Sequence[Mapping[str, Any]]) -> bytes:
     ax.set_yticks(y, [f"{r['name']} ({r['n']})" for r in subs])
     ax.set(xlabel="change vs the whole set (%)", title="state coverage of proposed subsets")
     ax.legend(fontsize=8)
+    return figure_png(fig)
+
+
+JOINT_PANEL_COLUMNS = 4  # panels a row in a per-joint figure
+
+
+def joint_positions(arm: str, columns: Sequence[JointColumn],
+                    episodes: Sequence[tuple[str, str, np.ndarray, Mapping[str, np.ndarray]]], time_unit: str) -> bytes:
+    """One arm's joint positions over time, one panel per column (``columns``: its joints, then
+    its gripper), one line per episode. ``episodes``: ``(demo, status, times, obs)`` with
+    ``obs[key]`` the ``(T, width)`` observation the columns index. Dashed lines: the column's
+    physical range where the embodiment gives one."""
+    n = len(columns)
+    ncols = min(JOINT_PANEL_COLUMNS, n)
+    nrows = -(-n // ncols)
+    height = 1.9 * nrows + 1.05
+    fig, axes = plt.subplots(nrows, ncols, figsize=(2.6 * ncols, height), squeeze=False)
+    # fixed margins (inches): a layout engine measures every tick label and costs seconds a figure
+    fig.subplots_adjust(left=0.55 / (2.6 * ncols), right=1 - 0.1 / (2.6 * ncols), bottom=0.75 / height,
+                        top=1 - 0.62 / height, wspace=0.38, hspace=0.55)
+    colors = plt.get_cmap("tab10")
+    for k, c in enumerate(columns):
+        ax = axes[k // ncols][k % ncols]
+        for e, (demo, status, t, obs) in enumerate(episodes):
+            ax.plot(t, np.asarray(obs[c.key], dtype=float)[:, c.col], lw=0.9, color=colors(e % 10),
+                    label=f"{demo} ({status})" if k == 0 else None)
+        for bound in (c.low, c.high):
+            if np.isfinite(bound):
+                ax.axhline(bound, color="#999999", lw=0.8, ls="--")
+        ax.set_title(c.label, fontsize=8)
+        ax.set_ylabel(c.unit, fontsize=7)
+        ax.tick_params(labelsize=6)
+        if k // ncols == nrows - 1 or k + ncols >= n:
+            ax.set_xlabel(time_unit, fontsize=7)
+    for k in range(n, nrows * ncols):
+        axes[k // ncols][k % ncols].set_visible(False)
+    fig.suptitle(f"joint positions: {arm} ({n} columns, {len(episodes)} episodes)", fontsize=10)
+    if episodes:
+        fig.legend(loc="lower center", ncols=min(len(episodes), 6), fontsize=7, frameon=False)
     return figure_png(fig)

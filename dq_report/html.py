@@ -13,6 +13,8 @@ from dq_datasets.atomic import atomic_write_text
 from dq_pages import document, escape, img, write_html
 from dq_report.build import Report
 
+JOINT_FIG = "joints_"  # the per-joint figures: joints_<arm>
+
 __all__ = ["render_html", "write_report"]
 
 _CSS = """body{margin:24px auto;max-width:1100px;color:#222}
@@ -49,8 +51,14 @@ def _table(rows: Sequence[dict[str, Any]], columns: Sequence[str]) -> str:
     return f"<table><tr>{head}</tr>{body}</table>"
 
 
+def _caption(name: str) -> str:
+    if name.startswith(JOINT_FIG):
+        return f"Joint positions over time, arm {name[len(JOINT_FIG):]}: one panel per joint, then the gripper"
+    return _CAPTIONS.get(name, name)
+
+
 def _img(name: str, data: bytes) -> str:
-    cap = _CAPTIONS.get(name, name)
+    cap = _caption(name)
     return f'<figure id="fig-{name}">{img(data, cap)}<figcaption class="muted">{escape(cap)}</figcaption></figure>'
 
 
@@ -59,6 +67,75 @@ def _clip(q: dict[str, Any]) -> str:
     cap = f"{q['demo']}: camera frames, rubric stage and findings over the steps"
     return (f'<figure id="clip-{escape(q["demo"])}"><img alt="{escape(cap)}" src="{escape(q["clip"])}">'
             f'<figcaption class="muted">{escape(cap)}</figcaption></figure>')
+
+
+def _cols(f: dict[str, Any]) -> str:
+    return f"{f['key']}[{f['columns']}]"
+
+
+def _robot(d: dict[str, Any]) -> list[str]:
+    """The robot section: what the embodiment says, the fields with their units, its assumptions."""
+    r = d.get("robot")
+    if not r:
+        return []
+    rate = f"{r['rate_hz']:g} Hz" if r.get("rate_hz") else "not stated"
+    head = (f"<p><b>{escape(r['name'] or 'unknown')}</b> "
+            f"({'a robot DQ has a descriptor of' if r['known'] else 'robot unknown to DQ: columns from the file'}"
+            f"{'; ' + escape(r['source']) if r.get('source') else ''}); control rate {escape(rate)}; "
+            f"{len(r['arms'])} arm(s).</p>")
+    arms = [{"arm": a["name"] or "(single arm)", "joints": len(a["joints"]),
+             "names": ", ".join(j["name"] for j in a["joints"]),
+             "gripper": (f"{a['gripper']['name']} {a['gripper']['low']:g}-{a['gripper']['high']:g} {a['gripper']['unit']}"
+                         if a["gripper"] else None),
+             "limits known": sum(j["lower"] is not None for j in a["joints"]),
+             "chain": "yes" if a["kinematic_chain"] else "no"} for a in r["arms"]]
+    fields = [{"field": f"{side}: {f['name']}", "columns": _cols(f), "holds": f["what"], "unit": f["unit"], "arm": f["arm"]}
+              for side in ("observation", "action") for f in r.get(side, [])]
+    notes = r["notes"] + d.get("reader_notes", [])
+    return ["<h2>Robot</h2>", head,
+            _table(arms, ["arm", "joints", "names", "gripper", "limits known", "chain"]),
+            _table(fields, ["field", "columns", "holds", "unit", "arm"]),
+            "<p>Assumptions and notes:</p><ul>" + "".join(f"<li>{escape(n)}</li>" for n in notes) + "</ul>"
+            if notes else '<p class="muted">no assumptions noted</p>']
+
+
+def _joints(d: dict[str, Any], figs: dict[str, bytes]) -> list[str]:
+    out = ["<h2>Joint positions</h2>"]
+    for name, info in sorted(d.get("joint_figures", {}).items()):
+        out.append(f'<p class="muted">arm {escape(info["arm"])}: {len(info["panels"])} panels, episodes '
+                   f'{escape(", ".join(info["episodes"]))} (of {info["of"]})</p>' + _img(name, figs[name]))
+    if "joints" in d.get("figures_skipped", {}):
+        out.append(f'<p class="muted">not drawn: {escape(d["figures_skipped"]["joints"])}</p>')
+    return out
+
+
+def _per_arm(d: dict[str, Any]) -> list[str]:
+    pa = d.get("per_arm")
+    if not pa:
+        return []
+    rows = []
+    for m in pa["metrics"]:
+        row: dict[str, Any] = {"metric": m["metric"], "unit": m["unit"]}
+        for a in pa["arms"]:
+            s = m["arms"].get(a)
+            row[a] = "-" if s is None or s["mean"] is None else (
+                f"{s['mean']:.3g} (median {s['median']:.3g}, {s['min']:.3g}-{s['max']:.3g}; {s['computed']}/{s['episodes']})")
+        rows.append(row)
+    return ["<h2>Per-arm metrics</h2>",
+            '<p class="muted">mean over the episodes (median, range; episodes computed / all), per arm</p>',
+            _table(rows, ["metric", "unit", *pa["arms"]])]
+
+
+def _not_computed(d: dict[str, Any]) -> list[str]:
+    rows = [{"reason": g["reason"], "metrics": ", ".join(f"{k} ({v})" for k, v in g["metrics"].items()),
+             "episodes": g["episodes"], "cells": g["cells"]} for g in d.get("not_computed", [])]
+    ds = [{"metric": k, "reason": v} for k, v in d.get("dataset_metrics_not_computed", {}).items()]
+    figs = [{"figure": k, "reason": v} for k, v in d.get("figures_skipped", {}).items()]
+    return ['<h2 id="not-computed">Could not be computed</h2>',
+            '<p class="muted">per-episode metrics that are NaN, grouped by the reason the metric table gives '
+            '(metric (episodes)); then the dataset-level metrics and the figures left out</p>',
+            _table(rows, ["reason", "metrics", "episodes", "cells"]),
+            _table(ds, ["metric", "reason"]), _table(figs, ["figure", "reason"])]
 
 
 def render_html(report: Report) -> str:
@@ -85,17 +162,20 @@ def render_html(report: Report) -> str:
              _table([{"rule": k, "episodes": v} for k, v in d["rules"].items()], ["rule", "episodes"])]
     if d["corrupt"]:
         parts.append(_table([{"demo": k, "reason": v} for k, v in d["corrupt"].items()], ["demo", "reason"]))
+    parts += _robot(d) + _joints(d, figs) + _per_arm(d) + _not_computed(d)
     parts += ["<h2>Architecture advice</h2>",
               "<ul>" + "".join(f'<li><span class="{a["level"]}">{escape(a["level"])}</span> {escape(a["text"])}'
                               f'<br><span class="muted">rests on: {escape(a["finding"])}</span></li>' for a in d["advice"]) + "</ul>",
               "<h2>Operators</h2>",
               _table(d["operators"], ["operator", "tier", "episodes", "success_rate", "accepted", "length", "rms_jerk",
                                       "eef_speed_cv", "smooth_action", "dtw_within", "dtw_between"])]
+    skipped = d.get("figures_skipped", {})
     for name in ("length_histogram", "start_heatmap", "workspace", "dtw_matrix", "grasp_orientations", "subset_coverage"):
+        title = f"<h2>{escape(_CAPTIONS[name].split(' (')[0])}</h2>"
         if name in figs:
-            parts.append(f"<h2>{escape(_CAPTIONS[name].split(' (')[0])}</h2>" + _img(name, figs[name]))
-        elif name == "dtw_matrix":
-            parts.append('<h2>DTW matrix</h2><p class="muted">not computed (pass --dtw)</p>')
+            parts.append(title + _img(name, figs[name]))
+        elif name in skipped:
+            parts.append(title + f'<p class="muted">not drawn: {escape(skipped[name])}</p>')
     parts.append(_table(d["subset_coverage"], ["name", "n", "pairwise_distance", "variance", "pairwise_change", "variance_change"]))
     queue = [{"demo": q["demo"], "gate": f["gate"], "rule": f["rule"], "measured": f["measured"], "threshold": f["threshold"],
               "why": f["detail"]} for q in d["review_queue"] for f in q["findings"] if f["action"] == "review"]

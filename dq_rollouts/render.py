@@ -7,8 +7,9 @@ env (rebuilt from the file's ``env_args``, with the cameras on) is set to each s
 robomimic's conversion plays the final action. A demo whose ``@model_file`` differs from the
 env's current model is loaded from it first.
 
-Each demo is one :class:`~dq_rollouts.jobs.RenderJob`: the worker opens the source read-only by
-path (nothing big crosses processes on the way in) and returns the frames; the driver writes them
+Each demo is one :class:`~dq_rollouts.jobs.RenderJob`: the worker
+(:func:`dq_rollouts.worker.render_demo`, with :func:`dq_rollouts.frames.frames_at`) opens the
+source read-only by path (nothing big crosses processes on the way in) and returns the frames; the driver writes them
 in demo order through :class:`~dq_datasets.hdf5.frames.FramesWriter` (each demo copied bit for
 bit with the frames added, moved into ``/data`` only once complete). Frames are a pure function
 of the stored states, so the file is the same for any worker count or backend, and a rerun of the
@@ -22,20 +23,17 @@ same command continues an interrupted file after its finished demos.
 from __future__ import annotations
 
 import time
-import weakref
 from collections.abc import Callable
 from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Any
 
-import numpy as np
-
 from dq_datasets.schema import DatasetError, MissingFieldError
 from dq_envs.cameras import CameraSpec
-from dq_errors import DQError, InvalidArgument
+from dq_errors import InvalidArgument
 from dq_rollouts.jobs import EnvSpec, RenderJob, RenderResult, check_positive
 
-__all__ = ["RenderError", "RenderOptions", "RenderSummary", "frames_at", "parse_cameras", "render_dataset", "render_demo"]
+__all__ = ["RenderError", "RenderOptions", "RenderSummary", "parse_cameras", "render_dataset"]
 
 
 class RenderError(DatasetError):
@@ -89,9 +87,9 @@ class RenderSummary:
 
 def _plan(source: Path, options: RenderOptions) -> tuple[list[str], dict[str, Any], str]:
     """The demos to render, the source's env_args and its identity; typed errors for bad input."""
-    from dq_datasets.hdf5 import RobomimicReader
+    from dq_datasets.protocol import open_reader
 
-    with RobomimicReader(source) as r:
+    with open_reader(source) as r:
         env_args = r.env_args
         if env_args is None:
             raise MissingFieldError(str(source), "-", "@env_args", "the file records no env (robomimic env_args), "
@@ -99,7 +97,8 @@ def _plan(source: Path, options: RenderOptions) -> tuple[list[str], dict[str, An
         if options.mask is not None:
             demos = r.mask(options.mask)
         elif options.demos is not None:
-            unknown = [d for d in options.demos if d not in r]
+            have = set(r.demos())
+            unknown = [d for d in options.demos if d not in have]
             if unknown:
                 raise InvalidArgument(f"{source}: no demos {unknown[:5]}; it has {r.demos()[:5]}...")
             demos = list(dict.fromkeys(options.demos))
@@ -159,51 +158,3 @@ def render_dataset(source: str | Path, out: str | Path, options: RenderOptions,
         summary.demos = len(writer.done)
     summary.wall_s = time.perf_counter() - t0
     return summary
-
-
-# env -> (its sim, the model XML loaded into it by frames_at): every demo of a DQ collection has
-# the same @model_file, which differs from the env's own XML text, so without this each demo
-# would recompile it. robosuite builds a new sim when it loads a model, so an env reset to its
-# own model since then no longer matches.
-_LOADED: weakref.WeakKeyDictionary[Any, tuple[Any, str]] = weakref.WeakKeyDictionary()
-
-
-def frames_at(env: Any, states: np.ndarray, model: str | None = None) -> dict[str, np.ndarray]:
-    """The camera frames of ``env`` (an unwrapped DQ env with cameras on) at each of ``states``:
-    ``{<camera>_image: uint8 (len(states), H, W, 3), ...}``, each rendered after
-    ``reset_to(states[t])``; ``model`` (a demo's ``@model_file``) is loaded first where it differs
-    from the env's current model."""
-    loaded = _LOADED.get(env)
-    if model is not None and not (loaded is not None and loaded[0] is env.sim and loaded[1] == model):
-        if model != env.get_model_xml():
-            env.reset_to(states[0], model_xml=model)
-        _LOADED[env] = (env.sim, model)
-    keys = env.image_keys
-    frames = {k: np.empty((len(states), *env.observation_space[k].shape), dtype=np.uint8) for k in keys}
-    for t in range(len(states)):
-        obs, _ = env.reset_to(states[t])
-        for k in keys:
-            frames[k][t] = obs[k]
-    return frames
-
-
-def render_demo(job: RenderJob) -> RenderResult:
-    """The worker side: the frames of ``job.demo`` (``T + 1`` per camera key), or why not."""
-    from dq_datasets.hdf5 import RobomimicReader
-    from dq_rollouts.worker import make_env
-
-    t0 = time.perf_counter()
-    try:
-        with RobomimicReader(job.source) as r:
-            states = r.array(job.demo, "states")
-            last_action = r.array(job.demo, "actions")[-1]
-            model = r.model_file(job.demo)
-        env = make_env(job.env).unwrapped
-        steps = int(states.shape[0])
-        at = frames_at(env, states, model)
-        env.reset_to(states[-1])
-        obs, *_ = env.step(last_action)
-        frames = {k: np.concatenate([v, obs[k][None]]) for k, v in at.items()}
-    except DQError as exc:
-        return RenderResult(job, error=f"{type(exc).__name__}: {exc}", wall_s=time.perf_counter() - t0)
-    return RenderResult(job, frames, steps, None, time.perf_counter() - t0)

@@ -32,7 +32,7 @@ from typing import Any
 import numpy as np
 
 from dq_policies.protocol import Policy, PolicyError
-from dq_rollouts.jobs import EnvSpec, EpisodeJob, EpisodeResult, Job, RenderJob, Result
+from dq_rollouts.jobs import EnvSpec, EpisodeJob, EpisodeResult, Job, RenderJob, RenderResult, Result
 
 __all__ = ["MAX_ENVS", "cached_policy", "check_policies", "env_args", "make_env", "one_torch_thread", "run_episode", "run_group",
            "run_groups"]
@@ -170,12 +170,10 @@ def run_group(jobs: Sequence[Job], policy: Policy | None = None) -> list[Result]
     """Run ``jobs`` (one stream's, sharing env, policy, noise and recording) in lock step when the
     policy's ``max_batch`` allows, else one after the other; results in the jobs' order.
     :class:`~dq_rollouts.jobs.RenderJob` s render one after the other
-    (:func:`dq_rollouts.render.render_demo`)."""
+    (:func:`render_demo`)."""
     if not jobs:
         return []
     if any(isinstance(job, RenderJob) for job in jobs):
-        from dq_rollouts.render import render_demo
-
         return [render_demo(job) for job in jobs if isinstance(job, RenderJob)]
     jobs = [job for job in jobs if isinstance(job, EpisodeJob)]
     with one_torch_thread():
@@ -297,3 +295,26 @@ def _run_lock_step(jobs: list[EpisodeJob], policy: Policy) -> list[EpisodeResult
         _finish(ep)
     wall, cpu = (time.perf_counter() - t0) / n, (time.process_time() - c0) / n
     return [_result(ep, wall, cpu) for ep in eps]
+
+
+def render_demo(job: RenderJob) -> RenderResult:
+    """The worker side: the frames of ``job.demo`` (``T + 1`` per camera key), or why not."""
+    from dq_datasets.protocol import open_reader
+    from dq_errors import DQError
+    from dq_rollouts.frames import frames_at
+
+    t0 = time.perf_counter()
+    try:
+        with open_reader(job.source) as r:
+            states = r.array(job.demo, "states")
+            last_action = r.array(job.demo, "actions")[-1]
+            model = r.model_file(job.demo)
+        env = make_env(job.env).unwrapped
+        steps = int(states.shape[0])
+        at = frames_at(env, states, model)
+        env.reset_to(states[-1])
+        obs, *_ = env.step(last_action)
+        frames = {k: np.concatenate([v, obs[k][None]]) for k, v in at.items()}
+    except DQError as exc:
+        return RenderResult(job, error=f"{type(exc).__name__}: {exc}", wall_s=time.perf_counter() - t0)
+    return RenderResult(job, frames, steps, None, time.perf_counter() - t0)

@@ -43,7 +43,7 @@ from dq_datasets.lerobot.video import VideoDecoder
 from dq_datasets.schema import EpisodeRecord, MalformedDatasetError
 from dq_embodiment.lerobot import ACTION_KEYS, action_key
 
-__all__ = ["import_lerobot", "ImportReport"]
+__all__ = ["import_lerobot", "ImportReport", "DataFile", "read_data_file"]
 
 
 @dataclass
@@ -159,11 +159,16 @@ class _Native:
     def env_args(self) -> dict[str, Any]:
         return json.loads(json.dumps(self._env_args))  # a copy: callers may edit theirs
 
-    def record(self, ep: EpisodeSpan, table: pa.Table, steps: pa.Table | None) -> EpisodeRecord:
+    def video_keys(self) -> dict[str, str]:
+        """``{obs key: video feature}`` of the cameras :meth:`record` decodes from video."""
+        return {k: n for n, parts in self.obs.items() if self.src.features[n]["dtype"] == "video" for k, _ in parts}
+
+    def record(self, ep: EpisodeSpan, table: pa.Table, steps: pa.Table | None, videos: bool = True) -> EpisodeRecord:
+        """Episode ``ep`` from its rows ``table``; ``videos=False`` leaves out the cameras stored as video."""
         feats, n = self.src.features, ep.length
         obs: dict[str, np.ndarray] = {}
         for name, parts in self.obs.items():
-            if not parts:
+            if not parts or (not videos and feats[name]["dtype"] == "video"):
                 continue
             values = _video(self.src, self.decoder, ep, name) if feats[name]["dtype"] == "video" else _feature(table, name, feats[name])
             for key, cols in parts:
@@ -227,7 +232,14 @@ class _Exact:
         path = format_path(self.src.root, sc.STEPS_PATH, "sidecar steps", chunk_index=chunk, file_index=file)
         return read_parquet(path, self.src.root)
 
-    def record(self, ep: EpisodeSpan, table: pa.Table, steps: pa.Table | None) -> EpisodeRecord:
+    def video_keys(self) -> dict[str, str]:
+        """``{obs key: video feature}`` of the cameras :meth:`record` decodes from video."""
+        return {k: name for k, name in self.car.layout["images"].items()
+                if self.src.features[name]["dtype"] == "video" and name not in self.src.missing_videos}
+
+    def record(self, ep: EpisodeSpan, table: pa.Table, steps: pa.Table | None, videos: bool = True) -> EpisodeRecord:
+        """Episode ``ep`` from its rows ``table`` and sidecar row ``steps``; ``videos=False`` leaves
+        out the cameras stored as video."""
         car, lay, feats, n = self.car, self.car.layout, self.src.features, ep.length
         entry = car.episodes[ep.index]
         dt, shapes = lay["obs_dtypes"], lay["obs_shapes"]
@@ -241,7 +253,7 @@ class _Exact:
             obs[env] = _cast(_feature(table, "observation.environment_state", feats["observation.environment_state"]), dt[env],
                              self.src.root, ep.index, "observation.environment_state")
         for k, name in lay["images"].items():
-            if name in self.src.missing_videos:
+            if name in self.src.missing_videos or (not videos and feats[name]["dtype"] == "video"):
                 continue
             obs[k] = _video(self.src, self.decoder, ep, name) if feats[name]["dtype"] == "video" else _feature(table, name, feats[name])
         fields = lay["fields"]
@@ -307,15 +319,39 @@ def converter(src: LeRobotSource, use_sidecar: bool, report: ImportReport) -> tu
     return conv, car, names
 
 
+@dataclass(frozen=True)
+class DataFile:
+    """The rows of one data file, split by episode, and DQ's per-step sidecar rows beside them."""
+
+    parts: dict[int, pa.Table]  # LeRobot episode index -> its rows
+    steps: pa.Table | None
+    rows: dict[int, int]  # episode index -> its row in ``steps``
+    recorded: frozenset[str] = frozenset()  # the file's own columns (not those derived for a v2.1 folder)
+
+    @property
+    def nbytes(self) -> int:
+        return sum(t.nbytes for t in self.parts.values()) + (0 if self.steps is None else self.steps.nbytes)
+
+    def steps_row(self, episode: int) -> pa.Table | None:
+        return None if self.steps is None else self.steps.slice(self.rows.get(episode, self.steps.num_rows), 1)
+
+
+def read_data_file(src: LeRobotSource, conv: _Exact | _Native, chunk: int, file: int, path: Path,
+                   eps: list[EpisodeSpan]) -> DataFile:
+    """Data file ``(chunk, file)`` at ``path`` holding episodes ``eps``, checked against them."""
+    table = read_parquet(path, src.root)
+    parts = src.episode_frames(table, path, eps)
+    steps = conv.steps_table(chunk, file) if isinstance(conv, _Exact) else None
+    rows = {} if steps is None else {int(e): i for i, e in enumerate(steps.column("episode_index").to_pylist())}
+    return DataFile(parts, steps, rows, frozenset(table.column_names))
+
+
 def iter_records(src: LeRobotSource, conv: _Exact | _Native) -> Iterator[EpisodeRecord]:
     """Every episode of ``src`` as an :class:`EpisodeRecord`, in episode order (one data file at a time)."""
     for (chunk, file), path, eps in src.data_files():
-        parts = src.episode_frames(read_parquet(path, src.root), path, eps)
-        steps = conv.steps_table(chunk, file) if isinstance(conv, _Exact) else None
-        rows = {} if steps is None else {int(e): i for i, e in enumerate(steps.column("episode_index").to_pylist())}
+        data = read_data_file(src, conv, chunk, file, path, eps)
         for ep in eps:
-            part = None if steps is None else steps.slice(rows.get(ep.index, steps.num_rows), 1)
-            yield conv.record(ep, parts[ep.index], part)
+            yield conv.record(ep, data.parts[ep.index], data.steps_row(ep.index))
 
 
 def import_lerobot(src_dir: str | Path, out_path: str | Path, *, use_sidecar: bool = True, overwrite: bool = False) -> ImportReport:

@@ -5,7 +5,8 @@ and checks, raising a typed error (:class:`~dq_datasets.schema.MalformedDatasetE
 subclass) that names the folder and the file or field:
 
 * missing meta files; ``codebase_version`` other than v3.0 or v2.0/v2.1
-  (:class:`UnsupportedVersionError`; v2.x folders are read directly: :mod:`dq_datasets.lerobot.v21`);
+  (:class:`UnsupportedVersionError`; v2.x folders are read directly: :mod:`dq_datasets.lerobot.v21`,
+  also those whose ``features`` lack LeRobot's defaults: :attr:`LeRobotSource.lacking`, noted);
 * path templates that leave the dataset folder (:class:`UnsafePathError`);
 * parquet files LeRobot never finished (no footer: a writer without ``finalize()``);
 * episode index ranges that are not contiguous or do not match ``length``, and data rows that do
@@ -87,9 +88,11 @@ class LeRobotSource:
 
     def _open(self) -> None:
         self.notes: list[str] = []  # what is off but does not stop the folder being read
+        self.lacking: list[str] = []  # LeRobot default features info.json lacks (a v2.1 folder may)
         self.info = self._info()
         self.fps = self.info["fps"]
-        self.features: dict[str, dict[str, Any]] = self.info["features"]
+        self.features: dict[str, dict[str, Any]] = {**self.info["features"],
+                                                    **{k: dict(DEFAULT_FEATURES[k]) for k in self.lacking}}
         if self.video_keys and not isinstance(self.info.get("video_path"), str):
             raise self._err(f"video features {self.video_keys} but no video_path template", f"{INFO_PATH}:video_path")
         self.tasks = self._tasks()
@@ -103,6 +106,13 @@ class LeRobotSource:
                 if not path.is_file():
                     raise MalformedDatasetError(str(self.root), f"data file of episode {ep.index} is missing", field=str(path.relative_to(self.root)))
                 self._files[key] = path
+        if self.lacking and self._files:
+            first = next(iter(self._files.values()))
+            try:
+                columns = pq.read_schema(first).names
+            except (OSError, pa.ArrowException):
+                columns = read_parquet(first, self.root).column_names  # raises, with the footer hint
+            self.notes.append(v21.lacking_note(self.lacking, columns))
         if self.info.get("video_path") is not None:
             format_path(self.root, self.info["video_path"], "video_path", video_key="k", **v21.template_values(self.version, chunk=0, file=0))
         # feature -> episodes whose video file is absent (a common download: data/ and meta/ only)
@@ -163,7 +173,9 @@ class LeRobotSource:
                 if not isinstance(ft, dict) or "dtype" not in ft or not isinstance(ft.get("shape"), list):
                     problems.append(f"feature {name!r} needs dtype and a shape list")
             missing = [k for k in DEFAULT_FEATURES if k not in feats]
-            if missing:
+            if missing and version in v21.V21_VERSIONS:
+                self.lacking = missing  # read from the data files' columns or derived (v21.default_columns)
+            elif missing:
                 problems.append(f"features lack LeRobot's default {missing}")
         if "data_path" not in info:
             problems.append("data_path missing")
@@ -243,9 +255,30 @@ class LeRobotSource:
             out.setdefault((ep.chunk, ep.file), []).append(ep)
         return [(k, self._files[k], eps) for k, eps in sorted(out.items())]
 
+    def _with_defaults(self, table: pa.Table, rel: str, episodes: list[EpisodeSpan]) -> pa.Table:
+        """A v2.1 data file's rows with the default columns it lacks derived (:func:`v21.default_columns`)."""
+        if len(episodes) != 1 or table.num_rows != episodes[0].length:
+            raise self._err(f"{table.num_rows} rows, episode(s) {[e.index for e in episodes]} have "
+                            f"{sum(e.length for e in episodes)}: the default columns info.json lacks cannot be derived", rel)
+        ep = episodes[0]
+        return v21.default_columns(table, self.lacking, episode=ep.index, start=ep.start, length=ep.length, fps=float(self.fps),
+                                   task_index=self._task_index(ep, rel))
+
+    def _task_index(self, ep: EpisodeSpan, rel: str) -> int:
+        """The task index of ``ep``'s first task (``meta/episodes.jsonl``), or the folder's only task."""
+        by_text = {t: i for i, t in self.tasks.items()}
+        if ep.tasks and ep.tasks[0] in by_text:
+            return by_text[ep.tasks[0]]
+        if len(self.tasks) == 1:
+            return next(iter(self.tasks))
+        raise self._err(f"episode {ep.index}: no task_index column and its tasks {list(ep.tasks)} are not in "
+                        f"{v21.TASKS_JSONL}", rel)
+
     def episode_frames(self, table: pa.Table, path: Path, episodes: list[EpisodeSpan]) -> dict[int, pa.Table]:
         """Split one data file's table into episodes, checking rows against the episode table."""
         rel = str(path.relative_to(self.root))
+        if self.lacking:
+            table = self._with_defaults(table, rel, episodes)
         for col in ("episode_index", "index", "frame_index"):
             if col not in table.column_names:
                 raise self._err(f"data file lacks column {col!r}", rel)

@@ -2,9 +2,19 @@
 
 The episodes are rebuilt as the importer rebuilds them (exactly, from DQ's sidecar, for DQ's
 own exports; from LeRobot's features otherwise, with obs keys, env, robot and control rate as
-far as the folder says them: :mod:`dq_datasets.lerobot.native`) and held in memory, so a view over the folder
-gives the same table and metrics as one over the HDF5 file it was exported from. Loaded folders
-are cached (a few, keyed by their files' sizes and times: :func:`folder_identity`).
+far as the folder says them: :mod:`dq_datasets.lerobot.native`), so a view over the folder
+gives the same table and metrics as one over the HDF5 file it was exported from.
+
+Opening reads the metadata only (``meta/``: features, episode table, tasks, sidecar); episodes are
+read when asked for, one data file at a time (the last one read is kept), and a camera stored as
+video is decoded only when its array is asked for: memory does not grow with the number of
+episodes, and the low-dimensional metrics never decode video. A reader keeps its last few
+episodes; opened folders' metadata are cached (a few, keyed by their files' sizes and times:
+:func:`folder_identity`).
+
+A folder LeRobot wrote (no DQ sidecar) gives its recorded ``timestamp`` column as
+``obs["timestamp"]`` (float64 s; not for a column derived from ``fps``), so metrics use the
+recorded times and gate 1 checks them; importing the folder to HDF5 does not write it.
 
 Filter keys are those the export carried in DQ's sidecar plus those DQ wrote beside the folder
 (:mod:`dq_datasets.lerobot.lists`), read afresh by each reader.
@@ -24,10 +34,12 @@ import numpy as np
 import pyarrow as pa
 
 from dq_datasets.hdf5.layout import ClosingContext, guard_h5, sort_demos
-from dq_datasets.lerobot.import_ import ImportReport, converter, iter_records
+from dq_datasets.lerobot.import_ import DataFile, ImportReport, converter, read_data_file
 from dq_datasets.lerobot.lists import read_lists
 from dq_datasets.lerobot.native import native_robot, native_task
-from dq_datasets.lerobot.read import LeRobotSource
+from dq_datasets.lerobot.import_ import _Exact, _Native
+from dq_datasets.lerobot.read import EpisodeSpan, LeRobotSource
+from dq_datasets.lerobot.slabs import FileRows, file_rows, read_slab
 from dq_datasets.schema import (
     DatasetClosedError,
     DemoNotFoundError,
@@ -42,21 +54,60 @@ from dq_datasets.tasks import TaskDescriptor, task_descriptor
 __all__ = ["LeRobotReader", "CACHE_SIZE", "folder_identity", "folder_key"]
 
 CACHE_SIZE = 4
+TIMESTAMP = "timestamp"  # LeRobot's per-frame time (s); a folder LeRobot wrote gives it as obs["timestamp"]
+EPISODES_KEPT = 8  # low-dimensional episodes a reader keeps (metrics read several fields of one episode in a row)
+# Parsed data files kept across readers (a view reads a folder in several passes), least recently
+# used first out, up to this many bytes of Arrow data: the bound, not the folder's size, sets the memory.
+FILES_KEPT_BYTES = 64 * 1024 * 1024
+SLAB_BYTES = 8 * 1024 * 1024  # uncompressed rows read at once from a folder LeRobot wrote (:mod:`.slabs`)
 
 
 @dataclass(frozen=True)
 class _Loaded:
-    episodes: dict[str, EpisodeRecord]
+    src: LeRobotSource
+    conv: _Exact | _Native
     order: list[str]
     masks: dict[str, list[str]]
     env_args: dict[str, Any] | None
     exact: bool
     index: dict[str, int]  # demo name -> LeRobot episode index
+    spans: dict[str, EpisodeSpan]
+    files: dict[tuple[int, int], tuple[Path, list[EpisodeSpan]]]  # (chunk, file) -> its path and episodes
+    videos: dict[str, str]  # obs key -> video feature (decoded on demand)
+    rows: dict[tuple[int, int], FileRows | None]  # (chunk, file) -> its row map, once read
     info: dict[str, Any]  # meta/info.json
     notes: tuple[str, ...]  # what the reading noted (absent videos, stale totals, split columns, ...)
 
 
 _CACHE: OrderedDict[tuple[str, tuple[tuple[str, int, int], ...], bool], _Loaded] = OrderedDict()
+_FILES: OrderedDict[tuple[int, int, int, int], tuple[DataFile, int]] = OrderedDict()  # (id of a _Loaded, chunk, file, first episode) -> (rows, bytes)
+
+
+def _keep(key: tuple[int, int, int, int], data: DataFile) -> DataFile:
+    _FILES[key] = (data, data.nbytes)
+    while len(_FILES) > 1 and sum(n for _, n in _FILES.values()) > FILES_KEPT_BYTES:
+        _FILES.popitem(last=False)
+    return data
+
+
+def _data_file(d: _Loaded, span: EpisodeSpan) -> DataFile:
+    """The parsed rows holding episode ``span`` of the loaded folder ``d``: its whole data file for a
+    DQ export (rebuilt with the sidecar's per-file rows), else a slab of whole episodes from it
+    (:func:`~dq_datasets.lerobot.slabs.read_slab`); kept in :data:`_FILES` while it fits."""
+    for key, (data, _) in _FILES.items():
+        if key[:3] == (id(d), span.chunk, span.file) and span.index in data.parts:
+            _FILES.move_to_end(key)
+            return data
+    path, eps = d.files[(span.chunk, span.file)]
+    if d.exact:
+        return _keep((id(d), span.chunk, span.file, -1), read_data_file(d.src, d.conv, span.chunk, span.file, path, eps))
+    if (span.chunk, span.file) not in d.rows:
+        d.rows[(span.chunk, span.file)] = file_rows(d.src, path)
+    rows = d.rows[(span.chunk, span.file)]
+    if rows is None:  # no episode_index column to find episodes by: the file whole
+        return _keep((id(d), span.chunk, span.file, -1), read_data_file(d.src, d.conv, span.chunk, span.file, path, eps))
+    parts, recorded = read_slab(d.src, path, eps, span, rows, SLAB_BYTES)
+    return _keep((id(d), span.chunk, span.file, span.index), DataFile(parts, None, {}, recorded))
 
 
 def folder_key(root: Path) -> tuple[tuple[str, int, int], ...]:
@@ -90,13 +141,15 @@ def _load(root: Path, use_sidecar: bool) -> _Loaded:
         src = LeRobotSource(root)
         report = ImportReport(root, len(src.episodes), sum(e.length for e in src.episodes), exact=False)
         conv, car, names = converter(src, use_sidecar, report)
-        episodes = dict(zip(names, iter_records(src, conv)))
-        loaded = _Loaded(episodes, sort_demos(names) if all(n.startswith("demo_") and n[5:].isdigit() for n in names) else names,
-                         conv.masks(names), conv.env_args(), car is not None, {n: i for i, n in enumerate(names)}, src.info,
-                         tuple(report.notes))
+        files = {k: (path, eps) for k, path, eps in src.data_files()}
+        loaded = _Loaded(src, conv, sort_demos(names) if all(n.startswith("demo_") and n[5:].isdigit() for n in names) else names,
+                         conv.masks(names), conv.env_args(), car is not None, {n: i for i, n in enumerate(names)},
+                         dict(zip(names, src.episodes)), files, conv.video_keys(), {}, src.info, tuple(report.notes))
     _CACHE[key] = loaded
     while len(_CACHE) > CACHE_SIZE:
-        _CACHE.popitem(last=False)
+        gone = _CACHE.popitem(last=False)[1]
+        for k in [k for k in _FILES if k[0] == id(gone)]:
+            del _FILES[k]
     return loaded
 
 
@@ -108,6 +161,8 @@ class LeRobotReader(ClosingContext):
         self.path = Path(root)
         self._data: _Loaded | None = _load(self.path, use_sidecar)
         self._masks = {**self._data.masks, **read_lists(self.path, self._data.order)}
+        self._kept: OrderedDict[str, EpisodeRecord] = OrderedDict()
+        self._whole: tuple[str, EpisodeRecord] | None = None
 
     @property
     def _d(self) -> _Loaded:
@@ -120,11 +175,46 @@ class LeRobotReader(ClosingContext):
         """Whether the episodes were rebuilt from DQ's sidecar (bit-exact with the source)."""
         return self._d.exact
 
-    def _ep(self, demo: str) -> EpisodeRecord:
+    def _span(self, demo: str) -> EpisodeSpan:
         try:
-            return self._d.episodes[demo]
+            return self._d.spans[demo]
         except KeyError:
             raise DemoNotFoundError(f"{self.path}: no demo {demo!r} ({len(self._d.order)} demos)") from None
+
+    def _read(self, demo: str, videos: bool) -> EpisodeRecord:
+        d, span = self._d, self._span(demo)
+        with guard_h5(self.path, extra=(pa.ArrowException,)):
+            data = _data_file(d, span)
+            part = data.parts[span.index]
+            rec = d.conv.record(span, part, data.steps_row(span.index), videos=videos)
+            if not d.exact and TIMESTAMP in data.recorded and rec.obs is not None and TIMESTAMP not in rec.obs:
+                # the recorded times: what irregular-step metrics and gate 1's timestamp rule read
+                rec.obs[TIMESTAMP] = np.asarray(part.column(TIMESTAMP).to_numpy(), dtype=np.float64).reshape(-1)
+            return rec
+
+    def _ep(self, demo: str) -> EpisodeRecord:
+        """``demo`` without the cameras stored as video."""
+        if demo in self._kept:
+            self._kept.move_to_end(demo)
+            return self._kept[demo]
+        rec = self._read(demo, videos=False)
+        self._kept[demo] = rec
+        while len(self._kept) > EPISODES_KEPT:
+            self._kept.popitem(last=False)
+        return rec
+
+    def _whole_ep(self, demo: str) -> EpisodeRecord:
+        """``demo`` with every camera (video decoded); the last one is kept."""
+        if not self._d.videos:
+            return self._ep(demo)
+        if self._whole is None or self._whole[0] != demo:
+            self._whole = None
+            self._whole = (demo, self._read(demo, videos=True))
+        return self._whole[1]
+
+    def _video_field(self, field: str) -> bool:
+        group, _, key = field.partition("/")
+        return group in ("obs", "next_obs") and key in self._d.videos
 
     # -- file level
     def identity(self) -> str:
@@ -133,7 +223,7 @@ class LeRobotReader(ClosingContext):
 
     def episode_index(self, demo: str) -> int:
         """The LeRobot episode index of ``demo``."""
-        self._ep(demo)
+        self._span(demo)
         return self._d.index[demo]
 
     def demos(self) -> list[str]:
@@ -149,7 +239,7 @@ class LeRobotReader(ClosingContext):
         return iter(self.demos())
 
     def __contains__(self, demo: object) -> bool:
-        return demo in self._d.episodes
+        return demo in self._d.spans
 
     @property
     def env_args(self) -> dict[str, Any] | None:
@@ -192,7 +282,7 @@ class LeRobotReader(ClosingContext):
 
     # -- per demo
     def num_samples(self, demo: str, *, check: bool = True) -> int:
-        return self._ep(demo).num_samples
+        return self._ep(demo).num_samples if check else self._span(demo).length
 
     def check(self, demo: str) -> int:
         return self._ep(demo).num_samples
@@ -206,8 +296,8 @@ class LeRobotReader(ClosingContext):
     def model_file(self, demo: str) -> str | None:
         return self._ep(demo).model_file
 
-    def _arrays(self, demo: str) -> dict[str, np.ndarray]:
-        ep = self._ep(demo)
+    def _arrays(self, demo: str, ep: EpisodeRecord | None = None) -> dict[str, np.ndarray]:
+        ep = self._ep(demo) if ep is None else ep
         out: dict[str, np.ndarray] = {"actions": ep.actions, "rewards": ep.rewards, "dones": ep.dones}
         for name in ("states", "executed_actions", "successes", "task_stages"):
             value = getattr(ep, name)
@@ -217,33 +307,53 @@ class LeRobotReader(ClosingContext):
         out.update({f"next_obs/{k}": v for k, v in (ep.next_obs or {}).items()})
         return out
 
+    def _video_shapes(self, demo: str) -> dict[str, tuple[int, ...]]:
+        """The fields of ``demo`` stored as video, with their shapes (no decoding)."""
+        d, ep = self._d, self._ep(demo)
+        out = {}
+        for key, feature in d.videos.items():
+            shape = (ep.num_samples, *d.src.features[feature]["shape"])
+            out[f"obs/{key}"] = shape
+            if ep.next_obs is not None:
+                out[f"next_obs/{key}"] = shape
+        return out
+
     def fields(self, demo: str) -> list[str]:
-        return sorted(self._arrays(demo))
+        return sorted([*self._arrays(demo), *self._video_shapes(demo)])
 
     def obs_keys(self, demo: str, group: str = "obs") -> list[str]:
-        ep = self._ep(demo)
-        return sorted((ep.obs if group == "obs" else ep.next_obs) or {})
+        prefix = f"{group}/"
+        return sorted(f[len(prefix):] for f in self.fields(demo) if f.startswith(prefix))
 
     def has(self, demo: str, field: str) -> bool:
-        return field in self._arrays(demo)
+        return field in self._arrays(demo) or field in self._video_shapes(demo)
+
+    def _missing(self, demo: str, field: str) -> MissingFieldError:
+        return MissingFieldError(str(self.path), demo, field, f"not in this demo; it has {self.fields(demo)}")
 
     def shape(self, demo: str, field: str) -> tuple[int, ...]:
         arrays = self._arrays(demo)
-        if field not in arrays:
-            raise MissingFieldError(str(self.path), demo, field, f"not in this demo; it has {sorted(arrays)}")
-        return tuple(np.shape(arrays[field]))
+        if field in arrays:
+            return tuple(np.shape(arrays[field]))
+        videos = self._video_shapes(demo)
+        if field in videos:
+            return videos[field]
+        raise self._missing(demo, field)
 
     def array(self, demo: str, field: str) -> np.ndarray:
-        arrays = self._arrays(demo)
+        if self._video_field(field) and field in self._video_shapes(demo):
+            arrays = self._arrays(demo, self._whole_ep(demo))
+        else:
+            arrays = self._arrays(demo)
         if field not in arrays:
-            raise MissingFieldError(str(self.path), demo, field, f"not in this demo; it has {sorted(arrays)}")
+            raise self._missing(demo, field)
         return np.array(arrays[field], copy=True)
 
     def episode(self, demo: str, keys: Iterable[str] | None = None) -> EpisodeRecord:
-        ep = self._ep(demo)
         if keys is None:
-            return ep
+            return self._whole_ep(demo)
         keys = list(keys)
+        ep = self._whole_ep(demo) if any(k in self._d.videos for k in keys) else self._ep(demo)
         missing = [k for k in keys if k not in (ep.obs or {})]
         if missing:
             raise MissingFieldError(str(self.path), demo, f"obs/{missing[0]}")
@@ -261,6 +371,8 @@ class LeRobotReader(ClosingContext):
 
     def close(self) -> None:
         self._data = None
+        self._whole = None
+        self._kept.clear()
 
     def __repr__(self) -> str:
         return f"LeRobotReader({str(self.path)!r}, {'closed' if self._data is None else f'{len(self)} demos'})"

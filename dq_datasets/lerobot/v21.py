@@ -10,8 +10,17 @@ those into what :class:`~dq_datasets.lerobot.read.LeRobotSource` holds for a v3.
 reader above it is the same. LeRobot's own ``convert_dataset_v21_to_v30`` is the reference a test
 compares against.
 
+Some public v2.1 folders leave LeRobot's default features (``timestamp``, ``frame_index``,
+``episode_index``, ``index``, ``task_index``) out of ``info.json``'s ``features``, and some of
+their columns out of the data files. Such a folder is read: a column the data files have is
+read as LeRobot's feature; one they lack is derived (:func:`default_columns`: ``frame_index``
+and ``index`` from the episode lengths, ``episode_index`` from the episode, ``timestamp`` as
+``frame_index / fps``, ``task_index`` from ``meta/episodes.jsonl``'s tasks), and the reader notes
+which (:func:`lacking_note`). Data and video path templates may name the chunk
+``{chunk_index}`` (as v3.0 does) instead of ``{episode_chunk}``: both are filled.
+
 >>> template_values("v2.1", chunk=0, file=12)
-{'episode_chunk': 0, 'episode_index': 12}
+{'episode_chunk': 0, 'chunk_index': 0, 'episode_index': 12}
 """
 
 from __future__ import annotations
@@ -21,12 +30,13 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+import pyarrow as pa
 
 from dq_datasets.hdf5.layout import MAX_JSON_BYTES
 from dq_datasets.schema import MalformedDatasetError
 
 __all__ = ["V21_VERSIONS", "EPISODES_JSONL", "TASKS_JSONL", "EPISODES_STATS_JSONL", "read_jsonl", "template_values",
-           "episode_rows", "tasks", "stats_from_episodes"]
+           "episode_rows", "tasks", "stats_from_episodes", "DERIVABLE", "lacking_note", "default_columns"]
 
 V21_VERSIONS = ("v2.0", "v2.1")
 EPISODES_JSONL = "meta/episodes.jsonl"
@@ -39,7 +49,7 @@ _MAX_JSONL_BYTES = 64 * MAX_JSON_BYTES
 def template_values(version: str, *, chunk: int, file: int) -> dict[str, int]:
     """The fields of the folder's path templates for the data (and video) file ``(chunk, file)``."""
     if version in V21_VERSIONS:
-        return {"episode_chunk": chunk, "episode_index": file}
+        return {"episode_chunk": chunk, "chunk_index": chunk, "episode_index": file}
     return {"chunk_index": chunk, "file_index": file}
 
 
@@ -124,3 +134,37 @@ def stats_from_episodes(root: Path) -> dict[str, dict[str, list[float]]] | None:
             elif name not in lo:
                 lo[name], hi[name] = mn, mx
     return {k: {"min": lo[k].tolist(), "max": hi[k].tolist()} for k in lo} or None
+
+
+# LeRobot's default features a v2.1 folder may lack, in the order LeRobot appends them; each can be
+# derived from the episode table where the data files lack its column too.
+DERIVABLE = ("timestamp", "frame_index", "episode_index", "index", "task_index")
+_HOW = {"timestamp": "frame_index / fps", "frame_index": "the episode lengths", "episode_index": "the episode",
+        "index": "the episode lengths", "task_index": f"{EPISODES_JSONL}'s tasks"}
+
+
+def lacking_note(lacking: list[str], columns: list[str]) -> str:
+    """The finding for default features ``lacking`` from ``info.json``; ``columns``: the first
+    data file's column names (which of them the data has anyway)."""
+    read = [k for k in lacking if k in columns]
+    derived = [k for k in lacking if k not in columns]
+    parts = [f"info.json's features lack LeRobot's default {lacking}"]
+    if read:
+        parts.append(f"{', '.join(read)} read from the data files' columns")
+    if derived:
+        parts.append("derived (absent from the data files): " + ", ".join(f"{k} from {_HOW[k]}" for k in derived))
+    return "; ".join(parts)
+
+
+def default_columns(table: pa.Table, lacking: list[str], *, episode: int, start: int, length: int, fps: float,
+                    task_index: int) -> pa.Table:
+    """``table`` (one episode's rows: v2.1 keeps one episode per file) with the ``lacking``
+    default columns it does not have added, derived from the episode's place in the dataset."""
+    frame = np.arange(length, dtype=np.int64)
+    values = {"timestamp": (frame / fps).astype(np.float32), "frame_index": frame,
+              "episode_index": np.full(length, episode, dtype=np.int64), "index": frame + start,
+              "task_index": np.full(length, task_index, dtype=np.int64)}
+    for name in lacking:
+        if name not in table.column_names:
+            table = table.append_column(name, pa.array(values[name]))
+    return table

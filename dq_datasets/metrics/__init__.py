@@ -7,8 +7,11 @@
   coverage, trajectory-length distribution (the quality-metrics article);
 * :mod:`.diversity` - action entropy, DTW with operator summaries, grasp-pose spread (the quality-metrics article);
 * :mod:`.consistency` - inter-operator agreement, gold-standard similarity (the quality-metrics article);
-* :mod:`.table` - :func:`episode_metrics` and :func:`metrics_table` (one row per episode);
-* :mod:`.dataset` - :func:`dataset_metrics` (all dataset-level metrics but DTW, one pass).
+* :mod:`.embodied` - the joint and end-effector metrics of any embodiment, per arm (forward kinematics
+  where there is no end-effector observation);
+* :mod:`.table` - :func:`episode_metrics` and :func:`metrics_table` (one row per episode; a robot of
+  several arms also has ``<metric>@<arm>`` columns, :func:`per_arm_columns`);
+* :mod:`.dataset` - :func:`dataset_metrics` (all dataset-level metrics, one pass; DTW when asked).
 
 Metric functions take arrays and raise :class:`MetricInputError` on unusable input; the table
 and dataset layers turn that into NaN (or a skipped episode) with the reason.
@@ -17,8 +20,10 @@ and dataset layers turn that into NaN (or a skipped episode) with the reason.
 from dq_datasets.metrics._checks import MetricInputError
 from dq_datasets.metrics.consistency import gold_standard_similarity, inter_operator_agreement, success_rates
 from dq_datasets.metrics.coverage import (
+    EefHull,
     coverage_states,
     hull_coverage,
+    hull_volume,
     length_distribution,
     plot_start_heatmap,
     start_position_coverage,
@@ -32,6 +37,7 @@ from dq_datasets.metrics.diversity import (
     grasp_orientation,
     grasp_pose_spread,
     grasp_step,
+    joint_trajectory,
     operator_dtw_summary,
 )
 from dq_datasets.metrics.kinematics import (
@@ -49,11 +55,21 @@ from dq_datasets.metrics.smoothness import (
     trajectory_length,
 )
 from dq_datasets.metrics.success import episode_success, rubric_score
-from dq_datasets.metrics.table import COLUMNS, episode_metrics, metrics_table, quality_flags, split_reasons
+from dq_datasets.metrics.table import (
+    COLUMNS,
+    column_info,
+    episode_metrics,
+    metrics_table,
+    per_arm_columns,
+    quality_flags,
+    split_reasons,
+)
 
 __all__ = [
     "MetricInputError",
     "COLUMNS",
+    "column_info",
+    "per_arm_columns",
     "episode_metrics",
     "metrics_table",
     "quality_flags",
@@ -75,12 +91,15 @@ __all__ = [
     "coverage_states",
     "state_coverage",
     "hull_coverage",
+    "hull_volume",
+    "EefHull",
     "start_position_coverage",
     "plot_start_heatmap",
     "length_distribution",
     "action_entropy",
     "dtw_distance_matrix",
     "episode_dtw_matrix",
+    "joint_trajectory",
     "operator_dtw_summary",
     "grasp_step",
     "grasp_orientation",

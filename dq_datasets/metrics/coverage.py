@@ -2,7 +2,8 @@
 
 * Average pairwise state distance and state variance (the curation study, section 3.4, eq. 2-3).
 * End-effector convex-hull volume vs the task workspace, object start-position coverage and
-  the trajectory-length distribution (the quality-metrics article, "Workspace Coverage").
+  the trajectory-length distribution (the quality-metrics article, "Workspace Coverage"); the
+  hull volume alone (:func:`hull_volume`, :class:`EefHull`) where no task gives a workspace box.
 
 These are dataset-level: they take arrays pooled over the episodes (see :func:`coverage_states`).
 """
@@ -30,6 +31,8 @@ __all__ = [
     "nut_start_xy",
     "hull_coverage",
     "HullCoverage",
+    "hull_volume",
+    "EefHull",
     "start_position_coverage",
     "StartCoverage",
     "plot_start_heatmap",
@@ -183,6 +186,38 @@ def hull_coverage(points: np.ndarray, workspace: np.ndarray) -> HullCoverage:
         return HullCoverage(0.0, 0.0, box_vol, 0.0)
     inside = _intersection_volume(hull, box)
     return HullCoverage(float(hull.volume), inside, box_vol, inside / box_vol)
+
+
+def hull_volume(points: np.ndarray) -> float:
+    """Volume (m^3 for positions in m) of the 3-D convex hull of ``points`` ``(N, 3)``, by scipy's
+    ``ConvexHull`` (Qhull); rows with NaN/Inf are left out, and fewer than 4 points or a flat or
+    collinear set have volume 0 (as :func:`hull_coverage`).
+
+    >>> hull_volume(np.array([[x, y, z] for x in (0, 0.5) for y in (0, 2) for z in (0, 1)], float))
+    1.0
+    """
+    p = np.asarray(points, dtype=np.float64)
+    if p.ndim != 2 or p.shape[1] != 3:
+        raise MetricInputError(f"end-effector positions: expected shape (N, 3), got {p.shape}")
+    p = p[np.isfinite(p).all(axis=1)]
+    if p.shape[0] < 4 or np.linalg.matrix_rank(p - p.mean(axis=0), tol=1e-9) < 3:
+        return 0.0
+    try:
+        return float(ConvexHull(p).volume)
+    except QhullError:
+        return 0.0
+
+
+@dataclass(frozen=True)
+class EefHull:
+    """Convex-hull volume of each arm's end-effector positions over the dataset, without a workspace
+    box (the quality-metrics article, "End-effector convex hull volume")."""
+
+    volume_m3: float  # the arms' hulls summed (each in its own arm's frame); NaN when an arm has none
+    per_arm: dict[str, float]  # arm -> m^3
+    n_points: dict[str, int]  # arm -> positions pooled
+    source: dict[str, str]  # arm -> "observed" or "forward kinematics"
+    missing: dict[str, str]  # arm -> why it has no hull
 
 
 def nut_start_xy(obj: np.ndarray, pos_index: int) -> tuple[float, float]:

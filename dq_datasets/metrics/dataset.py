@@ -1,5 +1,5 @@
-"""Dataset-level metrics in one pass over the episodes (DTW aside: see
-:func:`~dq_datasets.metrics.diversity.episode_dtw_matrix`, it is the expensive one).
+"""Dataset-level metrics in one pass over the episodes (DTW, the expensive one, only when asked:
+``dtw=True``, or :func:`~dq_datasets.metrics.diversity.episode_dtw_matrix`).
 
 Episodes a metric cannot use are left out of that metric, with the reason in ``skipped``.
 """
@@ -13,20 +13,35 @@ import numpy as np
 
 from dq_datasets.metrics._checks import MetricInputError, finite_array, obs_array
 from dq_datasets.metrics.coverage import (
+    EefHull,
     HullCoverage,
     LengthDistribution,
     StartCoverage,
     StateCoverage,
     coverage_states,
     hull_coverage,
+    hull_volume,
     length_distribution,
     nut_start_xy,
     start_position_coverage,
     state_coverage,
 )
-from dq_datasets.metrics.diversity import ActionEntropy, GraspSpread, action_entropy, grasp_orientation, grasp_pose_spread
+from dq_datasets.metrics.diversity import (
+    ActionEntropy,
+    GraspSpread,
+    OperatorDTW,
+    action_entropy,
+    dtw_distance_matrix,
+    grasp_orientation,
+    grasp_pose_spread,
+    joint_trajectory,
+    operator_dtw_summary,
+)
+from dq_datasets.metrics.embodied import EEF_OBSERVED, arm_eef_positions, arm_label
+from dq_datasets.metrics.smoothness import STUDY_EMBODIMENT
 from dq_datasets.robots import EEF_POS
 from dq_embodiment.schema import Embodiment
+from dq_embodiment.units import Calibration
 from dq_datasets.schema import EpisodeRecord
 from dq_datasets.tasks import TaskDescriptor, UnknownTaskError
 
@@ -39,11 +54,13 @@ class DatasetMetrics:
 
     n_episodes: int
     state_coverage: StateCoverage | None  # the curation study eq. 2-3
-    hull: HullCoverage | None  # the quality-metrics article end-effector convex hull
+    hull: HullCoverage | None  # the quality-metrics article end-effector convex hull vs the task's workspace box
+    eef_hull: EefHull | None  # the same hull's volume per arm, no box needed (observed or forward kinematics)
     starts: StartCoverage | None  # the quality-metrics article object start-position coverage
     lengths: LengthDistribution | None  # the quality-metrics article trajectory-length distribution
     action_entropy: ActionEntropy | None  # the quality-metrics article action entropy
     grasp_spread: GraspSpread | None  # the quality-metrics article grasp-pose diversity
+    dtw: OperatorDTW | None = None  # the quality-metrics article per-operator DTW on joint trajectories (dtw=True only)
     skipped: dict[str, dict[str, str]] = field(default_factory=dict)  # metric -> {demo: reason}
     errors: dict[str, str] = field(default_factory=dict)  # metric -> why it is None
 
@@ -67,6 +84,42 @@ def _start(ep: EpisodeRecord, pos_index: int | None) -> tuple[float, float]:
     return nut_start_xy(obs_array(ep.obs, "object", width=pos_index + 3), pos_index)
 
 
+def _arm_hull(ep: EpisodeRecord, robot: Embodiment | None, index: int, calibration: Calibration | None,
+              obs_key: Callable[[str], str]) -> tuple[np.ndarray, str]:
+    if robot is None:  # the curation study's layout: the observed end effector only
+        return obs_array(ep.obs, EEF_POS, width=3, cols=slice(0, 3)), EEF_OBSERVED
+    p, source = arm_eef_positions(ep, robot, index, calibration=calibration, obs_key=obs_key)
+    return finite_array(p, f"arm {arm_label(robot, index)!r}: end-effector positions ({source})", width=3), source
+
+
+def _eef_hull(parts: dict[str, list[np.ndarray]], sources: dict[str, str], why: dict[str, dict[str, str]],
+              robot: Embodiment | None) -> EefHull:
+    per_arm, n_points, missing = {}, {}, {}
+    for arm, got in parts.items():
+        if got:
+            pts = np.concatenate(got)
+            per_arm[arm], n_points[arm] = hull_volume(pts), int(pts.shape[0])
+        else:
+            first = next(iter(why[arm].items()), None)
+            missing[arm] = "no usable episode" + (f" ({first[0]}: {first[1]})" if first else "")
+    if not per_arm:
+        raise MetricInputError("; ".join(f"{a + ': ' if len(parts) > 1 else ''}{m}" for a, m in missing.items())
+                               or f"{robot.name if robot else 'robot'}: no arm with joints in the embodiment")
+    volume = float("nan") if missing else float(sum(per_arm.values()))
+    return EefHull(volume, per_arm, n_points, {a: sources[a] for a in per_arm}, missing)
+
+
+def _operator_dtw(series: list[np.ndarray], operators: list[str | None], operator_key: str, why: dict[str, str],
+                  **kwargs: Any) -> OperatorDTW:
+    if len(series) < 2:
+        first = next(iter(why.items()), None)
+        raise MetricInputError(f"{len(series)} usable episode(s), DTW needs 2" + (f" ({first[0]}: {first[1]})" if first else ""))
+    if all(o is None for o in operators):
+        raise MetricInputError(f"no episode names an operator (metadata {operator_key!r}), so no per-operator DTW")
+    d = dtw_distance_matrix(series, **kwargs)
+    return operator_dtw_summary(d, ["unknown" if o is None else str(o) for o in operators])
+
+
 # Per-step arrays pooled over episodes (their steps concatenated): every episode must match the first's width.
 _POOLED = ("states", "eef", "actions")
 
@@ -82,8 +135,13 @@ def dataset_metrics(
     entropy_bins: int = 5,
     task: TaskDescriptor | None = None,
     robot: Embodiment | None = None,
+    calibration: Calibration | None = None,
+    obs_key: Callable[[str], str] = lambda k: k,
+    dtw: bool = False,
+    operator_key: str = "operator",
+    dtw_window: int | None = None,
 ) -> DatasetMetrics:
-    """All dataset-level metrics except DTW, reading each episode once.
+    """All dataset-level metrics, reading each episode once; DTW only with ``dtw``.
 
     States for eq. 2-3 are pooled over every step of every usable episode, then sampled
     (``n_samples`` per trial, ``n_trials`` trials, ``seed``) as in the curation study's section 3.4.
@@ -92,6 +150,14 @@ def dataset_metrics(
     :class:`~dq_embodiment.schema.Embodiment`) the action width; ``workspace`` overrides the
     task's box. Without them the metrics that need them are ``None`` with the reason in
     ``errors`` (state coverage then pools the object columns as stored, actions of any width).
+
+    ``eef_hull`` is each arm's end-effector hull volume in m^3 with no box: the observed end
+    effector, else the forward kinematics of the arm's joint angles (``calibration`` converts
+    LeRobot's normalised units to radians, ``obs_key`` maps the embodiment's keys to the
+    episodes'); without ``robot``, the curation study's observed end effector. ``dtw=True`` adds
+    the per-operator DTW summary on joint trajectories
+    (:func:`~dq_datasets.metrics.diversity.joint_trajectory`; operators from each episode's
+    ``metadata[operator_key]``, ``dtw_window`` a Sakoe-Chiba band in steps).
     """
     no_task = "the task is unknown (no task descriptor)"
     pos_index = None if task is None else task.object_slice("object_pos").start
@@ -122,10 +188,40 @@ def dataset_metrics(
         "actions": lambda ep: finite_array(ep.actions, "actions", width=action_dim),
         "grasps": lambda ep: grasp_orientation(ep)[1],
     }
+    arms = [arm_label(robot, i) for i in range(len(robot.arms))] if robot is not None \
+        else [arm_label(STUDY_EMBODIMENT, 0)]
+    hull_parts: dict[str, list[np.ndarray]] = {a: [] for a in arms}
+    hull_sources: dict[str, str] = {}
+    hull_why: dict[str, dict[str, str]] = {a: {} for a in arms}
+    skipped["eef_hull"], skipped["dtw"] = {}, {}
+    series: list[np.ndarray] = []
+    operators: list[str | None] = []
     n = 0
     skip = {"starts"} if start_error is not None else set()
     for name, ep in episodes:
         n += 1
+        for i, arm in enumerate(arms):
+            try:
+                p, source = _arm_hull(ep, robot, i, calibration, obs_key)
+                if hull_sources.setdefault(arm, source) != source:
+                    raise MetricInputError(f"end-effector positions {source}, the first usable episode's "
+                                           f"{hull_sources[arm]}; they cannot be pooled")
+                hull_parts[arm].append(p)
+            except MetricInputError as exc:
+                hull_why[arm][str(name)] = str(exc)
+        bad = [f"{a + ': ' if len(arms) > 1 else ''}{hull_why[a][str(name)]}" for a in arms if str(name) in hull_why[a]]
+        if bad:
+            skipped["eef_hull"][str(name)] = "; ".join(bad)
+        if dtw:
+            try:
+                s = joint_trajectory(ep, robot, calibration=calibration, obs_key=obs_key)
+                if series and s.shape[1] != series[0].shape[1]:
+                    raise MetricInputError(f"joint trajectory: {s.shape[1]} joints, the first usable episode has "
+                                           f"{series[0].shape[1]}")
+                series.append(s)
+                operators.append((ep.metadata or {}).get(operator_key))
+            except MetricInputError as exc:
+                skipped["dtw"][str(name)] = str(exc)
         for key, get in getters.items():
             if key in skip:
                 continue
@@ -153,11 +249,13 @@ def dataset_metrics(
         n_episodes=n,
         state_coverage=run("states", "state_coverage", state_coverage, n_samples, n_trials, seed),
         hull=run("eef", "hull", hull_coverage, workspace) if box_error is None else _none(errors, "hull", box_error),
+        eef_hull=_attempt(errors, "eef_hull", _eef_hull, hull_parts, hull_sources, hull_why, robot),
         starts=(run("starts", "starts", lambda xy: start_position_coverage(xy, bins=start_bins, **placement))
                 if start_error is None else _none(errors, "starts", start_error)),
         lengths=run("lengths", "lengths", length_distribution),
         action_entropy=run("actions", "action_entropy", lambda a: action_entropy(a, entropy_bins, embodiment=robot)),
         grasp_spread=run("grasps", "grasp_spread", grasp_pose_spread),
+        dtw=_attempt(errors, "dtw", lambda: _operator_dtw(series, operators, operator_key, skipped["dtw"], window=dtw_window)) if dtw else None,
         skipped={k: v for k, v in skipped.items() if v},
         errors=errors,
     )

@@ -5,7 +5,7 @@ within- vs between-operator summaries, and grasp-pose diversity on SO(3).
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Iterable, Sequence
+from typing import Callable, Iterable, Sequence
 
 import numpy as np
 import pandas as pd
@@ -15,9 +15,11 @@ from scipy.spatial.transform import Rotation
 
 from dq_datasets.metrics._checks import MetricInputError, finite_array, obs_array
 from dq_datasets.robots import EEF_QUAT, GRIPPER_QPOS, JOINT_POS
+from dq_datasets.metrics.embodied import arm_joint_positions
 from dq_datasets.metrics.smoothness import STUDY_EMBODIMENT, action_columns
 from dq_datasets.schema import EpisodeRecord
 from dq_embodiment.schema import ActionKind, Embodiment
+from dq_embodiment.units import Calibration
 from dq_errors import InvalidArgument
 
 __all__ = [
@@ -25,6 +27,7 @@ __all__ = [
     "ActionEntropy",
     "dtw_distance_matrix",
     "episode_dtw_matrix",
+    "joint_trajectory",
     "operator_dtw_summary",
     "OperatorDTW",
     "grasp_step",
@@ -126,20 +129,48 @@ def dtw_distance_matrix(
     return np.asarray(d, dtype=np.float64)
 
 
+def joint_trajectory(ep: EpisodeRecord, robot: Embodiment | None = None, key: str = JOINT_POS, *,
+                     calibration: Calibration | None = None, obs_key: Callable[[str], str] = lambda k: k) -> np.ndarray:
+    """One episode's joint trajectory ``(T, n)`` for DTW: ``obs[key]`` where the episode has it,
+    else (with ``robot``) every arm's joint positions side by side, in radians where the unit
+    converts (:func:`~dq_datasets.metrics.embodied.arm_joint_positions`), else in the data's unit.
+
+    Raises :class:`MetricInputError` with the reason where there is none.
+    """
+    if robot is None or key in (ep.obs or {}):
+        return obs_array(ep.obs, key, width=1)
+    if not robot.arms:
+        raise MetricInputError(f"{robot.name}: no arm with joints in the embodiment, and obs[{key!r}]: missing")
+    parts = [arm_joint_positions(ep, robot, i, calibration=calibration, obs_key=obs_key)[0] for i in range(len(robot.arms))]
+    if len({p.shape[0] for p in parts}) > 1:
+        raise MetricInputError(f"{robot.name}: the arms' joint positions differ in length {[p.shape[0] for p in parts]}")
+    return finite_array(np.hstack(parts), f"{robot.name} joint positions", min_len=1)
+
+
 def episode_dtw_matrix(
-    episodes: Iterable[tuple[str, EpisodeRecord]], key: str = JOINT_POS, **kwargs: object
+    episodes: Iterable[tuple[str, EpisodeRecord]], key: str = JOINT_POS, *, robot: Embodiment | None = None,
+    calibration: Calibration | None = None, obs_key: Callable[[str], str] = lambda k: k, **kwargs: object
 ) -> tuple[pd.DataFrame, dict[str, str]]:
-    """DTW matrix over ``obs[key]`` (default joint positions, the quality-metrics article "Gold standard similarity").
+    """DTW matrix over the episodes' joint trajectories (the quality-metrics article "Gold standard
+    similarity", DTW on joint trajectories): ``obs[key]`` (default robosuite's joint positions),
+    or with ``robot`` the embodiment's joint positions where an episode has no ``obs[key]``
+    (:func:`joint_trajectory`).
 
     Returns a DataFrame indexed and labelled by demo name and ``{demo: reason}`` for the
-    episodes that could not be used (missing key, empty, NaN/Inf): their rows and columns are
-    NaN, everything else is computed. ``kwargs`` go to :func:`dtw_distance_matrix`.
+    episodes that could not be used (missing key, empty, NaN/Inf, another width than the first
+    usable one): their rows and columns are NaN, everything else is computed. ``kwargs`` go to
+    :func:`dtw_distance_matrix`.
     """
     names, series, reasons = [], [], {}
+    width: int | None = None
     for name, ep in episodes:
         names.append(name)
         try:
-            series.append(obs_array(ep.obs, key, width=1))
+            s = joint_trajectory(ep, robot, key, calibration=calibration, obs_key=obs_key)
+            if width is not None and s.shape[1] != width:
+                raise MetricInputError(f"joint trajectory: {s.shape[1]} joints, the first usable episode has {width}")
+            width = s.shape[1]
+            series.append(s)
         except MetricInputError as exc:
             series.append(None)
             reasons[name] = str(exc)

@@ -28,7 +28,6 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from scipy.stats import variation
 
 from dq_datasets.metrics._checks import MetricInputError
 
@@ -92,6 +91,12 @@ def rms_jerk(x: np.ndarray, t: np.ndarray, what: str = "joint positions") -> flo
 
 def _speeds(a: np.ndarray, t: np.ndarray) -> np.ndarray:
     return np.linalg.norm(derivative(a, t, 1), axis=1)
+
+
+def variation(s: np.ndarray) -> float:
+    """std (ddof=0) / mean of ``s``: ``scipy.stats.variation``'s value, bit for bit, written out
+    because scipy's array-API dispatch costs ~25x the arithmetic on an episode's few hundred speeds."""
+    return float(s.std() / s.mean())
 
 
 def speed_cv(x: np.ndarray, t: np.ndarray, what: str = "joint positions") -> float:

@@ -9,8 +9,8 @@ control step. Joint speeds are measured against the robot's rated limits
 from __future__ import annotations
 
 import numpy as np
-from scipy.stats import variation
 
+from dq_datasets.metrics import joints as jm
 from dq_datasets.metrics._checks import MetricInputError, finite_array
 from dq_datasets.robots import EEF_POS, JOINT_VEL
 from dq_datasets.tasks import DEFAULT_CONTROL_FREQ, checked_control_freq
@@ -37,7 +37,15 @@ def _dt(control_freq: float) -> float:
     return 1.0 / checked_control_freq(control_freq)
 
 
-def rms_jerk(eef_pos: np.ndarray | None, control_freq: float = DEFAULT_CONTROL_FREQ) -> float:
+def _times(times: np.ndarray, n: int, what: str) -> np.ndarray:
+    t = np.asarray(times, dtype=np.float64).reshape(-1)
+    if t.shape[0] != n or not (np.diff(t) > 0).all():
+        raise MetricInputError(f"{what}: {t.shape[0]} increasing step times needed for {n} steps")
+    return t
+
+
+def rms_jerk(eef_pos: np.ndarray | None, control_freq: float = DEFAULT_CONTROL_FREQ, *,
+             times: np.ndarray | None = None, what: str | None = None) -> float:
     """RMS jerk of the end-effector position in m/s^3 (the quality-metrics article, "Jerk metric").
 
     Jerk is the third derivative of position, here the third finite difference divided by
@@ -50,14 +58,25 @@ def rms_jerk(eef_pos: np.ndarray | None, control_freq: float = DEFAULT_CONTROL_F
     0.0
     >>> round(rms_jerk(np.column_stack([t**3, 0 * t, 0 * t])), 9)  # x = t^3 -> jerk 6
     6.0
+
+    ``times`` (s, one per step) replaces the uniform grid where the steps are irregular: the
+    derivative is then the divided difference of :func:`~dq_datasets.metrics.joints.derivative`
+    (the same value on a uniform grid). ``what`` names the positions in messages (default the
+    observation key); forward-kinematics positions go through this same function.
     """
-    dt = _dt(control_freq)
-    p = finite_array(eef_pos, f"obs[{EEF_POS!r}]", width=3, cols=slice(0, 3), min_len=4)
-    jerk = np.diff(p, n=3, axis=0) / dt**3
+    name = f"obs[{EEF_POS!r}]" if what is None else what
+    if times is None:
+        dt = _dt(control_freq)
+        p = finite_array(eef_pos, name, width=3, cols=slice(0, 3), min_len=4)
+        jerk = np.diff(p, n=3, axis=0) / dt**3
+    else:
+        p = finite_array(eef_pos, name, width=3, cols=slice(0, 3), min_len=4)
+        jerk = jm.derivative(p, _times(times, p.shape[0], name), 3)
     return float(np.sqrt(np.mean(np.einsum("ij,ij->i", jerk, jerk))))
 
 
-def speed_cv(eef_pos: np.ndarray | None, control_freq: float = DEFAULT_CONTROL_FREQ) -> float:
+def speed_cv(eef_pos: np.ndarray | None, control_freq: float = DEFAULT_CONTROL_FREQ, *,
+             times: np.ndarray | None = None, what: str | None = None) -> float:
     """Coefficient of variation of the end-effector speed ``|p'|`` (the quality-metrics article, "Velocity variance").
 
     ``|p'_t| = ||p_{t+1} - p_t|| / dt``; CV = population std / mean over the ``T - 1`` speeds
@@ -68,13 +87,20 @@ def speed_cv(eef_pos: np.ndarray | None, control_freq: float = DEFAULT_CONTROL_F
     0.0
     >>> round(speed_cv(np.array([[0, 0, 0], [1, 0, 0], [1, 0, 0]], float)), 12)  # speeds 20, 0
     1.0
+
+    ``times`` and ``what`` as in :func:`rms_jerk`.
     """
-    dt = _dt(control_freq)
-    p = finite_array(eef_pos, f"obs[{EEF_POS!r}]", width=3, cols=slice(0, 3), min_len=3)
-    speed = np.linalg.norm(np.diff(p, axis=0), axis=1) / dt
+    name = f"obs[{EEF_POS!r}]" if what is None else what
+    if times is None:
+        dt = _dt(control_freq)
+        p = finite_array(eef_pos, name, width=3, cols=slice(0, 3), min_len=3)
+        speed = np.linalg.norm(np.diff(p, axis=0), axis=1) / dt
+    else:
+        p = finite_array(eef_pos, name, width=3, cols=slice(0, 3), min_len=3)
+        speed = np.linalg.norm(jm.derivative(p, _times(times, p.shape[0], name), 1), axis=1)
     if not speed.mean() > 0:
-        raise MetricInputError(f"obs[{EEF_POS!r}]: the end effector never moves (mean speed 0)")
-    return float(variation(speed))  # scipy: std (ddof=0) / mean
+        raise MetricInputError(f"{name}: the end effector never moves (mean speed 0)")
+    return jm.variation(speed)
 
 
 def max_joint_speed_fraction(joint_vel: np.ndarray | None, limits: np.ndarray) -> float:

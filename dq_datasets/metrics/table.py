@@ -20,7 +20,7 @@ from dq_datasets.metrics import joints as jm
 from dq_datasets.metrics._checks import MetricInputError, finite_array
 from dq_datasets.metrics.coverage import nut_start_xy
 from dq_datasets.metrics.diversity import grasp_orientation
-from dq_datasets.metrics.embodied import JOINT_COLUMNS, embodied_metrics
+from dq_datasets.metrics.embodied import JOINT_COLUMNS, arm_columns, embodied_metrics, per_arm_columns
 from dq_datasets.metrics.success import RUBRIC_KEEP, episode_success, rubric_score
 from dq_embodiment.schema import ActionKind, Embodiment, Role
 from dq_embodiment.units import Calibration
@@ -29,6 +29,7 @@ from dq_datasets.tasks import DEFAULT_CONTROL_FREQ, TaskDescriptor
 
 __all__ = [
     "COLUMNS", "Column", "episode_metrics", "metrics_table", "add_smooth_ranked", "join_reasons", "split_reasons", "quality_flags",
+    "per_arm_columns", "column_info",
 ]
 
 
@@ -49,8 +50,10 @@ COLUMNS: dict[str, Column] = {
     "smooth_ori_rad": Column("rad", "mean geodesic distance of consecutive a[:, 3:6] rotations", "the curation study eq. 6"),
     "gripper_transitions": Column("count", "sign changes of the binary gripper command (a[:, 6]), open/close changes of a continuous one", "the curation study eq. 7"),
     "smooth_ranked": Column("rank sum", "r_pos + r_ori + r_grip across the table", "the curation study eq. 8"),
-    "rms_jerk": Column("m/s^3", "RMS third derivative of the end-effector position", "the quality-metrics article Jerk metric"),
-    "eef_speed_cv": Column("-", "std / mean of end-effector speed", "the quality-metrics article Velocity variance"),
+    "rms_jerk": Column("m/s^3", "RMS third derivative of the end-effector position (observed, else by forward kinematics)",
+                       "the quality-metrics article Jerk metric"),
+    "eef_speed_cv": Column("-", "std / mean of end-effector speed (observed, else by forward kinematics)",
+                           "the quality-metrics article Velocity variance"),
     "joint_speed_frac_max": Column("-", "max |qdot| / the robot's rated joint speed", "the quality-metrics article Joint velocity limits"),
     "nut_x0": Column("m", "object start x, obs['object'][0, object_pos.start]", "the quality-metrics article Object position coverage"),
     "nut_y0": Column("m", "object start y, obs['object'][0, object_pos.start + 1]", "the quality-metrics article Object position coverage"),
@@ -62,6 +65,20 @@ COLUMNS: dict[str, Column] = {
     **{name: Column(unit, meaning, "the quality-metrics article Trajectory smoothness / Gate 2")
        for name, (unit, meaning) in JOINT_COLUMNS.items()},
 }
+
+
+def column_info(name: str) -> Column:
+    """The :data:`COLUMNS` entry of ``name``, or of its metric for a per-arm column ``<metric>@<arm>``
+    (the meaning then names the arm)."""
+    if name in COLUMNS:
+        return COLUMNS[name]
+    for arm, cols in per_arm_columns([name]).items():
+        for metric in cols:
+            c = COLUMNS[metric]
+            return Column(c.unit, f"{c.meaning}, arm {arm}", c.source)
+    raise KeyError(name)
+
+
 _GRASP = ("grasp_step", "grasp_qx", "grasp_qy", "grasp_qz", "grasp_qw")
 _PER_EPISODE = [c for c in COLUMNS if c != "smooth_ranked"]
 
@@ -119,6 +136,9 @@ def _eef_key(robot: Embodiment | None) -> str | None:
     return fields[0].key if fields else None
 
 
+_EEF_METRICS = ("rms_jerk", "eef_speed_cv")
+
+
 def _eef(obs: dict[str, Any], robot: Embodiment | None, key: Callable[[str], str]) -> Any:
     k = _eef_key(robot)
     if k is None:
@@ -137,7 +157,9 @@ def episode_metrics(
     calibration: Calibration | None = None,
     obs_key: Callable[[str], str] = lambda k: k,
 ) -> tuple[dict[str, float], dict[str, str]]:
-    """Every per-episode metric of :data:`COLUMNS` except ``smooth_ranked`` (a cross-episode rank).
+    """Every per-episode metric of :data:`COLUMNS` except ``smooth_ranked`` (a cross-episode rank),
+    and for a robot of several arms each arm's joint and end-effector metrics as ``<metric>@<arm>``
+    (:func:`per_arm_columns`; the unprefixed column holds the worst arm).
 
     Returns ``(values, reasons)``: ``values[name]`` is a float (NaN where it could not be
     computed) and ``reasons[name]`` says why, only for the NaN ones. ``control_freq`` (Hz) sets
@@ -150,7 +172,8 @@ def episode_metrics(
     columns are which (default: the curation study's robomimic layout) and gives the joints, their
     limits and rated speeds; without it the joint metrics are NaN. ``calibration`` converts
     LeRobot's normalised joint units to radians; ``obs_key`` maps the embodiment's keys to the
-    episode's obs keys.
+    episode's obs keys. ``rms_jerk`` and ``eef_speed_cv`` are of the observed end effector where
+    the robot has one, else of the arms' forward kinematics (the worst arm).
 
     >>> T = 30; t = np.arange(T) / 20.0
     >>> ep = EpisodeRecord(obs={"robot0_eef_pos": np.column_stack([0.1 * t, 0 * t, 0 * t])},
@@ -188,6 +211,15 @@ def episode_metrics(
         v, r = embodied_metrics(ep, robot, calibration=calibration, obs_key=obs_key, rate_hz=control_freq)
         values.update(v)
         reasons.update(r)
+        if _eef_key(robot) is None:  # no end-effector observation: the arms' forward kinematics
+            for name in _EEF_METRICS:
+                del single[name]
+                if name in reasons:
+                    reasons[name] = f"{robot.name}: no end-effector position observation, and no forward kinematics: " \
+                                    f"{reasons[name]}"
+        else:
+            for name in _EEF_METRICS:
+                reasons.pop(name, None)
         vel = robot.obs_fields(Role.JOINT_VEL)
         if vel and obs_key(vel[0].key) in obs:  # a measured joint velocity beats differentiated positions
             single["joint_speed_frac_max"] = lambda: kin.max_joint_speed_fraction(obs.get(obs_key(vel[0].key)), robot.rated_speeds)
@@ -207,7 +239,7 @@ def episode_metrics(
         except MetricInputError as exc:
             for n in names:
                 values[n], reasons[n] = float("nan"), str(exc)
-    return {k: values[k] for k in _PER_EPISODE}, reasons
+    return {k: values[k] for k in (*_PER_EPISODE, *arm_columns(robot))}, reasons
 
 
 def metrics_table(
@@ -222,7 +254,9 @@ def metrics_table(
     calibration: Calibration | None = None,
     obs_key: Callable[[str], str] = lambda k: k,
 ) -> pd.DataFrame:
-    """One row per episode (index ``demo``), one column per :data:`COLUMNS` entry, plus
+    """One row per episode (index ``demo``), one column per :data:`COLUMNS` entry, the per-arm
+    columns ``<metric>@<arm>`` of a robot of several arms (after them; :func:`per_arm_columns`,
+    :func:`column_info`), plus
     ``metadata_keys`` copied from each episode's metadata (e.g. ``("operator", "tier")``) and a
     ``reasons`` column (``"metric: reason; ..."``, empty when all were computed).
 
@@ -251,10 +285,11 @@ def metrics_table(
         rows.append(values)
         index.append(str(name))
         reason_col.append(reasons)
-    cols = _PER_EPISODE + list(metadata_keys)
+    per_arm = arm_columns(robot)
+    cols = _PER_EPISODE + per_arm + list(metadata_keys)
     table = pd.DataFrame(rows, index=pd.Index(index, name="demo"), columns=pd.Index(cols))
     if table.empty:
-        table = table.astype({c: np.float64 for c in _PER_EPISODE})
+        table = table.astype({c: np.float64 for c in _PER_EPISODE + per_arm})
     table.insert(list(table.columns).index("gripper_transitions") + 1, "smooth_ranked", np.nan)
     table["reasons"] = [join_reasons(r) for r in reason_col]
     return add_smooth_ranked(table)

@@ -113,6 +113,28 @@ def test_folder_without_its_videos_reads_and_is_not_modified(so101) -> None:
     assert sorted((p.relative_to(path), p.stat().st_size) for p in path.rglob("*") if p.is_file()) == before
 
 
+def test_episodes_read_a_slab_at_a_time_are_those_of_the_whole_file(so101, monkeypatch: pytest.MonkeyPatch) -> None:
+    from dq_datasets.lerobot import reader as lr
+    from dq_datasets.protocol import open_reader
+
+    def arrays() -> dict[str, dict[str, np.ndarray]]:
+        lr._CACHE.clear()
+        lr._FILES.clear()
+        with open_reader(so101["plain"]) as r:
+            return {d: {f: r.array(d, f) for f in r.fields(d)} for d in r.demos()}
+
+    whole = arrays()  # the data file holds every episode, one parquet row group each (LeRobot's writer)
+    monkeypatch.setattr(lr, "SLAB_BYTES", 1)  # one episode per read
+    monkeypatch.setattr(lr, "FILES_KEPT_BYTES", 1)  # and nothing kept beside the last
+    sliced = arrays()
+    assert len(lr._FILES) == 1 and len(next(iter(lr._FILES.values()))[0].parts) == 1
+    assert list(sliced) == list(whole) and all(sorted(sliced[d]) == sorted(whole[d]) for d in whole)
+    for d in whole:
+        for f, v in whole[d].items():
+            assert np.array_equal(sliced[d][f], v), (d, f)
+    assert "obs/timestamp" in whole["demo_0"] and np.allclose(whole["demo_0"]["obs/timestamp"], np.arange(T) / FPS)
+
+
 def test_quality_gates_read_ranges_from_the_embodiment(so101) -> None:
     from typer.testing import CliRunner
 

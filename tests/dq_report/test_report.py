@@ -52,7 +52,9 @@ def test_report_json_has_every_part(built, recorded_set):
     assert rep["subset_coverage"][0]["name"] == "all"
     assert any("the curation study" in a["finding"] for a in rep["advice"])
     assert {"gate_funnel", "length_histogram", "start_heatmap", "workspace", "dtw_matrix", "grasp_orientations",
-            "subset_coverage"} <= set(rep["figures"])
+            "subset_coverage", "joints_robot0"} <= set(rep["figures"]) and rep["figures_skipped"] == {}
+    assert rep["robot"]["name"] == "Panda" and rep["joint_figures"]["joints_robot0"]["panels"][:7] == [
+        f"joint{i}" for i in range(1, 8)]
     assert str(out / "report.html") in proc.stdout
     from dq_datasets.hdf5 import RobomimicReader
 
@@ -64,7 +66,7 @@ def test_every_embedded_image_decodes_and_nothing_is_fetched(built):
     html = (built[1] / "report.html").read_text()
     assert not re.search(r"""(src|href)=["'](https?:|//)""", html)
     imgs = re.findall(r'src="data:image/png;base64,([^"]+)"', html)
-    assert len(imgs) == 7
+    assert len(imgs) == 8  # the seven figures of the article's metrics and the arm's joint positions
     for b64 in imgs:
         im = Image.open(io.BytesIO(base64.b64decode(b64)))
         im.load()
@@ -111,7 +113,7 @@ def test_page_in_headless_chromium(built, chromium, tmp_path):
           'x.naturalWidth>0));document.body.setAttribute("data-dq-check",i.length+":"+b.length)});</script>')
     probe.write_text(html.read_text().replace("</body>", js + "</body>"))
     dom = _browser(["--virtual-time-budget=5000", "--dump-dom"], tmp_path, probe.as_uri())
-    assert 'data-dq-check="7:0"' in dom.stdout, dom.stdout[-500:]
+    assert 'data-dq-check="8:0"' in dom.stdout, dom.stdout[-500:]
 
 
 def test_grasp_figure_takes_quaternions_whose_norm_under_or_overflows():
