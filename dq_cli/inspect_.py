@@ -190,10 +190,10 @@ def _dtw_summary(view, t, emb):
     positions, in radians where the calibration converts them), operators ``unknown`` where the
     episodes name none; episodes without a usable trajectory are NaN rows the summary leaves out."""
     from dq_datasets.metrics import episode_dtw_matrix, operator_dtw_summary
-    from dq_datasets.robots import JOINT_POS
+    from dq_datasets.metrics.roles import embodiment_or_study
     from dq_embodiment.schema import Role
 
-    keys = list(emb.obs_keys(Role.JOINT_POS)) if emb is not None else [JOINT_POS]
+    keys = list(embodiment_or_study(emb).obs_keys(Role.JOINT_POS))
     mat, _ = episode_dtw_matrix(view.episodes(keys=keys), robot=emb, calibration=view.calibration)
     ops = t["operator"].fillna("unknown").tolist() if "operator" in t.columns else ["unknown"] * len(t)
     return _plain(operator_dtw_summary(mat.to_numpy(), ops))
@@ -264,7 +264,7 @@ def filter_(file: Path = typer.Argument(..., help="robomimic HDF5 file, or LeRob
     t = chosen.table()
     tiers = t["tier"].value_counts().to_dict() if "tier" in t.columns else {}
     if file.is_dir():
-        from dq_datasets.lerobot.lists import lists_path
+        from dq_datasets.filter_key_lists import lists_path
 
         typer.echo(f"wrote filter key {key!r} ({len(chosen)} episodes) to {lists_path(file)}; tiers: {tiers}")
         typer.echo(f"lerobot-train: {_episodes_arg(file, key)}")

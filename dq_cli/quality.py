@@ -91,16 +91,19 @@ def resolve_thresholds(preset: str, thresholds: Path | None, calibrate_on: Path 
 def run_quality(file: Path, preset: str, thresholds: Path | None, calibrate_on: Path | None, quantile: float,
                 mask: str | None, classifier: Path | None, sim: bool = False, marks: str = "auto",
                 robot: Path | None = None, calibration: Path | None = None):
-    """Resolve marks, thresholds and classifier (refusing bad ones before reading the episodes), then run."""
+    """Resolve marks, thresholds and classifier (refusing bad ones before reading the episodes), then run;
+    the dataset is opened once for all of it (:func:`~dq_datasets.holding.holding`)."""
+    from dq_datasets.holding import holding
     from dq_quality.classifier import load_classifier
     from dq_quality.pipeline import PipelineOptions, run_pipeline
 
-    m = resolve_marks(file, sim, marks)
-    t = resolve_thresholds(preset, thresholds, calibrate_on, quantile, m)
-    clf = load_classifier(classifier) if classifier else None
-    with progress_bar(_count(file, mask), "quality gates") as tick:
-        return run_pipeline(file, PipelineOptions(t, mask=mask, classifier=clf, marks=m, robot=robot, calibration=calibration),
-                            progress=tick)
+    with holding(file):
+        m = resolve_marks(file, sim, marks)
+        t = resolve_thresholds(preset, thresholds, calibrate_on, quantile, m)
+        clf = load_classifier(classifier) if classifier else None
+        with progress_bar(_count(file, mask), "quality gates") as tick:
+            return run_pipeline(file, PipelineOptions(t, mask=mask, classifier=clf, marks=m, robot=robot,
+                                                      calibration=calibration), progress=tick)
 
 
 def print_result(console: Console, result) -> None:
@@ -126,7 +129,7 @@ def run(file: Path = typer.Argument(..., help="robomimic HDF5 file (filter keys 
         marks: str = typer.Option("auto", help=MARKS_HELP),
         thresholds: Path = typer.Option(None, help="TOML overriding preset keys (extends = \"bc\" ...)"),
         calibrate_on: Path = typer.Option(None, help="reference set of good demos: derive sim-scale thresholds"),
-        quantile: float = typer.Option(0.99, help="reference quantile a seed 'good demo' mark maps onto"),
+        quantile: float = typer.Option(0.99, help="reference quantile the quality-metrics article's 'good demo' mark maps onto"),
         mask: str = typer.Option(None, help="only the demos of this filter key"),
         classifier: Path = typer.Option(None, help="success classifier (from train-classifier) for unlabelled demos"),
         max_rejected: float = typer.Option(0.25, help="exit 1 when a larger share is rejected"),

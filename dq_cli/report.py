@@ -26,17 +26,20 @@ from dq_cli.quality import (
 def make_report(file: Path, out: Path, *, preset: str = "bc", thresholds: Path | None = None,
                 calibrate_on: Path | None = None, quantile: float = 0.99, mask: str | None = None,
                 dtw: bool = False, classifier: Path | None = None, sim: bool = False, marks: str = "auto"):
-    """Marks, thresholds and classifier first (bad ones refused before reading the episodes), then the report."""
+    """Marks, thresholds and classifier first (bad ones refused before reading the episodes), then the report;
+    the dataset is opened once for all of it (:func:`~dq_datasets.holding.holding`)."""
+    from dq_datasets.holding import holding
     from dq_quality.classifier import LowDimSuccessClassifier
     from dq_report import ReportOptions, build_report, write_report
 
-    m = resolve_marks(file, sim, marks)
-    t = resolve_thresholds(preset, thresholds, calibrate_on, quantile, m)
-    clf = LowDimSuccessClassifier.load(classifier) if classifier else None
-    err = Console(stderr=True)
-    with progress_bar(_count(file, mask), "quality gates") as tick:
-        rep = build_report(file, ReportOptions(t, mask=mask, dtw=dtw, classifier=clf, marks=m), out, progress=tick,
-                           step=lambda s: err.print(f"[dim]{s}...[/]"))
+    with holding(file):
+        m = resolve_marks(file, sim, marks)
+        t = resolve_thresholds(preset, thresholds, calibrate_on, quantile, m)
+        clf = LowDimSuccessClassifier.load(classifier) if classifier else None
+        err = Console(stderr=True)
+        with progress_bar(_count(file, mask), "quality gates") as tick:
+            rep = build_report(file, ReportOptions(t, mask=mask, dtw=dtw, classifier=clf, marks=m), out, progress=tick,
+                               step=lambda s: err.print(f"[dim]{s}...[/]"))
     return rep, write_report(rep, out)
 
 
@@ -49,7 +52,7 @@ def report(file: Path = typer.Argument(..., help="robomimic HDF5 file, LeRobot f
            marks: str = typer.Option("auto", help=MARKS_HELP),
            thresholds: Path = typer.Option(None, help="TOML overriding preset keys"),
            calibrate_on: Path = typer.Option(None, help="reference set of good demos: sim-scale thresholds"),
-           quantile: float = typer.Option(0.99, help="reference quantile a seed 'good demo' mark maps onto"),
+           quantile: float = typer.Option(0.99, help="reference quantile the quality-metrics article's 'good demo' mark maps onto"),
            dtw: bool = typer.Option(False, help="also the DTW matrix and per-operator DTW consistency (slower)"),
            classifier: Path = typer.Option(None, help="success classifier for unlabelled demos"),
            max_rejected: float = typer.Option(0.25, help="exit 1 when a larger share is rejected")) -> None:

@@ -12,7 +12,7 @@ What a user needs is importable from here (loaded lazily, so ``import dq_dataset
 * curation: the modules :mod:`~dq_datasets.filters`, :mod:`~dq_datasets.samplers`,
   :mod:`~dq_datasets.metrics`;
 * errors: :class:`DatasetError` and its typed children (a missing file, demo or filter key, a
-  malformed input).
+  filter key that exists, a malformed input).
 
 >>> import dq_datasets
 >>> dq_datasets.open_dataset is dq_datasets.views.open_dataset
@@ -39,6 +39,7 @@ if TYPE_CHECKING:  # for type checkers; at run time the names load lazily (below
         DatasetFileNotFoundError,
         DemoNotFoundError,
         EpisodeRecord,
+        FilterKeyExistsError,
         FilterKeyNotFoundError,
         MalformedDatasetError,
     )
@@ -54,6 +55,7 @@ _NAMES = {
     "Embodiment": "robots", "robot_descriptor": "robots", "UnknownRobotError": "robots",
     "EpisodeRecord": "schema", "DatasetError": "schema", "MalformedDatasetError": "schema",
     "DatasetFileNotFoundError": "schema", "DemoNotFoundError": "schema", "FilterKeyNotFoundError": "schema",
+    "FilterKeyExistsError": "schema",
 }
 _MODULES = ("filters", "samplers", "metrics", "views")
 
@@ -66,6 +68,7 @@ __all__ = [
     "EpisodeRecord",
     "EpisodeRef",
     "ExportOptions",
+    "FilterKeyExistsError",
     "FilterKeyNotFoundError",
     "MalformedDatasetError",
     "RobomimicWriter",

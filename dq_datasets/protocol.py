@@ -21,6 +21,7 @@ from typing import Any, Protocol, runtime_checkable
 
 import numpy as np
 
+from dq_datasets.holding import lend
 from dq_datasets.locate import resolve_dataset
 from dq_datasets.schema import DatasetFileNotFoundError, EpisodeRecord
 from dq_embodiment.schema import Embodiment
@@ -104,8 +105,14 @@ class EpisodeReader(Protocol):
 
 def open_reader(path: str | Path) -> EpisodeReader:
     """The reader for ``path`` (or a LeRobot repo id in LeRobot's cache: :func:`~dq_datasets.locate.resolve_dataset`):
-    an ACT episode folder, a LeRobot folder or a robomimic HDF5 file."""
+    an ACT episode folder, a LeRobot folder or a robomimic HDF5 file; inside a
+    :func:`~dq_datasets.holding.holding` block of the same dataset, the reader it holds (lent)."""
     p = resolve_dataset(path)
+    lent = lend(p, _open)
+    return lent if lent is not None else _open(p)
+
+
+def _open(p: Path) -> EpisodeReader:
     if p.is_dir():
         from dq_datasets.act.layout import is_act_folder
 

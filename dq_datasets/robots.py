@@ -5,7 +5,9 @@ A robomimic file names its robot in ``env_args["env_kwargs"]["robots"]`` (robosu
 class, e.g. ``["Panda"]``); a file without a robot name takes its task's robot
 (:attr:`TaskDescriptor.robot`, the robot robomimic and DQ record that task with). A robot DQ ships
 no descriptor of raises :class:`UnknownRobotError` instead of being checked against another
-robot's limits.
+robot's limits. Which observation key holds what is the embodiment's to say
+(:meth:`~dq_embodiment.schema.Embodiment.obs_field` of a :class:`~dq_embodiment.schema.Role`);
+this module exports no key.
 
 >>> r = robot_descriptor({"env_name": "Lift", "env_version": "1.5.2", "env_kwargs": {"robots": ["Panda"]}})
 >>> r.name, r.action_dim, r.joint_limits.shape, r.rate_hz
@@ -21,18 +23,10 @@ from typing import Any
 from dq_datasets.schema import DatasetError
 from dq_datasets.tasks import KNOWN_TASKS, declared_control_freq
 from dq_embodiment.robomimic import ROBOSUITE_ROBOTS
-from dq_embodiment.robots import ROBOSUITE_PANDA
-from dq_embodiment.schema import Embodiment, Role
+from dq_embodiment.schema import Embodiment
 from dq_errors import NotFound
 
-__all__ = ["EEF_POS", "EEF_QUAT", "GRIPPER_QPOS", "JOINT_POS", "JOINT_VEL", "UnknownRobotError", "robot_descriptor", "robot_or_none"]
-
-# robosuite's observation keys of robot 0, as the robosuite Panda descriptor names them.
-EEF_POS = ROBOSUITE_PANDA.obs_field(Role.EEF_POS).key
-EEF_QUAT = ROBOSUITE_PANDA.obs_field(Role.EEF_QUAT).key
-GRIPPER_QPOS = ROBOSUITE_PANDA.obs_field(Role.GRIPPER).key
-JOINT_POS = ROBOSUITE_PANDA.obs_field(Role.JOINT_POS).key
-JOINT_VEL = ROBOSUITE_PANDA.obs_field(Role.JOINT_VEL).key
+__all__ = ["UnknownRobotError", "robot_descriptor", "robot_or_none"]
 
 
 class UnknownRobotError(DatasetError, NotFound):

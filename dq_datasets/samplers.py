@@ -2,8 +2,10 @@
 
 * :func:`k_center` - greedy k-center (farthest-point) selection maximising state coverage: each
   episode is described by its state trajectory (end-effector position + object state, the curation study
-  section 3.4) resampled to a fixed number of points; the next pick is the episode farthest from
-  everything picked so far (Gonzalez's 2-approximation of the k-center problem).
+  section 3.4; the end effector's, else the joint positions', columns from the view's
+  :class:`~dq_embodiment.schema.Embodiment`, the object state where the episodes have one)
+  resampled to a fixed number of points; the next pick is the episode farthest from everything
+  picked so far (Gonzalez's 2-approximation of the k-center problem).
 * :func:`stratified_start` - stratified over the object start-position grid: round-robin over
   the grid cells, a seeded random episode from each cell in turn. Where the object position
   sits in ``obs["object"]`` and its placement range come from the view's task descriptor
@@ -23,8 +25,12 @@ import numpy as np
 if TYPE_CHECKING:
     from dq_datasets.views import DatasetView
 
-from dq_datasets.schema import InvalidArgument, MalformedDatasetError
+from dq_datasets.metrics.roles import embodiment_or_study
+from dq_datasets.robots import UnknownRobotError
+from dq_datasets.schema import InvalidArgument, MalformedDatasetError, MissingFieldError
 from dq_datasets.tasks import TaskDescriptor
+from dq_embodiment.schema import Embodiment, Field, Role
+from dq_embodiment.units import Calibration, UnitsUnknown, to_radians
 
 __all__ = ["k_center", "stratified_start", "operator_balanced", "episode_descriptors", "start_positions"]
 
@@ -34,17 +40,44 @@ def _check(view: DatasetView, n: int) -> None:
         raise InvalidArgument(f"n must be an integer in [0, {len(view)}], got {n!r}")
 
 
+_OBJECT = "obs/object"  # robomimic's task object state
+
+
+def _state_fields(view: DatasetView) -> tuple[tuple[Field, ...], bool]:
+    """The fields of the robot's part of the state (the end effector's, else the joint positions'; the
+    view's embodiment, the curation study's where the robot is unknown) and whether the object
+    state joins them (always in the study's layout, else where the view's first episode has one)."""
+    try:
+        robot: Embodiment | None = view.robot()
+    except UnknownRobotError:
+        robot = None
+    emb = embodiment_or_study(robot)
+    fields = emb.obs_fields(Role.EEF_POS) or emb.obs_fields(Role.JOINT_POS)
+    if not fields:
+        raise InvalidArgument(f"{emb.name}: no end-effector position (role {Role.EEF_POS.value!r}) and no joint position "
+                              f"(role {Role.JOINT_POS.value!r}) observation, so no state to cover")
+    if robot is None or not len(view):
+        return fields, True
+    try:
+        next(iter(view.take(view.names[:1]).arrays([_OBJECT])))
+    except MissingFieldError:
+        return fields, False
+    return fields, True
+
+
 def episode_descriptors(view: DatasetView, points: int = 16) -> np.ndarray:
-    """``(len(view), points * d)``: each episode's eef-pos + object state resampled to ``points``."""
+    """``(len(view), points * d)``: each episode's eef-pos (else joint positions) + object state resampled to ``points``."""
     rows = []
     width: int | None = None
-    for (_, a), ref in zip(view.arrays(["obs/robot0_eef_pos", "obs/object"]), view.refs):
-        s = _state_rows(a, str(view.sources[ref.source]), ref.demo)
+    fields, with_object = _state_fields(view)
+    keys = [*dict.fromkeys(f"obs/{f.key}" for f in fields), *([_OBJECT] if with_object else [])]
+    for (_, a), ref in zip(view.arrays(keys), view.refs):
+        s = _state_rows(a, fields, with_object, view.calibration, str(view.sources[ref.source]), ref.demo)
         if width is None:
             width = s.shape[1]
         elif s.shape[1] != width:  # descriptors of different widths cannot be compared
-            raise MalformedDatasetError(str(view.sources[ref.source]), f"eef pos + object state is {s.shape[1]} wide, "
-                                        f"the view's first episode's {width}", demo=ref.demo, field="obs/object")
+            raise MalformedDatasetError(str(view.sources[ref.source]), f"the state is {s.shape[1]} wide, "
+                                        f"the view's first episode's {width}", demo=ref.demo, field=keys[-1])
         idx = np.linspace(0, len(s) - 1, points)
         lo = np.floor(idx).astype(int)
         hi = np.minimum(lo + 1, len(s) - 1)
@@ -53,15 +86,33 @@ def episode_descriptors(view: DatasetView, points: int = 16) -> np.ndarray:
     return np.stack(rows)
 
 
-def _state_rows(a: dict[str, np.ndarray], path: str, demo: str) -> np.ndarray:
-    """The eef position and object state of one episode, side by side ``(T, 3 + object width)``."""
-    pos, obj = a["obs/robot0_eef_pos"], a["obs/object"]
-    for field, arr in (("obs/robot0_eef_pos", pos), ("obs/object", obj)):
-        if arr.ndim != 2 or len(arr) == 0:
-            raise MalformedDatasetError(path, f"shape {arr.shape}, expected (T, d) with T > 0", demo=demo, field=field)
-    if len(pos) != len(obj):
-        raise MalformedDatasetError(path, f"{len(obj)} steps, obs/robot0_eef_pos has {len(pos)}", demo=demo, field="obs/object")
-    return np.concatenate([pos, obj], axis=1)
+def _state_rows(a: dict[str, np.ndarray], fields: tuple[Field, ...], with_object: bool, calibration: Calibration | None,
+                path: str, demo: str) -> np.ndarray:
+    """The robot's part (joint positions in radians where they convert) and object state of one
+    episode, side by side ``(T, robot + object width)``."""
+    parts: list[tuple[str, np.ndarray]] = []
+    for f in fields:
+        field = f"obs/{f.key}"
+        arr = a[field]
+        if arr.ndim != 2 or len(arr) == 0 or arr.shape[1] < f.stop:
+            raise MalformedDatasetError(path, f"shape {arr.shape}, expected (T, >= {f.stop}) with T > 0", demo=demo, field=field)
+        cols = arr[:, f.cols]
+        if f.role is Role.JOINT_POS:
+            try:
+                cols = to_radians(cols, f.unit, calibration, list(f.names) if f.names else None)
+            except (UnitsUnknown, InvalidArgument):
+                pass  # not angles DQ can convert: the data's own unit
+        parts.append((field, cols))
+    if with_object:
+        obj = a[_OBJECT]
+        if obj.ndim != 2 or len(obj) == 0:
+            raise MalformedDatasetError(path, f"shape {obj.shape}, expected (T, d) with T > 0", demo=demo, field=_OBJECT)
+        parts.append((_OBJECT, obj))
+    first, n = parts[0][0], len(parts[0][1])
+    for field, arr in parts[1:]:
+        if len(arr) != n:
+            raise MalformedDatasetError(path, f"{len(arr)} steps, {first} has {n}", demo=demo, field=field)
+    return np.concatenate([arr for _, arr in parts], axis=1)
 
 
 def k_center(view: DatasetView, n: int, seed: int = 0, points: int = 16) -> DatasetView:

@@ -31,6 +31,8 @@ __all__ = [
     "MissingFieldError",
     "DemoNotFoundError",
     "FilterKeyNotFoundError",
+    "FilterKeyExistsError",
+    "filter_key_name_problem",
     "DatasetFileNotFoundError",
     "DatasetClosedError",
     "ForeignStorageError",
@@ -122,6 +124,17 @@ class DatasetClosedError(DatasetError, ValueError):
 
 class OutputExistsError(DatasetError, FileExistsError):
     """The output (file, folder, filter key) exists and ``overwrite`` was not given (also a ``FileExistsError``)."""
+
+
+class FilterKeyExistsError(OutputExistsError, InvalidArgument):
+    """A filter key of that name exists and ``overwrite`` was not given (also a ``FileExistsError``)."""
+
+
+def filter_key_name_problem(name: object) -> str | None:
+    """What is wrong with ``name`` as a filter key name, in any backend (``None`` if nothing)."""
+    if not isinstance(name, str) or not name or "/" in name or name in (".", ".."):
+        return f"filter key name {name!r} must be a non-empty string without '/' (e.g. 'train')"
+    return None
 
 
 class InvalidIndexError(DatasetError, IndexError):

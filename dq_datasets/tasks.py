@@ -3,17 +3,11 @@
 A robomimic file says which task it holds in ``/data@env_args`` (``env_name``, ``env_version``,
 ``env_kwargs``); it does not say how robosuite laid out the ``object`` observation, where the
 object is placed at reset, or which box the task's motion spans. :func:`task_descriptor` reads
-the file's ``env_args`` and looks the task up in :data:`KNOWN_TASKS`, a small table kept here
-(the dataset layer never imports ``dq_envs``; a test checks these numbers against
-``dq_envs.config`` and against the simulator). A file of a task or robosuite version that is not
-in the table raises :class:`UnknownTaskError` instead of being read with the wrong layout.
-
-``object`` layouts (robosuite ``object-state``, checked in robosuite 1.5.2's task sources):
-
-* robosuite >= 1.5, NutAssemblySquare / PickPlaceCan: ``[obj_to_eef_pos 3, obj_to_eef_quat 4,
-  obj_pos 3, obj_quat 4]``; robosuite < 1.5 (robomimic's downloads) put ``obj_pos`` and
-  ``obj_quat`` first.
-* Lift (every version): ``[cube_pos 3, cube_quat 4, gripper_to_cube_pos 3]``.
+the file's ``env_args`` and looks the task up in :data:`KNOWN_TASKS`, one descriptor per task
+and ``object`` layout built from the suite's task table (:data:`dq_embodiment.tasks.SUITE_TASKS`,
+which ``dq_envs`` reads too; a test checks its numbers against the simulator). A file of a task
+or robosuite version that is not in the table raises :class:`UnknownTaskError` instead of being
+read with the wrong layout.
 
 >>> t = task_descriptor({"env_name": "NutAssemblySquare", "env_version": "1.5.2", "env_kwargs": {}})
 >>> t.object_slice("object_pos"), t.control_freq
@@ -30,6 +24,7 @@ from dataclasses import dataclass, replace
 from typing import Any
 
 from dq_datasets.schema import DatasetError, MalformedDatasetError
+from dq_embodiment.tasks import SUITE_TASKS, Box
 from dq_errors import InvalidArgument, NotFound
 
 __all__ = ["Box", "TaskDescriptor", "KNOWN_TASKS", "UnknownTaskError", "task_descriptor", "declared_control_freq", "checked_control_freq",
@@ -47,9 +42,6 @@ class UnknownTaskError(DatasetError, NotFound):
 
     Pass a :class:`TaskDescriptor` explicitly (``task=``) to read such a file.
     """
-
-
-Box = tuple[tuple[float, float], tuple[float, float], tuple[float, float]]
 
 
 @dataclass(frozen=True)
@@ -108,37 +100,15 @@ class TaskDescriptor:
         return self.workspace
 
 
-_NEW = (("object_to_eef_pos", 0, 3), ("object_to_eef_quat", 3, 7), ("object_pos", 7, 10), ("object_quat", 10, 14))
-_OLD = (("object_pos", 0, 3), ("object_quat", 3, 7), ("object_to_eef_pos", 7, 10), ("object_to_eef_quat", 10, 14))
-_LIFT = (("object_pos", 0, 3), ("object_quat", 3, 7), ("gripper_to_object_pos", 7, 10))
-
-# The Square workspace as an axis-aligned box in the world frame, metres, rows x, y, z:
-# [low, high]. It bounds where the grip site must go to solve the task (robosuite 1.5.2
-# NutAssemblySquare, measured on the suite's env): the start pose (-0.09, -0.01, 1.02); the nut
-# placement range widened by the grasp radius along the handle (0.0615, any yaw) plus 3 cm
-# approach margin; the square peg at (0.23, 0.10) widened the same way; z from the table top
-# (0.82) to above the carry height (about 1.0, the nut clears the peg top at 0.95) plus margin.
-_SQUARE_BOX: Box = ((-0.21, 0.32), (-0.05, 0.32), (0.82, 1.10))
-
-# robot0's base in robosuite 1.5.2's arenas: the table arena (Lift, NutAssembly) and the bins arena.
-_TABLE_BASE = (-0.56, 0.0, 0.912)
-_BINS_BASE = (-0.5, -0.1, 0.912)
-
-# (env_name, robosuite >= 1.5) -> descriptor. Placement ranges from robosuite 1.5.2's samplers:
-# NutAssembly square nut x [-0.115, -0.11], y [0.11, 0.225]; Lift cube x, y [-0.03, 0.03];
-# PickPlaceCan samples in bin 1 relative to its (fixed) centre: x [-0.045, 0.245], y [-0.445, -0.055].
-KNOWN_TASKS: dict[tuple[str, bool], TaskDescriptor] = {}
-for _new in (True, False):
-    KNOWN_TASKS[("NutAssemblySquare", _new)] = TaskDescriptor(
-        "NutAssemblySquare", _NEW if _new else _OLD, 14, (-0.115, -0.11), (0.11, 0.225), _SQUARE_BOX,
-        robot_base=_TABLE_BASE, target_xy=(0.23, 0.10),
+# (env_name, robosuite >= 1.5) -> descriptor, from the suite's task table.
+KNOWN_TASKS: dict[tuple[str, bool], TaskDescriptor] = {
+    (t.robosuite_env, new): TaskDescriptor(
+        t.robosuite_env, t.layout(new), t.object_dim, t.placement_x, t.placement_y, t.workspace,
+        control_freq=float(t.control_freq), robot=t.robot, robot_base=t.robot_base,
+        default_horizon=t.default_horizon, target_xy=t.target_xy,
     )
-    KNOWN_TASKS[("PickPlaceCan", _new)] = TaskDescriptor(
-        "PickPlaceCan", _NEW if _new else _OLD, 14, (-0.045, 0.245), (-0.445, -0.055), None, robot_base=_BINS_BASE
-    )
-    KNOWN_TASKS[("Lift", _new)] = TaskDescriptor(
-        "Lift", _LIFT, 10, (-0.03, 0.03), (-0.03, 0.03), None, robot_base=_TABLE_BASE
-    )
+    for new in (True, False) for t in SUITE_TASKS.values()
+}
 
 _VERSION = re.compile(r"^(\d+)\.(\d+)")
 

@@ -216,15 +216,17 @@ def _arm_fields(placed: list[_Placed], key: str, unit: Unit, grip_unit: Unit, ki
 
 
 def _arms(model: ArmModel, prefixes: tuple[str, ...], grip_unit: Unit) -> tuple[tuple[Arm, ...], str]:
-    """The arms, each with the model's chain only where its joint zero is the data's, and the note saying which."""
+    """The arms, each with the model's chain and joint limits only where its joint zero is the data's,
+    and the note saying which."""
     out = []
     span = _GRIP_RANGE.get(grip_unit)
     for p in prefixes:
         g = Gripper(f"{p}{model.gripper}", *span, closed="low", unit=grip_unit) if model.gripper and span else None
         arm = model.arm(p, g)
-        out.append(arm if model.zero_note else replace(arm, chain=None))
-    note = model.zero_note or (f"no end-effector metrics: the {model.name} kinematic model's joint zero is not "
-                               "LeRobot's calibrated middle")
+        out.append(arm if model.zero_note else replace(arm, chain=None, joints=tuple(
+            replace(j, lower=float("nan"), upper=float("nan")) for j in arm.joints)))
+    note = model.zero_note or (f"no end-effector metrics and no joint limits in rad: the {model.name} kinematic "
+                               "model's joint zero is not LeRobot's calibrated middle")
     return tuple(out), note
 
 

@@ -1,8 +1,9 @@
-"""Per-task configuration of the suite (frozen dataclasses, no robosuite import)."""
+"""Per-task configuration of the suite (no robosuite import); the task table itself is
+:data:`dq_embodiment.tasks.SUITE_TASKS`."""
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dq_embodiment.tasks import SUITE_TASKS, SuiteTask
 
 __all__ = [
     "TaskConfig", "TASKS", "DEFAULT_OBS_KEYS", "POLICY_OBS_KEYS", "OPTIONAL_OBS_KEYS",
@@ -29,30 +30,12 @@ POLICY_OBS_KEYS: tuple[str, ...] = ("robot0_eef_pos", "robot0_eef_quat", "robot0
 OPTIONAL_OBS_KEYS: tuple[str, ...] = ("robot0_joint_acc",)
 
 
-@dataclass(frozen=True)
-class TaskConfig:
-    """What differs between the suite's tasks.
+TaskConfig = SuiteTask
+"""What differs between the suite's tasks (:class:`dq_embodiment.tasks.SuiteTask`: name, robosuite
+class, default horizon, robot, control rate, and the object and arena facts the dataset layer reads)."""
 
-    Attributes:
-        name: the suite name (``DQ/<name>-v0``).
-        robosuite_env: the robosuite environment class name.
-        default_horizon: ``max_episode_steps`` registered by default (robomimic's PH rollout horizon).
-        robot: robosuite robot name.
-        control_freq: Hz; the dataset fps.
-    """
-
-    name: str
-    robosuite_env: str
-    default_horizon: int = 400
-    robot: str = "Panda"
-    control_freq: int = 20
-
-
-TASKS: dict[str, TaskConfig] = {
-    "Square": TaskConfig(name="Square", robosuite_env="NutAssemblySquare"),
-    "Lift": TaskConfig(name="Lift", robosuite_env="Lift"),
-    "Can": TaskConfig(name="Can", robosuite_env="PickPlaceCan"),
-}
+# The suite's tasks: the one table both this package and the dataset layer read.
+TASKS: dict[str, TaskConfig] = SUITE_TASKS
 
 # The task the CLI and the rollout engine use when nothing names one.
 DEFAULT_TASK = "Square"

@@ -4,7 +4,7 @@ The curation study finds that curation must fit the architecture: Diffusion Poli
 coverage and is hurt by cuts that reduce it; BC-RNN needs consistent, clean action labels.
 :func:`subset_coverage` measures each proposed cut's state coverage (eq. 2-3) against the whole
 set; :func:`advise` turns that and the consistency figures into advice items, each naming the
-seed finding it rests on.
+curation study's finding it rests on.
 """
 
 from __future__ import annotations
@@ -24,7 +24,7 @@ from dq_quality.presets import Thresholds, numeric
 
 __all__ = ["FINDINGS", "Advice", "SubsetCoverage", "advise", "subset_coverage"]
 
-# The seed findings the advice cites (section, what was measured).
+# The curation study's findings the advice cites (section, what was measured).
 FINDINGS = {
     "coverage_corr": "the curation study sec. 6: average pairwise state distance correlates with Diffusion Policy success "
                      "across augmentation conditions (r = 0.76, p = 0.05), not with BC-RNN (r = -0.59, p = 0.12)",
@@ -66,7 +66,7 @@ class Advice:
     level: str  # info | warn
     subject: str
     text: str
-    finding: str  # the seed finding it rests on (a FINDINGS value)
+    finding: str  # the curation study's finding it rests on (a FINDINGS value)
 
     def as_dict(self) -> dict[str, Any]:
         return asdict(self)

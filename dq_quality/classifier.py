@@ -10,7 +10,7 @@ statistics, no pickle), so loading a model file runs no code. The image classifi
 (:mod:`dq_quality.image_classifier`) is a safetensors file; :func:`load_classifier` reads either,
 dispatching on the file's ``format`` field.
 
-The seed reports 85-92 % accuracy for ResNet/CLIP classifiers on real tasks; calls within
+The quality-metrics article reports 85-92 % accuracy for ResNet/CLIP classifiers on real tasks; calls within
 ``margin`` of 0.5 are doubtful and go to the review queue, never to deletion.
 """
 
@@ -33,8 +33,10 @@ from sklearn.model_selection import train_test_split
 from sklearn.preprocessing import StandardScaler
 
 from dq_datasets.atomic import atomic_write_text
-from dq_datasets.robots import GRIPPER_QPOS
+from dq_datasets.metrics.roles import embodiment_or_study
 from dq_datasets.schema import EpisodeRecord
+from dq_embodiment.schema import Embodiment, Role
+from dq_embodiment.units import Unit
 from dq_datasets.tasks import TaskDescriptor, UnknownTaskError
 from dq_errors import InvalidArgument
 from dq_quality.classifier_file import ClassifierFileError, ClassifierReport
@@ -84,18 +86,34 @@ def _object_slices(task: TaskDescriptor | None) -> tuple[slice, slice] | None:
         return None
 
 
-def lowdim_features(ep: EpisodeRecord, task: TaskDescriptor | None = None) -> dict[str, object]:
+def _finger_gap(obs: Mapping[str, object], robot: Embodiment | None) -> np.ndarray:
+    """``(T,)`` gap between the fingers (m): the sum of the embodiment's gripper reading's finger
+    positions (``robot``'s; the curation study's robosuite Panda without one), empty where the
+    reading is missing or not finger positions in metres."""
+    fields = embodiment_or_study(robot).obs_fields(Role.GRIPPER)
+    if len(fields) != 1 or fields[0].unit is not Unit.M:
+        return np.zeros(0)
+    f = fields[0]
+    grip = np.asarray(obs.get(f.key, np.zeros((0, f.stop))), dtype=np.float64)
+    if grip.ndim != 2 or grip.shape[1] < f.stop or not len(grip):
+        return np.zeros(0)
+    q = grip[:, f.cols]
+    return np.abs(q).sum(axis=1)
+
+
+def lowdim_features(ep: EpisodeRecord, task: TaskDescriptor | None = None, robot: Embodiment | None = None) -> dict[str, object]:
     """Final-state and trajectory features of one episode.
 
     The nut's columns in ``obs["object"]`` come from ``task`` (the file's
     :class:`~dq_datasets.tasks.TaskDescriptor`); without one (or for a task without those fields)
-    the nut features are NaN rather than read from a guessed layout. Returns the
-    :data:`RAW_FEATURES` plus ``nut_xy_tail`` (the nut's xy over the last 20 % of the steps, for
-    the goal distances); missing or non-finite inputs give NaN.
+    the nut features are NaN rather than read from a guessed layout. The gripper gap reads the
+    gripper role of ``robot``'s embodiment (the curation study's robosuite Panda without one).
+    Returns the :data:`RAW_FEATURES` plus ``nut_xy_tail`` (the nut's xy over the last 20 % of
+    the steps, for the goal distances); missing or non-finite inputs give NaN.
     """
     obs = ep.obs or {}
     obj = np.asarray(obs.get("object", np.zeros((0, task.object_dim if task is not None else 0))), dtype=np.float64)
-    grip = np.asarray(obs.get(GRIPPER_QPOS, np.zeros((0, 2))), dtype=np.float64)
+    gap = _finger_gap(obs, robot)
     n = int(np.asarray(ep.actions).shape[0])
     nan = float("nan")
     out: dict[str, object] = {k: nan for k in RAW_FEATURES}
@@ -109,8 +127,8 @@ def lowdim_features(ep: EpisodeRecord, task: TaskDescriptor | None = None) -> di
         out.update(nut_x=pos[-1, 0], nut_y=pos[-1, 1], nut_z=pos[-1, 2], nut_z_max=float(pos[:, 2].max()),
                    eef_to_nut=float(np.linalg.norm(obj[-1, nut_rel])))
         out["nut_xy_tail"] = pos[-max(1, int(np.ceil(_TAIL * len(pos)))):, :2]
-    if grip.ndim == 2 and grip.shape[1] >= 2 and len(grip) and np.isfinite(grip[-1]).all():
-        out["gripper_gap"] = float(abs(grip[-1, 0]) + abs(grip[-1, 1]))
+    if len(gap) and np.isfinite(gap[-1]):
+        out["gripper_gap"] = float(gap[-1])
     return out
 
 

@@ -18,7 +18,7 @@ On real-robot layouts (a robot that commands joint targets, or one DQ has no des
 pipeline passes a :class:`RealScope`:
 
 * gate 1 adds the dataset rules' stuck dimensions (:mod:`.dataset_rules`, for review);
-* gate 2 checks joint limits where no radian room is known by ``joint_limit_margin`` (the
+* gate 2 checks joint limits where no radian margin is known by ``joint_limit_margin`` (the
   closest approach to a limit as a fraction of the joint's range in the data's own unit: for
   LeRobot's RANGE_M100_100 joints the normalised range is the calibrated range) against
   ``joint_limit_margin_frac``;
@@ -31,9 +31,11 @@ pipeline passes a :class:`RealScope`:
 
 Each rule returns :class:`Finding` objects naming gate, rule, measured value, threshold and the
 preset the threshold came from. Gates 2-3 read the per-episode metrics of
-:func:`dq_datasets.metrics.episode_metrics` (never re-derived here). Robot facts come from the
-file's :class:`~dq_embodiment.schema.Embodiment`; where the robot is unknown, gate 1 says so
-(a ``robot_unknown`` finding for review) and the joint-limit room is NaN.
+:func:`dq_datasets.metrics.episode_metrics` (never re-derived here; the joint-limit margin in
+radians is its ``joint_limit_margin_rad``, from the embodiment's joint limits). Robot facts, keys
+and columns come from the file's :class:`~dq_embodiment.schema.Embodiment`; where the robot is
+unknown, gate 1 says so (a ``robot_unknown`` finding for review) and the joint-limit margin is
+NaN with that reason.
 """
 
 from __future__ import annotations
@@ -44,9 +46,10 @@ from typing import Any, Literal
 
 import numpy as np
 
+from dq_datasets.metrics.roles import embodiment_or_study
 from dq_datasets.metrics.table import split_reasons
-from dq_datasets.robots import JOINT_POS
-from dq_embodiment.schema import ActionKind, Embodiment
+from dq_embodiment.schema import ActionKind, Embodiment, Role
+from dq_embodiment.units import Unit, UnitsUnknown, to_radians
 from dq_datasets.schema import EpisodeRecord
 from dq_datasets.tasks import TaskDescriptor
 from dq_quality.frame_rules import frame_defects
@@ -59,7 +62,7 @@ __all__ = [
     "JointMarks",
     "RealScope",
     "image_keys",
-    "joint_limit_room",
+    "joint_radians",
     "kinematic_gate",
     "schema_gate",
     "smoothness_gate",
@@ -167,18 +170,46 @@ def _commands_joints(robot: Embodiment) -> bool:
     return bool(robot.action_fields(ActionKind.ABS_JOINT_POS, ActionKind.JOINT_VEL))
 
 
+def _joint_keys(robot: Embodiment) -> set[str]:
+    """The observation keys whose ranged columns are all joint positions in radians (the joint-limit tolerance applies)."""
+    ranged: dict[str, list[bool]] = {}
+    for f in robot.obs:
+        if f.low:
+            ranged.setdefault(f.key, []).append(f.role is Role.JOINT_POS and f.unit is Unit.RAD)
+    return {k for k, joint in ranged.items() if all(joint)}
+
+
+def joint_radians(obs: Mapping[str, np.ndarray], robot: Embodiment | None) -> np.ndarray | None:
+    """The embodiment's joint positions (``robot``'s, the curation study's without one; every
+    joint-position field side by side) in radians where their unit converts without a calibration
+    file, else ``None`` (also where one is missing or not ``(T, >= its columns)``)."""
+    parts = []
+    for f in embodiment_or_study(robot).obs_fields(Role.JOINT_POS):
+        v = obs.get(f.key)
+        if v is None or np.ndim(v) != 2 or np.shape(v)[1] < f.stop:
+            return None
+        try:
+            parts.append(to_radians(np.asarray(v)[:, f.cols], f.unit))
+        except UnitsUnknown:
+            return None
+    if not parts or len({len(p) for p in parts}) > 1:
+        return None
+    return parts[0] if len(parts) == 1 else np.hstack(parts)
+
+
 def _range_findings(obs: Mapping[str, np.ndarray], robot: Embodiment, task: TaskDescriptor | None,
                     t: Thresholds) -> list[tuple[str, float, float, str]]:
     """``(key, excess, tolerance, detail)`` of each proprio key beyond its physical range."""
     out = []
     base = task.robot_base if task is not None else None
+    joint_keys = _joint_keys(robot)
     for key, (lo, hi) in robot.proprio_ranges(base).items():
         v = obs.get(key)
         if v is None or np.ndim(v) != 2 or np.shape(v)[1] != len(lo) or not len(v) or not np.isfinite(v).all():
             continue
         per_step = np.max(np.maximum(lo - v, v - hi), axis=1)
         excess = float(per_step.max())
-        joint = key == JOINT_POS
+        joint = key in joint_keys
         tol, unit = (t.joint_range_tolerance_rad, "rad") if joint else (t.position_range_tolerance_m, "m")
         if excess > tol:
             step = int(np.argmax(per_step))
@@ -294,7 +325,7 @@ def schema_gate(ep: EpisodeRecord, t: Thresholds, robot: Embodiment | None,
         frames = obs.get(k)
         if frames is None or np.ndim(frames) != 4 or not len(frames):
             continue
-        for d in frame_defects(frames, k, t, obs.get(JOINT_POS), where):
+        for d in frame_defects(frames, k, t, joint_radians(obs, robot), where):
             f.append(Finding("schema", d.rule, d.measured, d.threshold, t.source, d.detail, d.action, d.key, d.step))
     return f
 
@@ -313,28 +344,16 @@ def _missing(gate: str, rule: str, name: str, row: Mapping[str, Any], t: Thresho
                    f"{name} could not be computed ({why or 'unknown reason'})", "review")
 
 
-def joint_limit_room(ep: EpisodeRecord, robot: Embodiment | None) -> float:
-    """Smallest distance (rad) of any joint to its limit (``robot``'s) over the episode
-    (negative: beyond it); NaN without a robot or usable joint positions."""
-    q = (ep.obs or {}).get(JOINT_POS)
-    if robot is None:
-        return float("nan")
-    lim = robot.joint_limits
-    if q is None or np.ndim(q) != 2 or np.shape(q)[1] != len(robot.joints) or not len(q) or not np.isfinite(q).all():
-        return float("nan")
-    return float(np.minimum(q - lim[:, 0], lim[:, 1] - q).min())
-
-
 def kinematic_gate(row: Mapping[str, Any], t: Thresholds, scope: RealScope | None = None) -> list[Finding]:
-    """Gate 2 on one episode's metrics row: joint position limits (``joint_limit_room_rad``, from
-    :func:`joint_limit_room`; with a ``scope``, where that is unknown, ``joint_limit_margin`` in
-    the data's own unit), joint speed, duration bounds."""
+    """Gate 2 on one episode's metrics row: joint position limits (``joint_limit_margin_rad``, the
+    closest approach to the embodiment's joint limits in rad; with a ``scope``, where that is
+    unknown, ``joint_limit_margin`` in the data's own unit), joint speed, duration bounds."""
     f: list[Finding] = []
-    room = _metric(row, "joint_limit_room_rad")
-    margin = _metric(row, "joint_limit_margin") if scope is not None and not np.isfinite(room) else float("nan")
-    if np.isfinite(room) and room <= t.joint_limit_margin_rad:
-        f.append(Finding("kinematic", "joint_limits", room, t.joint_limit_margin_rad, t.source,
-                         f"a joint at its limit ({room:.3g} rad of room)"))
+    margin_rad = _metric(row, "joint_limit_margin_rad")
+    margin = _metric(row, "joint_limit_margin") if scope is not None and not np.isfinite(margin_rad) else float("nan")
+    if np.isfinite(margin_rad) and margin_rad <= t.joint_limit_margin_rad:
+        f.append(Finding("kinematic", "joint_limits", margin_rad, t.joint_limit_margin_rad, t.source,
+                         f"a joint at its limit ({margin_rad:.3g} rad of margin)"))
     elif np.isfinite(margin) and margin <= t.joint_limit_margin_frac:
         f.append(Finding("kinematic", "joint_limits", margin, t.joint_limit_margin_frac, t.source,
                          f"a joint at its limit: {margin:.3g} of its range from it (its field's range, in the data's unit)"))

@@ -15,13 +15,17 @@ modified, into ``<folder>.dq_filter_keys.json`` beside it), and a JSON results f
 dataset (:func:`~dq_quality.review.results_path`). A corrupt episode is reported by name with its
 reason (gate 1, rule ``readable``) and the rest of the file is processed.
 
-On a real-robot layout (:attr:`Layout.real_robot`: a robot commanding joint targets, or one DQ
+On a real-robot layout (:attr:`DatasetFacts.real_robot`: a robot commanding joint targets, or one DQ
 has no descriptor of) the pass also keeps per-episode column summaries for the dataset rules
 (:mod:`.dataset_rules`: stuck dimensions, drift), the metrics no episode has for one reason are
 said once, and gate 3's joint-space marks come from the thresholds (a reference set's, set by
 :func:`~dq_quality.presets.calibrate`) or the set's own quantiles (:func:`real_checks`); the
 dataset checks then carry ``not_checked``, ``joint_marks``, ``stuck_dims`` and ``drift``.
 A LeRobot folder's recorded times (``obs["timestamp"]``) feed gate 1's timestamp rule (:mod:`.timing`).
+
+The dataset is opened once per run (:func:`~dq_datasets.holding.holding`): the view, its table,
+task and robot, the pass over the episodes, the filter keys and the review decisions all read
+through one reader, closed before the filter keys are written.
 """
 
 from __future__ import annotations
@@ -40,6 +44,7 @@ import pandas as pd
 from dq_datasets import open_dataset
 from dq_datasets.atomic import atomic_write_text
 from dq_datasets.filter_keys import add_filter_keys
+from dq_datasets.holding import holding, release
 from dq_datasets.metrics import metrics_table
 from dq_datasets.metrics.table import split_reasons
 from dq_datasets.protocol import EpisodeReader, open_reader
@@ -57,7 +62,6 @@ from dq_quality.gates import (
     Finding,
     JointMarks,
     RealScope,
-    joint_limit_room,
     kinematic_gate,
     schema_gate,
     smoothness_gate,
@@ -74,7 +78,7 @@ __all__ = [
     "REJECT_KEY",
     "RESULTS_SCHEMA",
     "EpisodeVerdict",
-    "Layout",
+    "DatasetFacts",
     "PipelineOptions",
     "PipelineResult",
     "Scan",
@@ -83,6 +87,7 @@ __all__ = [
     "run_pipeline",
     "scan",
     "success_labels",
+    "write_outputs",
 ]
 
 REJECT_KEY = "dq_rejected"
@@ -206,7 +211,7 @@ def _read(r: EpisodeReader, demo: str) -> EpisodeRecord:
 
 
 @dataclass(frozen=True)
-class Layout:
+class DatasetFacts:
     """The file's task and robot descriptors (``None`` where DQ cannot know them, with why) and
     its control rate (the task's; without a task the one its ``env_args`` declare, a LeRobot
     folder's ``fps``; ``None`` where neither says)."""
@@ -219,7 +224,7 @@ class Layout:
     embodiment: Embodiment | None = None  # what the metrics read columns through (``robot``, or one with known=False)
 
     @classmethod
-    def of(cls, view: DatasetView) -> Layout:
+    def of(cls, view: DatasetView) -> DatasetFacts:
         task = robot = None
         task_error = robot_error = ""
         try:
@@ -250,10 +255,10 @@ class Layout:
                 "control_freq": self.control_freq}
 
 
-def _stream(path: Path, names: list[str], t: Thresholds, features: Features | None, layout: Layout,
+def _stream(path: Path, names: list[str], t: Thresholds, features: Features | None, layout: DatasetFacts,
             corrupt: dict[str, str], rules: dict[str, str], side: dict[str, dict[str, Any]],
             progress: Callable[[str], None] | None) -> Iterator[tuple[str, EpisodeRecord]]:
-    """Read each episode once; run what needs the arrays (gate 1, joint room, classifier features).
+    """Read each episode once; run what needs the arrays (gate 1, classifier features).
     An unreadable episode goes into ``corrupt`` (its error) and ``rules`` (gate 1's rule for it)."""
     task, robot = layout.task, layout.robot  # unknown: features needing them come out NaN, not guessed
     light = light_obs(layout.embodiment)
@@ -268,7 +273,7 @@ def _stream(path: Path, names: list[str], t: Thresholds, features: Features | No
                 rules[name] = "lengths" if isinstance(exc, LengthMismatchError) else "readable"
                 continue
             side[name] = {"schema": schema_gate(ep, t, robot, task, layout.robot_error, f"{path.name} {name}", None,
-                                                layout.control_freq), "room": joint_limit_room(ep, robot),
+                                                layout.control_freq),
                           "features": features(ep, task) if features is not None else None, "light": _light(ep, light)}
             if layout.real_robot and layout.embodiment is not None:
                 side[name]["dims"] = dim_summaries(ep, layout.embodiment)
@@ -287,19 +292,19 @@ class Scan:
     corrupt: dict[str, str]
     failed: set[str]
     rules: dict[str, str] = field(default_factory=dict)
-    layout_info: Layout | None = None
+    facts: DatasetFacts | None = None
 
     @property
     def task(self) -> TaskDescriptor | None:
-        return self.layout_info.task if self.layout_info else None
+        return self.facts.task if self.facts else None
 
     @property
     def robot(self) -> Embodiment | None:
-        return self.layout_info.robot if self.layout_info else None
+        return self.facts.robot if self.facts else None
 
     def layout(self) -> dict[str, Any] | None:
-        """The file's task and robot as the results JSON records them."""
-        return self.layout_info.as_dict() if self.layout_info else None
+        """The file's task and robot as the results JSON records them (its ``layout``)."""
+        return self.facts.as_dict() if self.facts else None
 
     def episodes(self, names: list[str] | None = None) -> list[tuple[str, EpisodeRecord]]:
         """Readable episodes (light: low-dim obs of :func:`light_obs`, actions, labels), in order."""
@@ -331,14 +336,21 @@ def scan(path: str | Path, thresholds: Thresholds, *, mask: str | None = None,
          robot: Path | None = None, calibration: Path | None = None) -> Scan:
     """Read every episode of ``path`` (or of its filter key ``mask``) once; writes nothing.
     ``features`` (a classifier's ``episode_features``) runs on each readable episode; ``robot``
-    and ``calibration`` are :func:`~dq_datasets.views.open_dataset`'s."""
+    and ``calibration`` are :func:`~dq_datasets.views.open_dataset`'s. The dataset is opened once
+    (:func:`~dq_datasets.holding.holding`), or not at all inside a block that holds it already."""
     p = Path(path)
+    with holding(p):
+        return _scan(p, thresholds, mask, features, progress, robot, calibration)
+
+
+def _scan(p: Path, thresholds: Thresholds, mask: str | None, features: Features | None,
+          progress: Callable[[str], None] | None, robot: Path | None, calibration: Path | None) -> Scan:
     try:
         view = open_dataset(p, robot=robot, calibration=calibration)
         if mask:
             view = view.mask(mask)
         base = view.table()
-        layout = Layout.of(view)
+        layout = DatasetFacts.of(view)
         with open_reader(p) as r:
             failed = set(r.mask(FAILED_KEY)) if FAILED_KEY in r.filter_keys() else set()
     except (DatasetError, OSError) as exc:
@@ -350,7 +362,6 @@ def scan(path: str | Path, thresholds: Thresholds, *, mask: str | None = None,
     table = metrics_table(_stream(p, names, thresholds, features, layout, corrupt, rules, side, progress),
                           control_freq=layout.control_freq, task=layout.task, robot=layout.embodiment,
                           calibration=view.calibration)
-    table["joint_limit_room_rad"] = [side[d]["room"] for d in table.index]
     for col in ("operator", "tier"):
         if col in base.columns:
             table[col] = base.loc[table.index, col].to_numpy()
@@ -360,8 +371,17 @@ def scan(path: str | Path, thresholds: Thresholds, *, mask: str | None = None,
 
 def run_pipeline(path: str | Path, options: PipelineOptions,
                  progress: Callable[[str], None] | None = None) -> PipelineResult:
-    """Run the four gates over ``path`` (or its filter key ``options.mask``) and write the outputs."""
+    """Run the four gates over ``path`` (or its filter key ``options.mask``) and write the outputs
+    (:func:`write_outputs`). The dataset is opened once for the run (:func:`~dq_datasets.holding.holding`)."""
     p = Path(path)
+    with holding(p):
+        result = _evaluate(p, options, progress)
+        write_outputs(result, options)
+    return result
+
+
+def _evaluate(p: Path, options: PipelineOptions, progress: Callable[[str], None] | None) -> PipelineResult:
+    """The verdicts of :func:`run_pipeline`, writing nothing."""
     t = options.thresholds
     clf = options.classifier
     s = scan(p, t, mask=options.mask, features=clf.episode_features if clf else None, progress=progress,
@@ -373,7 +393,7 @@ def run_pipeline(path: str | Path, options: PipelineOptions,
     names, table, side, corrupt, failed = s.names, s.table, s.side, s.corrupt, s.failed
     probs = _classify(options.classifier, table, side, failed)
     scope, real = None, None
-    if s.layout_info is not None and s.layout_info.real_robot:
+    if s.facts is not None and s.facts.real_robot:
         scope, real = real_checks(table, t)
         rules = dataset_rules({d: side[d]["dims"] for d in names if d in side and "dims" in side[d]}, t)
         real |= rules.checks
@@ -393,14 +413,22 @@ def run_pipeline(path: str | Path, options: PipelineOptions,
         verdicts.append(v)
     status = {v.demo: v.status for v in verdicts}
     table["dq_status"] = [status[d] for d in table.index]
-    result = PipelineResult(p, t, verdicts, table, corrupt, s, options.marks, real)
+    return PipelineResult(p, t, verdicts, table, corrupt, s, options.marks, real)
+
+
+def write_outputs(result: PipelineResult, options: PipelineOptions) -> None:
+    """Write what ``options`` ask for: the three filter keys into the dataset (``write_masks``; a
+    reader a :func:`~dq_datasets.holding.holding` block holds of it is closed first and after) and
+    the results JSON (``write_results``)."""
+    p = result.path
     if options.write_masks:
+        release(p)
         add_filter_keys(p, {key: result.names(st) for key, st in
                       ((PASS_KEY, "accepted"), (QUEUE_KEY, "review"), (REJECT_KEY, "rejected"))}, overwrite=True)
+        release(p)
     if options.write_results:
         out = options.results_file or results_path(p)
         atomic_write_text(out, json.dumps(result.to_json(), indent=1, default=_json_default))
-    return result
 
 
 # Metrics gates 2-3 read on a real-robot layout, with the rule each feeds.

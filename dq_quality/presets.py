@@ -89,7 +89,7 @@ class Thresholds:
     coverage_drop_warn: float = 0.02  # advice: relative D_pair / Var drop that earns a warning
     # Real-robot rules (timestamps; joint-target and unknown robots: see gates.py and dataset_rules.py)
     timestamp_step_tolerance: float = 0.5  # gate 1: a time step further than this fraction of 1/rate from it = irregular
-    joint_limit_margin_frac: float = 0.0  # gate 2 without a radian room: closer than this fraction of a joint's range (its field's, in the data's unit) = at the limit
+    joint_limit_margin_frac: float = 0.0  # gate 2 without a radian margin: closer than this fraction of a joint's range (its field's, in the data's unit) = at the limit
     joint_mark_quantile: float = 0.75  # gate 3, joint space: the mark is this quantile of the set's metric ...
     joint_mark_factor: float = 3.0  # ... times this (reject above it)
     joint_mark_min_episodes: int = 3  # ... taken over at least this many episodes, else not checked
@@ -253,8 +253,9 @@ def calibrate(preset: Thresholds, reference: pd.DataFrame, *, quantile: float = 
     3 becomes ``1.5 x`` the reference quantile, ``diffusion``'s 5 ``2.5 x``);
     a mark the reference meets is kept. Duration bounds widen to half the reference's
     ``1 - quantile`` and twice its ``quantile`` duration when those lie outside. With a
-    ``joint_limit_room_rad`` column (the pipeline's table), the joint-limit margin widens to
-    twice the reference's ``1 - quantile`` room when that is negative: MuJoCo's soft joint
+    ``joint_limit_margin_rad`` column (the metrics table's; a table saved under its former name
+    ``joint_limit_room_rad`` is read too), the joint-limit margin widens to twice the
+    reference's ``1 - quantile`` margin when that is negative: MuJoCo's soft joint
     limits let good sim demos press a few mrad past a limit (the PH-like set reaches joint 4's).
     The rated joint-speed limit is physical and is never calibrated. Where the reference has
     joint-space smoothness (``joint_rms_jerk``, ``joint_speed_cv``) in enough episodes, gate 3's
@@ -286,8 +287,9 @@ def calibrate(preset: Thresholds, reference: pd.DataFrame, *, quantile: float = 
     lo = 0.5 * _quantile(reference, "duration_s", 1 - quantile)
     hi = 2.0 * _quantile(reference, "duration_s", quantile)
     margin = preset.joint_limit_margin_rad
-    if _has(reference, "joint_limit_room_rad"):
-        margin = min(margin, 2.0 * _quantile(reference, "joint_limit_room_rad", 1 - quantile))
+    column = next((c for c in _MARGIN_COLUMNS if _has(reference, c)), None)
+    if column is not None:
+        margin = min(margin, 2.0 * _quantile(reference, column, 1 - quantile))
     kept = "; no end-effector metrics: their marks kept, joint-space marks from it" if joint_only else ""
     return preset.replace(
         **joint,
@@ -299,6 +301,10 @@ def calibrate(preset: Thresholds, reference: pd.DataFrame, *, quantile: float = 
         source=(f"{preset.algorithm}: the quality-metrics article's table calibrated on {name} (n={len(reference)}, q={quantile}: "
                 f"jerk x{jerk_scale:.2f}, speed CV x{cv_scale:.2f}{kept})"),
     )
+
+
+# The joint-limit margin in rad in a reference table: its name, then the name older tables gave it.
+_MARGIN_COLUMNS = ("joint_limit_margin_rad", "joint_limit_room_rad")
 
 
 def _has(table: pd.DataFrame, column: str) -> bool:

@@ -28,6 +28,7 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
+from dq_datasets.holding import holding
 from dq_datasets.protocol import open_reader
 from dq_datasets.metrics import (
     COLUMNS,
@@ -45,7 +46,7 @@ from dq_quality.pipeline import (
     run_pipeline,
     success_labels,
 )
-from dq_datasets.robots import EEF_POS
+from dq_datasets.metrics.roles import embodiment_or_study
 from dq_embodiment.schema import Embodiment, Role
 from dq_quality.presets import Marks, Thresholds, numeric
 from dq_quality.review import PASS_KEY
@@ -144,8 +145,15 @@ def _operators(table: pd.DataFrame, dtw: OperatorDTW | None) -> list[dict[str, A
 def build_report(path: str | Path, options: ReportOptions, out: Path,
                  progress: Callable[[str], None] | None = None,
                  step: Callable[[str], None] | None = None) -> Report:
-    """Run the gates (read-only), compute the dataset metrics and draw the figures."""
+    """Run the gates (read-only), compute the dataset metrics and draw the figures; the dataset is
+    opened once for all of it (:func:`~dq_datasets.holding.holding`)."""
     p = Path(path)
+    with holding(p):
+        return _build(p, options, out, progress, step)
+
+
+def _build(p: Path, options: ReportOptions, out: Path, progress: Callable[[str], None] | None,
+           step: Callable[[str], None] | None) -> Report:
     say = step or (lambda _: None)
     t = options.thresholds
     out.mkdir(parents=True, exist_ok=True)
@@ -158,7 +166,7 @@ def build_report(path: str | Path, options: ReportOptions, out: Path,
     eps = scan.episodes()
     table = result.table
     # what the metrics read columns through: the robot's descriptor, or the file's names (known=False)
-    emb = scan.layout_info.embodiment if scan.layout_info is not None else None
+    emb = scan.facts.embodiment if scan.facts is not None else None
     say("dataset metrics")
     dm = dataset_metrics(eps, task=scan.task, robot=scan.robot)
     dtw_mat, dtw = None, None
@@ -271,8 +279,7 @@ def _eef(robot: Embodiment | None, ep: Any) -> np.ndarray | None:
     """Every 5th end-effector position of an episode, from the embodiment's end-effector fields
     (each arm's, stacked; the robosuite key without an embodiment); ``None`` if it has none."""
     obs = ep.obs or {}
-    fields = [(f.key, f.cols) for f in robot.obs_fields(Role.EEF_POS) if f.width == 3] if robot is not None \
-        else [(EEF_POS, slice(0, 3))]
+    fields = [(f.key, f.cols) for f in embodiment_or_study(robot).obs_fields(Role.EEF_POS) if f.width == 3]
     parts = [np.asarray(obs[k])[::5, cols] for k, cols in fields if k in obs]
     return np.concatenate(parts) if parts else None
 

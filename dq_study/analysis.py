@@ -70,7 +70,10 @@ class ConditionStats:
 def condition_stats(view: DatasetView, coverage: CoverageSpec) -> ConditionStats:
     """Size, composition and coverage of one condition's view."""
     from dq_datasets.metrics import MetricInputError, coverage_states, state_coverage
-    from dq_datasets.robots import EEF_POS
+    from dq_datasets.metrics.roles import embodiment_or_study
+    from dq_embodiment.schema import Role
+
+    eef_key = embodiment_or_study(None).obs_field(Role.EEF_POS).key  # the study's sets: robosuite's layout
 
     table = view.table()
     tiers = table["tier"].astype(object).where(table["tier"].notna(), "none").astype(str)
@@ -78,7 +81,7 @@ def condition_stats(view: DatasetView, coverage: CoverageSpec) -> ConditionStats
     shares = np.array(list(counts.values()), dtype=float)
     entropy = float(stats.entropy(shares, base=2)) if shares.sum() else 0.0
     states = []
-    for _, ep in view.episodes(keys=[EEF_POS, "object"]):
+    for _, ep in view.episodes(keys=[eef_key, "object"]):
         try:
             states.append(coverage_states(ep))
         except MetricInputError:
@@ -86,7 +89,7 @@ def condition_stats(view: DatasetView, coverage: CoverageSpec) -> ConditionStats
     cov, err = None, None
     try:
         if not states:
-            raise MetricInputError(f"no episode has {EEF_POS} and object observations")
+            raise MetricInputError(f"no episode has {eef_key} and object observations")
         cov = state_coverage(np.concatenate(states), coverage.n_samples, coverage.n_trials, coverage.seed)
     except MetricInputError as exc:
         err = str(exc)

@@ -16,7 +16,7 @@ is loaded up front. Per demo:
 The embodiment is ALOHA's (:data:`dq_embodiment.aloha.ACT_ALOHA`, 50 Hz): the widths every file
 is checked against come from it; a file whose widths, lengths or types do not fit raises
 :class:`~dq_datasets.schema.MalformedDatasetError` naming the file, the demo and the HDF5 path.
-Filter keys are kept beside the folder (:mod:`dq_datasets.lerobot.lists`), as for a LeRobot one.
+Filter keys are kept beside the folder (:mod:`dq_datasets.filter_key_lists`), as for a LeRobot one.
 """
 
 from __future__ import annotations
@@ -37,7 +37,7 @@ from dq_datasets.hdf5.layout import (
     MAX_ARRAY_BYTES, MAX_UNWRITTEN_BYTES, ClosingContext, as_dataset, as_group, foreign_storage, guard_h5, link_problem,
     never_written, open_h5,
 )
-from dq_datasets.lerobot.lists import read_lists
+from dq_datasets.filter_key_lists import read_lists
 from dq_datasets.schema import (
     DatasetClosedError, DemoNotFoundError, EpisodeRecord, FilterKeyNotFoundError, MalformedDatasetError, MissingFieldError,
 )

@@ -16,13 +16,14 @@ import numpy as np
 
 from dq_datasets.hdf5.layout import COMPLETE_ATTR, DQ_FORMAT_ATTR, demo_index, guard_h5, text_value
 from dq_datasets.schema import (
+    FilterKeyExistsError,
     FilterKeyNotFoundError,
     InvalidArgument,
     MalformedDatasetError,
-    OutputExistsError,
+    filter_key_name_problem,
 )
 
-__all__ = ["MASK_GROUP", "filter_keys", "read_mask", "write_mask", "check_mask", "FilterKeyExistsError"]
+__all__ = ["MASK_GROUP", "filter_keys", "read_mask", "write_mask", "check_mask"]
 
 MASK_GROUP = "mask"
 
@@ -68,15 +69,8 @@ def _read_mask(f: h5py.File, name: str, path: str, field: str, check: bool) -> l
     return names
 
 
-def mask_name_problem(name: object) -> str | None:
-    """What is wrong with ``name`` as a filter key name (``None`` if nothing)."""
-    if not isinstance(name, str) or not name or "/" in name or name in (".", ".."):
-        return f"filter key name {name!r} must be a non-empty string without '/' (e.g. 'train')"
-    return None
-
-
 def _check_name(name: str) -> None:
-    problem = mask_name_problem(name)
+    problem = filter_key_name_problem(name)
     if problem is not None:
         raise InvalidArgument(problem)
 
@@ -84,7 +78,7 @@ def _check_name(name: str) -> None:
 def write_mask(f: h5py.File, name: str, demo_names: Iterable[str], *, overwrite: bool = False) -> None:
     """Write filter key ``/mask/<name>`` as ``np.array(demo_names, dtype="S")``.
 
-    Refuses (:class:`FilterKeyExistsError`, a ``FileExistsError``) to replace an existing key
+    Refuses (:class:`~dq_datasets.schema.FilterKeyExistsError`, a ``FileExistsError``) to replace an existing key
     unless ``overwrite``. Every name must be a finished demo of ``/data`` and appear once;
     otherwise :class:`~dq_errors.InvalidArgument` (a ``ValueError``) lists the bad names and
     nothing is written. An empty selection is allowed.
@@ -102,10 +96,6 @@ def write_mask(f: h5py.File, name: str, demo_names: Iterable[str], *, overwrite:
         del grp[name]
     grp.move(tmp, name)
     f.flush()
-
-
-class FilterKeyExistsError(OutputExistsError, InvalidArgument):
-    """A filter key of that name exists and ``overwrite`` was not given (also a ``FileExistsError``)."""
 
 
 def check_mask(f: h5py.File, name: str, demo_names: Iterable[str], *, overwrite: bool = False) -> list[str]:

@@ -14,7 +14,7 @@ stored: ``observation.*`` features become ``obs/<name>`` (``observation.state`` 
 ``next.success``); ``env_args`` are those
 ``meta/info.json`` carries, else the env is unknown (``fps`` and ``robot_type`` kept).
 
-The folder is checked first (:class:`~dq_datasets.lerobot.read.LeRobotSource`); the HDF5 file
+The folder is checked first (:class:`~dq_datasets.lerobot.source.LeRobotSource`); the HDF5 file
 appears at ``out_path`` only when complete.
 """
 
@@ -38,7 +38,7 @@ from dq_datasets.lerobot import sidecar as sc
 from dq_datasets.atomic import atomic_path
 from dq_datasets.lerobot.layout import DEFAULT_FEATURES, column_to_numpy, format_path
 from dq_datasets.lerobot.native import named_columns, native_env_args, native_obs_name
-from dq_datasets.lerobot.read import EpisodeSpan, LeRobotSource, read_parquet
+from dq_datasets.lerobot.source import EpisodeSpan, LeRobotSource, read_parquet
 from dq_datasets.lerobot.video import VideoDecoder
 from dq_datasets.schema import EpisodeRecord, MalformedDatasetError
 from dq_embodiment.lerobot import ACTION_KEYS, action_key

@@ -8,13 +8,16 @@ robomimic side: which obs key each column is, the env, the robot and the control
   name, LeRobot's old ``{"motors": [...]}``) leave the feature whole.
 * ``env_args``: robomimic's ``env_args`` (an object, or the JSON text robomimic stores) under the
   ``env_args`` key of ``meta/info.json``, where a converter can put it (LeRobot keeps unknown
-  keys of ``info.json``). Without it the env is unknown (``env_name`` ``None``): the control rate
-  is the folder's ``fps`` and the robot its ``robot_type`` (:func:`native_env_args`).
-* :func:`native_task` / :func:`native_robot`: the task descriptor (or
-  :class:`~dq_datasets.tasks.UnknownTaskError` saying what the folder lacks) and the robot's
-  embodiment: robosuite's for a folder with robomimic ``env_args``, else the one ``robot_type``,
-  the features' ``names`` and ``fps`` describe (:func:`native_embodiment`; a robot DQ ships no
-  descriptor of gets one with ``known=False``).
+  keys of ``info.json``): :func:`carried_env_args`. Without them the env is unknown.
+* :func:`native_task`, :func:`native_robot`, each read from ``info.json`` directly: the task
+  descriptor (or :class:`~dq_datasets.tasks.UnknownTaskError` saying what the folder lacks) and
+  the robot's embodiment (robosuite's for a folder with robomimic ``env_args`` or a robosuite
+  ``robot_type``, at its ``fps``; else the one ``robot_type``, the features' ``names`` and ``fps``
+  describe: :func:`native_embodiment`, a robot DQ ships no descriptor of gets one with
+  ``known=False``).
+* :func:`native_env_args`: the ``env_args`` the folder reads as and an HDF5 file imported from it
+  records: those it carries, else ones with the env unknown, ``control_freq`` = ``fps`` (the
+  rate a view over the folder uses) and ``robots`` = ``robot_type``.
 * :func:`native_obs_name`: the obs key each feature is read under.
 
 >>> named_columns({"dtype": "float32", "shape": [5],
@@ -43,8 +46,8 @@ from dq_embodiment.schema import Embodiment, FieldNotFound
 from dq_datasets.schema import MalformedDatasetError
 from dq_datasets.tasks import TaskDescriptor, UnknownTaskError, task_descriptor
 
-__all__ = ["ENV_ARGS_KEY", "carried_env_args", "named_columns", "native_embodiment", "native_env_args", "native_obs_name",
-           "native_robot", "native_task"]
+__all__ = ["ENV_ARGS_KEY", "carried_env_args", "named_columns", "native_embodiment", "native_env_args",
+           "native_obs_name", "native_robot", "native_task"]
 
 ENV_ARGS_KEY = "env_args"  # the key of meta/info.json that carries robomimic's env_args
 
@@ -112,40 +115,47 @@ def carried_env_args(info: dict[str, Any], root: Path) -> dict[str, Any] | None:
     return value
 
 
+def _robot_names(info: dict[str, Any]) -> list[str] | None:
+    """``robot_type`` split at ``+`` (DQ's export joins several robots so), or ``None`` where it names none."""
+    robot_type = info.get("robot_type")
+    return robot_type.split("+") if isinstance(robot_type, str) and robot_type.strip() else None
+
+
 def native_env_args(info: dict[str, Any], root: Path) -> dict[str, Any]:
-    """The folder's ``env_args``: those it carries (:func:`carried_env_args`), else ones with the
-    env unknown, ``env_kwargs`` of ``control_freq`` = ``fps`` and ``robots`` = ``robot_type``
-    (split at ``+``, as DQ's export joins several robots), and the LeRobot facts under ``lerobot``."""
+    """The ``env_args`` an HDF5 file imported from the folder records: those it carries
+    (:func:`carried_env_args`), else ones with the env unknown, ``env_kwargs`` of ``control_freq`` =
+    ``fps`` and ``robots`` = ``robot_type`` (split at ``+``), and the LeRobot facts under ``lerobot``."""
     carried = carried_env_args(info, root)
     if carried is not None:
         return carried
     kwargs: dict[str, Any] = {"control_freq": info["fps"]}
-    robot_type = info.get("robot_type")
-    if isinstance(robot_type, str) and robot_type.strip():
-        kwargs["robots"] = robot_type.split("+")
+    robots = _robot_names(info)
+    if robots is not None:
+        kwargs["robots"] = robots
     return {"env_name": None, "env_version": None, "type": None, "env_kwargs": kwargs,
-            "lerobot": {"robot_type": robot_type, "codebase_version": info["codebase_version"], "source": str(root)}}
+            "lerobot": {"robot_type": info.get("robot_type"), "codebase_version": info["codebase_version"], "source": str(root)}}
 
 
-def native_task(env_args: dict[str, Any], root: Path) -> TaskDescriptor:
-    """The task of a folder with ``env_args`` from :func:`native_env_args`."""
-    if env_args.get("env_name") is None:
+def native_task(info: dict[str, Any], root: Path) -> TaskDescriptor:
+    """The task of a folder whose ``info`` (``meta/info.json``) carries robomimic ``env_args``;
+    :class:`UnknownTaskError` for one without."""
+    carried = carried_env_args(info, root)
+    if carried is None:
         raise UnknownTaskError(f"{root}: a LeRobot folder without robomimic env_args (no DQ sidecar, no "
                                f"{ENV_ARGS_KEY!r} in {INFO_PATH}), so the task is unknown; pass task=")
-    return task_descriptor(env_args, source=str(root))
+    return task_descriptor(carried, source=str(root))
 
 
-def native_robot(env_args: dict[str, Any], root: Path, info: dict[str, Any] | None = None) -> Embodiment:
-    """The robot of a folder with ``env_args`` from :func:`native_env_args`: robosuite's robot where
-    the folder carries robomimic ``env_args`` or names a robosuite robot, else the embodiment its
-    ``info`` (``meta/info.json``) and ``meta/stats.json`` describe (:func:`native_embodiment`)."""
-    kwargs = env_args.get("env_kwargs")
-    robots = kwargs.get("robots") if isinstance(kwargs, dict) else None
-    robosuite = env_args.get("env_name") is not None or (isinstance(robots, list) and len(robots) == 1 and robots[0] in ROBOSUITE_ROBOTS)
-    if robosuite:
-        return robot_descriptor(env_args, source=str(root))
-    if info is None:
-        raise UnknownRobotError(f"{root}: {INFO_PATH} has no robot_type and no {ENV_ARGS_KEY!r}, so the robot is unknown")
+def native_robot(info: dict[str, Any], root: Path) -> Embodiment:
+    """The robot of a folder with ``info`` (``meta/info.json``): robosuite's robot where the folder
+    carries robomimic ``env_args`` or its ``robot_type`` is one robosuite robot (at the folder's
+    ``fps``), else the embodiment its ``info`` and ``meta/stats.json`` describe (:func:`native_embodiment`)."""
+    carried = carried_env_args(info, root)
+    if carried is not None:
+        return robot_descriptor(carried, source=str(root))
+    robots = _robot_names(info)
+    if robots is not None and len(robots) == 1 and robots[0] in ROBOSUITE_ROBOTS:
+        return ROBOSUITE_ROBOTS[robots[0]].with_rate(float(info["fps"]))
     return native_embodiment(info, root)
 
 

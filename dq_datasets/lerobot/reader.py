@@ -17,7 +17,7 @@ A folder LeRobot wrote (no DQ sidecar) gives its recorded ``timestamp`` column a
 recorded times and gate 1 checks them; importing the folder to HDF5 does not write it.
 
 Filter keys are those the export carried in DQ's sidecar plus those DQ wrote beside the folder
-(:mod:`dq_datasets.lerobot.lists`), read afresh by each reader.
+(:mod:`dq_datasets.filter_key_lists`), read afresh by each reader.
 """
 
 from __future__ import annotations
@@ -35,10 +35,10 @@ import pyarrow as pa
 
 from dq_datasets.hdf5.layout import ClosingContext, guard_h5, sort_demos
 from dq_datasets.lerobot.import_ import DataFile, ImportReport, converter, read_data_file
-from dq_datasets.lerobot.lists import read_lists
+from dq_datasets.filter_key_lists import read_lists
 from dq_datasets.lerobot.native import native_robot, native_task
 from dq_datasets.lerobot.import_ import _Exact, _Native
-from dq_datasets.lerobot.read import EpisodeSpan, LeRobotSource
+from dq_datasets.lerobot.source import EpisodeSpan, LeRobotSource
 from dq_datasets.lerobot.slabs import FileRows, file_rows, read_slab
 from dq_datasets.schema import (
     DatasetClosedError,
@@ -255,19 +255,17 @@ class LeRobotReader(ClosingContext):
     def task(self) -> TaskDescriptor:
         """From the sidecar's ``env_args``; for a folder without one from those ``meta/info.json``
         carries, else :class:`~dq_datasets.tasks.UnknownTaskError` (:mod:`dq_datasets.lerobot.native`)."""
-        env = self.env_args
-        if not self._d.exact and env is not None:
-            return native_task(env, self.path)
-        return task_descriptor(env, source=str(self.path))
+        if not self._d.exact:
+            return native_task(self._d.info, self.path)
+        return task_descriptor(self.env_args, source=str(self.path))
 
     @property
     def robot(self) -> Embodiment:
         """From the sidecar's ``env_args``; for a folder without one from those ``meta/info.json``
         carries, else the embodiment its ``meta/info.json`` describes (:func:`~dq_datasets.lerobot.native.native_robot`)."""
-        env = self.env_args
-        if not self._d.exact and env is not None:
-            return native_robot(env, self.path, self._d.info)
-        return robot_descriptor(env, source=str(self.path))
+        if not self._d.exact:
+            return native_robot(self._d.info, self.path)
+        return robot_descriptor(self.env_args, source=str(self.path))
 
     def filter_keys(self) -> list[str]:
         """The sidecar's filter keys and those kept beside the folder (sorted)."""

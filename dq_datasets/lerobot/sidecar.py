@@ -38,10 +38,8 @@ import numpy as np
 import pyarrow as pa
 import pyarrow.parquet as pq
 
-from dq_datasets.schema import MalformedDatasetError
-from dq_datasets.schema import UnsupportedValueError
+from dq_datasets.schema import MalformedDatasetError, UnsupportedValueError, filter_key_name_problem
 from dq_datasets.hdf5.layout import MAX_JSON_BYTES
-from dq_datasets.hdf5.masks import mask_name_problem
 from dq_datasets.lerobot.layout import inside
 
 __all__ = [
@@ -116,7 +114,7 @@ def _check_masks(car: Sidecar, where: str) -> None:
     if not isinstance(car.masks, dict) or not isinstance(car.episodes, list):
         raise MalformedDatasetError(where, "masks must map filter key names to episode indices", field=field_name)
     for name, indices in car.masks.items():
-        problem = mask_name_problem(name)
+        problem = filter_key_name_problem(name)
         if problem is not None:
             raise MalformedDatasetError(where, problem, field=field_name)
         if not isinstance(indices, list) or not all(

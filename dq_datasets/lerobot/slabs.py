@@ -5,7 +5,7 @@ one parquet row group per episode; reading a whole file for one episode would ho
 every row. :func:`file_rows` reads a file's footer and its ``episode_index`` column once (where
 each episode's rows start); :func:`read_slab` reads the row groups of the episodes from one
 onward, up to ``max_bytes`` of uncompressed data (at least that one episode), and checks them as
-a whole file's rows are checked (:meth:`~dq_datasets.lerobot.read.LeRobotSource.episode_frames`).
+a whole file's rows are checked (:meth:`~dq_datasets.lerobot.source.LeRobotSource.episode_frames`).
 """
 
 from __future__ import annotations
@@ -17,7 +17,7 @@ import numpy as np
 import pyarrow as pa
 import pyarrow.parquet as pq
 
-from dq_datasets.lerobot.read import EpisodeSpan, LeRobotSource
+from dq_datasets.lerobot.source import EpisodeSpan, LeRobotSource
 from dq_datasets.schema import MalformedDatasetError
 
 __all__ = ["FileRows", "file_rows", "read_slab"]

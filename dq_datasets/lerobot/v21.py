@@ -6,7 +6,7 @@ and its metadata as JSON lines: ``meta/episodes.jsonl`` (``episode_index``, ``ta
 ``meta/tasks.jsonl`` (``task_index``, ``task``) and ``meta/episodes_stats.jsonl`` (per-episode
 ``stats``). The frames of episode ``e`` are ``[sum of the earlier lengths, + length)`` of the
 dataset's global ``index``; ``episode_chunk`` is ``episode_index // chunks_size``. This module turns
-those into what :class:`~dq_datasets.lerobot.read.LeRobotSource` holds for a v3.0 folder, so every
+those into what :class:`~dq_datasets.lerobot.source.LeRobotSource` holds for a v3.0 folder, so every
 reader above it is the same. LeRobot's own ``convert_dataset_v21_to_v30`` is the reference a test
 compares against.
 

@@ -12,10 +12,11 @@ since padding would change the feature's shape (export those with ``images_as="p
 Layout, as LeRobot's writer leaves it: the episodes of one camera follow each other in
 ``videos/<key>/chunk-XXX/file-YYY.mp4``, frame ``i`` of a file at time ``i / fps``; an episode's
 ``from_timestamp``/``to_timestamp`` (episode table) are its first frame's time and the time
-after its last. A new file starts once the bytes the encoder has given out for the current file
-reach ``video_files_size_in_mb`` (checked between episodes, and the encoder holds its lookahead
-of frames back, so a file may pass the limit by an episode or two; LeRobot's, measured after
-each episode, by one), a new chunk folder after ``chunks_size`` files.
+after its last. Each episode is encoded to its end (the encoder flushed; the next episode's
+encoder starts with a key frame, as LeRobot's per-episode files do before it joins them), so the
+bytes of a file after each episode are exact and the same on every run and machine: a new file
+starts once they reach ``video_files_size_in_mb`` (checked between episodes, so a file passes
+the limit by at most one episode, as LeRobot's do), a new chunk folder after ``chunks_size`` files.
 
 :class:`VideoDecoder` reads an episode's frames back as uint8 RGB (lossy: the pixel error is
 the codec's), decoding each file forward once when episodes are read in order.
@@ -40,6 +41,9 @@ PIX_FMT = "yuv420p"
 GOP = 2
 CRF = 30
 PRESET = 12
+
+
+_OPTIONS = {"g": str(GOP), "crf": str(CRF), "preset": str(PRESET)}
 
 
 def check_frame_size(shape: tuple[int, ...], path: str, demo: str, key: str) -> None:
@@ -90,12 +94,27 @@ class VideoFiles:
         path.parent.mkdir(parents=True, exist_ok=True)
         self.first_path = self.first_path or path
         self._out = av.open(str(path), "w")
-        self._stream = self._out.add_stream(VCODEC, rate=self.fps, options={"g": str(GOP), "crf": str(CRF), "preset": str(PRESET)})
+        self._stream = self._out.add_stream(VCODEC, rate=self.fps, options=_OPTIONS)
         self._stream.pix_fmt, self._stream.height, self._stream.width = PIX_FMT, height, width
         self._frames, self._bytes = 0, 0
 
+    def _encoder(self) -> Any:
+        """The encoder of the next episode: the stream's own for a file's first, else a fresh one
+        of the same settings (the stream's was flushed at the end of the episode before)."""
+        import av
+
+        if self._frames == 0:
+            return self._stream.codec_context
+        ctx = av.CodecContext.create(VCODEC, "w")
+        first = self._stream.codec_context
+        ctx.width, ctx.height, ctx.pix_fmt = first.width, first.height, PIX_FMT
+        ctx.time_base, ctx.framerate = first.time_base, Fraction(self.fps)
+        ctx.options = dict(_OPTIONS)
+        return ctx
+
     def _mux(self, packets: Any) -> None:
         for packet in packets:
+            packet.stream = self._stream
             self._bytes += packet.size
             self._out.mux(packet)
 
@@ -110,21 +129,20 @@ class VideoFiles:
             self._open(int(frames.shape[1]), int(frames.shape[2]))
         start = self._frames
         base = Fraction(1, self.fps)
+        encoder = self._encoder()
         for i, img in enumerate(np.ascontiguousarray(frames)):
             frame = av.VideoFrame.from_ndarray(img, format="rgb24")
             frame.pts, frame.time_base = start + i, base
-            self._mux(self._stream.encode(frame))
+            self._mux(encoder.encode(frame))
+        self._mux(encoder.encode(None))  # the episode to its end: the file's bytes are exact
         self._frames += len(frames)
         names = episode_columns(self.key)
         return {names[0]: self.chunk, names[1]: self.file, names[2]: start / self.fps, names[3]: self._frames / self.fps}
 
     def _close(self) -> None:
         if self._out is not None:
-            try:
-                self._mux(self._stream.encode())  # flush the encoder
-            finally:
-                out, self._out = self._out, None
-                out.close()
+            out, self._out = self._out, None
+            out.close()  # every episode's encoder was flushed after it
 
     def close(self) -> None:
         """Flush and close the current file (safe to call twice)."""

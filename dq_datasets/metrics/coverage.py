@@ -11,7 +11,7 @@ These are dataset-level: they take arrays pooled over the episodes (see :func:`c
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Any
+from typing import Any, Callable
 
 import numpy as np
 from scipy import stats
@@ -20,8 +20,10 @@ from scipy.spatial import ConvexHull, HalfspaceIntersection, QhullError
 from scipy.spatial.distance import pdist
 
 from dq_datasets.metrics._checks import MetricInputError, obs_array
-from dq_datasets.robots import EEF_POS
+from dq_datasets.metrics.roles import embodiment_or_study, robot_state
 from dq_datasets.schema import EpisodeRecord
+from dq_embodiment.schema import Embodiment, Role
+from dq_embodiment.units import Calibration
 from dq_errors import InvalidArgument
 
 __all__ = [
@@ -51,20 +53,34 @@ BIMODALITY_THRESHOLD = 5.0 / 9.0  # Sarle's bimodality coefficient of a uniform 
 # -- the curation study, section 3.4: eq. 2-3 -------------------------------------------------------------
 
 
-def coverage_states(ep: EpisodeRecord, object_dim: int | None = None) -> np.ndarray:
+def coverage_states(ep: EpisodeRecord, object_dim: int | None = None, robot: Embodiment | None = None, *,
+                    obs_key: Callable[[str], str] = lambda k: k, calibration: Calibration | None = None) -> np.ndarray:
     """Per-step state vectors of the curation study's section 3.4: end-effector position + object state.
 
-    ``[obs[EEF_POS] (3), obs["object"] (object_dim)]`` -> ``(T, 3 + object_dim)``, not
-    normalised. ``object_dim`` is the task's ``object`` width (a task descriptor's
-    ``object_dim``); ``None`` takes every column the episode stores.
+    The robot's part is ``robot``'s end-effector position (:func:`~dq_datasets.metrics.roles.robot_state`;
+    the curation study's robosuite key without ``robot``), else, on an embodiment without one, its
+    joint positions (radians where they convert). The object part is the embodiment's object
+    observation (role ``object``), else ``obs["object"]``: required without ``robot`` or with a
+    task's ``object_dim`` (its width; ``None`` takes every column the episode stores), left out
+    where neither the task nor the episode has one (a real robot's state is then its own alone).
+    ``(T, robot + object)``, not normalised.
     """
-    eef = obs_array(ep.obs, EEF_POS, width=3)
-    obj = obs_array(ep.obs, "object", width=object_dim)
+    emb = embodiment_or_study(robot)
+    pos, _ = robot_state(ep.obs, emb, obs_key, calibration)
+    eef = emb.obs_fields(Role.EEF_POS)
+    name = obs_key(eef[0].key) if len(eef) == 1 else "the robot state"
+    objects = emb.obs_fields(Role.OBJECT)
+    if objects:
+        obj = np.hstack([obs_array(ep.obs, obs_key(f.key), width=f.stop, cols=f.cols) for f in objects])
+    elif robot is None or object_dim is not None or "object" in (ep.obs or {}):
+        obj = obs_array(ep.obs, "object", width=object_dim)
+    else:
+        return pos
     if obj.ndim != 2:
         raise MetricInputError(f"obs['object']: expected shape (T, D), got {obj.shape}")
-    if eef.shape[0] != obj.shape[0]:
-        raise MetricInputError(f"obs: {EEF_POS} has {eef.shape[0]} steps, object {obj.shape[0]}")
-    return np.hstack([eef[:, :3], obj[:, : obj.shape[1] if object_dim is None else object_dim]])
+    if pos.shape[0] != obj.shape[0]:
+        raise MetricInputError(f"obs: {name} has {pos.shape[0]} steps, object {obj.shape[0]}")
+    return np.hstack([pos, obj[:, : obj.shape[1] if object_dim is None else object_dim]])
 
 
 @dataclass(frozen=True)

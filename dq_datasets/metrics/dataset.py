@@ -38,9 +38,9 @@ from dq_datasets.metrics.diversity import (
     operator_dtw_summary,
 )
 from dq_datasets.metrics.embodied import EEF_OBSERVED, arm_eef_positions, arm_label
+from dq_datasets.metrics.roles import embodiment_or_study, role_columns, role_field
 from dq_datasets.metrics.smoothness import STUDY_EMBODIMENT
-from dq_datasets.robots import EEF_POS
-from dq_embodiment.schema import Embodiment
+from dq_embodiment.schema import Embodiment, Role
 from dq_embodiment.units import Calibration
 from dq_datasets.schema import EpisodeRecord
 from dq_datasets.tasks import TaskDescriptor, UnknownTaskError
@@ -84,10 +84,17 @@ def _start(ep: EpisodeRecord, pos_index: int | None) -> tuple[float, float]:
     return nut_start_xy(obs_array(ep.obs, "object", width=pos_index + 3), pos_index)
 
 
+def _eef(ep: EpisodeRecord, robot: Embodiment | None, obs_key: Callable[[str], str]) -> np.ndarray:
+    """The one observed end-effector position ``(T, 3)`` of ``robot`` (the curation study's without one)."""
+    emb = embodiment_or_study(robot)
+    role_field(emb, Role.EEF_POS, "end-effector position")  # one arm's: the task's workspace box is one arm's
+    return role_columns(ep.obs, emb, Role.EEF_POS, obs_key)
+
+
 def _arm_hull(ep: EpisodeRecord, robot: Embodiment | None, index: int, calibration: Calibration | None,
               obs_key: Callable[[str], str]) -> tuple[np.ndarray, str]:
     if robot is None:  # the curation study's layout: the observed end effector only
-        return obs_array(ep.obs, EEF_POS, width=3, cols=slice(0, 3)), EEF_OBSERVED
+        return _eef(ep, None, obs_key), EEF_OBSERVED
     p, source = arm_eef_positions(ep, robot, index, calibration=calibration, obs_key=obs_key)
     return finite_array(p, f"arm {arm_label(robot, index)!r}: end-effector positions ({source})", width=3), source
 
@@ -143,8 +150,12 @@ def dataset_metrics(
 ) -> DatasetMetrics:
     """All dataset-level metrics, reading each episode once; DTW only with ``dtw``.
 
-    States for eq. 2-3 are pooled over every step of every usable episode, then sampled
-    (``n_samples`` per trial, ``n_trials`` trials, ``seed``) as in the curation study's section 3.4.
+    States for eq. 2-3 (:func:`~dq_datasets.metrics.coverage.coverage_states`: the end effector,
+    else the joint positions, of ``robot``'s embodiment, plus the object state where there is one)
+    are pooled over every step of every usable episode, then sampled (``n_samples`` per trial,
+    ``n_trials`` trials, ``seed``) as in the curation study's section 3.4. The workspace hull and
+    the grasp orientations read the embodiment's end-effector position, orientation and gripper
+    roles; an episode of an embodiment without one is skipped with the reason naming the role.
     ``task`` (the file's :class:`~dq_datasets.tasks.TaskDescriptor`, e.g. ``view.task()``)
     gives the object layout and width, placement range and workspace box, ``robot`` (its
     :class:`~dq_embodiment.schema.Embodiment`) the action width; ``workspace`` overrides the
@@ -181,12 +192,12 @@ def dataset_metrics(
     parts: dict[str, list] = {k: [] for k in ("states", "eef", "starts", "lengths", "actions", "grasps")}
     skipped: dict[str, dict[str, str]] = {k: {} for k in parts}
     getters = {
-        "states": lambda ep: coverage_states(ep, object_dim),
-        "eef": lambda ep: obs_array(ep.obs, EEF_POS, width=3, cols=slice(0, 3)),
+        "states": lambda ep: coverage_states(ep, object_dim, robot, obs_key=obs_key, calibration=calibration),
+        "eef": lambda ep: _eef(ep, robot, obs_key),
         "starts": lambda ep: _start(ep, pos_index),
         "lengths": lambda ep: finite_array(ep.actions, "actions", width=action_dim).shape[0],
         "actions": lambda ep: finite_array(ep.actions, "actions", width=action_dim),
-        "grasps": lambda ep: grasp_orientation(ep)[1],
+        "grasps": lambda ep: grasp_orientation(ep, robot, obs_key=obs_key)[1],
     }
     arms = [arm_label(robot, i) for i in range(len(robot.arms))] if robot is not None \
         else [arm_label(STUDY_EMBODIMENT, 0)]

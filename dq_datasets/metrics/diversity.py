@@ -14,12 +14,12 @@ from scipy import stats
 from scipy.spatial.transform import Rotation
 
 from dq_datasets.metrics._checks import MetricInputError, finite_array, obs_array
-from dq_datasets.robots import EEF_QUAT, GRIPPER_QPOS, JOINT_POS
 from dq_datasets.metrics.embodied import arm_joint_positions
+from dq_datasets.metrics.roles import embodiment_or_study, role_field
 from dq_datasets.metrics.smoothness import STUDY_EMBODIMENT, action_columns
 from dq_datasets.schema import EpisodeRecord
-from dq_embodiment.schema import ActionKind, Embodiment
-from dq_embodiment.units import Calibration
+from dq_embodiment.schema import ActionKind, Embodiment, Field, Role
+from dq_embodiment.units import Calibration, Unit
 from dq_errors import InvalidArgument
 
 __all__ = [
@@ -34,11 +34,12 @@ __all__ = [
     "grasp_orientation",
     "grasp_pose_spread",
     "GraspSpread",
-    "GRASP_EMPTY_GAP",
+    "GRASP_EMPTY_FRACTION",
 ]
 
-GRASP_EMPTY_GAP = 0.008  # m: finger gap below which a closed gripper holds nothing (DESIGN.md)
-_STALL = 2e-4  # m per step: the fingers "stop closing" when the gap shrinks less than this
+# Of the gripper's full opening (the sum of its finger ranges, the embodiment's; 8 cm on robosuite's Panda):
+GRASP_EMPTY_FRACTION = 0.1  # a closed gripper narrower than this holds nothing
+_STALL_FRACTION = 0.0025  # the fingers "stop closing" when the gap shrinks less than this per step
 
 
 # -- action entropy -----------------------------------------------------------------------------
@@ -129,18 +130,38 @@ def dtw_distance_matrix(
     return np.asarray(d, dtype=np.float64)
 
 
-def joint_trajectory(ep: EpisodeRecord, robot: Embodiment | None = None, key: str = JOINT_POS, *,
+def _whole_key(ep: EpisodeRecord, robot: Embodiment | None, obs_key: Callable[[str], str]) -> str | None:
+    """The obs key of the embodiment's (the curation study's without ``robot``) one joint-position
+    field where that field is the whole stored array (robosuite's ``robot0_joint_pos``), else ``None``."""
+    fields = embodiment_or_study(robot).obs_fields(Role.JOINT_POS)
+    if len(fields) != 1 or fields[0].start != 0:
+        return None
+    key = obs_key(fields[0].key)
+    if robot is None:
+        return key
+    v = (ep.obs or {}).get(key)
+    return key if v is not None and np.ndim(v) == 2 and np.shape(v)[1] == fields[0].stop else None
+
+
+def joint_trajectory(ep: EpisodeRecord, robot: Embodiment | None = None, key: str | None = None, *,
                      calibration: Calibration | None = None, obs_key: Callable[[str], str] = lambda k: k) -> np.ndarray:
-    """One episode's joint trajectory ``(T, n)`` for DTW: ``obs[key]`` where the episode has it,
-    else (with ``robot``) every arm's joint positions side by side, in radians where the unit
-    converts (:func:`~dq_datasets.metrics.embodied.arm_joint_positions`), else in the data's unit.
+    """One episode's joint trajectory ``(T, n)`` for DTW: ``obs[key]`` (default: the embodiment's
+    joint-position key where its one joint field is the whole stored array; the curation study's
+    robosuite key without ``robot``), else (with ``robot``) every arm's joint positions side by side,
+    in radians where the unit converts (:func:`~dq_datasets.metrics.embodied.arm_joint_positions`),
+    else in the data's unit.
 
     Raises :class:`MetricInputError` with the reason where there is none.
     """
-    if robot is None or key in (ep.obs or {}):
+    if key is None:
+        key = _whole_key(ep, robot, obs_key)
+    if key is not None and (robot is None or key in (ep.obs or {})):
         return obs_array(ep.obs, key, width=1)
+    if robot is None:  # unreachable: the study layout has one joint-position key
+        raise MetricInputError(f"{STUDY_EMBODIMENT.name}: no joint position observation (role {Role.JOINT_POS.value!r})")
     if not robot.arms:
-        raise MetricInputError(f"{robot.name}: no arm with joints in the embodiment, and obs[{key!r}]: missing")
+        raise MetricInputError(f"{robot.name}: no arm with joints in the embodiment"
+                               + (f", and obs[{key!r}]: missing" if key is not None else ""))
     parts = [arm_joint_positions(ep, robot, i, calibration=calibration, obs_key=obs_key)[0] for i in range(len(robot.arms))]
     if len({p.shape[0] for p in parts}) > 1:
         raise MetricInputError(f"{robot.name}: the arms' joint positions differ in length {[p.shape[0] for p in parts]}")
@@ -148,13 +169,13 @@ def joint_trajectory(ep: EpisodeRecord, robot: Embodiment | None = None, key: st
 
 
 def episode_dtw_matrix(
-    episodes: Iterable[tuple[str, EpisodeRecord]], key: str = JOINT_POS, *, robot: Embodiment | None = None,
+    episodes: Iterable[tuple[str, EpisodeRecord]], key: str | None = None, *, robot: Embodiment | None = None,
     calibration: Calibration | None = None, obs_key: Callable[[str], str] = lambda k: k, **kwargs: object
 ) -> tuple[pd.DataFrame, dict[str, str]]:
     """DTW matrix over the episodes' joint trajectories (the quality-metrics article "Gold standard
-    similarity", DTW on joint trajectories): ``obs[key]`` (default robosuite's joint positions),
-    or with ``robot`` the embodiment's joint positions where an episode has no ``obs[key]``
-    (:func:`joint_trajectory`).
+    similarity", DTW on joint trajectories): :func:`joint_trajectory` of each episode (``obs[key]``
+    where given, else the embodiment's joint positions; without ``robot`` the curation study's
+    robosuite joint positions).
 
     Returns a DataFrame indexed and labelled by demo name and ``{demo: reason}`` for the
     episodes that could not be used (missing key, empty, NaN/Inf, another width than the first
@@ -232,31 +253,48 @@ def operator_dtw_summary(distances: np.ndarray | pd.DataFrame, operators: Sequen
 # -- grasp pose -----------------------------------------------------------------------------------
 
 
+def _fingers(emb: Embodiment) -> tuple[Field, float]:
+    """The embodiment's gripper field where it reads finger positions in metres with a known range,
+    and the gripper's full opening (m); an error naming the role otherwise."""
+    f = role_field(emb, Role.GRIPPER, "gripper")
+    if f.unit is not Unit.M or not f.low:
+        raise MetricInputError(f"{emb.name}: the gripper reading obs[{f.key!r}] is not finger positions in m with a "
+                               f"known range ({f.unit.value}), so no grasp contact is found")
+    return f, float(np.sum(np.asarray(f.high, dtype=np.float64) - np.asarray(f.low, dtype=np.float64)))
+
+
 def grasp_step(
-    actions: np.ndarray, gripper_qpos: np.ndarray | None, task_stages: np.ndarray | None = None
+    actions: np.ndarray, gripper_qpos: np.ndarray | None, task_stages: np.ndarray | None = None, *,
+    robot: Embodiment | None = None, obs_key: Callable[[str], str] = lambda k: k,
 ) -> int:
     """The step of grasp contact: the gripper has closed on the object (the quality-metrics article, "Grasp pose diversity").
 
-    A contact is the first step after a close command starts (the study layout's binary gripper
-    column, ``action[6]``, switches to ``> 0``)
-    at which the finger gap has stopped shrinking (the next step shrinks it by less than
-    0.2 mm) while still wider
-    than :data:`GRASP_EMPTY_GAP` (fingers closed on nothing are narrower), the command staying
-    closed. With ``task_stages``, the grasp is the last contact at or before the first step of
-    stage >= 2 (the grasp that lifted the object; earlier contacts were failed tries), or that
-    stage-2 step itself when no contact precedes it; without, the first contact.
+    A contact is the first step after a close command starts (the embodiment's binary gripper
+    column, ``robot``'s or the study layout's ``action[6]``, switches to ``> 0``) at which the
+    finger gap (the sum of the gripper reading's finger positions, m) has stopped shrinking (the
+    next step shrinks it by less than a quarter percent of the gripper's full opening, 0.2 mm on
+    robosuite's Panda) while still wider than :data:`GRASP_EMPTY_FRACTION` of that opening
+    (fingers closed on nothing are narrower), the command staying closed. ``gripper_qpos`` is the
+    observation holding the embodiment's gripper reading. With ``task_stages``, the grasp is the
+    last contact at or before the first step of stage >= 2 (the grasp that lifted the object;
+    earlier contacts were failed tries), or that stage-2 step itself when no contact precedes it;
+    without, the first contact.
 
     >>> a = np.zeros((8, 7)); a[:, 6] = [-1, -1, 1, 1, 1, 1, 1, 1]
     >>> q = np.array([0.04, 0.04, 0.04, 0.03, 0.02, 0.015, 0.015, 0.015])
     >>> grasp_step(a, np.column_stack([q, -q]))
     5
     """
-    cols, name = action_columns(ActionKind.GRIPPER_BINARY)
+    emb = embodiment_or_study(robot)
+    cols, name = action_columns(ActionKind.GRIPPER_BINARY, robot)
+    fingers, opening = _fingers(emb)
+    key = obs_key(fingers.key)
+    empty, stall = GRASP_EMPTY_FRACTION * opening, _STALL_FRACTION * opening
     g = finite_array(actions, name, width=cols.stop, cols=cols).ravel() > 0
-    q = finite_array(gripper_qpos, f"obs[{GRIPPER_QPOS!r}]", width=2, cols=slice(0, 2))
+    q = finite_array(gripper_qpos, f"obs[{key!r}]", width=fingers.stop, cols=fingers.cols)
     if q.shape[0] != g.shape[0]:
-        raise MetricInputError(f"obs[{GRIPPER_QPOS!r}]: {q.shape[0]} steps, actions {g.shape[0]}")
-    gap = np.abs(q[:, 0]) + np.abs(q[:, 1])
+        raise MetricInputError(f"obs[{key!r}]: {q.shape[0]} steps, actions {g.shape[0]}")
+    gap = np.abs(q).sum(axis=1)
     # A hand-written scan: no library detects gripper contact; the runs are short and few.
     contacts = []
     onsets = np.flatnonzero(g & ~np.r_[False, g[:-1]])
@@ -264,8 +302,8 @@ def grasp_step(
         for s in range(c + 1, g.size):
             if not g[s - 1]:  # obs[s] follows action[s - 1]: the command opened again
                 break
-            if gap[s - 1] - gap[s] < _STALL:  # stopped closing: the gap settled at step s - 1
-                if gap[s] > GRASP_EMPTY_GAP:
+            if gap[s - 1] - gap[s] < stall:  # stopped closing: the gap settled at step s - 1
+                if gap[s] > empty:
                     contacts.append(s - 1)
                 break
     if task_stages is not None:
@@ -279,18 +317,26 @@ def grasp_step(
     return int(contacts[0])
 
 
-def grasp_orientation(ep: EpisodeRecord) -> tuple[int, np.ndarray]:
-    """``(step, quat_xyzw)``: the end-effector orientation ``obs[EEF_QUAT]`` at :func:`grasp_step`.
+def grasp_orientation(ep: EpisodeRecord, robot: Embodiment | None = None, *,
+                      obs_key: Callable[[str], str] = lambda k: k) -> tuple[int, np.ndarray]:
+    """``(step, quat_xyzw)``: the end-effector orientation (the embodiment's role ``eef_quat``;
+    ``robot``'s, else the curation study's robosuite key) at :func:`grasp_step`.
 
-    ``EEF_QUAT`` (robosuite's ``eef_quat``) is the hand body, a fixed rotation from the grip site; geodesic spreads
-    are invariant to that constant offset, so it does not matter which one is used.
+    robosuite's ``eef_quat`` is the hand body, a fixed rotation from the grip site; geodesic spreads
+    are invariant to that constant offset, so it does not matter which one is used. An embodiment
+    without an orientation, a gripper reading in metres or a binary gripper command raises
+    :class:`MetricInputError` naming what it lacks.
     """
-    step = grasp_step(ep.actions, (ep.obs or {}).get(GRIPPER_QPOS), ep.task_stages)
-    quat = obs_array(ep.obs, EEF_QUAT, width=4, cols=slice(0, 4))
+    emb = embodiment_or_study(robot)
+    qf = role_field(emb, Role.EEF_QUAT, "end-effector orientation")
+    fingers, _ = _fingers(emb)
+    step = grasp_step(ep.actions, (ep.obs or {}).get(obs_key(fingers.key)), ep.task_stages, robot=robot, obs_key=obs_key)
+    key = obs_key(qf.key)
+    quat = obs_array(ep.obs, key, width=qf.stop, cols=qf.cols)
     if step >= quat.shape[0]:
-        raise MetricInputError(f"obs[{EEF_QUAT!r}]: {quat.shape[0]} steps, grasp at {step}")
+        raise MetricInputError(f"obs[{key!r}]: {quat.shape[0]} steps, grasp at {step}")
     if not np.linalg.norm(quat[step]) > 0:
-        raise MetricInputError(f"obs[{EEF_QUAT!r}]: zero quaternion at step {step}")
+        raise MetricInputError(f"obs[{key!r}]: zero quaternion at step {step}")
     return step, quat[step]
 
 

@@ -34,7 +34,7 @@ import numpy as np
 
 from dq_datasets.metrics import joints as jm
 from dq_datasets.metrics import kinematics as kin
-from dq_datasets.metrics._checks import MetricInputError
+from dq_datasets.metrics._checks import MetricInputError, finite_array
 from dq_datasets.schema import EpisodeRecord
 from dq_embodiment.schema import ActionKind, Arm, Embodiment, Field, Role
 from dq_embodiment.units import Calibration, UnitsUnknown, to_radians
@@ -52,6 +52,7 @@ JOINT_COLUMNS: dict[str, tuple[str, str]] = {
     "frozen_frac": ("-", f"steps in runs of >= {jm.FROZEN_MIN_RUN} identical actions of an arm"),
     "idle_frac": ("-", f"steps slower than {jm.IDLE_FRACTION:g} of the episode's 95th-percentile joint speed"),
     "joint_limit_margin": ("-", "closest approach to a joint limit, fraction of the joint's range"),
+    "joint_limit_margin_rad": ("rad", "closest approach to one of the robot's joint limits (negative: beyond it)"),
     "eef_path_m": ("m", "end-effector path length"),
 }
 #: The metrics computed for each arm: :data:`JOINT_COLUMNS`, the joint-speed fraction and the
@@ -176,6 +177,17 @@ def _arm_values(emb: Embodiment, r: _ArmReader, t: np.ndarray, times: np.ndarray
             raise MetricInputError("robot unknown: no joint limits")
         return jm.limit_margin(r.q_rad(), arm.limits[:, 0], arm.limits[:, 1])
 
+    def margin_rad() -> float:
+        lim = arm.limits
+        ok = np.isfinite(lim).all(axis=1)
+        if not emb.known or not ok.any():
+            raise MetricInputError(f"{'robot unknown: ' if not emb.known else ''}arm {r.label!r}: no joint limits known (rad)")
+        q = r.q_rad()
+        if q.ndim != 2 or q.shape[1] != len(arm.joints):
+            raise MetricInputError(f"arm {r.label!r}: {q.shape[-1]} joint-position columns, the arm has {len(arm.joints)} joints")
+        q = finite_array(q, f"arm {r.label!r} joint positions")[:, ok]
+        return float(np.minimum(q - lim[ok, 0], lim[ok, 1] - q).min())
+
     def frozen() -> float:
         fields = emb.action_fields(arm=arm.name or None) or emb.action
         cols = np.concatenate([np.arange(f.start, f.stop) for f in fields])
@@ -201,6 +213,7 @@ def _arm_values(emb: Embodiment, r: _ArmReader, t: np.ndarray, times: np.ndarray
         "frozen_frac": frozen,
         "idle_frac": lambda: jm.idle_fraction(r.q(), t),
         "joint_limit_margin": margin,
+        "joint_limit_margin_rad": margin_rad,
         "joint_speed_frac_max": speed_frac,
         "eef_path_m": lambda: jm.path_length(r.eef[0]),
         "rms_jerk": eef_jerk,
@@ -227,7 +240,7 @@ def arm_eef_positions(ep: EpisodeRecord, emb: Embodiment, index: int, *, calibra
 
 
 # Aggregation over arms: the worst arm (the largest value, but these).
-_WORST: dict[str, Callable[[list[float]], float]] = {"joint_limit_margin": min, "eef_path_m": sum}
+_WORST: dict[str, Callable[[list[float]], float]] = {"joint_limit_margin": min, "joint_limit_margin_rad": min, "eef_path_m": sum}
 
 
 def _times_for_eef(t: np.ndarray, rate: float | None) -> np.ndarray | None:

@@ -12,7 +12,6 @@ import numpy as np
 
 from dq_datasets.metrics import joints as jm
 from dq_datasets.metrics._checks import MetricInputError, finite_array
-from dq_datasets.robots import EEF_POS, JOINT_VEL
 from dq_datasets.tasks import DEFAULT_CONTROL_FREQ, checked_control_freq
 from dq_errors import InvalidArgument
 
@@ -61,10 +60,11 @@ def rms_jerk(eef_pos: np.ndarray | None, control_freq: float = DEFAULT_CONTROL_F
 
     ``times`` (s, one per step) replaces the uniform grid where the steps are irregular: the
     derivative is then the divided difference of :func:`~dq_datasets.metrics.joints.derivative`
-    (the same value on a uniform grid). ``what`` names the positions in messages (default the
-    observation key); forward-kinematics positions go through this same function.
+    (the same value on a uniform grid). ``eef_pos`` is ``(T, 3)`` Cartesian positions (m; only the
+    first three columns are read); ``what`` names them in messages (e.g. the observation key they
+    were read from); forward-kinematics positions go through this same function.
     """
-    name = f"obs[{EEF_POS!r}]" if what is None else what
+    name = "end-effector positions" if what is None else what
     if times is None:
         dt = _dt(control_freq)
         p = finite_array(eef_pos, name, width=3, cols=slice(0, 3), min_len=4)
@@ -90,7 +90,7 @@ def speed_cv(eef_pos: np.ndarray | None, control_freq: float = DEFAULT_CONTROL_F
 
     ``times`` and ``what`` as in :func:`rms_jerk`.
     """
-    name = f"obs[{EEF_POS!r}]" if what is None else what
+    name = "end-effector positions" if what is None else what
     if times is None:
         dt = _dt(control_freq)
         p = finite_array(eef_pos, name, width=3, cols=slice(0, 3), min_len=3)
@@ -103,11 +103,11 @@ def speed_cv(eef_pos: np.ndarray | None, control_freq: float = DEFAULT_CONTROL_F
     return jm.variation(speed)
 
 
-def max_joint_speed_fraction(joint_vel: np.ndarray | None, limits: np.ndarray) -> float:
+def max_joint_speed_fraction(joint_vel: np.ndarray | None, limits: np.ndarray, *, what: str = "joint velocities") -> float:
     """Largest ``|qdot_j(t)| / qdot_max_j`` over the episode (the quality-metrics article, "Joint velocity limits").
 
     ``limits`` are the robot's rated joint speeds (rad/s, one per joint). Reject an episode above
-    :data:`JOINT_SPEED_REJECT` (0.8).
+    :data:`JOINT_SPEED_REJECT` (0.8). ``what`` names the velocities in messages (the observation key).
 
     >>> max_joint_speed_fraction(np.array([[0.0, 1.305], [1.0875, 0]]), limits=np.array([2.175, 2.61]))
     0.5
@@ -115,7 +115,7 @@ def max_joint_speed_fraction(joint_vel: np.ndarray | None, limits: np.ndarray) -
     lim = np.asarray(limits, dtype=np.float64).ravel()
     if lim.size == 0 or not np.all(lim > 0):
         raise InvalidArgument(f"limits must be positive, got {lim.tolist()}")
-    q = finite_array(joint_vel, f"obs[{JOINT_VEL!r}]", width=lim.size, cols=slice(0, lim.size))
+    q = finite_array(joint_vel, what, width=lim.size, cols=slice(0, lim.size))
     return float((np.abs(q) / lim).max())
 
 

@@ -49,10 +49,11 @@ def synthetic_episode(
     wobble = uniform_filter1d(np.cumsum(rng.normal(0, noise * 2e-3, (T, 3)), axis=0), 15, axis=0)
     pos = uniform_filter1d(target + wobble, 5, axis=0)
     act = np.zeros((T, SYNTHETIC_ROBOT.action_dim))
-    dpos = SYNTHETIC_ROBOT.action_field(ActionKind.DELTA_EEF_POS).cols
-    drot = SYNTHETIC_ROBOT.action_field(ActionKind.DELTA_EEF_ROT).cols
-    act[:-1, dpos] = np.clip(np.diff(pos, axis=0) / 0.05 * 4 + rng.normal(0, noise * 0.1, (T - 1, 3)), -1, 1)
-    act[:, drot] = np.clip(uniform_filter1d(rng.normal(0, noise * 0.3, (T, 3)), 4, axis=0), -1, 1)
+    fpos = SYNTHETIC_ROBOT.action_field(ActionKind.DELTA_EEF_POS)
+    frot = SYNTHETIC_ROBOT.action_field(ActionKind.DELTA_EEF_ROT)
+    dpos, drot = fpos.cols, frot.cols
+    act[:-1, dpos] = np.clip(np.diff(pos, axis=0) / 0.05 * 4 + rng.normal(0, noise * 0.1, (T - 1, 3)), fpos.low, fpos.high)
+    act[:, drot] = np.clip(uniform_filter1d(rng.normal(0, noise * 0.3, (T, 3)), 4, axis=0), frot.low, frot.high)
     grip = np.where((t >= t_grasp) & (t < t_release), 1.0, -1.0)
     for _ in range(toggles):  # hesitations: open-close blips before the grasp
         s = int(rng.integers(5, max(6, t_grasp - 6)))

@@ -21,8 +21,9 @@ from dq_datasets.metrics._checks import MetricInputError, finite_array
 from dq_datasets.metrics.coverage import nut_start_xy
 from dq_datasets.metrics.diversity import grasp_orientation
 from dq_datasets.metrics.embodied import JOINT_COLUMNS, arm_columns, embodied_metrics, per_arm_columns
+from dq_datasets.metrics.roles import embodiment_or_study
 from dq_datasets.metrics.success import RUBRIC_KEEP, episode_success, rubric_score
-from dq_embodiment.schema import ActionKind, Embodiment, Role
+from dq_embodiment.schema import ActionKind, Embodiment, Field, Role
 from dq_embodiment.units import Calibration
 from dq_datasets.schema import EpisodeRecord
 from dq_datasets.tasks import DEFAULT_CONTROL_FREQ, TaskDescriptor
@@ -83,12 +84,12 @@ _GRASP = ("grasp_step", "grasp_qx", "grasp_qy", "grasp_qz", "grasp_qw")
 _PER_EPISODE = [c for c in COLUMNS if c != "smooth_ranked"]
 
 
-def _grasp(ep: EpisodeRecord, robot: Embodiment | None) -> tuple[float, ...]:
+def _grasp(ep: EpisodeRecord, robot: Embodiment | None, obs_key: Callable[[str], str]) -> tuple[float, ...]:
     if robot is not None and not robot.obs_fields(Role.EEF_QUAT):
         raise MetricInputError(f"{robot.name}: no end-effector orientation observation, so no grasp orientation")
     if robot is not None and not robot.action_fields(ActionKind.GRIPPER_BINARY):
         raise MetricInputError(f"{robot.name}: no binary gripper command to find the grasp by")
-    step, q = grasp_orientation(ep)
+    step, q = grasp_orientation(ep, robot, obs_key=obs_key)
     return (float(step), *map(float, q))
 
 
@@ -132,18 +133,31 @@ GRIPPER_MIN_SPAN = 0.05
 
 
 def _eef_key(robot: Embodiment | None) -> str | None:
-    fields = (sm.STUDY_EMBODIMENT if robot is None else robot).obs_fields(Role.EEF_POS)
+    fields = embodiment_or_study(robot).obs_fields(Role.EEF_POS)
     return fields[0].key if fields else None
 
 
 _EEF_METRICS = ("rms_jerk", "eef_speed_cv")
 
 
-def _eef(obs: dict[str, Any], robot: Embodiment | None, key: Callable[[str], str]) -> Any:
-    k = _eef_key(robot)
-    if k is None:
+def _field_of(obs: dict[str, Any], f: Field, key: Callable[[str], str]) -> tuple[Any, str]:
+    """Field ``f``'s columns of its observation (the array as stored where it is not ``(T, >= f.stop)``,
+    for the metric's own check to refuse) and its name for messages."""
+    k = key(f.key)
+    v = obs.get(k)
+    if v is not None and np.ndim(v) == 2 and np.shape(v)[1] >= f.stop:
+        v = np.asarray(v)[:, f.cols]
+    return v, f"obs[{k!r}]"
+
+
+def _on_eef(metric: Callable[..., float], obs: dict[str, Any], robot: Embodiment | None, key: Callable[[str], str],
+            control_freq: float) -> float:
+    """``metric`` (RMS jerk, speed CV) of the embodiment's first observed end-effector position."""
+    fields = embodiment_or_study(robot).obs_fields(Role.EEF_POS)
+    if not fields:
         raise MetricInputError(f"{robot.name if robot else 'robot'}: no end-effector position observation")
-    return obs.get(key(k))
+    p, name = _field_of(obs, fields[0], key)
+    return metric(p, control_freq, what=name)
 
 
 def episode_metrics(
@@ -199,8 +213,8 @@ def episode_metrics(
         "smooth_pos": lambda: sm.position_smoothness(act, robot),
         "smooth_ori_rad": lambda: sm.orientation_smoothness(act, rot_scale, robot),
         "gripper_transitions": lambda: _gripper(act, robot),
-        "rms_jerk": lambda: kin.rms_jerk(_eef(obs, robot, obs_key), control_freq),
-        "eef_speed_cv": lambda: kin.speed_cv(_eef(obs, robot, obs_key), control_freq),
+        "rms_jerk": lambda: _on_eef(kin.rms_jerk, obs, robot, obs_key, control_freq),
+        "eef_speed_cv": lambda: _on_eef(kin.speed_cv, obs, robot, obs_key, control_freq),
     }
     values: dict[str, float] = {}
     reasons: dict[str, str] = {}
@@ -222,7 +236,11 @@ def episode_metrics(
                 reasons.pop(name, None)
         vel = robot.obs_fields(Role.JOINT_VEL)
         if vel and obs_key(vel[0].key) in obs:  # a measured joint velocity beats differentiated positions
-            single["joint_speed_frac_max"] = lambda: kin.max_joint_speed_fraction(obs.get(obs_key(vel[0].key)), robot.rated_speeds)
+            def joint_speed() -> float:
+                v, name = _field_of(obs, vel[0], obs_key)
+                return kin.max_joint_speed_fraction(v, robot.rated_speeds, what=name)
+
+            single["joint_speed_frac_max"] = joint_speed
             reasons.pop("joint_speed_frac_max", None)
     for name, fn in single.items():
         try:
@@ -231,7 +249,7 @@ def episode_metrics(
             values[name], reasons[name] = float("nan"), str(exc)
     parts: tuple[tuple[tuple[str, ...], Callable[[], tuple[float, ...]]], ...] = (
         (("nut_x0", "nut_y0"), lambda: _nut(ep, pos_index)),
-        (_GRASP, lambda: _grasp(ep, robot)),
+        (_GRASP, lambda: _grasp(ep, robot, obs_key)),
     )
     for names, fn in parts:
         try:

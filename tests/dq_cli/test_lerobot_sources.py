@@ -13,7 +13,7 @@ from typer.testing import CliRunner
 
 from dq_cli.main import app
 from dq_datasets.lerobot import export_lerobot
-from dq_datasets.lerobot.lists import LISTS_SCHEMA, lists_path
+from dq_datasets.filter_key_lists import LISTS_SCHEMA, lists_path
 from dq_datasets.lerobot.reader import folder_identity
 from dq_datasets.protocol import open_reader
 

@@ -31,7 +31,7 @@ from typer.testing import CliRunner
 
 from dq_cli.main import app
 from dq_datasets.hdf5 import RobomimicReader
-from dq_datasets.lerobot.lists import lists_path
+from dq_datasets.filter_key_lists import lists_path
 from dq_datasets.lerobot.reader import folder_identity
 from dq_datasets.protocol import open_reader
 
@@ -90,7 +90,8 @@ def test_info_names_the_obs_keys_and_says_the_env_is_unknown(written) -> None:
     keys = lambda text: " ".join(text.split()).split("obs keys: ")[1].split(" action dim")[0]  # noqa: E731
     for name in ("carried", "named"):
         text = _ok(["info", str(written[name])])
-        assert keys(text) == keys(h5)  # every low-dim key back from the column names
+        # every low-dim key back from the column names, and LeRobot's recorded times besides
+        assert keys(text) == f"{keys(h5)}, timestamp()"
         assert " ".join(text.split()).split(":", 1)[1].split("obs keys")[0] == " ".join(h5.split()).split(":", 1)[1].split("obs keys")[0]
     assert "env: NutAssemblySquare" in _ok(["info", str(written["carried"])])
     assert "env: unknown (no env_name in @env_args)" in _ok(["info", str(written["named"])])

@@ -81,7 +81,7 @@ def test_same_selections(backend: Path, files: dict[str, Path]) -> None:
 def test_lerobot_views_write_keys_beside_the_folder_never_into_it(files: dict[str, Path], tmp_path: Path) -> None:
     import shutil
 
-    from dq_datasets.lerobot.lists import lists_path
+    from dq_datasets.filter_key_lists import lists_path
     from dq_datasets.lerobot.reader import folder_identity
     from dq_errors import InvalidArgument
 
@@ -131,8 +131,8 @@ def test_filter_keys_of_a_lerobot_folder_go_beside_it(files: dict[str, Path], tm
     import shutil
 
     from dq_datasets.filter_keys import add_filter_keys
-    from dq_datasets.hdf5.masks import FilterKeyExistsError
-    from dq_datasets.lerobot.lists import lists_path
+    from dq_datasets.schema import FilterKeyExistsError
+    from dq_datasets.filter_key_lists import lists_path
     from dq_datasets.lerobot.reader import folder_identity
     from dq_datasets.schema import MalformedDatasetError
     from dq_errors import InvalidArgument

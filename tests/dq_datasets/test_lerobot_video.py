@@ -18,7 +18,7 @@ import pytest
 from dq_datasets.hdf5 import RobomimicReader
 from dq_datasets.lerobot import export_lerobot, import_lerobot
 from dq_datasets.lerobot.layout import VideoFrameSizeError
-from dq_datasets.lerobot.read import LeRobotSource
+from dq_datasets.lerobot.source import LeRobotSource
 from dq_datasets.lerobot.stats import image_stats
 from dq_datasets.lerobot.testing import synth_square
 from dq_datasets.lerobot.video import VideoDecoder
@@ -136,6 +136,17 @@ def test_small_video_files_roll_over_and_decode(rendered_square: Path, tmp_path:
     with RobomimicReader(rendered_square) as a, RobomimicReader(tmp_path / "back.hdf5") as b:
         for d in a.demos():  # each episode found in its own file, its frames within the codec's error
             assert _psnr(b.array(d, f"obs/{IMAGE}"), a.array(d, f"obs/{IMAGE}")) >= PSNR_BOUND_DB
+
+
+def test_the_same_export_is_the_same_bytes_however_busy_the_encoder(rendered_square: Path, tmp_path: Path) -> None:
+    # the file an episode lands in follows the exact bytes of the episodes before it (each encoded
+    # to its end), not how far the encoder's threads had got when the next episode began
+    trees = []
+    for name in ("a", "b"):
+        export_lerobot(rendered_square, tmp_path / name, video_files_size_in_mb=0.001, chunks_size=1)
+        root = tmp_path / name
+        trees.append({p.relative_to(root).as_posix(): _digest(p) for p in sorted(root.rglob("*")) if p.is_file()})
+    assert len([k for k in trees[0] if k.endswith(".mp4")]) >= 2 and trees[0] == trees[1]
 
 
 def test_decoder_reads_episodes_in_any_order(exported: Path, imported: Path) -> None:

@@ -12,7 +12,9 @@ from dq_datasets import open_dataset, samplers
 from dq_datasets.hdf5 import RobomimicWriter
 from dq_datasets.metrics.synthetic import synthetic_dataset
 from dq_datasets.metrics.table import metrics_table
-from dq_datasets.robots import GRIPPER_QPOS, UnknownRobotError, robot_descriptor
+from dq_datasets.robots import UnknownRobotError, robot_descriptor
+from dq_embodiment.robots import ROBOSUITE_PANDA
+from dq_embodiment.schema import Role
 from dq_embodiment.robomimic import ROBOSUITE_ROBOTS
 from dq_datasets.tasks import KNOWN_TASKS, UnknownTaskError, task_descriptor
 from dq_envs.robosuite_env import RobosuiteEnv
@@ -70,7 +72,7 @@ def test_robot_facts_agree_with_the_simulators_robot_model(task):
         np.testing.assert_allclose(model.jnt_range[joints], robot.joint_limits, atol=1e-9)
         grip = arm.gripper["right"] if isinstance(arm.gripper, dict) else arm.gripper
         fingers = [model.joint_name2id(n) for n in grip.joints]
-        lo, hi = robot.proprio_ranges()[GRIPPER_QPOS]
+        lo, hi = robot.proprio_ranges()[ROBOSUITE_PANDA.obs_field(Role.GRIPPER).key]
         np.testing.assert_allclose(model.jnt_range[fingers], np.column_stack([lo, hi]), atol=1e-9)
         assert desc.robot_base is not None
         np.testing.assert_allclose(rs.sim.data.get_body_xpos(arm.robot_model.root_body), np.asarray(desc.robot_base), atol=1e-9)

@@ -13,7 +13,7 @@ import pyarrow.parquet as pq
 import pytest
 
 from dq_datasets.lerobot.layout import DEFAULT_FEATURES
-from dq_datasets.lerobot.read import LeRobotSource
+from dq_datasets.lerobot.source import LeRobotSource
 from dq_datasets.lerobot.reader import LeRobotReader
 from dq_datasets.schema import MalformedDatasetError
 from tests.dq_datasets.v21_folder import write_v21

@@ -126,7 +126,7 @@ def test_an_unknown_robot_is_said_never_checked_against_another_robots_limits(tm
         rules = {f.rule: f for f in v.findings}
         assert "proprio_range" not in rules and "joint_limits" not in rules
         assert rules["robot_unknown"].action == "review" and "Sawyer" in rules["robot_unknown"].detail
-    assert bool(result.table[["joint_speed_frac_max", "joint_limit_room_rad"]].isna().to_numpy().all())
+    assert bool(result.table[["joint_speed_frac_max", "joint_limit_margin_rad"]].isna().to_numpy().all())
     assert result.to_json()["layout"]["robot"] is None and "Sawyer" in result.to_json()["layout"]["robot_error"]
 
 

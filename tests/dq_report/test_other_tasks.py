@@ -70,7 +70,7 @@ def test_gates_and_metrics_read_the_files_task_and_robot(recorded, tmp_path):
     (x0, x1), (y0, y1) = desc.placement()
     assert t["nut_x0"].between(x0 - 0.02, x1 + 0.02).all() and t["nut_y0"].between(y0 - 0.02, y1 + 0.02).all()
     assert t["duration_s"].tolist() == [STEPS / desc.control_freq] * EPISODES
-    assert bool(t[["joint_speed_frac_max", "joint_limit_room_rad", "rms_jerk"]].notna().to_numpy().all())
+    assert bool(t[["joint_speed_frac_max", "joint_limit_margin_rad", "rms_jerk"]].notna().to_numpy().all())
     saved = json.loads((tmp_path / "r.json").read_text())
     assert saved["marks"]["scale"] == "sim" and saved["layout"]["task"] == desc.env_name
 

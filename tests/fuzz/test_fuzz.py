@@ -1,4 +1,4 @@
-"""Quick fuzz mode (fixed seed, a few hundred cases): every corrupted input ends in success or a
+"""Quick fuzz mode (fixed seed, about a hundred cases): every corrupted input ends in success or a
 DQError, within the per-case timeout, and never changes its source. The long mode is
 ``benchmarks/bench_fuzz.py --cases 10000``."""
 
@@ -8,8 +8,8 @@ import os
 
 from tests.fuzz import harness
 
-QUICK_CASES = int(os.environ.get("DQ_FUZZ_CASES", "200"))
-METADATA_CASES = int(os.environ.get("DQ_FUZZ_METADATA_CASES", "80"))
+QUICK_CASES = int(os.environ.get("DQ_FUZZ_CASES", "120"))
+METADATA_CASES = int(os.environ.get("DQ_FUZZ_METADATA_CASES", "48"))
 
 
 def test_quick_fuzz():

@@ -1,17 +1,18 @@
-"""Filter keys of a LeRobot folder, kept beside it: ``<folder>.dq_filter_keys.json``.
+"""Filter keys of a folder dataset (LeRobot, ACT), kept beside it: ``<folder>.dq_filter_keys.json``.
 
-A LeRobot dataset is a source DQ never modifies, and LeRobot has no place for named episode
-subsets, so what DQ would write as robomimic filter keys (the quality pipeline's accepted /
+A LeRobot or ACT folder is a source DQ never modifies, and neither format has a place for named
+episode subsets, so what DQ would write as robomimic filter keys (the quality pipeline's accepted /
 review / rejected sets, review decisions) goes into one JSON file next to the folder::
 
     {"schema": "dq-filter-keys/1", "dataset": "<folder name>",
      "filter_keys": {"dq_accepted": {"episodes": [0, 3], "demos": ["demo_0", "demo_3"]}, ...}}
 
 ``episodes`` are LeRobot episode indices, what ``LeRobotDataset(repo_id, episodes=[...])``
-takes; ``demos`` the demo names DQ's reader gives them. The file is replaced atomically (all
-keys of one write appear together). :class:`~dq_datasets.lerobot.reader.LeRobotReader` lists
-these keys with the ones the export carried in its sidecar; a key here wins over one of the
-same name there.
+takes (an ACT folder's: the ``N`` of ``episode_<N>.hdf5``); ``demos`` the demo names DQ's reader
+gives them. The file is replaced atomically (all keys of one write appear together).
+:class:`~dq_datasets.lerobot.reader.LeRobotReader` lists these keys with the ones the export
+carried in its sidecar; a key here wins over one of the same name there. Writing filter keys
+for any dataset goes through :func:`dq_datasets.filter_keys.add_filter_keys`.
 """
 
 from __future__ import annotations
@@ -23,8 +24,7 @@ from pathlib import Path
 from typing import Any
 
 from dq_datasets.atomic import atomic_write_text
-from dq_datasets.hdf5.masks import FilterKeyExistsError, mask_name_problem
-from dq_datasets.schema import InvalidArgument, MalformedDatasetError
+from dq_datasets.schema import FilterKeyExistsError, InvalidArgument, MalformedDatasetError, filter_key_name_problem
 
 __all__ = ["LISTS_SCHEMA", "lists_path", "read_lists", "write_lists"]
 
@@ -32,7 +32,7 @@ LISTS_SCHEMA = "dq-filter-keys/1"
 
 
 def lists_path(root: str | Path) -> Path:
-    """Where the filter keys of the LeRobot folder ``root`` are kept (beside it)."""
+    """Where the filter keys of the folder dataset ``root`` are kept (beside it)."""
     p = Path(root)
     return p.with_name(p.name + ".dq_filter_keys.json")
 
@@ -73,15 +73,15 @@ def write_lists(root: str | Path, masks: Mapping[str, list[str]], index: Mapping
                 existing: set[str], *, overwrite: bool = False) -> Path:
     """Add or replace filter keys ``masks`` (``{name: demo names}``) beside ``root``; the file.
 
-    ``index`` maps each demo name of the folder to its LeRobot episode index; ``existing`` are
+    ``index`` maps each demo name of the folder to its episode index; ``existing`` are
     the keys the folder has already (sidecar and this file). Every key is checked before
     anything is written: a bad name or an unknown or repeated demo raises
     :class:`~dq_errors.InvalidArgument`, an existing key without ``overwrite``
-    :class:`~dq_datasets.hdf5.masks.FilterKeyExistsError`.
+    :class:`~dq_datasets.schema.FilterKeyExistsError`.
     """
     root = Path(root)
     for name, names in masks.items():
-        problem = mask_name_problem(name)
+        problem = filter_key_name_problem(name)
         if problem is not None:
             raise InvalidArgument(f"{root}: {problem}")
         bad = [n for n in names if n not in index]
