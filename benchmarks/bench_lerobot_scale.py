@@ -15,7 +15,9 @@ each timed by wall clock and measured by its own peak resident memory from ``wai
 * with ``--doctor``, ``lerobot-doctor check FOLDER --json`` (its 11 checks), the tool a LeRobot
   user runs instead.
 
-Prints frames/s of each and DQ's ratio against lerobot-doctor in the same run, and the load.
+Prints frames/s of each, DQ's ratio against lerobot-doctor in the same run, the marginal rate and
+memory between the smallest and the largest set (what each further frame costs, process start-up
+cancelled), the verdicts with the rules that decided them, and the load.
 """
 
 from __future__ import annotations
@@ -28,6 +30,7 @@ import resource
 import subprocess
 import sys
 import time
+from collections import Counter
 from pathlib import Path
 
 import numpy as np
@@ -115,6 +118,7 @@ def main() -> int:
             log.say(f"wrote {root.name} with LeRobot's writer: {w['frames']} frames in {w['seconds']:.1f} s")
         folders.append((n, root))
     dq = [sys.executable, "-m", "dq_cli.main"]
+    timings: dict[str, list[tuple[int, float, float]]] = {}
     for n, root in folders:
         frames = n * a.length
         log.say(f"=== {root.name}: {n} episodes, {frames} frames; load {' '.join(f'{x:.2f}' for x in os.getloadavg())}")
@@ -128,14 +132,22 @@ def main() -> int:
             walls[name] = wall
             ok = "ok" if rc == 0 or name == "lerobot-doctor" else f"FAILED: {text.strip()[-300:]}"
             log.say(f"  {name}: {wall:.2f} s, {frames / wall:,.0f} frames/s, peak RSS {rss:.0f} MiB, exit {rc} ({ok})")
+            timings.setdefault(name, []).append((frames, wall, rss))
             if name == "dq quality run" and rc == 0:
                 try:
-                    log.say(f"    verdicts {json.loads(text)['counts']}")
+                    q = json.loads(text)
+                    rules = Counter(f"{f['gate']}.{f['rule']}" for e in q["episodes"] for f in e["findings"])
+                    log.say(f"    verdicts {q['counts']}; findings {dict(rules.most_common())}")
                 except (ValueError, KeyError):
                     pass
         if a.doctor:
             for name in ("dq metrics", "dq quality run"):
                 log.say(f"  {name} / lerobot-doctor wall time: {walls[name] / walls['lerobot-doctor']:.3f}")
+    log.say("marginal cost, largest set against the smallest (the start-up of each process cancels):")
+    for name, rows in timings.items():
+        (f0, w0, m0), (f1, w1, m1) = rows[0], rows[-1]
+        log.say(f"  {name}: {(f1 - f0) / max(w1 - w0, 1e-9):,.0f} frames/s; peak RSS {m1 - m0:+.0f} MiB for "
+                f"{f1 - f0:,} more frames; start-up and fixed cost about {w0 - f0 * (w1 - w0) / max(f1 - f0, 1):.2f} s")
     log.say(f"self peak RSS {resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024:.0f} MiB; "
             f"load at end {' '.join(f'{x:.2f}' for x in os.getloadavg())}")
     log.write(a.out)
