@@ -13,8 +13,10 @@ import typer
 from rich.console import Console
 
 from dq_cli.quality import (
+    CALIBRATION_HELP,
     MARKS_HELP,
     PRESET_HELP,
+    ROBOT_HELP,
     SIM_HELP,
     _count,
     progress_bar,
@@ -25,7 +27,8 @@ from dq_cli.quality import (
 
 def make_report(file: Path, out: Path, *, preset: str = "bc", thresholds: Path | None = None,
                 calibrate_on: Path | None = None, quantile: float = 0.99, mask: str | None = None,
-                dtw: bool = False, classifier: Path | None = None, sim: bool = False, marks: str = "auto"):
+                dtw: bool = False, classifier: Path | None = None, sim: bool = False, marks: str = "auto",
+                robot: Path | None = None, calibration: Path | None = None):
     """Marks, thresholds and classifier first (bad ones refused before reading the episodes), then the report;
     the dataset is opened once for all of it (:func:`~dq_datasets.holding.holding`)."""
     from dq_datasets.holding import holding
@@ -38,7 +41,8 @@ def make_report(file: Path, out: Path, *, preset: str = "bc", thresholds: Path |
         clf = LowDimSuccessClassifier.load(classifier) if classifier else None
         err = Console(stderr=True)
         with progress_bar(_count(file, mask), "quality gates") as tick:
-            rep = build_report(file, ReportOptions(t, mask=mask, dtw=dtw, classifier=clf, marks=m), out, progress=tick,
+            rep = build_report(file, ReportOptions(t, mask=mask, dtw=dtw, classifier=clf, marks=m, robot=robot,
+                                                    calibration=calibration), out, progress=tick,
                                step=lambda s: err.print(f"[dim]{s}...[/]"))
     return rep, write_report(rep, out)
 
@@ -55,6 +59,8 @@ def report(file: Path = typer.Argument(..., help="robomimic HDF5 file, LeRobot f
            quantile: float = typer.Option(0.99, help="reference quantile the quality-metrics article's 'good demo' mark maps onto"),
            dtw: bool = typer.Option(False, help="also the DTW matrix and per-operator DTW consistency (slower)"),
            classifier: Path = typer.Option(None, help="success classifier for unlabelled demos"),
+           robot: Path = typer.Option(None, exists=True, dir_okay=False, help=ROBOT_HELP),
+           calibration: Path = typer.Option(None, exists=True, dir_okay=False, help=CALIBRATION_HELP),
            max_rejected: float = typer.Option(0.25, help="exit 1 when a larger share is rejected")) -> None:
     """Gate funnel, the robot (from its embodiment: arms, joints, units, rate, assumptions), per-joint
     plots per arm, per-arm metrics, per-operator table, coverage and diversity figures, what could not
@@ -63,7 +69,8 @@ def report(file: Path = typer.Argument(..., help="robomimic HDF5 file, LeRobot f
 
     reference = resolve_dataset(calibrate_on) if calibrate_on is not None else None
     rep, (j, h) = make_report(resolve_dataset(file), out, preset=preset, thresholds=thresholds, calibrate_on=reference,
-                              quantile=quantile, mask=mask, dtw=dtw, classifier=classifier, sim=sim, marks=marks)
+                              quantile=quantile, mask=mask, dtw=dtw, classifier=classifier, sim=sim, marks=marks,
+                              robot=robot, calibration=calibration)
     c = rep.data["counts"]
     mk = rep.data.get("marks") or {}
     typer.echo(f"accepted {c['accepted']}, review {c['review']}, rejected {c['rejected']} "

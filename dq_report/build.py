@@ -48,6 +48,7 @@ from dq_quality.pipeline import (
 )
 from dq_datasets.metrics.roles import embodiment_or_study
 from dq_embodiment.schema import Embodiment, Role
+from dq_embodiment.units import read_calibration
 from dq_quality.presets import Marks, Thresholds, numeric
 from dq_quality.review import PASS_KEY
 from dq_report import figures
@@ -70,6 +71,8 @@ class ReportOptions:
     dtw: bool = False
     classifier: SuccessClassifier | None = None
     marks: Marks | None = None  # which scale of marks the thresholds are (shown in the report)
+    robot: Path | None = None  # a user's embodiment TOML (dq_embodiment.user): overrides what the dataset says
+    calibration: Path | None = None  # a LeRobot calibration file: normalised joint units -> radians
 
 
 @dataclass
@@ -158,8 +161,10 @@ def _build(p: Path, options: ReportOptions, out: Path, progress: Callable[[str],
     t = options.thresholds
     out.mkdir(parents=True, exist_ok=True)
     result = run_pipeline(p, PipelineOptions(t, mask=options.mask, classifier=options.classifier, write_masks=False,
-                                             results_file=out / "quality_results.json", marks=options.marks),
+                                             results_file=out / "quality_results.json", marks=options.marks,
+                                             robot=options.robot, calibration=options.calibration),
                           progress=progress)
+    cal = read_calibration(options.calibration) if options.calibration is not None else None
     scan = result.scan
     if scan is None:  # run_pipeline always keeps its scan
         raise RuntimeError("pipeline result without its scan")
@@ -168,11 +173,11 @@ def _build(p: Path, options: ReportOptions, out: Path, progress: Callable[[str],
     # what the metrics read columns through: the robot's descriptor, or the file's names (known=False)
     emb = scan.facts.embodiment if scan.facts is not None else None
     say("dataset metrics")
-    dm = dataset_metrics(eps, task=scan.task, robot=scan.robot)
+    dm = dataset_metrics(eps, task=scan.task, robot=emb, calibration=cal)
     dtw_mat, dtw = None, None
     if options.dtw and len(eps) > 1:
         say(f"DTW matrix ({len(eps)} x {len(eps)})")
-        dtw_mat, _ = episode_dtw_matrix(eps)
+        dtw_mat, _ = episode_dtw_matrix(eps, robot=emb, calibration=cal)
         dtw = operator_dtw_summary(dtw_mat.to_numpy(), table.loc[dtw_mat.index, "operator"].fillna("unknown").tolist())
     say("subset coverage")
     accepted = result.names("accepted")

@@ -89,3 +89,19 @@ def test_the_calibration_reaches_the_dataset_metrics_and_the_dtw(tmp_path: Path)
     want = _within([q[:, :5].astype(np.float64) * scale for q in eps])
     assert math.isclose(got["dtw"]["within_mean"], want, rel_tol=1e-9)
     assert not math.isclose(bare["dtw"]["within_mean"], want, rel_tol=1e-3)  # without it: the stored unit
+
+
+def test_the_report_takes_the_robot_and_calibration_as_the_metrics_do(tmp_path: Path) -> None:
+    eps = _paths(6, 0.0, 60.0, seed=3)
+    folder = write_v21(tmp_path / "so101_set", eps, SO_NAMES, fps=FPS, robot_type="so101_follower")
+    cal = tmp_path / "follower.json"
+    cal.write_text(json.dumps({n: {"id": i, "drive_mode": 0, "homing_offset": 0, "range_min": 1000, "range_max": 3000}
+                               for i, n in enumerate((*SO101.joint_names, "gripper"))}))
+    metrics = json.loads(_ok(["metrics", str(folder), "--json", "--calibration", str(cal)]))
+    _ok(["report", str(folder), "--out", str(tmp_path / "rep"), "--calibration", str(cal), "--dtw", "--max-rejected", "1.0"])
+    rep = json.loads((tmp_path / "rep" / "report.json").read_text())
+    hull = rep["dataset_metrics"]["eef_hull"]
+    assert hull is not None and math.isclose(hull["volume_m3"], metrics["dataset"]["eef_hull"]["volume_m3"], rel_tol=1e-12)
+    _ok(["report", str(folder), "--out", str(tmp_path / "bare"), "--max-rejected", "1.0"])
+    bare = json.loads((tmp_path / "bare" / "report.json").read_text())
+    assert bare["dataset_metrics"]["eef_hull"] is None
