@@ -1,9 +1,10 @@
-"""Dataset-level rules over the action and proprio columns of a real-robot set: stuck dimensions and
-drift (lerobot-doctor's anomaly checks, defined here so that each finding is exact).
+"""Dataset-level rules over the action and proprio columns of a real-robot set: stuck dimensions,
+outliers and drift (lerobot-doctor's anomaly checks, defined here so that each finding is exact).
 
 The pass over the episodes keeps, per episode and per array (``actions`` and each proprio key of
 the embodiment), a :class:`DimSummary`: per dimension, whether it holds one value over the whole
-episode, that value, and its mean and sum of squared deviations. From those:
+episode, that value, its least and greatest value, and its mean and sum of squared deviations.
+From those:
 
 * ``stuck_dim`` (gate 1, review, per episode): a dimension constant over a whole episode of at
   least ``stuck_dim_min_steps`` steps while another dimension of the same array moves, and that
@@ -11,6 +12,10 @@ episode, that value, and its mean and sum of squared deviations. From those:
   (a sensor or actuator stuck there, not an unused degree of freedom). Measured: the steps it
   stays at its value. A dimension holding one value over every episode while others move is a
   dataset check (``constant``): no episode is the culprit.
+* ``outlier`` (gate 1, review, per episode): a value of a dimension more than ``outlier_max_sd``
+  standard deviations of the set's frames from the set's mean (lerobot-doctor's "extreme
+  outlier", 10 SD): a glitch of a sensor or a command. Measured: the episode's largest such
+  distance, in standard deviations.
 * ``drift`` (dataset check): with at least ``drift_min_episodes`` episodes, per dimension the
   shift of the mean from the first quarter of the episodes (in the set's order, its recording
   order) to the last, in pooled standard deviations of the frames,
@@ -39,7 +44,7 @@ ACTIONS = "actions"
 @dataclass(frozen=True)
 class DimSummary:
     """One array of one episode, per dimension: constant over the episode, its first value, mean,
-    sum of squared deviations from the mean; ``n`` steps; ``names`` per column."""
+    sum of squared deviations from the mean, least and greatest value; ``n`` steps; ``names`` per column."""
 
     n: int
     constant: np.ndarray
@@ -47,6 +52,8 @@ class DimSummary:
     mean: np.ndarray
     m2: np.ndarray
     names: tuple[str, ...]
+    lo: np.ndarray
+    hi: np.ndarray
 
 
 @dataclass(frozen=True)
@@ -85,7 +92,7 @@ def dim_summaries(ep: EpisodeRecord, emb: Embodiment) -> dict[str, DimSummary]:
         a = a.astype(np.float64)
         mean = a.mean(axis=0)
         out[key] = DimSummary(len(a), np.all(a == a[0], axis=0), a[0].copy(), mean, ((a - mean) ** 2).sum(axis=0),
-                              _names(emb, key, a.shape[1]))
+                              _names(emb, key, a.shape[1]), a.min(axis=0), a.max(axis=0))
     return out
 
 
@@ -127,6 +134,25 @@ def _stuck(key: str, demos: list[str], s: list[DimSummary], t: Thresholds,
     return constant, culprits
 
 
+def _outliers(key: str, demos: list[str], s: list[DimSummary], t: Thresholds,
+              findings: dict[str, list[tuple[str, str, float, float, str]]]) -> list[dict[str, Any]]:
+    mean, var = _pooled(s)
+    sd = np.sqrt(var)
+    ok = sd > 0
+    out = []
+    for e, x in enumerate(s):
+        far = np.where(ok, np.maximum(np.abs(x.hi - mean), np.abs(x.lo - mean)) / np.where(ok, sd, 1.0), 0.0)
+        d = int(np.argmax(far))
+        if far[d] > t.outlier_max_sd:
+            value = x.hi[d] if abs(x.hi[d] - mean[d]) >= abs(x.lo[d] - mean[d]) else x.lo[d]
+            findings.setdefault(demos[e], []).append((
+                "outlier", key, float(far[d]), float(t.outlier_max_sd),
+                f"{s[0].names[d]} reaches {value:.6g}, {far[d]:.3g} standard deviations of the set's frames from "
+                f"their mean {mean[d]:.6g}"))
+            out.append({"key": key, "dim": d, "name": s[0].names[d], "episode": demos[e], "sd": float(far[d])})
+    return out
+
+
 def _drift(key: str, s: list[DimSummary], t: Thresholds) -> dict[str, Any] | None:
     q = len(s) // 4
     (m0, v0), (m1, v1) = _pooled(s[:q]), _pooled(s[-q:])
@@ -141,7 +167,7 @@ def _drift(key: str, s: list[DimSummary], t: Thresholds) -> dict[str, Any] | Non
 
 
 def dataset_rules(summaries: Mapping[str, Mapping[str, DimSummary]], t: Thresholds) -> DatasetRules:
-    """The stuck-dimension and drift rules over ``summaries`` (demo -> array key -> summary, in
+    """The stuck-dimension, outlier and drift rules over ``summaries`` (demo -> array key -> summary, in
     the set's order)."""
     demos = list(summaries)
     keys = list(dict.fromkeys(k for d in demos for k in summaries[d]))
@@ -149,6 +175,7 @@ def dataset_rules(summaries: Mapping[str, Mapping[str, DimSummary]], t: Threshol
     constant: list[dict[str, Any]] = []
     culprits: list[dict[str, Any]] = []
     drift: list[dict[str, Any]] = []
+    outliers: list[dict[str, Any]] = []
     for key in keys:
         have = [d for d in demos if key in summaries[d]]
         widths = {summaries[d][key].constant.shape[0] for d in have}
@@ -158,6 +185,7 @@ def dataset_rules(summaries: Mapping[str, Mapping[str, DimSummary]], t: Threshol
         c, k = _stuck(key, have, s, t, findings)
         constant += c
         culprits += k
+        outliers += _outliers(key, have, s, t, findings)
         if len(s) >= max(t.drift_min_episodes, 4):
             got = _drift(key, s, t)
             if got is not None:
@@ -171,5 +199,6 @@ def dataset_rules(summaries: Mapping[str, Mapping[str, DimSummary]], t: Threshol
     drift_check |= {"arrays": drift, "drift": any(x["drift"] for x in drift) if "why" not in drift_check else None}
     checks = {"stuck_dims": {"min_steps": t.stuck_dim_min_steps, "moving_share": t.stuck_dim_moving_share,
                              "constant": constant, "culprits": culprits},
+              "outliers": {"max_sd": t.outlier_max_sd, "episodes": outliers},
               "drift": drift_check}
     return DatasetRules(checks, findings)

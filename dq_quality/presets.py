@@ -100,6 +100,7 @@ class Thresholds:
     stuck_dim_moving_share: float = 0.9  # ... that moves in at least this share of the other episodes: that episode's stuck dimension
     drift_min_episodes: int = 8  # dataset rules: first vs last quarter of the episodes only with this many
     drift_max_shift: float = 1.0  # ... a dimension's mean moved by more than this many pooled standard deviations = drift
+    outlier_max_sd: float = 10.0  # dataset rules: a value this many standard deviations of the set's frames from their mean = outlier
     required_obs: tuple[str, ...] = ()  # gate 1: keys required besides the robot descriptor's proprio keys
     source: str = "the quality-metrics article's table"
 

@@ -294,3 +294,22 @@ def test_the_rules_on_a_folder_lerobot_wrote(lerobot_driver: ModuleType, lerobot
     assert list(_found(r, "stuck_dim")) == [_demo(STUCK)]
     assert list(_found(r, "joint_limits")) == [_demo(LIMIT)]
     assert sorted(_found(r, "joint_rms_jerk")) == [_demo(SPIKE), _demo(JUMP)]
+
+
+def test_a_value_far_outside_the_sets_spread_is_an_outlier_of_its_episode() -> None:
+    from dq_datasets.schema import EpisodeRecord
+    from dq_embodiment.robots import ROBOSUITE_PANDA
+    from dq_quality.dataset_rules import dataset_rules, dim_summaries
+
+    rng = np.random.default_rng(0)
+    eps = [rng.normal(0.0, 1.0, (50, 7)) for _ in range(12)]
+    eps[5][20, 3] = 60.0  # one glitch
+    zeros = np.zeros(50)
+    s = {f"demo_{i}": dim_summaries(EpisodeRecord(obs={}, actions=a, rewards=zeros, dones=zeros), ROBOSUITE_PANDA)
+         for i, a in enumerate(eps)}
+    r = dataset_rules(s, load_preset("bc"))
+    x = np.concatenate([a[:, 3] for a in eps])
+    (f,) = [f for f in r.findings["demo_5"] if f[0] == "outlier"]
+    assert f[1] == "actions" and f[2] == pytest.approx((60.0 - x.mean()) / x.std(), rel=1e-9) and f[3] == 10.0
+    assert [d for d, found in r.findings.items() if any(g[0] == "outlier" for g in found)] == ["demo_5"]
+    assert r.checks["outliers"]["episodes"][0]["episode"] == "demo_5"
