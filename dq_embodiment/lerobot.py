@@ -104,8 +104,10 @@ def detect_joint_unit(stats: Mapping[str, Any] | None, keys: Sequence[str], cols
 
     Raw motor ticks (``UNKNOWN``) where every statistic lies in ``0..4095`` and one is beyond 360
     (LeRobot's degrees count from the middle of the calibrated range, so they are never that far);
-    degrees where a value is beyond +-100 (``RANGE_M100_100`` cannot hold it); else
-    ``RANGE_M100_100`` (the default of LeRobot up to 0.4.3), said to be an assumption.
+    degrees where a value is beyond +-100 (``RANGE_M100_100`` cannot hold it); ``RANGE_M100_100``
+    where a minimum or maximum is exactly +-100 (values pinned at the calibrated range's end, which
+    LeRobot's normalisation clips to); else ``RANGE_M100_100`` (the default of LeRobot up to 0.4.3),
+    said to be an assumption.
     """
     got: list[tuple[str, str, np.ndarray]] = []
     for key in keys:
@@ -127,6 +129,10 @@ def detect_joint_unit(stats: Mapping[str, Any] | None, keys: Sequence[str], cols
     for key, stat, v in got:
         if v.size and np.abs(v).max() > 100 + _RANGE_SLACK:
             return Unit.DEG, f"joint units: degrees (a {key} {stat} beyond +-100 rules out RANGE_M100_100)"
+    for key, stat, v in got:
+        if v.size and np.any(np.abs(np.abs(v) - 100.0) <= 1e-6):
+            return Unit.RANGE_M100_100, (f"joint units: RANGE_M100_100 (a {key} {stat} of exactly +-100: values pinned at "
+                                         "the end of the calibrated range, as LeRobot's normalisation clips them)")
     why = "no statistics beyond +-100" if got else "no statistics to tell"
     return Unit.RANGE_M100_100, f"joint units: RANGE_M100_100 assumed (info.json does not record the mode; {why})"
 

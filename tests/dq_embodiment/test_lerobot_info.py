@@ -278,3 +278,11 @@ def test_raw_tick_statistics_are_no_unit() -> None:
     assert detect_joint_unit(ticks, ["action"], [0, 1])[0] is Unit.UNKNOWN
     assert detect_joint_unit(degrees, ["action"], [0, 1])[0] is Unit.DEG
     assert detect_joint_unit({"action": {"min": [0.0, 0.0], "max": [300.0, 90.0]}}, ["action"], [0, 1])[0] is Unit.DEG
+
+
+def test_values_pinned_at_plus_minus_100_say_range_m100_100_rather_than_assume_it() -> None:
+    pinned = {"action": {"min": [-100.0, -20.0], "max": [35.5, 100.0]}}
+    unit, why = detect_joint_unit(pinned, ["action"], [0, 1])
+    assert unit is Unit.RANGE_M100_100 and "pinned" in why and "assumed" not in why
+    unit, why = detect_joint_unit({"action": {"min": [-99.0, -20.0], "max": [35.5, 99.9]}}, ["action"], [0, 1])
+    assert unit is Unit.RANGE_M100_100 and "assumed" in why
