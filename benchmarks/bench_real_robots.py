@@ -119,6 +119,10 @@ def metric_lines(view: Any) -> list[str]:
            f"({len(cols)} columns, {len(ruled)} ruled out by the embodiment, {len(partial)} partly NaN, "
            f"{len(nan)} NaN with the embodiment allowing them)",
            f"  finite (median): {', '.join(finite) or 'none'}"]
+    arm_cols = [c for c in t.columns if "@" in str(c)]
+    if arm_cols:
+        arm_finite = [c for c in arm_cols if np.isfinite(np.asarray(t[c], dtype=float)).all()]
+        out.append(f"  per-arm columns: {len(arm_finite)} of {len(arm_cols)} finite in all episodes: {', '.join(arm_finite) or 'none'}")
     for label, group in (("ruled out", ruled), ("partly NaN", partial), ("NaN", nan)):
         for c, why in group:
             out.append(f"  {label}: {c}: " + " | ".join(f"{r[:150]} (x{k})" for r, k in why.most_common(2)))
