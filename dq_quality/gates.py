@@ -179,6 +179,19 @@ def _joint_keys(robot: Embodiment) -> set[str]:
     return {k for k, joint in ranged.items() if all(joint)}
 
 
+_NORMALISED = (Unit.RANGE_M100_100, Unit.RANGE_0_100, Unit.UNIT_INTERVAL, Unit.COMMAND)
+
+
+def _normalised_keys(robot: Embodiment) -> set[str]:
+    """The observation keys whose ranged columns are all in a normalised unit (LeRobot's ranges, a
+    fraction, a command): their range is checked as a fraction of it, as the commands' are."""
+    ranged: dict[str, list[bool]] = {}
+    for f in robot.obs:
+        if f.low:
+            ranged.setdefault(f.key, []).append(f.unit in _NORMALISED)
+    return {k for k, norm in ranged.items() if all(norm)}
+
+
 def joint_radians(obs: Mapping[str, np.ndarray], robot: Embodiment | None) -> np.ndarray | None:
     """The embodiment's joint positions (``robot``'s, the curation study's without one; every
     joint-position field side by side) in radians where their unit converts without a calibration
@@ -202,18 +215,23 @@ def _range_findings(obs: Mapping[str, np.ndarray], robot: Embodiment, task: Task
     """``(key, excess, tolerance, detail)`` of each proprio key beyond its physical range."""
     out = []
     base = task.robot_base if task is not None else None
-    joint_keys = _joint_keys(robot)
+    joint_keys, normalised = _joint_keys(robot), _normalised_keys(robot)
     for key, (lo, hi) in robot.proprio_ranges(base).items():
         v = obs.get(key)
         if v is None or np.ndim(v) != 2 or np.shape(v)[1] != len(lo) or not len(v) or not np.isfinite(v).all():
             continue
-        per_step = np.max(np.maximum(lo - v, v - hi), axis=1)
-        excess = float(per_step.max())
-        joint = key in joint_keys
-        tol, unit = (t.joint_range_tolerance_rad, "rad") if joint else (t.position_range_tolerance_m, "m")
+        if key in normalised:  # as a fraction of each column's range, the commands' tolerance
+            span = np.where(hi > lo, hi - lo, np.nan)
+            per_step = np.nanmax(np.maximum(lo - v, v - hi) / span, axis=1)
+            tol, unit = t.action_range_tolerance, "of its range"
+        else:
+            per_step = np.max(np.maximum(lo - v, v - hi), axis=1)
+            joint = key in joint_keys
+            tol, unit = (t.joint_range_tolerance_rad, "rad") if joint else (t.position_range_tolerance_m, "m")
+        excess = float(np.nanmax(per_step)) if np.isfinite(per_step).any() else float("nan")
         if excess > tol:
-            step = int(np.argmax(per_step))
-            what = "a joint limit" if joint else "its physical range"
+            step = int(np.nanargmax(per_step))
+            what = "a joint limit" if key in joint_keys else "its physical range"
             out.append((key, excess, tol, f"obs[{key!r}] {excess:.3g} {unit} beyond {what} of the "
                                           f"{robot.name} at step {step}: not a physical reading"))
     for key in robot.unit_quat_obs:

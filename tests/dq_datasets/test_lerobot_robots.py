@@ -150,6 +150,10 @@ def test_quality_gates_read_ranges_from_the_embodiment(so101) -> None:
     f = ranged["demo_4"][0]
     assert f["measured"] == 130.0 and f["threshold"] == "[0, 100]" and "gripper" in f["detail"] and "step 20" in f["detail"]
     assert not any(f["rule"] == "robot_unknown" for e in q["episodes"] for f in e["findings"])
+    # the state (here the same columns) is ranged in its own unit: 130 in RANGE_0_100 is 0.3 of the range beyond it
+    (p,) = [f for f in by["demo_4"]["findings"] if f["rule"] == "proprio_range"]
+    assert p["measured"] == pytest.approx(0.3) and "of its range" in p["detail"] and " m " not in p["detail"]
+    assert [d for d, e in by.items() if any(f["rule"] == "proprio_range" for f in e["findings"])] == ["demo_4"]
 
 
 def test_a_filter_key_beside_the_folder_is_what_lerobot_loads(so101, lerobot_driver: ModuleType, lerobot_python: Path,
