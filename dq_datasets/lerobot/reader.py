@@ -23,10 +23,11 @@ Filter keys are those the export carried in DQ's sidecar plus those DQ wrote bes
 from __future__ import annotations
 
 import hashlib
+import itertools
 import os
 from collections import OrderedDict
 from collections.abc import Iterable, Iterator
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
@@ -54,6 +55,7 @@ from dq_datasets.tasks import TaskDescriptor, task_descriptor
 __all__ = ["LeRobotReader", "CACHE_SIZE", "folder_identity", "folder_key"]
 
 CACHE_SIZE = 4
+_SERIALS = itertools.count()
 TIMESTAMP = "timestamp"  # LeRobot's per-frame time (s); a folder LeRobot wrote gives it as obs["timestamp"]
 EPISODES_KEPT = 8  # low-dimensional episodes a reader keeps (metrics read several fields of one episode in a row)
 # Parsed data files kept across readers (a view reads a folder in several passes), least recently
@@ -77,10 +79,11 @@ class _Loaded:
     rows: dict[tuple[int, int], FileRows | None]  # (chunk, file) -> its row map, once read
     info: dict[str, Any]  # meta/info.json
     notes: tuple[str, ...]  # what the reading noted (absent videos, stale totals, split columns, ...)
+    serial: int = field(default_factory=lambda: next(_SERIALS))  # this load's key in _FILES (never reused, unlike id())
 
 
 _CACHE: OrderedDict[tuple[str, tuple[tuple[str, int, int], ...], bool], _Loaded] = OrderedDict()
-_FILES: OrderedDict[tuple[int, int, int, int], tuple[DataFile, int]] = OrderedDict()  # (id of a _Loaded, chunk, file, first episode) -> (rows, bytes)
+_FILES: OrderedDict[tuple[int, int, int, int], tuple[DataFile, int]] = OrderedDict()  # (serial of a _Loaded, chunk, file, first episode) -> (rows, bytes)
 
 
 def _keep(key: tuple[int, int, int, int], data: DataFile) -> DataFile:
@@ -95,19 +98,19 @@ def _data_file(d: _Loaded, span: EpisodeSpan) -> DataFile:
     DQ export (rebuilt with the sidecar's per-file rows), else a slab of whole episodes from it
     (:func:`~dq_datasets.lerobot.slabs.read_slab`); kept in :data:`_FILES` while it fits."""
     for key, (data, _) in _FILES.items():
-        if key[:3] == (id(d), span.chunk, span.file) and span.index in data.parts:
+        if key[:3] == (d.serial, span.chunk, span.file) and span.index in data.parts:
             _FILES.move_to_end(key)
             return data
     path, eps = d.files[(span.chunk, span.file)]
     if d.exact:
-        return _keep((id(d), span.chunk, span.file, -1), read_data_file(d.src, d.conv, span.chunk, span.file, path, eps))
+        return _keep((d.serial, span.chunk, span.file, -1), read_data_file(d.src, d.conv, span.chunk, span.file, path, eps))
     if (span.chunk, span.file) not in d.rows:
         d.rows[(span.chunk, span.file)] = file_rows(d.src, path)
     rows = d.rows[(span.chunk, span.file)]
     if rows is None:  # no episode_index column to find episodes by: the file whole
-        return _keep((id(d), span.chunk, span.file, -1), read_data_file(d.src, d.conv, span.chunk, span.file, path, eps))
+        return _keep((d.serial, span.chunk, span.file, -1), read_data_file(d.src, d.conv, span.chunk, span.file, path, eps))
     parts, recorded = read_slab(d.src, path, eps, span, rows, SLAB_BYTES)
-    return _keep((id(d), span.chunk, span.file, span.index), DataFile(parts, None, {}, recorded))
+    return _keep((d.serial, span.chunk, span.file, span.index), DataFile(parts, None, {}, recorded))
 
 
 def folder_key(root: Path) -> tuple[tuple[str, int, int], ...]:
@@ -148,7 +151,7 @@ def _load(root: Path, use_sidecar: bool) -> _Loaded:
     _CACHE[key] = loaded
     while len(_CACHE) > CACHE_SIZE:
         gone = _CACHE.popitem(last=False)[1]
-        for k in [k for k in _FILES if k[0] == id(gone)]:
+        for k in [k for k in _FILES if k[0] == gone.serial]:
             del _FILES[k]
     return loaded
 
