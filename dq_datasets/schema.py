@@ -21,6 +21,7 @@ import numpy as np
 from dq_errors import DQError, InvalidArgument, NotFound, UnreadableInput
 
 __all__ = [
+    "TIMESTAMP_OBS",
     "EpisodeRecord",
     "EpisodeSink",
     "DatasetError",
@@ -168,6 +169,10 @@ class MissingFieldError(DatasetError, NotFound):
     def __init__(self, path: str, demo: str, field: str, message: str = "not in this file"):
         self.path, self.demo, self.field = str(path), demo, field
         super().__init__(f"{self.path}, demo {demo!r}, field {field!r}: {message}")
+
+
+# The obs key of per-step times (s) where a source records them (LeRobot's ``timestamp`` column).
+TIMESTAMP_OBS = "timestamp"
 
 
 @dataclass

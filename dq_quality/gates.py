@@ -40,7 +40,7 @@ NaN with that reason.
 
 from __future__ import annotations
 
-from collections.abc import Mapping
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass
 from typing import Any, Literal
 
@@ -48,7 +48,7 @@ import numpy as np
 
 from dq_datasets.metrics.roles import embodiment_or_study
 from dq_datasets.metrics.table import split_reasons
-from dq_embodiment.schema import ActionKind, Embodiment, Role
+from dq_embodiment.schema import ActionKind, Embodiment, Field, Role
 from dq_embodiment.units import Unit, UnitsUnknown, to_radians
 from dq_datasets.schema import EpisodeRecord
 from dq_datasets.tasks import TaskDescriptor
@@ -170,13 +170,18 @@ def _commands_joints(robot: Embodiment) -> bool:
     return bool(robot.action_fields(ActionKind.ABS_JOINT_POS, ActionKind.JOINT_VEL))
 
 
-def _joint_keys(robot: Embodiment) -> set[str]:
-    """The observation keys whose ranged columns are all joint positions in radians (the joint-limit tolerance applies)."""
+def _ranged_keys(robot: Embodiment, every: Callable[[Field], bool]) -> set[str]:
+    """The observation keys whose ranged fields all satisfy ``every``."""
     ranged: dict[str, list[bool]] = {}
     for f in robot.obs:
         if f.low:
-            ranged.setdefault(f.key, []).append(f.role is Role.JOINT_POS and f.unit is Unit.RAD)
-    return {k for k, joint in ranged.items() if all(joint)}
+            ranged.setdefault(f.key, []).append(every(f))
+    return {k for k, ok in ranged.items() if all(ok)}
+
+
+def _joint_keys(robot: Embodiment) -> set[str]:
+    """The observation keys whose ranged columns are all joint positions in radians (the joint-limit tolerance applies)."""
+    return _ranged_keys(robot, lambda f: f.role is Role.JOINT_POS and f.unit is Unit.RAD)
 
 
 _NORMALISED = (Unit.RANGE_M100_100, Unit.RANGE_0_100, Unit.UNIT_INTERVAL, Unit.COMMAND)
@@ -185,11 +190,7 @@ _NORMALISED = (Unit.RANGE_M100_100, Unit.RANGE_0_100, Unit.UNIT_INTERVAL, Unit.C
 def _normalised_keys(robot: Embodiment) -> set[str]:
     """The observation keys whose ranged columns are all in a normalised unit (LeRobot's ranges, a
     fraction, a command): their range is checked as a fraction of it, as the commands' are."""
-    ranged: dict[str, list[bool]] = {}
-    for f in robot.obs:
-        if f.low:
-            ranged.setdefault(f.key, []).append(f.unit in _NORMALISED)
-    return {k for k, norm in ranged.items() if all(norm)}
+    return _ranged_keys(robot, lambda f: f.unit in _NORMALISED)
 
 
 def joint_radians(obs: Mapping[str, np.ndarray], robot: Embodiment | None) -> np.ndarray | None:
@@ -273,11 +274,11 @@ def _action_range(acts: np.ndarray, robot: Embodiment, t: Thresholds) -> list[tu
 
 def schema_gate(ep: EpisodeRecord, t: Thresholds, robot: Embodiment | None,
                 task: TaskDescriptor | None = None, robot_error: str = "", where: str = "",
-                timestamps: np.ndarray | None = None, rate_hz: float | None = None) -> list[Finding]:
+                rate_hz: float | None = None) -> list[Finding]:
     """Gate 1 on one episode as read from the file, against its ``robot`` (and ``task``, for the
     robot's base); ``robot`` ``None``: the robot-dependent checks are skipped and one
     ``robot_unknown`` finding (for review) says why (``robot_error``). ``where`` (file and demo)
-    begins the camera-frame findings' details. ``timestamps`` (else ``obs["timestamp"]``) are
+    begins the camera-frame findings' details. ``obs["timestamp"]``, where present, is
     checked against the declared ``rate_hz`` (:mod:`.timing`); without them there is no
     timestamp rule."""
     f: list[Finding] = []
@@ -320,7 +321,7 @@ def schema_gate(ep: EpisodeRecord, t: Thresholds, robot: Embodiment | None,
                  if np.asarray(v).dtype.kind == "f" and not np.isfinite(v).all()}
     if nonfinite:
         add("finite", float(sum(nonfinite.values())), 0.0, f"NaN/Inf values: {nonfinite}")
-    ts = timestamps if timestamps is not None else obs.get(TIMESTAMP_KEY)
+    ts = obs.get(TIMESTAMP_KEY)
     if ts is not None and np.size(ts) == n:
         for d in timestamp_defects(np.asarray(ts), rate_hz, t):
             f.append(Finding("schema", d.rule, d.measured, d.threshold, t.source, d.detail,

@@ -272,7 +272,7 @@ def _stream(path: Path, names: list[str], t: Thresholds, features: Features | No
                 corrupt[name] = str(exc)
                 rules[name] = "lengths" if isinstance(exc, LengthMismatchError) else "readable"
                 continue
-            side[name] = {"schema": schema_gate(ep, t, robot, task, layout.robot_error, f"{path.name} {name}", None,
+            side[name] = {"schema": schema_gate(ep, t, robot, task, layout.robot_error, f"{path.name} {name}",
                                                 layout.control_freq),
                           "features": features(ep, task) if features is not None else None, "light": _light(ep, light)}
             if layout.real_robot and layout.embodiment is not None:

@@ -42,6 +42,7 @@ from dq_datasets.lerobot.import_ import _Exact, _Native
 from dq_datasets.lerobot.source import EpisodeSpan, LeRobotSource
 from dq_datasets.lerobot.slabs import FileRows, file_rows, read_slab
 from dq_datasets.schema import (
+    TIMESTAMP_OBS,
     DatasetClosedError,
     DemoNotFoundError,
     EpisodeRecord,
@@ -56,7 +57,6 @@ __all__ = ["LeRobotReader", "CACHE_SIZE", "folder_identity", "folder_key"]
 
 CACHE_SIZE = 4
 _SERIALS = itertools.count()
-TIMESTAMP = "timestamp"  # LeRobot's per-frame time (s); a folder LeRobot wrote gives it as obs["timestamp"]
 EPISODES_KEPT = 8  # low-dimensional episodes a reader keeps (metrics read several fields of one episode in a row)
 # Parsed data files kept across readers (a view reads a folder in several passes), least recently
 # used first out, up to this many bytes of Arrow data: the bound, not the folder's size, sets the memory.
@@ -190,9 +190,9 @@ class LeRobotReader(ClosingContext):
             data = _data_file(d, span)
             part = data.parts[span.index]
             rec = d.conv.record(span, part, data.steps_row(span.index), videos=videos)
-            if not d.exact and TIMESTAMP in data.recorded and rec.obs is not None and TIMESTAMP not in rec.obs:
+            if not d.exact and TIMESTAMP_OBS in data.recorded and rec.obs is not None and TIMESTAMP_OBS not in rec.obs:
                 # the recorded times: what irregular-step metrics and gate 1's timestamp rule read
-                rec.obs[TIMESTAMP] = np.asarray(part.column(TIMESTAMP).to_numpy(), dtype=np.float64).reshape(-1)
+                rec.obs[TIMESTAMP_OBS] = np.asarray(part.column(TIMESTAMP_OBS).to_numpy(), dtype=np.float64).reshape(-1)
             return rec
 
     def _ep(self, demo: str) -> EpisodeRecord:

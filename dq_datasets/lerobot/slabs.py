@@ -17,7 +17,7 @@ import numpy as np
 import pyarrow as pa
 import pyarrow.parquet as pq
 
-from dq_datasets.lerobot.source import EpisodeSpan, LeRobotSource
+from dq_datasets.lerobot.source import EpisodeSpan, LeRobotSource, parquet_error
 from dq_datasets.schema import MalformedDatasetError
 
 __all__ = ["FileRows", "file_rows", "read_slab"]
@@ -38,9 +38,7 @@ def _file(src: LeRobotSource, path: Path) -> tuple[pq.ParquetFile, str]:
     try:
         return pq.ParquetFile(path), rel
     except (OSError, pa.ArrowException) as exc:
-        hint = " (no parquet footer: the writer was not closed; LeRobot needs finalize() after recording)" \
-            if "footer" in str(exc).lower() or "magic" in str(exc).lower() else ""
-        raise MalformedDatasetError(str(src.root), f"unreadable parquet: {exc}{hint}", field=rel) from exc
+        raise parquet_error(exc, src.root, rel) from exc
 
 
 def file_rows(src: LeRobotSource, path: Path) -> FileRows | None:
@@ -55,7 +53,7 @@ def file_rows(src: LeRobotSource, path: Path) -> FileRows | None:
     try:
         ep = np.asarray(pf.read(columns=["episode_index"]).column(0).to_numpy())
     except (OSError, pa.ArrowException) as exc:
-        raise MalformedDatasetError(str(src.root), f"unreadable parquet: {exc}", field=rel) from exc
+        raise parquet_error(exc, src.root, rel) from exc
     starts = np.flatnonzero(np.r_[True, ep[1:] != ep[:-1]]) if ep.size else np.zeros(0, dtype=np.int64)
     first: dict[int, int] = {}
     for i in starts.tolist():
@@ -90,6 +88,6 @@ def read_slab(src: LeRobotSource, path: Path, episodes: list[EpisodeSpan], want:
     try:
         table = pf.read_row_groups(list(range(g0, g1 + 1)))
     except (OSError, pa.ArrowException) as exc:
-        raise MalformedDatasetError(str(src.root), f"unreadable parquet: {exc}", field=rel) from exc
+        raise parquet_error(exc, src.root, rel) from exc
     table = table.slice(r0 - int(starts[g0]), r1 - r0)
     return src.episode_frames(table, path, chosen), frozenset(table.column_names)

@@ -44,6 +44,14 @@ __all__ = ["LeRobotSource", "read_parquet", "EpisodeSpan"]
 _EPISODE_COLUMNS = ("episode_index", "length", "data/chunk_index", "data/file_index", "dataset_from_index", "dataset_to_index")
 
 
+def parquet_error(exc: Exception, root: Path, rel: str) -> MalformedDatasetError:
+    """The typed error for a parquet file pyarrow cannot read (with the hint for one never finished)."""
+    hint = ""
+    if isinstance(exc, pa.ArrowInvalid) and ("footer" in str(exc).lower() or "magic" in str(exc).lower()):
+        hint = " (no parquet footer: the writer was not closed; LeRobot needs finalize() after recording)"
+    return MalformedDatasetError(str(root), f"unreadable parquet: {exc}{hint}", field=rel)
+
+
 def read_parquet(path: Path, root: Path, columns: list[str] | None = None) -> pa.Table:
     """``pq.read_table`` with LeRobot-specific failures turned into :class:`MalformedDatasetError`."""
     rel = str(path.relative_to(root)) if path.is_relative_to(root) else str(path)
@@ -52,13 +60,8 @@ def read_parquet(path: Path, root: Path, columns: list[str] | None = None) -> pa
         raise MalformedDatasetError(str(root), "missing file", field=rel)
     try:
         return pq.read_table(path, columns=columns)
-    except pa.ArrowInvalid as exc:
-        hint = ""
-        if "footer" in str(exc).lower() or "magic" in str(exc).lower():
-            hint = " (no parquet footer: the writer was not closed; LeRobot needs finalize() after recording)"
-        raise MalformedDatasetError(str(root), f"unreadable parquet: {exc}{hint}", field=rel) from exc
     except (OSError, pa.ArrowException, KeyError) as exc:
-        raise MalformedDatasetError(str(root), f"unreadable parquet: {exc}", field=rel) from exc
+        raise parquet_error(exc, root, rel) from exc
 
 
 @dataclass(frozen=True)

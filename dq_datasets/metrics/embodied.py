@@ -35,14 +35,14 @@ import numpy as np
 from dq_datasets.metrics import joints as jm
 from dq_datasets.metrics import kinematics as kin
 from dq_datasets.metrics._checks import MetricInputError, finite_array
-from dq_datasets.schema import EpisodeRecord
+from dq_datasets.schema import TIMESTAMP_OBS, EpisodeRecord
 from dq_embodiment.schema import ActionKind, Arm, Embodiment, Field, Role
 from dq_embodiment.units import Calibration, UnitsUnknown, to_radians
 
 __all__ = ["JOINT_COLUMNS", "PER_ARM_METRICS", "ARM_SEP", "EEF_OBSERVED", "EEF_FK", "embodied_metrics", "arm_label",
            "arm_column", "arm_columns", "per_arm_columns", "arm_joint_positions", "arm_eef_positions", "TIMESTAMP_KEY"]
 
-TIMESTAMP_KEY = "timestamp"  # per-step times (s) where the source records them (LeRobot's timestamp column)
+TIMESTAMP_KEY = TIMESTAMP_OBS  # per-step times (s) where the source records them
 
 #: name -> (unit, meaning). Joint units are radians where the data's unit converts, else the data's own.
 JOINT_COLUMNS: dict[str, tuple[str, str]] = {

@@ -6,7 +6,6 @@ reasons naming the role an embodiment lacks."""
 
 from __future__ import annotations
 
-import json
 import math
 from pathlib import Path
 
@@ -19,7 +18,7 @@ from dq_datasets.metrics.dataset import dataset_metrics
 from dq_datasets.metrics.table import split_reasons
 from dq_embodiment import chains
 from dq_embodiment.robots import SO101
-from tests.dq_datasets.v21_folder import write_v21
+from tests.dq_datasets.v21_folder import write_calibration, write_v21
 
 FPS, T, E = 30, 60, 4
 NAMES = [f"{j}.pos" for j in (*SO101.joint_names, "gripper")]
@@ -47,9 +46,7 @@ def _rad(q: np.ndarray) -> np.ndarray:
 def folder(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, Path]:
     tmp = tmp_path_factory.mktemp("so101_roles")
     root = write_v21(tmp / "so101", [_episode(e) for e in range(E)], NAMES, fps=FPS, robot_type="so101_follower")
-    cal = tmp / "so101_calibration.json"
-    cal.write_text(json.dumps({n: {"range_min": RANGE_MIN, "range_max": RANGE_MAX, "drive_mode": 0}
-                               for n in (*SO101.joint_names, "gripper")}))
+    cal = write_calibration(tmp / "so101_calibration.json", (*SO101.joint_names, "gripper"), RANGE_MIN, RANGE_MAX)
     return root, cal
 
 

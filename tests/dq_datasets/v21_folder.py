@@ -4,6 +4,7 @@ for the v2.1 reader's tests: one parquet file per episode, JSON-lines metadata, 
 from __future__ import annotations
 
 import json
+from collections.abc import Sequence
 from pathlib import Path
 
 import numpy as np
@@ -52,3 +53,9 @@ def write_v21(root: Path, episodes: list[np.ndarray], names: list[str], *, fps: 
     (root / "meta/episodes.jsonl").write_text("".join(json.dumps(x) + "\n" for x in ep_lines))
     (root / "meta/episodes_stats.jsonl").write_text("".join(json.dumps(x) + "\n" for x in stat_lines))
     return root
+
+
+def write_calibration(path: Path, names: Sequence[str], range_min: float, range_max: float) -> Path:
+    """A LeRobot calibration JSON at ``path`` giving every motor of ``names`` the range ``[range_min, range_max]`` (ticks)."""
+    path.write_text(json.dumps({n: {"range_min": range_min, "range_max": range_max, "drive_mode": 0} for n in names}))
+    return path
